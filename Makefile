@@ -1,0 +1,161 @@
+# ddrive - software-in-the-loop rig for a differential-drive robot base.
+#
+#   make demo    install what is missing, build, bring up vcan0, drive a square, plot it
+#   make test    install what is missing, run every test (CMocka, firmware-arm, pytest over vcan0)
+#
+# Quiet unless V=1. Header dependencies through -MMD.
+
+# ---------------------------------------------------------------- settings
+CC        ?= cc
+ARM_CC    ?= arm-none-eabi-gcc
+BUILD     ?= build
+VENV      ?= .venv
+PY        := $(VENV)/bin/python
+GEN       := $(BUILD)/gen
+
+WARN      := -std=c99 -Wall -Wextra -Wconversion -Wshadow -Wdouble-promotion \
+             -Wstrict-prototypes -Werror
+SAN       := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
+CPPFLAGS  := -Ifirmware/include -I$(GEN) -Isim -MMD -MP
+HOSTDEFS  := -D_DEFAULT_SOURCE -D_POSIX_C_SOURCE=200809L
+TEST_CFLAGS := $(WARN) -Wno-conversion -O1 -g $(SAN) $(HOSTDEFS)
+REL_CFLAGS  := $(WARN) -O2 -g $(HOSTDEFS)
+LDLIBS    := -linih -lm
+
+ifeq ($(V),1)
+Q :=
+else
+Q := @
+endif
+
+# ---------------------------------------------------------------- sources
+FW_SRC    := $(sort $(wildcard firmware/src/*.c)) $(GEN)/ddrive_can.c
+SIM_SRC   := $(filter-out sim/main.c,$(sort $(wildcard sim/*.c)))
+FAKE_SRC  := $(sort $(wildcard tests/unit/fake_*.c))
+TEST_SRC  := $(sort $(wildcard tests/unit/test_*.c))
+TEST_BIN  := $(patsubst tests/unit/%.c,$(BUILD)/test/bin/%,$(TEST_SRC))
+
+obj = $(patsubst %.c,$(BUILD)/$(1)/%.o,$(2))
+
+# ---------------------------------------------------------------- phony targets
+.PHONY: all test unit-test integration-test host-test tools-test clean vcan firmware-arm bench demo run \
+        bootstrap fuzz
+all: $(BUILD)/rel/ddrive-sim $(BUILD)/rel/canecho
+
+bootstrap:
+	$(Q)tools/bootstrap
+
+test: bootstrap
+	$(Q)$(MAKE) --no-print-directory unit-test
+	$(Q)$(MAKE) --no-print-directory firmware-arm
+	$(Q)$(MAKE) --no-print-directory host-test
+	$(Q)$(MAKE) --no-print-directory tools-test
+	$(Q)$(MAKE) --no-print-directory integration-test
+
+unit-test: $(TEST_BIN)
+	$(Q)tools/run-unit-tests $(TEST_BIN)
+
+host-test:
+	$(Q)if [ -d host/tests ]; then cd host && ../$(PY) -m pytest -q tests; fi
+
+tools-test:
+	$(Q)$(PY) -m pytest -q -p no:cacheprovider tests/tools
+
+integration-test: all
+	$(Q)tools/vcan-run --timeout 900 -- $(PY) -m pytest -q -p no:cacheprovider tests/integration
+
+vcan:
+	$(Q)tools/vcan-up
+
+run: bootstrap all
+	$(Q)tools/vcan-run --timeout 0 -- $(BUILD)/rel/ddrive-sim --truth
+
+demo: bootstrap
+	$(Q)$(MAKE) --no-print-directory all
+	$(Q)if [ -x tools/demo ]; then tools/demo; else echo "make demo arrives with issue 6 (host tool)"; fi
+
+bench:
+	@echo "make bench arrives with issue 7 (benchmarks)"
+
+fuzz:
+	@echo "make fuzz arrives with issue 8 (reliability)"
+
+clean:
+	rm -rf $(BUILD) out
+
+# ---------------------------------------------------------------- generated codec (from the DBC)
+$(GEN)/ddrive_can.c $(GEN)/ddrive_can.h: proto/ddrive.dbc
+	@mkdir -p $(GEN)
+	@echo "  GEN     $@"
+	$(Q)$(PY) -m cantools generate_c_source --no-floating-point-numbers \
+	    --database-name ddrive_can -o $(GEN) $<
+
+# every object may include the generated header
+$(call obj,test,$(FW_SRC) $(SIM_SRC) $(FAKE_SRC) $(TEST_SRC) sim/main.c tools/canecho.c): | $(GEN)/ddrive_can.h
+$(call obj,rel,$(FW_SRC) $(SIM_SRC) sim/main.c tools/canecho.c): | $(GEN)/ddrive_can.h
+
+# ---------------------------------------------------------------- host builds
+$(BUILD)/test/%.o: %.c
+	@mkdir -p $(@D)
+	@echo "  CC      $<"
+	$(Q)$(CC) $(CPPFLAGS) $(TEST_CFLAGS) -c $< -o $@
+
+$(BUILD)/rel/%.o: %.c
+	@mkdir -p $(@D)
+	@echo "  CC      $<"
+	$(Q)$(CC) $(CPPFLAGS) $(REL_CFLAGS) -c $< -o $@
+
+$(BUILD)/%/libfw.a: $(call obj,%,$(FW_SRC))
+	$(Q)rm -f $@ && ar rcs $@ $^
+$(BUILD)/%/libsim.a: $(call obj,%,$(SIM_SRC)) $(if $(SIM_SRC),,$(BUILD)/%/empty.o)
+	$(Q)rm -f $@ && ar rcs $@ $^
+$(BUILD)/%/libfake.a: $(call obj,%,$(FAKE_SRC)) $(if $(FAKE_SRC),,$(BUILD)/%/empty.o)
+	$(Q)rm -f $@ && ar rcs $@ $^
+$(BUILD)/%/empty.o:
+	@mkdir -p $(@D)
+	$(Q)echo 'typedef int ddrive_empty_t;' | $(CC) -x c -c - -o $@
+
+# A unit test links its module (pulled from the archives by what it calls) and
+# the fakes; libfake.a comes before libsim.a so the fake HAL wins over hal_sim.
+$(BUILD)/test/bin/test_%: $(BUILD)/test/tests/unit/test_%.o $(BUILD)/test/libfw.a $(BUILD)/test/libfake.a $(BUILD)/test/libsim.a
+	@mkdir -p $(@D)
+	@echo "  LD      $@"
+	$(Q)$(CC) $(SAN) $< $(BUILD)/test/libfw.a $(BUILD)/test/libfake.a $(BUILD)/test/libsim.a -lcmocka $(LDLIBS) -o $@
+
+$(BUILD)/rel/ddrive-sim: $(BUILD)/rel/sim/main.o $(BUILD)/rel/libsim.a $(BUILD)/rel/libfw.a
+	@echo "  LD      $@"
+	$(Q)$(CC) $^ $(LDLIBS) -o $@
+
+$(BUILD)/rel/canecho: $(BUILD)/rel/tools/canecho.o
+	@echo "  LD      $@"
+	$(Q)$(CC) $^ -o $@
+
+# ---------------------------------------------------------------- firmware for Cortex-M
+ARM_DIR   := firmware/board/cortex-m
+ARM_SRC   := $(FW_SRC) $(sort $(wildcard $(ARM_DIR)/*.c))
+ARM_FLAGS := $(WARN) -Os -mthumb -mfloat-abi=soft -ffreestanding -fno-common \
+             -ffunction-sections -fdata-sections -Ifirmware/include -I$(GEN)
+ARM_LD    := -nostartfiles -Wl,--gc-sections -T$(ARM_DIR)/link.ld -Wl,-Map=$(BUILD)/$(1)/ddrive-fw.map
+
+$(BUILD)/arm-m4/%.o: %.c
+	@mkdir -p $(@D)
+	@echo "  ARMCC   $< (m4)"
+	$(Q)$(ARM_CC) -mcpu=cortex-m4 $(ARM_FLAGS) -c $< -o $@
+$(BUILD)/arm-m0p/%.o: %.c
+	@mkdir -p $(@D)
+	@echo "  ARMCC   $< (m0+)"
+	$(Q)$(ARM_CC) -mcpu=cortex-m0plus $(ARM_FLAGS) -c $< -o $@
+$(call obj,arm-m4,$(ARM_SRC)) $(call obj,arm-m0p,$(ARM_SRC)): | $(GEN)/ddrive_can.h
+
+$(BUILD)/arm-m4/ddrive-fw.elf: $(call obj,arm-m4,$(ARM_SRC))
+	$(Q)$(ARM_CC) -mcpu=cortex-m4 -mthumb -mfloat-abi=soft $(call ARM_LD,arm-m4) $^ -lc -lgcc -o $@
+$(BUILD)/arm-m0p/ddrive-fw.elf: $(call obj,arm-m0p,$(ARM_SRC))
+	$(Q)$(ARM_CC) -mcpu=cortex-m0plus -mthumb -mfloat-abi=soft $(call ARM_LD,arm-m0p) $^ -lc -lgcc -o $@
+
+firmware-arm: bootstrap
+	$(Q)if [ -f $(ARM_DIR)/link.ld ]; then \
+	    $(MAKE) --no-print-directory $(BUILD)/arm-m4/ddrive-fw.elf $(BUILD)/arm-m0p/ddrive-fw.elf && \
+	    tools/check-firmware $(BUILD)/arm-m4/ddrive-fw.elf $(BUILD)/arm-m0p/ddrive-fw.elf; \
+	else echo "firmware-arm: the Cortex-M board files arrive with issue 4"; fi
+
+-include $(shell find $(BUILD) -name '*.d' 2>/dev/null)

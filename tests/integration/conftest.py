@@ -1,0 +1,123 @@
+"""System-test fixtures: processes on vcan0 and python-can buses that cannot leak.
+
+These tests run through tools/vcan-run (make integration-test), so vcan0 is up:
+natively, or inside the user-mode Linux guest.
+"""
+from __future__ import annotations
+
+import gc
+import os
+import select
+import signal
+import subprocess
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import can
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+BUILD = ROOT / "build" / "rel"
+CHANNEL = os.environ.get("DDRIVE_CHANNEL", "vcan0")
+
+
+def _children() -> set[int]:
+    """PIDs of this pytest process's live (non-zombie) children."""
+    me = str(os.getpid())
+    kids = set()
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+        except OSError:
+            continue
+        fields = stat.rsplit(")", 1)[1].split()
+        if fields[1] == me and fields[0] != "Z":
+            kids.add(int(d.name))
+    return kids
+
+
+class Proc:
+    """A started process with its output lines collected."""
+
+    def __init__(self, argv: list[str], name: str):
+        self.argv = argv
+        self.name = name
+        self.p = subprocess.Popen(
+            argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
+        )
+        self.out: list[str] = []
+
+    def wait_line(self, text: str, timeout: float = 5.0) -> str:
+        """Read stdout until a line containing text; fail the test on timeout or exit."""
+        assert self.p.stdout is not None
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            r, _, _ = select.select([self.p.stdout], [], [], 0.1)
+            if r:
+                line = self.p.stdout.readline()
+                if line == "" and self.p.poll() is not None:
+                    break
+                self.out.append(line)
+                if text in line:
+                    return line
+        err = self.p.stderr.read() if self.p.poll() is not None and self.p.stderr else ""
+        pytest.fail(f"{self.name}: no line with {text!r} within {timeout}s; stderr: {err}")
+
+    def stop(self, sig: int = signal.SIGTERM, timeout: float = 5.0) -> int:
+        if self.p.poll() is None:
+            self.p.send_signal(sig)
+        try:
+            return self.p.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.p.kill()
+            self.p.wait()
+            pytest.fail(f"{self.name} ignored signal {sig} for {timeout}s")
+
+
+@pytest.fixture
+def spawn() -> Iterator[Callable[..., Proc]]:
+    """Start processes for a test; each is stopped at teardown, and the test fails
+    if one had to be killed or any child of pytest is still alive afterwards."""
+    procs: list[Proc] = []
+
+    def start(argv: list[str], name: str | None = None) -> Proc:
+        pr = Proc([str(a) for a in argv], name or Path(str(argv[0])).name)
+        procs.append(pr)
+        return pr
+
+    yield start
+    for pr in procs:
+        pr.stop()
+        for f in (pr.p.stdout, pr.p.stderr):
+            if f:
+                f.close()
+
+
+@pytest.fixture
+def bus() -> Iterator[can.BusABC]:
+    """A python-can SocketCAN bus on vcan0, shut down at teardown."""
+    b = can.Bus(interface="socketcan", channel=CHANNEL)
+    yield b
+    b.shutdown()
+
+
+@pytest.fixture(autouse=True)
+def no_leaks() -> Iterator[None]:
+    """Fail a test that leaves a child process running or a bus open."""
+    before = _children()
+    yield
+    time.sleep(0.05)
+    leaked = _children() - before
+    for pid in leaked:
+        os.kill(pid, signal.SIGKILL)
+    gc.collect()
+    open_buses = [
+        o for o in gc.get_objects() if isinstance(o, can.BusABC) and not getattr(o, "_is_shutdown", True)
+    ]
+    for b in open_buses:
+        b.shutdown()
+    assert not leaked, f"test leaked processes {sorted(leaked)}"
+    assert not open_buses, f"test leaked {len(open_buses)} open CAN bus(es)"
