@@ -40,7 +40,7 @@ obj = $(patsubst %.c,$(BUILD)/$(1)/%.o,$(2))
 # ---------------------------------------------------------------- phony targets
 .PHONY: all test unit-test integration-test host-test tools-test clean vcan firmware-arm bench demo run \
         bootstrap fuzz
-all: $(BUILD)/rel/ddrive-sim $(BUILD)/rel/canecho
+all: $(if $(wildcard sim/main.c),$(BUILD)/rel/ddrive-sim) $(BUILD)/rel/canecho
 
 bootstrap:
 	$(Q)tools/bootstrap
@@ -105,15 +105,20 @@ $(BUILD)/rel/%.o: %.c
 	@echo "  CC      $<"
 	$(Q)$(CC) $(CPPFLAGS) $(REL_CFLAGS) -c $< -o $@
 
-$(BUILD)/%/libfw.a: $(call obj,%,$(FW_SRC))
-	$(Q)rm -f $@ && ar rcs $@ $^
-$(BUILD)/%/libsim.a: $(call obj,%,$(SIM_SRC)) $(if $(SIM_SRC),,$(BUILD)/%/empty.o)
-	$(Q)rm -f $@ && ar rcs $@ $^
-$(BUILD)/%/libfake.a: $(call obj,%,$(FAKE_SRC)) $(if $(FAKE_SRC),,$(BUILD)/%/empty.o)
-	$(Q)rm -f $@ && ar rcs $@ $^
-$(BUILD)/%/empty.o:
-	@mkdir -p $(@D)
-	$(Q)echo 'typedef int ddrive_empty_t;' | $(CC) -x c -c - -o $@
+# the archives, once per variant (test: sanitized; rel: -O2)
+define archives
+$(BUILD)/$(1)/libfw.a: $(call obj,$(1),$(FW_SRC))
+	$$(Q)rm -f $$@ && ar rcs $$@ $$^
+$(BUILD)/$(1)/libsim.a: $(call obj,$(1),$(SIM_SRC)) $(BUILD)/$(1)/empty.o
+	$$(Q)rm -f $$@ && ar rcs $$@ $$^
+$(BUILD)/$(1)/libfake.a: $(call obj,$(1),$(FAKE_SRC)) $(BUILD)/$(1)/empty.o
+	$$(Q)rm -f $$@ && ar rcs $$@ $$^
+$(BUILD)/$(1)/empty.o:
+	@mkdir -p $$(@D)
+	$$(Q)echo 'typedef int ddrive_empty_t;' | $$(CC) -x c -c - -o $$@
+endef
+$(eval $(call archives,test))
+$(eval $(call archives,rel))
 
 # A unit test links its module (pulled from the archives by what it calls) and
 # the fakes; libfake.a comes before libsim.a so the fake HAL wins over hal_sim.
