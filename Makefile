@@ -39,7 +39,7 @@ obj = $(patsubst %.c,$(BUILD)/$(1)/%.o,$(2))
 
 # ---------------------------------------------------------------- phony targets
 .PHONY: all test unit-test integration-test host-test tools-test clean vcan firmware-arm bench demo run \
-        bootstrap fuzz
+        bootstrap fuzz fuzz-smoke
 all: $(if $(wildcard sim/main.c),$(BUILD)/rel/ddrive-sim) $(BUILD)/rel/canecho
 
 bootstrap:
@@ -48,6 +48,7 @@ bootstrap:
 test: bootstrap
 	$(Q)$(MAKE) --no-print-directory unit-test
 	$(Q)$(MAKE) --no-print-directory firmware-arm
+	$(Q)$(MAKE) --no-print-directory fuzz-smoke
 	$(Q)$(MAKE) --no-print-directory host-test
 	$(Q)$(MAKE) --no-print-directory tools-test
 	$(Q)$(MAKE) --no-print-directory integration-test
@@ -77,18 +78,27 @@ demo: bootstrap
 bench:
 	@echo "make bench arrives with issue 7 (benchmarks)"
 
-fuzz:
-	@echo "make fuzz arrives with issue 8 (reliability)"
+fuzz: bootstrap $(GEN)/ddrive_can.h
+	$(Q)tools/fuzz --seconds $${FUZZ_SECONDS:-120}
+
+fuzz-smoke: $(GEN)/ddrive_can.h
+	$(Q)if [ -x tools/fuzz ]; then tools/fuzz --seconds 10; fi
 
 clean:
 	rm -rf $(BUILD) out
 
 # ---------------------------------------------------------------- generated codec (from the DBC)
-$(GEN)/ddrive_can.c $(GEN)/ddrive_can.h: proto/ddrive.dbc
+$(GEN)/ddrive_can.c $(GEN)/ddrive_can.h &: proto/ddrive.dbc tools/gen_codec.py
+	@mkdir -p $(GEN)
+	@echo "  GEN     $(GEN)/ddrive_can.{c,h}"
+	$(Q)$(PY) tools/gen_codec.py $< $(GEN)
+
+# golden vectors for tests/unit/test_codec.c, computed by cantools (never committed)
+$(GEN)/golden.h: proto/ddrive.dbc tools/gen_golden.py
 	@mkdir -p $(GEN)
 	@echo "  GEN     $@"
-	$(Q)$(PY) -m cantools generate_c_source --no-floating-point-numbers \
-	    --database-name ddrive_can -o $(GEN) $<
+	$(Q)$(PY) tools/gen_golden.py $< $@
+$(BUILD)/test/tests/unit/test_codec.o: $(GEN)/golden.h
 
 # every object may include the generated header
 $(call obj,test,$(FW_SRC) $(SIM_SRC) $(FAKE_SRC) $(TEST_SRC) sim/main.c tools/canecho.c): | $(GEN)/ddrive_can.h
@@ -139,8 +149,8 @@ $(BUILD)/rel/canecho: $(BUILD)/rel/tools/canecho.o
 ARM_DIR   := firmware/board/cortex-m
 ARM_SRC   := $(FW_SRC) $(sort $(wildcard $(ARM_DIR)/*.c))
 ARM_FLAGS := $(WARN) -Os -mthumb -mfloat-abi=soft -ffreestanding -fno-common \
-             -ffunction-sections -fdata-sections -Ifirmware/include -I$(GEN)
-ARM_LD    := -nostartfiles -Wl,--gc-sections -T$(ARM_DIR)/link.ld -Wl,-Map=$(BUILD)/$(1)/ddrive-fw.map
+             -ffunction-sections -fdata-sections -Ifirmware/include -I$(GEN) -MMD -MP
+ARM_LD     = -nostartfiles -Wl,--gc-sections -T$(ARM_DIR)/link.ld -Wl,-Map=$(BUILD)/$(1)/ddrive-fw.map
 
 $(BUILD)/arm-m4/%.o: %.c
 	@mkdir -p $(@D)
@@ -152,10 +162,10 @@ $(BUILD)/arm-m0p/%.o: %.c
 	$(Q)$(ARM_CC) -mcpu=cortex-m0plus $(ARM_FLAGS) -c $< -o $@
 $(call obj,arm-m4,$(ARM_SRC)) $(call obj,arm-m0p,$(ARM_SRC)): | $(GEN)/ddrive_can.h
 
-$(BUILD)/arm-m4/ddrive-fw.elf: $(call obj,arm-m4,$(ARM_SRC))
-	$(Q)$(ARM_CC) -mcpu=cortex-m4 -mthumb -mfloat-abi=soft $(call ARM_LD,arm-m4) $^ -lc -lgcc -o $@
-$(BUILD)/arm-m0p/ddrive-fw.elf: $(call obj,arm-m0p,$(ARM_SRC))
-	$(Q)$(ARM_CC) -mcpu=cortex-m0plus -mthumb -mfloat-abi=soft $(call ARM_LD,arm-m0p) $^ -lc -lgcc -o $@
+$(BUILD)/arm-m4/ddrive-fw.elf: $(call obj,arm-m4,$(ARM_SRC)) $(ARM_DIR)/link.ld
+	$(Q)$(ARM_CC) -mcpu=cortex-m4 -mthumb -mfloat-abi=soft $(call ARM_LD,arm-m4) $(filter %.o,$^) -lc -lgcc -o $@
+$(BUILD)/arm-m0p/ddrive-fw.elf: $(call obj,arm-m0p,$(ARM_SRC)) $(ARM_DIR)/link.ld
+	$(Q)$(ARM_CC) -mcpu=cortex-m0plus -mthumb -mfloat-abi=soft $(call ARM_LD,arm-m0p) $(filter %.o,$^) -lc -lgcc -o $@
 
 firmware-arm: bootstrap
 	$(Q)if [ -f $(ARM_DIR)/link.ld ]; then \

@@ -31,7 +31,12 @@
 
 #include "hal.h"
 
-#define CANQ_CAPACITY 32u                 /* frames; must be a power of two */
+/* Frames; a power of two. 32 x 12-byte frames + 16 bytes = 400 bytes of RAM;
+ * at 500 kbit/s at most ~10 frames arrive per 1 ms step, so 16 also holds a
+ * full-rate flood for one step (build with -DCANQ_CAPACITY=16u to save RAM). */
+#ifndef CANQ_CAPACITY
+#define CANQ_CAPACITY 32u
+#endif
 #define CANQ_MASK (CANQ_CAPACITY - 1u)    /* slot = index & CANQ_MASK */
 
 typedef struct {

@@ -12,18 +12,54 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+#include "canq.h"
+#include "diffdrive.h"
+#include "fx.h"
 #include "hal.h"
+#include "odom.h"
+#include "params.h"
+#include "proto.h"
+#include "safety.h"
+#include "speed_est.h"
+#include "telem.h"
+#include "wheel_ctl.h"
 
 #define FW_STEP_PERIOD_US 1000u /* the control step runs at 1 kHz */
 
-/* struct fw (fw_t) is completed below once the modules exist (issue 5). */
-typedef struct fw fw_t;
+/* The firmware instance. Every field is private to fw.c. */
+typedef struct fw {
+    hal_t *hal;                          /* the HAL instance handed to fw_init */
+    uint8_t node_id;                     /* in force (the parameter takes effect at restart) */
+    params_t params;                     /* values in force, raw */
+    safety_t safety;                     /* state machine, watchdog, faults, warnings */
+    safety_cfg_t safety_cfg;             /* from params */
+    canq_t rxq;                          /* filled by fw_can_rx_isr */
+    telem_t telem;                       /* telemetry deadlines */
+    uint16_t rx_errors;                  /* HEARTBEAT rx_errors, wraps */
+    uint8_t hb_counter;                  /* HEARTBEAT counter, wraps */
+    uint32_t tx_dropped;                 /* frames the HAL could not queue */
+    uint32_t last_step_us;               /* time of the previous step */
+    uint16_t enc_prev[HAL_SIDE_COUNT];   /* last encoder register values */
+    int32_t current_ma[HAL_SIDE_COUNT];  /* this step's current readings */
+    uint32_t battery_mv;                 /* this step's battery reading */
+    speed_est_cfg_t speed_cfg;           /* from encoder_cpr */
+    speed_est_t speed[HAL_SIDE_COUNT];   /* wheel speed estimates */
+    wheel_ctl_cfg_t wheel_cfg;           /* from speed_kp, speed_ki, current_limit */
+    wheel_ctl_t wheel[HAL_SIDE_COUNT];   /* wheel speed PI loops */
+    diffdrive_cfg_t dd_cfg;              /* geometry and limits */
+    diffdrive_twist_t target;            /* motion target, clamped by the limiter */
+    diffdrive_twist_t command;           /* limited command of the last step */
+    odom_cfg_t odom_cfg;                 /* geometry and encoder resolution */
+    odom_t odom;                         /* pose of A */
+} fw_t;
 
 /* Initialise the firmware: load parameters from NVM (defaults and
  * NVM_DEFAULTS when the store is empty or corrupt), state BOOT -> IDLE,
  * motors off. now_us is the current time, a free-running 32-bit microsecond
- * counter (wraps every 71.6 min). */
-void fw_init(fw_t *fw, hal_t *hal, uint32_t now_us);
+ * counter (wraps every 71.6 min). node_override 1..62 replaces the stored
+ * node_id for this run (a board's address switch; the simulator's --node);
+ * 0 keeps the stored one. */
+void fw_init(fw_t *fw, hal_t *hal, uint32_t now_us, uint8_t node_override);
 
 /* One control step, to be called every FW_STEP_PERIOD_US: read encoders,
  * currents and battery; drain the CAN receive queue; run the state machine,
@@ -36,5 +72,24 @@ void fw_step(fw_t *fw, uint32_t now_us);
  * (single producer, single consumer). A full queue drops the frame and raises
  * RX_OVERRUN at the next heartbeat. */
 void fw_can_rx_isr(fw_t *fw, const hal_can_frame_t *frame);
+
+/* What the firmware knows, for the simulator's --log and for tests: the
+ * odometry, estimates and commands in fixed integer units. */
+typedef struct {
+    uint8_t node_id;                 /* in force */
+    uint8_t state;                   /* FW state: BOOT 0, IDLE 1, ACTIVE 2, FAULT 3, ESTOP 4 */
+    uint8_t faults;                  /* latched fault bits (HEARTBEAT) */
+    uint8_t warnings;                /* live warning bits (HEARTBEAT) */
+    int32_t x_um, y_um;              /* odometry pose of A */
+    int32_t theta_urad;              /* heading, wrapped to (-pi, pi] */
+    int32_t v_um_s;                  /* forward speed of A */
+    int32_t omega_urad_s;            /* yaw rate */
+    int32_t wheel_speed_mrad_s[HAL_SIDE_COUNT]; /* estimated wheel speeds [left, right] */
+    int32_t voltage_mv[HAL_SIDE_COUNT];         /* commanded motor voltages [left, right] */
+    uint32_t odom_period_ms;         /* parameter 13 in force */
+} fw_status_t;
+
+/* Copy out the firmware's status. Thread context. */
+void fw_get_status(const fw_t *fw, fw_status_t *st);
 
 #endif /* DDRIVE_FW_H */

@@ -1,0 +1,215 @@
+/*
+ * safety.h - the firmware's state machine, command watchdog, latched faults
+ * and live warnings (SPEC §2, §3, §7).
+ *
+ * One safety_t, owned by the caller (fw_t). The protocol glue hands in the
+ * requests it decoded (ESTOP, SET_STATE, CLEAR_FAULTS, each motion command)
+ * and, once per control step, the sensor readings and the configuration in
+ * force; it reads back the state, whether the motors may be driven, what the
+ * watchdog asks for, and the HEARTBEAT fault and warning bits.
+ *
+ * Time is always handed in: a free-running 32-bit microsecond counter that
+ * wraps every 71.6 min. Every duration is an unsigned difference
+ * (uint32_t)(now - then), correct across the wrap for any interval shorter
+ * than 2^32 us.
+ *
+ * Nothing here may run in interrupt context: the CAN receive interrupt only
+ * queues frames; the control step decodes them and calls in.
+ */
+#ifndef DDRIVE_SAFETY_H
+#define DDRIVE_SAFETY_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+/* The robot's state: HEARTBEAT `state` (values are the DBC's). */
+typedef enum {
+    SAFETY_STATE_BOOT = 0,   /* before safety_init */
+    SAFETY_STATE_IDLE = 1,   /* motors off, parameters of every kind writable */
+    SAFETY_STATE_ACTIVE = 2, /* closed loop on the motion targets */
+    SAFETY_STATE_FAULT = 3,  /* a fault is latched: motors off until CLEAR_FAULTS */
+    SAFETY_STATE_ESTOP = 4,  /* emergency stop: motors off until CLEAR_FAULTS */
+    SAFETY_STATE_COUNT = 5
+} safety_state_t;
+
+/* HEARTBEAT `faults` bits (latched; the DBC's values). */
+#define SAFETY_FAULT_OVERCURRENT_LEFT 0x01u
+#define SAFETY_FAULT_OVERCURRENT_RIGHT 0x02u
+#define SAFETY_FAULT_UNDERVOLTAGE 0x04u
+#define SAFETY_FAULT_ENCODER_LEFT 0x08u
+#define SAFETY_FAULT_ENCODER_RIGHT 0x10u
+#define SAFETY_FAULT_ALL 0x1Fu
+#define SAFETY_FAULT_COUNT 5u /* number of fault bits */
+
+/* HEARTBEAT `warnings` bits (live; the DBC's values). */
+#define SAFETY_WARN_CMD_TIMEOUT 0x01u
+#define SAFETY_WARN_NVM_DEFAULTS 0x02u
+#define SAFETY_WARN_RX_OVERRUN 0x04u
+
+/* SET_STATE `request` values (the DBC's). */
+#define SAFETY_REQUEST_DISABLE 0u
+#define SAFETY_REQUEST_ENABLE 1u
+
+/* Parameter `timeout_action` values (the DBC's). */
+#define SAFETY_TIMEOUT_ACTION_STOP 0
+#define SAFETY_TIMEOUT_ACTION_COAST 1
+
+/*
+ * Fault thresholds. Each fault condition must hold continuously for its
+ * debounce time before it latches; one sample below the threshold restarts
+ * the count.
+ */
+
+/* Over-current trips at |i| > current_limit x 3/2: the wheel controller
+ * holds |i| at current_limit, so in normal running the current stays below
+ * the limit apart from short excursions while the limiter catches up (the
+ * default robot's worst, 5.5 A stall current at 12 V against the 4 A default
+ * limit, is still below the 6 A trip). */
+#define SAFETY_OVERCURRENT_TRIP_NUM 3
+#define SAFETY_OVERCURRENT_TRIP_DEN 2
+/* Absolute trip, also used with current_limit 0 (limiter off): the current
+ * sense range and the DBC's +-30 A; an H-bridge reading beyond it is a short. */
+#define SAFETY_OVERCURRENT_TRIP_MAX_MA 30000
+/* 10 ms: 20 times the default motor's electrical pole L/R = 0.46 ms and ten
+ * control steps, so PWM and ADC spikes and the limiter's settling never trip
+ * it, while a winding survives 10 ms of a few times its rated current
+ * (thermal time constants are seconds). */
+#define SAFETY_OVERCURRENT_DEBOUNCE_US 10000u
+
+/* Under-voltage below 9.0 V (0.75 of the 12 V nominal battery: below it the
+ * default robot's top speed falls from 34.6 to 26 rad/s and the speed loop can
+ * no longer hold its limits), for 50 ms so that the dip of a current step
+ * through the battery's internal resistance does not trip it. */
+#define SAFETY_UNDERVOLTAGE_TRIP_MV 9000u
+#define SAFETY_UNDERVOLTAGE_DEBOUNCE_US 50000u
+/* The cause counts as gone (CLEAR_FAULTS may clear it) only at >= 9.5 V: a
+ * 0.5 V hysteresis so a battery sitting at the threshold cannot chatter
+ * between FAULT and IDLE. */
+#define SAFETY_UNDERVOLTAGE_CLEAR_MV 9500u
+
+/* Encoder fault: |applied motor voltage| > 3 V while |measured speed| <
+ * 0.3 rad/s for 200 ms: a stalled wheel or a dead encoder. A free default
+ * wheel on 3 V heads for 2.88 rad/s/V x 3 V = 8.6 rad/s with tau = 0.18 s and
+ * passes 0.3 rad/s after about 6 ms, so a healthy wheel (with the speed
+ * estimator's lag of some tens of ms) never stays under it for 200 ms unless
+ * its load is above 96 % of stall torque. 0.3 rad/s is one encoder count per
+ * 11 ms, well above the estimator's noise at rest. */
+#define SAFETY_ENCODER_DRIVE_MV 3000
+#define SAFETY_ENCODER_STILL_MRAD_S 300
+#define SAFETY_ENCODER_DEBOUNCE_US 200000u
+
+/* What the watchdog asks the wheel controller to do (valid in ACTIVE). */
+typedef enum {
+    SAFETY_WATCHDOG_NONE = 0,  /* not expired: follow the motion targets */
+    SAFETY_WATCHDOG_STOP = 1,  /* expired, timeout_action STOP: ramp to zero at the deceleration limits */
+    SAFETY_WATCHDOG_COAST = 2  /* expired, timeout_action COAST: zero motor voltage */
+} safety_watchdog_action_t;
+
+/* The configuration in force, taken from the parameters (params_safety_cfg()
+ * fills it) and handed in at every step, so a parameter write takes effect at
+ * the next step. */
+typedef struct {
+    int32_t current_limit_ma;   /* parameter current_limit, mA; 0 = limiter off */
+    uint32_t cmd_timeout_ms;    /* parameter cmd_timeout, ms; 0 = watchdog off */
+    int32_t timeout_action;     /* parameter timeout_action: SAFETY_TIMEOUT_ACTION_* */
+} safety_cfg_t;
+
+/* One control step's readings. */
+typedef struct {
+    int32_t current_ma[2];      /* motor current per side (hal_side_t index), mA, signed */
+    uint32_t battery_mv;        /* battery voltage, mV */
+    int32_t voltage_mv[2];      /* motor voltage applied per side since the previous step, mV, signed */
+    int32_t speed_mrad_s[2];    /* measured wheel speed per side, mrad/s, signed */
+} safety_inputs_t;
+
+/* Debounce of one fault condition. */
+typedef struct {
+    bool pending;               /* the condition held at the last step */
+    uint32_t since_us;          /* time it started to hold (valid while pending) */
+} safety_debounce_t;
+
+typedef struct {
+    safety_state_t state;       /* current state */
+    uint8_t faults;             /* latched SAFETY_FAULT_* bits */
+    uint8_t causes;             /* SAFETY_FAULT_* conditions present at the last step (undebounced) */
+    bool nvm_defaults;          /* warning NVM_DEFAULTS */
+    bool rx_overrun;            /* warning RX_OVERRUN, until the next heartbeat */
+    bool wd_expired;            /* warning CMD_TIMEOUT: watchdog expired, until the next motion command */
+    uint32_t wd_last_feed_us;   /* last motion command, or entry to ACTIVE */
+    bool wd_off;                /* cmd_timeout was 0 at the last ACTIVE step */
+    int32_t wd_action;          /* timeout_action at the last ACTIVE step */
+    safety_debounce_t deb[SAFETY_FAULT_COUNT]; /* per fault, indexed by the fault's bit number */
+} safety_t;
+
+/* BOOT -> IDLE: no faults, no warnings, watchdog not expired. now_us: current
+ * time. */
+void safety_init(safety_t *s, uint32_t now_us);
+
+/* ESTOP: from any state to ESTOP at once (the caller zeroes the motor
+ * voltage in the same step). Always applies. Latched faults stay latched. */
+void safety_estop(safety_t *s);
+
+/* SET_STATE: request SAFETY_REQUEST_ENABLE moves IDLE -> ACTIVE (the caller
+ * then zeroes the motion targets and the controllers) and re-arms the
+ * watchdog from now_us with CMD_TIMEOUT cleared; SAFETY_REQUEST_DISABLE moves
+ * ACTIVE -> IDLE. Returns true when the state changed; false (nothing
+ * changed: count it in rx_errors) for any other request or state. */
+__attribute__((warn_unused_result))
+bool safety_request_state(safety_t *s, uint8_t request, uint32_t now_us);
+
+/* CLEAR_FAULTS: in FAULT or ESTOP, clears each latched fault whose cause was
+ * absent at the last safety_step (over-current: |i| at or below the trip;
+ * under-voltage: battery >= SAFETY_UNDERVOLTAGE_CLEAR_MV; encoder: not
+ * "driven and still"), then goes to IDLE if no fault is left latched, else to
+ * (or stays in) FAULT. Returns true in FAULT or ESTOP (the request applied,
+ * even if a fault stays latched: see safety_faults()); false in any other
+ * state (nothing to clear: nothing changed). */
+__attribute__((warn_unused_result))
+bool safety_clear_faults(safety_t *s);
+
+/* A motion command (CMD_VELOCITY or CMD_WHEELS) was accepted at now_us: feed
+ * the watchdog and clear CMD_TIMEOUT. Only motion commands may call this. */
+void safety_feed(safety_t *s, uint32_t now_us);
+
+/* Once per control step, after the received commands were handled: run the
+ * fault detection on *in (latching a debounced fault moves IDLE or ACTIVE to
+ * FAULT; in ESTOP the fault latches and the state stays ESTOP), then the
+ * watchdog: in ACTIVE with cfg->cmd_timeout_ms != 0 it expires when
+ * now_us - (last feed or entry to ACTIVE) >= cmd_timeout_ms x 1000, not one
+ * microsecond earlier (then CMD_TIMEOUT until the next safety_feed or
+ * ENABLE). cmd_timeout_ms 0: never expires; when it becomes non-zero the
+ * period starts at the first step it is in force. cfg->timeout_action is
+ * read at every ACTIVE step. */
+void safety_step(safety_t *s, const safety_cfg_t *cfg, const safety_inputs_t *in,
+                 uint32_t now_us);
+
+/* The current state. */
+safety_state_t safety_state(const safety_t *s);
+
+/* True only in ACTIVE: the wheel controller may drive the motors. In every
+ * other state the caller sets zero duty. */
+bool safety_motors_enabled(const safety_t *s);
+
+/* In ACTIVE: what the watchdog asks for (NONE when not expired). Outside
+ * ACTIVE: NONE (the motors are off anyway). */
+safety_watchdog_action_t safety_watchdog_action(const safety_t *s);
+
+/* HEARTBEAT `faults`: latched SAFETY_FAULT_* bits. */
+uint8_t safety_faults(const safety_t *s);
+
+/* HEARTBEAT `warnings`: live SAFETY_WARN_* bits. */
+uint8_t safety_warnings(const safety_t *s);
+
+/* Raise (on = true) or drop the NVM_DEFAULTS warning: raise it when the
+ * parameters came from defaults because the store was empty or corrupt. */
+void safety_set_nvm_defaults(safety_t *s, bool on);
+
+/* The receive queue dropped frames: raise RX_OVERRUN until the next
+ * heartbeat is sent. Call from the step (e.g. when canq_take_overrun() says
+ * so), not from the interrupt. */
+void safety_note_rx_overrun(safety_t *s);
+
+/* A heartbeat carrying safety_warnings() was just sent: drop RX_OVERRUN. */
+void safety_heartbeat_sent(safety_t *s);
+
+#endif /* DDRIVE_SAFETY_H */

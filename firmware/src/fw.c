@@ -1,0 +1,336 @@
+/*
+ * fw.c - the firmware as a whole: ties the modules together in one 1 kHz step.
+ *
+ * The order inside a step matters and is fixed:
+ *   1. sensors: encoder deltas (wrap-safe 16-bit differences), speed estimates,
+ *      odometry, currents, battery;
+ *   2. received frames, oldest first: ESTOP, state requests, motion targets,
+ *      pose reset, parameters (a parameter write takes effect in this step);
+ *   3. safety: fault detection on this step's readings, then the watchdog;
+ *   4. motion: limits and ramps, wheel control, PWM duty (zero unless ACTIVE);
+ *   5. telemetry that is due.
+ * So an ESTOP received before a step zeroes the voltage in that same step.
+ */
+#include "fw.h"
+
+#include <string.h>
+
+#include "nvm.h"
+
+/* Wheel speed estimator bandwidth (rad/s): tuned with wheel_ctl. */
+#define FW_SPEED_EST_BW_RAD_S SPEED_EST_DEFAULT_BANDWIDTH_RAD_S
+
+/* Frames decoded per step at most: a full queue; the rest wait a step. */
+#define FW_RX_PER_STEP CANQ_CAPACITY
+
+static void fw_apply_params(fw_t *fw)
+{
+    const params_t *p = &fw->params;
+    params_safety_cfg(p, &fw->safety_cfg);
+    wheel_ctl_cfg_from_params(&fw->wheel_cfg, params_get(p, PARAM_SPEED_KP),
+                              params_get(p, PARAM_SPEED_KI), params_get(p, PARAM_CURRENT_LIMIT));
+    /* Each module accepts the whole range of the parameter table, so these
+     * cannot fail; if one did, the module would keep its previous cfg. */
+    bool ok = speed_est_cfg_init(&fw->speed_cfg, params_get(p, PARAM_ENCODER_CPR),
+                                 FW_SPEED_EST_BW_RAD_S);
+    diffdrive_cfg_set_limits(&fw->dd_cfg, params_get(p, PARAM_MAX_LINEAR_SPEED),
+                             params_get(p, PARAM_MAX_ANGULAR_SPEED),
+                             params_get(p, PARAM_MAX_LINEAR_ACCEL),
+                             params_get(p, PARAM_MAX_ANGULAR_ACCEL));
+    /* geometry and resolution: the table's ranges are the modules' ranges */
+    ok = diffdrive_cfg_set_geometry(&fw->dd_cfg, params_get(p, PARAM_WHEEL_RADIUS),
+                                    params_get(p, PARAM_WHEEL_SEPARATION)) && ok;
+    ok = odom_cfg_init(&fw->odom_cfg, params_get(p, PARAM_WHEEL_RADIUS),
+                       params_get(p, PARAM_WHEEL_SEPARATION), params_get(p, PARAM_ENCODER_CPR)) && ok;
+    (void)ok;
+    telem_set_odom_period(&fw->telem, (uint32_t)params_get(p, PARAM_ODOM_PERIOD));
+    telem_set_heartbeat_period(&fw->telem, (uint32_t)params_get(p, PARAM_HEARTBEAT_PERIOD));
+}
+
+static void fw_motion_stop(fw_t *fw)
+{
+    for (int s = 0; s < HAL_SIDE_COUNT; s++)
+        wheel_ctl_reset(&fw->wheel[s]);
+    fw->target.v_m_s = fw->target.w_rad_s = 0;
+    fw->command = fw->target;
+}
+
+void fw_init(fw_t *fw, hal_t *hal, uint32_t now_us, uint8_t node_override)
+{
+    memset(fw, 0, sizeof *fw);
+    fw->hal = hal;
+    canq_init(&fw->rxq);
+    nvm_result_t r = nvm_load(hal, &fw->params);
+    safety_init(&fw->safety, now_us);
+    safety_set_nvm_defaults(&fw->safety, r != NVM_OK);
+    fw->node_id = (uint8_t)params_get(&fw->params, PARAM_NODE_ID);
+    if (node_override >= 1 && node_override <= PROTO_NODE_ID_MAX)
+        fw->node_id = node_override;
+    telem_init(&fw->telem, now_us, (uint32_t)params_get(&fw->params, PARAM_ODOM_PERIOD),
+               (uint32_t)params_get(&fw->params, PARAM_HEARTBEAT_PERIOD));
+    fw_apply_params(fw);
+    for (int s = 0; s < HAL_SIDE_COUNT; s++) {
+        speed_est_init(&fw->speed[s]);
+        wheel_ctl_init(&fw->wheel[s]);
+        fw->enc_prev[s] = hal_encoder_read(hal, (hal_side_t)s);
+        hal_pwm_set(hal, (hal_side_t)s, 0);
+    }
+    odom_init(&fw->odom);
+    fw_motion_stop(fw);
+    fw->last_step_us = now_us - FW_STEP_PERIOD_US;
+}
+
+void fw_can_rx_isr(fw_t *fw, const hal_can_frame_t *frame)
+{
+    (void)canq_push(&fw->rxq, frame); /* a full queue counts the drop itself */
+}
+
+static void fw_send(fw_t *fw, const hal_can_frame_t *f)
+{
+    if (!hal_can_send(fw->hal, f))
+        fw->tx_dropped++;
+}
+
+static void fw_param_request(fw_t *fw, uint8_t op, uint8_t index, int32_t value)
+{
+    proto_param_response_t resp = { .op = op, .index = index, .status = PARAM_STATUS_OK, .value = 0 };
+    param_status_t st = PARAM_STATUS_OK;
+    safety_state_t state = safety_state(&fw->safety);
+    switch (op) {
+    case DDRIVE_CAN_PARAM_REQUEST_OP_READ_CHOICE:
+        st = params_read(&fw->params, index, &resp.value);
+        break;
+    case DDRIVE_CAN_PARAM_REQUEST_OP_WRITE_CHOICE:
+        st = params_set(&fw->params, index, value, state);
+        if (st == PARAM_STATUS_OK && index != PARAM_NODE_ID) /* node_id: after SAVE and restart */
+            fw_apply_params(fw);
+        break;
+    case DDRIVE_CAN_PARAM_REQUEST_OP_SAVE_CHOICE:
+        st = nvm_save(fw->hal, &fw->params) == NVM_OK ? PARAM_STATUS_OK : PARAM_STATUS_NVM_ERROR;
+        if (st == PARAM_STATUS_OK)
+            safety_set_nvm_defaults(&fw->safety, false);
+        break;
+    default: /* LOAD_DEFAULTS: IDLE only, since it resets the IDLE-only geometry too */
+        if (state != SAFETY_STATE_IDLE) {
+            st = PARAM_STATUS_NOT_IN_THIS_STATE;
+        } else {
+            params_defaults(&fw->params); /* node_id too: in force after SAVE + restart */
+            fw_apply_params(fw);
+        }
+        break;
+    }
+    if (op != DDRIVE_CAN_PARAM_REQUEST_OP_READ_CHOICE && index < PARAM_COUNT)
+        resp.value = params_get(&fw->params, (param_index_t)index); /* the value now in force */
+    if (st != PARAM_STATUS_OK && st != PARAM_STATUS_NVM_ERROR)
+        fw->rx_errors++; /* a request that does not apply */
+    resp.status = (uint8_t)st;
+    hal_can_frame_t f;
+    proto_encode_param_response(fw->node_id, &resp, &f);
+    fw_send(fw, &f);
+}
+
+static void fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
+{
+    bool active = safety_state(&fw->safety) == SAFETY_STATE_ACTIVE;
+    switch (c->kind) {
+    case PROTO_CMD_ESTOP:
+        safety_estop(&fw->safety);
+        fw_motion_stop(fw);
+        break;
+    case PROTO_CMD_SET_STATE:
+        if (!safety_request_state(&fw->safety, c->u.set_state.request, now_us))
+            fw->rx_errors++;
+        else
+            fw_motion_stop(fw); /* ENABLE starts from zero targets; DISABLE stops */
+        break;
+    case PROTO_CMD_CLEAR_FAULTS:
+        if (!safety_clear_faults(&fw->safety))
+            fw->rx_errors++;
+        break;
+    case PROTO_CMD_VELOCITY:
+        if (!active) {
+            fw->rx_errors++;
+            break;
+        }
+        fw->target.v_m_s = fx_q16_from_scaled(c->u.velocity.linear_mm_s, 1000);
+        fw->target.w_rad_s = fx_q16_from_scaled(c->u.velocity.angular_mrad_s, 1000);
+        safety_feed(&fw->safety, now_us);
+        break;
+    case PROTO_CMD_WHEELS:
+        if (!active) {
+            fw->rx_errors++;
+            break;
+        }
+        {
+            /* one motion path: wheel targets become the twist they imply, so the
+             * same speed clamps and acceleration ramps shape both commands */
+            diffdrive_wheels_t w = {
+                .left_rad_s = fx_q16_from_scaled(c->u.wheels.left_mrad_s, 1000),
+                .right_rad_s = fx_q16_from_scaled(c->u.wheels.right_mrad_s, 1000),
+            };
+            fw->target = diffdrive_from_wheels(&fw->dd_cfg, diffdrive_clamp_wheels(&fw->dd_cfg, w));
+        }
+        safety_feed(&fw->safety, now_us);
+        break;
+    case PROTO_CMD_SET_POSE:
+        /* 0.1 mrad -> Q15.16 rad -> Q2.29 rad (x 2^13; |theta| < 3.3 rad fits) */
+        odom_reset(&fw->odom, fx_q16_from_scaled(c->u.pose.x_100um, 10000),
+                   fx_q16_from_scaled(c->u.pose.y_100um, 10000),
+                   fx_q16_from_scaled(c->u.pose.theta_100urad, 10000) * 8192);
+        break;
+    case PROTO_CMD_PARAM_REQUEST:
+        fw_param_request(fw, c->u.param.op, c->u.param.index, c->u.param.value);
+        break;
+    }
+}
+
+static void fw_telemetry(fw_t *fw, uint32_t now_us)
+{
+    uint32_t due = telem_due(&fw->telem, now_us);
+    if (!due)
+        return;
+    hal_can_frame_t f;
+    if (due & TELEM_DUE_HEARTBEAT) {
+        if (canq_take_overrun(&fw->rxq))
+            safety_note_rx_overrun(&fw->safety);
+        proto_heartbeat_t hb = {
+            .state = (uint8_t)safety_state(&fw->safety),
+            .faults = safety_faults(&fw->safety),
+            .warnings = safety_warnings(&fw->safety),
+            .rx_errors = fw->rx_errors,
+            .counter = fw->hb_counter++,
+        };
+        proto_encode_heartbeat(fw->node_id, &hb, &f);
+        fw_send(fw, &f);
+        safety_heartbeat_sent(&fw->safety);
+    }
+    if (due & TELEM_DUE_POWER_STATE) {
+        proto_power_state_t ps = {
+            .left_current_ma = fw->current_ma[HAL_SIDE_LEFT],
+            .right_current_ma = fw->current_ma[HAL_SIDE_RIGHT],
+            .battery_voltage_10mv = (fw->battery_mv + 5u) / 10u,
+        };
+        proto_encode_power_state(fw->node_id, &ps, &f);
+        fw_send(fw, &f);
+    }
+    if (due & TELEM_DUE_ODOM_POSE) {
+        odom_pose_t op = odom_get_pose(&fw->odom);
+        proto_pose_t pose = {
+            .x_100um = fx_q16_to_scaled(op.x_m, 10000),
+            .y_100um = fx_q16_to_scaled(op.y_m, 10000),
+            .theta_100urad = (int32_t)fx_rshift_round64((int64_t)op.theta_rad * 10000, 29),
+        };
+        proto_encode_odom_pose(fw->node_id, &pose, &f);
+        fw_send(fw, &f);
+    }
+    if (due & TELEM_DUE_ODOM_TWIST) {
+        q16_t v, w;
+        odom_get_twist(&fw->odom_cfg, fw->speed[HAL_SIDE_LEFT].speed_rad_s,
+                       fw->speed[HAL_SIDE_RIGHT].speed_rad_s, &v, &w);
+        proto_twist_t tw = { .linear_mm_s = fx_q16_to_scaled(v, 1000),
+                             .angular_mrad_s = fx_q16_to_scaled(w, 1000) };
+        proto_encode_odom_twist(fw->node_id, &tw, &f);
+        fw_send(fw, &f);
+    }
+    if (due & TELEM_DUE_WHEEL_STATE) {
+        proto_wheel_state_t ws = {
+            .left_speed_crad_s = fx_q16_to_scaled(fw->speed[HAL_SIDE_LEFT].speed_rad_s, 100),
+            .right_speed_crad_s = fx_q16_to_scaled(fw->speed[HAL_SIDE_RIGHT].speed_rad_s, 100),
+            .left_voltage_10mv = fx_q16_to_scaled(fw->wheel[HAL_SIDE_LEFT].voltage_v, 100),
+            .right_voltage_10mv = fx_q16_to_scaled(fw->wheel[HAL_SIDE_RIGHT].voltage_v, 100),
+        };
+        proto_encode_wheel_state(fw->node_id, &ws, &f);
+        fw_send(fw, &f);
+    }
+}
+
+void fw_step(fw_t *fw, uint32_t now_us)
+{
+    uint32_t dt_us = now_us - fw->last_step_us; /* unsigned: wrap-safe */
+    fw->last_step_us = now_us;
+
+    /* 1. sensors */
+    int32_t delta[HAL_SIDE_COUNT];
+    for (int s = 0; s < HAL_SIDE_COUNT; s++) {
+        uint16_t raw = hal_encoder_read(fw->hal, (hal_side_t)s);
+        delta[s] = (int16_t)(uint16_t)(raw - fw->enc_prev[s]);
+        fw->enc_prev[s] = raw;
+        speed_est_update(&fw->speed[s], &fw->speed_cfg, delta[s], dt_us);
+        fw->current_ma[s] = hal_current_read_ma(fw->hal, (hal_side_t)s);
+    }
+    fw->battery_mv = hal_battery_read_mv(fw->hal);
+    odom_update(&fw->odom, &fw->odom_cfg, delta[HAL_SIDE_LEFT], delta[HAL_SIDE_RIGHT]);
+
+    /* 2. received frames */
+    hal_can_frame_t frame;
+    for (uint32_t n = 0; n < FW_RX_PER_STEP && canq_pop(&fw->rxq, &frame); n++) {
+        proto_cmd_t cmd;
+        proto_result_t r = proto_decode_frame(fw->node_id, &frame, &cmd);
+        if (r == PROTO_OK)
+            fw_handle(fw, &cmd, now_us);
+        else if (r != PROTO_IGNORED)
+            fw->rx_errors++;
+    }
+
+    /* 3. safety, on what was applied since the last step */
+    safety_inputs_t in;
+    for (int s = 0; s < HAL_SIDE_COUNT; s++) {
+        in.current_ma[s] = fw->current_ma[s];
+        in.voltage_mv[s] = fx_q16_to_scaled(fw->wheel[s].voltage_v, 1000);
+        in.speed_mrad_s[s] = fx_q16_to_scaled(fw->speed[s].speed_rad_s, 1000);
+    }
+    in.battery_mv = fw->battery_mv;
+    safety_step(&fw->safety, &fw->safety_cfg, &in, now_us);
+
+    /* 4. motion */
+    if (!safety_motors_enabled(&fw->safety)) {
+        fw_motion_stop(fw);
+        for (int s = 0; s < HAL_SIDE_COUNT; s++)
+            hal_pwm_set(fw->hal, (hal_side_t)s, 0);
+    } else {
+        safety_watchdog_action_t wd = safety_watchdog_action(&fw->safety);
+        if (wd == SAFETY_WATCHDOG_COAST) {
+            fw_motion_stop(fw);
+            for (int s = 0; s < HAL_SIDE_COUNT; s++)
+                hal_pwm_set(fw->hal, (hal_side_t)s, 0);
+        } else {
+            if (wd == SAFETY_WATCHDOG_STOP)
+                fw->target.v_m_s = fw->target.w_rad_s = 0; /* ramps down at the deceleration limits */
+            fw->command = diffdrive_limit(&fw->dd_cfg, fw->target, fw->command, dt_us);
+            diffdrive_wheels_t wt = diffdrive_to_wheels(&fw->dd_cfg, fw->command);
+            const q16_t target[HAL_SIDE_COUNT] = { wt.left_rad_s, wt.right_rad_s };
+            for (int s = 0; s < HAL_SIDE_COUNT; s++) {
+                int16_t duty = wheel_ctl_step(&fw->wheel[s], &fw->wheel_cfg, target[s],
+                                              fw->speed[s].speed_rad_s, fw->current_ma[s],
+                                              fw->battery_mv, dt_us);
+                hal_pwm_set(fw->hal, (hal_side_t)s, duty);
+            }
+        }
+    }
+
+    /* 5. telemetry */
+    fw_telemetry(fw, now_us);
+}
+
+void fw_get_status(const fw_t *fw, fw_status_t *st)
+{
+    memset(st, 0, sizeof *st);
+    st->node_id = fw->node_id;
+    st->state = (uint8_t)safety_state(&fw->safety);
+    st->faults = safety_faults(&fw->safety);
+    st->warnings = safety_warnings(&fw->safety);
+    /* Q23.40 m -> um without overflow: (x >> 10) x 10^6 >> 30 */
+    st->x_um = (int32_t)fx_rshift_round64((fw->odom.x_q40 / 1024) * 1000000, 30);
+    st->y_um = (int32_t)fx_rshift_round64((fw->odom.y_q40 / 1024) * 1000000, 30);
+    st->theta_urad = (int32_t)fx_rshift_round64((int64_t)odom_get_pose(&fw->odom).theta_rad * 1000000, 29);
+    q16_t v, w;
+    odom_get_twist(&fw->odom_cfg, fw->speed[HAL_SIDE_LEFT].speed_rad_s,
+                   fw->speed[HAL_SIDE_RIGHT].speed_rad_s, &v, &w);
+    st->v_um_s = (int32_t)(((int64_t)v * 1000000) >> 16);
+    st->omega_urad_s = (int32_t)(((int64_t)w * 1000000) >> 16);
+    for (int s = 0; s < HAL_SIDE_COUNT; s++) {
+        st->wheel_speed_mrad_s[s] = fx_q16_to_scaled(fw->speed[s].speed_rad_s, 1000);
+        st->voltage_mv[s] = fx_q16_to_scaled(fw->wheel[s].voltage_v, 1000);
+    }
+    st->odom_period_ms = (uint32_t)params_get(&fw->params, PARAM_ODOM_PERIOD);
+}

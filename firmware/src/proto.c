@@ -1,0 +1,283 @@
+/* proto.c - CAN frames <-> commands/telemetry; contract in proto.h.
+ *
+ * Layout, lengths and enum ranges come from the generated codec; the only
+ * facts written here are the id rule (SPEC §2) and, for saturation, the
+ * widths of the signals wider types carry (checked against cantools by
+ * tests/unit/test_codec.c, so a DBC change that breaks them fails a test). */
+#include "proto.h"
+
+#include <string.h>
+
+#define MSG_OF(frame_id) ((uint32_t)(frame_id) & PROTO_MSG_MASK)
+#define ID_MAX 0x7FFu /* 11-bit identifiers */
+
+/* Width of the 24-bit pose signals x, y (ODOM_POSE, SIM_TRUTH). */
+#define POSE_XY_BITS 24u
+
+static int32_t sat_signed_bits(int32_t v, uint32_t bits)
+{
+    const int32_t max = (int32_t)((1u << (bits - 1u)) - 1u);
+    const int32_t min = -max - 1;
+    if (v > max) {
+        return max;
+    }
+    if (v < min) {
+        return min;
+    }
+    return v;
+}
+
+static int16_t sat_i16(int32_t v)
+{
+    return (int16_t)sat_signed_bits(v, 16u);
+}
+
+static uint16_t sat_u16(uint32_t v)
+{
+    return v > 0xFFFFu ? (uint16_t)0xFFFFu : (uint16_t)v;
+}
+
+static void frame_begin(hal_can_frame_t *frame, uint8_t node_id, uint32_t frame_id,
+                        uint32_t dlc)
+{
+    frame->id = (uint16_t)((((uint32_t)node_id & 0x3Fu) << PROTO_MSG_BITS) | MSG_OF(frame_id));
+    frame->dlc = (uint8_t)dlc;
+    memset(frame->data, 0, sizeof frame->data);
+}
+
+static proto_result_t decode_param_request(const hal_can_frame_t *frame, proto_cmd_t *cmd)
+{
+    struct ddrive_can_param_request_t m;
+    int32_t value;
+
+    (void)ddrive_can_param_request_init(&m);
+    (void)ddrive_can_param_request_unpack(&m, frame->data, frame->dlc);
+    if (!ddrive_can_param_request_op_is_in_range(m.op)) {
+        return PROTO_ERR_RANGE;
+    }
+    /* The multiplexer selects which value_<name> the codec filled in. */
+    switch (m.index) {
+    case DDRIVE_CAN_PARAM_REQUEST_INDEX_NODE_ID_CHOICE: value = m.value_node_id; break;
+    case DDRIVE_CAN_PARAM_REQUEST_INDEX_WHEEL_RADIUS_CHOICE: value = m.value_wheel_radius; break;
+    case DDRIVE_CAN_PARAM_REQUEST_INDEX_WHEEL_SEPARATION_CHOICE: value = m.value_wheel_separation; break;
+    case DDRIVE_CAN_PARAM_REQUEST_INDEX_ENCODER_CPR_CHOICE: value = m.value_encoder_cpr; break;
+    case DDRIVE_CAN_PARAM_REQUEST_INDEX_MAX_LINEAR_SPEED_CHOICE: value = m.value_max_linear_speed; break;
+    case DDRIVE_CAN_PARAM_REQUEST_INDEX_MAX_ANGULAR_SPEED_CHOICE: value = m.value_max_angular_speed; break;
+    case DDRIVE_CAN_PARAM_REQUEST_INDEX_MAX_LINEAR_ACCEL_CHOICE: value = m.value_max_linear_accel; break;
+    case DDRIVE_CAN_PARAM_REQUEST_INDEX_MAX_ANGULAR_ACCEL_CHOICE: value = m.value_max_angular_accel; break;
+    case DDRIVE_CAN_PARAM_REQUEST_INDEX_SPEED_KP_CHOICE: value = m.value_speed_kp; break;
+    case DDRIVE_CAN_PARAM_REQUEST_INDEX_SPEED_KI_CHOICE: value = m.value_speed_ki; break;
+    case DDRIVE_CAN_PARAM_REQUEST_INDEX_CURRENT_LIMIT_CHOICE: value = m.value_current_limit; break;
+    case DDRIVE_CAN_PARAM_REQUEST_INDEX_CMD_TIMEOUT_CHOICE: value = m.value_cmd_timeout; break;
+    case DDRIVE_CAN_PARAM_REQUEST_INDEX_TIMEOUT_ACTION_CHOICE: value = m.value_timeout_action; break;
+    case DDRIVE_CAN_PARAM_REQUEST_INDEX_ODOM_PERIOD_CHOICE: value = m.value_odom_period; break;
+    case DDRIVE_CAN_PARAM_REQUEST_INDEX_HEARTBEAT_PERIOD_CHOICE: value = m.value_heartbeat_period; break;
+    case DDRIVE_CAN_PARAM_REQUEST_INDEX_FIRMWARE_VERSION_CHOICE: value = m.value_firmware_version; break;
+    default: value = 0; break; /* an index the DBC lacks: params answers UNKNOWN_INDEX */
+    }
+    cmd->kind = PROTO_CMD_PARAM_REQUEST;
+    cmd->u.param.op = m.op;
+    cmd->u.param.index = m.index;
+    cmd->u.param.value = value;
+    return PROTO_OK;
+}
+
+proto_result_t proto_decode_frame(uint8_t node_id, const hal_can_frame_t *frame,
+                                  proto_cmd_t *cmd)
+{
+    const uint32_t id = frame->id;
+    const uint32_t node = id >> PROTO_MSG_BITS;
+    const uint32_t msg = id & PROTO_MSG_MASK;
+    const uint32_t dlc = frame->dlc;
+
+    if (id > ID_MAX) {
+        return PROTO_IGNORED; /* not a classic 11-bit id: not ours */
+    }
+    if (node == PROTO_NODE_BROADCAST) {
+        if (msg == MSG_OF(DDRIVE_CAN_ESTOP_FRAME_ID)) {
+            cmd->kind = PROTO_CMD_ESTOP;
+            return PROTO_OK;
+        }
+        return PROTO_IGNORED;
+    }
+    if (node != node_id) {
+        return PROTO_IGNORED;
+    }
+
+    /* The codec's unpack needs at least the message's length; each case
+     * checks the exact DLC first, so its return value cannot be an error. */
+    switch (msg) {
+    case MSG_OF(DDRIVE_CAN_ESTOP_FRAME_ID):
+        cmd->kind = PROTO_CMD_ESTOP; /* obeyed whatever its DLC (SPEC §2) */
+        return PROTO_OK;
+
+    case MSG_OF(DDRIVE_CAN_SET_STATE_FRAME_ID): {
+        struct ddrive_can_set_state_t m;
+        if (dlc != DDRIVE_CAN_SET_STATE_LENGTH) {
+            return PROTO_ERR_DLC;
+        }
+        (void)ddrive_can_set_state_unpack(&m, frame->data, dlc);
+        if (!ddrive_can_set_state_request_is_in_range(m.request)) {
+            return PROTO_ERR_RANGE;
+        }
+        cmd->kind = PROTO_CMD_SET_STATE;
+        cmd->u.set_state.request = m.request;
+        return PROTO_OK;
+    }
+
+    case MSG_OF(DDRIVE_CAN_CLEAR_FAULTS_FRAME_ID):
+        if (dlc != DDRIVE_CAN_CLEAR_FAULTS_LENGTH) {
+            return PROTO_ERR_DLC;
+        }
+        cmd->kind = PROTO_CMD_CLEAR_FAULTS;
+        return PROTO_OK;
+
+    case MSG_OF(DDRIVE_CAN_CMD_VELOCITY_FRAME_ID): {
+        struct ddrive_can_cmd_velocity_t m;
+        if (dlc != DDRIVE_CAN_CMD_VELOCITY_LENGTH) {
+            return PROTO_ERR_DLC;
+        }
+        (void)ddrive_can_cmd_velocity_unpack(&m, frame->data, dlc);
+        cmd->kind = PROTO_CMD_VELOCITY;
+        cmd->u.velocity.linear_mm_s = m.linear;
+        cmd->u.velocity.angular_mrad_s = m.angular;
+        return PROTO_OK;
+    }
+
+    case MSG_OF(DDRIVE_CAN_CMD_WHEELS_FRAME_ID): {
+        struct ddrive_can_cmd_wheels_t m;
+        if (dlc != DDRIVE_CAN_CMD_WHEELS_LENGTH) {
+            return PROTO_ERR_DLC;
+        }
+        (void)ddrive_can_cmd_wheels_unpack(&m, frame->data, dlc);
+        cmd->kind = PROTO_CMD_WHEELS;
+        cmd->u.wheels.left_mrad_s = m.left;
+        cmd->u.wheels.right_mrad_s = m.right;
+        return PROTO_OK;
+    }
+
+    case MSG_OF(DDRIVE_CAN_SET_POSE_FRAME_ID): {
+        struct ddrive_can_set_pose_t m;
+        if (dlc != DDRIVE_CAN_SET_POSE_LENGTH) {
+            return PROTO_ERR_DLC;
+        }
+        (void)ddrive_can_set_pose_unpack(&m, frame->data, dlc);
+        cmd->kind = PROTO_CMD_SET_POSE;
+        cmd->u.pose.x_100um = m.x;
+        cmd->u.pose.y_100um = m.y;
+        cmd->u.pose.theta_100urad = m.theta;
+        return PROTO_OK;
+    }
+
+    case MSG_OF(DDRIVE_CAN_PARAM_REQUEST_FRAME_ID):
+        if (dlc != DDRIVE_CAN_PARAM_REQUEST_LENGTH) {
+            return PROTO_ERR_DLC;
+        }
+        return decode_param_request(frame, cmd);
+
+    default:
+        return PROTO_ERR_UNKNOWN; /* incl. robot->host ids and SIM_TRUTH */
+    }
+}
+
+void proto_encode_heartbeat(uint8_t node_id, const proto_heartbeat_t *hb,
+                            hal_can_frame_t *frame)
+{
+    struct ddrive_can_heartbeat_t m;
+    m.state = hb->state;
+    m.faults = hb->faults;
+    m.warnings = hb->warnings;
+    m.rx_errors = hb->rx_errors;
+    m.counter = hb->counter;
+    frame_begin(frame, node_id, DDRIVE_CAN_HEARTBEAT_FRAME_ID, DDRIVE_CAN_HEARTBEAT_LENGTH);
+    (void)ddrive_can_heartbeat_pack(frame->data, &m, sizeof frame->data);
+}
+
+void proto_encode_param_response(uint8_t node_id, const proto_param_response_t *resp,
+                                 hal_can_frame_t *frame)
+{
+    struct ddrive_can_param_response_t m;
+    const int32_t v = resp->value;
+
+    (void)ddrive_can_param_response_init(&m);
+    m.op = resp->op;
+    m.index = resp->index;
+    m.status = resp->status;
+    switch (resp->index) {
+    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_NODE_ID_CHOICE: m.value_node_id = v; break;
+    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_WHEEL_RADIUS_CHOICE: m.value_wheel_radius = v; break;
+    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_WHEEL_SEPARATION_CHOICE: m.value_wheel_separation = v; break;
+    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_ENCODER_CPR_CHOICE: m.value_encoder_cpr = v; break;
+    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_MAX_LINEAR_SPEED_CHOICE: m.value_max_linear_speed = v; break;
+    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_MAX_ANGULAR_SPEED_CHOICE: m.value_max_angular_speed = v; break;
+    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_MAX_LINEAR_ACCEL_CHOICE: m.value_max_linear_accel = v; break;
+    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_MAX_ANGULAR_ACCEL_CHOICE: m.value_max_angular_accel = v; break;
+    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_SPEED_KP_CHOICE: m.value_speed_kp = v; break;
+    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_SPEED_KI_CHOICE: m.value_speed_ki = v; break;
+    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_CURRENT_LIMIT_CHOICE: m.value_current_limit = v; break;
+    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_CMD_TIMEOUT_CHOICE: m.value_cmd_timeout = v; break;
+    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_TIMEOUT_ACTION_CHOICE: m.value_timeout_action = v; break;
+    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_ODOM_PERIOD_CHOICE: m.value_odom_period = v; break;
+    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_HEARTBEAT_PERIOD_CHOICE: m.value_heartbeat_period = v; break;
+    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_FIRMWARE_VERSION_CHOICE: m.value_firmware_version = v; break;
+    default: break; /* unknown index: the value bytes stay zero */
+    }
+    frame_begin(frame, node_id, DDRIVE_CAN_PARAM_RESPONSE_FRAME_ID,
+                DDRIVE_CAN_PARAM_RESPONSE_LENGTH);
+    (void)ddrive_can_param_response_pack(frame->data, &m, sizeof frame->data);
+}
+
+void proto_encode_odom_pose(uint8_t node_id, const proto_pose_t *pose,
+                            hal_can_frame_t *frame)
+{
+    struct ddrive_can_odom_pose_t m;
+    m.x = sat_signed_bits(pose->x_100um, POSE_XY_BITS);
+    m.y = sat_signed_bits(pose->y_100um, POSE_XY_BITS);
+    m.theta = sat_i16(pose->theta_100urad);
+    frame_begin(frame, node_id, DDRIVE_CAN_ODOM_POSE_FRAME_ID, DDRIVE_CAN_ODOM_POSE_LENGTH);
+    (void)ddrive_can_odom_pose_pack(frame->data, &m, sizeof frame->data);
+}
+
+void proto_encode_sim_truth(uint8_t node_id, const proto_pose_t *truth,
+                            hal_can_frame_t *frame)
+{
+    struct ddrive_can_sim_truth_t m;
+    m.x = sat_signed_bits(truth->x_100um, POSE_XY_BITS);
+    m.y = sat_signed_bits(truth->y_100um, POSE_XY_BITS);
+    m.theta = sat_i16(truth->theta_100urad);
+    frame_begin(frame, node_id, DDRIVE_CAN_SIM_TRUTH_FRAME_ID, DDRIVE_CAN_SIM_TRUTH_LENGTH);
+    (void)ddrive_can_sim_truth_pack(frame->data, &m, sizeof frame->data);
+}
+
+void proto_encode_odom_twist(uint8_t node_id, const proto_twist_t *twist,
+                             hal_can_frame_t *frame)
+{
+    struct ddrive_can_odom_twist_t m;
+    m.linear = sat_i16(twist->linear_mm_s);
+    m.angular = sat_i16(twist->angular_mrad_s);
+    frame_begin(frame, node_id, DDRIVE_CAN_ODOM_TWIST_FRAME_ID, DDRIVE_CAN_ODOM_TWIST_LENGTH);
+    (void)ddrive_can_odom_twist_pack(frame->data, &m, sizeof frame->data);
+}
+
+void proto_encode_wheel_state(uint8_t node_id, const proto_wheel_state_t *ws,
+                              hal_can_frame_t *frame)
+{
+    struct ddrive_can_wheel_state_t m;
+    m.left_speed = sat_i16(ws->left_speed_crad_s);
+    m.right_speed = sat_i16(ws->right_speed_crad_s);
+    m.left_voltage = sat_i16(ws->left_voltage_10mv);
+    m.right_voltage = sat_i16(ws->right_voltage_10mv);
+    frame_begin(frame, node_id, DDRIVE_CAN_WHEEL_STATE_FRAME_ID, DDRIVE_CAN_WHEEL_STATE_LENGTH);
+    (void)ddrive_can_wheel_state_pack(frame->data, &m, sizeof frame->data);
+}
+
+void proto_encode_power_state(uint8_t node_id, const proto_power_state_t *ps,
+                              hal_can_frame_t *frame)
+{
+    struct ddrive_can_power_state_t m;
+    m.left_current = sat_i16(ps->left_current_ma);
+    m.right_current = sat_i16(ps->right_current_ma);
+    m.battery_voltage = sat_u16(ps->battery_voltage_10mv);
+    frame_begin(frame, node_id, DDRIVE_CAN_POWER_STATE_FRAME_ID, DDRIVE_CAN_POWER_STATE_LENGTH);
+    (void)ddrive_can_power_state_pack(frame->data, &m, sizeof frame->data);
+}

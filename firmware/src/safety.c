@@ -1,0 +1,243 @@
+/*
+ * safety.c - state machine, watchdog, faults and warnings (SPEC §2, §3, §7).
+ */
+#include "safety.h"
+
+#include <string.h>
+
+/* Bit numbers of the faults: index into safety_t.deb. */
+enum {
+    FAULT_BIT_OVERCURRENT_LEFT = 0,
+    FAULT_BIT_OVERCURRENT_RIGHT = 1,
+    FAULT_BIT_UNDERVOLTAGE = 2,
+    FAULT_BIT_ENCODER_LEFT = 3,
+    FAULT_BIT_ENCODER_RIGHT = 4,
+    FAULT_BIT_COUNT = SAFETY_FAULT_COUNT
+};
+
+/* |x| without the signed overflow of -INT32_MIN. */
+static uint32_t magnitude_u32(int32_t x)
+{
+    return x < 0 ? 0u - (uint32_t)x : (uint32_t)x;
+}
+
+/* Over-current trip level in mA for a current_limit in mA (0 or less = off). */
+static uint32_t overcurrent_trip_ma(int32_t current_limit_ma)
+{
+    if (current_limit_ma <= 0) {
+        return (uint32_t)SAFETY_OVERCURRENT_TRIP_MAX_MA;
+    }
+    /* 64-bit so any int32 limit scales without overflow. */
+    uint64_t trip = (uint64_t)(uint32_t)current_limit_ma * SAFETY_OVERCURRENT_TRIP_NUM /
+                    SAFETY_OVERCURRENT_TRIP_DEN;
+    if (trip > (uint64_t)SAFETY_OVERCURRENT_TRIP_MAX_MA) {
+        trip = (uint64_t)SAFETY_OVERCURRENT_TRIP_MAX_MA;
+    }
+    return (uint32_t)trip;
+}
+
+/* Advance one debounce with this step's condition; true once it has held for
+ * at least debounce_us. Unsigned difference: correct across the time wrap. */
+static bool debounce_update(safety_debounce_t *d, bool condition, uint32_t debounce_us,
+                            uint32_t now_us)
+{
+    if (!condition) {
+        d->pending = false;
+        return false;
+    }
+    if (!d->pending) {
+        d->pending = true;
+        d->since_us = now_us;
+    }
+    return (uint32_t)(now_us - d->since_us) >= debounce_us;
+}
+
+void safety_init(safety_t *s, uint32_t now_us)
+{
+    memset(s, 0, sizeof *s);
+    s->wd_last_feed_us = now_us;
+    s->wd_action = SAFETY_TIMEOUT_ACTION_STOP;
+    /* BOOT has nothing left to wait for: the caller loads the parameters
+     * before safety_init, so BOOT -> IDLE at once. */
+    s->state = SAFETY_STATE_IDLE;
+}
+
+void safety_estop(safety_t *s)
+{
+    s->state = SAFETY_STATE_ESTOP;
+}
+
+bool safety_request_state(safety_t *s, uint8_t request, uint32_t now_us)
+{
+    if (request == SAFETY_REQUEST_ENABLE && s->state == SAFETY_STATE_IDLE) {
+        s->state = SAFETY_STATE_ACTIVE;
+        /* A new ACTIVE session: the watchdog counts from its start, not from
+         * a motion command of an earlier session. */
+        s->wd_last_feed_us = now_us;
+        s->wd_expired = false;
+        s->wd_off = false;
+        return true;
+    }
+    if (request == SAFETY_REQUEST_DISABLE && s->state == SAFETY_STATE_ACTIVE) {
+        s->state = SAFETY_STATE_IDLE;
+        return true;
+    }
+    return false;
+}
+
+bool safety_clear_faults(safety_t *s)
+{
+    if (s->state != SAFETY_STATE_FAULT && s->state != SAFETY_STATE_ESTOP) {
+        return false;
+    }
+    /* A fault whose cause is still present stays latched; clearing it also
+     * restarts its debounce, so it relatches only after a full debounce. */
+    uint8_t cleared = (uint8_t)(s->faults & (uint8_t)~s->causes);
+    s->faults = (uint8_t)(s->faults & s->causes);
+    for (unsigned bit = 0; bit < FAULT_BIT_COUNT; bit++) {
+        if ((cleared & (1u << bit)) != 0u) {
+            s->deb[bit].pending = false;
+        }
+    }
+    s->state = s->faults == 0u ? SAFETY_STATE_IDLE : SAFETY_STATE_FAULT;
+    return true;
+}
+
+void safety_feed(safety_t *s, uint32_t now_us)
+{
+    s->wd_last_feed_us = now_us;
+    s->wd_expired = false;
+    s->wd_off = false;
+}
+
+static void safety_detect_faults(safety_t *s, const safety_cfg_t *cfg,
+                                 const safety_inputs_t *in, uint32_t now_us)
+{
+    uint32_t trip_ma = overcurrent_trip_ma(cfg->current_limit_ma);
+    uint8_t causes = 0u;
+    uint8_t latch = 0u;
+
+    for (unsigned side = 0; side < 2u; side++) {
+        bool oc = magnitude_u32(in->current_ma[side]) > trip_ma;
+        bool still = magnitude_u32(in->voltage_mv[side]) > (uint32_t)SAFETY_ENCODER_DRIVE_MV &&
+                     magnitude_u32(in->speed_mrad_s[side]) < (uint32_t)SAFETY_ENCODER_STILL_MRAD_S;
+        unsigned oc_bit = FAULT_BIT_OVERCURRENT_LEFT + side;
+        unsigned enc_bit = FAULT_BIT_ENCODER_LEFT + side;
+
+        if (oc) {
+            causes = (uint8_t)(causes | (1u << oc_bit));
+        }
+        if (debounce_update(&s->deb[oc_bit], oc, SAFETY_OVERCURRENT_DEBOUNCE_US, now_us)) {
+            latch = (uint8_t)(latch | (1u << oc_bit));
+        }
+        if (still) {
+            causes = (uint8_t)(causes | (1u << enc_bit));
+        }
+        if (debounce_update(&s->deb[enc_bit], still, SAFETY_ENCODER_DEBOUNCE_US, now_us)) {
+            latch = (uint8_t)(latch | (1u << enc_bit));
+        }
+    }
+
+    /* Trip below 9.0 V, but the cause only counts as gone from 9.5 V up. */
+    if (in->battery_mv < SAFETY_UNDERVOLTAGE_CLEAR_MV) {
+        causes = (uint8_t)(causes | SAFETY_FAULT_UNDERVOLTAGE);
+    }
+    if (debounce_update(&s->deb[FAULT_BIT_UNDERVOLTAGE], in->battery_mv < SAFETY_UNDERVOLTAGE_TRIP_MV,
+                        SAFETY_UNDERVOLTAGE_DEBOUNCE_US, now_us)) {
+        latch = (uint8_t)(latch | SAFETY_FAULT_UNDERVOLTAGE);
+    }
+
+    s->causes = causes;
+    if (latch != 0u) {
+        s->faults = (uint8_t)(s->faults | latch);
+        if (s->state == SAFETY_STATE_IDLE || s->state == SAFETY_STATE_ACTIVE) {
+            s->state = SAFETY_STATE_FAULT;
+        }
+    }
+}
+
+static void safety_run_watchdog(safety_t *s, const safety_cfg_t *cfg, uint32_t now_us)
+{
+    if (s->state != SAFETY_STATE_ACTIVE) {
+        return;
+    }
+    /* Track the parameter: a write takes effect at the next step. */
+    s->wd_action = cfg->timeout_action;
+    if (cfg->cmd_timeout_ms == 0u) {
+        /* Off. Switching it on later starts a full period at the first step
+         * it is on, instead of comparing against a stale (maybe wrapped)
+         * time. */
+        s->wd_off = true;
+        return;
+    }
+    if (s->wd_off) {
+        s->wd_off = false;
+        s->wd_last_feed_us = now_us;
+    }
+    /* cmd_timeout is at most 60000 ms; clamp so the product fits anyway. */
+    uint32_t timeout_ms = cfg->cmd_timeout_ms > 4000000u ? 4000000u : cfg->cmd_timeout_ms;
+    if (!s->wd_expired && (uint32_t)(now_us - s->wd_last_feed_us) >= timeout_ms * 1000u) {
+        s->wd_expired = true;
+    }
+}
+
+void safety_step(safety_t *s, const safety_cfg_t *cfg, const safety_inputs_t *in,
+                 uint32_t now_us)
+{
+    safety_detect_faults(s, cfg, in, now_us);
+    safety_run_watchdog(s, cfg, now_us);
+}
+
+safety_state_t safety_state(const safety_t *s)
+{
+    return s->state;
+}
+
+bool safety_motors_enabled(const safety_t *s)
+{
+    return s->state == SAFETY_STATE_ACTIVE;
+}
+
+safety_watchdog_action_t safety_watchdog_action(const safety_t *s)
+{
+    if (s->state != SAFETY_STATE_ACTIVE || !s->wd_expired) {
+        return SAFETY_WATCHDOG_NONE;
+    }
+    return s->wd_action == SAFETY_TIMEOUT_ACTION_COAST ? SAFETY_WATCHDOG_COAST
+                                                       : SAFETY_WATCHDOG_STOP;
+}
+
+uint8_t safety_faults(const safety_t *s)
+{
+    return s->faults;
+}
+
+uint8_t safety_warnings(const safety_t *s)
+{
+    uint8_t w = 0u;
+    if (s->wd_expired) {
+        w = (uint8_t)(w | SAFETY_WARN_CMD_TIMEOUT);
+    }
+    if (s->nvm_defaults) {
+        w = (uint8_t)(w | SAFETY_WARN_NVM_DEFAULTS);
+    }
+    if (s->rx_overrun) {
+        w = (uint8_t)(w | SAFETY_WARN_RX_OVERRUN);
+    }
+    return w;
+}
+
+void safety_set_nvm_defaults(safety_t *s, bool on)
+{
+    s->nvm_defaults = on;
+}
+
+void safety_note_rx_overrun(safety_t *s)
+{
+    s->rx_overrun = true;
+}
+
+void safety_heartbeat_sent(safety_t *s)
+{
+    s->rx_overrun = false;
+}

@@ -1,0 +1,216 @@
+/*
+ * closedloop.c - ddrive-sim's closed loop: plant + firmware + SocketCAN link.
+ *
+ * One control period (1 ms of simulated time) is, in this order:
+ *   1. faults due now take effect;
+ *   2. received frames reach the firmware's receive "interrupt" (from the bus,
+ *      or from the --replay log at their timestamps);
+ *   3. one firmware step at the simulated time; it reads the sensors (the
+ *      plant's state now), sets the PWM duty and sends the telemetry that is due;
+ *   4. SIM_TRUTH (with --truth) and the --log row, every odometry period;
+ *   5. the plant advances 1 ms with motor voltage = duty x battery voltage.
+ * Pacing (--speed) only decides when a period starts on the wall clock; the
+ * firmware sees simulated time alone, so a late wake-up changes when frames reach
+ * the bus, never what the firmware computes.
+ */
+#include "closedloop.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+#include <time.h>
+
+#include "canlink.h"
+#include "faults.h"
+#include "fw.h"
+#include "hal_sim.h"
+#include "plant.h"
+#include "proto.h"
+#include "replay.h"
+
+#define STEP_US FW_STEP_PERIOD_US
+#define STEP_S (STEP_US * 1e-6)
+
+static uint64_t wall_ns(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (uint64_t)ts.tv_sec * 1000000000u + (uint64_t)ts.tv_nsec;
+}
+
+static void sleep_until_ns(uint64_t t_ns)
+{
+    struct timespec ts = { .tv_sec = (time_t)(t_ns / 1000000000u), .tv_nsec = (long)(t_ns % 1000000000u) };
+    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) == EINTR) {
+        /* a signal: the loop checks the stop flag right after */
+        break;
+    }
+}
+
+static int32_t round_i32(double x)
+{
+    if (x > 2147483647.0)
+        return INT32_MAX;
+    if (x < -2147483648.0)
+        return INT32_MIN;
+    return (int32_t)lround(x);
+}
+
+static double wrap_pi(double a)
+{
+    a = fmod(a, 2.0 * M_PI);
+    if (a > M_PI)
+        a -= 2.0 * M_PI;
+    if (a <= -M_PI)
+        a += 2.0 * M_PI;
+    return a;
+}
+
+static void send_truth(canlink_t *link, uint8_t node, const plant_state_t *s)
+{
+    proto_pose_t truth = {
+        .x_100um = round_i32(s->x_m * 1e4),
+        .y_100um = round_i32(s->y_m * 1e4),
+        .theta_100urad = round_i32(wrap_pi(s->theta_rad) * 1e4),
+    };
+    hal_can_frame_t f;
+    proto_encode_sim_truth(node, &truth, &f);
+    (void)canlink_send(link, &f);
+}
+
+static const char log_header[] =
+    "t,x,y,theta,v,omega,left_speed,right_speed,left_current,right_current,"
+    "left_voltage,right_voltage,battery_voltage,"
+    "odom_x,odom_y,odom_theta,odom_v,odom_omega,est_left_speed,est_right_speed,"
+    "cmd_left_voltage,cmd_right_voltage,state,faults,warnings\n";
+
+static void log_row(FILE *f, uint64_t t_us, const plant_state_t *s, const hal_t *h,
+                    const fw_status_t *fs)
+{
+    /* %.9g keeps every figure reproducible bit for bit from the same run */
+    fprintf(f,
+            "%.6f,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,"
+            "%.6f,%.6f,%.6f,%.6f,%.6f,%.3f,%.3f,%.3f,%.3f,%u,%u,%u\n",
+            (double)t_us * 1e-6, s->x_m, s->y_m, s->theta_rad, s->v_m_s, s->omega_rad_s,
+            s->speed_rad_s[0], s->speed_rad_s[1], s->current_a[0], s->current_a[1],
+            hal_sim_motor_voltage(h, HAL_SIDE_LEFT), hal_sim_motor_voltage(h, HAL_SIDE_RIGHT),
+            plant_battery_voltage_v(h->plant),
+            fs->x_um * 1e-6, fs->y_um * 1e-6, fs->theta_urad * 1e-6, fs->v_um_s * 1e-6,
+            fs->omega_urad_s * 1e-6, fs->wheel_speed_mrad_s[0] * 1e-3,
+            fs->wheel_speed_mrad_s[1] * 1e-3, fs->voltage_mv[0] * 1e-3, fs->voltage_mv[1] * 1e-3,
+            fs->state, fs->faults, fs->warnings);
+}
+
+int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t *stop)
+{
+    char err[256];
+    int rc = 0;
+    plant_t plant;
+    hal_t hal;
+    fw_t fw;
+    faults_t faults;
+    canlink_t link = { .fd = -1 };
+    replay_t replay = { 0 };
+    FILE *log = NULL;
+    bool have_link = false;
+
+    faults_init(&faults);
+    for (int i = 0; i < o->fault_count; i++) {
+        if (!faults_add(&faults, o->faults[i], err, sizeof err)) {
+            fprintf(stderr, "ddrive-sim: %s\n", err);
+            return 2;
+        }
+    }
+    if (o->replay_path && !replay_load(&replay, o->replay_path, err, sizeof err)) {
+        fprintf(stderr, "ddrive-sim: --replay %s\n", err);
+        return 2;
+    }
+    /* A replay is a bus of its own: the live bus is used only when asked for. */
+    if (!o->replay_path || o->channel_given) {
+        if (!canlink_open(&link, o->channel, err, sizeof err)) {
+            fprintf(stderr, "ddrive-sim: %s\n", err);
+            rc = 1;
+            goto out;
+        }
+        have_link = true;
+    }
+    if (o->log_path) {
+        log = fopen(o->log_path, "w");
+        if (!log) {
+            fprintf(stderr, "ddrive-sim: --log %s: %s\n", o->log_path, strerror(errno));
+            rc = 2;
+            goto out;
+        }
+        fputs(log_header, log);
+    }
+
+    plant_init(&plant, r);
+    hal_sim_init(&hal, &plant, have_link ? &link : NULL);
+    if (o->nvm_path && !hal_sim_open_nvm(&hal, o->nvm_path, err, sizeof err)) {
+        fprintf(stderr, "ddrive-sim: %s\n", err);
+        rc = 2;
+        goto out;
+    }
+    fw_init(&fw, &hal, 0, o->node_given ? (uint8_t)o->node : 0);
+
+    const uint64_t end_us = o->duration_s > 0.0 ? (uint64_t)llround(o->duration_s * 1e6) : UINT64_MAX;
+    const uint64_t wall0 = wall_ns();
+    uint64_t next_report_us = 0;
+    fw_status_t fs;
+    for (uint64_t t_us = 0; t_us < end_us && !*stop; t_us += STEP_US) {
+        faults_apply(&faults, t_us, &plant, &hal);
+
+        hal_can_frame_t f;
+        if (have_link && !o->replay_path) {
+            int k;
+            while ((k = canlink_recv(&link, &f)) == 1)
+                if (!faults_drop_rx(&faults))
+                    fw_can_rx_isr(&fw, &f);
+            if (k < 0) {
+                fprintf(stderr, "ddrive-sim: %s: receive: %s\n", link.ifname, strerror(errno));
+                rc = 1;
+                break;
+            }
+        }
+        const hal_can_frame_t *rf;
+        while (o->replay_path && (rf = replay_next_due(&replay, t_us)) != NULL)
+            if (!faults_drop_rx(&faults))
+                fw_can_rx_isr(&fw, rf);
+
+        fw_step(&fw, (uint32_t)t_us);
+
+        fw_get_status(&fw, &fs);
+        uint64_t period_us = (uint64_t)fs.odom_period_ms * 1000u;
+        if (t_us >= next_report_us) {
+            plant_state_t s;
+            plant_get_state(&plant, &s);
+            if (o->truth && have_link)
+                send_truth(&link, fs.node_id, &s);
+            if (log)
+                log_row(log, t_us, &s, &hal, &fs);
+            next_report_us = t_us + (period_us ? period_us : STEP_US);
+        }
+
+        plant_step(&plant, hal_sim_motor_voltage(&hal, HAL_SIDE_LEFT),
+                   hal_sim_motor_voltage(&hal, HAL_SIDE_RIGHT), STEP_S);
+
+        if (o->speed > 0.0) {
+            /* absolute deadlines: a late wake-up is caught up, not accumulated */
+            uint64_t due = wall0 + (uint64_t)llround((double)(t_us + STEP_US) * 1000.0 / o->speed);
+            if (wall_ns() < due)
+                sleep_until_ns(due);
+        }
+    }
+
+out:
+    if (log && fclose(log) != 0 && rc == 0) {
+        fprintf(stderr, "ddrive-sim: --log %s: %s\n", o->log_path, strerror(errno));
+        rc = 1;
+    }
+    hal_sim_close(&hal);
+    if (have_link)
+        canlink_close(&link);
+    replay_free(&replay);
+    return rc;
+}

@@ -1,0 +1,124 @@
+/* faults.c - --fault parsing and injection (see faults.h). */
+#include "faults.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+const char faults_help[] =
+    "  --fault KIND@T[:ARG]   inject a fault at simulated time T s (repeatable):\n"
+    "      encoder-dead-left|right   the encoder counter freezes\n"
+    "      wheel-stall-left|right    the wheel locks\n"
+    "      motor-open-left|right     the motor circuit opens (no current)\n"
+    "      battery-sag:VOLTS         the battery drops to VOLTS\n"
+    "      can-rx-drop:PERCENT       PERCENT of received frames are lost\n";
+
+void faults_init(faults_t *f)
+{
+    memset(f, 0, sizeof *f);
+    f->rng = 0x9E3779B97F4A7C15u;
+}
+
+static const struct {
+    const char *name;
+    fault_kind_t kind;
+    int side;      /* -1: no side */
+    bool has_arg;
+} kinds[] = {
+    { "encoder-dead-left", FAULT_ENCODER_DEAD, HAL_SIDE_LEFT, false },
+    { "encoder-dead-right", FAULT_ENCODER_DEAD, HAL_SIDE_RIGHT, false },
+    { "wheel-stall-left", FAULT_WHEEL_STALL, HAL_SIDE_LEFT, false },
+    { "wheel-stall-right", FAULT_WHEEL_STALL, HAL_SIDE_RIGHT, false },
+    { "motor-open-left", FAULT_MOTOR_OPEN, HAL_SIDE_LEFT, false },
+    { "motor-open-right", FAULT_MOTOR_OPEN, HAL_SIDE_RIGHT, false },
+    { "battery-sag", FAULT_BATTERY_SAG, -1, true },
+    { "can-rx-drop", FAULT_CAN_RX_DROP, -1, true },
+};
+
+bool faults_add(faults_t *f, const char *spec, char *err, size_t err_len)
+{
+    if (f->count == FAULTS_MAX) {
+        snprintf(err, err_len, "--fault %s: at most %d faults", spec, FAULTS_MAX);
+        return false;
+    }
+    const char *at = strchr(spec, '@');
+    if (!at) {
+        snprintf(err, err_len, "--fault %s: expected KIND@T[:ARG]", spec);
+        return false;
+    }
+    size_t klen = (size_t)(at - spec);
+    size_t k;
+    for (k = 0; k < sizeof kinds / sizeof kinds[0]; k++)
+        if (strlen(kinds[k].name) == klen && strncmp(kinds[k].name, spec, klen) == 0)
+            break;
+    if (k == sizeof kinds / sizeof kinds[0]) {
+        snprintf(err, err_len, "--fault %s: unknown kind '%.*s' (see --help)", spec, (int)klen, spec);
+        return false;
+    }
+    errno = 0;
+    char *end;
+    double t = strtod(at + 1, &end);
+    if (end == at + 1 || errno || !isfinite(t) || t < 0.0 || t > 1e9) {
+        snprintf(err, err_len, "--fault %s: T must be a time in seconds >= 0", spec);
+        return false;
+    }
+    double arg = 0.0;
+    if (kinds[k].has_arg) {
+        if (*end != ':') {
+            snprintf(err, err_len, "--fault %s: %s needs :%s", spec, kinds[k].name,
+                     kinds[k].kind == FAULT_BATTERY_SAG ? "VOLTS" : "PERCENT");
+            return false;
+        }
+        const char *a = end + 1;
+        errno = 0;
+        arg = strtod(a, &end);
+        bool bad = end == a || errno || !isfinite(arg) || *end != '\0';
+        if (kinds[k].kind == FAULT_BATTERY_SAG && (bad || arg < 0.0 || arg > 60.0)) {
+            snprintf(err, err_len, "--fault %s: VOLTS must be 0..60", spec);
+            return false;
+        }
+        if (kinds[k].kind == FAULT_CAN_RX_DROP && (bad || arg < 0.0 || arg > 100.0)) {
+            snprintf(err, err_len, "--fault %s: PERCENT must be 0..100", spec);
+            return false;
+        }
+    } else if (*end != '\0') {
+        snprintf(err, err_len, "--fault %s: %s takes no argument", spec, kinds[k].name);
+        return false;
+    }
+    fault_t *x = &f->list[f->count++];
+    x->kind = kinds[k].kind;
+    x->side = kinds[k].side < 0 ? HAL_SIDE_LEFT : (hal_side_t)kinds[k].side;
+    x->at_us = (uint64_t)llround(t * 1e6);
+    x->arg = arg;
+    x->applied = false;
+    return true;
+}
+
+void faults_apply(faults_t *f, uint64_t t_us, plant_t *p, hal_t *h)
+{
+    for (size_t i = 0; i < f->count; i++) {
+        fault_t *x = &f->list[i];
+        if (x->applied || x->at_us > t_us)
+            continue;
+        x->applied = true;
+        switch (x->kind) {
+        case FAULT_ENCODER_DEAD: hal_sim_set_encoder_dead(h, x->side, true); break;
+        case FAULT_WHEEL_STALL: plant_set_wheel_locked(p, (int)x->side, true); break;
+        case FAULT_MOTOR_OPEN: plant_set_motor_open(p, (int)x->side, true); break;
+        case FAULT_BATTERY_SAG: plant_set_battery_voltage(p, x->arg); break;
+        case FAULT_CAN_RX_DROP: f->rx_drop_percent = x->arg; break;
+        }
+    }
+}
+
+bool faults_drop_rx(faults_t *f)
+{
+    if (f->rx_drop_percent <= 0.0)
+        return false;
+    f->rng ^= f->rng << 13;
+    f->rng ^= f->rng >> 7;
+    f->rng ^= f->rng << 17;
+    return (double)(f->rng % 1000000u) < f->rx_drop_percent * 10000.0;
+}

@@ -1,0 +1,62 @@
+/*
+ * faults.h - fault injection for ddrive-sim: --fault KIND@T[:ARG], applied at
+ * simulated time T (seconds), on the plant, the sensors or the bus.
+ *
+ *   encoder-dead-left|right   the encoder's counter register freezes
+ *   wheel-stall-left|right    the wheel is locked (phi' = 0)
+ *   motor-open-left|right     the motor's circuit opens: no current flows
+ *   battery-sag:VOLTS         the battery voltage drops to VOLTS
+ *   can-rx-drop:PERCENT       that share of received frames never reaches the firmware
+ */
+#ifndef DDRIVE_SIM_FAULTS_H
+#define DDRIVE_SIM_FAULTS_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "hal_sim.h"
+#include "plant.h"
+
+#define FAULTS_MAX 16
+
+typedef enum {
+    FAULT_ENCODER_DEAD,
+    FAULT_WHEEL_STALL,
+    FAULT_MOTOR_OPEN,
+    FAULT_BATTERY_SAG,
+    FAULT_CAN_RX_DROP
+} fault_kind_t;
+
+typedef struct {
+    fault_kind_t kind;
+    hal_side_t side;     /* for the per-side kinds */
+    uint64_t at_us;      /* simulated time it takes effect */
+    double arg;          /* volts or percent */
+    bool applied;
+} fault_t;
+
+typedef struct {
+    fault_t list[FAULTS_MAX];
+    size_t count;
+    double rx_drop_percent; /* in force now */
+    uint64_t rng;           /* xorshift64 state: drops are repeatable */
+} faults_t;
+
+void faults_init(faults_t *f);
+
+/* Parse one --fault argument and add it. Returns false with a message naming
+ * the argument in err. */
+__attribute__((warn_unused_result))
+bool faults_add(faults_t *f, const char *spec, char *err, size_t err_len);
+
+/* Apply the faults due at or before t_us (each once). */
+void faults_apply(faults_t *f, uint64_t t_us, plant_t *p, hal_t *h);
+
+/* Should this received frame be dropped (can-rx-drop)? Deterministic sequence. */
+bool faults_drop_rx(faults_t *f);
+
+/* The --help text of the fault kinds. */
+extern const char faults_help[];
+
+#endif /* DDRIVE_SIM_FAULTS_H */

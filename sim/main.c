@@ -1,0 +1,50 @@
+/*
+ * main.c - ddrive-sim: parse the command line, load the robot, run the open
+ * loop or the closed loop. The process's only singletons live here.
+ */
+#include <signal.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "closedloop.h"
+#include "openloop.h"
+#include "opts.h"
+#include "robot.h"
+
+static volatile sig_atomic_t stop_requested; /* set by SIGINT / SIGTERM */
+static sim_opts_t opts;
+static robot_t robot;
+
+static void on_signal(int sig)
+{
+    (void)sig;
+    stop_requested = 1;
+}
+
+int main(int argc, char **argv)
+{
+    char err[512];
+    if (!sim_opts_parse(&opts, argc, argv, err, sizeof err)) {
+        fprintf(stderr, "ddrive-sim: %s\n(try 'ddrive-sim --help')\n", err);
+        return 2;
+    }
+    if (opts.help) {
+        sim_opts_usage(stdout);
+        return 0;
+    }
+    robot_defaults(&robot);
+    if (opts.robot_path != NULL && !robot_load(&robot, opts.robot_path, err, sizeof err)) {
+        fprintf(stderr, "ddrive-sim: %s\n", err);
+        return 2;
+    }
+    if (opts.open_loop_in != NULL)
+        return openloop_run(&opts, &robot);
+
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigemptyset(&sa.sa_mask);
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
+    return closedloop_run(&opts, &robot, &stop_requested);
+}

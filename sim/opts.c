@@ -1,0 +1,243 @@
+/*
+ * opts.c - ddrive-sim's command line.
+ */
+#include "opts.h"
+
+#include <errno.h>
+#include <getopt.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+enum {
+    OPT_CHANNEL = 'c',
+    OPT_HELP = 'h',
+    OPT_NODE = 'n',
+    OPT_ROBOT = 256,
+    OPT_NVM,
+    OPT_SPEED,
+    OPT_DURATION,
+    OPT_TRUTH,
+    OPT_LOG,
+    OPT_REPLAY,
+    OPT_FAULT,
+    OPT_OPEN_LOOP,
+    OPT_OUT,
+    OPT_SAMPLE_PERIOD,
+};
+
+static const struct option long_opts[] = {
+    { "channel", required_argument, NULL, OPT_CHANNEL },
+    { "node", required_argument, NULL, OPT_NODE },
+    { "robot", required_argument, NULL, OPT_ROBOT },
+    { "nvm", required_argument, NULL, OPT_NVM },
+    { "speed", required_argument, NULL, OPT_SPEED },
+    { "duration", required_argument, NULL, OPT_DURATION },
+    { "truth", no_argument, NULL, OPT_TRUTH },
+    { "log", required_argument, NULL, OPT_LOG },
+    { "replay", required_argument, NULL, OPT_REPLAY },
+    { "fault", required_argument, NULL, OPT_FAULT },
+    { "open-loop", required_argument, NULL, OPT_OPEN_LOOP },
+    { "out", required_argument, NULL, OPT_OUT },
+    { "sample-period", required_argument, NULL, OPT_SAMPLE_PERIOD },
+    { "help", no_argument, NULL, OPT_HELP },
+    { NULL, 0, NULL, 0 },
+};
+
+void sim_opts_usage(FILE *f)
+{
+    fputs("usage:\n"
+          "  ddrive-sim [--channel vcan0] [--node 1] [--robot robots/default.ini] [--nvm FILE]\n"
+          "             [--speed 1.0] [--duration SECONDS] [--truth] [--log FILE.csv]\n"
+          "             [--replay FILE.log] [--fault KIND@T[:ARG]]...\n"
+          "  ddrive-sim --open-loop VOLTAGES.csv --out STATE.csv [--robot FILE] [--sample-period 0.001]\n"
+          "\n"
+          "closed loop: the firmware and the plant, talking CAN on --channel\n"
+          "  --channel IF       SocketCAN interface (default vcan0)\n"
+          "  --node N           CAN node id 1..62 (default: the stored parameter, else 1)\n"
+          "  --robot FILE       robot file, INI (default: the built-in default robot,\n"
+          "                     the same as robots/default.ini)\n"
+          "  --nvm FILE         parameter store file (default: in memory)\n"
+          "  --speed X          1 = real time, N = N times faster, 0 = as fast as possible\n"
+          "  --duration S       stop after S seconds of simulated time (default: until signalled)\n"
+          "  --truth            send the plant's true pose as SIM_TRUTH\n"
+          "  --log FILE.csv     write a CSV row of plant and firmware state every odometry period\n"
+          "  --replay FILE.log  feed a candump-format log to the firmware at its timestamps\n"
+          "  --fault KIND@T[:ARG]  inject a fault at simulated time T s (repeatable, up to 16)\n"
+          "open loop: the plant alone, from rest at the origin\n"
+          "  --open-loop FILE   input CSV t,left_voltage,right_voltage (piecewise constant)\n"
+          "  --out FILE         output CSV t,x,y,theta,v,omega,left_speed,right_speed,\n"
+          "                     left_current,right_current (SI units)\n"
+          "  --sample-period S  output period in s (default 0.001)\n"
+          "  --help             this text\n"
+          "exit status: 0 ok, 1 no CAN interface or I/O error, 2 bad arguments or input\n",
+          f);
+}
+
+static bool fail(char *err, size_t err_len, const char *opt, const char *why, const char *arg)
+{
+    if (err_len > 0) {
+        if (arg != NULL)
+            snprintf(err, err_len, "--%s: %s, got '%s'", opt, why, arg);
+        else
+            snprintf(err, err_len, "--%s: %s", opt, why);
+    }
+    return false;
+}
+
+static bool parse_double(const char *s, double *out)
+{
+    char *end = NULL;
+    errno = 0;
+    double v = strtod(s, &end);
+    if (end == s || *end != '\0' || errno == ERANGE || !isfinite(v))
+        return false;
+    *out = v;
+    return true;
+}
+
+/* KIND@T[:ARG]: a non-empty kind, then a number T >= 0. */
+static bool fault_shape_ok(const char *s)
+{
+    const char *at = strchr(s, '@');
+    if (at == NULL || at == s)
+        return false;
+    const char *colon = strchr(at + 1, ':');
+    size_t len = colon ? (size_t)(colon - at - 1) : strlen(at + 1);
+    char t[64];
+    if (len == 0 || len >= sizeof t)
+        return false;
+    memcpy(t, at + 1, len);
+    t[len] = '\0';
+    double v;
+    return parse_double(t, &v) && v >= 0.0 && (colon == NULL || colon[1] != '\0');
+}
+
+bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_len)
+{
+    memset(o, 0, sizeof *o);
+    o->channel = "vcan0";
+    o->node = 1;
+    o->speed = 1.0;
+    o->sample_period_s = 0.001;
+    if (err_len > 0)
+        err[0] = '\0';
+    const char *closed_only = NULL; /* first closed-loop-only option seen */
+    bool period_given = false;
+
+    optind = 0; /* full re-initialisation (glibc), so the parser can run again */
+    opterr = 0;
+    int c;
+    while ((c = getopt_long(argc, argv, ":h", long_opts, NULL)) != -1) {
+        const char *arg = optarg;
+        double v;
+        switch (c) {
+        case OPT_CHANNEL:
+            if (arg[0] == '\0')
+                return fail(err, err_len, "channel", "must not be empty", NULL);
+            o->channel = arg;
+            o->channel_given = true;
+            closed_only = closed_only ? closed_only : "channel";
+            break;
+        case OPT_NODE: {
+            char *end = NULL;
+            errno = 0;
+            long n = strtol(arg, &end, 10);
+            if (end == arg || *end != '\0' || errno != 0 || n < 1 || n > 62)
+                return fail(err, err_len, "node", "must be an integer in 1..62", arg);
+            o->node = (int)n;
+            o->node_given = true;
+            closed_only = closed_only ? closed_only : "node";
+            break;
+        }
+        case OPT_ROBOT:
+            o->robot_path = arg;
+            break;
+        case OPT_NVM:
+            o->nvm_path = arg;
+            closed_only = closed_only ? closed_only : "nvm";
+            break;
+        case OPT_SPEED:
+            if (!parse_double(arg, &v) || v < 0.0)
+                return fail(err, err_len, "speed", "must be a number >= 0", arg);
+            o->speed = v;
+            closed_only = closed_only ? closed_only : "speed";
+            break;
+        case OPT_DURATION:
+            if (!parse_double(arg, &v) || !(v > 0.0))
+                return fail(err, err_len, "duration", "must be a number of seconds > 0", arg);
+            o->duration_s = v;
+            closed_only = closed_only ? closed_only : "duration";
+            break;
+        case OPT_TRUTH:
+            o->truth = true;
+            closed_only = closed_only ? closed_only : "truth";
+            break;
+        case OPT_LOG:
+            o->log_path = arg;
+            closed_only = closed_only ? closed_only : "log";
+            break;
+        case OPT_REPLAY:
+            o->replay_path = arg;
+            closed_only = closed_only ? closed_only : "replay";
+            break;
+        case OPT_FAULT:
+            if (!fault_shape_ok(arg))
+                return fail(err, err_len, "fault", "expected KIND@T[:ARG] with T >= 0 seconds", arg);
+            if (o->fault_count >= SIM_OPTS_MAX_FAULTS)
+                return fail(err, err_len, "fault", "at most 16 faults", arg);
+            o->faults[o->fault_count++] = arg;
+            closed_only = closed_only ? closed_only : "fault";
+            break;
+        case OPT_OPEN_LOOP:
+            o->open_loop_in = arg;
+            break;
+        case OPT_OUT:
+            o->open_loop_out = arg;
+            break;
+        case OPT_SAMPLE_PERIOD:
+            if (!parse_double(arg, &v) || !(v > 0.0))
+                return fail(err, err_len, "sample-period", "must be a number of seconds > 0", arg);
+            o->sample_period_s = v;
+            period_given = true;
+            break;
+        case OPT_HELP:
+            o->help = true;
+            break;
+        case ':': {
+            const char *name = argv[optind - 1];
+            if (err_len > 0)
+                snprintf(err, err_len, "%s: needs an argument", name);
+            return false;
+        }
+        default: {
+            const char *name = argv[optind - 1];
+            if (err_len > 0)
+                snprintf(err, err_len, "%s: unknown option", name);
+            return false;
+        }
+        }
+    }
+    if (optind < argc) {
+        if (err_len > 0)
+            snprintf(err, err_len, "%s: unexpected argument", argv[optind]);
+        return false;
+    }
+    if (o->help)
+        return true;
+    if (o->open_loop_in != NULL) {
+        if (o->open_loop_out == NULL)
+            return fail(err, err_len, "open-loop", "needs --out STATE.csv", NULL);
+        if (closed_only != NULL) {
+            if (err_len > 0)
+                snprintf(err, err_len, "--%s: not used with --open-loop", closed_only);
+            return false;
+        }
+    } else {
+        if (o->open_loop_out != NULL)
+            return fail(err, err_len, "out", "only with --open-loop", NULL);
+        if (period_given)
+            return fail(err, err_len, "sample-period", "only with --open-loop", NULL);
+    }
+    return true;
+}

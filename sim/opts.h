@@ -1,0 +1,45 @@
+/*
+ * opts.h - ddrive-sim's command line (SPEC.md §4), parsed with getopt_long.
+ */
+#ifndef DDRIVE_SIM_OPTS_H
+#define DDRIVE_SIM_OPTS_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdio.h>
+
+#define SIM_OPTS_MAX_FAULTS 16
+
+typedef struct {
+    const char *channel;         /* --channel, default "vcan0" */
+    bool channel_given;          /* --channel was on the command line */
+    int node;                    /* --node 1..62, default 1 */
+    bool node_given;             /* --node was on the command line */
+    const char *robot_path;      /* --robot FILE; NULL = built-in default robot */
+    const char *nvm_path;        /* --nvm FILE; NULL = parameter store in memory */
+    double speed;                /* --speed >= 0 (0 = as fast as possible), default 1 */
+    double duration_s;           /* --duration > 0 s of simulated time; 0 = until signalled */
+    bool truth;                  /* --truth: send SIM_TRUTH */
+    const char *log_path;        /* --log FILE.csv; NULL = none */
+    const char *replay_path;     /* --replay FILE.log; NULL = none */
+    const char *faults[SIM_OPTS_MAX_FAULTS]; /* --fault KIND@T[:ARG], raw, in order */
+    int fault_count;
+    const char *open_loop_in;    /* --open-loop VOLTAGES.csv; NULL = closed loop */
+    const char *open_loop_out;   /* --out STATE.csv (open loop only) */
+    double sample_period_s;      /* --sample-period > 0 s, default 0.001 (open loop only) */
+    bool help;                   /* --help */
+} sim_opts_t;
+
+/* Parse argv into *o (defaults first). Strings point into argv. Returns true on
+ * success; on a bad argument returns false with a message naming the option in
+ * err (e.g. "--node: must be an integer in 1..62, got '70'"). Checks: numbers
+ * and ranges, --fault shape (KIND@T[:ARG], T >= 0, at most 16), --open-loop
+ * needs --out (and the reverse), closed-loop options are refused with
+ * --open-loop and --sample-period without it, no positional arguments. */
+__attribute__((warn_unused_result))
+bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_len);
+
+/* Print SPEC.md §4's usage to f. */
+void sim_opts_usage(FILE *f);
+
+#endif /* DDRIVE_SIM_OPTS_H */

@@ -1,0 +1,88 @@
+"""Talking to the running ddrive-sim over vcan0 with python-can and cantools only
+(not the ddrive package: these tests check the protocol as any CAN tool sees it)."""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import can
+import cantools
+
+ROOT = Path(__file__).resolve().parents[2]
+DB = cantools.database.load_file(str(ROOT / "proto" / "ddrive.dbc"))
+MSG = {m.name: m for m in DB.messages}
+
+
+def node_id_of(frame_id: int) -> int:
+    return frame_id >> 5
+
+
+def msg_id(name: str, node: int = 1) -> int:
+    return (node << 5) | (MSG[name].frame_id & 0x1F)
+
+
+def send(bus: can.BusABC, name: str, node: int = 1, strict: bool = True, **signals: Any) -> None:
+    m = MSG[name]
+    data = m.encode(signals, strict=strict) if m.signals else b""
+    bus.send(can.Message(arbitration_id=msg_id(name, node), data=data, is_extended_id=False))
+
+
+def send_raw(bus: can.BusABC, frame_id: int, data: bytes) -> None:
+    bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+
+
+def decode(msg: can.Message, node: int = 1) -> tuple[str, dict[str, Any]] | None:
+    """(name, signals) of a frame of this node, or None."""
+    if msg.is_extended_id or node_id_of(msg.arbitration_id) != node:
+        return None
+    try:
+        m = DB.get_message_by_frame_id(0x20 | (msg.arbitration_id & 0x1F))
+    except KeyError:
+        return None
+    if len(msg.data) != m.length:
+        return None
+    return m.name, m.decode(bytes(msg.data), decode_choices=False)
+
+
+def drain(bus: can.BusABC) -> int:
+    """Discard the frames already received (a bus queues everything since it opened)."""
+    n = 0
+    while bus.recv(timeout=0) is not None:
+        n += 1
+    return n
+
+
+def wait_for(bus: can.BusABC, name: str, pred: Callable[[dict[str, Any]], bool] | None = None,
+             timeout: float = 2.0, node: int = 1, fresh: bool = False) -> dict[str, Any]:
+    """The next frame `name` (whose signals satisfy pred) within timeout, else AssertionError.
+    fresh: ignore what was received before the call."""
+    if fresh:
+        drain(bus)
+    deadline = time.monotonic() + timeout
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise AssertionError(f"no {name} within {timeout} s")
+        msg = bus.recv(timeout=left)
+        if msg is None:
+            continue
+        d = decode(msg, node)
+        if d and d[0] == name and (pred is None or pred(d[1])):
+            return d[1] | {"_t": msg.timestamp}
+
+
+def param(bus: can.BusABC, op: str, name: str, value: float = 0, node: int = 1,
+          timeout: float = 2.0) -> dict[str, Any]:
+    """One PARAM_REQUEST and its PARAM_RESPONSE (decoded, choices as names)."""
+    ops = {"READ": 0, "WRITE": 1, "SAVE": 2, "LOAD_DEFAULTS": 3}
+    index = MSG["PARAM_REQUEST"].get_signal_by_name("index").choices
+    idx = next(k for k, v in index.items() if str(v) == name)
+    # strict=False: the tests also send values the DBC's range forbids
+    send(bus, "PARAM_REQUEST", node, strict=False, op=ops[op], index=idx,
+         **{f"value_{name}": value})
+    r = wait_for(bus, "PARAM_RESPONSE", lambda s: s["index"] == idx and s["op"] == ops[op],
+                 timeout, node)
+    status = MSG["PARAM_RESPONSE"].get_signal_by_name("status").choices[r["status"]]
+    return {"status": str(status), "value": r[f"value_{name}"]}

@@ -1,0 +1,280 @@
+"""proto/ddrive.dbc against the product contract (SPEC §2 messages, SPEC §3 parameters).
+
+Needs no CAN interface: it only loads the DBC with cantools. The expected
+values below are transcribed from SPEC.md and the team brief's parameter
+table, not from the DBC, so the two cannot silently drift apart.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cantools
+import pytest
+
+DBC = Path(__file__).resolve().parents[2] / "proto" / "ddrive.dbc"
+NODE = 1  # the DBC describes node 1: id = node << 5 | msg
+PI = math.pi
+
+
+@dataclass(frozen=True)
+class Sig:
+    unit: str = ""  # SPEC's unit ("" = none)
+    resolution: float | None = None  # upper bound on the scale
+    lo: float | None = None  # the DBC range must include [lo, hi]
+    hi: float | None = None
+
+
+@dataclass(frozen=True)
+class Msg:
+    msg: int
+    sender: str  # DBC node: Host, Robot, Sim
+    cycle_ms: int | None  # None: event
+    signals: dict[str, Sig]
+    dlc: int | None = None  # when SPEC fixes it
+
+
+POSE = {
+    "x": Sig("m", 0.0001, -800, 800),
+    "y": Sig("m", 0.0001, -800, 800),
+    "theta": Sig("rad", 0.0001, -PI, PI),
+}
+
+# SPEC §2 table; rates: 10 Hz = 100 ms, odom_period default 20 ms (SPEC §3).
+SPEC: dict[str, Msg] = {
+    "ESTOP": Msg(0x00, "Host", None, {}, dlc=0),
+    "HEARTBEAT": Msg(0x01, "Robot", 100, {
+        "state": Sig(), "faults": Sig(), "warnings": Sig(), "rx_errors": Sig(), "counter": Sig(),
+    }),
+    "SET_STATE": Msg(0x02, "Host", None, {"request": Sig()}),
+    "CLEAR_FAULTS": Msg(0x03, "Host", None, {}, dlc=0),
+    "CMD_VELOCITY": Msg(0x04, "Host", None, {
+        "linear": Sig("m/s", 0.001, -10, 10),
+        "angular": Sig("rad/s", 0.001, -30, 30),
+    }),
+    "CMD_WHEELS": Msg(0x05, "Host", None, {
+        "left": Sig("rad/s", 0.001, -100, 100),
+        "right": Sig("rad/s", 0.001, -100, 100),
+    }),
+    "SET_POSE": Msg(0x07, "Host", None, POSE),
+    "PARAM_REQUEST": Msg(0x08, "Host", None, {"op": Sig(), "index": Sig()}),
+    "PARAM_RESPONSE": Msg(0x09, "Robot", None, {"op": Sig(), "index": Sig(), "status": Sig()}),
+    "ODOM_POSE": Msg(0x0A, "Robot", 20, POSE),
+    "ODOM_TWIST": Msg(0x0B, "Robot", 20, {
+        "linear": Sig("m/s", 0.001), "angular": Sig("rad/s", 0.001),
+    }),
+    "WHEEL_STATE": Msg(0x0C, "Robot", 20, {
+        "left_speed": Sig("rad/s", 0.01, -100, 100),
+        "right_speed": Sig("rad/s", 0.01, -100, 100),
+        "left_voltage": Sig("V", 0.01, -30, 30),
+        "right_voltage": Sig("V", 0.01, -30, 30),
+    }),
+    "POWER_STATE": Msg(0x0D, "Robot", 100, {
+        "left_current": Sig("A", 0.001, -30, 30),
+        "right_current": Sig("A", 0.001, -30, 30),
+        "battery_voltage": Sig("V", 0.01, 0, 60),
+    }),
+    "SIM_TRUTH": Msg(0x1F, "Sim", 20, POSE),
+}
+
+ENUMS: dict[tuple[str, str], dict[int, str]] = {
+    ("HEARTBEAT", "state"): {0: "BOOT", 1: "IDLE", 2: "ACTIVE", 3: "FAULT", 4: "ESTOP"},
+    ("HEARTBEAT", "faults"): {1: "OVERCURRENT_LEFT", 2: "OVERCURRENT_RIGHT", 4: "UNDERVOLTAGE",
+                              8: "ENCODER_LEFT", 16: "ENCODER_RIGHT"},
+    ("HEARTBEAT", "warnings"): {1: "CMD_TIMEOUT", 2: "NVM_DEFAULTS", 4: "RX_OVERRUN"},
+    ("SET_STATE", "request"): {0: "DISABLE", 1: "ENABLE"},
+    ("PARAM_REQUEST", "op"): {0: "READ", 1: "WRITE", 2: "SAVE", 3: "LOAD_DEFAULTS"},
+    ("PARAM_RESPONSE", "op"): {0: "READ", 1: "WRITE", 2: "SAVE", 3: "LOAD_DEFAULTS"},
+    ("PARAM_RESPONSE", "status"): {0: "OK", 1: "UNKNOWN_INDEX", 2: "OUT_OF_RANGE", 3: "READ_ONLY",
+                                   4: "NOT_IN_THIS_STATE", 5: "NVM_ERROR"},
+    ("PARAM_REQUEST", "value_timeout_action"): {0: "STOP", 1: "COAST"},
+    ("PARAM_RESPONSE", "value_timeout_action"): {0: "STOP", 1: "COAST"},
+}
+
+# SPEC §3 units, and the DBC spellings accepted for each.
+UNITS = {
+    "": {""},
+    "m": {"m"},
+    "counts per wheel revolution": {"counts/rev", "count/rev", "counts"},
+    "m/s": {"m/s"},
+    "rad/s": {"rad/s"},
+    "m/s²": {"m/s^2", "m/s2", "m/s²"},
+    "rad/s²": {"rad/s^2", "rad/s2", "rad/s²"},
+    "V per rad/s": {"V/(rad/s)", "V*s/rad", "Vs/rad"},
+    "V per rad": {"V/rad"},
+    "A": {"A"},
+    "s": {"s"},
+    "ms": {"ms"},
+}
+
+
+@dataclass(frozen=True)
+class Param:
+    index: int
+    name: str
+    unit: str  # SPEC §3
+    scale: float  # team brief: physical = raw x scale
+    raw_min: int
+    raw_max: int
+
+
+# SPEC §3 table with the team brief's raw scales and raw ranges.
+PARAMS = [
+    Param(0, "node_id", "", 1, 1, 62),
+    Param(1, "wheel_radius", "m", 1e-6, 5000, 500000),
+    Param(2, "wheel_separation", "m", 1e-6, 20000, 2000000),
+    Param(3, "encoder_cpr", "counts per wheel revolution", 1, 16, 1000000),
+    Param(4, "max_linear_speed", "m/s", 0.001, 0, 10000),
+    Param(5, "max_angular_speed", "rad/s", 0.001, 0, 30000),
+    Param(6, "max_linear_accel", "m/s²", 0.001, 0, 100000),
+    Param(7, "max_angular_accel", "rad/s²", 0.001, 0, 500000),
+    Param(8, "speed_kp", "V per rad/s", 0.001, 0, 100000),
+    Param(9, "speed_ki", "V per rad", 0.001, 0, 1000000),
+    Param(10, "current_limit", "A", 0.001, 0, 30000),
+    Param(11, "cmd_timeout", "s", 0.001, 0, 60000),
+    Param(12, "timeout_action", "", 1, 0, 1),
+    Param(13, "odom_period", "ms", 1, 1, 1000),
+    Param(14, "heartbeat_period", "ms", 1, 10, 10000),
+    Param(15, "firmware_version", "", 1, 0x000100, 0x000100),
+]
+
+EPS = 1e-9
+
+
+@pytest.fixture(scope="module")
+def db() -> Any:
+    return cantools.database.load_file(str(DBC), strict=True)
+
+
+def width_range(sig: Any) -> tuple[float, float]:
+    """Physical range the raw bit width can carry."""
+    if sig.is_signed:
+        lo, hi = -(1 << (sig.length - 1)), (1 << (sig.length - 1)) - 1
+    else:
+        lo, hi = 0, (1 << sig.length) - 1
+    return lo * sig.scale + sig.offset, hi * sig.scale + sig.offset
+
+
+def assert_covers(sig: Any, lo: float, hi: float, what: str) -> None:
+    assert sig.minimum is not None and sig.maximum is not None, f"{what}: no range in the DBC"
+    assert sig.minimum <= lo + EPS * max(1.0, abs(lo)), f"{what}: DBC min {sig.minimum} > {lo}"
+    assert sig.maximum >= hi - EPS * max(1.0, abs(hi)), f"{what}: DBC max {sig.maximum} < {hi}"
+    wlo, whi = width_range(sig)
+    assert wlo <= lo + EPS and whi >= hi - EPS, f"{what}: {sig.length}-bit raw cannot carry {lo}..{hi}"
+
+
+def unit_of(sig: Any) -> str:
+    return sig.unit or ""
+
+
+def test_dbc_loads_strict_without_warnings(caplog: pytest.LogCaptureFixture) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with caplog.at_level(logging.DEBUG):
+            cantools.database.load_file(str(DBC), strict=True)
+    noisy = [r for r in caplog.records if r.levelno >= logging.WARNING]
+    assert not noisy, [r.getMessage() for r in noisy]
+
+
+def test_dbc_has_exactly_the_spec_messages(db: Any) -> None:
+    assert {m.name for m in db.messages} == set(SPEC)
+
+
+@pytest.mark.parametrize("name", sorted(SPEC))
+def test_message_id_dlc_sender(db: Any, name: str) -> None:
+    spec = SPEC[name]
+    m = db.get_message_by_name(name)
+    assert m.frame_id == (NODE << 5) | spec.msg
+    assert not m.is_extended_frame
+    assert m.senders == [spec.sender]
+    assert 0 <= m.length <= 8
+    if spec.dlc is not None:
+        assert m.length == spec.dlc
+    # One DLC per message, and no padding: the last signal ends in the last byte.
+    end_bit = max((s.start + s.length for s in m.signals), default=0)
+    assert m.length == (end_bit + 7) // 8
+
+
+@pytest.mark.parametrize("name", sorted(SPEC))
+def test_message_cycle_time(db: Any, name: str) -> None:
+    spec = SPEC[name]
+    m = db.get_message_by_name(name)
+    if spec.cycle_ms is None:
+        assert not m.cycle_time, f"{name} is an event message"
+    else:
+        assert m.cycle_time == spec.cycle_ms
+        assert m.send_type == "Cyclic"
+
+
+@pytest.mark.parametrize("name", sorted(SPEC))
+def test_message_signals_units_resolution_range(db: Any, name: str) -> None:
+    spec = SPEC[name]
+    m = db.get_message_by_name(name)
+    plain = {s.name for s in m.signals if s.multiplexer_ids is None}
+    assert plain == set(spec.signals)
+    for sname, want in spec.signals.items():
+        s = m.get_signal_by_name(sname)
+        what = f"{name}.{sname}"
+        assert s.byte_order == "little_endian", what
+        assert unit_of(s) == want.unit, f"{what}: unit {s.unit!r}"
+        assert s.offset == 0, what
+        if want.resolution is not None:
+            assert s.scale <= want.resolution * (1 + EPS), f"{what}: scale {s.scale}"
+        if want.lo is not None and want.hi is not None:
+            assert_covers(s, want.lo, want.hi, what)
+
+
+@pytest.mark.parametrize(("msg", "sig"), sorted(ENUMS))
+def test_enum_value_tables(db: Any, msg: str, sig: str) -> None:
+    s = db.get_message_by_name(msg).get_signal_by_name(sig)
+    assert s.choices is not None, f"{msg}.{sig} has no value table"
+    assert {int(k): str(v) for k, v in s.choices.items()} == ENUMS[(msg, sig)]
+    # every enum value fits the signal's raw range
+    lo, hi = width_range(s)
+    assert all(lo <= k <= hi for k in ENUMS[(msg, sig)])
+
+
+@pytest.mark.parametrize("msg", ["PARAM_REQUEST", "PARAM_RESPONSE"])
+def test_parameter_multiplexer_has_each_spec_parameter(db: Any, msg: str) -> None:
+    m = db.get_message_by_name(msg)
+    index = m.get_signal_by_name("index")
+    assert index.is_multiplexer
+    assert index.length >= 4
+    assert {int(k): str(v) for k, v in index.choices.items()} == {p.index: p.name for p in PARAMS}
+
+    muxed = [s for s in m.signals if s.multiplexer_ids is not None]
+    by_index: dict[int, list[Any]] = {}
+    for s in muxed:
+        assert s.multiplexer_signal == "index"
+        for i in s.multiplexer_ids:
+            by_index.setdefault(i, []).append(s)
+    assert set(by_index) == {p.index for p in PARAMS}
+
+    for p in PARAMS:
+        sigs = by_index[p.index]
+        assert len(sigs) == 1, f"{msg} index {p.index}: {[s.name for s in sigs]}"
+        s = sigs[0]
+        what = f"{msg}.{s.name}"
+        assert s.name == f"value_{p.name}"
+        assert s.is_signed and s.length == 32, f"{what}: parameters travel as int32"
+        assert s.byte_order == "little_endian"
+        assert math.isclose(s.scale, p.scale, rel_tol=1e-12), f"{what}: scale {s.scale}"
+        assert s.offset == 0
+        assert unit_of(s) in UNITS[p.unit], f"{what}: unit {s.unit!r} for SPEC's {p.unit!r}"
+        assert_covers(s, p.raw_min * p.scale, p.raw_max * p.scale, what)
+
+
+def test_parameter_values_round_trip_through_cantools(db: Any) -> None:
+    """Each parameter's raw limits survive physical encode/decode (the scale is usable)."""
+    m = db.get_message_by_name("PARAM_REQUEST")
+    for p in PARAMS:
+        for raw in {p.raw_min, p.raw_max}:
+            phys = raw * p.scale
+            data = m.encode({"op": 1, "index": p.index, f"value_{p.name}": phys}, strict=True)
+            dec = m.decode(data, decode_choices=False, scaling=False)
+            assert dec[f"value_{p.name}"] == raw, p.name

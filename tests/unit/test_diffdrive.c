@@ -1,0 +1,290 @@
+/*
+ * test_diffdrive.c - kinematics and the ros2-style speed limiter against
+ * double references: clamps, ramps, signs, zero limits, STOP, CMD_WHEELS scaling.
+ */
+#include <math.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+#include <cmocka.h>
+
+#include "diffdrive.h"
+
+#define Q16 65536.0
+
+static q16_t q(double x)
+{
+    return (q16_t)lround(x * Q16);
+}
+static double d(q16_t x)
+{
+    return x / Q16;
+}
+static diffdrive_twist_t tw(double v, double w)
+{
+    diffdrive_twist_t t = {q(v), q(w)};
+    return t;
+}
+
+static diffdrive_cfg_t default_cfg(void)
+{
+    diffdrive_cfg_t c;
+    assert_true(diffdrive_cfg_set_geometry(&c, 50000, 200000));
+    diffdrive_cfg_set_limits(&c, 1500, 6000, 2000, 10000);
+    return c;
+}
+
+static uint64_t rs = 0x9E3779B97F4A7C15u;
+static double urand(double lo, double hi)
+{
+    rs ^= rs << 13;
+    rs ^= rs >> 7;
+    rs ^= rs << 17;
+    return lo + (hi - lo) * (double)(rs >> 11) / 9007199254740992.0;
+}
+
+static void test_diffdrive_cfg_set_geometry_out_of_range_rejected(void **state)
+{
+    (void)state;
+    diffdrive_cfg_t c = default_cfg();
+    assert_false(diffdrive_cfg_set_geometry(&c, 4999, 200000));
+    assert_false(diffdrive_cfg_set_geometry(&c, 500001, 200000));
+    assert_false(diffdrive_cfg_set_geometry(&c, 50000, 19999));
+    assert_false(diffdrive_cfg_set_geometry(&c, 50000, 2000001));
+    assert_true(diffdrive_cfg_set_geometry(&c, 5000, 2000000));
+    assert_true(diffdrive_cfg_set_geometry(&c, 500000, 20000));
+}
+
+/* w_r = (v + b w) / r, w_l = (v - b w) / r within 3e-5 rad/s, over random
+ * twists and the parameter range's extremes; and back (forward kinematics). */
+static void test_diffdrive_to_wheels_random_matches_double(void **state)
+{
+    (void)state;
+    const int32_t rr[] = {5000, 50000, 123457, 500000};
+    const int32_t ss[] = {20000, 200000, 777777, 2000000};
+    for (int i = 0; i < 4; i++)
+        for (int j = 0; j < 4; j++) {
+            diffdrive_cfg_t c;
+            assert_true(diffdrive_cfg_set_geometry(&c, rr[i], ss[j]));
+            double r = rr[i] * 1e-6, b = ss[j] * 1e-6 / 2;
+            for (int k = 0; k < 20000; k++) {
+                double v = d(q(urand(-10, 10))), w = d(q(urand(-30, 30))); /* exact inputs */
+                double wr = (v + b * w) / r, wl = (v - b * w) / r;
+                diffdrive_wheels_t out = diffdrive_to_wheels(&c, tw(v, w));
+                /* Q.20 factors (<= 4.8e-7 x |v| <= 10, |w| <= 30) + output rounding */
+                const double tol = 3e-5;
+                if (fabs(wr) < 32000 && fabs(wl) < 32000) {
+                    assert_true(fabs(d(out.right_rad_s) - wr) <= tol);
+                    assert_true(fabs(d(out.left_rad_s) - wl) <= tol);
+                }
+                /* forward kinematics on random wheel speeds */
+                double l = d(q(urand(-100, 100))), rt = d(q(urand(-100, 100)));
+                diffdrive_wheels_t wh = {q(l), q(rt)};
+                diffdrive_twist_t t = diffdrive_from_wheels(&c, wh);
+                assert_true(fabs(d(t.v_m_s) - r * (rt + l) / 2) <= 2e-5);
+                assert_true(fabs(d(t.w_rad_s) - r * (rt - l) / (2 * b)) <= 2e-5 + 1e-6 * r / b * 200);
+            }
+        }
+    /* signs: forward = both wheels forward; positive w = right wheel faster */
+    diffdrive_cfg_t c = default_cfg();
+    diffdrive_wheels_t f = diffdrive_to_wheels(&c, tw(0.5, 0));
+    assert_int_equal(f.left_rad_s, q(10.0));
+    assert_int_equal(f.right_rad_s, q(10.0));
+    diffdrive_wheels_t s = diffdrive_to_wheels(&c, tw(0, 1.0));
+    assert_int_equal(s.right_rad_s, q(2.0));
+    assert_int_equal(s.left_rad_s, q(-2.0));
+    /* saturation instead of overflow */
+    diffdrive_cfg_t big;
+    assert_true(diffdrive_cfg_set_geometry(&big, 5000, 2000000));
+    diffdrive_twist_t huge = {INT32_MAX, INT32_MAX};
+    diffdrive_wheels_t h = diffdrive_to_wheels(&big, huge);
+    assert_int_equal(h.right_rad_s, INT32_MAX);
+}
+
+static void test_diffdrive_limit_velocity_clamped_both_signs(void **state)
+{
+    (void)state;
+    diffdrive_cfg_t c = default_cfg();
+    diffdrive_cfg_set_limits(&c, 1500, 6000, 0, 0); /* no acceleration limits */
+    diffdrive_twist_t o = diffdrive_limit(&c, tw(5.0, 20.0), tw(0, 0), 1000u);
+    assert_int_equal(o.v_m_s, q(1.5));
+    assert_int_equal(o.w_rad_s, q(6.0));
+    o = diffdrive_limit(&c, tw(-5.0, -20.0), tw(0, 0), 1000u);
+    assert_int_equal(o.v_m_s, -q(1.5));
+    assert_int_equal(o.w_rad_s, -q(6.0));
+    o = diffdrive_limit(&c, tw(0.3, -1.0), tw(1.0, 1.0), 1000u); /* inside: passes, no ramp */
+    assert_int_equal(o.v_m_s, q(0.3));
+    assert_int_equal(o.w_rad_s, q(-1.0));
+    diffdrive_twist_t ext = {INT32_MIN, INT32_MAX};
+    o = diffdrive_limit(&c, ext, tw(0, 0), 1000u);
+    assert_int_equal(o.v_m_s, -q(1.5));
+    assert_int_equal(o.w_rad_s, q(6.0));
+}
+
+/* Zero speed limits hold the robot still whatever the target. */
+static void test_diffdrive_limit_zero_speed_limits_output_zero(void **state)
+{
+    (void)state;
+    diffdrive_cfg_t c = default_cfg();
+    diffdrive_cfg_set_limits(&c, 0, 0, 0, 0);
+    diffdrive_twist_t o = diffdrive_limit(&c, tw(1.0, -2.0), tw(0, 0), 1000u);
+    assert_int_equal(o.v_m_s, 0);
+    assert_int_equal(o.w_rad_s, 0);
+    diffdrive_cfg_set_limits(&c, -5, -5, -5, -5); /* negative raws = 0 */
+    assert_int_equal(c.max_v_m_s, 0);
+    assert_int_equal(c.max_accel_m_s2, 0);
+}
+
+/* Ramp 0 -> 1.5 m/s at 2 m/s^2 and 0 -> -6 rad/s at 10 rad/s^2, 1 ms steps:
+ * every step changes by at most a dt (to the rounding of one LSB), and the
+ * target is reached at 750 ms and 600 ms (+-1 step). */
+static void test_diffdrive_limit_accel_ramps_at_limit(void **state)
+{
+    (void)state;
+    diffdrive_cfg_t c = default_cfg();
+    diffdrive_twist_t cmd = tw(0, 0);
+    int tv = -1, tw_ = -1;
+    for (int k = 1; k <= 1000; k++) {
+        diffdrive_twist_t n = diffdrive_limit(&c, tw(3.0, -10.0), cmd, 1000u);
+        assert_true(fabs(d(n.v_m_s) - d(cmd.v_m_s)) <= 0.002 + 1.0 / Q16);
+        assert_true(fabs(d(n.w_rad_s) - d(cmd.w_rad_s)) <= 0.010 + 1.0 / Q16);
+        assert_true(n.v_m_s >= cmd.v_m_s && n.w_rad_s <= cmd.w_rad_s); /* monotonic, right sign */
+        cmd = n;
+        if (tv < 0 && cmd.v_m_s == q(1.5))
+            tv = k;
+        if (tw_ < 0 && cmd.w_rad_s == q(-6.0))
+            tw_ = k;
+        if (k == 100) { /* halfway-ish: v = a t */
+            assert_true(fabs(d(cmd.v_m_s) - 0.2) <= 1e-3);
+            assert_true(fabs(d(cmd.w_rad_s) + 1.0) <= 1e-3);
+        }
+    }
+    assert_true(abs(tv - 750) <= 1);
+    assert_true(abs(tw_ - 600) <= 1);
+    /* dt scales the step: one 10 ms step moves 0.02 m/s */
+    diffdrive_twist_t n = diffdrive_limit(&c, tw(1.0, 0), tw(0, 0), 10000u);
+    assert_true(fabs(d(n.v_m_s) - 0.02) <= 2.0 / Q16);
+    /* dt = 0: no change where a limit is set */
+    n = diffdrive_limit(&c, tw(1.0, 1.0), tw(0.5, 0.5), 0u);
+    assert_int_equal(n.v_m_s, q(0.5));
+    assert_int_equal(n.w_rad_s, q(0.5));
+    /* huge dt is clamped to 100 ms: at most 0.2 m/s */
+    n = diffdrive_limit(&c, tw(1.0, 0), tw(0, 0), 4000000000u);
+    assert_true(fabs(d(n.v_m_s) - 0.2) <= 2.0 / Q16);
+}
+
+/* STOP falls out of the limiter: from (1.0 m/s, 3 rad/s) a zero target ramps
+ * down at 2 m/s^2 and 10 rad/s^2 (500 ms and 300 ms), never crossing zero. */
+static void test_diffdrive_limit_stop_ramps_to_zero_at_decel_limits(void **state)
+{
+    (void)state;
+    diffdrive_cfg_t c = default_cfg();
+    diffdrive_twist_t cmd = tw(1.0, 3.0);
+    int tv = -1, tw_ = -1;
+    for (int k = 1; k <= 700; k++) {
+        cmd = diffdrive_limit(&c, tw(0, 0), cmd, 1000u);
+        assert_true(cmd.v_m_s >= 0 && cmd.w_rad_s >= 0);
+        if (tv < 0 && cmd.v_m_s == 0)
+            tv = k;
+        if (tw_ < 0 && cmd.w_rad_s == 0)
+            tw_ = k;
+    }
+    assert_true(abs(tv - 500) <= 1);
+    assert_true(abs(tw_ - 300) <= 1);
+    /* with no acceleration limit the STOP is immediate */
+    diffdrive_cfg_set_limits(&c, 1500, 6000, 0, 0);
+    cmd = diffdrive_limit(&c, tw(0, 0), tw(-1.0, -3.0), 1000u);
+    assert_int_equal(cmd.v_m_s, 0);
+    assert_int_equal(cmd.w_rad_s, 0);
+}
+
+/* Velocity clamp first: a speed limit lowered while moving at 1.5 m/s is
+ * approached at the deceleration limit (no step). */
+static void test_diffdrive_limit_lowered_speed_limit_decelerates_smoothly(void **state)
+{
+    (void)state;
+    diffdrive_cfg_t c = default_cfg();
+    diffdrive_cfg_set_limits(&c, 500, 6000, 2000, 10000);
+    diffdrive_twist_t cmd = tw(1.5, 0);
+    for (int k = 1; k <= 600; k++) {
+        diffdrive_twist_t n = diffdrive_limit(&c, tw(1.5, 0), cmd, 1000u);
+        assert_true(cmd.v_m_s - n.v_m_s <= q(0.002) + 1);
+        cmd = n;
+    }
+    assert_int_equal(cmd.v_m_s, q(0.5));
+}
+
+/* A tiny acceleration limit (0.001 m/s^2 = 0.07 LSB per 1 ms) still ramps at
+ * the documented minimum of 1 LSB per step. */
+static void test_diffdrive_limit_tiny_accel_still_ramps(void **state)
+{
+    (void)state;
+    diffdrive_cfg_t c = default_cfg();
+    diffdrive_cfg_set_limits(&c, 1500, 6000, 1, 1);
+    diffdrive_twist_t n = diffdrive_limit(&c, tw(1.0, -1.0), tw(0, 0), 1000u);
+    assert_int_equal(n.v_m_s, 1);
+    assert_int_equal(n.w_rad_s, -1);
+}
+
+/* CMD_WHEELS: one common factor, ratio kept, rim speed <= max_linear_speed,
+ * implied |w| <= max_angular_speed; inside targets unchanged. */
+static void test_diffdrive_clamp_wheels_scales_preserving_ratio(void **state)
+{
+    (void)state;
+    diffdrive_cfg_t c = default_cfg(); /* 1.5 m/s -> 30 rad/s per wheel; 6 rad/s -> |wr - wl| <= 24 */
+    diffdrive_wheels_t in = {q(10.0), q(-5.0)};
+    diffdrive_wheels_t o = diffdrive_clamp_wheels(&c, in);
+    assert_int_equal(o.left_rad_s, in.left_rad_s);
+    assert_int_equal(o.right_rad_s, in.right_rad_s);
+    /* rim speed: 60 and 30 rad/s -> 30 and 15 */
+    in = (diffdrive_wheels_t){q(60.0), q(30.0)};
+    o = diffdrive_clamp_wheels(&c, in);
+    assert_true(fabs(d(o.left_rad_s) - 30.0) <= 2e-5);
+    assert_true(fabs(d(o.right_rad_s) - 15.0) <= 2e-5);
+    /* yaw rate: 20 / -20 rad/s is w = 0.05 * 40 / 0.2 = 10 rad/s -> scale 0.6 */
+    in = (diffdrive_wheels_t){q(-20.0), q(20.0)};
+    o = diffdrive_clamp_wheels(&c, in);
+    assert_true(fabs(d(o.left_rad_s) + 12.0) <= 2e-5);
+    assert_true(fabs(d(o.right_rad_s) - 12.0) <= 2e-5);
+    /* random: limits hold and the ratio is kept */
+    for (int k = 0; k < 100000; k++) {
+        double l = urand(-100, 100), r = urand(-100, 100);
+        diffdrive_wheels_t w = {q(l), q(r)};
+        diffdrive_wheels_t z = diffdrive_clamp_wheels(&c, w);
+        double zl = d(z.left_rad_s), zr = d(z.right_rad_s);
+        assert_true(fabs(zl) <= 30.0 + 1e-9 && fabs(zr) <= 30.0 + 1e-9);
+        assert_true(0.05 * fabs(zr - zl) / 0.2 <= 6.0 + 1e-9);
+        assert_true(fabs(zl * d(w.right_rad_s) - zr * d(w.left_rad_s)) <= 4e-3); /* ratio kept */
+        double s = fmin(1.0, fmin(30.0 / fmax(fabs(l), fabs(r)), 6.0 / (0.05 * fabs(r - l) / 0.2)));
+        assert_true(fabs(zl - s * d(w.left_rad_s)) <= 3e-4 && fabs(zr - s * d(w.right_rad_s)) <= 3e-4);
+    }
+    /* zero limits: everything to zero */
+    diffdrive_cfg_set_limits(&c, 0, 0, 0, 0);
+    o = diffdrive_clamp_wheels(&c, (diffdrive_wheels_t){q(3.0), q(-1.0)});
+    assert_int_equal(o.left_rad_s, 0);
+    assert_int_equal(o.right_rad_s, 0);
+    /* extremes: no overflow */
+    diffdrive_cfg_set_limits(&c, 10000, 30000, 0, 0);
+    o = diffdrive_clamp_wheels(&c, (diffdrive_wheels_t){INT32_MIN, INT32_MAX});
+    assert_true(fabs(d(o.left_rad_s)) <= 200.0 && fabs(d(o.right_rad_s)) <= 200.0);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_diffdrive_cfg_set_geometry_out_of_range_rejected),
+        cmocka_unit_test(test_diffdrive_to_wheels_random_matches_double),
+        cmocka_unit_test(test_diffdrive_limit_velocity_clamped_both_signs),
+        cmocka_unit_test(test_diffdrive_limit_zero_speed_limits_output_zero),
+        cmocka_unit_test(test_diffdrive_limit_accel_ramps_at_limit),
+        cmocka_unit_test(test_diffdrive_limit_stop_ramps_to_zero_at_decel_limits),
+        cmocka_unit_test(test_diffdrive_limit_lowered_speed_limit_decelerates_smoothly),
+        cmocka_unit_test(test_diffdrive_limit_tiny_accel_still_ramps),
+        cmocka_unit_test(test_diffdrive_clamp_wheels_scales_preserving_ratio),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}

@@ -1,0 +1,237 @@
+/*
+ * test_robot.c - default robot and the robot-file loader: every error path,
+ * with its message.
+ */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "robot.h"
+
+typedef struct {
+    char dir[64];
+    char path[128];
+} tmp_t;
+
+static int setup(void **state)
+{
+    tmp_t *t = calloc(1, sizeof *t);
+    if (t == NULL)
+        return -1;
+    strcpy(t->dir, "/tmp/test_robot.XXXXXX");
+    if (mkdtemp(t->dir) == NULL)
+        return -1;
+    snprintf(t->path, sizeof t->path, "%s/x.ini", t->dir);
+    *state = t;
+    return 0;
+}
+
+static int teardown(void **state)
+{
+    tmp_t *t = *state;
+    unlink(t->path);
+    rmdir(t->dir);
+    free(t);
+    return 0;
+}
+
+static void write_file(const tmp_t *t, const char *text)
+{
+    FILE *f = fopen(t->path, "w");
+    assert_non_null(f);
+    fputs(text, f);
+    fclose(f);
+}
+
+/* Field by field (memcmp would compare padding). */
+static void assert_robot_equal(const robot_t *a, const robot_t *b)
+{
+    assert_true(a->mass_kg == b->mass_kg);
+    assert_true(a->yaw_inertia_kg_m2 == b->yaw_inertia_kg_m2);
+    assert_true(a->com_offset_m == b->com_offset_m);
+    assert_true(a->wheel_separation_m == b->wheel_separation_m);
+    assert_true(a->wheel_radius_m == b->wheel_radius_m);
+    assert_true(a->wheel_inertia_kg_m2 == b->wheel_inertia_kg_m2);
+    assert_true(a->resistance_ohm == b->resistance_ohm);
+    assert_true(a->inductance_h == b->inductance_h);
+    assert_true(a->torque_constant_nm_per_a == b->torque_constant_nm_per_a);
+    assert_true(a->back_emf_v_s_per_rad == b->back_emf_v_s_per_rad);
+    assert_true(a->rotor_inertia_kg_m2 == b->rotor_inertia_kg_m2);
+    assert_true(a->viscous_friction_nm_s_per_rad == b->viscous_friction_nm_s_per_rad);
+    assert_true(a->gear_ratio == b->gear_ratio);
+    assert_true(a->gear_efficiency == b->gear_efficiency);
+    assert_int_equal(a->counts_per_motor_rev, b->counts_per_motor_rev);
+    assert_true(a->battery_voltage_v == b->battery_voltage_v);
+}
+
+/* Load text; expect failure with message "PATH:<suffix>" and *r unchanged. */
+static void expect_error(const tmp_t *t, const char *text, const char *suffix)
+{
+    write_file(t, text);
+    robot_t r, before;
+    robot_defaults(&r);
+    before = r;
+    char err[256], want[384];
+    assert_false(robot_load(&r, t->path, err, sizeof err));
+    snprintf(want, sizeof want, "%s:%s", t->path, suffix);
+    assert_string_equal(err, want);
+    assert_robot_equal(&r, &before);
+}
+
+static void test_robot_defaults_spec_values(void **state)
+{
+    (void)state;
+    robot_t r;
+    robot_defaults(&r);
+    assert_true(r.mass_kg == 4.0);
+    assert_true(r.yaw_inertia_kg_m2 == 0.038667);
+    assert_true(r.com_offset_m == 0.03);
+    assert_true(r.wheel_separation_m == 0.20);
+    assert_true(r.wheel_radius_m == 0.05);
+    assert_true(r.wheel_inertia_kg_m2 == 1.25e-4);
+    assert_true(r.resistance_ohm == 2.1818);
+    assert_true(r.inductance_h == 0.001);
+    assert_true(r.torque_constant_nm_per_a == 0.011154);
+    assert_true(r.back_emf_v_s_per_rad == 0.011154);
+    assert_true(r.rotor_inertia_kg_m2 == 3.0e-6);
+    assert_true(r.viscous_friction_nm_s_per_rad == 2.1518e-6);
+    assert_true(r.gear_ratio == 30.0);
+    assert_true(r.gear_efficiency == 0.746);
+    assert_int_equal(r.counts_per_motor_rev, 64);
+    assert_true(r.battery_voltage_v == 12.0);
+    char err[128];
+    assert_true(robot_validate(&r, err, sizeof err));
+}
+
+static void test_robot_load_default_ini_equals_defaults(void **state)
+{
+    (void)state;
+    robot_t want, got;
+    robot_defaults(&want);
+    memset(&got, 0, sizeof got);
+    robot_defaults(&got);
+    got.mass_kg = 99.0; /* every key must be in the file to restore this */
+    got.counts_per_motor_rev = 7;
+    got.battery_voltage_v = 1.0;
+    char err[256];
+    assert_true(robot_load(&got, "robots/default.ini", err, sizeof err));
+    assert_robot_equal(&got, &want);
+}
+
+static void test_robot_load_partial_file_overrides_given_keys_only(void **state)
+{
+    tmp_t *t = *state;
+    write_file(t, "; comment\n# another\n\n[motor]\ninductance_h = 0\n  gear_efficiency=1\n"
+                  "[body]\nmass_kg = 5.5 ; inline comment\ncom_offset_m = -0.01\n"
+                  "[encoder]\ncounts_per_motor_rev = 48\n");
+    robot_t r, d;
+    robot_defaults(&r);
+    robot_defaults(&d);
+    char err[256];
+    assert_true(robot_load(&r, t->path, err, sizeof err));
+    assert_true(r.inductance_h == 0.0);
+    assert_true(r.gear_efficiency == 1.0);
+    assert_true(r.mass_kg == 5.5);
+    assert_true(r.com_offset_m == -0.01);
+    assert_int_equal(r.counts_per_motor_rev, 48);
+    assert_true(r.resistance_ohm == d.resistance_ohm);
+    assert_true(r.yaw_inertia_kg_m2 == d.yaw_inertia_kg_m2);
+}
+
+static void test_robot_load_missing_file_fails(void **state)
+{
+    tmp_t *t = *state;
+    robot_t r;
+    robot_defaults(&r);
+    char err[256], want[256];
+    assert_false(robot_load(&r, t->path, err, sizeof err));
+    snprintf(want, sizeof want, "%s: cannot open: No such file or directory", t->path);
+    assert_string_equal(err, want);
+}
+
+static void test_robot_load_nonpositive_resistance_names_file_line_key(void **state)
+{
+    expect_error(*state, "[body]\nmass_kg = 4\n\n; the motor\n[motor]\ngear_ratio = 30\nresistance_ohm = 0\n",
+                 "7: [motor] resistance_ohm: must be > 0");
+}
+
+static void test_robot_load_bad_values_each_rejected(void **state)
+{
+    tmp_t *t = *state;
+    expect_error(t, "[body]\nmass_kg = -4\n", "2: [body] mass_kg: must be > 0");
+    expect_error(t, "[body]\nyaw_inertia_kg_m2 = 0\n", "2: [body] yaw_inertia_kg_m2: must be > 0");
+    expect_error(t, "[body]\nwheel_separation_m = 0\n", "2: [body] wheel_separation_m: must be > 0");
+    expect_error(t, "[wheel]\nradius_m = 0\n", "2: [wheel] radius_m: must be > 0");
+    expect_error(t, "[wheel]\ninertia_kg_m2 = -1e-6\n", "2: [wheel] inertia_kg_m2: must be >= 0");
+    expect_error(t, "[motor]\ninductance_h = -0.001\n", "2: [motor] inductance_h: must be >= 0");
+    expect_error(t, "[motor]\ntorque_constant_nm_per_a = 0\n", "2: [motor] torque_constant_nm_per_a: must be > 0");
+    expect_error(t, "[motor]\nback_emf_v_s_per_rad = -1\n", "2: [motor] back_emf_v_s_per_rad: must be > 0");
+    expect_error(t, "[motor]\nrotor_inertia_kg_m2 = -1\n", "2: [motor] rotor_inertia_kg_m2: must be >= 0");
+    expect_error(t, "[motor]\nviscous_friction_nm_s_per_rad = -1\n",
+                 "2: [motor] viscous_friction_nm_s_per_rad: must be >= 0");
+    expect_error(t, "[motor]\ngear_ratio = 0\n", "2: [motor] gear_ratio: must be > 0");
+    expect_error(t, "[motor]\ngear_efficiency = 0\n", "2: [motor] gear_efficiency: must be in (0, 1]");
+    expect_error(t, "[motor]\ngear_efficiency = 1.01\n", "2: [motor] gear_efficiency: must be in (0, 1]");
+    expect_error(t, "[encoder]\ncounts_per_motor_rev = 0\n", "2: [encoder] counts_per_motor_rev: must be an integer >= 1");
+    expect_error(t, "[encoder]\ncounts_per_motor_rev = 64.5\n", "2: [encoder] counts_per_motor_rev: must be an integer");
+    expect_error(t, "[battery]\nvoltage_v = 0\n", "2: [battery] voltage_v: must be > 0");
+    expect_error(t, "[body]\nmass_kg = nan\n", "2: [body] mass_kg: not a finite number");
+    expect_error(t, "[body]\nmass_kg = inf\n", "2: [body] mass_kg: not a finite number");
+    expect_error(t, "[body]\nmass_kg = 1e999\n", "2: [body] mass_kg: not a number: '1e999'");
+}
+
+static void test_robot_load_non_number_rejected(void **state)
+{
+    tmp_t *t = *state;
+    expect_error(t, "[motor]\n\nresistance_ohm = abc\n", "3: [motor] resistance_ohm: not a number: 'abc'");
+    expect_error(t, "[motor]\nresistance_ohm = 2.0x\n", "2: [motor] resistance_ohm: not a number: '2.0x'");
+    expect_error(t, "[motor]\nresistance_ohm =\n", "2: [motor] resistance_ohm: not a number: ''");
+}
+
+static void test_robot_load_unknown_section_or_key_rejected(void **state)
+{
+    tmp_t *t = *state;
+    expect_error(t, "[body]\nmass_kg = 4\n[chassis]\nmass_kg = 4\n", "3: [chassis]: unknown section");
+    expect_error(t, "[body]\nmass_kg = 4\n[chassis]\n", "3: [chassis]: unknown section");
+    expect_error(t, "[motor]\nmass_kg = 4\n", "2: [motor] mass_kg: unknown key");
+    expect_error(t, "[body]\nmass = 4\n", "2: [body] mass: unknown key");
+    expect_error(t, "mass_kg = 4\n", "1: key outside any section");
+}
+
+static void test_robot_load_syntax_errors_rejected(void **state)
+{
+    tmp_t *t = *state;
+    expect_error(t, "[body]\nmass_kg 4\n", "2: syntax error (expected [section] or key = value)");
+    expect_error(t, "[body\nmass_kg = 4\n", "1: syntax error (expected [section] or key = value)");
+    expect_error(t, "[body]\nmass_kg = 4\nmass_kg = 5\n", "3: [body] mass_kg: duplicate key");
+    char longline[400];
+    memset(longline, ' ', sizeof longline);
+    memcpy(longline, "[body]\nmass_kg = 4", 18);
+    longline[sizeof longline - 2] = '\n';
+    longline[sizeof longline - 1] = '\0';
+    /* the blanks after the value make line 2 longer than inih's 200 bytes */
+    expect_error(t, longline, "2: line too long");
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_robot_defaults_spec_values),
+        cmocka_unit_test(test_robot_load_default_ini_equals_defaults),
+        cmocka_unit_test_setup_teardown(test_robot_load_partial_file_overrides_given_keys_only, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_robot_load_missing_file_fails, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_robot_load_nonpositive_resistance_names_file_line_key, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_robot_load_bad_values_each_rejected, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_robot_load_non_number_rejected, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_robot_load_unknown_section_or_key_rejected, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_robot_load_syntax_errors_rejected, setup, teardown),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
