@@ -39,7 +39,7 @@ obj = $(patsubst %.c,$(BUILD)/$(1)/%.o,$(2))
 
 # ---------------------------------------------------------------- phony targets
 .PHONY: all test unit-test integration-test host-test tools-test clean vcan firmware-arm bench demo run \
-        bootstrap fuzz fuzz-smoke
+        bootstrap fuzz fuzz-smoke soak
 all: $(if $(wildcard sim/main.c),$(BUILD)/rel/ddrive-sim) $(BUILD)/rel/canecho
 
 bootstrap:
@@ -75,8 +75,11 @@ demo: bootstrap
 	$(Q)$(MAKE) --no-print-directory all
 	$(Q)if [ -x tools/demo ]; then tools/demo; else echo "make demo arrives with issue 6 (host tool)"; fi
 
-bench:
-	@echo "make bench arrives with issue 7 (benchmarks)"
+bench: bootstrap all
+	$(Q)tools/vcan-run --timeout 1200 -- $(PY) tools/bench/run.py
+
+soak: bootstrap all
+	$(Q)$(PY) tools/soak.py --hours $${SOAK_HOURS:-24}
 
 fuzz: bootstrap $(GEN)/ddrive_can.h
 	$(Q)tools/fuzz --seconds $${FUZZ_SECONDS:-120}
@@ -170,7 +173,7 @@ $(BUILD)/arm-m0p/ddrive-fw.elf: $(call obj,arm-m0p,$(ARM_SRC)) $(ARM_DIR)/link.l
 firmware-arm: bootstrap
 	$(Q)if [ -f $(ARM_DIR)/link.ld ]; then \
 	    $(MAKE) --no-print-directory $(BUILD)/arm-m4/ddrive-fw.elf $(BUILD)/arm-m0p/ddrive-fw.elf && \
-	    tools/check-firmware $(BUILD)/arm-m4/ddrive-fw.elf $(BUILD)/arm-m0p/ddrive-fw.elf; \
+	    tools/check-firmware --budget $(BUILD)/arm-m4/ddrive-fw.elf $(BUILD)/arm-m0p/ddrive-fw.elf; \
 	else echo "firmware-arm: the Cortex-M board files arrive with issue 4"; fi
 
 -include $(shell find $(BUILD) -name '*.d' 2>/dev/null)

@@ -173,10 +173,10 @@ static void fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
         safety_feed(&fw->safety, now_us);
         break;
     case PROTO_CMD_SET_POSE:
-        /* 0.1 mrad -> Q15.16 rad -> Q2.29 rad (x 2^13; |theta| < 3.3 rad fits) */
+        /* 0.1 mrad -> Q2.29 rad (|theta| <= 3.2767 rad: the 16-bit signal) */
         odom_reset(&fw->odom, fx_q16_from_scaled(c->u.pose.x_100um, 10000),
                    fx_q16_from_scaled(c->u.pose.y_100um, 10000),
-                   fx_q16_from_scaled(c->u.pose.theta_100urad, 10000) * 8192);
+                   fx_div_q(c->u.pose.theta_100urad, 10000, 29));
         break;
     case PROTO_CMD_PARAM_REQUEST:
         fw_param_request(fw, c->u.param.op, c->u.param.index, c->u.param.value);
@@ -319,7 +319,7 @@ void fw_get_status(const fw_t *fw, fw_status_t *st)
     st->state = (uint8_t)safety_state(&fw->safety);
     st->faults = safety_faults(&fw->safety);
     st->warnings = safety_warnings(&fw->safety);
-    /* Q23.40 m -> um without overflow: (x >> 10) x 10^6 >> 30 */
+    /* Q23.40 m -> um: (x / 2^10) x 10^6 / 2^30, no overflow within +-8 km */
     st->x_um = (int32_t)fx_rshift_round64((fw->odom.x_q40 / 1024) * 1000000, 30);
     st->y_um = (int32_t)fx_rshift_round64((fw->odom.y_q40 / 1024) * 1000000, 30);
     st->theta_urad = (int32_t)fx_rshift_round64((int64_t)odom_get_pose(&fw->odom).theta_rad * 1000000, 29);

@@ -67,7 +67,7 @@ int main(void)
     SYST_CSR = SYST_CSR_ENABLE_TICKINT_CORECLK;
 
     uint32_t step_us = systick_us;
-    fw_init(&fw, &hal, step_us);
+    fw_init(&fw, &hal, step_us, 0);
     /* Frames may arrive only once fw is initialised. */
     NVIC_ISER0 = 1u << BOARD_CAN_RX_IRQN;
 

@@ -1,0 +1,71 @@
+"""ddrive host tool: the Python API and CLI of the ddrive differential-drive robot base.
+
+    import can, ddrive
+    with can.Bus(interface="socketcan", channel="vcan0") as bus, ddrive.Robot(bus) as robot:
+        robot.enable()
+        robot.drive(0.2, 0.0, duration=1.0)
+        print(robot.pose)
+
+``Robot`` and the protocol helpers import python-can and cantools; they load on first use,
+so ``import ddrive`` (and ``ddrive --help``) stays fast.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from .errors import (
+    BusError,
+    DbcError,
+    DdriveError,
+    NoResponse,
+    OutOfRange,
+    ParamError,
+    StateError,
+)
+from .telemetry import Heartbeat, ParamResponse, Pose, Power, Twist, Wheels
+
+if TYPE_CHECKING:
+    from .dbc import ParamInfo, Protocol, find_dbc
+    from .robot import Robot
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "BusError",
+    "DbcError",
+    "DdriveError",
+    "Heartbeat",
+    "NoResponse",
+    "OutOfRange",
+    "ParamError",
+    "ParamInfo",
+    "ParamResponse",
+    "Pose",
+    "Power",
+    "Protocol",
+    "Robot",
+    "StateError",
+    "Twist",
+    "Wheels",
+    "__version__",
+    "find_dbc",
+]
+
+_LAZY = {
+    "Robot": ("robot", "Robot"),
+    "Protocol": ("dbc", "Protocol"),
+    "ParamInfo": ("dbc", "ParamInfo"),
+    "find_dbc": ("dbc", "find_dbc"),
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        module, attr = _LAZY[name]
+        value = getattr(importlib.import_module(f".{module}", __name__), attr)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

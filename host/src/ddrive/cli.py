@@ -1,0 +1,154 @@
+"""The ``ddrive`` command line: global options, one module per subcommand, error handling.
+
+Each module in ``ddrive.subparsers`` has ``add_subparser(subparsers)`` (the layout of
+cantools' ``subparsers/``). Only argparse loads before a subcommand runs, so
+``ddrive --help`` stays fast; python-can, cantools, rich and matplotlib load inside the
+subcommand that needs them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+import traceback
+from collections.abc import Sequence
+
+from . import __version__
+from .errors import DdriveError
+
+#: Subcommand modules, in the order ``--help`` lists them.
+SUBCOMMANDS = (
+    "status",
+    "monitor",
+    "enable",
+    "disable",
+    "estop",
+    "clear",
+    "drive",
+    "wheels",
+    "square",
+    "param",
+    "record",
+    "plot",
+)
+
+
+def node_id(text: str) -> int:
+    """argparse type: a robot node id, 1..62."""
+    try:
+        value = int(text, 0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a node id (1..62)") from None
+    if not 1 <= value <= 62:
+        raise argparse.ArgumentTypeError(f"node id {value} is out of range: use 1..62")
+    return value
+
+
+def _add_global_options(parser: argparse.ArgumentParser, top: bool) -> None:
+    """``-i -c -n --debug``. Below the top level they default to "not given", so that they
+    may also follow the command (``ddrive plot run.blf -o run.png -n 2``)."""
+
+    def default(value: object) -> object:
+        return value if top else argparse.SUPPRESS
+
+    group = parser.add_argument_group("bus and robot") if not top else parser
+    group.add_argument(
+        "-i",
+        "--interface",
+        default=default("socketcan"),
+        help="python-can interface (default: socketcan; 'virtual' for tests)",
+    )
+    group.add_argument(
+        "-c", "--channel", default=default("vcan0"), help="CAN channel (default: vcan0)"
+    )
+    group.add_argument(
+        "-n", "--node", type=node_id, default=default(1), help="robot node id 1..62 (default: 1)"
+    )
+    group.add_argument(
+        "--debug",
+        action="store_true",
+        default=default(False),
+        help="debug logging, and a traceback on errors",
+    )
+
+
+def _subparsers_of(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser]:
+    """The parsers of ``parser``'s subcommands (argparse has no public way to walk them)."""
+    found: list[argparse.ArgumentParser] = []
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                if sub not in found:
+                    found.append(sub)
+    return found
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full ``ddrive`` argument parser."""
+    parser = argparse.ArgumentParser(
+        prog="ddrive",
+        description="Talk to a ddrive robot base over CAN (python-can + cantools).",
+        epilog="The DBC is read from $DDRIVE_DBC, the installed package or the "
+        "repository's proto/ddrive.dbc.",
+    )
+    _add_global_options(parser, top=True)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    subparsers = parser.add_subparsers(title="commands", dest="command", metavar="COMMAND")
+    subparsers.required = True
+    for name in SUBCOMMANDS:
+        module = importlib.import_module(f".subparsers.{name}", __package__)
+        module.add_subparser(subparsers)
+    todo = _subparsers_of(parser)
+    while todo:
+        sub = todo.pop()
+        _add_global_options(sub, top=False)
+        todo.extend(_subparsers_of(sub))
+    return parser
+
+
+def describe(exc: BaseException) -> str:
+    """One line saying what went wrong."""
+    if isinstance(exc, DdriveError):
+        return str(exc)
+    if isinstance(exc, OSError) and exc.strerror:
+        where = f"{exc.filename}: " if exc.filename else ""
+        return f"{where}{exc.strerror}"
+    return str(exc) or type(exc).__name__
+
+
+def _reportable(exc: BaseException) -> bool:
+    """Errors of the world (bus, files, the robot), as opposed to bugs in ddrive."""
+    if isinstance(exc, DdriveError | OSError):
+        return True
+    can = sys.modules.get("can")
+    return can is not None and isinstance(exc, can.CanError)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI with ``argv`` (default ``sys.argv[1:]``); return the exit status.
+
+    0 on success, 1 with one ``error: ...`` line for a ddrive, CAN or OS error (and a
+    traceback before it with ``--debug``), 2 for bad arguments, 130 on Ctrl-C.
+    """
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: --help, --version (0) or a usage error (2)
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+
+    if args.debug:
+        logging.basicConfig(level=logging.DEBUG, format="%(name)s: %(message)s")
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        if not _reportable(exc):
+            raise
+        if args.debug:
+            traceback.print_exc()
+        print(f"error: {describe(exc)}", file=sys.stderr)
+        return 1

@@ -1,0 +1,309 @@
+"""Drive a square on odometry feedback and measure how well it closes.
+
+Legs run from ideal corners fixed at the start (so errors do not add up leg to leg),
+with a speed profile that slows down on the remaining distance and a heading and
+cross-track correction; turns are in place, to the ideal heading. The closing error is
+the pose change from start to end, in the start frame: once from ``ODOM_POSE`` and, when
+the simulator sends it, once from ``SIM_TRUTH``; their difference is the odometry's
+error, whatever frame each starts in.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from .errors import DdriveError, NoResponse
+from .robot import Robot
+from .telemetry import Pose
+
+# Profile and gains. Deceleration is half the firmware's default limits, so its
+# acceleration shaping never makes a stop overshoot.
+DECEL_M_S2 = 1.0
+DECEL_RAD_S2 = 5.0
+APPROACH_GAIN = 10.0  # 1/s: speed per remaining distance near a target
+CREEP_M_S = 0.02
+CREEP_RAD_S = 0.05
+POSITION_TOL_M = 0.001
+HEADING_TOL_RAD = 0.002
+HEADING_GAIN = 3.0  # rad/s per rad of heading error
+CROSS_GAIN = 10.0  # rad/s per (m/s * m) of cross-track error
+STALE_S = 1.0  # no fresh pose for this long: the robot has gone away
+REST_M_S = 0.002
+REST_RAD_S = 0.005
+
+Progress = Callable[[float, str], None]
+
+
+def wrap(theta: float) -> float:
+    """``theta`` wrapped to (-pi, pi]."""
+    wrapped = math.atan2(math.sin(theta), math.cos(theta))
+    return math.pi if wrapped == -math.pi else wrapped
+
+
+@dataclass(frozen=True)
+class Delta:
+    """A pose change in the frame of its start pose: forward (m), left (m), turn (rad)."""
+
+    dx: float
+    dy: float
+    dtheta: float
+
+    @classmethod
+    def between(cls, start: Pose, end: Pose) -> Delta:
+        c, s = math.cos(start.theta), math.sin(start.theta)
+        ex, ey = end.x - start.x, end.y - start.y
+        return cls(c * ex + s * ey, -s * ex + c * ey, wrap(end.theta - start.theta))
+
+    @property
+    def distance_mm(self) -> float:
+        return math.hypot(self.dx, self.dy) * 1000.0
+
+    @property
+    def heading_deg(self) -> float:
+        return abs(math.degrees(self.dtheta))
+
+    def minus(self, other: Delta) -> Delta:
+        return Delta(self.dx - other.dx, self.dy - other.dy, wrap(self.dtheta - other.dtheta))
+
+
+@dataclass(frozen=True)
+class SquareResult:
+    """Start and end poses of a square run; ``truth_*`` are ``None`` without ``SIM_TRUTH``."""
+
+    side_m: float
+    laps: int
+    speed_m_s: float
+    seconds: float
+    odom_start: Pose
+    odom_end: Pose
+    truth_start: Pose | None
+    truth_end: Pose | None
+
+    @property
+    def odom_closing(self) -> Delta:
+        """Closing error by odometry: how far the robot thinks it is from its start."""
+        return Delta.between(self.odom_start, self.odom_end)
+
+    @property
+    def truth_closing(self) -> Delta | None:
+        """Closing error by the simulator's truth."""
+        if self.truth_start is None or self.truth_end is None:
+            return None
+        return Delta.between(self.truth_start, self.truth_end)
+
+    @property
+    def odom_error(self) -> Delta | None:
+        """Odometry's error over the run: its pose change minus the true one."""
+        truth = self.truth_closing
+        return None if truth is None else self.odom_closing.minus(truth)
+
+    def as_dict(self) -> dict[str, float | int | None]:
+        truth, err = self.truth_closing, self.odom_error
+        return {
+            "side_m": self.side_m,
+            "laps": self.laps,
+            "speed_m_s": self.speed_m_s,
+            "seconds": round(self.seconds, 3),
+            "odom_closing_mm": round(self.odom_closing.distance_mm, 3),
+            "odom_closing_deg": round(self.odom_closing.heading_deg, 4),
+            "truth_closing_mm": None if truth is None else round(truth.distance_mm, 3),
+            "truth_closing_deg": None if truth is None else round(truth.heading_deg, 4),
+            "odom_vs_truth_mm": None if err is None else round(err.distance_mm, 3),
+            "odom_vs_truth_deg": None if err is None else round(err.heading_deg, 4),
+        }
+
+    def lines(self) -> list[str]:
+        o = self.odom_closing
+        out = [f"closing error (ODOM_POSE):  {o.distance_mm:8.1f} mm  {o.heading_deg:7.3f} deg"]
+        truth, err = self.truth_closing, self.odom_error
+        if truth is not None and err is not None:
+            out.append(
+                f"closing error (SIM_TRUTH):  {truth.distance_mm:8.1f} mm  "
+                f"{truth.heading_deg:7.3f} deg"
+            )
+            out.append(
+                f"odometry vs SIM_TRUTH:      {err.distance_mm:8.1f} mm  {err.heading_deg:7.3f} deg"
+            )
+        else:
+            out.append("no SIM_TRUTH on the bus (start ddrive-sim with --truth to compare)")
+        return out
+
+
+class _Driver:
+    """The command loop: one velocity command per period, from the latest pose."""
+
+    def __init__(self, robot: Robot, rate_hz: float, timeout: float) -> None:
+        self.robot = robot
+        self.period = 1.0 / rate_hz
+        self.timeout = timeout
+        self.next_t = time.monotonic()
+        self.last_pose: Pose | None = None
+        self.last_pose_t = time.monotonic()
+
+    def pose(self) -> Pose:
+        """The latest ODOM_POSE; ``NoResponse`` if none came for ``STALE_S``."""
+        pose = self.robot.pose
+        now = time.monotonic()
+        if pose is not self.last_pose:
+            self.last_pose, self.last_pose_t = pose, now
+        if pose is None or now - self.last_pose_t > STALE_S:
+            raise NoResponse(
+                f"square: no ODOM_POSE from node {self.robot.node_id} for {STALE_S:g} s"
+            )
+        return pose
+
+    def tick(self, v: float, w: float) -> None:
+        self.next_t += self.period
+        delay = self.next_t - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        else:
+            self.next_t = time.monotonic()
+        hb = self.robot.heartbeat
+        if hb is not None and hb.state != "ACTIVE":
+            self.robot.require_active()
+        self.robot.set_velocity(v, w)
+
+    def until(self, step: Callable[[Pose], tuple[float, float] | None], what: str) -> None:
+        """Command ``step(pose)`` each period until it returns ``None``, then come to rest."""
+        deadline = time.monotonic() + self.timeout
+        while (cmd := step(self.pose())) is not None:
+            if time.monotonic() > deadline:
+                raise NoResponse(f"square: {what} did not finish within {self.timeout:g} s")
+            self.tick(*cmd)
+        self.rest(what)
+
+    def rest(self, what: str) -> None:
+        deadline = time.monotonic() + self.timeout
+        seen = self.robot.twist
+        while True:
+            self.tick(0.0, 0.0)
+            twist = self.robot.twist
+            if (
+                twist is not None
+                and twist is not seen
+                and abs(twist.linear) < REST_M_S
+                and abs(twist.angular) < REST_RAD_S
+            ):
+                return
+            if time.monotonic() > deadline:
+                raise NoResponse(f"square: the robot did not come to rest after {what}")
+
+
+def _profile(remaining: float, top: float, decel: float, creep: float) -> float:
+    """Speed toward a target ``remaining`` away: capped by ``top`` and a stopping ramp.
+
+    Close to the target the speed is proportional to the distance (``APPROACH_GAIN``,
+    slow enough for the latency of the pose feedback), down to ``creep``.
+    """
+    distance = abs(remaining)
+    speed = max(creep, min(top, math.sqrt(2.0 * decel * distance), APPROACH_GAIN * distance))
+    return math.copysign(speed, remaining)
+
+
+def run_square(
+    robot: Robot,
+    side_m: float,
+    speed_m_s: float = 0.3,
+    turn_rad_s: float = 1.5,
+    laps: int = 1,
+    rate_hz: float = 50.0,
+    segment_timeout_s: float | None = None,
+    progress: Progress | None = None,
+) -> SquareResult:
+    """Drive ``laps`` counter-clockwise squares of side ``side_m`` and return the result.
+
+    The robot must be ACTIVE and sending ``ODOM_POSE``. ``progress(done, text)`` gets the
+    number of segments done (4 legs and 4 turns a lap).
+    """
+    robot.require_active()
+    robot.wait_for(lambda r: r.pose is not None, robot.response_timeout, "ODOM_POSE")
+    if robot.truth is None:
+        with contextlib.suppress(NoResponse):
+            robot.wait_for(lambda r: r.truth is not None, 0.2, "SIM_TRUTH")
+    leg_time = side_m / speed_m_s + speed_m_s / DECEL_M_S2 + 2.0
+    timeout = segment_timeout_s or max(10.0, 3.0 * leg_time)
+    drv = _Driver(robot, rate_hz, timeout)
+    start = drv.pose()
+    truth_start = robot.truth
+    t0 = time.monotonic()
+    corners = [(0.0, 0.0), (side_m, 0.0), (side_m, side_m), (0.0, side_m)]
+    c0, s0 = math.cos(start.theta), math.sin(start.theta)
+
+    def corner(i: int) -> tuple[float, float, float]:
+        cx, cy = corners[i % 4]
+        return (
+            start.x + c0 * cx - s0 * cy,
+            start.y + s0 * cx + c0 * cy,
+            start.theta + i * math.pi / 2,
+        )
+
+    done = 0
+    try:
+        for lap in range(laps):
+            for i in range(4):
+                ax, ay, heading = corner(i)
+                ux, uy = math.cos(heading), math.sin(heading)
+                label = f"lap {lap + 1}/{laps} leg {i + 1}/4"
+                if progress:
+                    progress(done, label)
+
+                def leg(
+                    p: Pose,
+                    ax: float = ax,
+                    ay: float = ay,
+                    heading: float = heading,
+                    ux: float = ux,
+                    uy: float = uy,
+                ) -> tuple[float, float] | None:
+                    along = (p.x - ax) * ux + (p.y - ay) * uy
+                    across = -(p.x - ax) * uy + (p.y - ay) * ux
+                    remaining = side_m - along
+                    if abs(remaining) < POSITION_TOL_M:
+                        return None
+                    v = _profile(remaining, speed_m_s, DECEL_M_S2, CREEP_M_S)
+                    w = HEADING_GAIN * wrap(heading - p.theta) - CROSS_GAIN * v * across
+                    return v, max(-turn_rad_s, min(turn_rad_s, w))
+
+                drv.until(leg, label)
+                done += 1
+                label = f"lap {lap + 1}/{laps} turn {i + 1}/4"
+                if progress:
+                    progress(done, label)
+                target = heading + math.pi / 2
+
+                def turn(p: Pose, target: float = target) -> tuple[float, float] | None:
+                    err = wrap(target - p.theta)
+                    if abs(err) < HEADING_TOL_RAD:
+                        return None
+                    w = _profile(err, turn_rad_s, DECEL_RAD_S2, CREEP_RAD_S)
+                    return 0.0, w
+
+                drv.until(turn, label)
+                done += 1
+        if progress:
+            progress(done, "done")
+    finally:
+        try:
+            robot.stop()
+        except DdriveError:
+            if sys.exc_info()[0] is None:
+                raise
+    # A fresh pose (and truth) of the robot at rest.
+    last = robot.pose
+    robot.wait_for(lambda r: r.pose is not last, robot.response_timeout, "ODOM_POSE")
+    return SquareResult(
+        side_m=side_m,
+        laps=laps,
+        speed_m_s=speed_m_s,
+        seconds=time.monotonic() - t0,
+        odom_start=start,
+        odom_end=drv.pose(),
+        truth_start=truth_start,
+        truth_end=robot.truth if truth_start is not None else None,
+    )

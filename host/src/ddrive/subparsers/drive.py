@@ -1,0 +1,64 @@
+"""``ddrive drive LINEAR ANGULAR --duration S``: stream CMD_VELOCITY, stop, print the pose."""
+
+from __future__ import annotations
+
+import argparse
+
+from . import (
+    connect,
+    finite_float,
+    format_pose,
+    nonnegative_float,
+    positive_float,
+    progress,
+    settle,
+)
+
+
+def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    parser = subparsers.add_parser(
+        "drive",
+        help="stream CMD_VELOCITY for a while, then stop and print the final pose",
+        description="Stream CMD_VELOCITY at --rate for --duration seconds (feeding the "
+        "watchdog), then send zero and print the final pose. The robot must be ACTIVE.",
+    )
+    parser.add_argument("linear", type=finite_float, metavar="LINEAR", help="m/s")
+    parser.add_argument("angular", type=finite_float, metavar="ANGULAR", help="rad/s")
+    add_stream_options(parser)
+    parser.set_defaults(func=_do_drive)
+
+
+def add_stream_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "-d", "--duration", type=nonnegative_float, required=True, metavar="S", help="seconds"
+    )
+    parser.add_argument(
+        "--rate",
+        type=positive_float,
+        default=50.0,
+        metavar="HZ",
+        help="command rate (default: %(default)s Hz)",
+    )
+
+
+def run_stream(args: argparse.Namespace, wheels: bool) -> int:
+    """Shared by ``drive`` and ``wheels``."""
+    with connect(args) as robot:
+        robot.require_active()
+        if wheels:
+            label = f"wheels {args.left:g} {args.right:g} rad/s"
+        else:
+            label = f"drive {args.linear:g} m/s {args.angular:g} rad/s"
+        with progress(label, max(args.duration, 1e-9)) as update:
+            if wheels:
+                robot.drive_wheels(args.left, args.right, args.duration, args.rate, update)
+            else:
+                robot.drive(args.linear, args.angular, args.duration, args.rate, update)
+            update(args.duration)
+        at_rest = settle(robot)
+        print(f"final pose: {format_pose(robot.pose)}" + ("" if at_rest else " (still moving)"))
+    return 0
+
+
+def _do_drive(args: argparse.Namespace) -> int:
+    return run_stream(args, wheels=False)

@@ -1,0 +1,65 @@
+"""``ddrive status``: one snapshot of the robot; fails if no heartbeat comes within 1 s."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+
+from . import connect, format_pose, positive_float
+
+
+def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    parser = subparsers.add_parser(
+        "status",
+        help="one snapshot: state, faults, warnings, pose, twist, battery",
+        description="Print one snapshot of the robot. Exits 1 if no heartbeat comes in time.",
+    )
+    parser.add_argument(
+        "--timeout",
+        type=positive_float,
+        default=1.0,
+        help="seconds to wait for a heartbeat (default: %(default)s)",
+    )
+    parser.set_defaults(func=_do_status)
+
+
+def _do_status(args: argparse.Namespace) -> int:
+    from ..errors import NoResponse
+    from ..robot import Robot
+
+    with connect(args) as robot:
+        hb = robot.wait_heartbeat(args.timeout)
+
+        def complete(r: Robot) -> bool:
+            return None not in (r.pose, r.twist, r.wheels, r.power)
+
+        with contextlib.suppress(NoResponse):  # the rest comes as often as the heartbeat
+            robot.wait_for(complete, 0.3, "telemetry")
+        twist, wheels, power, truth = robot.twist, robot.wheels, robot.power, robot.truth
+        lines = [
+            f"node {robot.node_id} on {args.interface} {args.channel}: {hb.state}",
+            f"  faults    {', '.join(hb.faults) or 'none'}",
+            f"  warnings  {', '.join(hb.warnings) or 'none'}",
+            f"  rx_errors {hb.rx_errors}   counter {hb.counter}",
+            f"  pose      {format_pose(robot.pose)}",
+            "  twist     "
+            + ("-" if twist is None else f"{twist.linear:.3f} m/s  {twist.angular:.3f} rad/s"),
+            "  wheels    "
+            + (
+                "-"
+                if wheels is None
+                else f"left {wheels.left_speed:.2f} rad/s {wheels.left_voltage:.2f} V   "
+                f"right {wheels.right_speed:.2f} rad/s {wheels.right_voltage:.2f} V"
+            ),
+            "  battery   "
+            + (
+                "-"
+                if power is None
+                else f"{power.battery_voltage:.2f} V   current left {power.left_current:.3f} A  "
+                f"right {power.right_current:.3f} A"
+            ),
+        ]
+        if truth is not None:
+            lines.append(f"  truth     {format_pose(truth)}")
+        print("\n".join(lines))
+    return 0

@@ -1,0 +1,331 @@
+"""A scripted stand-in for the ddrive firmware on python-can's virtual bus.
+
+It answers as SPEC §2-§3 say the firmware does, with frames packed by hand with
+``struct`` from the SPEC's tables (not through cantools), so the tests check the DBC and
+the host's decoding against an independent reading of the protocol. Motion is ideal:
+commanded speeds take effect at once and the pose integrates them exactly (arc).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from types import TracebackType
+
+import can
+
+# SPEC §2 message numbers (low five bits of the id).
+ESTOP, HEARTBEAT, SET_STATE, CLEAR_FAULTS = 0x00, 0x01, 0x02, 0x03
+CMD_VELOCITY, CMD_WHEELS, SET_POSE = 0x04, 0x05, 0x07
+PARAM_REQUEST, PARAM_RESPONSE = 0x08, 0x09
+ODOM_POSE, ODOM_TWIST, WHEEL_STATE, POWER_STATE, SIM_TRUTH = 0x0A, 0x0B, 0x0C, 0x0D, 0x1F
+BOOT, IDLE, ACTIVE, FAULT, ESTOPPED = 0, 1, 2, 3, 4
+OK, UNKNOWN_INDEX, OUT_OF_RANGE, READ_ONLY, NOT_IN_THIS_STATE, NVM_ERROR = range(6)
+READ, WRITE, SAVE, LOAD_DEFAULTS = range(4)
+CMD_TIMEOUT = 1
+
+DLC = {
+    ESTOP: None,
+    SET_STATE: 1,
+    CLEAR_FAULTS: 0,
+    CMD_VELOCITY: 4,
+    CMD_WHEELS: 8,
+    SET_POSE: 8,
+    PARAM_REQUEST: 8,
+}
+
+
+@dataclass
+class ParamRow:
+    """The team brief's parameter table: raw int32 values, physical = raw x scale."""
+
+    name: str
+    scale: float
+    default: int
+    minimum: int
+    maximum: int
+    idle_only: bool = False
+    read_only: bool = False
+
+
+PARAMS = [
+    ParamRow("node_id", 1, 1, 1, 62, idle_only=True),
+    ParamRow("wheel_radius", 1e-6, 50000, 5000, 500000, idle_only=True),
+    ParamRow("wheel_separation", 1e-6, 200000, 20000, 2000000, idle_only=True),
+    ParamRow("encoder_cpr", 1, 1920, 16, 1000000, idle_only=True),
+    ParamRow("max_linear_speed", 1e-3, 1500, 0, 10000),
+    ParamRow("max_angular_speed", 1e-3, 6000, 0, 30000),
+    ParamRow("max_linear_accel", 1e-3, 2000, 0, 100000),
+    ParamRow("max_angular_accel", 1e-3, 10000, 0, 500000),
+    ParamRow("speed_kp", 1e-3, 500, 0, 100000),
+    ParamRow("speed_ki", 1e-3, 5000, 0, 1000000),
+    ParamRow("current_limit", 1e-3, 4000, 0, 30000),
+    ParamRow("cmd_timeout", 1e-3, 250, 0, 60000),
+    ParamRow("timeout_action", 1, 0, 0, 1),
+    ParamRow("odom_period", 1, 20, 1, 1000),
+    ParamRow("heartbeat_period", 1, 100, 10, 10000),
+    ParamRow("firmware_version", 1, 0x000100, 0, 0xFFFFFF, read_only=True),
+]
+
+
+def i24(value: float, scale: float) -> bytes:
+    raw = round(value / scale)
+    assert -(1 << 23) <= raw < (1 << 23)
+    return (raw & 0xFFFFFF).to_bytes(3, "little")
+
+
+def from_i24(data: bytes) -> int:
+    raw = int.from_bytes(data, "little")
+    return raw - (1 << 24) if raw & 0x800000 else raw
+
+
+def pose_bytes(x: float, y: float, theta: float) -> bytes:
+    return i24(x, 1e-4) + i24(y, 1e-4) + struct.pack("<h", round(theta / 1e-4))
+
+
+class FakeRobot:
+    """A fake ddrive node on virtual channel ``channel``; a context manager (own thread)."""
+
+    def __init__(
+        self,
+        channel: str,
+        node: int = 1,
+        heartbeat_ms: int = 20,
+        odom_ms: int = 10,
+        truth: bool = False,
+        truth_offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        wheel_radius: float = 0.05,
+        half_track: float = 0.10,
+    ) -> None:
+        self.channel = channel
+        self.node = node
+        self.bus = can.Bus(interface="virtual", channel=channel)
+        self.state = IDLE
+        self.faults = 0
+        self.fault_cause = False  # faults re-latch on CLEAR_FAULTS while this is set
+        self.warnings = 0
+        self.rx_errors = 0
+        self.counter = 0
+        self.params = {i: p.default for i, p in enumerate(PARAMS)}
+        self.params[14] = heartbeat_ms
+        self.params[13] = odom_ms
+        self.truth = truth
+        self.truth_offset = truth_offset
+        self.r = wheel_radius
+        self.b = half_track
+        self.x = self.y = self.theta = 0.0
+        self.v = self.w = 0.0
+        self.extent = (0.0, 0.0, 0.0, 0.0)  # min x, max x, min y, max y driven
+        self.last_cmd = time.monotonic()
+        # Scripting knobs.
+        self.silent = False  # send nothing at all
+        self.ignore_state_requests = False
+        self.param_silent = False
+        self.param_status: int | None = None  # force this status on every response
+        self.nvm_fail = False
+        self.telemetry: dict[str, tuple[float, ...]] | None = None  # fixed values to send
+        self.received: list[can.Message] = []
+        self.lock = threading.Lock()
+        self._running = False
+        self._thread = threading.Thread(target=self._run, name=f"fakebot {channel} {node}")
+
+    # ---------------------------------------------------------------- lifetime
+    def __enter__(self) -> FakeRobot:
+        self._running = True
+        self._thread.start()
+        return self
+
+    def __exit__(
+        self, t: type[BaseException] | None, e: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self._running = False
+        self._thread.join(5.0)
+        self.bus.shutdown()
+
+    def wait_frames(
+        self, msg: int, done: Callable[[list[can.Message]], bool], timeout: float = 2.0
+    ) -> list[can.Message]:
+        """Frames of ``msg`` received, once ``done(frames)`` holds (AssertionError if never)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            frames = self.frames(msg)
+            if done(frames):
+                return frames
+            assert time.monotonic() < deadline, f"fake robot: {len(frames)} frames of {msg:#x}"
+            time.sleep(0.005)
+
+    def frames(self, msg: int) -> list[can.Message]:
+        with self.lock:
+            return [m for m in self.received if m.arbitration_id & 0x1F == msg]
+
+    # ---------------------------------------------------------------- loop
+    def _run(self) -> None:
+        now = time.monotonic()
+        next_hb = now
+        next_odom = now
+        last = now
+        while self._running:
+            wait = max(0.0, min(next_hb, next_odom) - time.monotonic())
+            msg = self.bus.recv(min(wait, 0.005))
+            if msg is not None:
+                self._receive(msg)
+            now = time.monotonic()
+            with self.lock:
+                self._watchdog(now)
+                self._integrate(now - last)
+                last = now
+                if now >= next_hb:
+                    next_hb = now + self.params[14] / 1000.0
+                    self._send_heartbeat()
+                if now >= next_odom:
+                    next_odom = now + self.params[13] / 1000.0
+                    self._send_odometry()
+
+    def _send(self, msg: int, data: bytes) -> None:
+        if not self.silent:
+            self.bus.send(
+                can.Message(arbitration_id=(self.node << 5) | msg, data=data, is_extended_id=False)
+            )
+
+    def _send_heartbeat(self) -> None:
+        self.counter = (self.counter + 1) & 0xFF
+        self._send(
+            HEARTBEAT,
+            struct.pack(
+                "<BBBHB",
+                self.state,
+                self.faults,
+                self.warnings,
+                self.rx_errors & 0xFFFF,
+                self.counter,
+            ),
+        )
+        t = self.telemetry
+        cur = t["power"] if t else (0.1 * self.v, -0.1 * self.v, 12.0)
+        self._send(
+            POWER_STATE,
+            struct.pack("<hhH", round(cur[0] / 1e-3), round(cur[1] / 1e-3), round(cur[2] / 1e-2)),
+        )
+
+    def _send_odometry(self) -> None:
+        t = self.telemetry
+        pose = t["pose"] if t else (self.x, self.y, self.theta)
+        self._send(ODOM_POSE, pose_bytes(*pose))
+        twist = t["twist"] if t else (self.v, self.w)
+        self._send(ODOM_TWIST, struct.pack("<hh", round(twist[0] / 1e-3), round(twist[1] / 1e-3)))
+        if t:
+            wheels = t["wheels"]
+        else:
+            left, right = (self.v - self.w * self.b) / self.r, (self.v + self.w * self.b) / self.r
+            wheels = (left, right, left / 2.88, right / 2.88)
+        self._send(WHEEL_STATE, struct.pack("<hhhh", *(round(value / 1e-2) for value in wheels)))
+        if self.truth:
+            if t and "truth" in t:
+                tx, ty, tt = t["truth"]
+            else:
+                ox, oy, ot = self.truth_offset
+                c, s = math.cos(ot), math.sin(ot)
+                tx, ty = ox + c * pose[0] - s * pose[1], oy + s * pose[0] + c * pose[1]
+                tt = math.atan2(math.sin(pose[2] + ot), math.cos(pose[2] + ot))
+            self._send(SIM_TRUTH, pose_bytes(tx, ty, tt))
+
+    def _integrate(self, dt: float) -> None:
+        if self.state != ACTIVE:
+            self.v = self.w = 0.0
+        if self.v == 0 and self.w == 0:
+            return
+        dth = self.w * dt
+        if abs(dth) < 1e-9:
+            self.x += self.v * dt * math.cos(self.theta)
+            self.y += self.v * dt * math.sin(self.theta)
+        else:
+            radius = self.v / self.w
+            self.x += radius * (math.sin(self.theta + dth) - math.sin(self.theta))
+            self.y -= radius * (math.cos(self.theta + dth) - math.cos(self.theta))
+        self.theta = math.atan2(math.sin(self.theta + dth), math.cos(self.theta + dth))
+        self.extent = (
+            min(self.extent[0], self.x),
+            max(self.extent[1], self.x),
+            min(self.extent[2], self.y),
+            max(self.extent[3], self.y),
+        )
+
+    def _watchdog(self, now: float) -> None:
+        timeout = self.params[11] / 1000.0
+        if self.state == ACTIVE and timeout > 0 and now - self.last_cmd > timeout:
+            self.v = self.w = 0.0
+            self.warnings |= CMD_TIMEOUT
+
+    # ---------------------------------------------------------------- requests
+    def _receive(self, msg: can.Message) -> None:
+        node, number = msg.arbitration_id >> 5, msg.arbitration_id & 0x1F
+        if msg.is_extended_id or node not in (self.node, 0) or (node == 0 and number != ESTOP):
+            return
+        with self.lock:
+            self.received.append(msg)
+            data = bytes(msg.data)
+            if number not in DLC or (DLC[number] is not None and len(data) != DLC[number]):
+                self.rx_errors += 1
+                return
+            self._handle(number, data)
+
+    def _handle(self, number: int, data: bytes) -> None:
+        if number == ESTOP:
+            self.state, self.v, self.w = ESTOPPED, 0.0, 0.0
+        elif number == SET_STATE and not self.ignore_state_requests:
+            if data[0] == 1 and self.state == IDLE:
+                self.state = ACTIVE
+            elif data[0] == 0 and self.state == ACTIVE:
+                self.state = IDLE
+            else:
+                self.rx_errors += 1
+        elif number == CLEAR_FAULTS and not self.ignore_state_requests:
+            if self.state in (FAULT, ESTOPPED) and not self.fault_cause:
+                self.state, self.faults = IDLE, 0
+        elif number in (CMD_VELOCITY, CMD_WHEELS):
+            self.last_cmd = time.monotonic()
+            self.warnings &= ~CMD_TIMEOUT
+            if number == CMD_VELOCITY:
+                lin, ang = struct.unpack("<hh", data)
+                v, w = lin * 1e-3, ang * 1e-3
+            else:
+                left, right = (raw * 1e-3 for raw in struct.unpack("<ii", data))
+                v, w = self.r * (left + right) / 2, self.r * (right - left) / (2 * self.b)
+            vmax, wmax = self.params[4] * 1e-3, self.params[5] * 1e-3
+            if self.state == ACTIVE:
+                self.v, self.w = max(-vmax, min(vmax, v)), max(-wmax, min(wmax, w))
+        elif number == SET_POSE:
+            self.x, self.y = from_i24(data[0:3]) * 1e-4, from_i24(data[3:6]) * 1e-4
+            self.theta = struct.unpack("<h", data[6:8])[0] * 1e-4
+        elif number == PARAM_REQUEST:
+            self._param(*struct.unpack("<BBxxi", data))
+
+    def _param(self, op: int, index: int, value: int) -> None:
+        known = index < len(PARAMS)
+        status = OK
+        if op in (READ, WRITE) and not known:
+            status = UNKNOWN_INDEX
+        elif op == WRITE:
+            row = PARAMS[index]
+            if row.read_only:
+                status = READ_ONLY
+            elif row.idle_only and self.state != IDLE:
+                status = NOT_IN_THIS_STATE
+            elif not row.minimum <= value <= row.maximum:
+                status = OUT_OF_RANGE
+            else:
+                self.params[index] = value
+        elif op == SAVE:
+            status = NVM_ERROR if self.nvm_fail else OK
+        elif op == LOAD_DEFAULTS:
+            self.params = {i: p.default for i, p in enumerate(PARAMS)}
+        if self.param_status is not None:
+            status = self.param_status
+        if self.param_silent:
+            return
+        now_value = self.params.get(index, 0) if known else 0
+        self._send(PARAM_RESPONSE, struct.pack("<BBBxi", op, index, status, now_value))

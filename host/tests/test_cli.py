@@ -1,0 +1,341 @@
+"""The ddrive CLI through ``main(argv)`` with ``-i virtual`` against the fake robot."""
+
+from __future__ import annotations
+
+import json
+import struct
+from pathlib import Path
+
+import can
+import pytest
+
+from ddrive.cli import main
+from ddrive.subparsers.plot import Recording
+from fakebot import ACTIVE, CMD_VELOCITY, ESTOPPED, IDLE, FakeRobot
+
+
+def run(channel: str, *argv: str) -> int:
+    return main(["-i", "virtual", "-c", channel, *argv])
+
+
+def test_help_lists_every_command(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--help"]) == 0
+    out = capsys.readouterr().out
+    for command in (
+        "status",
+        "monitor",
+        "enable",
+        "disable",
+        "estop",
+        "clear",
+        "drive",
+        "wheels",
+        "square",
+        "param",
+        "record",
+        "plot",
+    ):
+        assert command in out
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        [],
+        ["bogus"],
+        ["drive", "fast", "0", "--duration", "1"],
+        ["drive", "0.1", "0"],
+        ["drive", "0.1", "0", "--duration", "nan"],
+        ["drive", "0.1", "0", "--duration", "-1"],
+        ["record", "out.txt"],
+        ["plot", "in.log"],
+        ["-n", "99", "status"],
+        ["-n", "0", "status"],
+        ["param", "set", "speed_kp"],
+        ["param"],
+        ["square", "-1"],
+        ["square", "1", "--laps", "0"],
+    ],
+)
+def test_argument_errors_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "error:" in err
+    assert "Traceback" not in err
+
+
+def test_status_prints_a_snapshot(
+    fake: FakeRobot, channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    fake.warnings = 2
+    assert run(channel, "status") == 0
+    out = capsys.readouterr().out
+    assert "node 1 on virtual" in out and ": IDLE" in out
+    assert "warnings  NVM_DEFAULTS" in out
+    assert "faults    none" in out
+    assert "battery   12.00 V" in out
+    assert "pose      x 0.0000 m" in out
+
+
+def test_status_without_robot_is_one_error_line(
+    channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert run(channel, "status", "--timeout", "0.2") == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error: no heartbeat from node 1")
+    assert err.count("\n") == 1
+    assert "Traceback" not in err
+
+
+def test_debug_shows_the_traceback(channel: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["-i", "virtual", "-c", channel, "--debug", "status", "--timeout", "0.1"]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" in err
+    assert "NoResponse" in err
+    assert "error: no heartbeat" in err
+
+
+def test_missing_socketcan_interface_says_make_vcan(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["-c", "ddrvnone0", "status"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error: no CAN interface ddrvnone0")
+    assert "make vcan" in err
+    assert "Traceback" not in err
+
+
+def test_unknown_interface_type(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["-i", "nosuchbus", "status"]) == 1
+    assert "error: CAN interface type 'nosuchbus'" in capsys.readouterr().err
+
+
+def test_state_commands(fake: FakeRobot, channel: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert run(channel, "enable") == 0
+    assert fake.state == ACTIVE
+    assert run(channel, "disable") == 0
+    assert fake.state == IDLE
+    assert run(channel, "estop") == 0
+    assert fake.state == ESTOPPED
+    assert run(channel, "enable") == 1
+    assert run(channel, "clear") == 0
+    assert fake.state == IDLE
+    captured = capsys.readouterr()
+    assert captured.out.splitlines() == [
+        "node 1: ACTIVE",
+        "node 1: IDLE",
+        "node 1: ESTOP",
+        "node 1: IDLE",
+    ]
+    assert "clear it first (`ddrive clear`)" in captured.err
+
+
+def test_drive_streams_stops_and_prints_pose(
+    fake: FakeRobot, channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    fake.state = ACTIVE
+    assert run(channel, "drive", "0.2", "0", "--duration", "0.3") == 0
+    frames = fake.wait_frames(CMD_VELOCITY, lambda f: bool(f) and not any(f[-1].data))
+    commands = [struct.unpack("<hh", bytes(m.data)) for m in frames]
+    assert [c for c in commands if c != (0, 0)] == [(200, 0)] * 15
+    assert commands[15:] and set(commands[15:]) == {(0, 0)}
+    moving_s = frames[15].timestamp - frames[0].timestamp  # first command to the stop
+    assert moving_s >= 0.3 - 0.005  # never early
+    assert fake.x == pytest.approx(0.2 * moving_s, abs=0.02)
+    out = capsys.readouterr().out
+    assert out.startswith("final pose: x 0.0")
+
+
+def test_drive_negative_speed(fake: FakeRobot, channel: str) -> None:
+    fake.state = ACTIVE
+    assert run(channel, "drive", "-0.2", "-1", "--duration", "0.1") == 0
+    frames = fake.wait_frames(CMD_VELOCITY, lambda f: bool(f) and not any(f[-1].data))
+    assert struct.unpack("<hh", bytes(frames[0].data)) == (-200, -1000)
+
+
+def test_drive_when_idle_says_enable(
+    fake: FakeRobot, channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert run(channel, "drive", "0.2", "0", "--duration", "0.3") == 1
+    err = capsys.readouterr().err
+    assert err == "error: node 1 is IDLE, not ACTIVE: run `ddrive enable` first\n"
+
+
+def test_wheels(fake: FakeRobot, channel: str) -> None:
+    fake.state = ACTIVE
+    assert run(channel, "wheels", "4", "4", "--duration", "0.2") == 0
+    assert fake.x > 0.01  # 4 rad/s x 0.05 m = 0.2 m/s
+
+
+def test_param_get_set_list(
+    fake: FakeRobot, channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert run(channel, "param", "get", "wheel_radius") == 0
+    assert run(channel, "param", "set", "wheel_radius", "0.051") == 0
+    assert fake.params[1] == 51000
+    assert run(channel, "param", "set", "timeout_action", "COAST") == 0
+    assert fake.params[12] == 1
+    assert run(channel, "param", "save") == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[:3] == [
+        "wheel_radius = 0.05 m",
+        "wheel_radius = 0.051 m",
+        "timeout_action = COAST (1)",
+    ]
+    assert run(channel, "param", "list") == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 16
+    assert lines[1].split() == ["1", "wheel_radius", "0.051", "m"]
+    assert lines[15].split()[:3] == ["15", "firmware_version", "0.1.0"]
+
+
+def test_param_errors_are_one_line(
+    fake: FakeRobot, channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert run(channel, "param", "set", "wheel_radius", "9") == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error: wheel_radius = 9 m is out of range (0.005..0.5 m)")
+    assert "it stays 0.05 m" in err
+    assert run(channel, "param", "get", "wheel_diameter") == 1
+    assert "unknown parameter 'wheel_diameter'" in capsys.readouterr().err
+    assert run(channel, "param", "set", "speed_kp", "fast") == 1
+    assert "not a number" in capsys.readouterr().err
+
+
+def test_node_option_maps_ids(channel: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with FakeRobot(channel, node=3) as fake:
+        assert run(channel, "-n", "3", "param", "get", "encoder_cpr") == 0
+        assert fake.frames(0x08)[0].arbitration_id == 0x68
+        # Global options may also follow the command.
+        assert main(["param", "get", "encoder_cpr", "-i", "virtual", "-c", channel, "-n", "3"]) == 0
+    assert capsys.readouterr().out == "encoder_cpr = 1920 counts/rev\n" * 2
+
+
+def test_monitor_shows_every_message(
+    fake: FakeRobot, channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert run(channel, "monitor", "--duration", "0.3") == 0
+    out = capsys.readouterr().out
+    for name in ("HEARTBEAT", "ODOM_POSE", "ODOM_TWIST", "WHEEL_STATE", "POWER_STATE"):
+        assert name in out
+    assert "state=IDLE" in out
+
+
+@pytest.mark.parametrize("suffix", [".log", ".blf", ".asc", ".csv"])
+def test_record_then_plot(
+    channel: str, tmp_path: Path, suffix: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = tmp_path / f"run{suffix}"
+    png = tmp_path / "plot.png"
+    with (
+        FakeRobot(channel, truth=True) as fake,
+        FakeRobot(channel, node=2),
+        can.Bus(interface="virtual", channel=channel) as host,
+    ):
+        fake.state = ACTIVE
+        fake.v, fake.w = 0.5, 1.0  # keep moving: the watchdog is off
+        fake.params[11] = 0
+        assert run(channel, "record", str(log), "--duration", "0.5") == 0
+        host.send(can.Message(arbitration_id=0x7FF, data=b"\x00", is_extended_id=False))
+    assert "recorded" in capsys.readouterr().out
+    with can.LogReader(log) as reader:
+        ids = {m.arbitration_id for m in reader}
+    assert {0x21, 0x2A, 0x2B, 0x2C, 0x2D, 0x3F, 0x41} <= ids  # node 1 and node 2 frames
+    rec = Recording(log, 1)
+    assert set(rec.nodes) == {1, 2}
+    xs = rec.get("ODOM_POSE", "x")[1]
+    assert len(xs) > 10 and max(xs) > 0.05
+    ts = rec.get("WHEEL_STATE", "left_speed")[0]
+    assert ts[0] >= 0 and 0.3 < ts[-1] < 2.0  # seconds from the first frame
+    assert run(channel, "plot", str(log), "-o", str(png)) == 0
+    assert "with SIM_TRUTH" in capsys.readouterr().out
+    from PIL import Image
+
+    with Image.open(png) as image:
+        assert image.format == "PNG"
+        assert image.size[0] == 800
+
+
+def test_plot_of_other_node_names_the_nodes_found(
+    channel: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = tmp_path / "n2.log"
+    with FakeRobot(channel, node=2):
+        assert run(channel, "record", str(log), "--duration", "0.2") == 0
+    assert run(channel, "plot", str(log), "-o", str(tmp_path / "x.png")) == 1
+    err = capsys.readouterr().err
+    assert "error: no frames of node 1" in err and "node 2: use -n" in err
+    assert run(channel, "-n", "2", "plot", str(log), "-o", str(tmp_path / "x.png")) == 0
+
+
+def test_plot_missing_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["plot", str(tmp_path / "none.blf"), "-o", str(tmp_path / "x.png")]) == 1
+    assert "error: no recording" in capsys.readouterr().err
+
+
+def test_square_closes_and_compares_with_truth(
+    channel: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    result = tmp_path / "square.json"
+    # Truth in another frame: rotated 1 rad, shifted; the comparison must not care.
+    with FakeRobot(channel, truth=True, truth_offset=(5.0, -2.0, 1.0)) as fake:
+        fake.state = ACTIVE
+        argv = ["square", "0.1", "--speed", "0.3", "--turn-speed", "3", "--json", str(result)]
+        assert run(channel, *argv) == 0
+        extent = fake.extent
+    out = capsys.readouterr().out
+    assert "closing error (ODOM_POSE)" in out and "odometry vs SIM_TRUTH" in out
+    # A counter-clockwise square of 0.1 m from the origin, heading +x.
+    assert extent == pytest.approx((0.0, 0.1, 0.0, 0.1), abs=0.006)
+    numbers = json.loads(result.read_text())
+    assert numbers["odom_closing_mm"] < 3.0
+    assert numbers["odom_closing_deg"] < 0.3
+    assert numbers["truth_closing_mm"] < 3.0
+    assert numbers["odom_vs_truth_mm"] < 0.5  # quantization of both poses only
+    assert numbers["odom_vs_truth_deg"] < 0.02
+
+
+def test_square_without_truth_says_so(
+    fake: FakeRobot, channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    fake.state = ACTIVE
+    assert run(channel, "square", "0.05", "--speed", "0.3", "--turn-speed", "3") == 0
+    assert "no SIM_TRUTH" in capsys.readouterr().out
+
+
+def test_record_ends_cleanly_on_sigterm(tmp_path: Path) -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    log = tmp_path / "term.blf"
+    argv = [sys.executable, "-m", "ddrive", "-i", "virtual", "-c", "term", "record", str(log)]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 30
+        while not log.exists():  # the handler is in place before the file is opened
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.02)
+        time.sleep(0.2)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    assert "recorded 0 frames" in out
+    with can.LogReader(log) as reader:  # a BLF closed properly reads back
+        assert list(reader) == []
+
+
+def test_square_stops_when_odometry_stops(
+    fake: FakeRobot, channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import threading
+
+    fake.state = ACTIVE
+    threading.Timer(0.3, lambda: setattr(fake, "silent", True)).start()
+    assert run(channel, "square", "1.0", "--speed", "0.1") == 1
+    assert "no ODOM_POSE from node 1 for 1 s" in capsys.readouterr().err
+    frames = fake.wait_frames(CMD_VELOCITY, lambda f: bool(f) and not any(f[-1].data))
+    assert not any(frames[-1].data)  # it stopped the robot on the way out

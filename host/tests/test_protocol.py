@@ -1,0 +1,110 @@
+"""The DBC as the package finds and reads it: lookup, node-id mapping, parameter table."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from ddrive import DbcError, OutOfRange, ParamError
+from ddrive.dbc import Protocol, find_dbc, format_number
+from fakebot import PARAMS
+
+REPO_DBC = Path(__file__).resolve().parents[2] / "proto" / "ddrive.dbc"
+
+
+def test_find_dbc_from_checkout_is_the_repository_copy(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("DDRIVE_DBC", raising=False)
+    assert find_dbc().resolve() == REPO_DBC
+
+
+def test_find_dbc_env_var_wins(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    copy = tmp_path / "other.dbc"
+    copy.write_bytes(REPO_DBC.read_bytes())
+    monkeypatch.setenv("DDRIVE_DBC", str(copy))
+    assert find_dbc() == copy
+
+
+def test_find_dbc_env_var_missing_file_is_an_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("DDRIVE_DBC", "/nonexistent/ddrive.dbc")
+    with pytest.raises(DbcError, match="DDRIVE_DBC"):
+        find_dbc()
+
+
+def test_load_bad_file_is_a_dbc_error(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.dbc"
+    bad.write_text("this is not a DBC")
+    with pytest.raises(DbcError, match="cannot parse"):
+        Protocol.load(bad)
+
+
+def test_frame_id_maps_node_into_high_bits() -> None:
+    p = Protocol.load()
+    assert p.frame_id("HEARTBEAT", 1) == 0x21
+    assert p.frame_id("HEARTBEAT", 3) == 0x61
+    assert p.frame_id("SET_STATE", 3) == 0x62
+    assert p.frame_id("SIM_TRUTH", 3) == 0x7F
+    assert p.frame_id("ESTOP", 0) == 0x000
+    assert p.frame_id("PARAM_RESPONSE", 62) == (62 << 5) | 0x09
+
+
+def test_params_match_the_brief_table() -> None:
+    p = Protocol.load()
+    assert list(p.params) == [row.name for row in PARAMS]
+    for index, row in enumerate(PARAMS):
+        info = p.params[row.name]
+        assert info.index == index
+        assert info.scale == pytest.approx(row.scale)
+        if not row.read_only:
+            assert info.minimum == pytest.approx(row.minimum * row.scale)
+            assert info.maximum == pytest.approx(row.maximum * row.scale)
+    assert p.params["timeout_action"].choices == {0: "STOP", 1: "COAST"}
+    assert p.params["wheel_radius"].unit == "m"
+
+
+def test_param_info_parse_and_format() -> None:
+    p = Protocol.load()
+    action = p.param("timeout_action")
+    assert action.parse("coast") == 1.0
+    assert action.format(0) == "STOP (0)"
+    assert p.param("wheel_radius").format(0.05) == "0.05 m"
+    assert p.param("odom_period").format(20) == "20 ms"
+    with pytest.raises(OutOfRange):
+        p.param("wheel_radius").parse("big")
+
+
+def test_unknown_param_name_is_a_param_error() -> None:
+    with pytest.raises(ParamError) as info:
+        Protocol.load().param("wheel_diameter")
+    assert info.value.status == "UNKNOWN_INDEX"
+    assert "wheel_radius" in str(info.value)
+
+
+def test_encode_checks_dbc_range() -> None:
+    p = Protocol.load()
+    msg = p.encode("CMD_VELOCITY", 2, {"linear": 0.5, "angular": -1.0})
+    assert msg.arbitration_id == 0x44
+    assert bytes(msg.data) == (500).to_bytes(2, "little", signed=True) + (-1000).to_bytes(
+        2, "little", signed=True
+    )
+    with pytest.raises(OutOfRange, match="linear"):
+        p.encode("CMD_VELOCITY", 1, {"linear": 20.0, "angular": 0.0})
+
+
+def test_bit_names_come_from_the_value_table() -> None:
+    p = Protocol.load()
+    assert p.bit_names("HEARTBEAT", "faults", 0b10101) == (
+        "OVERCURRENT_LEFT",
+        "UNDERVOLTAGE",
+        "ENCODER_RIGHT",
+    )
+    assert p.bit_names("HEARTBEAT", "warnings", 0) == ()
+    assert p.bit_names("HEARTBEAT", "warnings", 0x0A) == ("NVM_DEFAULTS", "0x08")
+
+
+def test_format_number_shows_one_step_of_the_scale() -> None:
+    assert format_number(0.0512, 1e-6) == "0.0512"
+    assert format_number(12.0, 1) == "12"
+    assert format_number(-0.0, 0.01) == "0"
+    assert format_number(-0.001, 0.01, strip=False) == "0.00"
+    assert format_number(1.5, 0.01, strip=False) == "1.50"

@@ -1,0 +1,401 @@
+"""Robot against the fake robot: telemetry, state changes, timeouts, params, motion."""
+
+from __future__ import annotations
+
+import math
+import struct
+import time
+
+import can
+import pytest
+
+from ddrive import (
+    BusError,
+    DdriveError,
+    NoResponse,
+    OutOfRange,
+    ParamError,
+    Robot,
+    StateError,
+)
+from fakebot import (
+    ACTIVE,
+    CMD_VELOCITY,
+    CMD_WHEELS,
+    ESTOPPED,
+    FAULT,
+    IDLE,
+    NOT_IN_THIS_STATE,
+    NVM_ERROR,
+    OUT_OF_RANGE,
+    PARAMS,
+    READ_ONLY,
+    SET_STATE,
+    UNKNOWN_INDEX,
+    FakeRobot,
+)
+
+
+def velocity_frames(fake: FakeRobot) -> list[tuple[float, float, float]]:
+    """(timestamp, linear m/s, angular rad/s) of every CMD_VELOCITY the fake received,
+    once the last one it received is a stop."""
+    out = []
+    for m in fake.wait_frames(CMD_VELOCITY, lambda f: bool(f) and not any(f[-1].data)):
+        lin, ang = struct.unpack("<hh", bytes(m.data))
+        out.append((m.timestamp, lin * 1e-3, ang * 1e-3))
+    return out
+
+
+# ---------------------------------------------------------------- telemetry
+def test_every_telemetry_message_decodes(channel: str, bus: can.BusABC) -> None:
+    fake = FakeRobot(channel, truth=True)
+    fake.telemetry = {
+        "pose": (1.2345, -0.5, 0.7854),
+        "twist": (0.25, -0.5),
+        "wheels": (3.14, -2.5, 6.5, -3.25),
+        "power": (1.234, -0.5, 12.34),
+        "truth": (1.2, -0.51, 0.78),
+    }
+    fake.state, fake.faults, fake.warnings, fake.rx_errors = FAULT, 0b10101, 0b101, 513
+    with fake, Robot(bus) as robot:
+        if True:
+            robot.wait_for(
+                lambda r: (
+                    None not in (r.heartbeat, r.pose, r.twist, r.wheels, r.power, r.truth)
+                    and r.heartbeat is not None
+                    and r.heartbeat.state == "FAULT"
+                ),
+                2.0,
+                "all telemetry",
+            )
+            hb, pose, twist = robot.heartbeat, robot.pose, robot.twist
+            wheels, power, truth = robot.wheels, robot.power, robot.truth
+    assert hb is not None and pose is not None and twist is not None
+    assert wheels is not None and power is not None and truth is not None
+    assert hb.state == "FAULT"
+    assert hb.faults == ("OVERCURRENT_LEFT", "UNDERVOLTAGE", "ENCODER_RIGHT")
+    assert hb.warnings == ("CMD_TIMEOUT", "RX_OVERRUN")
+    assert hb.rx_errors == 513
+    assert 0 <= hb.counter <= 255
+    assert (pose.x, pose.y, pose.theta) == pytest.approx((1.2345, -0.5, 0.7854), abs=1e-9)
+    assert (twist.linear, twist.angular) == pytest.approx((0.25, -0.5), abs=1e-9)
+    assert (wheels.left_speed, wheels.right_speed) == pytest.approx((3.14, -2.5), abs=1e-9)
+    assert (wheels.left_voltage, wheels.right_voltage) == pytest.approx((6.5, -3.25), abs=1e-9)
+    assert (power.left_current, power.right_current) == pytest.approx((1.234, -0.5), abs=1e-9)
+    assert power.battery_voltage == pytest.approx(12.34, abs=1e-9)
+    assert (truth.x, truth.y, truth.theta) == pytest.approx((1.2, -0.51, 0.78), abs=1e-9)
+    assert abs(pose.timestamp - time.time()) < 60  # bus timestamps, seconds
+
+
+def test_telemetry_is_none_until_seen(bus: can.BusABC) -> None:
+    with Robot(bus) as robot:
+        assert robot.heartbeat is None and robot.pose is None and robot.truth is None
+
+
+def test_listener_callback_gets_decoded_values(robot: Robot) -> None:
+    seen: list[str] = []
+    robot.add_listener(lambda name, value: seen.append(name))
+    robot.wait_for(lambda r: "WHEEL_STATE" in seen and "HEARTBEAT" in seen, 1.0)
+    assert robot.truth is None  # the fake sends no SIM_TRUTH by default
+    assert "SIM_TRUTH" not in seen
+
+
+def test_bad_length_frame_is_counted_not_fatal(robot: Robot, bus: can.BusABC, channel: str) -> None:
+    with can.Bus(interface="virtual", channel=channel) as other:
+        other.send(can.Message(arbitration_id=0x41, data=b"\x01\x02", is_extended_id=False))
+        other.send(can.Message(arbitration_id=0x21, data=b"\x01\x02", is_extended_id=False))
+        robot.wait_for(lambda r: r.decode_errors >= 1, 1.0, "a decode error")
+    robot.wait_heartbeat()  # still alive
+    assert robot.decode_errors == 1  # node 2's bad frame is not node 1's business
+
+
+# ---------------------------------------------------------------- node ids
+def test_node_3_maps_ids_and_ignores_other_nodes(channel: str, bus: can.BusABC) -> None:
+    one, three = FakeRobot(channel, node=1), FakeRobot(channel, node=3)
+    one.telemetry = {
+        "pose": (1.0, 1.0, 0.0),
+        "twist": (0, 0),
+        "wheels": (0, 0, 0, 0),
+        "power": (0, 0, 12),
+    }
+    three.telemetry = {
+        "pose": (3.0, -3.0, 0.5),
+        "twist": (0, 0),
+        "wheels": (0, 0, 0, 0),
+        "power": (0, 0, 12),
+    }
+    with one, three:
+        with Robot(bus, node_id=3) as robot:
+            robot.wait_for(lambda r: r.pose is not None, 1.0)
+            assert robot.pose is not None
+            assert (robot.pose.x, robot.pose.y) == pytest.approx((3.0, -3.0))
+            robot.enable()
+            assert robot.param_get("wheel_radius") == pytest.approx(0.05)
+        assert three.state == ACTIVE
+        assert one.state == IDLE
+        assert [m.arbitration_id for m in three.frames(SET_STATE)] == [0x62]
+        assert not one.frames(SET_STATE)
+
+
+def test_node_id_out_of_range_is_refused(bus: can.BusABC) -> None:
+    with pytest.raises(DdriveError, match=r"1\.\.62"):
+        Robot(bus, node_id=63)
+
+
+# ---------------------------------------------------------------- state changes
+def test_enable_disable_confirmed_by_heartbeat(robot: Robot, fake: FakeRobot) -> None:
+    assert robot.enable().state == "ACTIVE"
+    assert fake.state == ACTIVE
+    assert robot.heartbeat is not None and robot.heartbeat.state == "ACTIVE"
+    assert robot.disable().state == "IDLE"
+    assert fake.state == IDLE
+
+
+def test_estop_then_clear(robot: Robot, fake: FakeRobot) -> None:
+    robot.enable()
+    assert robot.estop().state == "ESTOP"
+    assert fake.state == ESTOPPED
+    with pytest.raises(StateError, match="ddrive clear") as info:
+        robot.enable()
+    assert info.value.state == "ESTOP"
+    assert robot.clear_faults().state == "IDLE"
+
+
+def test_estop_broadcast_uses_id_zero(robot: Robot, fake: FakeRobot) -> None:
+    robot.estop(broadcast=True)
+    assert [m.arbitration_id for m in fake.received] == [0x000]
+
+
+def test_enable_refused_in_fault_names_the_faults(robot: Robot, fake: FakeRobot) -> None:
+    fake.state, fake.faults = FAULT, 8
+    robot.wait_for(lambda r: r.heartbeat is not None and r.heartbeat.state == "FAULT", 1.0)
+    with pytest.raises(StateError, match="ENCODER_LEFT") as info:
+        robot.enable()
+    assert info.value.faults == ("ENCODER_LEFT",)
+
+
+def test_clear_with_cause_still_there_is_a_state_error(robot: Robot, fake: FakeRobot) -> None:
+    fake.state, fake.faults, fake.fault_cause = FAULT, 1, True
+    with pytest.raises(StateError, match="still latched"):
+        robot.clear_faults()
+
+
+def test_ignored_state_request_is_a_state_error(robot: Robot, fake: FakeRobot) -> None:
+    fake.ignore_state_requests = True
+    with pytest.raises(StateError, match="stayed IDLE"):
+        robot.enable()
+
+
+def test_silent_robot_state_request_is_no_response(robot: Robot, fake: FakeRobot) -> None:
+    fake.silent = True
+    time.sleep(0.05)
+    with pytest.raises(NoResponse, match="no heartbeat from node 1"):
+        robot.enable(timeout=0.2)
+
+
+# ---------------------------------------------------------------- timeouts
+def test_wait_heartbeat_times_out_without_robot(bus: can.BusABC) -> None:
+    with Robot(bus) as robot, pytest.raises(NoResponse, match=r"within 0\.1 s"):
+        robot.wait_heartbeat(0.1)
+
+
+def test_wait_for_times_out_naming_what(robot: Robot) -> None:
+    with pytest.raises(NoResponse, match="the moon"):
+        robot.wait_for(lambda r: False, 0.1, "the moon")
+
+
+def test_param_without_response_is_no_response(robot: Robot, fake: FakeRobot) -> None:
+    fake.param_silent = True
+    with pytest.raises(NoResponse, match="PARAM_RESPONSE"):
+        robot.param_get("speed_kp", timeout=0.1)
+    with pytest.raises(NoResponse):
+        robot.param_save(timeout=0.1)
+
+
+def test_drive_without_heartbeat_is_no_response(bus: can.BusABC) -> None:
+    with Robot(bus, response_timeout=0.1) as robot, pytest.raises(NoResponse):
+        robot.drive(0.1, 0.0, 0.1)
+
+
+def test_wait_after_bus_failure_is_a_bus_error(channel: str) -> None:
+    bus = can.Bus(interface="virtual", channel=channel)
+    robot = Robot(bus)
+    try:
+        bus.shutdown()  # the notifier's next recv fails
+        with pytest.raises(BusError, match="closed bus"):
+            robot.wait_heartbeat(1.0)
+    finally:
+        robot.close()
+
+
+def test_closed_robot_refuses_to_send(bus: can.BusABC) -> None:
+    robot = Robot(bus)
+    robot.close()
+    with pytest.raises(DdriveError, match="closed"):
+        robot.set_velocity(0.0, 0.0)
+
+
+def test_second_robot_on_one_bus_is_a_bus_error(robot: Robot, bus: can.BusABC) -> None:
+    with pytest.raises(BusError, match="Notifier"):
+        Robot(bus)
+
+
+# ---------------------------------------------------------------- parameters
+def test_param_get_scales_raw_to_physical(robot: Robot, fake: FakeRobot) -> None:
+    fake.params[1] = 51234
+    assert robot.param_get("wheel_radius") == pytest.approx(0.051234, abs=1e-12)
+    assert robot.param_get("speed_kp") == pytest.approx(PARAMS[8].default * 1e-3)
+    assert robot.param_get("encoder_cpr") == 1920
+
+
+def test_param_set_round_trip_with_scaling(robot: Robot, fake: FakeRobot) -> None:
+    assert robot.param_set("wheel_radius", 0.0512) == pytest.approx(0.0512)
+    assert fake.params[1] == 51200
+    assert robot.param_set("cmd_timeout", 0.5) == pytest.approx(0.5)
+    assert fake.params[11] == 500
+    assert robot.param_set("timeout_action", "COAST") == 1
+    assert fake.params[12] == 1
+    assert robot.param_get("timeout_action") == 1
+
+
+def test_param_list_reads_all_in_index_order(robot: Robot, fake: FakeRobot) -> None:
+    values = robot.param_list()
+    assert list(values) == [row.name for row in PARAMS]
+    for index, row in enumerate(PARAMS):
+        assert values[row.name] == pytest.approx(fake.params[index] * row.scale)
+
+
+def test_param_out_of_range_keeps_old_value(robot: Robot, fake: FakeRobot) -> None:
+    with pytest.raises(ParamError, match="out of range") as info:
+        robot.param_set("wheel_radius", 0.9)
+    assert info.value.status == "OUT_OF_RANGE"
+    assert info.value.value == pytest.approx(0.05)
+    assert fake.params[1] == 50000
+    assert fake.frames(0x08)  # the robot judged it, not the host
+
+
+@pytest.mark.parametrize(
+    ("status", "name"),
+    [
+        (UNKNOWN_INDEX, "UNKNOWN_INDEX"),
+        (OUT_OF_RANGE, "OUT_OF_RANGE"),
+        (READ_ONLY, "READ_ONLY"),
+        (NOT_IN_THIS_STATE, "NOT_IN_THIS_STATE"),
+        (NVM_ERROR, "NVM_ERROR"),
+    ],
+)
+def test_each_param_status_is_a_param_error(
+    robot: Robot, fake: FakeRobot, status: int, name: str
+) -> None:
+    fake.param_status = status
+    with pytest.raises(ParamError) as info:
+        robot.param_get("speed_ki")
+    assert info.value.status == name
+    assert info.value.name == "speed_ki"
+
+
+def test_param_read_only(robot: Robot) -> None:
+    with pytest.raises(ParamError, match="read-only") as info:
+        robot.param_set("firmware_version", 5)
+    assert info.value.status == "READ_ONLY"
+
+
+def test_param_idle_only_while_active(robot: Robot) -> None:
+    robot.enable()
+    with pytest.raises(ParamError, match="ddrive disable") as info:
+        robot.param_set("wheel_separation", 0.25)
+    assert info.value.status == "NOT_IN_THIS_STATE"
+    assert robot.param_set("max_linear_speed", 1.0) == pytest.approx(1.0)
+
+
+def test_param_save_nvm_error(robot: Robot, fake: FakeRobot) -> None:
+    robot.param_save()
+    fake.nvm_fail = True
+    with pytest.raises(ParamError, match="NVM") as info:
+        robot.param_save()
+    assert info.value.status == "NVM_ERROR"
+
+
+def test_param_defaults(robot: Robot, fake: FakeRobot) -> None:
+    robot.param_set("speed_kp", 1.5)
+    robot.param_defaults()
+    assert fake.params[8] == PARAMS[8].default
+
+
+def test_param_unknown_name_sends_nothing(robot: Robot, fake: FakeRobot) -> None:
+    with pytest.raises(ParamError, match="unknown parameter"):
+        robot.param_get("nope")
+    assert not fake.frames(0x08)
+
+
+def test_param_value_that_fits_no_int32(robot: Robot) -> None:
+    with pytest.raises(OutOfRange):
+        robot.param_set("wheel_radius", 1e9)
+
+
+# ---------------------------------------------------------------- motion
+def test_drive_streams_at_rate_then_stops(robot: Robot, fake: FakeRobot) -> None:
+    robot.enable()
+    robot.drive(0.2, 0.1, duration=0.4, rate_hz=50)
+    frames = velocity_frames(fake)
+    moving = [f for f in frames if f[1:] != (0.0, 0.0)]
+    assert len(moving) == 20
+    assert all(f[1:] == pytest.approx((0.2, 0.1)) for f in moving)
+    assert frames[-1][1:] == (0.0, 0.0)
+    # Frame k is never sent before t0 + k / rate: 19 periods at least (clock granularity aside).
+    assert moving[-1][0] - moving[0][0] >= 19 / 50 - 0.005
+    assert frames[-1][0] - moving[0][0] >= 0.4 - 0.005
+    robot.wait_for(lambda r: r.twist is not None and r.twist.linear == 0, 1.0, "stop")
+    assert fake.v == 0.0
+
+
+def test_drive_wheels_streams_and_stops(robot: Robot, fake: FakeRobot) -> None:
+    robot.enable()
+    robot.drive_wheels(2.0, -2.0, duration=0.1, rate_hz=100)
+    received = fake.wait_frames(CMD_WHEELS, lambda f: bool(f) and not any(f[-1].data))
+    frames = [struct.unpack("<ii", bytes(m.data)) for m in received]
+    assert frames[:-1] == [(2000, -2000)] * 10
+    assert frames[-1] == (0, 0)
+
+
+def test_drive_when_idle_is_a_state_error_and_sends_nothing(robot: Robot, fake: FakeRobot) -> None:
+    with pytest.raises(StateError, match="ddrive enable"):
+        robot.drive(0.1, 0.0, 0.2)
+    assert not fake.frames(CMD_VELOCITY)
+
+
+def test_drive_stops_when_robot_leaves_active(robot: Robot, fake: FakeRobot) -> None:
+    robot.enable()
+    fake.state, fake.faults = FAULT, 16
+    with pytest.raises(StateError, match="ENCODER_RIGHT"):
+        robot.drive(0.1, 0.0, 2.0)
+    assert velocity_frames(fake)[-1][1:] == (0.0, 0.0)
+
+
+def test_drive_out_of_range_is_out_of_range(robot: Robot) -> None:
+    robot.enable()
+    with pytest.raises(OutOfRange, match="linear"):
+        robot.drive(20.0, 0.0, 0.1)
+
+
+def test_set_velocity_moves_and_context_exit_stops(bus: can.BusABC, fake: FakeRobot) -> None:
+    with Robot(bus) as robot:
+        robot.enable()
+        robot.set_velocity(0.3, 0.0)
+        robot.wait_for(lambda r: r.twist is not None and r.twist.linear > 0.29, 1.0, "motion")
+    assert velocity_frames(fake)[-1][1:] == (0.0, 0.0)
+
+
+def test_context_exit_without_motion_sends_no_command(bus: can.BusABC, fake: FakeRobot) -> None:
+    with Robot(bus) as robot:
+        robot.wait_heartbeat()
+        robot.param_get("speed_kp")
+    assert not fake.frames(CMD_VELOCITY)
+
+
+def test_set_pose_resets_odometry(robot: Robot, fake: FakeRobot) -> None:
+    robot.set_pose(1.5, -2.25, 3 * math.pi / 2)  # wrapped to -pi/2
+    robot.wait_for(lambda r: r.pose is not None and r.pose.x == pytest.approx(1.5), 1.0)
+    assert robot.pose is not None
+    assert robot.pose.y == pytest.approx(-2.25)
+    assert robot.pose.theta == pytest.approx(-math.pi / 2, abs=1e-4)
