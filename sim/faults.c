@@ -8,12 +8,20 @@
 #include <string.h>
 
 const char faults_help[] =
-    "  --fault KIND@T[:ARG]   inject a fault at simulated time T s (repeatable):\n"
-    "      encoder-dead-left|right   the encoder counter freezes\n"
-    "      wheel-stall-left|right    the wheel locks\n"
-    "      motor-open-left|right     the motor circuit opens (no current)\n"
-    "      battery-sag:VOLTS         the battery drops to VOLTS\n"
-    "      can-rx-drop:PERCENT       PERCENT of received frames are lost\n";
+    "  --fault KIND@T[+DURATION][:ARG]\n"
+    "                     inject a fault at simulated time T s (repeatable, up to 16);\n"
+    "                     with +DURATION it is undone at T+DURATION s (the cause goes away)\n"
+    "      encoder-dead-left|right   the encoder counter register freezes\n"
+    "                                (firmware: ENCODER_LEFT|RIGHT once driven)\n"
+    "      wheel-stall-left|right    the wheel locks (firmware: ENCODER_LEFT|RIGHT)\n"
+    "      motor-open-left|right     the motor circuit opens, no current, no torque\n"
+    "                                (firmware: ENCODER_LEFT|RIGHT once driven)\n"
+    "      battery-sag:VOLTS         the battery drops to VOLTS (0..60); the end restores\n"
+    "                                the robot file's voltage_v (firmware: UNDERVOLTAGE\n"
+    "                                below 9.0 V, clearable from 9.5 V)\n"
+    "      can-rx-drop:PERCENT       PERCENT (0..100) of received frames never reach the\n"
+    "                                firmware (a repeatable pseudo-random choice)\n"
+    "      e.g. --fault wheel-stall-left@1.0+2.0   --fault battery-sag@3:8.5\n";
 
 void faults_init(faults_t *f)
 {
@@ -45,7 +53,7 @@ bool faults_add(faults_t *f, const char *spec, char *err, size_t err_len)
     }
     const char *at = strchr(spec, '@');
     if (!at) {
-        snprintf(err, err_len, "--fault %s: expected KIND@T[:ARG]", spec);
+        snprintf(err, err_len, "--fault %s: expected KIND@T[+DURATION][:ARG]", spec);
         return false;
     }
     size_t klen = (size_t)(at - spec);
@@ -63,6 +71,16 @@ bool faults_add(faults_t *f, const char *spec, char *err, size_t err_len)
     if (end == at + 1 || errno || !isfinite(t) || t < 0.0 || t > 1e9) {
         snprintf(err, err_len, "--fault %s: T must be a time in seconds >= 0", spec);
         return false;
+    }
+    double dur = -1.0; /* no end */
+    if (*end == '+') {
+        const char *d = end + 1;
+        errno = 0;
+        dur = strtod(d, &end);
+        if (end == d || errno || !isfinite(dur) || !(dur > 0.0) || dur > 1e9) {
+            snprintf(err, err_len, "--fault %s: DURATION must be a time in seconds > 0", spec);
+            return false;
+        }
     }
     double arg = 0.0;
     if (kinds[k].has_arg) {
@@ -91,13 +109,35 @@ bool faults_add(faults_t *f, const char *spec, char *err, size_t err_len)
     x->kind = kinds[k].kind;
     x->side = kinds[k].side < 0 ? HAL_SIDE_LEFT : (hal_side_t)kinds[k].side;
     x->at_us = (uint64_t)llround(t * 1e6);
+    x->end_us = dur > 0.0 ? x->at_us + (uint64_t)llround(dur * 1e6) : UINT64_MAX;
     x->arg = arg;
     x->applied = false;
+    x->ended = false;
     return true;
+}
+
+/* Undo the applied faults whose end is due at or before t_us (each once). */
+static void faults_end_due(faults_t *f, uint64_t t_us, plant_t *p, hal_t *h)
+{
+    for (size_t i = 0; i < f->count; i++) {
+        fault_t *x = &f->list[i];
+        if (!x->applied || x->ended || x->end_us > t_us)
+            continue;
+        x->ended = true;
+        switch (x->kind) {
+        case FAULT_ENCODER_DEAD: hal_sim_set_encoder_dead(h, x->side, false); break;
+        case FAULT_WHEEL_STALL: plant_set_wheel_locked(p, (int)x->side, false); break;
+        case FAULT_MOTOR_OPEN: plant_set_motor_open(p, (int)x->side, false); break;
+        case FAULT_BATTERY_SAG: plant_set_battery_voltage(p, p->robot.battery_voltage_v); break;
+        case FAULT_CAN_RX_DROP: f->rx_drop_percent = 0.0; break;
+        }
+    }
 }
 
 void faults_apply(faults_t *f, uint64_t t_us, plant_t *p, hal_t *h)
 {
+    /* ends first, so that a fault starting when another of its kind ends wins */
+    faults_end_due(f, t_us, p, h);
     for (size_t i = 0; i < f->count; i++) {
         fault_t *x = &f->list[i];
         if (x->applied || x->at_us > t_us)
@@ -111,6 +151,8 @@ void faults_apply(faults_t *f, uint64_t t_us, plant_t *p, hal_t *h)
         case FAULT_CAN_RX_DROP: f->rx_drop_percent = x->arg; break;
         }
     }
+    /* a fault whose start and end both fell due since the last call: undone now */
+    faults_end_due(f, t_us, p, h);
 }
 
 bool faults_drop_rx(faults_t *f)

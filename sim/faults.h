@@ -1,12 +1,20 @@
 /*
- * faults.h - fault injection for ddrive-sim: --fault KIND@T[:ARG], applied at
- * simulated time T (seconds), on the plant, the sensors or the bus.
+ * faults.h - fault injection for ddrive-sim: --fault KIND@T[+DURATION][:ARG],
+ * applied at simulated time T (seconds), on the plant, the sensors or the bus,
+ * and, with +DURATION, undone at T + DURATION (the cause goes away):
  *
  *   encoder-dead-left|right   the encoder's counter register freezes
- *   wheel-stall-left|right    the wheel is locked (phi' = 0)
+ *                             (end: it reads the plant's count again)
+ *   wheel-stall-left|right    the wheel is locked (phi' = 0)  (end: released)
  *   motor-open-left|right     the motor's circuit opens: no current flows
+ *                             (end: reconnected)
  *   battery-sag:VOLTS         the battery voltage drops to VOLTS
- *   can-rx-drop:PERCENT       that share of received frames never reaches the firmware
+ *                             (end: back to the robot file's voltage_v)
+ *   can-rx-drop:PERCENT       that share of received frames never reaches the
+ *                             firmware (end: no more drops)
+ *
+ * An end restores the nominal condition of that kind, whatever other faults of
+ * the same kind did in between (faults of one kind are not stacked).
  */
 #ifndef DDRIVE_SIM_FAULTS_H
 #define DDRIVE_SIM_FAULTS_H
@@ -32,8 +40,10 @@ typedef struct {
     fault_kind_t kind;
     hal_side_t side;     /* for the per-side kinds */
     uint64_t at_us;      /* simulated time it takes effect */
+    uint64_t end_us;     /* simulated time it is undone; UINT64_MAX = never */
     double arg;          /* volts or percent */
-    bool applied;
+    bool applied;        /* at_us has been reached */
+    bool ended;          /* end_us has been reached */
 } fault_t;
 
 typedef struct {
@@ -45,12 +55,18 @@ typedef struct {
 
 void faults_init(faults_t *f);
 
-/* Parse one --fault argument and add it. Returns false with a message naming
- * the argument in err. */
+/* Parse one --fault argument, KIND@T[+DURATION][:ARG] (T >= 0 s, DURATION > 0 s,
+ * both at most 1e9 s), and add it. Returns false with a message naming the
+ * argument in err. */
 __attribute__((warn_unused_result))
 bool faults_add(faults_t *f, const char *spec, char *err, size_t err_len);
 
-/* Apply the faults due at or before t_us (each once). */
+/* At simulated time t_us: undo the applied faults whose end is due at or before
+ * t_us, then apply the faults due at or before t_us, then undo those of them
+ * whose end is due too (each start and each end happens once, an end never
+ * before its start). Ends first: a fault of a kind starting when another of the
+ * same kind ends is in force afterwards. A battery-sag's end restores
+ * p->robot.battery_voltage_v. */
 void faults_apply(faults_t *f, uint64_t t_us, plant_t *p, hal_t *h);
 
 /* Should this received frame be dropped (can-rx-drop)? Deterministic sequence. */

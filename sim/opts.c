@@ -3,6 +3,8 @@
  */
 #include "opts.h"
 
+#include "faults.h"
+
 #include <errno.h>
 #include <getopt.h>
 #include <math.h>
@@ -24,6 +26,8 @@ enum {
     OPT_OPEN_LOOP,
     OPT_OUT,
     OPT_SAMPLE_PERIOD,
+    OPT_EPOCH_US,
+    OPT_TX_LOG,
 };
 
 static const struct option long_opts[] = {
@@ -40,6 +44,8 @@ static const struct option long_opts[] = {
     { "open-loop", required_argument, NULL, OPT_OPEN_LOOP },
     { "out", required_argument, NULL, OPT_OUT },
     { "sample-period", required_argument, NULL, OPT_SAMPLE_PERIOD },
+    { "epoch-us", required_argument, NULL, OPT_EPOCH_US },
+    { "tx-log", required_argument, NULL, OPT_TX_LOG },
     { "help", no_argument, NULL, OPT_HELP },
     { NULL, 0, NULL, 0 },
 };
@@ -49,7 +55,8 @@ void sim_opts_usage(FILE *f)
     fputs("usage:\n"
           "  ddrive-sim [--channel vcan0] [--node 1] [--robot robots/default.ini] [--nvm FILE]\n"
           "             [--speed 1.0] [--duration SECONDS] [--truth] [--log FILE.csv]\n"
-          "             [--replay FILE.log] [--fault KIND@T[:ARG]]...\n"
+          "             [--replay FILE.log] [--fault KIND@T[+DURATION][:ARG]]...\n"
+          "             [--epoch-us N] [--tx-log FILE.log]\n"
           "  ddrive-sim --open-loop VOLTAGES.csv --out STATE.csv [--robot FILE] [--sample-period 0.001]\n"
           "\n"
           "closed loop: the firmware and the plant, talking CAN on --channel\n"
@@ -63,8 +70,17 @@ void sim_opts_usage(FILE *f)
           "  --truth            send the plant's true pose as SIM_TRUTH\n"
           "  --log FILE.csv     write a CSV row of plant and firmware state every odometry period\n"
           "  --replay FILE.log  feed a candump-format log to the firmware at its timestamps\n"
-          "  --fault KIND@T[:ARG]  inject a fault at simulated time T s (repeatable, up to 16)\n"
-          "open loop: the plant alone, from rest at the origin\n"
+          "  --epoch-us N       the firmware's free-running 32-bit microsecond time base\n"
+          "                     reads N at simulated time 0 (default 0), so that a short\n"
+          "                     run crosses its 2^32 us wrap; the plant's time, --log and\n"
+          "                     --tx-log still start at 0. Test support.\n"
+          "  --tx-log FILE.log  write every frame the firmware and the simulator send\n"
+          "                     (also with no bus) in candump -L format, stamped with\n"
+          "                     the simulated time of the step that sent it and the\n"
+          "                     --channel name. Test support: periods checked without a bus.\n",
+          f);
+    fputs(faults_help, f);
+    fputs("open loop: the plant alone, from rest at the origin\n"
           "  --open-loop FILE   input CSV t,left_voltage,right_voltage (piecewise constant)\n"
           "  --out FILE         output CSV t,x,y,theta,v,omega,left_speed,right_speed,\n"
           "                     left_current,right_current (SI units)\n"
@@ -96,7 +112,8 @@ static bool parse_double(const char *s, double *out)
     return true;
 }
 
-/* KIND@T[:ARG]: a non-empty kind, then a number T >= 0. */
+/* KIND@T[+DURATION][:ARG]: a non-empty kind, then a number T >= 0, then
+ * optionally '+' and a number DURATION > 0. faults_add() checks the rest. */
 static bool fault_shape_ok(const char *s)
 {
     const char *at = strchr(s, '@');
@@ -109,7 +126,20 @@ static bool fault_shape_ok(const char *s)
         return false;
     memcpy(t, at + 1, len);
     t[len] = '\0';
-    double v;
+    /* the '+' of DURATION: the first one after a digit or '.' that is not an
+     * exponent's sign (so "1e+2+3" is T = 100, DURATION = 3) */
+    char *plus = NULL;
+    for (char *q = t + 1; *q != '\0'; q++)
+        if (*q == '+' && q[-1] != 'e' && q[-1] != 'E') {
+            plus = q;
+            break;
+        }
+    double v, d = 1.0;
+    if (plus != NULL) {
+        *plus = '\0';
+        if (!parse_double(plus + 1, &d) || !(d > 0.0))
+            return false;
+    }
     return parse_double(t, &v) && v >= 0.0 && (colon == NULL || colon[1] != '\0');
 }
 
@@ -183,11 +213,28 @@ bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_
             break;
         case OPT_FAULT:
             if (!fault_shape_ok(arg))
-                return fail(err, err_len, "fault", "expected KIND@T[:ARG] with T >= 0 seconds", arg);
+                return fail(err, err_len, "fault",
+                            "expected KIND@T[+DURATION][:ARG] with T >= 0 and DURATION > 0 seconds", arg);
             if (o->fault_count >= SIM_OPTS_MAX_FAULTS)
                 return fail(err, err_len, "fault", "at most 16 faults", arg);
             o->faults[o->fault_count++] = arg;
             closed_only = closed_only ? closed_only : "fault";
+            break;
+        case OPT_EPOCH_US: {
+            char *end = NULL;
+            errno = 0;
+            int base = arg[0] == '0' && (arg[1] == 'x' || arg[1] == 'X') ? 16 : 10; /* no octal */
+            unsigned long long n = strtoull(arg, &end, base);
+            if (end == arg || *end != '\0' || errno != 0 || strchr(arg, '-') != NULL ||
+                n > UINT32_MAX)
+                return fail(err, err_len, "epoch-us", "must be an integer in 0..4294967295", arg);
+            o->epoch_us = (uint32_t)n;
+            closed_only = closed_only ? closed_only : "epoch-us";
+            break;
+        }
+        case OPT_TX_LOG:
+            o->tx_log_path = arg;
+            closed_only = closed_only ? closed_only : "tx-log";
             break;
         case OPT_OPEN_LOOP:
             o->open_loop_in = arg;

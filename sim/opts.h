@@ -6,6 +6,7 @@
 
 #include <stdbool.h>
 #include <stddef.h>
+#include <stdint.h>
 #include <stdio.h>
 
 #define SIM_OPTS_MAX_FAULTS 16
@@ -22,8 +23,12 @@ typedef struct {
     bool truth;                  /* --truth: send SIM_TRUTH */
     const char *log_path;        /* --log FILE.csv; NULL = none */
     const char *replay_path;     /* --replay FILE.log; NULL = none */
-    const char *faults[SIM_OPTS_MAX_FAULTS]; /* --fault KIND@T[:ARG], raw, in order */
+    const char *faults[SIM_OPTS_MAX_FAULTS]; /* --fault KIND@T[+DURATION][:ARG], raw, in order */
     int fault_count;
+    uint32_t epoch_us;           /* --epoch-us: the firmware's 32-bit us time base at
+                                    simulated time 0 (the plant starts at 0), default 0 */
+    const char *tx_log_path;     /* --tx-log FILE: every frame sent, candump -L format,
+                                    simulated timestamps; NULL = none */
     const char *open_loop_in;    /* --open-loop VOLTAGES.csv; NULL = closed loop */
     const char *open_loop_out;   /* --out STATE.csv (open loop only) */
     double sample_period_s;      /* --sample-period > 0 s, default 0.001 (open loop only) */
@@ -33,7 +38,8 @@ typedef struct {
 /* Parse argv into *o (defaults first). Strings point into argv. Returns true on
  * success; on a bad argument returns false with a message naming the option in
  * err (e.g. "--node: must be an integer in 1..62, got '70'"). Checks: numbers
- * and ranges, --fault shape (KIND@T[:ARG], T >= 0, at most 16), --open-loop
+ * and ranges, --fault shape (KIND@T[+DURATION][:ARG], T >= 0, DURATION > 0, at
+ * most 16), --epoch-us an integer 0..2^32-1 (decimal or 0x hex), --open-loop
  * needs --out (and the reverse), closed-loop options are refused with
  * --open-loop and --sample-period without it, no positional arguments. */
 __attribute__((warn_unused_result))

@@ -8,13 +8,17 @@
  *   offset  size  field
  *   0       1     flags: bits 0-2 store size (0..5: FAKE_HAL_NVM_SIZE, 6:
  *                 NVM_SIZE_MIN, 7: NVM_SIZE_MIN - 1, too small); bit 3: the
- *                 first load runs with every NVM read failing; bits 4-7: k,
- *                 the index an invalid save puts out of range
+ *                 first load runs with every NVM read failing; bit 4 (5):
+ *                 before anything else, slot A's (B's) CRC field is set to the
+ *                 CRC-32 of its bytes, so that mutated values and headers
+ *                 reach the checks behind the CRC
  *   1       1     tear: < NVM_SLOT_SIZE: a save torn after that many bytes
  *                 (power lost) precedes the complete save; else none
- *   2       64    the set to save: PARAM_COUNT int32, each folded into its
+ *   2       1     k (mod PARAM_COUNT): the index an invalid save puts out of
+ *                 range
+ *   3       64    the set to save: PARAM_COUNT int32, each folded into its
  *                 table range (min + u mod (max - min + 1))
- *   66      ...   the store's contents, up to FAKE_HAL_NVM_SIZE bytes
+ *   67      ...   the store's contents, up to FAKE_HAL_NVM_SIZE bytes
  *
  * Invariants (abort() on a violation, after a line on stderr saying which):
  *   - nvm_load returns NVM_OK or NVM_DEFAULTS, never anything else; every
@@ -49,7 +53,8 @@
 
 #define IN_FLAGS 0u
 #define IN_TEAR 1u
-#define IN_SET 2u
+#define IN_BAD_INDEX 2u
+#define IN_SET 3u
 #define IN_STORE (IN_SET + 4u * (uint32_t)PARAM_COUNT)
 
 /* 1: a torn save must load the old or the new set, even when the stale bytes
@@ -246,6 +251,15 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         memcpy(hal.nvm, &data[IN_STORE], n < FAKE_HAL_NVM_SIZE ? n : FAKE_HAL_NVM_SIZE);
     }
     const bool small = hal.nvm_size < NVM_SIZE_MIN;
+    for (uint32_t slot = 0; slot < 2u; slot++) {
+        if (flags & (0x10u << slot)) {
+            uint8_t *img = &hal.nvm[slot == 0u ? NVM_SLOT_A_ADDR : NVM_SLOT_B_ADDR];
+            uint32_t crc = ref_crc32(img, NVM_SLOT_SIZE - 4u);
+            for (uint32_t k = 0; k < 4u; k++) {
+                img[NVM_SLOT_SIZE - 4u + k] = (uint8_t)(crc >> (8u * k));
+            }
+        }
+    }
 
     /* 1. loads of whatever the store holds */
     if (flags & 8u) {
@@ -272,7 +286,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     /* 2. an invalid set: rejected, nothing written */
     {
         params_t bad = q;
-        uint32_t k = flags >> 4;
+        uint32_t k = in_byte(data, size, IN_BAD_INDEX) % (uint32_t)PARAM_COUNT;
         const param_desc_t *d = params_desc(k);
         bad.raw[k] = d->max_raw < INT32_MAX ? d->max_raw + 1 : d->min_raw - 1;
         uint32_t writes = hal.nvm_write_calls;

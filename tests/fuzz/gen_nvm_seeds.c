@@ -56,19 +56,21 @@ static void make_set(set_kind_t kind, params_t *p)
     }
 }
 
-/* Write one fuzz_nvm input: flags, tear, the set q (unfolded: q - min), the store. */
+/* Write one fuzz_nvm input: flags, tear, the index of the invalid save, the
+ * set q (unfolded: q - min), the store. */
 static void emit(const char *name, uint8_t flags, uint8_t tear, const params_t *q, const hal_t *hal)
 {
-    uint8_t buf[2 + 4 * PARAM_COUNT + STORE_BYTES];
+    uint8_t buf[3 + 4 * PARAM_COUNT + STORE_BYTES];
     char path[4096];
 
     buf[0] = flags;
     buf[1] = tear;
+    buf[2] = (uint8_t)(seeds_written % (unsigned)PARAM_COUNT);
     for (uint32_t i = 0; i < (uint32_t)PARAM_COUNT; i++) {
         uint32_t u = (uint32_t)((int64_t)q->raw[i] - (int64_t)params_desc(i)->min_raw);
-        wr32(&buf[2 + 4 * i], u);
+        wr32(&buf[3 + 4 * i], u);
     }
-    memcpy(&buf[2 + 4 * PARAM_COUNT], hal->nvm, STORE_BYTES);
+    memcpy(&buf[3 + 4 * PARAM_COUNT], hal->nvm, STORE_BYTES);
     snprintf(path, sizeof path, "%s/nvm-%s", out_dir, name);
     FILE *f = fopen(path, "wb");
     if (f == NULL || fwrite(buf, 1, sizeof buf, f) != sizeof buf || fclose(f) != 0) {
@@ -123,31 +125,31 @@ int main(int argc, char **argv)
     emit("erased-toosmall", 7u, NO_TEAR, &dflt, &hal);
 
     save(&hal, SET_DEFAULTS); /* slot A, seq 1 */
-    emit("a1", 0, NO_TEAR, &pmix, &hal);
+    emit("a1", 0x30u, NO_TEAR, &pmix, &hal);
     emit("a1-torn0", 0x10u, 0, &pmax, &hal);
     emit("a1-torn12", 0x20u, 12, &pmin, &hal);
-    emit("a1-torn79", 0xF0u, NVM_SLOT_SIZE - 1u, &pmix, &hal);
+    emit("a1-torn79", 0x30u, NVM_SLOT_SIZE - 1u, &pmix, &hal);
 
     save(&hal, SET_MAX); /* slot B, seq 2 */
-    emit("a1-b2", 0, NO_TEAR, &pmin, &hal);
+    emit("a1-b2", 0x30u, NO_TEAR, &pmin, &hal);
     emit("a1-b2-torn40", 0x30u, 40, &dflt, &hal);
     save(&hal, SET_MIN); /* slot A, seq 3 */
-    emit("a3-b2", 0, NO_TEAR, &pmax, &hal);
-    emit("a3-b2-sizemin", 6u, NO_TEAR, &pmix, &hal);
+    emit("a3-b2", 0x30u, NO_TEAR, &pmax, &hal);
+    emit("a3-b2-sizemin", 0x36u, NO_TEAR, &pmix, &hal);
 
     /* sequence numbers around the wraps */
     restamp(&hal, NVM_SLOT_A_ADDR, 0u, -1, 0);
     restamp(&hal, NVM_SLOT_B_ADDR, 0xFFFFFFFFu, -1, 0);
-    emit("a0-bmax", 0, NO_TEAR, &pmix, &hal);
+    emit("a0-bmax", 0x30u, NO_TEAR, &pmix, &hal);
     restamp(&hal, NVM_SLOT_A_ADDR, 0x80000000u, -1, 0);
     restamp(&hal, NVM_SLOT_B_ADDR, 0u, -1, 0);
     emit("a2p31-b0", 0, 5, &dflt, &hal);
     restamp(&hal, NVM_SLOT_A_ADDR, 0x7FFFFFFFu, -1, 0);
-    emit("a2p31m1-b0", 0, NO_TEAR, &pmax, &hal);
+    emit("a2p31m1-b0", 0x30u, NO_TEAR, &pmax, &hal);
 
     /* good CRC over an out-of-range value, and over a foreign firmware_version */
     restamp(&hal, NVM_SLOT_B_ADDR, 0x80000000u, PARAM_NODE_ID, 0);
-    emit("a-bbadvalue", 0, NO_TEAR, &pmin, &hal);
+    emit("a-bbadvalue", 0x20u, NO_TEAR, &pmin, &hal);
     restamp(&hal, NVM_SLOT_B_ADDR, 0x80000000u, PARAM_NODE_ID, 1);
     restamp(&hal, NVM_SLOT_B_ADDR, 0x80000000u, PARAM_FIRMWARE_VERSION, -1);
     emit("a-bforeignversion", 0, NO_TEAR, &dflt, &hal);

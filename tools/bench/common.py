@@ -1,0 +1,157 @@
+"""Shared helpers for the SPEC §6 benchmark scripts (tools/bench/fig*.py).
+
+Each figure script has `measure(ctx) -> list[Row]` and can also be run on its
+own (`python tools/bench/figN_*.py`); tools/bench/run.py runs them all and
+writes docs/benchmarks.md. Frames for `--replay` logs are built here with
+cantools from proto/ddrive.dbc, so no id, scale or layout is written twice.
+"""
+from __future__ import annotations
+
+import csv
+import os
+import statistics
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cantools
+
+ROOT = Path(__file__).resolve().parents[2]
+SIM = ROOT / "build" / "rel" / "ddrive-sim"
+DBC = ROOT / "proto" / "ddrive.dbc"
+DB = cantools.database.load_file(str(DBC))
+MSG = {m.name: m for m in DB.messages}
+CHANNEL = os.environ.get("DDRIVE_CHANNEL", "vcan0")
+T0 = 1700000000.0  # arbitrary epoch for candump logs (replay times are relative to the first frame)
+
+
+@dataclass
+class Row:
+    """One line of the benchmark table."""
+
+    figure: str
+    value: str
+    target: str
+    ok: bool | None  # None: informational, no target applies
+    how: str
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def verdict(self) -> str:
+        return "info" if self.ok is None else ("pass" if self.ok else "MISS")
+
+
+@dataclass
+class Ctx:
+    """Where a run keeps its scratch files and what it can use."""
+
+    work: Path
+    quick: bool = False  # fewer repetitions (for trying a script by hand)
+
+    def path(self, name: str) -> Path:
+        return self.work / name
+
+
+def msg_id(name: str, node: int = 1) -> int:
+    return (node << 5) | (MSG[name].frame_id & 0x1F)
+
+
+def encode(name: str, **signals: Any) -> bytes:
+    m = MSG[name]
+    return m.encode(signals) if m.signals else b""
+
+
+def param_index(name: str) -> int:
+    choices = MSG["PARAM_REQUEST"].get_signal_by_name("index").choices
+    return next(k for k, v in choices.items() if str(v) == name)
+
+
+def param_write(name: str, value: float) -> tuple[int, bytes]:
+    """(id, data) of a PARAM_REQUEST WRITE of `name` = value (physical units)."""
+    data = MSG["PARAM_REQUEST"].encode({"op": 1, "index": param_index(name), f"value_{name}": value})
+    return msg_id("PARAM_REQUEST"), data
+
+
+class CandumpLog:
+    """A candump -L format log built in simulated time (seconds from 0)."""
+
+    def __init__(self) -> None:
+        self.lines: list[tuple[float, str]] = []
+
+    def add(self, t_s: float, name: str, **signals: Any) -> None:
+        self.add_raw(t_s, msg_id(name), encode(name, **signals))
+
+    def add_raw(self, t_s: float, frame_id: int, data: bytes) -> None:
+        self.lines.append((t_s, f"{frame_id:03X}#{data.hex().upper()}"))
+
+    def write(self, path: Path) -> Path:
+        # stable sort: frames at the same time keep the order they were added in
+        rows = sorted(self.lines, key=lambda x: x[0])
+        # integer microseconds, so the times are exact
+        path.write_text("".join(
+            f"({int(T0) + int(round(t * 1e6)) // 1000000}.{int(round(t * 1e6)) % 1000000:06d}) vcan0 {f}\n"
+            for t, f in rows))
+        return path
+
+
+def run(argv: list[Any], timeout: float = 120, check: bool = True, **kw: Any) -> subprocess.CompletedProcess:
+    argv = [str(a) for a in argv]
+    r = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=timeout, **kw)
+    if check and r.returncode != 0:
+        raise RuntimeError(f"{' '.join(argv)}: exit {r.returncode}\n{r.stdout}\n{r.stderr}")
+    return r
+
+
+def timed_run(argv: list[Any], timeout: float = 120) -> float:
+    """Wall-clock seconds of one run (process start to exit)."""
+    argv = [str(a) for a in argv]
+    t = time.perf_counter()
+    r = subprocess.run(argv, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                       timeout=timeout)
+    dt = time.perf_counter() - t
+    if r.returncode != 0:
+        raise RuntimeError(f"{' '.join(argv)}: exit {r.returncode}: {r.stderr}")
+    return dt
+
+
+def read_csv(path: Path) -> dict[str, list[float]]:
+    """The --log CSV as columns of floats."""
+    with open(path, newline="") as f:
+        rd = csv.reader(f)
+        header = next(rd)
+        cols: list[list[float]] = [[] for _ in header]
+        for row in rd:
+            for c, v in zip(cols, row):
+                c.append(float(v))
+    return dict(zip(header, cols))
+
+
+def median(xs: list[float]) -> float:
+    return statistics.median(xs)
+
+
+def percentile(xs: list[float], p: float) -> float:
+    """Nearest-rank percentile (p in 0..100) of xs."""
+    s = sorted(xs)
+    k = max(0, min(len(s) - 1, int(-(-p * len(s) // 100)) - 1))
+    return s[k]
+
+
+def rel(p: Path) -> str:
+    try:
+        return str(p.relative_to(ROOT))
+    except ValueError:
+        return str(p)
+
+
+def main_for(measure: Any) -> None:
+    """Run one figure script on its own: print its rows."""
+    import tempfile
+
+    quick = "--quick" in sys.argv
+    with tempfile.TemporaryDirectory(prefix="ddrive-bench-") as d:
+        for r in measure(Ctx(Path(d), quick=quick)):
+            print(f"{r.figure}: {r.value}  (target {r.target}) {r.verdict}\n    {r.how}")

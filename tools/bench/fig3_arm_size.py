@@ -1,0 +1,55 @@
+"""SPEC §6 figure 3: firmware size for Cortex-M4 (thumb, -Os) and Cortex-M0+, and no
+floating-point helper symbols in either.
+
+Builds the two ELFs the Makefile's `firmware-arm` target builds (the same make rules,
+without its bootstrap step) and reads `arm-none-eabi-size -B` (Berkeley: text = every
+allocated read-only section, i.e. vectors + code + rodata; data; bss) and
+`arm-none-eabi-nm` for the run-time ABI's and libgcc's float helpers (the pattern of
+tools/check-firmware). SPEC §6's 16 KiB / 2 KiB budget is for the M4; the M0+ sizes
+are reported against the same numbers for comparison. Deterministic: one build.
+"""
+from __future__ import annotations
+
+import re
+
+from common import Ctx, Row, main_for, run
+
+ELF = {"M4": "build/arm-m4/ddrive-fw.elf", "M0+": "build/arm-m0p/ddrive-fw.elf"}
+TEXT_BUDGET, RAM_BUDGET = 16384, 2048
+FLOAT_SYMS = re.compile(r"^(__aeabi_(f|d|cf|cd)[a-z0-9_]*|__aeabi_[a-z0-9]*2[fd]|__[a-z]+(sf|df)[a-z0-9]*)$")
+
+
+def sizes(elf: str) -> tuple[int, int, int]:
+    out = run(["arm-none-eabi-size", "-B", elf]).stdout.splitlines()
+    text, data, bss = (int(x) for x in out[1].split()[:3])
+    return text, data, bss
+
+
+def float_helpers(elf: str) -> list[str]:
+    names = {line.split()[-1] for line in run(["arm-none-eabi-nm", elf]).stdout.splitlines() if line.strip()}
+    return sorted(n for n in names if FLOAT_SYMS.match(n))
+
+
+def measure(ctx: Ctx) -> list[Row]:
+    run(["make", "--no-print-directory", *ELF.values()], timeout=600)
+    rows = []
+    for core, elf in ELF.items():
+        text, data, bss = sizes(elf)
+        fl = float_helpers(elf)
+        enforced = core == "M4"
+        how = (f"`make {elf}` (-mcpu=cortex-{'m4' if core == 'M4' else 'm0plus'} -mthumb -Os, --gc-sections), "
+               f"`arm-none-eabi-size -B`: text {text} data {data} bss {bss}")
+        rows.append(Row(f"3 Cortex-{core} text+rodata", f"{text:,} B ({text / 1024:.2f} KiB)",
+                        "<= 16 KiB" if enforced else "(16 KiB budget is the M4's; for comparison)",
+                        text <= TEXT_BUDGET if enforced else None, how))
+        rows.append(Row(f"3 Cortex-{core} data+bss", f"{data + bss:,} B",
+                        "<= 2 KiB" if enforced else "(2 KiB budget is the M4's; for comparison)",
+                        data + bss <= RAM_BUDGET if enforced else None, how))
+        rows.append(Row(f"3 Cortex-{core} floating-point helpers", ", ".join(fl) if fl else "none",
+                        "none", not fl,
+                        f"`arm-none-eabi-nm {elf}` against __aeabi_f*/d*/cf*/cd*/*2f/*2d and __*sf*/__*df*"))
+    return rows
+
+
+if __name__ == "__main__":
+    main_for(measure)

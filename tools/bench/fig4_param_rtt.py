@@ -1,0 +1,146 @@
+"""SPEC §6 figure 4: PARAM_REQUEST READ round trip over vcan0 at --speed 1.
+
+`ddrive-sim --channel vcan0 --speed 1` (real time); a python-can SocketCAN bus
+(kernel filters: this node's PARAM_REQUEST and PARAM_RESPONSE; our own requests come
+back through receive_own_messages with their kernel timestamps) sends READ requests
+one at a time, cycling through the 16 indices, and waits for the PARAM_RESPONSE with
+the matching op and index (decoded with cantools). Round trip = time.perf_counter()
+before bus.send() to after the matching bus.recv(). Per batch: 20 warm-up requests,
+then 1000 counted; p50 / p99 are nearest-rank percentiles. Three batches; the
+figure is the median batch's p50 and p99 (all three are listed). An unanswered
+request (100 ms) counts as lost, and as 100 ms.
+
+Two things say where the time goes, measured in the same run:
+  - the simulator's share: kernel timestamp of the request (its echo to us) to the
+    kernel timestamp of the response;
+  - a baseline: the same client against build/rel/canecho (a C program that echoes
+    each frame at once with id + 1: PARAM_REQUEST 0x028 comes back as 0x029, same
+    data, so the client's matching is unchanged). That is the bus + OS + client
+    floor of this machine, without the simulator's 1 ms step.
+"""
+from __future__ import annotations
+
+import subprocess
+import time
+
+import can
+
+from common import CHANNEL, MSG, ROOT, SIM, Ctx, Row, main_for, median, msg_id, percentile
+from sim_proc import SimProc
+
+COUNT = 1000
+BATCHES = 3
+WARMUP = 20
+TIMEOUT_S = 0.1
+ECHO = ROOT / "build" / "rel" / "canecho"
+
+
+def open_bus() -> can.BusABC:
+    return can.Bus(interface="socketcan", channel=CHANNEL, receive_own_messages=True,
+                   can_filters=[{"can_id": msg_id("PARAM_RESPONSE"), "can_mask": 0x7FF, "extended": False},
+                                {"can_id": msg_id("PARAM_REQUEST"), "can_mask": 0x7FF, "extended": False}])
+
+
+def batch(bus: can.BusABC, n: int) -> tuple[list[float], list[float], int]:
+    """(round trips, simulator shares, lost) of WARMUP + n requests (the warm-up not returned)."""
+    req, resp = MSG["PARAM_REQUEST"], MSG["PARAM_RESPONSE"]
+    qid = msg_id("PARAM_REQUEST")
+    choices = req.get_signal_by_name("index").choices
+    # READ carries no value: 0 (strict=False, as some indices' ranges exclude 0)
+    datas = [req.encode({"op": 0, "index": i, f"value_{choices[i]}": 0}, strict=False) for i in range(16)]
+    rtts: list[float] = []
+    share: list[float] = []
+    lost = 0
+    for k in range(WARMUP + n):
+        idx = k % 16
+        while bus.recv(timeout=0) is not None:
+            pass
+        m = can.Message(arbitration_id=qid, data=datas[idx], is_extended_id=False)
+        t0 = time.perf_counter()
+        bus.send(m)
+        got = None
+        echo_ts = None
+        while True:
+            left = t0 + TIMEOUT_S - time.perf_counter()
+            if left <= 0:
+                break
+            r = bus.recv(timeout=left)
+            if r is None:
+                continue
+            if r.arbitration_id == qid:
+                echo_ts = r.timestamp
+                continue
+            d = resp.decode(bytes(r.data), decode_choices=False)
+            if d["op"] == 0 and d["index"] == idx:
+                got = time.perf_counter() - t0
+                if echo_ts is not None and k >= WARMUP:
+                    share.append(r.timestamp - echo_ts)
+                break
+        if k >= WARMUP:
+            if got is None:
+                lost += 1
+            rtts.append(TIMEOUT_S if got is None else got)
+    return rtts, share, lost
+
+
+def baseline(n: int) -> tuple[list[float], list[float], int] | None:
+    if not ECHO.exists():
+        return None
+    p = subprocess.Popen([str(ECHO), "-t", "5", CHANNEL], cwd=ROOT, stdout=subprocess.PIPE,
+                         stderr=subprocess.DEVNULL, text=True)
+    try:
+        assert p.stdout is not None
+        if "ready" not in p.stdout.readline():
+            return None
+        bus = open_bus()
+        try:
+            return batch(bus, n)
+        finally:
+            bus.shutdown()
+    finally:
+        p.terminate()
+        p.wait(5)
+
+
+def ms(x: float) -> str:
+    return f"{x * 1e3:.2f}"
+
+
+def measure(ctx: Ctx) -> list[Row]:
+    n = 200 if ctx.quick else COUNT
+    base = baseline(n)
+    results = []
+    with SimProc([SIM, "--channel", CHANNEL, "--speed", "1"]) as sim:
+        bus = open_bus()
+        try:
+            sim.wait_alive()
+            for _ in range(BATCHES):
+                results.append(batch(bus, n))
+        finally:
+            bus.shutdown()
+    p50s = [percentile(r[0], 50) for r in results]
+    p99s = [percentile(r[0], 99) for r in results]
+    p50, p99 = median(p50s), median(p99s)
+    share = [x for r in results for x in r[1]]
+    allr = [x for r in results for x in r[0]]
+    lost = sum(r[2] for r in results)
+    base_s = "baseline against canecho: n/a"
+    if base:
+        base_s = (f"baseline, the same client against build/rel/canecho (no simulator): p50 {ms(percentile(base[0], 50))} "
+                  f"ms, p99 {ms(percentile(base[0], 99))} ms, max {ms(max(base[0]))} ms")
+    how = (f"`ddrive-sim --channel vcan0 --speed 1`; python-can socketcan + cantools client, {BATCHES} batches of "
+           f"{n} READs (each after {WARMUP} warm-up), one at a time, perf_counter send→matching PARAM_RESPONSE; "
+           f"median of the batches' nearest-rank percentiles; p50 per batch {', '.join(ms(x) for x in p50s)} ms; "
+           f"all {len(allr)}: min {ms(min(allr))}, p90 {ms(percentile(allr, 90))}, max {ms(max(allr))} ms, lost {lost}; "
+           f"the simulator's share (kernel timestamps request→response): p50 {ms(percentile(share, 50))} ms, "
+           f"p99 {ms(percentile(share, 99))} ms; {base_s}")
+    return [
+        Row("4 param READ round trip over vcan0, --speed 1: p50", f"{ms(p50)} ms", "<= 2 ms", p50 <= 0.002, how,
+            {"p50s": p50s, "p99s": p99s}),
+        Row("4 ... p99", f"{ms(p99)} ms", "<= 5 ms", p99 <= 0.005,
+            f"p99 per batch {', '.join(ms(x) for x in p99s)} ms; same requests"),
+    ]
+
+
+if __name__ == "__main__":
+    main_for(measure)
