@@ -20,6 +20,10 @@
 /* Wheel speed estimator bandwidth (rad/s): tuned with wheel_ctl. */
 #define FW_SPEED_EST_BW_RAD_S SPEED_EST_DEFAULT_BANDWIDTH_RAD_S
 
+/* Below this wheel speed a wheel commanded to rest is released to 0 V:
+ * 0.5 rad/s is 25 mm/s at the default rim, a few counts per 10 ms. */
+#define FW_STANDSTILL_RAD_S FX_Q16(1, 2)
+
 /* Frames decoded per step at most: a full queue; the rest wait a step. */
 #define FW_RX_PER_STEP CANQ_CAPACITY
 
@@ -299,10 +303,22 @@ void fw_step(fw_t *fw, uint32_t now_us)
             fw->command = diffdrive_limit(&fw->dd_cfg, fw->target, fw->command, dt_us);
             diffdrive_wheels_t wt = diffdrive_to_wheels(&fw->dd_cfg, fw->command);
             const q16_t target[HAL_SIDE_COUNT] = { wt.left_rad_s, wt.right_rad_s };
+            bool at_rest = fw->target.v_m_s == 0 && fw->target.w_rad_s == 0 &&
+                           fw->command.v_m_s == 0 && fw->command.w_rad_s == 0;
             for (int s = 0; s < HAL_SIDE_COUNT; s++) {
-                int16_t duty = wheel_ctl_step(&fw->wheel[s], &fw->wheel_cfg, target[s],
-                                              fw->speed[s].speed_rad_s, fw->current_ma[s],
-                                              fw->battery_mv, dt_us);
+                q16_t speed = fw->speed[s].speed_rad_s;
+                if (at_rest && speed < FW_STANDSTILL_RAD_S && speed > -FW_STANDSTILL_RAD_S) {
+                    /* Standstill: the robot is commanded to rest and this wheel has
+                     * (nearly) stopped. Hand it to 0 V, which brakes it through its
+                     * back-EMF, instead of letting the PI hunt on single encoder
+                     * counts (a count is 3.3 mrad; the estimator turns it into a
+                     * speed spike that kp makes a volt-sized kick). */
+                    wheel_ctl_reset(&fw->wheel[s]);
+                    hal_pwm_set(fw->hal, (hal_side_t)s, 0);
+                    continue;
+                }
+                int16_t duty = wheel_ctl_step(&fw->wheel[s], &fw->wheel_cfg, target[s], speed,
+                                              fw->current_ma[s], fw->battery_mv, dt_us);
                 hal_pwm_set(fw->hal, (hal_side_t)s, duty);
             }
         }

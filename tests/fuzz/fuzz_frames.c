@@ -45,8 +45,11 @@
  *     and a robot->host message, with exactly the DLC its DBC entry gives;
  *   - HEARTBEAT: state, faults and warnings are those of fw_get_status after
  *     the step (RX_OVERRUN aside: the heartbeat clears it); the counter is
- *     the previous heartbeat's + 1 (mod 256), except across a restart or a
- *     step with the transmit mailboxes full (a heartbeat may have been lost).
+ *     the previous heartbeat's + 1 (mod 256); RX_OVERRUN is set exactly when
+ *     the receive queue dropped a frame (more than CANQ_CAPACITY between two
+ *     steps) since the previous heartbeat. Both counter and RX_OVERRUN are
+ *     checked except across a restart or a step with the transmit mailboxes
+ *     full (a heartbeat may have been lost there).
  */
 #include <stdbool.h>
 #include <stddef.h>
@@ -114,6 +117,7 @@ static struct {
     bool hb_seen;                /* a heartbeat since the last (re)start */
     uint8_t hb_counter;          /* its counter */
     bool hb_gap_ok;              /* a heartbeat may have been lost since then */
+    bool dropped;                /* the receive queue dropped a frame since the last heartbeat */
 } fz;
 
 static void check_status(void)
@@ -171,6 +175,12 @@ static void check_status(void)
                 CHECK(hb.counter == (uint8_t)(fz.hb_counter + 1u),
                       "heartbeat counter %u after %u", hb.counter, fz.hb_counter);
             }
+            if (!fz.hb_gap_ok) {
+                CHECK(((hb.warnings & WARN_RX_OVERRUN) != 0u) == fz.dropped,
+                      "heartbeat RX_OVERRUN %u, frames dropped since the last one: %s",
+                      (hb.warnings & WARN_RX_OVERRUN) != 0u, fz.dropped ? "yes" : "no");
+            }
+            fz.dropped = false;
             fz.hb_seen = true;
             fz.hb_counter = hb.counter;
             fz.hb_gap_ok = false;
@@ -202,6 +212,7 @@ static void push(const hal_can_frame_t *f)
     fw_can_rx_isr(&fz.fw, f);
     fz.pushed++;
     if (!accepted) {
+        fz.dropped = true;
         return;
     }
     uint8_t node = (uint8_t)(f->id >> 5), msg = (uint8_t)(f->id & 0x1Fu);
@@ -219,6 +230,7 @@ static void start(void)
     fz.estop_pending = false;
     fz.hb_seen = false;
     fz.hb_gap_ok = false;
+    fz.dropped = false;
     fw_status_t st;
     fw_get_status(&fz.fw, &st);
     CHECK(st.state == STATE_IDLE, "state %u after fw_init", st.state);

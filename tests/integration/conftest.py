@@ -121,3 +121,17 @@ def no_leaks() -> Iterator[None]:
         b.shutdown()
     assert not leaked, f"test leaked processes {sorted(leaked)}"
     assert not open_buses, f"test leaked {len(open_buses)} open CAN bus(es)"
+
+
+@pytest.fixture
+def sim(spawn, bus, tmp_path):
+    """Start ddrive-sim (real time, --truth, a fresh NVM file) and wait for its heartbeat."""
+    from simbus import wait_for
+
+    def start(*extra: str, nvm=None):
+        nvm = nvm or tmp_path / "nvm.bin"
+        pr = spawn([BUILD / "ddrive-sim", "--channel", CHANNEL, "--truth", "--nvm", nvm, *extra],
+                   "ddrive-sim")
+        wait_for(bus, "HEARTBEAT", timeout=5)
+        return pr
+    return start

@@ -17,17 +17,6 @@ from simbus import DB, drain, msg_id, param, send, send_raw, wait_for
 SIM = BUILD / "ddrive-sim"
 
 
-@pytest.fixture
-def sim(spawn, bus, tmp_path):
-    """Start ddrive-sim (real time, --truth, a fresh NVM file) and wait for its heartbeat."""
-    def start(*extra: str, nvm=None):
-        nvm = nvm or tmp_path / "nvm.bin"
-        pr = spawn([SIM, "--channel", CHANNEL, "--truth", "--nvm", nvm, *extra], "ddrive-sim")
-        wait_for(bus, "HEARTBEAT", timeout=5)
-        return pr
-    return start
-
-
 def enable(bus):
     send(bus, "SET_STATE", request=1)
     wait_for(bus, "HEARTBEAT", lambda s: s["state"] == 2, fresh=True)

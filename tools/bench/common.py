@@ -15,14 +15,14 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import cantools
 
 ROOT = Path(__file__).resolve().parents[2]
 SIM = ROOT / "build" / "rel" / "ddrive-sim"
 DBC = ROOT / "proto" / "ddrive.dbc"
-DB = cantools.database.load_file(str(DBC))
+DB = cast("cantools.database.can.Database", cantools.database.load_file(str(DBC)))
 MSG = {m.name: m for m in DB.messages}
 CHANNEL = os.environ.get("DDRIVE_CHANNEL", "vcan0")
 T0 = 1700000000.0  # arbitrary epoch for candump logs (replay times are relative to the first frame)
@@ -64,8 +64,14 @@ def encode(name: str, **signals: Any) -> bytes:
     return m.encode(signals) if m.signals else b""
 
 
+def index_choices() -> dict[int, str]:
+    """PARAM_REQUEST's index value table: index -> parameter name."""
+    choices: dict[Any, Any] = dict(MSG["PARAM_REQUEST"].get_signal_by_name("index").choices or {})
+    return {int(k): str(v) for k, v in choices.items()}
+
+
 def param_index(name: str) -> int:
-    choices = MSG["PARAM_REQUEST"].get_signal_by_name("index").choices
+    choices = index_choices()
     return next(k for k, v in choices.items() if str(v) == name)
 
 
@@ -91,15 +97,14 @@ class CandumpLog:
         # stable sort: frames at the same time keep the order they were added in
         rows = sorted(self.lines, key=lambda x: x[0])
         # integer microseconds, so the times are exact
-        path.write_text("".join(
-            f"({int(T0) + int(round(t * 1e6)) // 1000000}.{int(round(t * 1e6)) % 1000000:06d}) vcan0 {f}\n"
-            for t, f in rows))
+        us = [(round(t * 1e6), f) for t, f in rows]
+        path.write_text("".join(f"({int(T0) + u // 1000000}.{u % 1000000:06d}) vcan0 {f}\n" for u, f in us))
         return path
 
 
 def run(argv: list[Any], timeout: float = 120, check: bool = True, **kw: Any) -> subprocess.CompletedProcess:
     argv = [str(a) for a in argv]
-    r = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=timeout, **kw)
+    r = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=timeout, check=False, **kw)
     if check and r.returncode != 0:
         raise RuntimeError(f"{' '.join(argv)}: exit {r.returncode}\n{r.stdout}\n{r.stderr}")
     return r
@@ -110,7 +115,7 @@ def timed_run(argv: list[Any], timeout: float = 120) -> float:
     argv = [str(a) for a in argv]
     t = time.perf_counter()
     r = subprocess.run(argv, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                       timeout=timeout)
+                       timeout=timeout, check=False)
     dt = time.perf_counter() - t
     if r.returncode != 0:
         raise RuntimeError(f"{' '.join(argv)}: exit {r.returncode}: {r.stderr}")

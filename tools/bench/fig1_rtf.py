@@ -17,48 +17,56 @@ DURATION_S = 60.0
 TARGET = 1000.0
 
 
-def make_log(ctx: Ctx) -> str:
+def make_log(ctx: Ctx, duration_s: float = DURATION_S) -> str:
     log = CandumpLog()
     log.add(0.0, "SET_STATE", request=1)
     k = 0
     t = 0.02
-    while t < DURATION_S:
+    while t < duration_s:
         log.add(t, "CMD_VELOCITY", linear=round(0.6 * math.sin(k / 40), 3),
                 angular=round(1.5 * math.cos(k / 25), 3))
         k += 1
         t = 0.02 + k * 0.02
-    return str(log.write(ctx.path("rtf_drive.log")))
+    return str(log.write(ctx.path(f"rtf_drive_{duration_s:g}.log")))
 
 
 def measure(ctx: Ctx) -> list[Row]:
-    runs = 3 if ctx.quick else 9
+    runs = 3 if ctx.quick else 21
     log = make_log(ctx)
     replay = [SIM, "--replay", log, "--speed", "0", "--duration", f"{DURATION_S:g}"]
-    # the start-up baseline: the same process, log and exit, with 1 ms of simulated time
+    # ten times as long in one process: the start-up (exec, page faults, log parse) amortised
+    long_s = 10 * DURATION_S
+    long_log = make_log(ctx, long_s)
+    longer = [SIM, "--replay", long_log, "--speed", "0", "--duration", f"{long_s:g}"]
+    # the start-up alone: the same process and log with 1 ms of simulated time
     start = [SIM, "--replay", log, "--speed", "0", "--duration", "0.001"]
-    timed_run(replay)  # warm-up (page cache), not counted
-    timed_run(start)
-    walls, starts = [], []
-    for _ in range(runs):  # interleaved, so both see the same machine
+    for argv in (replay, longer, start):
+        timed_run(argv)  # warm-up (page cache), not counted
+    walls, longs, starts = [], [], []
+    for i in range(runs):  # interleaved, so all three see the same machine
         walls.append(timed_run(replay))
         starts.append(timed_run(start))
+        if i % 3 == 0:
+            longs.append(timed_run(longer))
     whole = median(walls)
-    loop = whole - median(starts)
-    rtf_loop = DURATION_S / loop if loop > 0 else float("inf")
-    rtf_whole = DURATION_S / whole
     rtf = [DURATION_S / w for w in walls]
+    rtf_whole = DURATION_S / whole
+    rtf_long = long_s / median(longs)
     rows = [
-        Row("1 simulator speed, --speed 0, closed loop, no CAN traffic (replay; loop)",
-            f"{rtf_loop:,.0f} x real time", f">= {TARGET:,.0f} x", rtf_loop >= TARGET,
+        Row("1 simulator speed, --speed 0, closed loop, no CAN traffic (replay, 60 s)",
+            f"{rtf_whole:,.0f} x real time", f">= {TARGET:,.0f} x", rtf_whole >= TARGET,
             f"`ddrive-sim --replay drive.log --speed 0 --duration 60` (drive.log: ENABLE + CMD_VELOCITY every "
-            f"20 ms, 3000 frames), {runs} runs interleaved with {runs} start-up baseline runs (`--duration 0.001`: "
-            f"exec, log parse, exit) after 1 warm-up each; 60 s / (median wall {whole * 1e3:.1f} ms - median "
-            f"start-up {median(starts) * 1e3:.1f} ms)",
+            f"20 ms, 3000 frames; replay opens no bus); {runs} runs after 1 warm-up, median of 60 s / process wall "
+            f"time, start-up included (median {whole * 1e3:.1f} ms; per run {min(rtf):,.0f}..{max(rtf):,.0f} x, "
+            f"best {DURATION_S / min(walls):,.0f} x); "
+            f"start-up alone (`--duration 0.001`, interleaved): median {median(starts) * 1e3:.1f} ms, slow in the "
+            f"user-mode Linux guest (every page fault goes through the UML kernel)",
             {"walls": walls, "starts": starts}),
-        Row("1a the same, whole process (start-up included)", f"{rtf_whole:,.0f} x real time", f">= {TARGET:,.0f} x",
-            rtf_whole >= TARGET,
-            f"60 s / median process wall time of the same {runs} runs (per run {min(rtf):,.0f}..{max(rtf):,.0f} x); "
-            f"process start-up is slow in the user-mode Linux guest (page faults go through the UML kernel)"),
+        Row("1a the same for 600 s in one process (start-up amortised)", f"{rtf_long:,.0f} x real time",
+            f">= {TARGET:,.0f} x", rtf_long >= TARGET,
+            f"`--duration 600` with a 600 s drive log, {len(longs)} runs interleaved with the above, median "
+            f"{median(longs) * 1e3:.0f} ms; the loop's own speed, near enough",
+            {"walls": longs}),
     ]
 
     live = [SIM, "--channel", "vcan0", "--speed", "0", "--duration", f"{DURATION_S:g}"]

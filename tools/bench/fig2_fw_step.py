@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import re
 import shutil
+import statistics
+from pathlib import Path
 
 from common import Ctx, Row, main_for, run
 
@@ -44,6 +46,18 @@ def top_functions(out: str, n: int = 6) -> list[tuple[str, int]]:
     return sorted(acc.items(), key=lambda kv: -kv[1])[:n]
 
 
+def per_step(exe: str, steps: int, out: str) -> list[int]:
+    """Instructions of each fw_step call: --dump-after=fw_step writes one profile per call."""
+    run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", "--toggle-collect=fw_step",
+         "--dump-after=fw_step", exe, str(steps)], timeout=300)
+    costs = []
+    for k in range(1, steps + 1):
+        txt = Path(f"{out}.{k}").read_text()
+        m = re.search(r"^summary:\s*([0-9]+)", txt, re.MULTILINE)
+        costs.append(int(m.group(1)) if m else 0)
+    return costs
+
+
 def measure(ctx: Ctx) -> list[Row]:
     exe = str(ctx.path("fw_step_bench"))
     cmd = ["cc", "-O2", "-std=c99", "-Wall", "-Wextra", "-D_DEFAULT_SOURCE", "-Ifirmware/include",
@@ -63,8 +77,18 @@ def measure(ctx: Ctx) -> list[Row]:
            f"Ir {a:,} and {b:,}, (2N-N)/N; CMD_VELOCITY every 20 ms, default telemetry "
            f"({check.stdout.split(' tx ')[-1].strip()} frames sent in N steps); whole process incl. "
            f"the harness's double plant model: {whole:,.0f}/step; heaviest (self Ir/step): {top_s}")
+    steps = per_step(exe, 200, str(ctx.path("cg.step")))
+    worst = max(steps)
+    at = steps.index(worst) + 1
     return [Row("2 firmware control step, x86-64 -O2, telemetry included", f"{per:,.0f} instructions/step",
-                f"<= {TARGET:,}", per <= TARGET, how, {"per_step": per, "whole": whole})]
+                f"<= {TARGET:,} on average", per <= TARGET, how, {"per_step": per, "whole": whole}),
+            Row("2a heaviest single step (of the first 200)", f"{worst:,} instructions",
+                f"none (SPEC's {TARGET:,} is the average)", None,
+                f"same harness, `--toggle-collect=fw_step --dump-after=fw_step` for 200 steps, one profile per "
+                f"call: step {at} (t = {at} ms; the odometry telemetry group falls on steps 10, 30, ..., the "
+                f"heartbeat group on 1, 101, ..., CMD_VELOCITY arrives before steps 1, 21, ...); median step "
+                f"{statistics.median(steps):,.0f}, lightest {min(steps):,}",
+                {"steps": steps})]
 
 
 if __name__ == "__main__":

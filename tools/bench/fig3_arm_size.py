@@ -30,6 +30,17 @@ def float_helpers(elf: str) -> list[str]:
     return sorted(n for n in names if FLOAT_SYMS.match(n))
 
 
+def biggest(elf: str, n: int = 6) -> str:
+    """The largest flash symbols (code and read-only data), for where the bytes go."""
+    out = run(["arm-none-eabi-nm", "--size-sort", "-S", "-r", elf]).stdout.splitlines()
+    syms = []
+    for line in out:
+        parts = line.split()
+        if len(parts) == 4 and parts[2].lower() in ("t", "r"):
+            syms.append(f"{parts[3]} {int(parts[1], 16)}")
+    return ", ".join(syms[:n])
+
+
 def measure(ctx: Ctx) -> list[Row]:
     run(["make", "--no-print-directory", *ELF.values()], timeout=600)
     rows = []
@@ -38,7 +49,7 @@ def measure(ctx: Ctx) -> list[Row]:
         fl = float_helpers(elf)
         enforced = core == "M4"
         how = (f"`make {elf}` (-mcpu=cortex-{'m4' if core == 'M4' else 'm0plus'} -mthumb -Os, --gc-sections), "
-               f"`arm-none-eabi-size -B`: text {text} data {data} bss {bss}")
+               f"`arm-none-eabi-size -B`: text {text} data {data} bss {bss}; largest in flash (B): {biggest(elf)}")
         rows.append(Row(f"3 Cortex-{core} text+rodata", f"{text:,} B ({text / 1024:.2f} KiB)",
                         "<= 16 KiB" if enforced else "(16 KiB budget is the M4's; for comparison)",
                         text <= TEXT_BUDGET if enforced else None, how))

@@ -16,16 +16,31 @@ Two things say where the time goes, measured in the same run:
   - a baseline: the same client against build/rel/canecho (a C program that echoes
     each frame at once with id + 1: PARAM_REQUEST 0x028 comes back as 0x029, same
     data, so the client's matching is unchanged). That is the bus + OS + client
-    floor of this machine, without the simulator's 1 ms step.
+    floor of this machine, without the simulator's 1 ms step;
+  - the timer wake-up latency of this machine (the simulator at --speed 1 sleeps on
+    clock_nanosleep until each step's deadline): 1000 sleeps of 1 ms, how late each
+    woke, p50 / p99.
 """
 from __future__ import annotations
 
 import subprocess
 import time
+from typing import Any, cast
 
 import can
-
-from common import CHANNEL, MSG, ROOT, SIM, Ctx, Row, main_for, median, msg_id, percentile
+from common import (
+    CHANNEL,
+    MSG,
+    ROOT,
+    SIM,
+    Ctx,
+    Row,
+    index_choices,
+    main_for,
+    median,
+    msg_id,
+    percentile,
+)
 from sim_proc import SimProc
 
 COUNT = 1000
@@ -45,7 +60,7 @@ def batch(bus: can.BusABC, n: int) -> tuple[list[float], list[float], int]:
     """(round trips, simulator shares, lost) of WARMUP + n requests (the warm-up not returned)."""
     req, resp = MSG["PARAM_REQUEST"], MSG["PARAM_RESPONSE"]
     qid = msg_id("PARAM_REQUEST")
-    choices = req.get_signal_by_name("index").choices
+    choices = index_choices()
     # READ carries no value: 0 (strict=False, as some indices' ranges exclude 0)
     datas = [req.encode({"op": 0, "index": i, f"value_{choices[i]}": 0}, strict=False) for i in range(16)]
     rtts: list[float] = []
@@ -70,7 +85,7 @@ def batch(bus: can.BusABC, n: int) -> tuple[list[float], list[float], int]:
             if r.arbitration_id == qid:
                 echo_ts = r.timestamp
                 continue
-            d = resp.decode(bytes(r.data), decode_choices=False)
+            d = cast("dict[str, Any]", resp.decode(bytes(r.data), decode_choices=False))
             if d["op"] == 0 and d["index"] == idx:
                 got = time.perf_counter() - t0
                 if echo_ts is not None and k >= WARMUP:
@@ -102,6 +117,15 @@ def baseline(n: int) -> tuple[list[float], list[float], int] | None:
         p.wait(5)
 
 
+def timer_lateness(n: int = 1000) -> list[float]:
+    late = []
+    for _ in range(n):
+        t = time.perf_counter()
+        time.sleep(0.001)
+        late.append(time.perf_counter() - t - 0.001)
+    return late
+
+
 def ms(x: float) -> str:
     return f"{x * 1e3:.2f}"
 
@@ -109,6 +133,7 @@ def ms(x: float) -> str:
 def measure(ctx: Ctx) -> list[Row]:
     n = 200 if ctx.quick else COUNT
     base = baseline(n)
+    late = timer_lateness()
     results = []
     with SimProc([SIM, "--channel", CHANNEL, "--speed", "1"]) as sim:
         bus = open_bus()
@@ -133,7 +158,8 @@ def measure(ctx: Ctx) -> list[Row]:
            f"median of the batches' nearest-rank percentiles; p50 per batch {', '.join(ms(x) for x in p50s)} ms; "
            f"all {len(allr)}: min {ms(min(allr))}, p90 {ms(percentile(allr, 90))}, max {ms(max(allr))} ms, lost {lost}; "
            f"the simulator's share (kernel timestamps request→response): p50 {ms(percentile(share, 50))} ms, "
-           f"p99 {ms(percentile(share, 99))} ms; {base_s}")
+           f"p99 {ms(percentile(share, 99))} ms; {base_s}; timer wake-up lateness of a 1 ms sleep here: p50 "
+           f"{ms(percentile(late, 50))} ms, p99 {ms(percentile(late, 99))} ms")
     return [
         Row("4 param READ round trip over vcan0, --speed 1: p50", f"{ms(p50)} ms", "<= 2 ms", p50 <= 0.002, how,
             {"p50s": p50s, "p99s": p99s}),

@@ -8,8 +8,10 @@ frame as can-utils computes its "worst case" (linux-can/can-utils, canframelen.c
 can_frame_length(), mode CFL_WORSTCASE: `(eff ? 80 : 55) + len * 10`), i.e. for
 an 11-bit data frame 55 + 10 x DLC bits: the 47 bits of frame overhead plus 8 per
 data byte, with the stuffable span (34 + 8 x DLC bits) stuffed at one bit in four,
-rounded as can-utils does. Load = bits in a 1 s window / 500,000; the figure is the
-worst of the whole-second windows recorded (and the mean is given). Cross-check:
+rounded as can-utils does. Load = bits per second / 500,000, over the whole
+recording (first to last frame); the whole-second windows are listed too, and their
+worst is given: they are wall-clock windows, so when the real-time pacing catches
+up after a late wake-up, frames move from one window to the next. Cross-check:
 can-utils' own `canbusload vcan0@500000` (its default is the same worst case)
 running alongside, and the rates the DBC's GenMsgCycleTime attributes imply.
 """
@@ -21,7 +23,6 @@ import subprocess
 import time
 
 import can
-
 from common import CHANNEL, DB, ROOT, SIM, Ctx, Row, main_for, msg_id
 from sim_proc import SimProc
 
@@ -41,7 +42,7 @@ def dbc_expected_bits_per_s() -> float:
     for m in DB.messages:
         cyc = m.dbc.attributes.get("GenMsgCycleTime") if m.dbc else None
         if cyc is not None and cyc.value:
-            total += 1000.0 / cyc.value * worst_case_bits(m.length)
+            total += 1000.0 / float(cyc.value) * worst_case_bits(m.length)
     return total
 
 
@@ -82,8 +83,10 @@ def measure(ctx: Ctx) -> list[Row]:
         sel = [f for f in frames if t0 + w <= f.timestamp < t0 + w + 1]
         per_win.append((len(sel), sum(worst_case_bits(f.dlc, f.is_extended_id) for f in sel)))
     worst_bits = max(b for _, b in per_win)
-    mean_bits = sum(b for _, b in per_win) / len(per_win)
-    load = worst_bits / BITRATE
+    span = frames[-1].timestamp - t0
+    # frames in [t0, last): the rate over the span (the last frame closes it)
+    avg_bits = sum(worst_case_bits(f.dlc, f.is_extended_id) for f in frames[:-1]) / span
+    load = avg_bits / BITRATE
     by_id: dict[int, int] = {}
     for f in frames:
         if t0 <= f.timestamp < t0 + windows:
@@ -99,10 +102,12 @@ def measure(ctx: Ctx) -> list[Row]:
     expected = dbc_expected_bits_per_s()
     how = (f"`ddrive-sim --channel vcan0 --truth`, {RECORD_S:g} s recorded with python-can, {windows} whole 1 s "
            f"windows: frames/bits {', '.join(f'{n}/{b}' for n, b in per_win)}; bits = 55 + 10 x DLC "
-           f"(can-utils canframelen.c CFL_WORSTCASE); worst window shown, mean {mean_bits / BITRATE * 100:.2f} %; "
+           f"(can-utils canframelen.c CFL_WORSTCASE); over the {span:.2f} s span {len(frames)} frames; worst 1 s window "
+           f"{worst_bits / BITRATE * 100:.2f} %; "
            f"mix: {mix}; DBC cycle times imply {expected:,.0f} bit/s = {expected / BITRATE * 100:.2f} %; {cbl_s}")
     return [Row("5 bus load at 500 kbit/s, default rates + --truth, worst-case stuffing",
-                f"{load * 100:.2f} % ({worst_bits:,} bit/s)", "<= 10 %", load <= TARGET, how)]
+                f"{load * 100:.2f} % ({avg_bits:,.0f} bit/s)", "<= 10 %", load <= TARGET and worst_bits / BITRATE <= TARGET,
+                how)]
 
 
 if __name__ == "__main__":

@@ -131,9 +131,9 @@ def measure(ctx: Ctx, png: Path = PNG) -> list[Row]:
     plot(c, res, png)
     worst = {k: max(res[s][k] for s in res) for k in ("rise_s", "overshoot", "mean_abs_err")}
     signed = max((res[s]["mean_err"] for s in res), key=abs)
-    base = (f"`ddrive-sim --replay step.log --speed 0 --duration 1.6 --log step.csv`; step.log: PARAM WRITE "
-            f"max_linear_accel 0, max_angular_accel 0, odom_period 1, ENABLE, CMD_WHEELS 10/10 from t = 0.5 s "
-            f"every 20 ms; truth columns left/right_speed, 1 ms rows; worse wheel; deterministic, 1 run")
+    base = ("`ddrive-sim --replay step.log --speed 0 --duration 1.6 --log step.csv`; step.log: PARAM WRITE "
+            "max_linear_accel 0, max_angular_accel 0, odom_period 1, ENABLE, CMD_WHEELS 10/10 from t = 0.5 s "
+            "every 20 ms; truth columns left/right_speed, 1 ms rows; worse wheel; deterministic, 1 run")
     L = res["left"]
     return [
         Row("6 wheel step 0→10 rad/s: 10–90 % rise", f"{worst['rise_s'] * 1e3:.1f} ms",

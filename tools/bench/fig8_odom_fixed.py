@@ -6,6 +6,12 @@ test_odom_update_1km_mixed_driving_within_1mm_of_double: random segments of v, w
 duration, exact wheel angles quantized to 1920-count 16-bit registers, int16 deltas
 every 1 ms, odom_update against a double reference fed the same deltas) and reads
 the figure it prints. Deterministic (fixed seed).
+
+The Makefile's test binary is built with AddressSanitizer, which cannot map its
+shadow memory inside the user-mode Linux guest; when it fails there, the same
+source is compiled here without sanitizers (`cc -O1 -g`, the Makefile's test flags
+less -fsanitize, against build/rel/libfw.a) and that binary's line is used; the
+row says which ran.
 """
 from __future__ import annotations
 
@@ -16,9 +22,23 @@ from common import Ctx, Row, main_for, run
 BIN = "build/test/bin/test_odom"
 
 
+def plain_build(ctx: Ctx) -> str:
+    exe = str(ctx.path("test_odom_nosan"))
+    run(["cc", "-std=c99", "-O1", "-g", "-D_DEFAULT_SOURCE", "-D_POSIX_C_SOURCE=200809L", "-Ifirmware/include",
+         "-Ibuild/gen", "-Isim", "tests/unit/test_odom.c", "build/rel/libfw.a", "-lcmocka", "-lm", "-o", exe],
+        timeout=300)
+    return exe
+
+
 def measure(ctx: Ctx) -> list[Row]:
-    run(["make", "--no-print-directory", BIN], timeout=600)
-    out = run([BIN], timeout=300).stdout
+    used = f"`{BIN}`"
+    try:
+        run(["make", "--no-print-directory", BIN], timeout=600)
+        out = run([BIN], timeout=300).stdout
+    except RuntimeError:
+        used = (f"`{BIN}` cannot run here (AddressSanitizer in the UML guest), so tests/unit/test_odom.c "
+                f"compiled without sanitizers (`cc -O1 -g` + build/rel/libfw.a -lcmocka)")
+        out = run([plain_build(ctx)], timeout=300).stdout
     m = re.search(r"1 km mixed driving \((\d+) steps.*?position error (\S+) m \(worst on the way (\S+) m\), "
                   r"heading error (\S+) rad", out)
     if not m:
@@ -27,7 +47,7 @@ def measure(ctx: Ctx) -> list[Row]:
     steps, final, worst, head = int(m.group(1)), float(m.group(2)), float(m.group(3)), float(m.group(4))
     return [Row("8 fixed-point vs double odometry, same counts, 1 km mixed driving",
                 f"{worst * 1e3:.2g} mm worst ({final * 1e3:.2g} mm at the end)", "<= 1 mm", worst <= 1e-3,
-                f"`{BIN}` (tests/unit/test_odom.c, 1 km test: {steps:,} steps of 1 ms, seeded random "
+                f"{used} (1 km test: {steps:,} steps of 1 ms, seeded random "
                 f"segments, 1920 CPR 16-bit registers), its printed line; worst of the position error sampled "
                 f"every 1024 steps and at the end; heading error {head:.2g} rad")]
 

@@ -8,7 +8,6 @@ import time
 from typing import Any
 
 import can
-
 from common import CHANNEL, ROOT, msg_id
 
 
@@ -17,7 +16,7 @@ class SimProc:
         self.argv = [str(a) for a in argv]
         self.p: subprocess.Popen | None = None
 
-    def __enter__(self) -> "SimProc":
+    def __enter__(self) -> SimProc:  # noqa: PYI034
         self.p = subprocess.Popen(self.argv, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         return self
 
@@ -41,7 +40,7 @@ class SimProc:
             if bus_for_heartbeat is None:
                 bus.shutdown()
 
-    def __exit__(self, *exc: Any) -> None:
+    def __exit__(self, *exc: object) -> None:
         assert self.p is not None
         if self.p.poll() is None:
             self.p.send_signal(signal.SIGTERM)

@@ -140,6 +140,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     if args.debug:
         logging.basicConfig(level=logging.DEBUG, format="%(name)s: %(message)s")
+    else:
+        # python-can logs what it then raises; the one-line `error:` below says it
+        logging.getLogger("can").setLevel(logging.CRITICAL)
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:

@@ -1,0 +1,347 @@
+/*
+ * test_fw.c - the firmware as a whole (firmware/src/fw.c) on the fake HAL:
+ * the order inside a step, dispatch of every command, rx_errors, telemetry,
+ * the watchdog's STOP and COAST, standstill, parameters through NVM.
+ */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+#include "fake_hal.h"
+#include "fw.h"
+#include "proto.h"
+
+#define NODE 1u
+#define ID(msg) ((uint16_t)((NODE << 5) | (msg)))
+
+typedef struct {
+    hal_t hal;
+    fw_t fw;
+    uint32_t now_us;
+    double pos_counts[HAL_SIDE_COUNT];   /* a crude wheel: first order from duty, */
+    double speed_rad_s[HAL_SIDE_COUNT];  /* so the encoder-fault check sees motion */
+} rig_t;
+
+static int setup(void **state)
+{
+    static rig_t rig;
+    memset(&rig, 0, sizeof rig);
+    fake_hal_init(&rig.hal);
+    rig.now_us = 0;
+    fw_init(&rig.fw, &rig.hal, rig.now_us, 0);
+    *state = &rig;
+    return 0;
+}
+
+/* One wheel per side: 2.88 rad/s per V, tau 0.18 s, 12 V battery, 1920 counts
+ * per wheel revolution (the default robot, MODEL.md section 6). */
+static void wheels_advance(rig_t *r)
+{
+    for (int s = 0; s < HAL_SIDE_COUNT; s++) {
+        double target = r->hal.pwm_duty_q15[s] / 32767.0 * 12.0 * 2.88;
+        r->speed_rad_s[s] += (target - r->speed_rad_s[s]) * 0.001 / 0.18;
+        r->pos_counts[s] += r->speed_rad_s[s] * 0.001 * 1920.0 / 6.283185307179586;
+        r->hal.encoder[s] = (uint16_t)(uint32_t)(int64_t)(r->pos_counts[s] + 1e6);
+    }
+}
+
+static void step(rig_t *r, int n)
+{
+    for (int i = 0; i < n; i++) {
+        wheels_advance(r);
+        r->now_us += FW_STEP_PERIOD_US;
+        fw_step(&r->fw, r->now_us);
+    }
+}
+
+static void rx(rig_t *r, uint16_t id, uint8_t dlc, const uint8_t *data)
+{
+    hal_can_frame_t f = { .id = id, .dlc = dlc };
+    if (dlc)
+        memcpy(f.data, data, dlc);
+    fw_can_rx_isr(&r->fw, &f);
+}
+
+static void enable(rig_t *r)
+{
+    const uint8_t en = 1;
+    rx(r, ID(0x02), 1, &en);
+    step(r, 1);
+}
+
+static void velocity(rig_t *r, int16_t mm_s, int16_t mrad_s)
+{
+    uint8_t d[4] = { (uint8_t)mm_s, (uint8_t)((uint16_t)mm_s >> 8), (uint8_t)mrad_s,
+                     (uint8_t)((uint16_t)mrad_s >> 8) };
+    rx(r, ID(0x04), 4, d);
+}
+
+/* The last HEARTBEAT the firmware sent, decoded; fails if none. */
+static proto_heartbeat_t last_heartbeat(const rig_t *r)
+{
+    for (uint32_t i = r->hal.can_log_count; i-- > 0;) {
+        const hal_can_frame_t *f = &r->hal.can_log[i];
+        if (f->id == ID(0x01)) {
+            struct ddrive_can_heartbeat_t hb;
+            assert_int_equal(ddrive_can_heartbeat_unpack(&hb, f->data, f->dlc), 0);
+            return (proto_heartbeat_t){ hb.state, hb.faults, hb.warnings, hb.rx_errors, hb.counter };
+        }
+    }
+    fail_msg("no heartbeat sent");
+    return (proto_heartbeat_t){ 0 };
+}
+
+static fw_status_t status(const rig_t *r)
+{
+    fw_status_t st;
+    fw_get_status(&r->fw, &st);
+    return st;
+}
+
+static void test_fw_init_empty_store_idle_with_nvm_defaults(void **state)
+{
+    rig_t *r = *state;
+    step(r, 1);
+    fw_status_t st = status(r);
+    assert_int_equal(st.state, 1);
+    assert_int_equal(st.node_id, 1);
+    assert_true(st.warnings & 0x02);
+    assert_int_equal(r->hal.pwm_duty_q15[0], 0);
+    assert_int_equal(last_heartbeat(r).state, 1);
+}
+
+static void test_fw_step_motion_while_idle_not_obeyed_counts_rx_error(void **state)
+{
+    rig_t *r = *state;
+    velocity(r, 500, 0);
+    step(r, 200);
+    assert_int_equal(r->hal.pwm_duty_q15[0], 0);
+    assert_int_equal(r->hal.pwm_duty_q15[1], 0);
+    step(r, 100);
+    assert_int_equal(last_heartbeat(r).rx_errors, 1);
+}
+
+static void test_fw_step_velocity_drives_both_wheels_forward(void **state)
+{
+    rig_t *r = *state;
+    enable(r);
+    assert_int_equal(status(r).state, 2);
+    for (int i = 0; i < 10; i++) {
+        velocity(r, 300, 0);
+        step(r, 20);
+    }
+    /* wheels not turning (fake encoders still): the PI pushes forward on both */
+    assert_true(r->hal.pwm_duty_q15[0] > 0);
+    assert_true(r->hal.pwm_duty_q15[1] > 0);
+}
+
+static void test_fw_step_estop_zeroes_duty_in_the_same_step(void **state)
+{
+    rig_t *r = *state;
+    enable(r);
+    velocity(r, 500, 0);
+    step(r, 50);
+    assert_true(r->hal.pwm_duty_q15[0] != 0);
+    rx(r, 0x000, 0, NULL); /* broadcast ESTOP, no data */
+    step(r, 1);
+    assert_int_equal(r->hal.pwm_duty_q15[0], 0);
+    assert_int_equal(r->hal.pwm_duty_q15[1], 0);
+    assert_int_equal(status(r).state, 4);
+    velocity(r, 500, 0); /* ignored in ESTOP */
+    step(r, 10);
+    assert_int_equal(r->hal.pwm_duty_q15[0], 0);
+    rx(r, ID(0x03), 0, NULL); /* CLEAR_FAULTS */
+    step(r, 1);
+    assert_int_equal(status(r).state, 1);
+}
+
+static void test_fw_step_bad_frames_count_and_change_nothing(void **state)
+{
+    rig_t *r = *state;
+    const uint8_t en[2] = { 1, 0 };
+    rx(r, ID(0x02), 2, en);         /* SET_STATE with DLC 2 */
+    rx(r, ID(0x06), 0, NULL);       /* unknown msg */
+    rx(r, ID(0x01), 6, (const uint8_t[6]){ 0 }); /* HEARTBEAT is robot->host */
+    const uint8_t bad = 7;
+    rx(r, ID(0x02), 1, &bad);       /* request out of range */
+    rx(r, (uint16_t)((2u << 5) | 0x02), 1, en); /* another node: ignored, not an error */
+    step(r, 101);
+    assert_int_equal(status(r).state, 1);
+    assert_int_equal(last_heartbeat(r).rx_errors, 4);
+}
+
+static void test_fw_step_heartbeat_every_100_ms_counter_increments(void **state)
+{
+    rig_t *r = *state;
+    int beats = 0, odoms = 0;
+    int last = -1;
+    for (int k = 0; k < 999; k++) { /* t = 1 .. 999 ms; init (t = 0) made the first due */
+        fake_hal_can_clear(&r->hal);
+        step(r, 1);
+        for (uint32_t i = 0; i < r->hal.can_log_count; i++) {
+            const hal_can_frame_t *f = &r->hal.can_log[i];
+            if (f->id == ID(0x0A))
+                odoms++;
+            if (f->id != ID(0x01))
+                continue;
+            struct ddrive_can_heartbeat_t hb;
+            assert_int_equal(ddrive_can_heartbeat_unpack(&hb, f->data, f->dlc), 0);
+            if (last >= 0)
+                assert_int_equal(hb.counter, (uint8_t)(last + 1));
+            last = hb.counter;
+            beats++;
+        }
+    }
+    assert_int_equal(beats, 10); /* t = 1 (late by a step), 100, ..., 900 ms */
+    assert_int_equal(odoms, 50); /* t = 10, 30, ..., 990 ms */
+}
+
+static void test_fw_step_watchdog_stop_ramps_then_standstill_releases(void **state)
+{
+    rig_t *r = *state;
+    enable(r);
+    velocity(r, 400, 0);
+    step(r, 249);
+    assert_false(status(r).warnings & 0x01);
+    step(r, 2);
+    assert_true(status(r).warnings & 0x01); /* CMD_TIMEOUT at 250 ms */
+    assert_int_equal(status(r).state, 2);   /* STOP keeps ACTIVE */
+    step(r, 1000);                          /* ramped to zero, wheels at rest */
+    assert_int_equal(r->hal.pwm_duty_q15[0], 0);
+    assert_int_equal(r->hal.pwm_duty_q15[1], 0);
+    assert_int_equal(status(r).voltage_mv[0], 0);
+}
+
+static void test_fw_step_watchdog_coast_zeroes_voltage_at_expiry(void **state)
+{
+    rig_t *r = *state;
+    /* timeout_action = COAST (index 12, value 1) */
+    const uint8_t w[8] = { 1, 12, 0, 0, 1, 0, 0, 0 };
+    rx(r, ID(0x08), 8, w);
+    enable(r);
+    velocity(r, 400, 0);
+    step(r, 100);
+    assert_true(r->hal.pwm_duty_q15[0] != 0);
+    step(r, 151);
+    assert_int_equal(r->hal.pwm_duty_q15[0], 0);
+    assert_int_equal(r->hal.pwm_duty_q15[1], 0);
+}
+
+static void test_fw_param_write_save_survives_restart(void **state)
+{
+    rig_t *r = *state;
+    /* WRITE cmd_timeout (11) = 500 ms, then SAVE */
+    const uint8_t w[8] = { 1, 11, 0, 0, 0xF4, 0x01, 0, 0 };
+    rx(r, ID(0x08), 8, w);
+    const uint8_t s[8] = { 2, 0, 0, 0, 0, 0, 0, 0 };
+    rx(r, ID(0x08), 8, s);
+    fake_hal_can_clear(&r->hal);
+    step(r, 1);
+    int responses = 0;
+    for (uint32_t i = 0; i < r->hal.can_log_count; i++) {
+        const hal_can_frame_t *f = &r->hal.can_log[i];
+        if (f->id != ID(0x09))
+            continue;
+        struct ddrive_can_param_response_t pr;
+        assert_int_equal(ddrive_can_param_response_unpack(&pr, f->data, f->dlc), 0);
+        assert_int_equal(pr.status, 0);
+        responses++;
+    }
+    assert_int_equal(responses, 2);
+    /* restart on the same NVM */
+    fw_init(&r->fw, &r->hal, r->now_us, 0);
+    step(r, 1);
+    assert_false(status(r).warnings & 0x02); /* not NVM_DEFAULTS any more */
+    enable(r);
+    velocity(r, 300, 0);
+    step(r, 499);
+    assert_false(status(r).warnings & 0x01);
+    step(r, 2);
+    assert_true(status(r).warnings & 0x01); /* the saved 500 ms timeout */
+}
+
+static void test_fw_param_write_in_wrong_state_refused(void **state)
+{
+    rig_t *r = *state;
+    enable(r);
+    /* WRITE wheel_radius (1) in ACTIVE */
+    const uint8_t w[8] = { 1, 1, 0, 0, 0x60, 0xEA, 0, 0 };
+    rx(r, ID(0x08), 8, w);
+    fake_hal_can_clear(&r->hal);
+    step(r, 1);
+    const hal_can_frame_t *f = fake_hal_can_last(&r->hal);
+    assert_non_null(f);
+    assert_int_equal(f->id, ID(0x09));
+    struct ddrive_can_param_response_t pr;
+    assert_int_equal(ddrive_can_param_response_unpack(&pr, f->data, f->dlc), 0);
+    assert_int_equal(pr.status, 4);                 /* NOT_IN_THIS_STATE */
+    assert_int_equal(pr.value_wheel_radius, 50000); /* the old value stays */
+}
+
+static void test_fw_set_pose_resets_odometry(void **state)
+{
+    rig_t *r = *state;
+    /* x = 1.2345 m, y = -0.5 m, theta = 1.5 rad */
+    struct ddrive_can_set_pose_t p = { .x = 12345, .y = -5000, .theta = 15000 };
+    uint8_t d[8];
+    assert_int_equal(ddrive_can_set_pose_pack(d, &p, sizeof d), 8);
+    rx(r, ID(0x07), 8, d);
+    step(r, 1);
+    fw_status_t st = status(r);
+    assert_true(st.x_um > 1234400 && st.x_um < 1234600);
+    assert_true(st.y_um > -500100 && st.y_um < -499900);
+    assert_true(st.theta_urad > 1499900 && st.theta_urad < 1500100);
+}
+
+static void test_fw_step_encoder_counts_move_odometry_across_register_wrap(void **state)
+{
+    rig_t *r = *state;
+    r->hal.encoder[0] = r->hal.encoder[1] = 65500;
+    fw_init(&r->fw, &r->hal, r->now_us, 0);
+    /* 1920 counts per wheel rev at r = 0.05 m: 1920 counts = 0.314159 m */
+    for (int i = 0; i < 1920; i++) {
+        r->hal.encoder[0]++;
+        r->hal.encoder[1]++;
+        r->now_us += FW_STEP_PERIOD_US;
+        fw_step(&r->fw, r->now_us);
+    }
+    fw_status_t st = status(r);
+    assert_true(st.x_um > 314100 && st.x_um < 314220);
+    assert_true(st.y_um > -50 && st.y_um < 50);
+}
+
+static void test_fw_init_node_override_changes_ids(void **state)
+{
+    rig_t *r = *state;
+    fw_init(&r->fw, &r->hal, r->now_us, 5);
+    fake_hal_can_clear(&r->hal);
+    step(r, 1);
+    assert_int_equal(status(r).node_id, 5);
+    const hal_can_frame_t *f = fake_hal_can_last(&r->hal);
+    assert_non_null(f);
+    assert_int_equal(f->id >> 5, 5);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test_setup(test_fw_init_empty_store_idle_with_nvm_defaults, setup),
+        cmocka_unit_test_setup(test_fw_step_motion_while_idle_not_obeyed_counts_rx_error, setup),
+        cmocka_unit_test_setup(test_fw_step_velocity_drives_both_wheels_forward, setup),
+        cmocka_unit_test_setup(test_fw_step_estop_zeroes_duty_in_the_same_step, setup),
+        cmocka_unit_test_setup(test_fw_step_bad_frames_count_and_change_nothing, setup),
+        cmocka_unit_test_setup(test_fw_step_heartbeat_every_100_ms_counter_increments, setup),
+        cmocka_unit_test_setup(test_fw_step_watchdog_stop_ramps_then_standstill_releases, setup),
+        cmocka_unit_test_setup(test_fw_step_watchdog_coast_zeroes_voltage_at_expiry, setup),
+        cmocka_unit_test_setup(test_fw_param_write_save_survives_restart, setup),
+        cmocka_unit_test_setup(test_fw_param_write_in_wrong_state_refused, setup),
+        cmocka_unit_test_setup(test_fw_set_pose_resets_odometry, setup),
+        cmocka_unit_test_setup(test_fw_step_encoder_counts_move_odometry_across_register_wrap, setup),
+        cmocka_unit_test_setup(test_fw_init_node_override_changes_ids, setup),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}

@@ -1,0 +1,355 @@
+#!/usr/bin/env python3
+"""Soak test of the firmware in the simulator: hours of random driving at --speed 0.
+
+    tools/soak.py --hours H [--epoch-us N] [--seed S] [--sim PATH] [--keep DIR]
+
+Generates a --replay log of random drive commands (CMD_VELOCITY and CMD_WHEELS within
+the default limits, explicit stops, pauses that let the watchdog expire, now and then a
+SET_POSE), one frame about every 100 ms, written in chunks to a temporary file; runs
+
+    ddrive-sim --replay LOG --speed 0 --duration H*3600 --epoch-us N --log CSV --tx-log TX
+
+with CSV and TX named pipes that are processed as they stream (24 h is gigabytes), and
+checks, over the whole run:
+
+- no fault, ever: the --log `faults` column is 0 and `state` never FAULT;
+- odometry stays consistent with the plant's truth, since the last SET_POSE (the truth
+  is carried into the odometry's frame at each reset). Bounds, from encoder quantisation
+  (1 count = 2 pi / 1920 rad of wheel; the heading comes from the count difference, exact
+  up to less than one count per wheel, and does not grow with distance):
+      heading  |err| <= 2 counts x (2 pi / 1920) x r / 2b + 0.1 mrad = 1.74 mrad from the
+               start (both at 0); twice that after a SET_POSE, which takes the fractional
+               count of that moment along (3.37 mrad)
+      position |err| <= (heading bound) x (distance driven since the reset) + 1 mm
+- telemetry periods exact in simulated time (from the --tx-log stamps): HEARTBEAT and
+  POWER_STATE every 100 ms, ODOM_POSE, ODOM_TWIST and WHEEL_STATE every 20 ms;
+- the run crosses the firmware's 32-bit microsecond wrap (every 71.6 min: --epoch-us
+  defaults to 60 s before the first one, so 24 h cross it 20 times) and the 16-bit
+  encoder counters' wrap (every 65536 counts = 34 wheel turns, 10.7 m at r = 0.05 m).
+
+Prints progress (simulated hours done) and a summary; exit status 0 when every check
+holds, 1 when one fails, 2 on bad arguments.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import random
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_SIM = ROOT / "build" / "rel" / "ddrive-sim"
+
+NODE = 1
+# message ids for node 1 (proto/ddrive.dbc: id = node << 5 | msg)
+ID_SET_STATE, ID_CMD_VELOCITY, ID_CMD_WHEELS, ID_SET_POSE = 0x22, 0x24, 0x25, 0x27
+PERIODIC_US = {0x21: 100_000, 0x2D: 100_000, 0x2A: 20_000, 0x2B: 20_000, 0x2C: 20_000}
+NAMES = {0x21: "HEARTBEAT", 0x2D: "POWER_STATE", 0x2A: "ODOM_POSE", 0x2B: "ODOM_TWIST",
+         0x2C: "WHEEL_STATE"}
+
+# the default robot (SPEC section 4) and the firmware's default limits
+WHEEL_RADIUS_M, TRACK_M, CPR = 0.05, 0.20, 1920
+HEADING_BOUND_RAD = 2 * (2 * math.pi / CPR) * WHEEL_RADIUS_M / TRACK_M + 1e-4
+HEADING_BOUND_AFTER_RESET_RAD = 4 * (2 * math.pi / CPR) * WHEEL_RADIUS_M / TRACK_M + 1e-4
+POSITION_BOUND_BASE_M = 1e-3
+WRAP_US = 1 << 32
+ENCODER_WRAP_RAD = 65536 * 2 * math.pi / CPR
+FAULT_STATE = 3
+
+
+DB = None  # cantools database of proto/ddrive.dbc, loaded on first use
+
+
+def encode(name: str, **signals: float) -> bytes:
+    """The payload of `name` (node 1) by cantools from the DBC: no scale written twice."""
+    global DB
+    if DB is None:
+        import cantools  # the project venv's
+
+        DB = cantools.database.load_file(str(ROOT / "proto" / "ddrive.dbc"))
+    return DB.get_message_by_name(name).encode(signals)
+
+
+def line(t_us: int, fid: int, data: bytes) -> str:
+    return f"({t_us // 1_000_000}.{t_us % 1_000_000:06d}) vcan0 {fid:03X}#{data.hex().upper()}\n"
+
+
+def cmd_velocity(v_m_s: float, w_rad_s: float) -> bytes:
+    return encode("CMD_VELOCITY", linear=round(v_m_s, 3), angular=round(w_rad_s, 3))
+
+
+def cmd_wheels(left: float, right: float) -> bytes:
+    return encode("CMD_WHEELS", left=round(left, 3), right=round(right, 3))
+
+
+def set_pose(x_m: float, y_m: float, theta_rad: float) -> bytes:
+    return encode("SET_POSE", x=round(x_m, 4), y=round(y_m, 4), theta=round(theta_rad, 4))
+
+
+def generate(path: Path, duration_s: float, rng: random.Random) -> list[int]:
+    """Write the replay log; returns the times (us) of its SET_POSE frames.
+
+    Frames every 100 ms (the replay grid; the --log rows fall on it too). Segments of
+    1-20 s: an arc (CMD_VELOCITY) or a wheel pair (CMD_WHEELS), each followed by its
+    reverse so the robot stays near where it started, then a stop; now and then a pause
+    without commands (the watchdog expires: CMD_TIMEOUT, not a fault) or a SET_POSE."""
+    end_us = int(duration_s * 1e6)
+    poses: list[int] = []
+    chunk: list[str] = []
+    t = 0
+    step = 100_000
+    with open(path, "w") as f:
+        f.write(line(0, ID_SET_STATE, b"\x01"))
+        t = step
+
+        def emit(fid: int, data: bytes, seconds: float) -> None:
+            nonlocal t
+            n = max(1, int(seconds * 10))
+            for _ in range(n):
+                if t >= end_us:
+                    return
+                chunk.append(line(t, fid, data))
+                t += step
+            if len(chunk) > 10000:
+                f.writelines(chunk)
+                chunk.clear()
+
+        while t < end_us:
+            seconds = rng.uniform(1.0, 20.0)
+            if rng.random() < 0.5:
+                v, w = rng.uniform(-1.2, 1.2), rng.uniform(-4.0, 4.0)
+                emit(ID_CMD_VELOCITY, cmd_velocity(v, w), seconds)
+                emit(ID_CMD_VELOCITY, cmd_velocity(-v, -w), seconds)
+            else:
+                left, right = rng.uniform(-25.0, 25.0), rng.uniform(-25.0, 25.0)
+                emit(ID_CMD_WHEELS, cmd_wheels(left, right), seconds)
+                emit(ID_CMD_WHEELS, cmd_wheels(-left, -right), seconds)
+            emit(ID_CMD_VELOCITY, cmd_velocity(0.0, 0.0), rng.uniform(0.2, 2.0))
+            r = rng.random()
+            if r < 0.05:
+                t += int(rng.uniform(0.5, 5.0) * 10) * step      # silence: the watchdog stops it
+            elif r < 0.06 and t < end_us:
+                poses.append(t)
+                chunk.append(line(t, ID_SET_POSE, set_pose(rng.uniform(-100, 100), rng.uniform(-100, 100),
+                                                           rng.uniform(-3.1, 3.1))))
+                t += step
+        f.writelines(chunk)
+    return poses
+
+
+def wrap_angle(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+class Csv:
+    """Checks of the --log stream: faults, odometry against truth."""
+
+    def __init__(self, poses: list[int], total_s: float, progress: bool):
+        self.poses = [p / 1e6 for p in poses]
+        self.total_s = total_s
+        self.progress = progress
+        self.rows = 0
+        self.fault_rows = 0
+        self.first_fault: str | None = None
+        self.worst_pos = 0.0          # m
+        self.worst_pos_ratio = 0.0    # of the bound
+        self.worst_head = 0.0         # rad
+        self.worst_head_ratio = 0.0   # of the bound
+        self.max_dist = 0.0           # m from the origin (truth)
+        self.enc_travel = 0.0         # rad of wheel, both wheels, |.|
+        self.t_end = 0.0
+        self.error: str | None = None
+
+    def run(self, path: str) -> None:
+        try:
+            self._run(path)
+        except Exception as e:  # noqa: BLE001 - reported in the summary
+            self.error = f"--log: {e!r}"
+
+    def _run(self, path: str) -> None:
+        with open(path) as f:
+            head = f.readline().strip().split(",")
+            ix = {k: i for i, k in enumerate(head)}
+            it, ixx, iy, ith, iv = ix["t"], ix["x"], ix["y"], ix["theta"], ix["v"]
+            il, ir = ix["left_speed"], ix["right_speed"]
+            iox, ioy, ioth = ix["odom_x"], ix["odom_y"], ix["odom_theta"]
+            ist, ifa = ix["state"], ix["faults"]
+            ref = None           # (truth x, y, theta, odom x, y, theta) at the last reset
+            dist = 0.0
+            prev_t = 0.0
+            pose_i = 0
+            next_report = 0.0
+            for ln in f:
+                c = ln.split(",")
+                t = float(c[it])
+                self.rows += 1
+                if c[ifa] != "0" or c[ist] == str(FAULT_STATE):
+                    self.fault_rows += 1
+                    if self.first_fault is None:
+                        self.first_fault = ln.strip()
+                dt = t - prev_t
+                prev_t = t
+                v = float(c[iv])
+                dist += abs(v) * dt
+                self.enc_travel += (abs(float(c[il])) + abs(float(c[ir]))) * dt
+                tx, ty, tth = float(c[ixx]), float(c[iy]), float(c[ith])
+                ox, oy, oth = float(c[iox]), float(c[ioy]), float(c[ioth])
+                reset = pose_i < len(self.poses) and t >= self.poses[pose_i] - 1e-7
+                if ref is None or reset:
+                    if reset:
+                        pose_i += 1
+                    ref = (tx, ty, tth, ox, oy, oth)
+                    dist = 0.0
+                    continue
+                rtx, rty, rtth, rox, roy, roth = ref
+                a = roth - rtth
+                dx, dy = tx - rtx, ty - rty
+                ex = rox + math.cos(a) * dx - math.sin(a) * dy - ox
+                ey = roy + math.sin(a) * dx + math.cos(a) * dy - oy
+                eh = abs(wrap_angle(tth - rtth + roth - oth))
+                ep = math.hypot(ex, ey)
+                hb = HEADING_BOUND_RAD if pose_i == 0 else HEADING_BOUND_AFTER_RESET_RAD
+                bound = hb * dist + POSITION_BOUND_BASE_M
+                self.worst_head_ratio = max(self.worst_head_ratio, eh / hb)
+                self.worst_pos = max(self.worst_pos, ep)
+                self.worst_pos_ratio = max(self.worst_pos_ratio, ep / bound)
+                self.worst_head = max(self.worst_head, eh)
+                self.max_dist = max(self.max_dist, math.hypot(tx, ty))
+                if self.progress and t >= next_report:
+                    print(f"  soak: {t / 3600:6.2f} of {self.total_s / 3600:.2f} simulated hours", flush=True)
+                    next_report += max(self.total_s / 20, 60.0)
+            self.t_end = prev_t
+
+
+class Tx:
+    """Checks of the --tx-log stream: periods of the periodic messages."""
+
+    def __init__(self) -> None:
+        self.last: dict[int, int] = {}
+        self.count: dict[int, int] = {k: 0 for k in PERIODIC_US}
+        self.worst_dev_us: dict[int, int] = {k: 0 for k in PERIODIC_US}
+        self.first_bad: str | None = None
+        self.lines = 0
+        self.error: str | None = None
+
+    def run(self, path: str) -> None:
+        try:
+            self._run(path)
+        except Exception as e:  # noqa: BLE001
+            self.error = f"--tx-log: {e!r}"
+
+    def _run(self, path: str) -> None:
+        periodic = PERIODIC_US
+        last, count, worst = self.last, self.count, self.worst_dev_us
+        with open(path) as f:
+            for ln in f:
+                self.lines += 1
+                sp = ln.index(" ")
+                hs = ln.index("#", sp)
+                fid = int(ln[hs - 3:hs], 16)
+                if fid not in periodic:
+                    continue
+                dot = ln.index(".")
+                t = int(ln[1:dot]) * 1_000_000 + int(ln[dot + 1:dot + 7])
+                count[fid] += 1
+                p = last.get(fid)
+                last[fid] = t
+                if p is not None:
+                    dev = abs(t - p - periodic[fid])
+                    if dev > worst[fid]:
+                        worst[fid] = dev
+                        if self.first_bad is None and dev:
+                            self.first_bad = ln.strip()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--hours", type=float, required=True, help="simulated hours (> 0)")
+    ap.add_argument("--epoch-us", type=int, default=WRAP_US - 60_000_000,
+                    help="the firmware's time base at simulated 0 (default: 60 s before the wrap)")
+    ap.add_argument("--seed", type=int, default=1, help="random seed of the drive log (default 1)")
+    ap.add_argument("--sim", default=str(DEFAULT_SIM), help="ddrive-sim binary")
+    ap.add_argument("--keep", metavar="DIR", help="write the replay log into DIR and keep it")
+    ap.add_argument("--quiet", action="store_true", help="no progress lines")
+    a = ap.parse_args(argv)
+    if not a.hours > 0 or not 0 <= a.epoch_us < WRAP_US:
+        ap.error("--hours must be > 0 and --epoch-us in 0..2^32-1")
+    if not os.access(a.sim, os.X_OK):
+        print(f"soak: {a.sim} not built: run `make all`", file=sys.stderr)
+        return 2
+    total_s = a.hours * 3600.0
+    wall0 = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix="ddrive-soak-") as tmp:
+        log = Path(a.keep or tmp) / "soak-replay.log"
+        log.parent.mkdir(parents=True, exist_ok=True)
+        poses = generate(log, total_s, random.Random(a.seed))
+        gen_s = time.monotonic() - wall0
+        csv_fifo, tx_fifo = os.path.join(tmp, "log.csv"), os.path.join(tmp, "tx.log")
+        os.mkfifo(csv_fifo)
+        os.mkfifo(tx_fifo)
+        c, x = Csv(poses, total_s, not a.quiet), Tx()
+        threads = [threading.Thread(target=c.run, args=(csv_fifo,)),
+                   threading.Thread(target=x.run, args=(tx_fifo,))]
+        for th in threads:
+            th.start()
+        sim = subprocess.run([a.sim, "--replay", str(log), "--speed", "0", "--duration", f"{total_s:.6f}",
+                              "--epoch-us", str(a.epoch_us), "--log", csv_fifo, "--tx-log", tx_fifo],
+                             capture_output=True, text=True)
+        if sim.returncode != 0:
+            # unblock readers waiting for a writer that never came
+            for p in (csv_fifo, tx_fifo):
+                try:
+                    os.close(os.open(p, os.O_WRONLY | os.O_NONBLOCK))
+                except OSError:
+                    pass
+        for th in threads:
+            th.join()
+    wall = time.monotonic() - wall0
+
+    wraps = (a.epoch_us + int(total_s * 1e6)) // WRAP_US
+    expect = {k: int(total_s * 1e6 // p) for k, p in PERIODIC_US.items()}
+    problems = []
+    if sim.returncode != 0:
+        problems.append(f"ddrive-sim exited {sim.returncode}: {sim.stderr.strip()}")
+    for e in (c.error, x.error):
+        if e:
+            problems.append(e)
+    if c.fault_rows:
+        problems.append(f"{c.fault_rows} --log rows with a fault, first: {c.first_fault}")
+    if c.worst_pos_ratio > 1.0 or c.worst_head_ratio > 1.0:
+        problems.append("odometry outside its bound")
+    worst_dev = max(x.worst_dev_us.values())
+    if worst_dev:
+        problems.append(f"telemetry period off by {worst_dev} us, first at: {x.first_bad}")
+    for k, n in x.count.items():
+        if abs(n - expect[k]) > 1:
+            problems.append(f"{NAMES[k]}: {n} frames, expected {expect[k]}")
+    if abs(c.t_end - total_s) > 0.1:
+        problems.append(f"--log ended at {c.t_end:.3f} s, not {total_s:.3f} s")
+
+    print(f"soak summary (seed {a.seed}):")
+    print(f"  simulated hours        {c.t_end / 3600:.3f} (wall time {wall:.1f} s, "
+          f"{c.t_end / max(wall, 1e-9):.0f} x real time; log generated in {gen_s:.1f} s)")
+    print(f"  32-bit us wraps        {wraps} (epoch {a.epoch_us})")
+    print(f"  encoder counter travel {c.enc_travel / ENCODER_WRAP_RAD:.0f} x 2^16 counts (both wheels)")
+    print(f"  pose resets            {len(poses)}; farthest from the origin {c.max_dist:.1f} m")
+    print(f"  worst odometry error   {c.worst_pos * 1e3:.3f} mm ({c.worst_pos_ratio * 100:.1f} % of its bound), "
+          f"heading {c.worst_head * 1e3:.3f} mrad ({c.worst_head_ratio * 100:.1f} % of its bound, "
+          f"{HEADING_BOUND_RAD * 1e3:.2f} / {HEADING_BOUND_AFTER_RESET_RAD * 1e3:.2f} mrad)")
+    print("  worst period deviation " + ", ".join(f"{NAMES[k]} {x.worst_dev_us[k]} us ({x.count[k]} frames)"
+                                                  for k in PERIODIC_US))
+    print(f"  faults                 {c.fault_rows} rows of {c.rows}")
+    for p in problems:
+        print(f"  FAIL: {p}")
+    print("soak: " + ("FAILED" if problems else "ok"))
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
