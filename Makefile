@@ -76,7 +76,7 @@ demo: bootstrap
 	$(Q)if [ -x tools/demo ]; then tools/demo; else echo "make demo arrives with issue 6 (host tool)"; fi
 
 bench: bootstrap all
-	$(Q)tools/vcan-run --timeout 1200 -- $(PY) tools/bench/run.py
+	$(Q)$(PY) tools/bench/run.py
 
 soak: bootstrap all
 	$(Q)$(PY) tools/soak.py --hours $${SOAK_HOURS:-24}

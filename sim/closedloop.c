@@ -4,7 +4,7 @@
  * One control period (1 ms of simulated time) is, in this order:
  *   1. faults due now take effect;
  *   2. received frames reach the firmware's receive "interrupt" (from the bus,
- *      or from the --replay log at their timestamps);
+ *      at most RX_PER_STEP_MAX, or from the --replay log at their timestamps);
  *   3. one firmware step at the simulated time; it reads the sensors (the
  *      plant's state now), sets the PWM duty and sends the telemetry that is due;
  *   4. SIM_TRUTH (with --truth) and the --log row, every odometry period;
@@ -43,6 +43,15 @@
 
 #define STEP_US FW_STEP_PERIOD_US
 #define STEP_S (STEP_US * 1e-6)
+
+/* Frames taken from the bus per step at most: twice the firmware's receive queue
+ * (so a flood still overflows it and raises RX_OVERRUN) and six times what a
+ * 500 kbit/s bus carries in 1 ms (a classic frame is at least 47 bits + 3 of
+ * interframe space: 10 frames). A vcan flood has no bit rate: without a bound
+ * one step could read for ever and the loop fall behind the wall clock; the
+ * excess waits in the socket's buffer, which drops it when full, as a
+ * controller's FIFO would. */
+#define RX_PER_STEP_MAX (2u * CANQ_CAPACITY)
 
 static uint64_t wall_ns(void)
 {
@@ -221,8 +230,8 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
 
         hal_can_frame_t f;
         if (have_link && !o->replay_path) {
-            int k;
-            while ((k = canlink_recv(&link, &f)) == 1)
+            int k = 0;
+            for (unsigned n = 0; n < RX_PER_STEP_MAX && (k = canlink_recv(&link, &f)) == 1; n++)
                 if (!faults_drop_rx(&faults))
                     fw_can_rx_isr(&fw, &f);
             if (k < 0) {

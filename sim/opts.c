@@ -5,6 +5,7 @@
 
 #include "faults.h"
 
+#include <ctype.h>
 #include <errno.h>
 #include <getopt.h>
 #include <math.h>
@@ -113,34 +114,38 @@ static bool parse_double(const char *s, double *out)
 }
 
 /* KIND@T[+DURATION][:ARG]: a non-empty kind, then a number T >= 0, then
- * optionally '+' and a number DURATION > 0. faults_add() checks the rest. */
-static bool fault_shape_ok(const char *s)
+ * optionally '+' and a number DURATION > 0; faults_add() checks the rest.
+ * Returns NULL when the shape is right, else what is wrong. */
+static const char *fault_shape_error(const char *s)
 {
+    static const char shape[] = "expected KIND@T[:ARG] with T >= 0 seconds";
     const char *at = strchr(s, '@');
     if (at == NULL || at == s)
-        return false;
+        return shape;
     const char *colon = strchr(at + 1, ':');
     size_t len = colon ? (size_t)(colon - at - 1) : strlen(at + 1);
     char t[64];
     if (len == 0 || len >= sizeof t)
-        return false;
+        return shape;
     memcpy(t, at + 1, len);
     t[len] = '\0';
-    /* the '+' of DURATION: the first one after a digit or '.' that is not an
-     * exponent's sign (so "1e+2+3" is T = 100, DURATION = 3) */
+    /* the '+' of DURATION: the first one that is not an exponent's sign (so
+     * "1e+2+3" is T = 100, DURATION = 3) */
     char *plus = NULL;
     for (char *q = t + 1; *q != '\0'; q++)
         if (*q == '+' && q[-1] != 'e' && q[-1] != 'E') {
             plus = q;
             break;
         }
-    double v, d = 1.0;
+    double v, d;
     if (plus != NULL) {
         *plus = '\0';
         if (!parse_double(plus + 1, &d) || !(d > 0.0))
-            return false;
+            return "expected KIND@T+DURATION[:ARG] with DURATION > 0 seconds";
     }
-    return parse_double(t, &v) && v >= 0.0 && (colon == NULL || colon[1] != '\0');
+    if (!parse_double(t, &v) || !(v >= 0.0) || (colon != NULL && colon[1] == '\0'))
+        return shape;
+    return NULL;
 }
 
 bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_len)
@@ -211,21 +216,22 @@ bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_
             o->replay_path = arg;
             closed_only = closed_only ? closed_only : "replay";
             break;
-        case OPT_FAULT:
-            if (!fault_shape_ok(arg))
-                return fail(err, err_len, "fault",
-                            "expected KIND@T[+DURATION][:ARG] with T >= 0 and DURATION > 0 seconds", arg);
+        case OPT_FAULT: {
+            const char *why = fault_shape_error(arg);
+            if (why != NULL)
+                return fail(err, err_len, "fault", why, arg);
             if (o->fault_count >= SIM_OPTS_MAX_FAULTS)
                 return fail(err, err_len, "fault", "at most 16 faults", arg);
             o->faults[o->fault_count++] = arg;
             closed_only = closed_only ? closed_only : "fault";
             break;
+        }
         case OPT_EPOCH_US: {
             char *end = NULL;
             errno = 0;
             int base = arg[0] == '0' && (arg[1] == 'x' || arg[1] == 'X') ? 16 : 10; /* no octal */
             unsigned long long n = strtoull(arg, &end, base);
-            if (end == arg || *end != '\0' || errno != 0 || strchr(arg, '-') != NULL ||
+            if (!isdigit((unsigned char)arg[0]) || end == arg || *end != '\0' || errno != 0 ||
                 n > UINT32_MAX)
                 return fail(err, err_len, "epoch-us", "must be an integer in 0..4294967295", arg);
             o->epoch_us = (uint32_t)n;

@@ -14,8 +14,9 @@ rejected (wrong DLC, unknown msg, other node, broadcast that is not ESTOP);
 plus sequences: enable / drive / disable with the wheels turning, the
 watchdog expiring, ESTOP and CLEAR_FAULTS, parameter writes + SAVE + restart,
 a receive-queue flood, a sagging battery, an over-current, a stalled wheel,
-the transmit mailboxes full. Start times alternate between just before the
-32-bit microsecond wrap and the middle of the range. --dict also writes a
+the transmit mailboxes full, odometry kilometres from the origin. Start times
+alternate between just before the 32-bit microsecond wrap and the middle of
+the range. --dict also writes a
 libFuzzer dictionary (-dict=FILE): one FRAME record per host->robot message
 with its DBC DLC and zero data, and the enum values (SET_STATE ENABLE,
 PARAM_REQUEST ops), so mutations splice whole, well-formed frames.
@@ -422,6 +423,23 @@ def frames_seeds(p: Proto) -> dict[str, bytes]:
         + enc_rate(1, 5)
         + b"".join(p.velocity(0.0, 6.0) + step(100) for _ in range(10)),
         0x7F,
+    )
+    # Odometry far from the origin: the largest wheel and the coarsest encoder
+    # make one count 0.2 m, so 127 counts per ms cover 8.6 km in under 0.4 s
+    # of firmware time, as many hours of driving would (or a noisy encoder).
+    add(
+        "seq-odom-far",
+        p.encode("SET_POSE", {"x": -799.0, "y": 799.0, "theta": -3.1})
+        + p.param("WRITE", 1, 0.5)
+        + p.param("WRITE", 3, 16)
+        + step(2)
+        + enc_rate(0, 127)
+        + enc_rate(1, 127)
+        + step(1500)
+        + enc_rate(0, -128)
+        + enc_rate(1, 127)
+        + step(500),
+        T0_NEAR_WRAP,
     )
     return seeds
 

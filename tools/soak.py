@@ -300,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
             th.start()
         sim = subprocess.run([a.sim, "--replay", str(log), "--speed", "0", "--duration", f"{total_s:.6f}",
                               "--epoch-us", str(a.epoch_us), "--log", csv_fifo, "--tx-log", tx_fifo],
-                             capture_output=True, text=True)
+                             capture_output=True, text=True, check=False)
         if sim.returncode != 0:
             # unblock readers waiting for a writer that never came
             for p in (csv_fifo, tx_fifo):

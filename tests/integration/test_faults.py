@@ -24,9 +24,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
 from conftest import BUILD, CHANNEL
-from simbus import MSG, drain, decode, msg_id, param, send
+from simbus import MSG, decode, drain, msg_id, param, send
 
 SIM = BUILD / "ddrive-sim"
 
@@ -64,7 +63,7 @@ def param_line(t: float, op: int, name: str, value: float = 0) -> str:
 def commands(t0: float, t1: float, name: str = "CMD_WHEELS", period: float = 0.05,
              **signals: float) -> list[str]:
     """A motion command every `period` from t0 up to (not including) t1."""
-    n = int(round((t1 - t0) / period))
+    n = round((t1 - t0) / period)
     return [frame_line(t0 + k * period, name, **signals) for k in range(n)]
 
 
@@ -266,7 +265,7 @@ def test_can_rx_drop_all_stops_the_robot_by_its_watchdog(tmp_path):
                                   "wheel-stall-left@-1", "wheel-stall-left@1+2:3"])
 def test_bad_fault_spec_exits_2_naming_it(tmp_path, spec):
     r = subprocess.run([SIM, "--replay", "/dev/null", "--speed", "0", "--duration", "0.01",
-                        "--fault", spec], capture_output=True, text=True, timeout=30)
+                        "--fault", spec], capture_output=True, text=True, timeout=30, check=False)
     assert r.returncode == 2, r.stderr
     assert spec in r.stderr
 

@@ -9,8 +9,6 @@ and is stated where it is used.
 """
 from __future__ import annotations
 
-import math
-import os
 import random
 import shutil
 import signal
@@ -19,15 +17,23 @@ import subprocess
 import sys
 import time
 import zlib
+from itertools import pairwise
 from pathlib import Path
 
 import can
 import pytest
-
 from conftest import BUILD, CHANNEL, ROOT
-from simbus import DB, MSG, decode, drain, msg_id, param, send, wait_for
-from test_faults import PARAM_INDEX, commands, fast_log, first, frame_line, param_line, read_tx_log, \
-    run_replay
+from simbus import DB, decode, drain, msg_id, param, send, wait_for
+from test_faults import (
+    PARAM_INDEX,
+    commands,
+    fast_log,
+    first,
+    frame_line,
+    param_line,
+    read_tx_log,
+    run_replay,
+)
 
 SIM = BUILD / "ddrive-sim"
 PY = sys.executable
@@ -82,7 +88,7 @@ def boot_and_read(tmp_path: Path, nvm: Path, names: list[str], extra: list[str] 
     log.write_text("\n".join(lines) + "\n")
     tx = tmp_path / f"{tag}.tx.log"
     r = subprocess.run([SIM, "--replay", log, "--speed", "0", "--duration", "0.05", "--nvm", nvm,
-                        "--tx-log", tx], capture_output=True, text=True, timeout=60)
+                        "--tx-log", tx], capture_output=True, text=True, timeout=60, check=False)
     if r.returncode != 0:
         return r.returncode, {}, {}
     frames = read_tx_log(tx)
@@ -206,7 +212,7 @@ def test_damaged_store_loads_defaults_or_the_good_slot_and_next_save_repairs(tmp
 
 def periods(ts: list[float]) -> tuple[float, float, float, float]:
     """(mean, median, 5th, 95th percentile) of the differences."""
-    d = sorted(b - a for a, b in zip(ts, ts[1:]))
+    d = sorted(b - a for a, b in pairwise(ts))
     return (ts[-1] - ts[0]) / (len(ts) - 1), d[len(d) // 2], d[len(d) // 20], d[len(d) * 19 // 20]
 
 
@@ -228,10 +234,12 @@ def test_flood_keeps_telemetry_rates_raises_rx_overrun_and_obeys_after(spawn, bu
     try:
         n0 = tx_packets(CHANNEL)
         # a valid frame for this node (CMD_VELOCITY 0, 0) and junk for node 2, each as fast
-        # as the socket takes it
-        flood = [subprocess.Popen(["cangen", CHANNEL, "-g", "0", "-i", "-I", f"{msg_id('CMD_VELOCITY'):03X}",
+        # as the socket takes it; niced: on a real robot the flood does not run on the
+        # robot's CPU, here the flooders share one with the simulator
+        flood = [subprocess.Popen(["nice", "-n", "19", "cangen", CHANNEL, "-g", "0", "-i", "-I", f"{msg_id('CMD_VELOCITY'):03X}",
                                    "-L", "4", "-D", "00000000"]),
-                 subprocess.Popen(["cangen", CHANNEL, "-g", "0", "-i", "-I", "045", "-L", "8", "-D", "r"])]
+                 subprocess.Popen(["nice", "-n", "19", "cangen", CHANNEL, "-g", "0", "-i", "-I", "045",
+                                   "-L", "8", "-D", "r"])]
         t_end = time.monotonic() + 10.0
         seen: dict[str, list] = {n: [] for n in ids.values()}
         while time.monotonic() < t_end:
@@ -249,7 +257,7 @@ def test_flood_keeps_telemetry_rates_raises_rx_overrun_and_obeys_after(spawn, bu
         hbm, odm = periods(hb), periods(od)
         overrun = sum(1 for _, s in seen["HEARTBEAT"] if s["warnings"] & RX_OVERRUN)
         counters = [s["counter"] for _, s in seen["HEARTBEAT"]]
-        lost = sum((b - a) % 256 - 1 for a, b in zip(counters, counters[1:]))
+        lost = sum((b - a) % 256 - 1 for a, b in pairwise(counters))
         print(f"\nflood: {sent / 10:.0f} frames/s on {CHANNEL} for 10 s; "
               f"heartbeat period mean {hbm[0] * 1e3:.1f} ms, median {hbm[1] * 1e3:.1f}, "
               f"p5-p95 {hbm[2] * 1e3:.1f}-{hbm[3] * 1e3:.1f} ({len(hb)} frames, {lost} counter gaps); "
@@ -307,26 +315,26 @@ def test_host_killed_while_driving_robot_stops_by_watchdog_live(spawn, bus, tmp_
     wait_for(bus, "HEARTBEAT", lambda s: s["state"] == ACTIVE, fresh=True)
     host = spawn([PY, "-c", HOST.format(tests=str(ROOT / "tests" / "integration"), channel=CHANNEL)], "host")
     host.wait_line("streaming")
-    wait_for(bus, "ODOM_TWIST", lambda s: s["linear"] > 0.28, timeout=3)
-    host.p.send_signal(signal.SIGKILL)
-    host.p.wait(5)
-    t_kill = time.monotonic()
-    # the frames already on the bus: the last command the robot got, then what followed
+    # every frame on the bus, in order: the host's commands, then what the robot did
     last_cmd = flagged = stopped = None
-    names: dict = {}
-    while time.monotonic() < t_kill + 2.0 and stopped is None:
+    killed = False
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline and stopped is None:
         m = bus.recv(timeout=0.1)
         d = decode(m) if m is not None else None
         if not d:
             continue
-        names[d[0]] = names.get(d[0], 0) + 1
         if d[0] == "CMD_VELOCITY":
             last_cmd = m.timestamp
-        elif d[0] == "HEARTBEAT" and d[1]["warnings"] & CMD_TIMEOUT and flagged is None and last_cmd:
+        elif d[0] == "ODOM_TWIST" and not killed and d[1]["linear"] > 0.28:
+            host.p.send_signal(signal.SIGKILL)  # driving at speed: the host dies
+            host.p.wait(5)
+            killed = True
+        elif d[0] == "HEARTBEAT" and killed and d[1]["warnings"] & CMD_TIMEOUT and flagged is None:
             flagged = m.timestamp
         elif d[0] == "ODOM_TWIST" and flagged and abs(d[1]["linear"]) < 0.005:
             stopped = m.timestamp
-    assert last_cmd and flagged and stopped, (last_cmd, flagged, stopped, names)
+    assert killed and last_cmd and flagged and stopped, (killed, last_cmd, flagged, stopped)
     dt_flag, dt_stop = flagged - last_cmd, stopped - last_cmd
     print(f"\nhost SIGKILLed: CMD_TIMEOUT {dt_flag * 1e3:.0f} ms after its last command on the bus "
           f"(cmd_timeout 250 ms + one 1 ms step, + up to 10 ms to the next heartbeat), "
@@ -361,6 +369,45 @@ def test_commands_stop_robot_stops_within_cmd_timeout_plus_one_step(tmp_path, ac
     assert abs(rows[-1]["v"]) < 0.005
 
 
+# ---------------------------------------------------------------- the 32-bit time wrap
+
+@pytest.mark.parametrize("fault", ["", "wheel-stall-left", "battery-sag"])
+def test_behaviour_across_the_time_wrap_is_identical_and_exact(tmp_path, fault):
+    """The firmware's microsecond counter wraps 0.1 s after the last command (or in the
+    middle of a fault's debounce): the run is bit for bit the run with epoch 0, the
+    watchdog acts exactly cmd_timeout after the last command, the fault latches exactly
+    its debounce later, and every telemetry period is exact."""
+    cmds = commands(0.01, 1.5, "CMD_WHEELS", period=0.02, left=6.0, right=6.0)
+    t_last = float(cmds[-1][1:cmds[-1].index(")")])
+    t_wrap = t_last + 0.1
+    extra = []
+    if fault == "wheel-stall-left":  # debounce 200 ms (after the estimate falls): spans the wrap
+        extra = ["--fault", f"{fault}@{t_wrap - 0.1:.3f}"]
+    elif fault == "battery-sag":     # debounce 50 ms: spans the wrap
+        extra = ["--fault", f"{fault}@{t_wrap - 0.02:.3f}:8"]
+    epoch = (1 << 32) - round(t_wrap * 1e6)
+    runs = {}
+    for e in (0, epoch):
+        runs[e] = run_replay(tmp_path, fast_log() + cmds, 3.0, "--epoch-us", str(e), *extra, name=f"e{e}")
+        runs[e] = (runs[e], (tmp_path / f"e{e}.csv").read_bytes(), (tmp_path / f"e{e}.tx.log").read_bytes())
+    (rows, tx), csv0, tx0 = runs[0]
+    _, csv1, tx1 = runs[epoch]
+    assert csv1 == csv0 and tx1 == tx0, "the time base's wrap changed what the firmware did"
+    if fault == "":
+        hit = first(rows, lambda r: int(r["warnings"]) & CMD_TIMEOUT, after=t_last)
+        assert hit["t"] - t_last == pytest.approx(0.250, abs=1e-9)
+    elif fault == "battery-sag":
+        hit = first(rows, lambda r: r["faults"] != 0)
+        assert hit["t"] - (t_wrap - 0.02) == pytest.approx(0.050, abs=1e-9)
+    else:
+        hit = first(rows, lambda r: r["faults"] != 0)
+        assert 0.200 <= hit["t"] - (t_wrap - 0.1) <= 0.300
+    for name, period in (("HEARTBEAT", 0.1), ("POWER_STATE", 0.1), ("ODOM_POSE", 0.001),
+                         ("WHEEL_STATE", 0.001)):
+        ts = [t for t, i, _ in tx if i == msg_id(name) and t >= 0.1]  # odom_period 1 ms from 1 ms on
+        assert all(abs(b - a - period) < 1e-9 for a, b in pairwise(ts)), name
+
+
 # ---------------------------------------------------------------- valgrind
 
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind not installed")
@@ -383,7 +430,7 @@ def test_sim_under_valgrind_memcheck_10_s_no_errors(tmp_path):
             "--fault", "battery-sag@9+0.5:8"]
     if Path(f"/sys/class/net/{CHANNEL}").exists():
         argv += ["--channel", CHANNEL]  # the live link's code too
-    r = subprocess.run([str(a) for a in argv], capture_output=True, text=True, timeout=600)
+    r = subprocess.run([str(a) for a in argv], capture_output=True, text=True, timeout=600, check=False)
     print(f"\nvalgrind memcheck, 10 s simulated: exit {r.returncode}; {r.stderr.strip() or 'no errors'}")
     assert r.returncode == 0, r.stderr
     assert len((tmp_path / "vg.csv").read_text().splitlines()) > 1000
@@ -394,7 +441,7 @@ def test_sim_under_valgrind_memcheck_10_s_no_errors(tmp_path):
 def test_short_soak_across_the_time_wrap(tmp_path):
     r = subprocess.run([PY, ROOT / "tools" / "soak.py", "--hours", "0.25", "--quiet", "--seed", "3",
                         "--epoch-us", str((1 << 32) - 300_000_000)],
-                       capture_output=True, text=True, timeout=600)
+                       capture_output=True, text=True, timeout=600, check=False)
     print("\n" + r.stdout)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "32-bit us wraps        1" in r.stdout

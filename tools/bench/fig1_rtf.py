@@ -1,8 +1,8 @@
 """SPEC §6 figure 1: simulator speed at --speed 0, closed loop, 60 s simulated.
 
-Row 1 (the figure): `ddrive-sim --replay LOG --speed 0 --duration 60`, LOG enabling
+Row 1 (the figure, `measure`): `ddrive-sim --replay LOG --speed 0 --duration 60`, LOG enabling
 the robot and streaming CMD_VELOCITY every 20 ms (replay mode opens no bus: no CAN
-traffic, no socket syscalls). Row 2 (for honesty): the same 60 s on the live bus,
+traffic, no socket syscalls). Row 1b (for honesty, `measure_live`, needs vcan0): the same 60 s on the live bus,
 `--channel vcan0 --speed 0`, nobody sending (the firmware's telemetry still goes
 out, and every step polls the socket). Real-time factor = 60 s / wall time of the
 whole process (start-up included), median of the runs.
@@ -69,6 +69,12 @@ def measure(ctx: Ctx) -> list[Row]:
             {"walls": longs}),
     ]
 
+    return rows
+
+
+def measure_live(ctx: Ctx) -> list[Row]:
+    """Row 1b: needs vcan0 (run.py runs it through tools/vcan-run when vcan0 is not here)."""
+    rows: list[Row] = []
     live = [SIM, "--channel", "vcan0", "--speed", "0", "--duration", f"{DURATION_S:g}"]
     lruns = 3 if ctx.quick else 5
     lw = [timed_run(live, timeout=600) for _ in range(lruns)]
@@ -85,4 +91,4 @@ def measure(ctx: Ctx) -> list[Row]:
 
 
 if __name__ == "__main__":
-    main_for(measure)
+    main_for(lambda ctx: measure(ctx) + measure_live(ctx))

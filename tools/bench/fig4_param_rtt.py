@@ -17,6 +17,9 @@ Two things say where the time goes, measured in the same run:
     each frame at once with id + 1: PARAM_REQUEST 0x028 comes back as 0x029, same
     data, so the client's matching is unchanged). That is the bus + OS + client
     floor of this machine, without the simulator's 1 ms step;
+  - a baseline paced like the simulator: tools/bench/paced_echo.c answers the same
+    way but only at 1 ms clock_nanosleep deadlines, as sim/closedloop.c paces its
+    steps; the floor for any 1 kHz timer-paced responder here;
   - the timer wake-up latency of this machine (the simulator at --speed 1 sleeps on
     clock_nanosleep until each step's deadline): 1000 sleeps of 1 ms, how late each
     woke, p50 / p99.
@@ -40,6 +43,7 @@ from common import (
     median,
     msg_id,
     percentile,
+    run,
 )
 from sim_proc import SimProc
 
@@ -56,8 +60,9 @@ def open_bus() -> can.BusABC:
                                 {"can_id": msg_id("PARAM_REQUEST"), "can_mask": 0x7FF, "extended": False}])
 
 
-def batch(bus: can.BusABC, n: int) -> tuple[list[float], list[float], int]:
-    """(round trips, simulator shares, lost) of WARMUP + n requests (the warm-up not returned)."""
+def batch(bus: can.BusABC, n: int) -> tuple[list[float], list[float], int, int]:
+    """(round trips, simulator shares, lost, late) of WARMUP + n requests (the warm-up not returned).
+    lost: no matching response within TIMEOUT_S; late: responses found afterwards."""
     req, resp = MSG["PARAM_REQUEST"], MSG["PARAM_RESPONSE"]
     qid = msg_id("PARAM_REQUEST")
     choices = index_choices()
@@ -66,10 +71,12 @@ def batch(bus: can.BusABC, n: int) -> tuple[list[float], list[float], int]:
     rtts: list[float] = []
     share: list[float] = []
     lost = 0
+    late = 0
     for k in range(WARMUP + n):
         idx = k % 16
-        while bus.recv(timeout=0) is not None:
-            pass
+        while (old := bus.recv(timeout=0)) is not None:
+            if old.arbitration_id != qid:
+                late += 1  # a response that came after its request's timeout
         m = can.Message(arbitration_id=qid, data=datas[idx], is_extended_id=False)
         t0 = time.perf_counter()
         bus.send(m)
@@ -95,14 +102,12 @@ def batch(bus: can.BusABC, n: int) -> tuple[list[float], list[float], int]:
             if got is None:
                 lost += 1
             rtts.append(TIMEOUT_S if got is None else got)
-    return rtts, share, lost
+    return rtts, share, lost, late
 
 
-def baseline(n: int) -> tuple[list[float], list[float], int] | None:
-    if not ECHO.exists():
-        return None
-    p = subprocess.Popen([str(ECHO), "-t", "5", CHANNEL], cwd=ROOT, stdout=subprocess.PIPE,
-                         stderr=subprocess.DEVNULL, text=True)
+def baseline(argv: list[str], n: int) -> tuple[list[float], list[float], int, int] | None:
+    """The same client against a responder that prints "ready" once bound."""
+    p = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         assert p.stdout is not None
         if "ready" not in p.stdout.readline():
@@ -132,7 +137,10 @@ def ms(x: float) -> str:
 
 def measure(ctx: Ctx) -> list[Row]:
     n = 200 if ctx.quick else COUNT
-    base = baseline(n)
+    base = baseline([str(ECHO), "-t", "5", CHANNEL], n) if ECHO.exists() else None
+    paced_exe = str(ctx.path("paced_echo"))
+    run(["cc", "-O2", "-Wall", "-Wextra", "tools/bench/paced_echo.c", "-o", paced_exe])
+    paced = baseline([paced_exe, CHANNEL, "60"], n)
     late = timer_lateness()
     results = []
     with SimProc([SIM, "--channel", CHANNEL, "--speed", "1"]) as sim:
@@ -149,14 +157,20 @@ def measure(ctx: Ctx) -> list[Row]:
     share = [x for r in results for x in r[1]]
     allr = [x for r in results for x in r[0]]
     lost = sum(r[2] for r in results)
+    late_n = sum(r[3] for r in results)
     base_s = "baseline against canecho: n/a"
     if base:
         base_s = (f"baseline, the same client against build/rel/canecho (no simulator): p50 {ms(percentile(base[0], 50))} "
                   f"ms, p99 {ms(percentile(base[0], 99))} ms, max {ms(max(base[0]))} ms")
+    if paced:
+        base_s += (f"; baseline paced like the simulator (tools/bench/paced_echo.c: answers at 1 ms "
+                   f"clock_nanosleep deadlines, no simulator): p50 {ms(percentile(paced[0], 50))} ms, "
+                   f"p99 {ms(percentile(paced[0], 99))} ms, max {ms(max(paced[0]))} ms")
     how = (f"`ddrive-sim --channel vcan0 --speed 1`; python-can socketcan + cantools client, {BATCHES} batches of "
            f"{n} READs (each after {WARMUP} warm-up), one at a time, perf_counter send→matching PARAM_RESPONSE; "
            f"median of the batches' nearest-rank percentiles; p50 per batch {', '.join(ms(x) for x in p50s)} ms; "
-           f"all {len(allr)}: min {ms(min(allr))}, p90 {ms(percentile(allr, 90))}, max {ms(max(allr))} ms, lost {lost}; "
+           f"all {len(allr)}: min {ms(min(allr))}, p90 {ms(percentile(allr, 90))}, max {ms(max(allr))} ms, lost {lost} "
+           f"(unanswered within {TIMEOUT_S * 1e3:.0f} ms; of those, {late_n} answered later); "
            f"the simulator's share (kernel timestamps request→response): p50 {ms(percentile(share, 50))} ms, "
            f"p99 {ms(percentile(share, 99))} ms; {base_s}; timer wake-up lateness of a 1 ms sleep here: p50 "
            f"{ms(percentile(late, 50))} ms, p99 {ms(percentile(late, 99))} ms")

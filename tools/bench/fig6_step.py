@@ -97,6 +97,20 @@ def plot(c: dict[str, list[float]], res: dict[str, dict[str, float]], png: Path)
                 f"mean |error| 0.5–1.0 s {L['mean_abs_err'] * 100:.2f} % (left)", fontsize=11)
     a.legend(loc="lower right", fontsize=8, ncol=2)
     a.grid(alpha=0.3)
+    # the rise, zoomed
+    ins = a.inset_axes((0.21, 0.13, 0.31, 0.52))
+    z = [i for i, x in enumerate(tt) if -10.0 <= x <= 130.0]
+    ins.plot([tt[i] for i in z], [col("left_speed")[i] for i in z], color="tab:blue", lw=1.6)
+    ins.plot([tt[i] for i in z], [col("est_left_speed")[i] for i in z], color="tab:green", lw=1.0)
+    for lev in (0.1, 0.9):
+        ins.axhline(lev * TARGET_RAD_S, color="0.6", lw=0.8, ls=":")
+    for x in (L["t10"], L["t90"]):
+        ins.axvline((x - STEP_T) * 1000.0, color="0.4", lw=0.8, ls=":")
+    ins.set_title("first 130 ms (left): 10 % and 90 % marked", fontsize=8)
+    ins.tick_params(labelsize=7)
+    ins.set_xlabel("ms", fontsize=7, labelpad=1)
+    ins.set_ylabel("rad/s", fontsize=7, labelpad=1)
+    ins.grid(alpha=0.3)
 
     a = ax[1]
     a.plot(tt, col("left_voltage"), color="tab:blue", lw=1.6, label="left, applied (duty × battery)")
@@ -104,7 +118,8 @@ def plot(c: dict[str, list[float]], res: dict[str, dict[str, float]], png: Path)
     a.plot(tt, col("cmd_left_voltage"), color="tab:green", lw=0.9, ls=":", label="left, firmware command")
     a.plot(tt, col("battery_voltage"), color="0.5", lw=1, label="battery")
     a.set_ylabel("voltage (V)")
-    a.legend(loc="upper right", fontsize=8, ncol=2)
+    a.set_ylim(-0.5, 13.0)
+    a.legend(loc="center right", fontsize=8, ncol=2)
     a.grid(alpha=0.3)
 
     a = ax[2]
@@ -113,7 +128,7 @@ def plot(c: dict[str, list[float]], res: dict[str, dict[str, float]], png: Path)
     a.axhline(4.0, color="tab:red", lw=1, ls="--", label="current_limit 4 A")
     a.set_ylabel("motor current (A)")
     a.set_xlabel("time after the step (ms)")
-    a.legend(loc="upper right", fontsize=8)
+    a.legend(loc="center right", fontsize=8)
     a.grid(alpha=0.3)
     fig.tight_layout()
     png.parent.mkdir(parents=True, exist_ok=True)

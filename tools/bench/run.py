@@ -2,10 +2,17 @@
 docs/step-response.png from the same run.
 
     tools/vcan-run --timeout 1200 -- .venv/bin/python tools/bench/run.py [--quick] [--only N,...]
+    .venv/bin/python tools/bench/run.py              (native; see below)
 
 One script per figure (tools/bench/figN_*.py, each runnable alone); this runs them
 in order, prints a table (figure, measured value, target, pass/miss, how it was
 measured) and writes the same to docs/benchmarks.md with the machine it ran on.
+
+Where vcan0 is up (natively, or inside the guest tools/vcan-run boots) every figure
+runs here. Where it is not, the figures that need no bus (1, 2, 3, 6, 7, 8) run here,
+natively, and the three that do (1b, 4, 5) run through `tools/vcan-run -- run.py
+--vcan-part FILE`, which writes their rows to FILE; the table says which ran where.
+Natively, process start-up and system calls are not slowed by the guest.
 A figure whose script fails is a MISS with the error, never left out. Exit status 1
 when any figure misses (the documents are written all the same), 0 otherwise.
 About 2 minutes on the 2-core development machine; bounded well under 10.
@@ -14,8 +21,11 @@ from __future__ import annotations
 
 import datetime
 import importlib
+import json
 import os
 import platform
+import re
+import socket
 import subprocess
 import sys
 import tempfile
@@ -26,17 +36,20 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from common import ROOT, Ctx, Row, rel
+from common import CHANNEL, ROOT, Ctx, Row, rel
 
+# (figure, module, function, needs vcan0)
 FIGURES = [
-    ("1", "fig1_rtf"),
-    ("2", "fig2_fw_step"),
-    ("3", "fig3_arm_size"),
-    ("4", "fig4_param_rtt"),
-    ("5", "fig5_bus_load"),
-    ("6", "fig6_step"),
-    ("7", "fig7_square"),
-    ("8", "fig8_odom_fixed"),
+    ("1", "fig1_rtf", "measure", False),
+    ("1b", "fig1_rtf", "measure_live", True),
+    ("2", "fig2_fw_step", "measure", False),
+    ("3", "fig3_arm_size", "measure", False),
+    ("4", "fig4_param_rtt", "measure", True),
+    ("5", "fig5_bus_load", "measure", True),
+    ("6", "fig6_step", "measure", False),
+    ("7", "fig7_square", "measure", False),
+    ("8", "fig8_odom_fixed", "measure", False),
+    ("9", "fig9_plant_cost", "measure", False),
 ]
 DOC = ROOT / "docs" / "benchmarks.md"
 
@@ -84,11 +97,26 @@ def machine(work: Path) -> dict[str, str]:
     return info
 
 
-def run_figure(num: str, module: str, ctx: Ctx) -> tuple[list[Row], float]:
+def have_vcan0() -> bool:
+    """vcan0 usable from here (AF_CAN in this kernel and the interface up)."""
+    try:
+        s = socket.socket(socket.PF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
+    except (OSError, AttributeError):
+        return False
+    try:
+        s.bind((CHANNEL,))
+        return True
+    except OSError:
+        return False
+    finally:
+        s.close()
+
+
+def run_figure(num: str, module: str, func: str, ctx: Ctx) -> tuple[list[Row], float]:
     t = time.perf_counter()
     try:
         mod = importlib.import_module(module)
-        rows = mod.measure(ctx)
+        rows = getattr(mod, func)(ctx)
     except Exception as e:  # noqa: BLE001 (a failing script is a miss, with its reason)
         tb = traceback.format_exc(limit=3).strip().splitlines()
         rows = [Row(f"{num} ({module})", "error", "see SPEC §6", False,
@@ -139,13 +167,48 @@ def write_doc(rows: list[Row], info: dict[str, str], times: dict[str, float], to
     for k, v in info.items():
         lines.append(f"- {k}: {v}")
     lines.append(f"- run time: {total_s:.0f} s (" + ", ".join(f"figure {k} {v:.0f} s" for k, v in times.items()) + ")")
+    guest = info.get("inside the UML guest", "").startswith("yes") or "figures 1b, 4, 5 ran in" in info
     lines += ["",
-              "Wall-clock figures (1, 4) depend on the machine and its load: this run shared a 2-core machine with",
-              "other work, and ran inside the user-mode Linux guest, where every system call and page fault costs",
-              "far more than natively. Instruction counts (2), sizes (3), bus load (5) and the deterministic",
-              "replays (6, 7, 8) do not depend on load.", ""]
+              "Wall-clock figures (1, 4) depend on the machine and its load: this run shared a 2-core machine",
+              "with other work" + (", and what needed vcan0 ran inside the user-mode Linux guest, where every"
+                                   " system call, page fault and timer wake-up costs far more than natively" if guest
+                                   else "") + ".",
+              "Instruction counts (2), sizes (3), bus load (5) and the deterministic replays (6, 7, 8) do not",
+              "depend on load.", ""]
     DOC.parent.mkdir(parents=True, exist_ok=True)
     DOC.write_text("\n".join(lines))
+
+
+def run_here(selected: list[tuple[str, str, str, bool]], work: Path, quick: bool,
+             rows: list[Row], times: dict[str, float], where: str = "") -> None:
+    for num, module, func, _ in selected:
+        fig_dir = work / f"fig{num}"
+        fig_dir.mkdir()
+        print(f"bench: figure {num} ({module}.{func}){where} ...", file=sys.stderr, flush=True)
+        r, dt = run_figure(num, module, func, Ctx(fig_dir, quick=quick))
+        rows += r
+        times[num] = dt
+
+
+def run_in_guest(selected: list[tuple[str, str, str, bool]], work: Path, quick: bool,
+                 rows: list[Row], times: dict[str, float]) -> dict[str, str]:
+    """The vcan0 figures through tools/vcan-run; returns the guest's machine info."""
+    out = work / "vcan-part.json"
+    argv = [str(ROOT / "tools" / "vcan-run"), "--timeout", "900", "--", sys.executable, str(Path(__file__).resolve()),
+            "--vcan-part", str(out), "--only", ",".join(n for n, *_ in selected)] + (["--quick"] if quick else [])
+    print("bench: figures " + ", ".join(n for n, *_ in selected) + " through tools/vcan-run ...",
+          file=sys.stderr, flush=True)
+    r = subprocess.run(argv, cwd=ROOT, check=False)
+    if not out.exists():
+        rows += [Row(f"{n} ({m}.{f})", "error", "see SPEC §6", False, f"tools/vcan-run exited {r.returncode} "
+                     f"without results") for n, m, f, _ in selected]
+        return {}
+    data = json.loads(out.read_text())
+    for d in data["rows"]:
+        d["how"] = d["how"] + " [ran inside the UML guest]" if data["info"].get("guest") == "yes" else d["how"]
+        rows.append(Row(d["figure"], d["value"], d["target"], d["ok"], d["how"]))
+    times.update(data["times"])
+    return data["info"]
 
 
 def main() -> int:
@@ -154,21 +217,36 @@ def main() -> int:
     only = None
     if "--only" in args:
         only = set(args[args.index("--only") + 1].split(","))
+    part = Path(args[args.index("--vcan-part") + 1]) if "--vcan-part" in args else None
+    selected = [f for f in FIGURES if only is None or f[0] in only or f[0].rstrip("b") in only]
     t0 = time.perf_counter()
     rows: list[Row] = []
     times: dict[str, float] = {}
+    guest_info: dict[str, str] = {}
     with tempfile.TemporaryDirectory(prefix="ddrive-bench-") as d:
         work = Path(d)
         info = machine(work)
-        for num, module in FIGURES:
-            if only and num not in only:
-                continue
-            fig_dir = work / f"fig{num}"
-            fig_dir.mkdir()
-            print(f"bench: figure {num} ({module}) ...", file=sys.stderr, flush=True)
-            r, dt = run_figure(num, module, Ctx(fig_dir, quick=quick))
-            rows += r
-            times[num] = dt
+        if part is not None:  # the vcan0 share, for a native run.py outside
+            run_here(selected, work, quick, rows, times)
+            part.write_text(json.dumps({
+                "rows": [{"figure": r.figure, "value": r.value, "target": r.target, "ok": r.ok, "how": r.how}
+                         for r in rows],
+                "times": times,
+                "info": info | {"guest": "yes" if info["inside the UML guest"].startswith("yes") else "no"},
+            }))
+            return 0
+        if have_vcan0():
+            run_here(selected, work, quick, rows, times)
+        else:
+            run_here([f for f in selected if not f[3]], work, quick, rows, times, " natively")
+            vcan = [f for f in selected if f[3]]
+            if vcan:
+                guest_info = run_in_guest(vcan, work, quick, rows, times)
+    # by figure number; stable, so a figure's rows keep their order (1, 1a, then 1b from the bus part)
+    rows.sort(key=lambda r: int(m.group()) if (m := re.match(r"\d+", r.figure)) else 99)
+    if guest_info:
+        info["figures 1b, 4, 5 ran in"] = (f"the UML guest: {guest_info.get('kernel', '?')}, nproc "
+                                           f"{guest_info.get('nproc', '?')}")
     total = time.perf_counter() - t0
     print(table_text(rows))
     print()
