@@ -13,6 +13,9 @@ with CSV and TX named pipes that are processed as they stream (24 h is gigabytes
 checks, over the whole run:
 
 - no fault, ever: the --log `faults` column is 0 and `state` never FAULT;
+- the watchdog expires exactly in the pauses: CMD_TIMEOUT is set in a --log row if and
+  only if the row is at least cmd_timeout after the last motion command and before the
+  next one;
 - odometry stays consistent with the plant's truth, since the last SET_POSE (the truth
   is carried into the odometry's frame at each reset). Bounds, from encoder quantisation
   (1 count = 2 pi / 1920 rad of wheel; the heading comes from the count difference, exact
@@ -61,6 +64,8 @@ POSITION_BOUND_BASE_M = 1e-3
 WRAP_US = 1 << 32
 ENCODER_WRAP_RAD = 65536 * 2 * math.pi / CPR
 FAULT_STATE = 3
+CMD_TIMEOUT_US = 250_000  # cmd_timeout's default
+WARN_CMD_TIMEOUT = 1
 
 
 DB = None  # cantools database of proto/ddrive.dbc, loaded on first use
@@ -92,8 +97,9 @@ def set_pose(x_m: float, y_m: float, theta_rad: float) -> bytes:
     return encode("SET_POSE", x=round(x_m, 4), y=round(y_m, 4), theta=round(theta_rad, 4))
 
 
-def generate(path: Path, duration_s: float, rng: random.Random) -> list[int]:
-    """Write the replay log; returns the times (us) of its SET_POSE frames.
+def generate(path: Path, duration_s: float, rng: random.Random) -> tuple[list[int], list[tuple[int, int]]]:
+    """Write the replay log; returns the times (us) of its SET_POSE frames and the
+    pauses between motion commands longer than cmd_timeout, as (last command, next).
 
     Frames every 100 ms (the replay grid; the --log rows fall on it too). Segments of
     1-20 s: an arc (CMD_VELOCITY) or a wheel pair (CMD_WHEELS), each followed by its
@@ -101,6 +107,8 @@ def generate(path: Path, duration_s: float, rng: random.Random) -> list[int]:
     without commands (the watchdog expires: CMD_TIMEOUT, not a fault) or a SET_POSE."""
     end_us = int(duration_s * 1e6)
     poses: list[int] = []
+    pauses: list[tuple[int, int]] = []
+    last_cmd = 0  # the ENABLE: the watchdog counts from entering ACTIVE
     chunk: list[str] = []
     t = 0
     step = 100_000
@@ -109,12 +117,15 @@ def generate(path: Path, duration_s: float, rng: random.Random) -> list[int]:
         t = step
 
         def emit(fid: int, data: bytes, seconds: float) -> None:
-            nonlocal t
+            nonlocal t, last_cmd
             n = max(1, int(seconds * 10))
             for _ in range(n):
                 if t >= end_us:
                     return
+                if t - last_cmd >= CMD_TIMEOUT_US:
+                    pauses.append((last_cmd, t))
                 chunk.append(line(t, fid, data))
+                last_cmd = t
                 t += step
             if len(chunk) > 10000:
                 f.writelines(chunk)
@@ -140,7 +151,9 @@ def generate(path: Path, duration_s: float, rng: random.Random) -> list[int]:
                                                            rng.uniform(-3.1, 3.1))))
                 t += step
         f.writelines(chunk)
-    return poses
+    if end_us - last_cmd >= CMD_TIMEOUT_US:
+        pauses.append((last_cmd, end_us + CMD_TIMEOUT_US))
+    return poses, pauses
 
 
 def wrap_angle(a: float) -> float:
@@ -150,8 +163,12 @@ def wrap_angle(a: float) -> float:
 class Csv:
     """Checks of the --log stream: faults, odometry against truth."""
 
-    def __init__(self, poses: list[int], total_s: float, progress: bool):
+    def __init__(self, poses: list[int], pauses: list[tuple[int, int]], total_s: float, progress: bool):
         self.poses = [p / 1e6 for p in poses]
+        self.pauses = [(a / 1e6, b / 1e6) for a, b in pauses]
+        self.wd_spurious = 0          # rows with CMD_TIMEOUT outside a pause
+        self.wd_missed = 0            # rows in a pause, past cmd_timeout, without it
+        self.wd_first_bad: str | None = None
         self.total_s = total_s
         self.progress = progress
         self.rows = 0
@@ -179,7 +196,9 @@ class Csv:
             it, ixx, iy, ith, iv = ix["t"], ix["x"], ix["y"], ix["theta"], ix["v"]
             il, ir = ix["left_speed"], ix["right_speed"]
             iox, ioy, ioth = ix["odom_x"], ix["odom_y"], ix["odom_theta"]
-            ist, ifa = ix["state"], ix["faults"]
+            ist, ifa, iwa = ix["state"], ix["faults"], ix["warnings"]
+            pauses, pi = self.pauses, 0
+            timeout_s = CMD_TIMEOUT_US / 1e6
             ref = None           # (truth x, y, theta, odom x, y, theta) at the last reset
             dist = 0.0
             prev_t = 0.0
@@ -193,6 +212,19 @@ class Csv:
                     self.fault_rows += 1
                     if self.first_fault is None:
                         self.first_fault = ln.strip()
+                # CMD_TIMEOUT exactly in the pauses: from cmd_timeout after the last command
+                # to the next one (which clears it in the step it arrives)
+                while pi < len(pauses) and pauses[pi][1] < t - 1e-7:
+                    pi += 1
+                wd = int(c[iwa]) & WARN_CMD_TIMEOUT
+                inside = pi < len(pauses) and pauses[pi][0] + timeout_s - 1e-7 <= t < pauses[pi][1] - 1e-7
+                if bool(wd) != inside:
+                    if wd:
+                        self.wd_spurious += 1
+                    else:
+                        self.wd_missed += 1
+                    if self.wd_first_bad is None:
+                        self.wd_first_bad = ln.strip()
                 dt = t - prev_t
                 prev_t = t
                 v = float(c[iv])
@@ -288,12 +320,12 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="ddrive-soak-") as tmp:
         log = Path(a.keep or tmp) / "soak-replay.log"
         log.parent.mkdir(parents=True, exist_ok=True)
-        poses = generate(log, total_s, random.Random(a.seed))
+        poses, pauses = generate(log, total_s, random.Random(a.seed))
         gen_s = time.monotonic() - wall0
         csv_fifo, tx_fifo = os.path.join(tmp, "log.csv"), os.path.join(tmp, "tx.log")
         os.mkfifo(csv_fifo)
         os.mkfifo(tx_fifo)
-        c, x = Csv(poses, total_s, not a.quiet), Tx()
+        c, x = Csv(poses, pauses, total_s, not a.quiet), Tx()
         threads = [threading.Thread(target=c.run, args=(csv_fifo,)),
                    threading.Thread(target=x.run, args=(tx_fifo,))]
         for th in threads:
@@ -322,6 +354,9 @@ def main(argv: list[str] | None = None) -> int:
             problems.append(e)
     if c.fault_rows:
         problems.append(f"{c.fault_rows} --log rows with a fault, first: {c.first_fault}")
+    if c.wd_spurious or c.wd_missed:
+        problems.append(f"watchdog: {c.wd_spurious} rows with CMD_TIMEOUT outside a pause, {c.wd_missed} "
+                        f"in a pause without it; first: {c.wd_first_bad}")
     if c.worst_pos_ratio > 1.0 or c.worst_head_ratio > 1.0:
         problems.append("odometry outside its bound")
     worst_dev = max(x.worst_dev_us.values())
@@ -344,6 +379,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{HEADING_BOUND_RAD * 1e3:.2f} / {HEADING_BOUND_AFTER_RESET_RAD * 1e3:.2f} mrad)")
     print("  worst period deviation " + ", ".join(f"{NAMES[k]} {x.worst_dev_us[k]} us ({x.count[k]} frames)"
                                                   for k in PERIODIC_US))
+    print(f"  watchdog               {len(pauses)} pauses > cmd_timeout; CMD_TIMEOUT outside them "
+          f"{c.wd_spurious} rows, missing in them {c.wd_missed} rows")
     print(f"  faults                 {c.fault_rows} rows of {c.rows}")
     for p in problems:
         print(f"  FAIL: {p}")

@@ -13,10 +13,13 @@
  *   12+4N   4     CRC-32 (crc.h) of bytes 0 .. 11+4N
  *
  * A slot is valid when the magic, version, count and CRC match and every
- * value is within its table range (params_value_in_range). A save writes the
- * whole slot in one hal_nvm_write, CRC last, into the slot that does NOT hold
+ * value is within its table range (params_value_in_range; firmware_version is
+ * not checked: it always loads as this build's). A save writes, into the slot
+ * that does NOT hold
  * the newest valid set, with that set's sequence number + 1 (slot A, number 1
- * on an empty store); so a torn save damages only the older slot and the
+ * on an empty store), first a zero magic, then bytes 4.. (CRC last), then the
+ * magic: a torn save leaves that slot without a valid magic, so it damages
+ * only the older slot, can never load half-written, and the
  * newest complete set still loads. A load takes the valid slot with the newer
  * sequence number (wrap-safe: a is newer than b when a - b, in unsigned
  * arithmetic, is in 1 .. 2^31 - 1).
@@ -38,6 +41,7 @@
 #define NVM_SLOT_SIZE (NVM_SLOT_HEADER_SIZE + 4u * (uint32_t)PARAM_COUNT + 4u) /* 80 bytes */
 #define NVM_SLOT_A_ADDR 0u             /* byte address of slot A */
 #define NVM_SLOT_B_ADDR 128u           /* byte address of slot B (room for more parameters) */
+#define NVM_SAVE_WRITE_BYTES (NVM_SLOT_SIZE + 4u) /* bytes one save writes: zero magic, body, magic */
 #define NVM_SIZE_MIN (NVM_SLOT_B_ADDR + NVM_SLOT_SIZE) /* smallest hal_nvm_size() that works */
 
 typedef enum {

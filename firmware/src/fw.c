@@ -335,9 +335,10 @@ void fw_get_status(const fw_t *fw, fw_status_t *st)
     st->state = (uint8_t)safety_state(&fw->safety);
     st->faults = safety_faults(&fw->safety);
     st->warnings = safety_warnings(&fw->safety);
-    /* Q23.40 m -> um: (x / 2^10) x 10^6 / 2^30, no overflow within +-8 km */
-    st->x_um = (int32_t)fx_rshift_round64((fw->odom.x_q40 / 1024) * 1000000, 30);
-    st->y_um = (int32_t)fx_rshift_round64((fw->odom.y_q40 / 1024) * 1000000, 30);
+    /* Q23.40 m -> Q.20 m -> um: |x| < 2^23 m keeps x_q20 x 10^6 below 2^63;
+     * beyond +-2147 m the int32 um saturate */
+    st->x_um = fx_sat32(fx_rshift_round64(fx_rshift_round64(fw->odom.x_q40, 20) * 1000000, 20));
+    st->y_um = fx_sat32(fx_rshift_round64(fx_rshift_round64(fw->odom.y_q40, 20) * 1000000, 20));
     st->theta_urad = (int32_t)fx_rshift_round64((int64_t)odom_get_pose(&fw->odom).theta_rad * 1000000, 29);
     q16_t v, w;
     odom_get_twist(&fw->odom_cfg, fw->speed[HAL_SIDE_LEFT].speed_rad_s,

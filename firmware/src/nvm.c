@@ -153,7 +153,13 @@ nvm_result_t nvm_save(hal_t *hal, const params_t *p)
     }
     put_u32(&img[NVM_CRC_OFFSET], crc32_compute(img, NVM_CRC_OFFSET));
 
-    if (!hal_nvm_write(hal, slot_addr(target), img, NVM_SLOT_SIZE)) {
+    /* Magic last, and invalidated first: until the final 4 bytes land the slot
+     * has no valid magic, so a save torn anywhere can never load as a slot,
+     * not even by a CRC-32 coincidence over half-old, half-new bytes. */
+    static const uint8_t no_magic[4] = { 0, 0, 0, 0 };
+    if (!hal_nvm_write(hal, slot_addr(target), no_magic, 4u) ||
+        !hal_nvm_write(hal, slot_addr(target) + 4u, &img[4], NVM_SLOT_SIZE - 4u) ||
+        !hal_nvm_write(hal, slot_addr(target), img, 4u)) {
         return NVM_ERR_IO;
     }
     /* Read back: a write the HAL reported done but that did not stick must

@@ -12,7 +12,7 @@
  *                 before anything else, slot A's (B's) CRC field is set to the
  *                 CRC-32 of its bytes, so that mutated values and headers
  *                 reach the checks behind the CRC
- *   1       1     tear: < NVM_SLOT_SIZE: a save torn after that many bytes
+ *   1       1     tear: < NVM_SAVE_WRITE_BYTES: a save torn after that many bytes
  *                 (power lost) precedes the complete save; else none
  *   2       1     k (mod PARAM_COUNT): the index an invalid save puts out of
  *                 range
@@ -58,9 +58,10 @@
 #define IN_STORE (IN_SET + 4u * (uint32_t)PARAM_COUNT)
 
 /* 1: a torn save must load the old or the new set, even when the stale bytes
- * of the torn slot were made to pass CRC-32 (fails today: see below). */
+ * of the torn slot were made to pass CRC-32: nvm_save writes the magic last,
+ * after zeroing it, so a torn slot never has a valid magic. */
 #ifndef FUZZ_NVM_STRICT_TEAR
-#define FUZZ_NVM_STRICT_TEAR 0
+#define FUZZ_NVM_STRICT_TEAR 1
 #endif
 
 #define CHECK(cond, ...)                                          \
@@ -304,7 +305,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     }
 
     /* 3. a torn save: the older slot may be damaged, nothing else */
-    if (tear < NVM_SLOT_SIZE) {
+    if (tear < NVM_SAVE_WRITE_BYTES) {
         (void)ref_load(&hal, &ref, &newest);
         uint32_t target = newest == 0 ? NVM_SLOT_B_ADDR : NVM_SLOT_A_ADDR;
         memcpy(before, hal.nvm, sizeof before);

@@ -67,7 +67,7 @@ def commands(t0: float, t1: float, name: str = "CMD_WHEELS", period: float = 0.0
     return [frame_line(t0 + k * period, name, **signals) for k in range(n)]
 
 
-def run_replay(tmp_path: Path, lines: list[tuple[float, str]] | list[str], duration: float,
+def run_replay(tmp_path: Path, lines: list[str], duration: float,
                *extra: str, name: str = "run") -> tuple[list[dict[str, float]], list[tuple[float, int, bytes]]]:
     """Run ddrive-sim on a replay log at --speed 0; returns (--log rows, --tx-log frames).
     Lines are sorted by their timestamp first (the log must not go backwards)."""
@@ -197,7 +197,8 @@ def test_plant_fault_detected_latched_and_cleared_once_cause_gone(tmp_path, kind
 
 @pytest.mark.xfail(strict=True, reason="firmware gap: an open motor circuit on a wheel the body "
                    "drags along is never detected (the wheel turns, so 'driven and still' never "
-                   "holds); detecting it needs a current check: |V| > 3 V with |i| ~ 0")
+                   "holds); it needs the current the motor should draw, (V - K_e N w) / R, "
+                   "against the one measured, or the H-bridge's open-load flag")
 def test_motor_open_while_driving_straight_raises_encoder_fault(tmp_path):
     lines = fast_log() + commands(0.01, 4.0, left=5.0, right=5.0)
     rows, _ = run_replay(tmp_path, lines, 4.0, "--fault", "motor-open-left@1.0")

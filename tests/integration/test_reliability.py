@@ -174,9 +174,14 @@ def flip(nvm: Path, offset: int) -> None:
     nvm.write_bytes(bytes(b))
 
 
+def flip_both(nvm: Path) -> None:
+    flip(nvm, 20)
+    flip(nvm, 128 + 20)
+
+
 DAMAGE = {
     "newer-slot-corrupt": (lambda p: flip(p, 128 + 20), 1.1),   # slot B holds the second save
-    "both-slots-corrupt": (lambda p: (flip(p, 20), flip(p, 128 + 20)), None),
+    "both-slots-corrupt": (flip_both, None),
     "truncated-40-bytes": (lambda p: p.write_bytes(p.read_bytes()[:40]), None),
     "truncated-mid-slot-b": (lambda p: p.write_bytes(p.read_bytes()[:128 + 50]), 1.1),
     "garbage": (lambda p: p.write_bytes(random.Random(3).randbytes(1024)), None),

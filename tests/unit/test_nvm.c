@@ -359,19 +359,19 @@ static void test_nvm_small_store_size_error_and_defaults(void **state)
 
 /*
  * A save torn after every possible byte count n, from a given store image:
- * the save fails (n < slot size) and the old set loads, exactly; n >= slot
- * size: the save succeeds and the new set loads. Either way the next
+ * the save fails (n < the bytes a save writes) and the old set loads, exactly;
+ * n >= those: the save succeeds and the new set loads. Either way the next
  * untorn save repairs the store and loads.
  */
 static void torn_save_every_byte(const uint8_t *base, const params_t *old_set,
                                  const params_t *new_set)
 {
-    for (uint32_t n = 0; n <= NVM_SLOT_SIZE + 4; n++) {
+    for (uint32_t n = 0; n <= NVM_SAVE_WRITE_BYTES + 4; n++) {
         memcpy(hal.nvm, base, FAKE_HAL_NVM_SIZE);
         fake_hal_nvm_fail_after(&hal, n);
         nvm_result_t r = nvm_save(&hal, new_set);
         fake_hal_nvm_fail_never(&hal);
-        if (n < NVM_SLOT_SIZE) {
+        if (n < NVM_SAVE_WRITE_BYTES) {
             assert_int_equal(r, NVM_ERR_IO);
             if (old_set != NULL) {
                 assert_loads(old_set);
@@ -388,7 +388,7 @@ static void torn_save_every_byte(const uint8_t *base, const params_t *old_set,
         assert_int_equal(nvm_save(&hal, &third), NVM_OK);
         assert_loads(&third);
         /* and a torn save after the repair still keeps the repaired set */
-        fake_hal_nvm_fail_after(&hal, n % NVM_SLOT_SIZE);
+        fake_hal_nvm_fail_after(&hal, n % NVM_SAVE_WRITE_BYTES);
         assert_int_equal(nvm_save(&hal, new_set), NVM_ERR_IO);
         fake_hal_nvm_fail_never(&hal);
         assert_loads(&third);
