@@ -17,11 +17,9 @@
  * reads --epoch-us (default 0) at simulated time 0, so a run can cross its 2^32
  * wrap early; the plant, --log and --tx-log count simulated time from 0.
  *
- * --tx-log: the HAL sends into one end of a local datagram socket pair (a
- * private loopback "bus", read with the same canlink calls as a CAN socket);
- * after the step the loop takes every frame out of the other end in order, logs
- * it and passes it on to the real link, if any. Frames the simulator sends
- * itself (SIM_TRUTH) are logged where they are sent.
+ * --tx-log: the HAL's transmit tap writes every frame the firmware sends, in
+ * order, stamped with the simulated time of the step; frames the simulator
+ * sends itself (SIM_TRUTH) are logged where they are sent.
  */
 #include "closedloop.h"
 
@@ -29,7 +27,6 @@
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
-#include <sys/socket.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -98,25 +95,21 @@ static void tx_log_frame(FILE *f, const char *ifname, uint64_t t_us, const hal_c
     fputc('\n', f);
 }
 
-/* --tx-log's loopback pair: tx end for the HAL, rx end for the loop. */
-static bool tap_open(canlink_t *tx, canlink_t *rx, char *err, size_t err_len)
+/* --tx-log: where and when (the simulated time of the current step). */
+typedef struct {
+    FILE *f;              /* the log, or NULL */
+    const char *ifname;   /* --channel, written on each line */
+    uint64_t t_us;        /* the step being run */
+} tx_log_t;
+
+/* hal_sim's transmit tap. */
+static void tx_log_tap(void *ctx, const hal_can_frame_t *fr)
 {
-    int sv[2];
-    if (socketpair(AF_UNIX, SOCK_SEQPACKET | SOCK_NONBLOCK | SOCK_CLOEXEC, 0, sv) != 0) {
-        snprintf(err, err_len, "--tx-log: socketpair: %s", strerror(errno));
-        return false;
-    }
-    memset(tx, 0, sizeof *tx);
-    memset(rx, 0, sizeof *rx);
-    tx->fd = sv[0];
-    rx->fd = sv[1];
-    snprintf(tx->ifname, sizeof tx->ifname, "tx-log");
-    snprintf(rx->ifname, sizeof rx->ifname, "tx-log");
-    return true;
+    tx_log_t *tl = ctx;
+    tx_log_frame(tl->f, tl->ifname, tl->t_us, fr);
 }
 
-static void send_truth(canlink_t *link, FILE *tx_log, const char *ifname, uint64_t t_us,
-                       uint8_t node, const plant_state_t *s)
+static void send_truth(canlink_t *link, tx_log_t *tl, uint8_t node, const plant_state_t *s)
 {
     proto_pose_t truth = {
         .x_100um = round_i32(s->x_m * 1e4),
@@ -125,8 +118,8 @@ static void send_truth(canlink_t *link, FILE *tx_log, const char *ifname, uint64
     };
     hal_can_frame_t f;
     proto_encode_sim_truth(node, &truth, &f);
-    if (tx_log)
-        tx_log_frame(tx_log, ifname, t_us, &f);
+    if (tl->f)
+        tx_log_tap(tl, &f);
     if (link)
         (void)canlink_send(link, &f);
 }
@@ -163,10 +156,9 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
     fw_t fw;
     faults_t faults;
     canlink_t link = { .fd = -1 };
-    canlink_t tap_tx = { .fd = -1 }, tap_rx = { .fd = -1 }; /* --tx-log loopback */
     replay_t replay = { 0 };
     FILE *log = NULL;
-    FILE *tx_log = NULL;
+    tx_log_t tl = { .f = NULL, .ifname = o->channel, .t_us = 0 };
     bool have_link = false;
 
     faults_init(&faults);
@@ -199,21 +191,20 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
         fputs(log_header, log);
     }
     if (o->tx_log_path) {
-        tx_log = fopen(o->tx_log_path, "w");
-        if (!tx_log) {
+        tl.f = fopen(o->tx_log_path, "w");
+        if (!tl.f) {
             fprintf(stderr, "ddrive-sim: --tx-log %s: %s\n", o->tx_log_path, strerror(errno));
             rc = 2;
-            goto out;
-        }
-        if (!tap_open(&tap_tx, &tap_rx, err, sizeof err)) {
-            fprintf(stderr, "ddrive-sim: %s\n", err);
-            rc = 1;
             goto out;
         }
     }
 
     plant_init(&plant, r);
-    hal_sim_init(&hal, &plant, tx_log ? &tap_tx : have_link ? &link : NULL);
+    hal_sim_init(&hal, &plant, have_link ? &link : NULL);
+    if (tl.f) {
+        hal.tx_tap = tx_log_tap;
+        hal.tx_tap_ctx = &tl;
+    }
     if (o->nvm_path && !hal_sim_open_nvm(&hal, o->nvm_path, err, sizeof err)) {
         fprintf(stderr, "ddrive-sim: %s\n", err);
         rc = 2;
@@ -246,28 +237,16 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
                 fw_can_rx_isr(&fw, rf);
 
         /* the firmware's counter: epoch + simulated time, modulo 2^32 */
+        tl.t_us = t_us;
         fw_step(&fw, (uint32_t)((uint64_t)o->epoch_us + t_us));
-        if (tx_log) {
-            int k;
-            while ((k = canlink_recv(&tap_rx, &f)) == 1) {
-                tx_log_frame(tx_log, o->channel, t_us, &f);
-                if (have_link)
-                    (void)canlink_send(&link, &f);
-            }
-            if (k < 0) {
-                fprintf(stderr, "ddrive-sim: --tx-log: receive: %s\n", strerror(errno));
-                rc = 1;
-                break;
-            }
-        }
 
         fw_get_status(&fw, &fs);
         uint64_t period_us = (uint64_t)fs.odom_period_ms * 1000u;
         if (t_us >= next_report_us) {
             plant_state_t s;
             plant_get_state(&plant, &s);
-            if (o->truth && (have_link || tx_log))
-                send_truth(have_link ? &link : NULL, tx_log, o->channel, t_us, fs.node_id, &s);
+            if (o->truth && (have_link || tl.f))
+                send_truth(have_link ? &link : NULL, &tl, fs.node_id, &s);
             if (log)
                 log_row(log, t_us, &s, &hal, &fs);
             next_report_us = t_us + (period_us ? period_us : STEP_US);
@@ -289,12 +268,10 @@ out:
         fprintf(stderr, "ddrive-sim: --log %s: %s\n", o->log_path, strerror(errno));
         rc = 1;
     }
-    if (tx_log && fclose(tx_log) != 0 && rc == 0) {
+    if (tl.f && fclose(tl.f) != 0 && rc == 0) {
         fprintf(stderr, "ddrive-sim: --tx-log %s: %s\n", o->tx_log_path, strerror(errno));
         rc = 1;
     }
-    canlink_close(&tap_tx);
-    canlink_close(&tap_rx);
     hal_sim_close(&hal);
     if (have_link)
         canlink_close(&link);

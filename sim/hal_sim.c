@@ -47,10 +47,20 @@ double hal_sim_motor_voltage(const hal_t *h, hal_side_t side)
     return h->duty_q15[side] / 32767.0 * plant_battery_voltage_v(h->plant);
 }
 
+static int64_t encoder_count(const hal_t *h, hal_side_t side)
+{
+    return plant_encoder_count(h->plant, (int)side) - h->enc_offset[side];
+}
+
 void hal_sim_set_encoder_dead(hal_t *h, hal_side_t side, bool dead)
 {
     if (dead && !h->encoder_dead[side])
-        h->encoder_frozen[side] = (uint16_t)((uint64_t)plant_encoder_count(h->plant, (int)side) & 0xFFFFu);
+        h->encoder_frozen[side] = (uint16_t)((uint64_t)encoder_count(h, side) & 0xFFFFu);
+    if (!dead && h->encoder_dead[side]) {
+        /* count on from the frozen register: offset so that count == frozen now */
+        int64_t now = encoder_count(h, side);
+        h->enc_offset[side] += (int64_t)(uint16_t)((uint64_t)now - h->encoder_frozen[side]);
+    }
     h->encoder_dead[side] = dead;
 }
 
@@ -61,7 +71,7 @@ uint16_t hal_encoder_read(hal_t *h, hal_side_t side)
     if (h->encoder_dead[side])
         return h->encoder_frozen[side];
     /* a 16-bit timer register: the count modulo 2^16 (two's complement wrap) */
-    return (uint16_t)((uint64_t)plant_encoder_count(h->plant, (int)side) & 0xFFFFu);
+    return (uint16_t)((uint64_t)encoder_count(h, side) & 0xFFFFu);
 }
 
 void hal_pwm_set(hal_t *h, hal_side_t side, int16_t duty_q15)
@@ -85,6 +95,8 @@ uint32_t hal_battery_read_mv(hal_t *h)
 bool hal_can_send(hal_t *h, const hal_can_frame_t *frame)
 {
     h->tx_frames++;
+    if (h->tx_tap)
+        h->tx_tap(h->tx_tap_ctx, frame);
     if (h->link && !canlink_send(h->link, frame)) {
         h->tx_dropped++;
         return false;

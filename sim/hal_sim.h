@@ -30,6 +30,9 @@ struct hal {
     int nvm_fd;                      /* backing file, -1 for RAM only */
     uint32_t tx_frames;              /* frames the firmware sent */
     uint32_t tx_dropped;             /* frames the link refused */
+    void (*tx_tap)(void *ctx, const hal_can_frame_t *f); /* sees every frame sent, or NULL */
+    void *tx_tap_ctx;                /* its first argument */
+    int64_t enc_offset[HAL_SIDE_COUNT];  /* counts lost while an encoder was dead */
 };
 
 /* Set up *h on plant p and link (may be NULL), RAM-only NVM, erased. */
@@ -46,7 +49,9 @@ void hal_sim_close(hal_t *h);
 /* Motor voltage of one side now: duty x battery voltage (averaged PWM). */
 double hal_sim_motor_voltage(const hal_t *h, hal_side_t side);
 
-/* Fault: freeze (or release) one encoder's counter register. */
+/* Fault: freeze (or release) one encoder's counter register. A revived
+ * encoder counts on from its frozen value (the motion it missed is lost, as
+ * with a real encoder whose signal drops out), not with a jump to the truth. */
 void hal_sim_set_encoder_dead(hal_t *h, hal_side_t side, bool dead);
 
 #endif /* DDRIVE_SIM_HAL_SIM_H */

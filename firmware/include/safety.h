@@ -98,6 +98,16 @@ typedef enum {
 #define SAFETY_ENCODER_STILL_MRAD_S 300
 #define SAFETY_ENCODER_DEBOUNCE_US 200000u
 
+/* Open circuit (a motor lead or H-bridge leg lost): the drive should draw
+ * more than 1.5 A (the voltage applied minus the back-EMF at the measured
+ * speed, over the winding resistance: the caller's estimate) yet less than a
+ * tenth of that flows, for SAFETY_ENCODER_DEBOUNCE_US. It latches the same
+ * ENCODER_<side> fault as a stall: the drive of that wheel does not work.
+ * 1.5 A keeps a 20 % error in the caller's back-EMF constant at top speed
+ * (2.1 V, 1.05 A on the default robot) from tripping it. */
+#define SAFETY_OPEN_EXPECT_MA 1500
+#define SAFETY_OPEN_FRACTION_DEN 10
+
 /* What the watchdog asks the wheel controller to do (valid in ACTIVE). */
 typedef enum {
     SAFETY_WATCHDOG_NONE = 0,  /* not expired: follow the motion targets */
@@ -120,6 +130,8 @@ typedef struct {
     uint32_t battery_mv;        /* battery voltage, mV */
     int32_t voltage_mv[2];      /* motor voltage applied per side since the previous step, mV, signed */
     int32_t speed_mrad_s[2];    /* measured wheel speed per side, mrad/s, signed */
+    int32_t expected_ma[2];     /* current the drive should draw, (V - back-EMF) / R, mA;
+                                   0 when the caller cannot say (no open-circuit check) */
 } safety_inputs_t;
 
 /* Debounce of one fault condition. */

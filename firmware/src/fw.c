@@ -282,6 +282,12 @@ void fw_step(fw_t *fw, uint32_t now_us)
         in.current_ma[s] = fw->current_ma[s];
         in.voltage_mv[s] = fx_q16_to_scaled(fw->wheel[s].voltage_v, 1000);
         in.speed_mrad_s[s] = fx_q16_to_scaled(fw->speed[s].speed_rad_s, 1000);
+        /* (V - kff w) / kcl: the controller's back-EMF and resistance estimates */
+        q16_t emf = fx_mul_q16(fw->wheel_cfg.kff_v_per_rad_s, fw->speed[s].speed_rad_s);
+        q16_t drive_v = fx_sub_sat(fw->wheel[s].voltage_v, emf);
+        in.expected_ma[s] = fw->wheel_cfg.kcl_v_per_a > 0
+                                ? fx_q16_to_scaled(fx_div_q16(drive_v, fw->wheel_cfg.kcl_v_per_a), 1000)
+                                : 0;
     }
     in.battery_mv = fw->battery_mv;
     safety_step(&fw->safety, &fw->safety_cfg, &in, now_us);

@@ -130,10 +130,14 @@ static void safety_detect_faults(safety_t *s, const safety_cfg_t *cfg,
         if (debounce_update(&s->deb[oc_bit], oc, SAFETY_OVERCURRENT_DEBOUNCE_US, now_us)) {
             latch = (uint8_t)(latch | (1u << oc_bit));
         }
-        if (still) {
+        uint32_t expect = magnitude_u32(in->expected_ma[side]);
+        bool open = expect > (uint32_t)SAFETY_OPEN_EXPECT_MA &&
+                    magnitude_u32(in->current_ma[side]) < expect / SAFETY_OPEN_FRACTION_DEN;
+        bool drive_fault = still || open;
+        if (drive_fault) {
             causes = (uint8_t)(causes | (1u << enc_bit));
         }
-        if (debounce_update(&s->deb[enc_bit], still, SAFETY_ENCODER_DEBOUNCE_US, now_us)) {
+        if (debounce_update(&s->deb[enc_bit], drive_fault, SAFETY_ENCODER_DEBOUNCE_US, now_us)) {
             latch = (uint8_t)(latch | (1u << enc_bit));
         }
     }

@@ -111,10 +111,9 @@ def fast_log() -> list[str]:
 # ---------------------------------------------------------------- deterministic: plant faults
 
 # kind, fault bit, the wheel command that drives the faulty wheel, and whether the robot is
-# already driving when the fault comes. An open motor circuit shows only when the wheel is
-# asked to start from rest with the other wheel held: a wheel that is turning when its motor
-# opens keeps turning with the robot's momentum for seconds, and one the other wheel drags
-# along turns for ever (see the xfail test below).
+# already driving when the fault comes. Here the open motor circuit is met from rest with the
+# other wheel held ("driven and still"); the test below opens it while driving straight, where
+# the firmware sees it as current expected but none flowing.
 PLANT_FAULTS = [
     ("encoder-dead-left", ENCODER_LEFT, {"left": 5.0, "right": 5.0}, True),
     ("encoder-dead-right", ENCODER_RIGHT, {"left": 5.0, "right": 5.0}, True),
@@ -190,23 +189,28 @@ def test_plant_fault_detected_latched_and_cleared_once_cause_gone(tmp_path, kind
     assert all(r["state"] == IDLE for r in between(rows, T_CLEAR2 + 0.002, T_ENABLE3))
     end = rows[-1]
     assert end["state"] == ACTIVE
+    # the last 0.3 s on average: one encoder count near standstill is a speed-estimate
+    # spike of some 0.3 rad/s, so a single row says little
+    last = between(rows, T_END - 0.3, T_END + 0.001)
     for side in ("left", "right"):
-        assert end[f"est_{side}_speed"] == pytest.approx(drive[side], abs=0.1), side
-        assert end[f"{side}_speed"] == pytest.approx(drive[side], abs=0.1), side
+        for col in (f"est_{side}_speed", f"{side}_speed"):
+            mean = sum(r[col] for r in last) / len(last)
+            assert mean == pytest.approx(drive[side], abs=0.1), col
 
 
-@pytest.mark.xfail(strict=True, reason="firmware gap: an open motor circuit on a wheel the body "
-                   "drags along is never detected (the wheel turns, so 'driven and still' never "
-                   "holds); it needs the current the motor should draw, (V - K_e N w) / R, "
-                   "against the one measured, or the H-bridge's open-load flag")
 def test_motor_open_while_driving_straight_raises_encoder_fault(tmp_path):
     lines = fast_log() + commands(0.01, 4.0, left=5.0, right=5.0)
     rows, _ = run_replay(tmp_path, lines, 4.0, "--fault", "motor-open-left@1.0")
     hit = first(rows, lambda r: int(r["faults"]) != 0, after=1.0)
     end = rows[-1]
-    print(f"\nmotor-open-left while driving straight: left wheel {end['left_speed']:.2f} rad/s "
-          f"on {end['left_voltage']:.1f} V, heading {end['theta']:.2f} rad after 3 s, no fault")
-    assert hit is not None and hit["t"] - 1.0 <= ENCODER_DETECT_MAX_S
+    assert hit is not None, (f"no fault: left wheel {end['left_speed']:.2f} rad/s on "
+                             f"{end['left_voltage']:.1f} V after 3 s")
+    print(f"\nmotor-open-left while driving straight: ENCODER fault after "
+          f"{(hit['t'] - 1.0) * 1e3:.0f} ms (open circuit: current expected, none flowing)")
+    assert int(hit["faults"]) == ENCODER_LEFT
+    # the PI first has to push the voltage past the back-EMF by 3 V (1.5 A expected)
+    assert hit["t"] - 1.0 <= ENCODER_DEBOUNCE_S + 0.8
+    assert end["left_voltage"] == 0 and end["right_voltage"] == 0
 
 
 def test_undervoltage_hysteresis_sag_between_trip_and_clear_levels(tmp_path):

@@ -23,7 +23,7 @@ from pathlib import Path
 import can
 import pytest
 from conftest import BUILD, CHANNEL, ROOT
-from simbus import DB, decode, drain, msg_id, param, send, wait_for
+from simbus import DB, MSG, decode, drain, msg_id, param, send, wait_for
 from test_faults import (
     PARAM_INDEX,
     commands,
@@ -126,21 +126,25 @@ def test_sigkill_during_save_50_times_loads_old_or_new_set(tmp_path):
                    check=True, timeout=60)
     assert newest(nvm_slots(nvm)) is not None
     rng = random.Random(8)
-    torn = advanced = 0
+    torn = old = 0
     for i in range(50):
         before = newest(nvm_slots(nvm))
+        image = nvm.read_bytes()
         p = subprocess.Popen([SIM, "--replay", log, "--speed", "0", "--duration", "30", "--nvm", nvm],
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        # the replay takes some ms to load: kill anywhere from before the first save to
-        # hundreds of saves later
-        time.sleep(rng.uniform(0.0, 0.15))
+        # once it has started writing the store (the replay takes a machine-dependent
+        # while to load), kill it at a random moment within the next few hundred saves
+        deadline = time.monotonic() + 20
+        while nvm.read_bytes() == image and time.monotonic() < deadline:
+            time.sleep(0.0005)
+        time.sleep(rng.uniform(0.0, 0.05))
         p.send_signal(signal.SIGKILL)
         assert p.wait(10) == -signal.SIGKILL, "it finished before the kill: make the log longer"
         slots = nvm_slots(nvm)
-        torn += None in slots
+        torn += None in slots  # the kill tore the save in progress
         want = newest(slots)
         assert want is not None, f"kill {i}: both slots lost"  # the 2-slot design prevents it
-        advanced += want[0] != before[0]
+        old += want[0] == before[0]  # killed in this run's first save
         # every value of the set in force is within its range (the loaded set is whole)
         rc, got, hb = boot_and_read(tmp_path, nvm, names, tag=f"r{i}")
         assert rc == 0
@@ -150,8 +154,9 @@ def test_sigkill_during_save_50_times_loads_old_or_new_set(tmp_path):
         # old or new: the newest complete slot (the torn one, if any, is the save in progress)
         assert (a, b) == (want[1][4], want[1][5]), f"kill {i}"
         assert (want[0] - before[0]) % (1 << 32) < (1 << 31), f"kill {i}: an older set came back"
-    print(f"\nSIGKILL during SAVE: 50 kills, {torn} left a torn slot, {advanced} after at least one "
-          f"new save; every restart loaded the newest complete set (old or new), never defaults")
+    print(f"\nSIGKILL during SAVE: 50 kills while saving, {torn} tore the slot being written; every "
+          f"restart loaded the newest complete set ({old} the set from before the run, {50 - old} a "
+          f"newer one), never defaults, never a mixed set")
     assert torn >= 10, "the kills did not land in the middle of saves often enough to test anything"
 
 
@@ -270,9 +275,11 @@ def test_flood_keeps_telemetry_rates_raises_rx_overrun_and_obeys_after(spawn, bu
               f"p5-p95 {odm[2] * 1e3:.1f}-{odm[3] * 1e3:.1f} ({len(od)} frames); "
               f"RX_OVERRUN in {overrun} of {len(hb)} heartbeats")
         assert sent > 20000, "the flood did not flood"
-        for (mean, median, _, _), nominal in ((hbm, 0.100), (odm, 0.020)):
+        # the rates hold (wall clock, one shared vCPU: the mean over 10 s, and no heartbeat
+        # lost; the spread is printed, the exact periods are the replay test's)
+        for (mean, _, _, _), n, nominal in ((hbm, len(hb), 0.100), (odm, len(od), 0.020)):
             assert mean == pytest.approx(nominal, rel=0.10)
-            assert median == pytest.approx(nominal, rel=0.10)
+            assert n >= 0.9 * 10.0 / nominal
         assert lost == 0, "every heartbeat was sent"
         assert overrun > 0, "RX_OVERRUN raised"
         # after the flood: RX_OVERRUN drops and the robot obeys the next valid command
@@ -295,6 +302,36 @@ def test_flood_keeps_telemetry_rates_raises_rx_overrun_and_obeys_after(spawn, bu
                 p.kill()
                 p.wait()
         watch.shutdown()
+
+
+def test_flood_replayed_telemetry_exact_rx_overrun_and_obeys_after(tmp_path):
+    """The same flood, deterministic: 100 frames per ms for 2 s (CMD_VELOCITY 0 for this
+    node, junk for node 2) between two stretches of driving at 0.3 m/s."""
+    cmd0 = MSG["CMD_VELOCITY"].encode({"linear": 0, "angular": 0}).hex().upper()
+    lines = [frame_line(0.0, "SET_STATE", request=1)]
+    lines += commands(0.01, 1.0, "CMD_VELOCITY", period=0.02, linear=0.3, angular=0.0)
+    for k in range(1000, 3000):
+        t = f"({k // 1000}.{k % 1000:03d}000) vcan0 "
+        lines += [t + f"{msg_id('CMD_VELOCITY'):03X}#{cmd0}", t + "045#DEADBEEF00112233"] * 50
+    lines += commands(3.0, 4.5, "CMD_VELOCITY", period=0.02, linear=0.3, angular=0.0)
+    rows, tx = run_replay(tmp_path, lines, 4.5)
+    for name, period in (("HEARTBEAT", 0.1), ("POWER_STATE", 0.1), ("ODOM_POSE", 0.02), ("ODOM_TWIST", 0.02),
+                         ("WHEEL_STATE", 0.02)):
+        ts = [t for t, i, _ in tx if i == msg_id(name)]
+        assert all(abs(b - a - period) < 1e-9 for a, b in pairwise(ts)), name
+        assert len(ts) == round(4.5 / period), name
+    assert all(abs(b["t"] - a["t"] - 0.02) < 1e-9 for a, b in pairwise(rows)), "one step per ms"
+    hbs = decoded(tx, "HEARTBEAT")
+    flood_hb = [h for h in hbs if 1.0 <= h["_t"] <= 3.0]  # frames of [1.0, 3.0) s
+    assert flood_hb and all(h["warnings"] & RX_OVERRUN for h in flood_hb)
+    late = [(h["_t"], h["warnings"]) for h in hbs if h["warnings"] & RX_OVERRUN and not 1.0 <= h["_t"] <= 3.0]
+    assert not late, late
+    at = {round(r["t"], 3): r for r in rows}
+    assert at[0.98]["v"] == pytest.approx(0.3, abs=0.01)
+    assert abs(at[2.98]["v"]) < 0.005, "the flood's CMD_VELOCITY 0 were obeyed"
+    assert at[4.48]["v"] == pytest.approx(0.3, abs=0.01), "and the next valid command after it"
+    print(f"\nreplayed flood (100 frames/ms, 2 s): every telemetry period exact, RX_OVERRUN in "
+          f"{len(flood_hb)}/{len(flood_hb)} heartbeats of the flood, obeyed 0.3 m/s after it")
 
 
 # ---------------------------------------------------------------- the host dies while driving

@@ -415,6 +415,38 @@ static void test_safety_step_encoder_below_thresholds_no_fault(void **state)
     assert_int_equal(safety_state(&s), SAFETY_STATE_ACTIVE);
 }
 
+static void test_safety_step_open_circuit_while_turning_latches_encoder(void **state)
+{
+    (void)state;
+    /* turning fast (no "still"), 4 A expected, 0.1 A flowing: an open lead */
+    enable(0);
+    in.voltage_mv[1] = 12000;
+    in.speed_mrad_s[1] = 20000;
+    in.expected_ma[1] = 4000;
+    in.current_ma[1] = 100;
+    uint32_t t = latch_at_debounce(0, SAFETY_ENCODER_DEBOUNCE_US, SAFETY_FAULT_ENCODER_RIGHT);
+    /* motors off: nothing expected any more, the cause is gone */
+    in.voltage_mv[1] = 0;
+    in.expected_ma[1] = 0;
+    safety_step(&s, &cfg, &in, t + STEP_US);
+    assert_true(safety_clear_faults(&s));
+    assert_int_equal(safety_faults(&s), 0);
+}
+
+static void test_safety_step_open_circuit_current_flowing_or_little_expected_no_fault(void **state)
+{
+    (void)state;
+    enable(0);
+    in.voltage_mv[0] = in.voltage_mv[1] = 12000;
+    in.speed_mrad_s[0] = in.speed_mrad_s[1] = 20000;
+    in.expected_ma[0] = 4000;  /* a tenth of it flows: healthy enough */
+    in.current_ma[0] = 400;
+    in.expected_ma[1] = SAFETY_OPEN_EXPECT_MA; /* not above the threshold */
+    in.current_ma[1] = 0;
+    run(0, 1000000);
+    assert_int_equal(safety_faults(&s), 0);
+}
+
 static void test_safety_clear_faults_relatch_needs_full_debounce(void **state)
 {
     (void)state;
@@ -639,6 +671,8 @@ int main(void)
         T(test_safety_step_encoder_left_stalled_latch_clear),
         T(test_safety_step_encoder_right_reverse_latch_clear),
         T(test_safety_step_encoder_below_thresholds_no_fault),
+        T(test_safety_step_open_circuit_while_turning_latches_encoder),
+        T(test_safety_step_open_circuit_current_flowing_or_little_expected_no_fault),
         T(test_safety_clear_faults_relatch_needs_full_debounce),
         T(test_safety_clear_faults_clears_only_gone_causes),
         T(test_safety_step_watchdog_exact_timeout_stop),
