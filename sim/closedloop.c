@@ -215,7 +215,6 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
     const uint64_t end_us = o->duration_s > 0.0 ? (uint64_t)llround(o->duration_s * 1e6) : UINT64_MAX;
     const uint64_t wall0 = wall_ns();
     uint64_t next_report_us = 0;
-    fw_status_t fs;
     for (uint64_t t_us = 0; t_us < end_us && !*stop; t_us += STEP_US) {
         faults_apply(&faults, t_us, &plant, &hal);
 
@@ -240,9 +239,10 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
         tl.t_us = t_us;
         fw_step(&fw, (uint32_t)((uint64_t)o->epoch_us + t_us));
 
-        fw_get_status(&fw, &fs);
-        uint64_t period_us = (uint64_t)fs.odom_period_ms * 1000u;
         if (t_us >= next_report_us) {
+            fw_status_t fs;
+            fw_get_status(&fw, &fs);
+            uint64_t period_us = (uint64_t)fs.odom_period_ms * 1000u;
             plant_state_t s;
             plant_get_state(&plant, &s);
             if (o->truth && (have_link || tl.f))

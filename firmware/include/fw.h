@@ -46,6 +46,7 @@ typedef struct fw {
     speed_est_t speed[HAL_SIDE_COUNT];   /* wheel speed estimates */
     wheel_ctl_cfg_t wheel_cfg;           /* from speed_kp, speed_ki, current_limit */
     wheel_ctl_t wheel[HAL_SIDE_COUNT];   /* wheel speed PI loops */
+    q16_t inv_kcl_a_per_v;               /* 1 / the controller's resistance estimate, A/V, Q15.16 */
     diffdrive_cfg_t dd_cfg;              /* geometry and limits */
     diffdrive_twist_t target;            /* motion target, clamped by the limiter */
     diffdrive_twist_t command;           /* limited command of the last step */

@@ -33,6 +33,10 @@ static void fw_apply_params(fw_t *fw)
     params_safety_cfg(p, &fw->safety_cfg);
     wheel_ctl_cfg_from_params(&fw->wheel_cfg, params_get(p, PARAM_SPEED_KP),
                               params_get(p, PARAM_SPEED_KI), params_get(p, PARAM_CURRENT_LIMIT));
+    /* once here, so the step multiplies (no divide on a Cortex-M0+) */
+    fw->inv_kcl_a_per_v = fw->wheel_cfg.kcl_v_per_a > 0
+                              ? fx_div_q16(FX_Q16_ONE, fw->wheel_cfg.kcl_v_per_a)
+                              : 0;
     /* Each module accepts the whole range of the parameter table, so these
      * cannot fail; if one did, the module would keep its previous cfg. */
     bool ok = speed_est_cfg_init(&fw->speed_cfg, params_get(p, PARAM_ENCODER_CPR),
@@ -285,9 +289,7 @@ void fw_step(fw_t *fw, uint32_t now_us)
         /* (V - kff w) / kcl: the controller's back-EMF and resistance estimates */
         q16_t emf = fx_mul_q16(fw->wheel_cfg.kff_v_per_rad_s, fw->speed[s].speed_rad_s);
         q16_t drive_v = fx_sub_sat(fw->wheel[s].voltage_v, emf);
-        in.expected_ma[s] = fw->wheel_cfg.kcl_v_per_a > 0
-                                ? fx_q16_to_scaled(fx_div_q16(drive_v, fw->wheel_cfg.kcl_v_per_a), 1000)
-                                : 0;
+        in.expected_ma[s] = fx_q16_to_scaled(fx_mul_q16(drive_v, fw->inv_kcl_a_per_v), 1000);
     }
     in.battery_mv = fw->battery_mv;
     safety_step(&fw->safety, &fw->safety_cfg, &in, now_us);
