@@ -18,7 +18,7 @@ from pathlib import Path
 
 NAME = "ddrive_can"
 DECL = re.compile(r"/\*\*\n(?: \*[^\n]*\n)*? \*/\nbool \w+_is_in_phys_range\(double value\);\n\n?")
-DEFN = re.compile(r"bool \w+_is_in_phys_range\(double value\)\n\{\n.*?\n\}\n\n?", re.S)
+DEFN = re.compile(r"bool \w+_is_in_phys_range\(double value\)\n\{\n.*?\n\}\n\n?", re.DOTALL)
 
 
 def main() -> int:

@@ -38,7 +38,8 @@ def test_square_example(channel: str, capsys: pytest.CaptureFixture[str]) -> Non
         ]
         load("square").main(argv)
         extent = fake.extent
-    assert extent == pytest.approx((0.0, 0.1, 0.0, 0.1), abs=0.03)  # wall-clock feedback: loose under CPU load
+    # wall-clock feedback: loose, since it runs late under CPU load
+    assert extent == pytest.approx((0.0, 0.1, 0.0, 0.1), abs=0.03)
     assert capsys.readouterr().out.startswith("closing error ")
 
 

@@ -10,7 +10,6 @@ import time
 
 import can
 import pytest
-
 from conftest import CHANNEL, ROOT
 from simbus import drain, wait_for
 
@@ -18,7 +17,7 @@ DDRIVE = str(ROOT / ".venv" / "bin" / "ddrive")
 
 
 def ddrive(*args: str, timeout: float = 60, check: bool = True) -> subprocess.CompletedProcess:
-    r = subprocess.run([DDRIVE, "-c", CHANNEL, *args], capture_output=True, text=True,
+    r = subprocess.run([DDRIVE, "-c", CHANNEL, *args], capture_output=True, text=True, check=False,
                        timeout=timeout, cwd=ROOT)
     if check and r.returncode != 0:
         pytest.fail(f"ddrive {' '.join(args)} exited {r.returncode}:\n{r.stdout}\n{r.stderr}")
@@ -128,7 +127,7 @@ def test_killed_drive_leaves_robot_stopped_by_watchdog(sim, bus, spawn):
 
 
 def test_no_interface_gives_one_line_error():
-    r = subprocess.run([DDRIVE, "-c", "nosuchcan0", "status"], capture_output=True, text=True,
+    r = subprocess.run([DDRIVE, "-c", "nosuchcan0", "status"], capture_output=True, text=True, check=False,
                        timeout=30)
     assert r.returncode != 0
     lines = r.stderr.strip().splitlines()

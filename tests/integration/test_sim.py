@@ -2,15 +2,14 @@
 python-can and cantools only (SPEC sections 2-4)."""
 from __future__ import annotations
 
+import itertools
 import math
 import shutil
 import signal
 import subprocess
 import time
 
-import can
 import pytest
-
 from conftest import BUILD, CHANNEL, ROOT
 from simbus import DB, drain, msg_id, param, send, send_raw, wait_for
 
@@ -33,10 +32,10 @@ def drive(bus, seconds, linear=0.0, angular=0.0, rate=50):
 def test_heartbeat_period_and_counter(sim, bus):
     sim()
     beats = [wait_for(bus, "HEARTBEAT", fresh=(i == 0)) for i in range(11)]
-    periods = [b["_t"] - a["_t"] for a, b in zip(beats, beats[1:])]
+    periods = [b["_t"] - a["_t"] for a, b in itertools.pairwise(beats)]
     assert abs(sum(periods) / len(periods) - 0.100) < 0.010
     counters = [b["counter"] for b in beats]
-    assert all((b - a) % 256 == 1 for a, b in zip(counters, counters[1:]))
+    assert all((b - a) % 256 == 1 for a, b in itertools.pairwise(counters))
     assert beats[-1]["state"] == 1  # IDLE after boot
 
 

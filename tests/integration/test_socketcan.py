@@ -5,7 +5,6 @@ import statistics
 import time
 
 import can
-
 from conftest import BUILD, CHANNEL
 
 

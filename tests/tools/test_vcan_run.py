@@ -9,8 +9,6 @@ import time
 import uuid
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[2]
 RUN = str(ROOT / "tools" / "vcan-run")
 HAVE_UML = shutil.which("linux.uml") is not None
@@ -18,7 +16,7 @@ MODE = "uml" if HAVE_UML else "auto"
 
 
 def run(*args: str, timeout: float = 60, env: dict | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([RUN, "--mode", MODE, *args], capture_output=True, text=True,
+    return subprocess.run([RUN, "--mode", MODE, *args], capture_output=True, text=True, check=False,
                           timeout=timeout, env=env, cwd=ROOT / "tests")
 
 
@@ -46,13 +44,13 @@ def test_timeout_kills_everything_and_returns_124():
     assert r.returncode == 124
     assert time.monotonic() - t0 < 30
     time.sleep(0.5)
-    left = subprocess.run(["pgrep", "-f", mark], capture_output=True, text=True).stdout
+    left = subprocess.run(["pgrep", "-f", mark], capture_output=True, text=True, check=False).stdout
     assert left == "", f"processes left behind: {left}"
     if HAVE_UML:
-        assert subprocess.run(["pgrep", "-f", "ddrive-uml"], capture_output=True).returncode != 0
+        assert subprocess.run(["pgrep", "-f", "ddrive-uml"], capture_output=True, check=False).returncode != 0
 
 
 def test_bad_arguments_exit_2():
-    r = subprocess.run([RUN, "--timeout", "abc", "--", "true"], capture_output=True, text=True)
+    r = subprocess.run([RUN, "--timeout", "abc", "--", "true"], capture_output=True, text=True, check=False)
     assert r.returncode == 2 and "--timeout" in r.stderr
-    assert subprocess.run([RUN], capture_output=True).returncode == 2
+    assert subprocess.run([RUN], capture_output=True, check=False).returncode == 2
