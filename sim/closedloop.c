@@ -273,8 +273,12 @@ out:
         rc = 1;
     }
     hal_sim_close(&hal);
-    if (have_link)
+    if (have_link) {
+        if (link.tx_dropped)
+            fprintf(stderr, "ddrive-sim: %s: %u frames not sent (socket queue full); %u received\n",
+                    link.ifname, (unsigned)link.tx_dropped, (unsigned)link.rx_frames);
         canlink_close(&link);
+    }
     replay_free(&replay);
     return rc;
 }

@@ -94,14 +94,9 @@ uint32_t hal_battery_read_mv(hal_t *h)
 
 bool hal_can_send(hal_t *h, const hal_can_frame_t *frame)
 {
-    h->tx_frames++;
     if (h->tx_tap)
         h->tx_tap(h->tx_tap_ctx, frame);
-    if (h->link && !canlink_send(h->link, frame)) {
-        h->tx_dropped++;
-        return false;
-    }
-    return true;
+    return h->link ? canlink_send(h->link, frame) : true; /* canlink counts refusals */
 }
 
 uint32_t hal_nvm_size(hal_t *h)

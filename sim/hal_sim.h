@@ -28,8 +28,6 @@ struct hal {
     uint16_t encoder_frozen[HAL_SIDE_COUNT]; /* the register value while dead */
     uint8_t nvm[HAL_SIM_NVM_SIZE];   /* the store's contents (erased = 0xFF) */
     int nvm_fd;                      /* backing file, -1 for RAM only */
-    uint32_t tx_frames;              /* frames the firmware sent */
-    uint32_t tx_dropped;             /* frames the link refused */
     void (*tx_tap)(void *ctx, const hal_can_frame_t *f); /* sees every frame sent, or NULL */
     void *tx_tap_ctx;                /* its first argument */
     int64_t enc_offset[HAL_SIDE_COUNT];  /* counts lost while an encoder was dead */

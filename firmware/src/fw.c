@@ -252,6 +252,48 @@ static void fw_telemetry(fw_t *fw, uint32_t now_us)
     }
 }
 
+/* Motors off: zero duty; controllers, targets and ramps reset. */
+static void fw_motors_off(fw_t *fw)
+{
+    fw_motion_stop(fw);
+    for (int s = 0; s < HAL_SIDE_COUNT; s++)
+        hal_pwm_set(fw->hal, (hal_side_t)s, 0);
+}
+
+/* Step 4: limits and ramps, wheel control, PWM duty. */
+static void fw_motion(fw_t *fw, uint32_t dt_us)
+{
+    /* NONE outside ACTIVE, where the motors are off anyway */
+    safety_watchdog_action_t wd = safety_watchdog_action(&fw->safety);
+    if (!safety_motors_enabled(&fw->safety) || wd == SAFETY_WATCHDOG_COAST) {
+        fw_motors_off(fw);
+        return;
+    }
+    if (wd == SAFETY_WATCHDOG_STOP)
+        fw->target.v_m_s = fw->target.w_rad_s = 0; /* ramps down at the deceleration limits */
+    fw->command = diffdrive_limit(&fw->dd_cfg, fw->target, fw->command, dt_us);
+    diffdrive_wheels_t wt = diffdrive_to_wheels(&fw->dd_cfg, fw->command);
+    const q16_t target[HAL_SIDE_COUNT] = { wt.left_rad_s, wt.right_rad_s };
+    bool at_rest = fw->target.v_m_s == 0 && fw->target.w_rad_s == 0 &&
+                   fw->command.v_m_s == 0 && fw->command.w_rad_s == 0;
+    for (int s = 0; s < HAL_SIDE_COUNT; s++) {
+        q16_t speed = fw->speed[s].speed_rad_s;
+        int16_t duty = 0;
+        if (at_rest && speed < FW_STANDSTILL_RAD_S && speed > -FW_STANDSTILL_RAD_S) {
+            /* Standstill: the robot is commanded to rest and this wheel has
+             * (nearly) stopped. Hand it to 0 V, which brakes it through its
+             * back-EMF, instead of letting the PI hunt on single encoder
+             * counts (a count is 3.3 mrad; the estimator turns it into a
+             * speed spike that kp makes a volt-sized kick). */
+            wheel_ctl_reset(&fw->wheel[s]);
+        } else {
+            duty = wheel_ctl_step(&fw->wheel[s], &fw->wheel_cfg, target[s], speed,
+                                  fw->current_ma[s], fw->battery_mv, dt_us);
+        }
+        hal_pwm_set(fw->hal, (hal_side_t)s, duty);
+    }
+}
+
 void fw_step(fw_t *fw, uint32_t now_us)
 {
     uint32_t dt_us = now_us - fw->last_step_us; /* unsigned: wrap-safe */
@@ -295,42 +337,7 @@ void fw_step(fw_t *fw, uint32_t now_us)
     safety_step(&fw->safety, &fw->safety_cfg, &in, now_us);
 
     /* 4. motion */
-    if (!safety_motors_enabled(&fw->safety)) {
-        fw_motion_stop(fw);
-        for (int s = 0; s < HAL_SIDE_COUNT; s++)
-            hal_pwm_set(fw->hal, (hal_side_t)s, 0);
-    } else {
-        safety_watchdog_action_t wd = safety_watchdog_action(&fw->safety);
-        if (wd == SAFETY_WATCHDOG_COAST) {
-            fw_motion_stop(fw);
-            for (int s = 0; s < HAL_SIDE_COUNT; s++)
-                hal_pwm_set(fw->hal, (hal_side_t)s, 0);
-        } else {
-            if (wd == SAFETY_WATCHDOG_STOP)
-                fw->target.v_m_s = fw->target.w_rad_s = 0; /* ramps down at the deceleration limits */
-            fw->command = diffdrive_limit(&fw->dd_cfg, fw->target, fw->command, dt_us);
-            diffdrive_wheels_t wt = diffdrive_to_wheels(&fw->dd_cfg, fw->command);
-            const q16_t target[HAL_SIDE_COUNT] = { wt.left_rad_s, wt.right_rad_s };
-            bool at_rest = fw->target.v_m_s == 0 && fw->target.w_rad_s == 0 &&
-                           fw->command.v_m_s == 0 && fw->command.w_rad_s == 0;
-            for (int s = 0; s < HAL_SIDE_COUNT; s++) {
-                q16_t speed = fw->speed[s].speed_rad_s;
-                if (at_rest && speed < FW_STANDSTILL_RAD_S && speed > -FW_STANDSTILL_RAD_S) {
-                    /* Standstill: the robot is commanded to rest and this wheel has
-                     * (nearly) stopped. Hand it to 0 V, which brakes it through its
-                     * back-EMF, instead of letting the PI hunt on single encoder
-                     * counts (a count is 3.3 mrad; the estimator turns it into a
-                     * speed spike that kp makes a volt-sized kick). */
-                    wheel_ctl_reset(&fw->wheel[s]);
-                    hal_pwm_set(fw->hal, (hal_side_t)s, 0);
-                    continue;
-                }
-                int16_t duty = wheel_ctl_step(&fw->wheel[s], &fw->wheel_cfg, target[s], speed,
-                                              fw->current_ma[s], fw->battery_mv, dt_us);
-                hal_pwm_set(fw->hal, (hal_side_t)s, duty);
-            }
-        }
-    }
+    fw_motion(fw, dt_us);
 
     /* 5. telemetry */
     fw_telemetry(fw, now_us);
