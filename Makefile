@@ -30,7 +30,7 @@ endif
 
 # ---------------------------------------------------------------- sources
 FW_SRC    := $(sort $(wildcard firmware/src/*.c)) $(GEN)/ddrive_can.c
-SIM_SRC   := $(filter-out sim/main.c,$(sort $(wildcard sim/*.c)))
+SIM_SRC   := $(filter-out sim/main.c,$(sort $(wildcard sim/*.c))) $(GEN)/default_robot.c
 FAKE_SRC  := $(sort $(wildcard tests/unit/fake_*.c))
 TEST_SRC  := $(sort $(wildcard tests/unit/test_*.c))
 TEST_BIN  := $(patsubst tests/unit/%.c,$(BUILD)/test/bin/%,$(TEST_SRC))
@@ -95,6 +95,15 @@ $(GEN)/ddrive_can.c $(GEN)/ddrive_can.h &: proto/ddrive.dbc tools/gen_codec.py
 	@mkdir -p $(GEN)
 	@echo "  GEN     $(GEN)/ddrive_can.{c,h}"
 	$(Q)$(PY) tools/gen_codec.py $< $(GEN)
+
+# the default robot's constants: robots/default.ini, embedded as a C string (sim/robot.c)
+$(GEN)/default_robot.c: robots/default.ini
+	@mkdir -p $(GEN)
+	@echo "  GEN     $@"
+	$(Q){ echo '/* generated from $< by the Makefile: do not edit */'; \
+	      echo 'const char robot_default_ini[] ='; \
+	      sed -e 's/\\/\\\\/g' -e 's/"/\\"/g' -e 's/^/    "/' -e 's/$$/\\n"/' $<; \
+	      echo ';'; } > $@.tmp && mv $@.tmp $@
 
 # golden vectors for tests/unit/test_codec.c, computed by cantools (never committed)
 $(GEN)/golden.h: proto/ddrive.dbc tools/gen_golden.py

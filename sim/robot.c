@@ -3,6 +3,12 @@
  */
 #include "robot.h"
 
+#ifndef ROBOT_ENCODER_CPR_MAX
+#define ROBOT_ENCODER_CPR_MAX 1000000.0
+#define ROBOT_ENCODER_CPR_MIN 16.0
+#endif
+#define ROBOT_UNDERVOLTAGE_HYSTERESIS_V 0.5
+
 #include <errno.h>
 #include <ini.h>
 #include <math.h>
@@ -10,25 +16,24 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* robots/default.ini, embedded at build time (Makefile: $(GEN)/default_robot.c):
+ * the default robot's constants are written only there. */
+extern const char robot_default_ini[];
+
+static bool robot_load_stream(robot_t *r, FILE *f, const char *path, char *err, size_t err_len);
+
+static const robot_fw_keys_t fw_keys_unset = { NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN };
+
 void robot_defaults(robot_t *r)
 {
-    /* SPEC.md §4; origins of each number are in robots/default.ini. */
-    r->mass_kg = 4.0;
-    r->yaw_inertia_kg_m2 = 0.038667;
-    r->com_offset_m = 0.03;
-    r->wheel_separation_m = 0.20;
-    r->wheel_radius_m = 0.05;
-    r->wheel_inertia_kg_m2 = 1.25e-4;
-    r->resistance_ohm = 2.1818;
-    r->inductance_h = 0.001;
-    r->torque_constant_nm_per_a = 0.011154;
-    r->back_emf_v_s_per_rad = 0.011154;
-    r->rotor_inertia_kg_m2 = 3.0e-6;
-    r->viscous_friction_nm_s_per_rad = 2.1518e-6;
-    r->gear_ratio = 30.0;
-    r->gear_efficiency = 0.746;
-    r->counts_per_motor_rev = 64;
-    r->battery_voltage_v = 12.0;
+    memset(r, 0, sizeof *r);
+    char err[256];
+    FILE *f = fmemopen((void *)(uintptr_t)robot_default_ini, strlen(robot_default_ini), "r");
+    if (f == NULL || !robot_load_stream(r, f, "robots/default.ini (built in)", err, sizeof err)) {
+        /* only a broken build gets here: test_robot loads the same text */
+        fprintf(stderr, "ddrive-sim: %s\n", f == NULL ? "fmemopen failed" : err);
+        abort();
+    }
 }
 
 typedef enum {
@@ -36,7 +41,9 @@ typedef enum {
     RANGE_NONNEG,     /* >= 0 */
     RANGE_ANY,        /* any finite number */
     RANGE_EFFICIENCY, /* (0, 1] */
-    RANGE_COUNT       /* integer >= 1 (stored as uint32_t) */
+    RANGE_COUNT,      /* integer >= 1 (stored as uint32_t) */
+    RANGE_OPT_POSITIVE, /* NaN (not given: derived) or > 0 */
+    RANGE_OPT_NONNEG    /* NaN (not given: derived) or >= 0 */
 } range_t;
 
 typedef struct {
@@ -64,14 +71,25 @@ static const key_desc_t keys[] = {
     KEY("motor", "gear_efficiency", gear_efficiency, RANGE_EFFICIENCY),
     KEY("encoder", "counts_per_motor_rev", counts_per_motor_rev, RANGE_COUNT),
     KEY("battery", "voltage_v", battery_voltage_v, RANGE_POSITIVE),
+    KEY("firmware", "current_limit_a", fw.current_limit_a, RANGE_OPT_POSITIVE),
+    KEY("firmware", "undervoltage_trip_v", fw.undervoltage_trip_v, RANGE_OPT_POSITIVE),
+    KEY("firmware", "control_bandwidth_hz", fw.control_bandwidth_hz, RANGE_OPT_POSITIVE),
+    KEY("firmware", "speed_kp_v_per_rad_s", fw.speed_kp_v_per_rad_s, RANGE_OPT_NONNEG),
+    KEY("firmware", "speed_ki_v_per_rad", fw.speed_ki_v_per_rad, RANGE_OPT_NONNEG),
+    KEY("firmware", "max_linear_speed_m_s", fw.max_linear_speed_m_s, RANGE_OPT_POSITIVE),
+    KEY("firmware", "max_angular_speed_rad_s", fw.max_angular_speed_rad_s, RANGE_OPT_POSITIVE),
+    KEY("firmware", "max_linear_accel_m_s2", fw.max_linear_accel_m_s2, RANGE_OPT_POSITIVE),
+    KEY("firmware", "max_angular_accel_rad_s2", fw.max_angular_accel_rad_s2, RANGE_OPT_POSITIVE),
 };
 #define N_KEYS (sizeof keys / sizeof keys[0])
 
-static const char *const sections[] = { "body", "wheel", "motor", "encoder", "battery" };
+static const char *const sections[] = { "body", "wheel", "motor", "encoder", "battery", "firmware" };
 
 /* Returns NULL if v is acceptable for rng, else what is wrong. */
 static const char *range_check(range_t rng, double v)
 {
+    if ((rng == RANGE_OPT_POSITIVE || rng == RANGE_OPT_NONNEG) && isnan(v))
+        return NULL;
     if (!isfinite(v))
         return "not a finite number";
     switch (rng) {
@@ -87,6 +105,10 @@ static const char *range_check(range_t rng, double v)
         if (v != floor(v))
             return "must be an integer";
         return (v >= 1.0 && v <= 4294967295.0) ? NULL : "must be an integer >= 1";
+    case RANGE_OPT_POSITIVE:
+        return v > 0.0 ? NULL : "must be > 0";
+    case RANGE_OPT_NONNEG:
+        return v >= 0.0 ? NULL : "must be >= 0";
     }
     return "bad range";
 }
@@ -115,6 +137,54 @@ static void field_set(robot_t *r, const key_desc_t *k, double v)
     }
 }
 
+static size_t key_index(const char *section, const char *key)
+{
+    for (size_t i = 0; i < N_KEYS; i++)
+        if (strcmp(keys[i].section, section) == 0 && strcmp(keys[i].key, key) == 0)
+            return i;
+    return 0; /* not reached: every caller names a key of the table */
+}
+
+/* The checks across keys (docs/robots.md §3): what the firmware cannot be
+ * configured with. Returns NULL if r is consistent, else what is wrong in
+ * why (a buffer of why_len) with *blame the index of the key to name. */
+static const char *cross_check(const robot_t *r, size_t *blame, char *why, size_t why_len)
+{
+    const double stall_a = r->battery_voltage_v / r->resistance_ohm;
+    const double cpr = (double)r->counts_per_motor_rev * r->gear_ratio;
+    if (cpr > ROBOT_ENCODER_CPR_MAX || cpr < ROBOT_ENCODER_CPR_MIN) {
+        *blame = key_index("encoder", "counts_per_motor_rev");
+        snprintf(why, why_len,
+                 "x [motor] gear_ratio = %.6g counts per wheel revolution, outside the firmware's "
+                 "encoder_cpr range %.0f..%.0f",
+                 cpr, (double)ROBOT_ENCODER_CPR_MIN, (double)ROBOT_ENCODER_CPR_MAX);
+        return why;
+    }
+    if (r->fw.current_limit_a > stall_a) {
+        *blame = key_index("firmware", "current_limit_a");
+        snprintf(why, why_len,
+                 "%.6g A is above the stall current ([battery] voltage_v / [motor] resistance_ohm = "
+                 "%.6g A)",
+                 r->fw.current_limit_a, stall_a);
+        return why;
+    }
+    if (r->fw.undervoltage_trip_v >= r->battery_voltage_v - ROBOT_UNDERVOLTAGE_HYSTERESIS_V) {
+        *blame = key_index("firmware", "undervoltage_trip_v");
+        snprintf(why, why_len,
+                 "%.6g V is not below [battery] voltage_v (%.6g V) by the %.1f V the fault needs to "
+                 "clear",
+                 r->fw.undervoltage_trip_v, r->battery_voltage_v, ROBOT_UNDERVOLTAGE_HYSTERESIS_V);
+        return why;
+    }
+    if (isnan(r->fw.speed_kp_v_per_rad_s) != isnan(r->fw.speed_ki_v_per_rad)) {
+        *blame = isnan(r->fw.speed_kp_v_per_rad_s) ? key_index("firmware", "speed_ki_v_per_rad")
+                                                   : key_index("firmware", "speed_kp_v_per_rad_s");
+        snprintf(why, why_len, "give speed_kp_v_per_rad_s and speed_ki_v_per_rad together, or neither");
+        return why;
+    }
+    return NULL;
+}
+
 bool robot_validate(const robot_t *r, char *err, size_t err_len)
 {
     for (size_t i = 0; i < N_KEYS; i++) {
@@ -124,6 +194,13 @@ bool robot_validate(const robot_t *r, char *err, size_t err_len)
                 snprintf(err, err_len, "[%s] %s: %s", keys[i].section, keys[i].key, why);
             return false;
         }
+    }
+    size_t blame = 0;
+    char why[200];
+    if (cross_check(r, &blame, why, sizeof why) != NULL) {
+        if (err_len > 0)
+            snprintf(err, err_len, "[%s] %s: %s", keys[blame].section, keys[blame].key, why);
+        return false;
     }
     return true;
 }
@@ -135,6 +212,7 @@ typedef struct {
     const char *path;
     robot_t work;
     bool seen[N_KEYS];
+    int line[N_KEYS];   /* line of each key seen */
     int lineno;
     bool failed;
     char *err;
@@ -243,6 +321,7 @@ static int ctx_handler(void *user, const char *section, const char *name, const 
             return 0;
         }
         c->seen[i] = true;
+        c->line[i] = c->lineno;
         char *end = NULL;
         errno = 0;
         double v = strtod(value, &end);
@@ -266,18 +345,30 @@ bool robot_load(robot_t *r, const char *path, char *err, size_t err_len)
 {
     if (err_len > 0)
         err[0] = '\0';
-    parse_ctx_t c;
-    memset(&c, 0, sizeof c);
-    c.path = path;
-    c.work = *r;
-    c.err = err;
-    c.err_len = err_len;
-    c.f = fopen(path, "r");
-    if (c.f == NULL) {
+    FILE *f = fopen(path, "r");
+    if (f == NULL) {
         if (err_len > 0)
             snprintf(err, err_len, "%s: cannot open: %s", path, strerror(errno));
         return false;
     }
+    return robot_load_stream(r, f, path, err, err_len);
+}
+
+/* Parse f (closed here) over *r. */
+static bool robot_load_stream(robot_t *r, FILE *f, const char *path, char *err, size_t err_len)
+{
+    if (err_len > 0)
+        err[0] = '\0';
+    parse_ctx_t c;
+    memset(&c, 0, sizeof c);
+    c.path = path;
+    c.work = *r;
+    /* [firmware] keys are not inherited from the default robot: a missing one is
+     * derived from this robot's physics (docs/robots.md §2) */
+    c.work.fw = fw_keys_unset;
+    c.err = err;
+    c.err_len = err_len;
+    c.f = f;
     int rc = ini_parse_stream(ctx_read_line, &c, ctx_handler, &c);
     bool read_error = ferror(c.f) != 0;
     fclose(c.f);
@@ -294,6 +385,128 @@ bool robot_load(robot_t *r, const char *path, char *err, size_t err_len)
         ctx_fail(&c, NULL, NULL, "syntax error (expected [section] or key = value)", NULL);
         return false;
     }
+    size_t blame = 0;
+    char why[200];
+    if (cross_check(&c.work, &blame, why, sizeof why) != NULL) {
+        if (err_len > 0) {
+            if (c.seen[blame])
+                snprintf(err, err_len, "%s:%d: [%s] %s: %s", path, c.line[blame], keys[blame].section,
+                         keys[blame].key, why);
+            else
+                snprintf(err, err_len, "%s: [%s] %s (not given: the default): %s", path,
+                         keys[blame].section, keys[blame].key, why);
+        }
+        return false;
+    }
     *r = c.work;
     return true;
+}
+
+/* ------------------------------------------------------------------ firmware configuration */
+
+void robot_figures(const robot_t *r, double current_limit_a, robot_figures_t *f)
+{
+    /* docs/model.md §4 and §6 */
+    const double n = r->gear_ratio, eta = r->gear_efficiency;
+    const double k_tau = eta * n * r->torque_constant_nm_per_a;
+    const double k_e = n * r->back_emf_v_s_per_rad;
+    const double b_v = eta * n * n * r->viscous_friction_nm_s_per_rad;
+    const double a = k_tau / r->resistance_ohm;
+    const double c = k_tau * k_e / r->resistance_ohm + b_v;
+    const double j_w = r->wheel_inertia_kg_m2 + eta * n * n * r->rotor_inertia_kg_m2;
+    const double rad = r->wheel_radius_m, b = r->wheel_separation_m / 2.0;
+    const double m_eff = r->mass_kg + 2.0 * j_w / (rad * rad);
+    const double i_eff = r->yaw_inertia_kg_m2 + r->mass_kg * r->com_offset_m * r->com_offset_m +
+                         2.0 * b * b * j_w / (rad * rad);
+    f->volts_per_wheel_rad_s = c / a;
+    f->top_wheel_speed_rad_s = r->battery_voltage_v * a / c;
+    f->top_speed_m_s = rad * f->top_wheel_speed_rad_s;
+    f->stall_current_a = r->battery_voltage_v / r->resistance_ohm;
+    f->wheel_inertia_straight_kg_m2 = m_eff * rad * rad / 2.0;
+    f->tau_v_s = f->wheel_inertia_straight_kg_m2 / c;
+    f->max_linear_accel_m_s2 = 2.0 * k_tau * current_limit_a / (rad * m_eff);
+    f->max_angular_accel_rad_s2 = 2.0 * b * k_tau * current_limit_a / (rad * i_eff);
+}
+
+/* The derived values round to the parameters' resolution later; these rules are
+ * docs/robots.md §2's. */
+#define CURRENT_LIMIT_OF_STALL 0.7     /* current limit: 70 % of the stall current */
+#define UNDERVOLTAGE_OF_BATTERY 0.75   /* undervoltage trip: 75 % of the nominal battery */
+#define CONTROL_BANDWIDTH_HZ 7.0       /* closed-loop speed bandwidth placed by the gains */
+#define SPEED_OF_TOP 0.9               /* speed limits at most 90 % of the no-load top speed */
+#define ACCEL_OF_MAX 0.5               /* accel limits at most half of what the current limit gives */
+
+void robot_fw_derive(const robot_t *r, const robot_fw_limits_t *defaults, robot_fw_t *out)
+{
+    const robot_fw_keys_t *k = &r->fw;
+    robot_figures_t fig;
+    robot_figures(r, 1.0, &fig);
+    out->wheel_radius_m = r->wheel_radius_m;
+    out->wheel_separation_m = r->wheel_separation_m;
+    out->encoder_cpr = round((double)r->counts_per_motor_rev * r->gear_ratio);
+    out->gear_ratio = r->gear_ratio;
+    out->motor_resistance_ohm = r->resistance_ohm;
+    out->motor_back_emf_v_s_per_rad = r->back_emf_v_s_per_rad;
+    out->current_limit_a = isnan(k->current_limit_a) ? CURRENT_LIMIT_OF_STALL * fig.stall_current_a
+                                                     : k->current_limit_a;
+    robot_figures(r, out->current_limit_a, &fig);
+    out->undervoltage_trip_v = isnan(k->undervoltage_trip_v)
+                                   ? UNDERVOLTAGE_OF_BATTERY * r->battery_voltage_v
+                                   : k->undervoltage_trip_v;
+    out->control_bandwidth_hz = isnan(k->control_bandwidth_hz) ? CONTROL_BANDWIDTH_HZ
+                                                               : k->control_bandwidth_hz;
+    if (isnan(k->speed_kp_v_per_rad_s)) {
+        /* PI zero on the straight-line pole, crossover at the bandwidth:
+         * ki = w_c c/a, kp = ki tau_v (docs/robots.md §2) */
+        const double w_c = 2.0 * M_PI * out->control_bandwidth_hz;
+        out->speed_ki_v_per_rad = w_c * fig.volts_per_wheel_rad_s;
+        out->speed_kp_v_per_rad_s = out->speed_ki_v_per_rad * fig.tau_v_s;
+    } else {
+        out->speed_kp_v_per_rad_s = k->speed_kp_v_per_rad_s;
+        out->speed_ki_v_per_rad = k->speed_ki_v_per_rad;
+    }
+    const double b = r->wheel_separation_m / 2.0;
+    out->max_linear_speed_m_s = isnan(k->max_linear_speed_m_s)
+                                    ? fmin(defaults->max_linear_speed_m_s, SPEED_OF_TOP * fig.top_speed_m_s)
+                                    : k->max_linear_speed_m_s;
+    out->max_angular_speed_rad_s =
+        isnan(k->max_angular_speed_rad_s)
+            ? fmin(defaults->max_angular_speed_rad_s, SPEED_OF_TOP * fig.top_speed_m_s / b)
+            : k->max_angular_speed_rad_s;
+    out->max_linear_accel_m_s2 =
+        isnan(k->max_linear_accel_m_s2)
+            ? fmin(defaults->max_linear_accel_m_s2, ACCEL_OF_MAX * fig.max_linear_accel_m_s2)
+            : k->max_linear_accel_m_s2;
+    out->max_angular_accel_rad_s2 =
+        isnan(k->max_angular_accel_rad_s2)
+            ? fmin(defaults->max_angular_accel_rad_s2, ACCEL_OF_MAX * fig.max_angular_accel_rad_s2)
+            : k->max_angular_accel_rad_s2;
+}
+
+double robot_min_rise_s(const robot_t *r, double current_limit_a, double target_rad_s)
+{
+    /* J w' = K_tau i - B_v w, i = min(I_lim, (E - K_e w)/R): the fastest a
+     * current-limited drive can go; integrated finely (the bound, not a model
+     * of the controller). */
+    robot_figures_t fig;
+    robot_figures(r, current_limit_a, &fig);
+    const double n = r->gear_ratio, eta = r->gear_efficiency;
+    const double k_tau = eta * n * r->torque_constant_nm_per_a;
+    const double k_e = n * r->back_emf_v_s_per_rad;
+    const double b_v = eta * n * n * r->viscous_friction_nm_s_per_rad;
+    const double j = fig.wheel_inertia_straight_kg_m2;
+    if (target_rad_s >= fig.top_wheel_speed_rad_s)
+        return INFINITY;
+    const double dt = 1e-6;
+    double w = 0.0, t = 0.0, t10 = -1.0;
+    while (w < 0.9 * target_rad_s) {
+        double i = fmin(current_limit_a, (r->battery_voltage_v - k_e * w) / r->resistance_ohm);
+        w += dt * (k_tau * i - b_v * w) / j;
+        t += dt;
+        if (t10 < 0.0 && w >= 0.1 * target_rad_s)
+            t10 = t;
+        if (t > 1e3)
+            return INFINITY;
+    }
+    return t - t10;
 }

@@ -12,6 +12,48 @@
 #include <stddef.h>
 #include <stdint.h>
 
+/* The optional [firmware] section: each field NaN unless the file gives it. */
+typedef struct {
+    double current_limit_a;                /* |motor current| limit, > 0, at most the stall current */
+    double undervoltage_trip_v;            /* UNDERVOLTAGE below this, > 0, below the battery voltage */
+    double control_bandwidth_hz;           /* closed-loop speed bandwidth the gains place, > 0 */
+    double speed_kp_v_per_rad_s;           /* override the derived gains (both or neither), >= 0 */
+    double speed_ki_v_per_rad;
+    double max_linear_speed_m_s;           /* override the derived limits, > 0 */
+    double max_angular_speed_rad_s;
+    double max_linear_accel_m_s2;
+    double max_angular_accel_rad_s2;
+} robot_fw_keys_t;
+
+/* A robot's factory configuration of the firmware, in physical units (the
+ * parameters' units of docs/protocol.md), as robot_fw_derive() computes it. */
+typedef struct {
+    double wheel_radius_m;
+    double wheel_separation_m;
+    double encoder_cpr;                    /* counts per wheel revolution (an integer) */
+    double gear_ratio;
+    double motor_resistance_ohm;
+    double motor_back_emf_v_s_per_rad;
+    double current_limit_a;
+    double undervoltage_trip_v;
+    double control_bandwidth_hz;
+    double speed_kp_v_per_rad_s;
+    double speed_ki_v_per_rad;
+    double max_linear_speed_m_s;
+    double max_angular_speed_rad_s;
+    double max_linear_accel_m_s2;
+    double max_angular_accel_rad_s2;
+} robot_fw_t;
+
+/* What robot_fw_derive() falls back on for the limits the physics only caps:
+ * the firmware's own defaults (the DBC's), physical units. */
+typedef struct {
+    double max_linear_speed_m_s;
+    double max_angular_speed_rad_s;
+    double max_linear_accel_m_s2;
+    double max_angular_accel_rad_s2;
+} robot_fw_limits_t;
+
 typedef struct {
     /* [body] */
     double mass_kg;                        /* m, total mass (platform + wheels + motors), > 0 */
@@ -34,6 +76,8 @@ typedef struct {
     uint32_t counts_per_motor_rev;         /* quadrature counts per motor-shaft revolution, >= 1 */
     /* [battery] */
     double battery_voltage_v;              /* ideal source, > 0 */
+    /* [firmware] (what the physics does not say; NaN = derive it, docs/robots.md §2) */
+    robot_fw_keys_t fw;
 } robot_t;
 
 /* Fill *r with the default robot of SPEC.md §4 (the values of robots/default.ini). */
@@ -54,5 +98,35 @@ bool robot_load(robot_t *r, const char *path, char *err, size_t err_len);
  * valid; otherwise false with "key: what is wrong" in err. */
 __attribute__((warn_unused_result))
 bool robot_validate(const robot_t *r, char *err, size_t err_len);
+
+/* Physical figures of a robot at its nominal battery voltage (docs/model.md
+ * §6's analytic results), for deriving its firmware configuration and for
+ * judging how close the firmware comes to what the physics allows. */
+typedef struct {
+    double top_wheel_speed_rad_s;          /* no-load wheel speed, equal voltages = battery */
+    double top_speed_m_s;                  /* r x the above */
+    double stall_current_a;                /* battery / R */
+    double tau_v_s;                        /* straight-line time constant (L = 0) */
+    double volts_per_wheel_rad_s;          /* c / a: steady-state voltage per wheel rad/s */
+    double wheel_inertia_straight_kg_m2;   /* J_eq = m_eff r^2 / 2, per wheel */
+    double max_linear_accel_m_s2;          /* from rest, both motors at the current limit */
+    double max_angular_accel_rad_s2;       /* from rest, motors at +/- the current limit */
+} robot_figures_t;
+
+/* Figures of r at current limit current_limit_a. */
+void robot_figures(const robot_t *r, double current_limit_a, robot_figures_t *f);
+
+/* The robot's factory firmware configuration (docs/robots.md §2): geometry and
+ * motor constants from the physics, the [firmware] keys where given, else the
+ * documented rules (current limit 70 % of stall, undervoltage trip 75 % of the
+ * battery, gains placing control_bandwidth_hz, limits = the firmware defaults
+ * capped by what the motors can do). */
+void robot_fw_derive(const robot_t *r, const robot_fw_limits_t *defaults, robot_fw_t *out);
+
+/* The lower bound on the 10-90 % rise of a wheel-speed step
+ * from rest to target_rad_s on both wheels (straight line), given the current
+ * limit and the battery: bang-bang at I = min(I_lim, (E - K_e w)/R), L = 0.
+ * Seconds; +inf when target is beyond what the battery reaches. */
+double robot_min_rise_s(const robot_t *r, double current_limit_a, double target_rad_s);
 
 #endif /* DDRIVE_SIM_ROBOT_H */

@@ -11,9 +11,16 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <math.h>
 #include <unistd.h>
 
 #include "robot.h"
+
+static void assert_near(double got, double want, double tol)
+{
+    if (!(fabs(got - want) <= tol))
+        fail_msg("got %.9g, want %.9g (tolerance %.3g)", got, want, tol);
+}
 
 typedef struct {
     char dir[64];
@@ -85,29 +92,20 @@ static void expect_error(const tmp_t *t, const char *text, const char *suffix)
     assert_robot_equal(&r, &before);
 }
 
-static void test_robot_defaults_spec_values(void **state)
+static void test_robot_defaults_have_the_documented_figures(void **state)
 {
     (void)state;
+    /* The built-in robot is robots/default.ini; its figures are docs/model.md §6's. */
     robot_t r;
     robot_defaults(&r);
-    assert_true(r.mass_kg == 4.0);
-    assert_true(r.yaw_inertia_kg_m2 == 0.038667);
-    assert_true(r.com_offset_m == 0.03);
-    assert_true(r.wheel_separation_m == 0.20);
-    assert_true(r.wheel_radius_m == 0.05);
-    assert_true(r.wheel_inertia_kg_m2 == 1.25e-4);
-    assert_true(r.resistance_ohm == 2.1818);
-    assert_true(r.inductance_h == 0.001);
-    assert_true(r.torque_constant_nm_per_a == 0.011154);
-    assert_true(r.back_emf_v_s_per_rad == 0.011154);
-    assert_true(r.rotor_inertia_kg_m2 == 3.0e-6);
-    assert_true(r.viscous_friction_nm_s_per_rad == 2.1518e-6);
-    assert_true(r.gear_ratio == 30.0);
-    assert_true(r.gear_efficiency == 0.746);
-    assert_int_equal(r.counts_per_motor_rev, 64);
-    assert_true(r.battery_voltage_v == 12.0);
-    char err[128];
+    char err[256];
     assert_true(robot_validate(&r, err, sizeof err));
+    robot_figures_t f;
+    robot_figures(&r, 4.0, &f);
+    assert_near(f.top_speed_m_s, 1.728, 5e-4);
+    assert_near(f.tau_v_s, 0.1797, 5e-4);
+    assert_near(f.stall_current_a, 5.5, 1e-3);
+    assert_true(isnan(r.fw.undervoltage_trip_v) && isnan(r.fw.control_bandwidth_hz));
 }
 
 static void test_robot_load_default_ini_equals_defaults(void **state)
@@ -220,10 +218,105 @@ static void test_robot_load_syntax_errors_rejected(void **state)
     expect_error(t, longline, "2: line too long");
 }
 
+static const robot_fw_limits_t fw_defaults = { 1.5, 6.0, 2.0, 10.0 };
+
+static void test_robot_fw_derive_default_robot_follows_the_rules(void **state)
+{
+    (void)state;
+    robot_t r;
+    robot_defaults(&r);
+    robot_fw_t fw;
+    robot_fw_derive(&r, &fw_defaults, &fw);
+    robot_figures_t f;
+    robot_figures(&r, fw.current_limit_a, &f);
+    assert_true(fw.encoder_cpr == 1920.0); /* 64 x 30 */
+    assert_true(fw.current_limit_a == 4.0); /* given in the file */
+    assert_near(fw.undervoltage_trip_v, 0.75 * r.battery_voltage_v, 1e-12);
+    assert_near(fw.control_bandwidth_hz, 7.0, 1e-12);
+    const double w_c = 2.0 * M_PI * 7.0;
+    assert_near(fw.speed_ki_v_per_rad, w_c * f.volts_per_wheel_rad_s, 1e-9);
+    assert_near(fw.speed_kp_v_per_rad_s, fw.speed_ki_v_per_rad * f.tau_v_s, 1e-9);
+    /* the default robot's limits are the firmware defaults: its motors allow more */
+    assert_true(fw.max_linear_speed_m_s == 1.5 && fw.max_angular_speed_rad_s == 6.0);
+    assert_true(fw.max_linear_accel_m_s2 == 2.0 && fw.max_angular_accel_rad_s2 == 10.0);
+}
+
+static void test_robot_fw_derive_caps_limits_and_takes_keys(void **state)
+{
+    tmp_t *t = *state;
+    /* a slow motor: 6 V battery halves the top speed to 0.864 m/s */
+    write_file(t, "[battery]\nvoltage_v = 6\n[firmware]\nundervoltage_trip_v = 5\n"
+                  "speed_kp_v_per_rad_s = 1.5\nspeed_ki_v_per_rad = 7\n");
+    robot_t r;
+    robot_defaults(&r);
+    char err[256];
+    assert_true(robot_load(&r, t->path, err, sizeof err));
+    robot_fw_t fw;
+    robot_fw_derive(&r, &fw_defaults, &fw);
+    robot_figures_t f;
+    robot_figures(&r, fw.current_limit_a, &f);
+    assert_near(fw.max_linear_speed_m_s, 0.9 * f.top_speed_m_s, 1e-12);
+    assert_true(fw.undervoltage_trip_v == 5.0);
+    assert_true(fw.speed_kp_v_per_rad_s == 1.5 && fw.speed_ki_v_per_rad == 7.0);
+    /* [firmware] keys are not inherited: the 70 % rule on this robot's 2.75 A stall */
+    assert_near(fw.current_limit_a, 0.7 * f.stall_current_a, 1e-12);
+}
+
+static void test_robot_load_impossible_firmware_values_name_file_line_key(void **state)
+{
+    tmp_t *t = *state;
+    expect_error(t, "[body]\nmass_kg = 4\n[firmware]\ncurrent_limit_a = 6\n",
+                 "4: [firmware] current_limit_a: 6 A is above the stall current ([battery] voltage_v / "
+                 "[motor] resistance_ohm = 5.50005 A)");
+    expect_error(t, "[firmware]\nundervoltage_trip_v = 11.8\n",
+                 "2: [firmware] undervoltage_trip_v: 11.8 V is not below [battery] voltage_v (12 V) by "
+                 "the 0.5 V the fault needs to clear");
+    expect_error(t, "[encoder]\ncounts_per_motor_rev = 40000\n",
+                 "2: [encoder] counts_per_motor_rev: x [motor] gear_ratio = 1.2e+06 counts per wheel "
+                 "revolution, outside the firmware's encoder_cpr range 16..1000000");
+    expect_error(t, "[firmware]\nspeed_ki_v_per_rad = 7\n",
+                 "2: [firmware] speed_ki_v_per_rad: give speed_kp_v_per_rad_s and speed_ki_v_per_rad "
+                 "together, or neither");
+    expect_error(t, "[firmware]\ncontrol_bandwidth_hz = 0\n", "2: [firmware] control_bandwidth_hz: must be > 0");
+    /* the check is across sections: the key given later is named */
+    write_file(t, "[battery]\nvoltage_v = 4\n[firmware]\ncurrent_limit_a = 4\n");
+    robot_t r;
+    robot_defaults(&r);
+    char err[256], want[384];
+    assert_false(robot_load(&r, t->path, err, sizeof err));
+    snprintf(want, sizeof want, "%s:4: [firmware] current_limit_a: 4 A is above "
+             "the stall current ([battery] voltage_v / [motor] resistance_ohm = 1.83335 A)", t->path);
+    assert_string_equal(err, want);
+}
+
+static void test_robot_shipped_robots_load_and_configure(void **state)
+{
+    (void)state;
+    static const char *const files[] = { "robots/default.ini", "robots/heavy.ini", "robots/small.ini" };
+    for (size_t i = 0; i < sizeof files / sizeof files[0]; i++) {
+        robot_t r;
+        robot_defaults(&r);
+        char err[256];
+        if (!robot_load(&r, files[i], err, sizeof err))
+            fail_msg("%s", err);
+        robot_fw_t fw;
+        robot_fw_derive(&r, &fw_defaults, &fw);
+        robot_figures_t f;
+        robot_figures(&r, fw.current_limit_a, &f);
+        assert_true(fw.current_limit_a <= f.stall_current_a);
+        assert_true(fw.max_linear_speed_m_s <= f.top_speed_m_s);
+        assert_true(fw.speed_kp_v_per_rad_s > 0.0 && fw.speed_ki_v_per_rad > 0.0);
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_robot_defaults_spec_values),
+        cmocka_unit_test(test_robot_defaults_have_the_documented_figures),
+        cmocka_unit_test(test_robot_fw_derive_default_robot_follows_the_rules),
+        cmocka_unit_test_setup_teardown(test_robot_fw_derive_caps_limits_and_takes_keys, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_robot_load_impossible_firmware_values_name_file_line_key, setup, teardown),
+        cmocka_unit_test(test_robot_shipped_robots_load_and_configure),
         cmocka_unit_test(test_robot_load_default_ini_equals_defaults),
         cmocka_unit_test_setup_teardown(test_robot_load_partial_file_overrides_given_keys_only, setup, teardown),
         cmocka_unit_test_setup_teardown(test_robot_load_missing_file_fails, setup, teardown),
