@@ -37,6 +37,8 @@ int main(int argc, char **argv)
         fprintf(stderr, "ddrive-sim: %s\n", err);
         return 2;
     }
+    if (opts.seed_given)
+        robot.imp.seed = opts.seed; /* docs/imperfections.md §8 */
     if (opts.open_loop_in != NULL)
         return openloop_run(&opts, &robot);
 

@@ -29,6 +29,7 @@ enum {
     OPT_SAMPLE_PERIOD,
     OPT_EPOCH_US,
     OPT_TX_LOG,
+    OPT_SEED,
 };
 
 static const struct option long_opts[] = {
@@ -47,6 +48,7 @@ static const struct option long_opts[] = {
     { "sample-period", required_argument, NULL, OPT_SAMPLE_PERIOD },
     { "epoch-us", required_argument, NULL, OPT_EPOCH_US },
     { "tx-log", required_argument, NULL, OPT_TX_LOG },
+    { "seed", required_argument, NULL, OPT_SEED },
     { "help", no_argument, NULL, OPT_HELP },
     { NULL, 0, NULL, 0 },
 };
@@ -57,7 +59,7 @@ void sim_opts_usage(FILE *f)
           "  ddrive-sim [--channel vcan0] [--node 1] [--robot robots/default.ini] [--nvm FILE]\n"
           "             [--speed 1.0] [--duration SECONDS] [--truth] [--log FILE.csv]\n"
           "             [--replay FILE.log] [--fault KIND@T[+DURATION][:ARG]]...\n"
-          "             [--epoch-us N] [--tx-log FILE.log]\n"
+          "             [--epoch-us N] [--tx-log FILE.log] [--seed N]\n"
           "  ddrive-sim --open-loop VOLTAGES.csv --out STATE.csv [--robot FILE] [--sample-period 0.001]\n"
           "\n"
           "closed loop: the firmware and the plant, talking CAN on --channel\n"
@@ -78,7 +80,9 @@ void sim_opts_usage(FILE *f)
           "  --tx-log FILE.log  write every frame the firmware and the simulator send\n"
           "                     (also with no bus) in candump -L format, stamped with\n"
           "                     the simulated time of the step that sent it and the\n"
-          "                     --channel name. Test support: periods checked without a bus.\n",
+          "                     --channel name. Test support: periods checked without a bus.\n"
+          "  --seed N           seed of the robot file's noise imperfections, 0..2^64-1\n"
+          "                     (overrides its [imperfections] seed)\n",
           f);
     fputs(faults_help, f);
     fputs("open loop: the plant alone, from rest at the origin\n"
@@ -236,6 +240,16 @@ bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_
                 return fail(err, err_len, "epoch-us", "must be an integer in 0..4294967295", arg);
             o->epoch_us = (uint32_t)n;
             closed_only = closed_only ? closed_only : "epoch-us";
+            break;
+        }
+        case OPT_SEED: {
+            char *end = NULL;
+            errno = 0;
+            unsigned long long n = strtoull(arg, &end, 10);
+            if (!isdigit((unsigned char)arg[0]) || end == arg || *end != '\0' || errno != 0)
+                return fail(err, err_len, "seed", "must be an integer in 0..18446744073709551615", arg);
+            o->seed = (uint64_t)n;
+            o->seed_given = true;
             break;
         }
         case OPT_TX_LOG:

@@ -32,6 +32,8 @@ typedef struct {
     const char *open_loop_in;    /* --open-loop VOLTAGES.csv; NULL = closed loop */
     const char *open_loop_out;   /* --out STATE.csv (open loop only) */
     double sample_period_s;      /* --sample-period > 0 s, default 0.001 (open loop only) */
+    uint64_t seed;               /* --seed N: overrides the robot file's [imperfections] seed */
+    bool seed_given;             /* --seed was on the command line */
     bool help;                   /* --help */
 } sim_opts_t;
 

@@ -13,6 +13,7 @@
  * by side (0 left, 1 right) like the API.
  */
 #include "plant.h"
+#include "plant_rough.h"
 
 #include <math.h>
 #include <string.h>
@@ -247,6 +248,9 @@ void plant_init(plant_t *p, const robot_t *r)
     p->h_max_s = PLANT_H_MAX_S;
     p->battery_v = r->battery_voltage_v;
     plant_build_linear(p);
+    plant_rough_init(p); /* docs/imperfections.md; all off for an ideal robot */
+    if (p->sense.on)
+        plant_sense_update(p);
 }
 
 int plant_substeps(const plant_t *p, double dt_s)
@@ -318,7 +322,7 @@ static const struct plant_etd *etd_get(plant_t *p, double h)
 
 /* Pose along an arc of length ds turning by dth: A moves ds * sinc(dth/2)
  * along the mid-arc heading theta + dth/2 (exact for constant v/omega). */
-static void arc_advance(plant_t *p, double ds, double dth)
+void plant_arc_advance(plant_t *p, double ds, double dth)
 {
     const double a = 0.5 * dth, a2 = a * a;
     double sinc;
@@ -336,6 +340,19 @@ void plant_step(plant_t *p, double e_left_v, double e_right_v, double dt_s)
 {
     if (!(dt_s > 0.0))
         return; /* contract: dt_s > 0; never integrate backwards */
+    if (p->sense.on) { /* docs/imperfections.md §7: PWM dead time */
+        e_left_v = plant_sense_drive_v(p, e_left_v);
+        e_right_v = plant_sense_drive_v(p, e_right_v);
+    }
+    if (p->rough.on) { /* docs/imperfections.md §9 */
+        const double er[2] = { e_left_v, e_right_v };
+        p->e_v[0] = e_left_v;
+        p->e_v[1] = e_right_v;
+        plant_rough_step(p, er, dt_s);
+        if (p->sense.on)
+            plant_sense_update(p);
+        return;
+    }
     const double e[2] = { e_left_v, e_right_v };
     p->e_v[0] = e_left_v;
     p->e_v[1] = e_right_v;
@@ -349,7 +366,7 @@ void plant_step(plant_t *p, double e_left_v, double e_right_v, double dt_s)
         double out[NA];
         etd_step(p, c, e, u, out);
         memcpy(u, out, sizeof u);
-        arc_advance(p, out[4], out[5]);
+        plant_arc_advance(p, out[4], out[5]);
         /* MODEL.md §2: phi_l' = (v - b w)/r, phi_r' = (v + b w)/r */
         if (!p->locked[0])
             p->phi_rad[0] += (out[4] - p->b_m * out[5]) / rad;
@@ -378,12 +395,21 @@ void plant_step(plant_t *p, double e_left_v, double e_right_v, double dt_s)
             p->i_a[k] = u[SIL + k];
         }
     }
+    if (p->sense.on)
+        plant_sense_update(p);
 }
 
 /* ---------------------------------------------------------------- access */
 
 static void wheel_speeds(const plant_t *p, double w[2])
 {
+    if (p->rough.on) {
+        const plant_rough_t *q = &p->rough;
+        for (int k = 0; k < 2; k++)
+            w[k] = q->slip ? q->w_rad_s[k]
+                           : (p->v_m_s + (k == 1 ? q->b_m : -q->b_m) * p->omega_rad_s) / q->r_m[k];
+        return;
+    }
     w[0] = (p->v_m_s - p->b_m * p->omega_rad_s) / p->robot.wheel_radius_m;
     w[1] = (p->v_m_s + p->b_m * p->omega_rad_s) / p->robot.wheel_radius_m;
     for (int k = 0; k < 2; k++)
@@ -407,6 +433,24 @@ void plant_get_state(const plant_t *p, plant_state_t *s)
 
 void plant_set_state(plant_t *p, const plant_state_t *s)
 {
+    if (p->rough.on) {
+        plant_rough_t *q = &p->rough;
+        p->x_m = s->x_m;
+        p->y_m = s->y_m;
+        p->theta_rad = s->theta_rad;
+        const double sl = q->r_m[0] * s->speed_rad_s[0], sr = q->r_m[1] * s->speed_rad_s[1];
+        p->v_m_s = 0.5 * (sl + sr);
+        p->omega_rad_s = (sr - sl) / (2.0 * q->b_m);
+        for (int k = 0; k < 2; k++) {
+            p->phi_rad[k] = s->angle_rad[k];
+            q->w_rad_s[k] = q->u_rad_s[k] = s->speed_rad_s[k];
+            q->gap_rad[k] = 0.0;
+            p->i_a[k] = p->open[k] ? 0.0 : s->current_a[k];
+        }
+        if (p->sense.on)
+            plant_sense_update(p);
+        return;
+    }
     const double rad = p->robot.wheel_radius_m;
     p->x_m = s->x_m;
     p->y_m = s->y_m;
@@ -447,6 +491,11 @@ void plant_derivatives(const plant_t *p, double e_left_v, double e_right_v, plan
 
 int64_t plant_encoder_count(const plant_t *p, int side)
 {
+    if (p->sense.on || p->rough.on) { /* docs/imperfections.md §3, §5 */
+        const double motor = p->phi_rad[side] + p->rough.gap_rad[side];
+        const double c = motor * p->robot.gear_ratio * (double)p->robot.counts_per_motor_rev / PLANT_TWO_PI;
+        return (int64_t)floor(c + p->sense.jitter_counts[side]) - p->sense.lost[side];
+    }
     const double counts = p->phi_rad[side] * p->robot.gear_ratio *
                           (double)p->robot.counts_per_motor_rev / PLANT_TWO_PI;
     return (int64_t)floor(counts);
@@ -454,6 +503,8 @@ int64_t plant_encoder_count(const plant_t *p, int side)
 
 double plant_current_a(const plant_t *p, int side)
 {
+    if (p->sense.on) /* docs/imperfections.md §6 */
+        return p->i_a[side] + p->robot.imp.current_offset_a[side] + p->sense.i_noise_a[side];
     return p->i_a[side];
 }
 
@@ -468,6 +519,11 @@ void plant_set_wheel_locked(plant_t *p, int side, bool locked)
 {
     if (locked == p->locked[side])
         return;
+    if (p->rough.on) {
+        /* docs/imperfections.md §9: a jammed gearbox, stopped by the friction step */
+        p->locked[side] = locked;
+        return;
+    }
     if (locked) {
         double w[2];
         wheel_speeds(p, w);

@@ -47,6 +47,46 @@ typedef struct {
     double current_dot_a_s[2];  /* di/dt, [left, right]; 0 when L = 0 (currents algebraic) */
 } plant_deriv_t;
 
+/* The rough model of docs/imperfections.md §9, used instead of the ideal one
+ * when robot_imp_dynamic(): per-side constants, friction, backlash, slip,
+ * integrated by explicit substeps. All quantities wheel-referred. */
+typedef struct {
+    bool on;                  /* robot_imp_dynamic(): step this model */
+    bool backlash;            /* motor and wheel are separate bodies (§3) */
+    bool slip;                /* tyre force from slip (§4); else rolling without slip */
+    double r_m[2];            /* wheel radius per side */
+    double b_m;               /* half effective track */
+    double k_tau[2];          /* eta N K_t s_k, N m/A at the wheel */
+    double k_e[2];            /* N K_w s_k, V s/rad at the wheel */
+    double res_ohm[2];        /* R s_R,k */
+    double b_v_nm_s;          /* eta N^2 b_m */
+    double j_motor;           /* eta N^2 I_s: rotor + gear, at the wheel */
+    double j_wheel[2];        /* wheel-side inertia: I_w, or I_w + j_motor without backlash */
+    double t_c_nm, t_s_nm;    /* Coulomb, static friction at the wheel (eta N x motor shaft) */
+    double half_play_rad;     /* backlash / 2 */
+    double k_gear, c_gear;    /* gear contact stiffness N m/rad, damping N m s/rad */
+    double mu_n[2];           /* mu x normal load per wheel, N */
+    double v_slip_m_s;        /* slip speed of full traction */
+    double m_inv[2][2];       /* inverse mass matrix on (v, omega), rigid rolling only */
+    double i_a_kg_m2;         /* I_C + m d^2 */
+    double h_max_s;           /* substep bound from the stiffest coupling */
+    /* state beyond the body's (v, omega) and the currents */
+    double u_rad_s[2];        /* motor speed (wheel-referred) */
+    double w_rad_s[2];        /* wheel speed (slip model; else follows the body) */
+    double gap_rad[2];        /* motor angle - wheel angle, backlash only */
+} plant_rough_t;
+
+/* Sensor and drive imperfections (docs/imperfections.md §5-7), both models. */
+typedef struct {
+    bool on;                  /* any of them set */
+    uint64_t rng;             /* splitmix64 state (§8) */
+    int64_t last_count[2];    /* true count at the last step (missed-count model) */
+    int64_t lost[2];          /* counts missed so far, signed */
+    double jitter_counts[2];  /* encoder edge jitter drawn this step */
+    double i_noise_a[2];      /* current-sense noise drawn this step */
+    double dead_v;            /* voltage lost to dead time at the current battery voltage */
+} plant_sense_t;
+
 typedef struct {
     robot_t robot;            /* parameters, copied at init */
     /* derived constants (MODEL.md §4-5) */
@@ -87,6 +127,8 @@ typedef struct {
     double battery_v;         /* ideal battery voltage */
     bool locked[2];           /* fault: wheel held at phi' = 0 */
     bool open[2];             /* fault: motor open circuit, i = 0 */
+    plant_rough_t rough;      /* docs/imperfections.md §9 */
+    plant_sense_t sense;      /* docs/imperfections.md §5-8 */
 } plant_t;
 
 /* Set up *p for robot *r (copied; r must satisfy robot_validate()), at rest at
@@ -112,16 +154,19 @@ void plant_get_state(const plant_t *p, plant_state_t *s);
 void plant_set_state(plant_t *p, const plant_state_t *s);
 
 /* Derivatives at the current state with voltages e_left_v, e_right_v applied
- * (honours the fault flags). */
+ * (honours the fault flags). The ideal model's, also when the rough one runs. */
 void plant_derivatives(const plant_t *p, double e_left_v, double e_right_v, plant_deriv_t *d);
 
 /* --- sensors the firmware sees ------------------------------------------- */
 
 /* Motor-shaft quadrature count of one side: floor(phi * N * counts_per_motor_rev / 2pi),
- * signed, unbounded (the HAL truncates it to its 16-bit register). */
+ * signed, unbounded (the HAL truncates it to its 16-bit register). With
+ * imperfections: phi is the motor angle (wheel angle + backlash gap), plus
+ * edge jitter, minus missed counts (docs/imperfections.md §5). */
 int64_t plant_encoder_count(const plant_t *p, int side);
 
-/* Armature current of one side in A (positive when driving forward). */
+/* Armature current of one side in A (positive when driving forward), as the
+ * current sense reads it (+ offset + noise, docs/imperfections.md §6). */
 double plant_current_a(const plant_t *p, int side);
 
 /* Battery terminal voltage in V (ideal source). */

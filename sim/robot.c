@@ -29,6 +29,25 @@ void robot_defaults(robot_t *r)
     r->gear_efficiency = 0.746;
     r->counts_per_motor_rev = 64;
     r->battery_voltage_v = 12.0;
+    /* [imperfections]: all off (docs/imperfections.md) */
+    memset(&r->imp, 0, sizeof r->imp);
+    for (int k = 0; k < 2; k++) {
+        r->imp.resistance_scale[k] = 1.0;
+        r->imp.motor_constant_scale[k] = 1.0;
+    }
+    r->imp.gear_stiffness_nm_per_rad = 100.0; /* §3: only used with backlash_rad > 0 */
+    r->imp.slip_speed_m_s = 0.01;             /* §4: only used with mu > 0 */
+    r->imp.pwm_frequency_hz = 20000.0;        /* §7: only used with dead_time_s > 0 */
+}
+
+bool robot_imp_dynamic(const robot_t *r)
+{
+    const robot_imp_t *m = &r->imp;
+    for (int k = 0; k < 2; k++)
+        if (m->wheel_radius_m[k] != 0.0 || m->resistance_scale[k] != 1.0 || m->motor_constant_scale[k] != 1.0)
+            return true;
+    return m->effective_track_m != 0.0 || m->coulomb_friction_nm != 0.0 || m->static_friction_nm != 0.0 ||
+           m->backlash_rad != 0.0 || m->mu != 0.0;
 }
 
 typedef enum {
@@ -36,7 +55,10 @@ typedef enum {
     RANGE_NONNEG,     /* >= 0 */
     RANGE_ANY,        /* any finite number */
     RANGE_EFFICIENCY, /* (0, 1] */
-    RANGE_COUNT       /* integer >= 1 (stored as uint32_t) */
+    RANGE_COUNT,      /* integer >= 1 (stored as uint32_t) */
+    RANGE_OPT_POSITIVE, /* > 0 in a file; 0 in memory means "not set" */
+    RANGE_PROBABILITY,  /* [0, 1) */
+    RANGE_SEED          /* decimal integer 0..2^64-1 (stored as uint64_t) */
 } range_t;
 
 typedef struct {
@@ -64,10 +86,33 @@ static const key_desc_t keys[] = {
     KEY("motor", "gear_efficiency", gear_efficiency, RANGE_EFFICIENCY),
     KEY("encoder", "counts_per_motor_rev", counts_per_motor_rev, RANGE_COUNT),
     KEY("battery", "voltage_v", battery_voltage_v, RANGE_POSITIVE),
+    /* [imperfections]: docs/imperfections.md, every item off by default */
+    KEY("imperfections", "seed", imp.seed, RANGE_SEED),
+    KEY("imperfections", "wheel_radius_left_m", imp.wheel_radius_m[0], RANGE_OPT_POSITIVE),
+    KEY("imperfections", "wheel_radius_right_m", imp.wheel_radius_m[1], RANGE_OPT_POSITIVE),
+    KEY("imperfections", "effective_track_m", imp.effective_track_m, RANGE_OPT_POSITIVE),
+    KEY("imperfections", "resistance_scale_left", imp.resistance_scale[0], RANGE_POSITIVE),
+    KEY("imperfections", "resistance_scale_right", imp.resistance_scale[1], RANGE_POSITIVE),
+    KEY("imperfections", "motor_constant_scale_left", imp.motor_constant_scale[0], RANGE_POSITIVE),
+    KEY("imperfections", "motor_constant_scale_right", imp.motor_constant_scale[1], RANGE_POSITIVE),
+    KEY("imperfections", "coulomb_friction_nm", imp.coulomb_friction_nm, RANGE_NONNEG),
+    KEY("imperfections", "static_friction_nm", imp.static_friction_nm, RANGE_NONNEG),
+    KEY("imperfections", "backlash_rad", imp.backlash_rad, RANGE_NONNEG),
+    KEY("imperfections", "gear_stiffness_nm_per_rad", imp.gear_stiffness_nm_per_rad, RANGE_POSITIVE),
+    KEY("imperfections", "mu", imp.mu, RANGE_OPT_POSITIVE),
+    KEY("imperfections", "caster_offset_m", imp.caster_offset_m, RANGE_ANY),
+    KEY("imperfections", "slip_speed_m_s", imp.slip_speed_m_s, RANGE_POSITIVE),
+    KEY("imperfections", "encoder_noise_counts", imp.encoder_noise_counts, RANGE_NONNEG),
+    KEY("imperfections", "encoder_miss_probability", imp.encoder_miss_probability, RANGE_PROBABILITY),
+    KEY("imperfections", "current_offset_left_a", imp.current_offset_a[0], RANGE_ANY),
+    KEY("imperfections", "current_offset_right_a", imp.current_offset_a[1], RANGE_ANY),
+    KEY("imperfections", "current_noise_a", imp.current_noise_a, RANGE_NONNEG),
+    KEY("imperfections", "dead_time_s", imp.dead_time_s, RANGE_NONNEG),
+    KEY("imperfections", "pwm_frequency_hz", imp.pwm_frequency_hz, RANGE_POSITIVE),
 };
 #define N_KEYS (sizeof keys / sizeof keys[0])
 
-static const char *const sections[] = { "body", "wheel", "motor", "encoder", "battery" };
+static const char *const sections[] = { "body", "wheel", "motor", "encoder", "battery", "imperfections" };
 
 /* Returns NULL if v is acceptable for rng, else what is wrong. */
 static const char *range_check(range_t rng, double v)
@@ -87,6 +132,12 @@ static const char *range_check(range_t rng, double v)
         if (v != floor(v))
             return "must be an integer";
         return (v >= 1.0 && v <= 4294967295.0) ? NULL : "must be an integer >= 1";
+    case RANGE_OPT_POSITIVE:
+        return v >= 0.0 ? NULL : "must be > 0";
+    case RANGE_PROBABILITY:
+        return (v >= 0.0 && v < 1.0) ? NULL : "must be in [0, 1)";
+    case RANGE_SEED:
+        return NULL;
     }
     return "bad range";
 }
@@ -99,6 +150,8 @@ static double field_get(const robot_t *r, const key_desc_t *k)
         memcpy(&u, base, sizeof u);
         return (double)u;
     }
+    if (k->range == RANGE_SEED)
+        return 0.0; /* every seed is valid */
     double d;
     memcpy(&d, base, sizeof d);
     return d;
@@ -115,6 +168,43 @@ static void field_set(robot_t *r, const key_desc_t *k, double v)
     }
 }
 
+static size_t key_index(const char *name)
+{
+    for (size_t i = 0; i < N_KEYS; i++)
+        if (strcmp(keys[i].section, "imperfections") == 0 && strcmp(keys[i].key, name) == 0)
+            return i;
+    return 0; /* not reached: names below are in the table */
+}
+
+/* Checks across [imperfections] keys (docs/imperfections.md). Returns NULL if
+ * fine, else what is wrong, with *key the index of the key to blame. */
+static const char *imp_cross_check(const robot_t *r, size_t *key)
+{
+    const robot_imp_t *m = &r->imp;
+    if (m->static_friction_nm != 0.0 && m->static_friction_nm < m->coulomb_friction_nm) {
+        *key = key_index("static_friction_nm");
+        return "must be >= coulomb_friction_nm";
+    }
+    if (m->mu > 0.0) {
+        if (m->caster_offset_m == 0.0 && r->com_offset_m != 0.0) {
+            *key = key_index("mu");
+            return "needs caster_offset_m (the normal load comes from the CoM and caster positions)";
+        }
+        if (m->caster_offset_m != 0.0) {
+            const double q = r->com_offset_m / m->caster_offset_m;
+            if (!(q >= 0.0 && q < 1.0)) {
+                *key = key_index("caster_offset_m");
+                return "the CoM must lie between the axle and the caster (0 <= d / caster_offset_m < 1)";
+            }
+        }
+    }
+    if (m->dead_time_s * m->pwm_frequency_hz >= 1.0) {
+        *key = key_index("dead_time_s");
+        return "must be shorter than the PWM period";
+    }
+    return NULL;
+}
+
 bool robot_validate(const robot_t *r, char *err, size_t err_len)
 {
     for (size_t i = 0; i < N_KEYS; i++) {
@@ -124,6 +214,13 @@ bool robot_validate(const robot_t *r, char *err, size_t err_len)
                 snprintf(err, err_len, "[%s] %s: %s", keys[i].section, keys[i].key, why);
             return false;
         }
+    }
+    size_t k = 0;
+    const char *why = imp_cross_check(r, &k);
+    if (why != NULL) {
+        if (err_len > 0)
+            snprintf(err, err_len, "[%s] %s: %s", keys[k].section, keys[k].key, why);
+        return false;
     }
     return true;
 }
@@ -135,6 +232,7 @@ typedef struct {
     const char *path;
     robot_t work;
     bool seen[N_KEYS];
+    int line_of[N_KEYS];      /* line each key was read from (for the cross-key checks) */
     int lineno;
     bool failed;
     char *err;
@@ -243,14 +341,27 @@ static int ctx_handler(void *user, const char *section, const char *name, const 
             return 0;
         }
         c->seen[i] = true;
+        c->line_of[i] = c->lineno;
         char *end = NULL;
         errno = 0;
+        if (keys[i].range == RANGE_SEED) {
+            /* strtoull accepts a sign and blanks: insist on plain digits */
+            unsigned long long u = value[0] >= '0' && value[0] <= '9' ? strtoull(value, &end, 10) : 0;
+            if (end == NULL || end == value || *end != '\0' || errno == ERANGE) {
+                ctx_fail(c, section, name, "not an integer seed", value);
+                return 0;
+            }
+            const uint64_t seed = (uint64_t)u;
+            memcpy((char *)&c->work + keys[i].offset, &seed, sizeof seed);
+            return 1;
+        }
         double v = strtod(value, &end);
         if (end == value || *end != '\0' || errno == ERANGE) {
             ctx_fail(c, section, name, "not a number", value);
             return 0;
         }
-        const char *why = range_check(keys[i].range, v);
+        const char *why = keys[i].range == RANGE_OPT_POSITIVE && v == 0.0 ? "must be > 0"
+                                                                           : range_check(keys[i].range, v);
         if (why != NULL) {
             ctx_fail(c, section, name, why, NULL);
             return 0;
@@ -292,6 +403,16 @@ bool robot_load(robot_t *r, const char *path, char *err, size_t err_len)
         /* inih's own syntax error (no '=' on a line, unclosed '['). */
         c.lineno = rc > 0 ? rc : c.lineno;
         ctx_fail(&c, NULL, NULL, "syntax error (expected [section] or key = value)", NULL);
+        return false;
+    }
+    size_t k = 0;
+    const char *why = imp_cross_check(&c.work, &k);
+    if (why != NULL) {
+        c.lineno = c.line_of[k];
+        if (c.lineno > 0)
+            ctx_fail(&c, keys[k].section, keys[k].key, why, NULL);
+        else if (err_len > 0)
+            snprintf(err, err_len, "%s: [%s] %s: %s", path, keys[k].section, keys[k].key, why);
         return false;
     }
     *r = c.work;

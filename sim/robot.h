@@ -12,6 +12,29 @@
 #include <stddef.h>
 #include <stdint.h>
 
+/* [imperfections] (docs/imperfections.md): every item off by default (zero,
+ * or 1 for a scale), and with all of them off the plant is the ideal model. */
+typedef struct {
+    uint64_t seed;                         /* PRNG seed of the noise items (§8); any integer >= 0 */
+    double wheel_radius_m[2];              /* actual r per side [left, right]; 0 = nominal (§1) */
+    double effective_track_m;              /* actual contact-point track; 0 = nominal (§1) */
+    double resistance_scale[2];            /* R x this, per side, > 0, 1 = nominal (§1) */
+    double motor_constant_scale[2];        /* K_t and K_w x this, per side, > 0 (§1) */
+    double coulomb_friction_nm;            /* T_C at the motor shaft, >= 0 (§2) */
+    double static_friction_nm;             /* T_S at the motor shaft, >= T_C; 0 = T_C (§2) */
+    double backlash_rad;                   /* total play, wheel side, >= 0 (§3) */
+    double gear_stiffness_nm_per_rad;      /* contact stiffness, wheel side, > 0 (§3) */
+    double mu;                             /* tyre friction coefficient; 0 = no slip (§4) */
+    double caster_offset_m;                /* caster ahead (> 0) or behind (< 0) A; sets the load (§4) */
+    double slip_speed_m_s;                 /* slip speed at which traction saturates, > 0 (§4) */
+    double encoder_noise_counts;           /* std dev of the edge jitter, counts, >= 0 (§5) */
+    double encoder_miss_probability;       /* P(an edge is missed), [0, 1) (§5) */
+    double current_offset_a[2];            /* current-sense offset per side, A (§6) */
+    double current_noise_a;                /* current-sense noise std dev, A, >= 0 (§6) */
+    double dead_time_s;                    /* PWM dead time per period, >= 0 (§7) */
+    double pwm_frequency_hz;               /* PWM frequency, > 0 (§7) */
+} robot_imp_t;
+
 typedef struct {
     /* [body] */
     double mass_kg;                        /* m, total mass (platform + wheels + motors), > 0 */
@@ -34,13 +57,16 @@ typedef struct {
     uint32_t counts_per_motor_rev;         /* quadrature counts per motor-shaft revolution, >= 1 */
     /* [battery] */
     double battery_voltage_v;              /* ideal source, > 0 */
+    /* [imperfections] */
+    robot_imp_t imp;
 } robot_t;
 
 /* Fill *r with the default robot of SPEC.md §4 (the values of robots/default.ini). */
 void robot_defaults(robot_t *r);
 
 /* Parse the INI robot file at path (sections [body] [wheel] [motor] [encoder]
- * [battery], keys as SPEC.md §4; every key optional) over the values already in
+ * [battery], keys as SPEC.md §4, and [imperfections], keys as
+ * docs/imperfections.md; every key optional) over the values already in
  * *r (call robot_defaults() first). Returns true on success. On failure returns
  * false, writes "FILE:LINE: [section] key: what is wrong" (or "FILE: ..." for a
  * file that cannot be opened) into err (always NUL-terminated when err_len > 0),
@@ -54,5 +80,10 @@ bool robot_load(robot_t *r, const char *path, char *err, size_t err_len);
  * valid; otherwise false with "key: what is wrong" in err. */
 __attribute__((warn_unused_result))
 bool robot_validate(const robot_t *r, char *err, size_t err_len);
+
+/* True if any [imperfections] item that changes the dynamics is on (per-side
+ * constants, track, friction, backlash, slip): the plant then integrates the
+ * rough model of docs/imperfections.md §9 instead of the ideal one. */
+bool robot_imp_dynamic(const robot_t *r);
 
 #endif /* DDRIVE_SIM_ROBOT_H */
