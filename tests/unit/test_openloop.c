@@ -232,6 +232,25 @@ static bool parse(sim_opts_t *o, char *err, size_t len, int argc, const char **a
 #define NARGS(...) ((int)(sizeof((const char *[]){ "ddrive-sim", __VA_ARGS__ }) / sizeof(const char *)))
 #define PARSE(o, err, ...) parse(o, err, sizeof err, NARGS(__VA_ARGS__), ARGV(__VA_ARGS__))
 
+/* --seed N overrides the robot file's [imperfections] seed (docs/imperfections.md §8). */
+static void test_sim_opts_parse_seed_integer_only(void **state)
+{
+    (void)state;
+    sim_opts_t o;
+    char err[256];
+    assert_true(PARSE(&o, err, "--truth"));
+    assert_false(o.seed_given);
+    assert_true(PARSE(&o, err, "--seed", "18446744073709551615"));
+    assert_true(o.seed_given && o.seed == UINT64_MAX);
+    assert_true(PARSE(&o, err, "--open-loop", "in.csv", "--out", "out.csv", "--seed", "7"));
+    assert_true(o.seed == 7);
+    assert_false(PARSE(&o, err, "--seed", "x1"));
+    assert_string_equal(err, "--seed: must be an integer in 0..18446744073709551615, got 'x1'");
+    assert_false(PARSE(&o, err, "--seed", "-1"));
+    assert_false(PARSE(&o, err, "--seed", "18446744073709551616"));
+    assert_false(PARSE(&o, err, "--seed", "3.5"));
+}
+
 static void test_sim_opts_parse_open_loop_and_defaults(void **state)
 {
     (void)state;
@@ -313,6 +332,7 @@ int main(void)
         cmocka_unit_test_setup_teardown(test_openloop_run_files_bad_csv_exit_2_with_line, setup, teardown),
         cmocka_unit_test_setup_teardown(test_openloop_run_files_io_errors_exit_1, setup, teardown),
         cmocka_unit_test(test_sim_opts_parse_open_loop_and_defaults),
+        cmocka_unit_test(test_sim_opts_parse_seed_integer_only),
         cmocka_unit_test(test_sim_opts_parse_bad_arguments_name_the_option),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

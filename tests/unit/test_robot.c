@@ -220,6 +220,61 @@ static void test_robot_load_syntax_errors_rejected(void **state)
     expect_error(t, longline, "2: line too long");
 }
 
+static void test_robot_load_imperfections_section_parsed(void **state)
+{
+    tmp_t *t = *state;
+    write_file(t, "[imperfections]\nseed = 18446744073709551615\nwheel_radius_left_m = 0.0499\n"
+                  "mu = 0.5\ncaster_offset_m = 0.1\nbacklash_rad = 0.01\nresistance_scale_right = 1.1\n");
+    robot_t r, d;
+    robot_defaults(&r);
+    robot_defaults(&d);
+    assert_false(robot_imp_dynamic(&d));
+    char err[256];
+    assert_true(robot_load(&r, t->path, err, sizeof err));
+    assert_true(r.imp.seed == UINT64_MAX);
+    assert_true(r.imp.wheel_radius_m[0] == 0.0499 && r.imp.wheel_radius_m[1] == 0.0);
+    assert_true(r.imp.mu == 0.5 && r.imp.caster_offset_m == 0.1 && r.imp.backlash_rad == 0.01);
+    assert_true(r.imp.resistance_scale[1] == 1.1 && r.imp.resistance_scale[0] == 1.0);
+    assert_true(robot_imp_dynamic(&r));
+    assert_true(robot_validate(&r, err, sizeof err));
+    robot_defaults(&r);
+    assert_true(robot_load(&r, "robots/realistic.ini", err, sizeof err));
+    assert_true(robot_imp_dynamic(&r));
+}
+
+static void test_robot_load_bad_imperfections_name_file_line_key(void **state)
+{
+    tmp_t *t = *state;
+    expect_error(t, "[imperfections]\nmu = 0\n", "2: [imperfections] mu: must be > 0");
+    expect_error(t, "[imperfections]\nmu = -0.5\n", "2: [imperfections] mu: must be > 0");
+    expect_error(t, "[imperfections]\nbacklash_rad = -0.01\n", "2: [imperfections] backlash_rad: must be >= 0");
+    expect_error(t, "[imperfections]\nseed = abc\n", "2: [imperfections] seed: not an integer seed: 'abc'");
+    expect_error(t, "[imperfections]\nseed = -1\n", "2: [imperfections] seed: not an integer seed: '-1'");
+    expect_error(t, "[imperfections]\nseed = 1.5\n", "2: [imperfections] seed: not an integer seed: '1.5'");
+    expect_error(t, "[imperfections]\nseed = 18446744073709551616\n",
+                 "2: [imperfections] seed: not an integer seed: '18446744073709551616'");
+    expect_error(t, "[imperfections]\nwheel_radius_right_m = 0\n",
+                 "2: [imperfections] wheel_radius_right_m: must be > 0");
+    expect_error(t, "[imperfections]\neffective_track_m = -0.2\n", "2: [imperfections] effective_track_m: must be > 0");
+    expect_error(t, "[imperfections]\nmotor_constant_scale_left = 0\n",
+                 "2: [imperfections] motor_constant_scale_left: must be > 0");
+    expect_error(t, "[imperfections]\nencoder_miss_probability = 1\n",
+                 "2: [imperfections] encoder_miss_probability: must be in [0, 1)");
+    expect_error(t, "[imperfections]\ncurrent_noise_a = -1\n", "2: [imperfections] current_noise_a: must be >= 0");
+    expect_error(t, "[imperfections]\nslip_speed_m_s = 0\n", "2: [imperfections] slip_speed_m_s: must be > 0");
+    /* across keys: the line of the key blamed */
+    expect_error(t, "[imperfections]\ncoulomb_friction_nm = 0.002\n\nstatic_friction_nm = 0.001\n",
+                 "4: [imperfections] static_friction_nm: must be >= coulomb_friction_nm");
+    expect_error(t, "[imperfections]\nmu = 0.5\n",
+                 "2: [imperfections] mu: needs caster_offset_m (the normal load comes from the CoM and caster positions)");
+    expect_error(t, "[imperfections]\nmu = 0.5\ncaster_offset_m = -0.1\n",
+                 "3: [imperfections] caster_offset_m: the CoM must lie between the axle and the caster "
+                 "(0 <= d / caster_offset_m < 1)");
+    expect_error(t, "[imperfections]\ndead_time_s = 5e-5\n",
+                 "2: [imperfections] dead_time_s: must be shorter than the PWM period");
+    expect_error(t, "[imperfections]\nfriction = 1\n", "2: [imperfections] friction: unknown key");
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -232,6 +287,8 @@ int main(void)
         cmocka_unit_test_setup_teardown(test_robot_load_non_number_rejected, setup, teardown),
         cmocka_unit_test_setup_teardown(test_robot_load_unknown_section_or_key_rejected, setup, teardown),
         cmocka_unit_test_setup_teardown(test_robot_load_syntax_errors_rejected, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_robot_load_imperfections_section_parsed, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_robot_load_bad_imperfections_name_file_line_key, setup, teardown),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
