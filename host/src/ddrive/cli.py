@@ -29,6 +29,7 @@ SUBCOMMANDS = (
     "drive",
     "wheels",
     "square",
+    "umbmark",
     "param",
     "record",
     "plot",

@@ -215,11 +215,13 @@ def run_square(
     rate_hz: float = 50.0,
     segment_timeout_s: float | None = None,
     progress: Progress | None = None,
+    clockwise: bool = False,
 ) -> SquareResult:
-    """Drive ``laps`` counter-clockwise squares of side ``side_m`` and return the result.
+    """Drive ``laps`` squares of side ``side_m`` and return the result.
 
-    The robot must be ACTIVE and sending ``ODOM_POSE``. ``progress(done, text)`` gets the
-    number of segments done (4 legs and 4 turns a lap).
+    Counter-clockwise (left turns) unless ``clockwise``. The robot must be ACTIVE and
+    sending ``ODOM_POSE``. ``progress(done, text)`` gets the number of segments done
+    (4 legs and 4 turns a lap).
     """
     robot.require_active()
     robot.wait_for(lambda r: r.pose is not None, robot.response_timeout, "ODOM_POSE")
@@ -232,7 +234,8 @@ def run_square(
     start = drv.pose()
     truth_start = robot.truth
     t0 = time.monotonic()
-    corners = [(0.0, 0.0), (side_m, 0.0), (side_m, side_m), (0.0, side_m)]
+    turn_sign = -1.0 if clockwise else 1.0
+    corners = [(0.0, 0.0), (side_m, 0.0), (side_m, turn_sign * side_m), (0.0, turn_sign * side_m)]
     c0, s0 = math.cos(start.theta), math.sin(start.theta)
 
     def corner(i: int) -> tuple[float, float, float]:
@@ -240,7 +243,7 @@ def run_square(
         return (
             start.x + c0 * cx - s0 * cy,
             start.y + s0 * cx + c0 * cy,
-            start.theta + i * math.pi / 2,
+            start.theta + turn_sign * i * math.pi / 2,
         )
 
     done = 0
@@ -275,7 +278,7 @@ def run_square(
                 label = f"lap {lap + 1}/{laps} turn {i + 1}/4"
                 if progress:
                     progress(done, label)
-                target = heading + math.pi / 2
+                target = heading + turn_sign * math.pi / 2
 
                 def turn(p: Pose, target: float = target) -> tuple[float, float] | None:
                     err = wrap(target - p.theta)

@@ -1,0 +1,84 @@
+"""``ddrive umbmark SIDE [--runs N] [--apply]``: UMBmark, the bidirectional square test."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from . import connect, positive_float, progress
+
+
+def _runs(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError("give at least 1 run")
+    return value
+
+
+def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    parser = subparsers.add_parser(
+        "umbmark",
+        help="UMBmark: measure the systematic odometry errors E_b and E_d",
+        description="Borenstein and Feng's UMBmark (1996): drive RUNS clockwise and RUNS "
+        "counter-clockwise squares of side SIDE metres on odometry, take each end-position "
+        "error against SIM_TRUTH (start ddrive-sim with --truth), and report the centres of "
+        "gravity of the errors, the track error E_b and the wheel-diameter ratio E_d "
+        "(docs/imperfections.md section 10). The robot must be ACTIVE.",
+    )
+    parser.add_argument("side", type=positive_float, metavar="SIDE", help="side length, m")
+    parser.add_argument(
+        "--runs", type=_runs, default=5, help="runs per direction (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--speed",
+        type=positive_float,
+        default=0.3,
+        metavar="V",
+        help="top speed on the legs, m/s (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--turn-speed",
+        type=positive_float,
+        default=1.0,
+        metavar="W",
+        help="top turn rate, rad/s (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--apply",
+        action="store_true",
+        help="write the corrected track (wheel_separation x E_b) to the robot, and print "
+        "the corrected left/right radii",
+    )
+    parser.add_argument(
+        "--json", type=Path, metavar="FILE", help="also write the result as JSON to FILE"
+    )
+    parser.set_defaults(func=_do_umbmark)
+
+
+def _do_umbmark(args: argparse.Namespace) -> int:
+    from ..umbmark import apply_corrections, run_umbmark
+
+    with connect(args) as robot:
+        robot.require_active()
+        radius = robot.param_get("wheel_radius")
+        total = 16.0 * args.runs
+        with progress(f"umbmark {args.side:g} m", total, unit="segments") as update:
+            result = run_umbmark(
+                robot,
+                args.side,
+                runs=args.runs,
+                speed_m_s=args.speed,
+                turn_rad_s=args.turn_speed,
+                progress=update,
+            )
+        print(f"umbmark {args.side:g} m, {args.runs} runs each way")
+        print("\n".join(result.lines(radius)))
+        if args.apply:
+            print("\n".join(apply_corrections(robot, result, radius)))
+    if args.json is not None:
+        args.json.write_text(json.dumps(result.as_dict(radius), indent=2) + "\n")
+    return 0

@@ -1,0 +1,213 @@
+"""UMBmark (Borenstein & Feng 1996): systematic odometry errors from a bidirectional square.
+
+The robot drives a square of side ``L`` on odometry ``runs`` times clockwise and ``runs``
+times counter-clockwise; each end-position error ``eps = true - odometry`` (start frame:
+x ahead, y left) comes from ``SIM_TRUTH``, the simulator's stand-in for the paper's
+ground-truth measurement. From the centres of gravity of the two clusters, the track
+error ``E_b`` and the wheel-diameter ratio ``E_d = D_R / D_L`` follow (docs/imperfections.md
+§10, eqs. 10.2-10.4). The computation is pure (``UmbmarkResult``); ``run_umbmark`` drives.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from .errors import DdriveError
+from .robot import Robot
+from .square import SquareResult, run_square
+
+#: The firmware parameter each correction writes; ``None``: not a parameter yet (the
+#: radius ratio comes with the parameter-table redesign; set its name here then).
+TRACK_PARAM: str | None = "wheel_separation"
+RADIUS_RATIO_PARAM: str | None = None
+
+
+class NoReferenceError(DdriveError):
+    """UMBmark needs the true end positions (``SIM_TRUTH``) and there are none."""
+
+
+@dataclass(frozen=True)
+class EndError:
+    """One run's end-position error, true minus odometry, in its start frame (m)."""
+
+    x: float
+    y: float
+
+
+def end_error(result: SquareResult) -> EndError:
+    """``eps = true - odometry`` of one square run; ``NoReferenceError`` without ``SIM_TRUTH``."""
+    err = result.odom_error
+    if err is None:
+        raise NoReferenceError(
+            "umbmark needs a reference for the true end position: start ddrive-sim with "
+            "--truth (SIM_TRUTH), as the paper measures it on the floor"
+        )
+    return EndError(-err.dx, -err.dy)
+
+
+def _cg(errors: Sequence[EndError]) -> EndError:
+    n = len(errors)
+    return EndError(sum(e.x for e in errors) / n, sum(e.y for e in errors) / n)
+
+
+@dataclass(frozen=True)
+class UmbmarkResult:
+    """End errors of the CW and CCW runs, and what follows from them."""
+
+    side_m: float
+    track_m: float  # nominal track the odometry uses (b in the paper)
+    cw: tuple[EndError, ...]
+    ccw: tuple[EndError, ...]
+
+    def __post_init__(self) -> None:
+        if not self.cw or not self.ccw:
+            raise ValueError("UMBmark needs at least one run in each direction")
+
+    @property
+    def cg_cw(self) -> EndError:
+        return _cg(self.cw)
+
+    @property
+    def cg_ccw(self) -> EndError:
+        return _cg(self.ccw)
+
+    @property
+    def alpha_rad(self) -> float:
+        """Turn deficit of each 90 degree turn (eq. 10.2)."""
+        return -(self.cg_cw.x + self.cg_ccw.x) / (4.0 * self.side_m)
+
+    @property
+    def beta_rad(self) -> float:
+        """Heading change along each leg, left positive (eq. 10.2)."""
+        return -(self.cg_cw.x - self.cg_ccw.x) / (4.0 * self.side_m)
+
+    @property
+    def e_b(self) -> float:
+        """Actual / nominal track (eq. 10.3)."""
+        return (math.pi / 2) / (math.pi / 2 - self.alpha_rad)
+
+    @property
+    def curvature_radius_m(self) -> float:
+        """Radius of a leg's arc (eq. 10.4); infinite when it is straight."""
+        half = math.sin(self.beta_rad / 2)
+        return math.inf if half == 0 else (self.side_m / 2) / half
+
+    @property
+    def e_d(self) -> float:
+        """Wheel-diameter ratio D_R / D_L (eq. 10.4)."""
+        r = self.curvature_radius_m
+        if math.isinf(r):
+            return 1.0
+        return (r + self.track_m / 2) / (r - self.track_m / 2)
+
+    @property
+    def e_max_syst_m(self) -> float:
+        """The paper's measure of systematic error: the larger centre-of-gravity distance."""
+        return max(math.hypot(c.x, c.y) for c in (self.cg_cw, self.cg_ccw))
+
+    def corrected_track(self) -> float:
+        """Track for the odometry that removes the turn error: nominal x E_b."""
+        return self.track_m * self.e_b
+
+    def corrected_radii(self, radius_m: float) -> tuple[float, float]:
+        """(left, right) radii with ratio E_d and mean ``radius_m`` (the paper's c_L, c_R)."""
+        e_d = self.e_d
+        return radius_m * 2.0 / (e_d + 1.0), radius_m * 2.0 / (1.0 / e_d + 1.0)
+
+    def as_dict(self, radius_m: float | None = None) -> dict[str, object]:
+        out: dict[str, object] = {
+            "side_m": self.side_m,
+            "track_m": self.track_m,
+            "runs": len(self.cw),
+            "cw_mm": [[round(e.x * 1e3, 3), round(e.y * 1e3, 3)] for e in self.cw],
+            "ccw_mm": [[round(e.x * 1e3, 3), round(e.y * 1e3, 3)] for e in self.ccw],
+            "cg_cw_mm": [round(self.cg_cw.x * 1e3, 3), round(self.cg_cw.y * 1e3, 3)],
+            "cg_ccw_mm": [round(self.cg_ccw.x * 1e3, 3), round(self.cg_ccw.y * 1e3, 3)],
+            "e_max_syst_mm": round(self.e_max_syst_m * 1e3, 3),
+            "alpha_deg": math.degrees(self.alpha_rad),
+            "beta_deg": math.degrees(self.beta_rad),
+            "e_b": self.e_b,
+            "e_d": self.e_d,
+            "corrected_track_m": self.corrected_track(),
+        }
+        if radius_m is not None:
+            out["corrected_radii_m"] = list(self.corrected_radii(radius_m))
+        return out
+
+    def lines(self, radius_m: float | None = None) -> list[str]:
+        cw, ccw = self.cg_cw, self.cg_ccw
+        out = [
+            f"centre of gravity CW:  x {cw.x * 1e3:8.1f} mm  y {cw.y * 1e3:8.1f} mm"
+            f"  ({len(self.cw)} runs)",
+            f"centre of gravity CCW: x {ccw.x * 1e3:8.1f} mm  y {ccw.y * 1e3:8.1f} mm"
+            f"  ({len(self.ccw)} runs)",
+            f"E_max,syst {self.e_max_syst_m * 1e3:.1f} mm",
+            f"alpha {math.degrees(self.alpha_rad):+.4f} deg  beta "
+            f"{math.degrees(self.beta_rad):+.4f} deg",
+            f"E_b {self.e_b:.5f} (track {self.track_m:.5f} m -> {self.corrected_track():.5f} m)",
+            f"E_d {self.e_d:.5f} (D_R / D_L)",
+        ]
+        if radius_m is not None:
+            left, right = self.corrected_radii(radius_m)
+            out.append(f"corrected radii: left {left:.6f} m  right {right:.6f} m")
+        return out
+
+
+Progress = Callable[[float, str], None]
+
+
+def run_umbmark(
+    robot: Robot,
+    side_m: float,
+    runs: int = 5,
+    speed_m_s: float = 0.3,
+    turn_rad_s: float = 1.0,
+    progress: Progress | None = None,
+) -> UmbmarkResult:
+    """Drive ``runs`` CW then ``runs`` CCW squares and return the UMBmark result.
+
+    Needs ``SIM_TRUTH`` (``NoReferenceError`` otherwise, after the first run).
+    """
+    track = robot.param_get("wheel_separation")
+    errors: dict[bool, list[EndError]] = {True: [], False: []}
+    done = 0
+    for clockwise in (True, False):
+        for k in range(runs):
+            label = f"{'CW' if clockwise else 'CCW'} {k + 1}/{runs}"
+
+            def step(seg: float, text: str, base: int = done, label: str = label) -> None:
+                if progress:
+                    progress(base + seg, f"{label} {text}")
+
+            result = run_square(
+                robot,
+                side_m,
+                speed_m_s=speed_m_s,
+                turn_rad_s=turn_rad_s,
+                clockwise=clockwise,
+                progress=step,
+            )
+            errors[clockwise].append(end_error(result))
+            done += 8
+    return UmbmarkResult(side_m, track, tuple(errors[True]), tuple(errors[False]))
+
+
+def apply_corrections(robot: Robot, result: UmbmarkResult, radius_m: float) -> list[str]:
+    """Write what the firmware has parameters for; say what it does not (yet)."""
+    out = []
+    if TRACK_PARAM is not None:
+        now = robot.param_set(TRACK_PARAM, result.corrected_track())
+        out.append(f"set {TRACK_PARAM} = {now:.6f} m (not saved: `ddrive param save`)")
+    left, right = result.corrected_radii(radius_m)
+    if RADIUS_RATIO_PARAM is not None:
+        now = robot.param_set(RADIUS_RATIO_PARAM, result.e_d)
+        out.append(f"set {RADIUS_RATIO_PARAM} = {now:.6f} (not saved: `ddrive param save`)")
+    else:
+        out.append(
+            f"radius ratio E_d {result.e_d:.5f}: corrected radii left {left:.6f} m, right "
+            f"{right:.6f} m; the firmware has no per-side radius parameter yet "
+            "(a follow-up adds it)"
+        )
+    return out

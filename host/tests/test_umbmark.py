@@ -1,0 +1,106 @@
+"""UMBmark's computation (docs/imperfections.md §10) on synthetic squares.
+
+A kinematic robot with known wheel radii and track drives the square exactly as the
+odometry commands it (equal wheel rotations on the legs, opposite ones for 90 degree
+odometry turns); its true end position is the error. The estimates must recover the
+E_d and E_b the robot was built with.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from ddrive.umbmark import EndError, UmbmarkResult
+
+R_NOM = 0.05
+TRACK_NOM = 0.20
+
+
+def _advance(x: float, y: float, th: float, ds: float, dth: float) -> tuple[float, float, float]:
+    a = dth / 2
+    sinc = 1.0 if a == 0 else math.sin(a) / a
+    return x + ds * sinc * math.cos(th + a), y + ds * sinc * math.sin(th + a), th + dth
+
+
+def synthetic_end_error(side: float, e_d: float, e_b: float, clockwise: bool) -> EndError:
+    r_l = R_NOM * 2 / (e_d + 1)
+    r_r = R_NOM * 2 / (1 / e_d + 1)
+    b_act = TRACK_NOM * e_b
+    s = -1.0 if clockwise else 1.0
+    x = y = th = 0.0
+    for _ in range(4):
+        phi = side / R_NOM  # odometry: straight, both wheels the same rotation
+        x, y, th = _advance(x, y, th, (r_l + r_r) / 2 * phi, (r_r - r_l) * phi / b_act)
+        phi = (math.pi / 2) * TRACK_NOM / (2 * R_NOM)  # odometry: 90 degrees in place
+        x, y, th = _advance(x, y, th, s * (r_r - r_l) / 2 * phi, s * (r_r + r_l) * phi / b_act)
+    return EndError(x, y)  # odometry ends at the start: the error is the true end
+
+
+def result_for(side: float, e_d: float, e_b: float, runs: int = 5) -> UmbmarkResult:
+    cw = tuple(synthetic_end_error(side, e_d, e_b, True) for _ in range(runs))
+    ccw = tuple(synthetic_end_error(side, e_d, e_b, False) for _ in range(runs))
+    return UmbmarkResult(side, TRACK_NOM, cw, ccw)
+
+
+@pytest.mark.parametrize(
+    ("e_d", "e_b"),
+    [
+        (1.0, 1.0),
+        (1.003, 1.0),
+        (0.996, 1.0),
+        (1.0, 1.02),
+        (1.0, 0.97),
+        (1.003, 1.02),
+        (0.998, 0.99),
+    ],
+)
+def test_umbmark_recovers_ed_and_eb_of_a_synthetic_robot(e_d: float, e_b: float) -> None:
+    res = result_for(1.0, e_d, e_b)
+    # a first-order method: its errors are of second order in alpha and beta
+    # (at L = 4 m and E_d = 1.003, beta is 3.4 degrees and E_b is 0.3 % off)
+    assert res.e_b == pytest.approx(e_b, abs=1.5e-3)
+    assert res.e_d == pytest.approx(e_d, abs=0.12 * abs(e_d - 1) + 1e-5)
+
+
+def test_umbmark_ideal_robot_has_no_systematic_error() -> None:
+    res = result_for(4.0, 1.0, 1.0)
+    assert res.e_max_syst_m == pytest.approx(0.0, abs=1e-12)
+    assert res.e_b == pytest.approx(1.0) and res.e_d == pytest.approx(1.0)
+    assert math.isinf(res.curvature_radius_m) or abs(res.curvature_radius_m) > 1e9
+
+
+def test_umbmark_signs_follow_the_paper() -> None:
+    # wide real track: turns fall short (alpha > 0); bigger right wheel: legs curve left
+    res = result_for(4.0, 1.003, 1.02)
+    assert res.alpha_rad > 0 and res.beta_rad > 0
+    # first order: x_cg,ccw = 2L(beta - alpha), x_cg,cw = -2L(beta + alpha)
+    assert res.cg_ccw.x == pytest.approx(2 * 4.0 * (res.beta_rad - res.alpha_rad), rel=1e-9)
+    assert res.cg_cw.x == pytest.approx(-2 * 4.0 * (res.beta_rad + res.alpha_rad), rel=1e-9)
+
+
+def test_umbmark_corrections_remove_the_errors() -> None:
+    res = result_for(1.0, 1.003, 1.02)
+    assert res.corrected_track() == pytest.approx(TRACK_NOM * 1.02, rel=1e-3)
+    left, right = res.corrected_radii(R_NOM)
+    assert right / left == pytest.approx(1.003, abs=4e-4)
+    assert (left + right) / 2 == pytest.approx(R_NOM, rel=1e-12)
+
+
+def test_umbmark_centre_of_gravity_is_the_mean() -> None:
+    res = UmbmarkResult(
+        1.0,
+        TRACK_NOM,
+        (EndError(0.01, 0.02), EndError(0.03, -0.02)),
+        (EndError(-0.01, 0.0),),
+    )
+    assert res.cg_cw == EndError(0.02, 0.0)
+    assert res.cg_ccw == EndError(-0.01, 0.0)
+    assert res.alpha_rad == pytest.approx(-(0.02 - 0.01) / 4.0)
+    assert res.as_dict(R_NOM)["runs"] == 2
+
+
+def test_umbmark_needs_runs_both_ways() -> None:
+    with pytest.raises(ValueError, match="each direction"):
+        UmbmarkResult(1.0, TRACK_NOM, (), (EndError(0, 0),))
