@@ -195,8 +195,16 @@ def run_umbmark(
 
 
 def apply_corrections(robot: Robot, result: UmbmarkResult, radius_m: float) -> list[str]:
-    """Write what the firmware has parameters for; say what it does not (yet)."""
+    """Write what the firmware has parameters for; say what it does not (yet).
+
+    The firmware takes robot-geometry writes only when not ACTIVE, so an ACTIVE robot is
+    disabled first (it is at rest after the runs); it is left IDLE.
+    """
     out = []
+    hb = robot.heartbeat
+    if hb is not None and hb.state == "ACTIVE":
+        robot.disable()
+        out.append("disabled the robot to write its parameters (enable it again to drive)")
     if TRACK_PARAM is not None:
         now = robot.param_set(TRACK_PARAM, result.corrected_track())
         out.append(f"set {TRACK_PARAM} = {now:.6f} m (not saved: `ddrive param save`)")
