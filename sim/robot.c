@@ -27,6 +27,15 @@ static const robot_fw_keys_t fw_keys_unset = { NAN, NAN, NAN, NAN, NAN, NAN, NAN
 void robot_defaults(robot_t *r)
 {
     memset(r, 0, sizeof *r);
+    /* [imperfections]: all off (docs/imperfections.md) */
+    memset(&r->imp, 0, sizeof r->imp);
+    for (int k = 0; k < 2; k++) {
+        r->imp.resistance_scale[k] = 1.0;
+        r->imp.motor_constant_scale[k] = 1.0;
+    }
+    r->imp.gear_stiffness_nm_per_rad = 100.0; /* §3: only used with backlash_rad > 0 */
+    r->imp.slip_speed_m_s = 0.01;             /* §4: only used with mu > 0 */
+    r->imp.pwm_frequency_hz = 20000.0;        /* §7: only used with dead_time_s > 0 */
     char err[256];
     FILE *f = fmemopen((void *)(uintptr_t)robot_default_ini, strlen(robot_default_ini), "r");
     if (f == NULL || !robot_load_stream(r, f, "robots/default.ini (built in)", err, sizeof err)) {
@@ -36,14 +45,27 @@ void robot_defaults(robot_t *r)
     }
 }
 
+bool robot_imp_dynamic(const robot_t *r)
+{
+    const robot_imp_t *m = &r->imp;
+    for (int k = 0; k < 2; k++)
+        if (m->wheel_radius_m[k] != 0.0 || m->resistance_scale[k] != 1.0 || m->motor_constant_scale[k] != 1.0)
+            return true;
+    return m->effective_track_m != 0.0 || m->coulomb_friction_nm != 0.0 || m->static_friction_nm != 0.0 ||
+           m->backlash_rad != 0.0 || m->mu != 0.0;
+}
+
 typedef enum {
     RANGE_POSITIVE,   /* > 0 */
     RANGE_NONNEG,     /* >= 0 */
     RANGE_ANY,        /* any finite number */
     RANGE_EFFICIENCY, /* (0, 1] */
     RANGE_COUNT,      /* integer >= 1 (stored as uint32_t) */
-    RANGE_OPT_POSITIVE, /* NaN (not given: derived) or > 0 */
-    RANGE_OPT_NONNEG    /* NaN (not given: derived) or >= 0 */
+    RANGE_OPT_POSITIVE, /* > 0 in a file; 0 in memory means "not set" */
+    RANGE_PROBABILITY,  /* [0, 1) */
+    RANGE_FW_POSITIVE,  /* [firmware]: NaN (not given: derived) or > 0 */
+    RANGE_FW_NONNEG,    /* [firmware]: NaN (not given: derived) or >= 0 */
+    RANGE_SEED          /* decimal integer 0..2^64-1 (stored as uint64_t) */
 } range_t;
 
 typedef struct {
@@ -71,24 +93,47 @@ static const key_desc_t keys[] = {
     KEY("motor", "gear_efficiency", gear_efficiency, RANGE_EFFICIENCY),
     KEY("encoder", "counts_per_motor_rev", counts_per_motor_rev, RANGE_COUNT),
     KEY("battery", "voltage_v", battery_voltage_v, RANGE_POSITIVE),
-    KEY("firmware", "current_limit_a", fw.current_limit_a, RANGE_OPT_POSITIVE),
-    KEY("firmware", "undervoltage_trip_v", fw.undervoltage_trip_v, RANGE_OPT_POSITIVE),
-    KEY("firmware", "control_bandwidth_hz", fw.control_bandwidth_hz, RANGE_OPT_POSITIVE),
-    KEY("firmware", "speed_kp_v_per_rad_s", fw.speed_kp_v_per_rad_s, RANGE_OPT_NONNEG),
-    KEY("firmware", "speed_ki_v_per_rad", fw.speed_ki_v_per_rad, RANGE_OPT_NONNEG),
-    KEY("firmware", "max_linear_speed_m_s", fw.max_linear_speed_m_s, RANGE_OPT_POSITIVE),
-    KEY("firmware", "max_angular_speed_rad_s", fw.max_angular_speed_rad_s, RANGE_OPT_POSITIVE),
-    KEY("firmware", "max_linear_accel_m_s2", fw.max_linear_accel_m_s2, RANGE_OPT_POSITIVE),
-    KEY("firmware", "max_angular_accel_rad_s2", fw.max_angular_accel_rad_s2, RANGE_OPT_POSITIVE),
+    KEY("firmware", "current_limit_a", fw.current_limit_a, RANGE_FW_POSITIVE),
+    KEY("firmware", "undervoltage_trip_v", fw.undervoltage_trip_v, RANGE_FW_POSITIVE),
+    KEY("firmware", "control_bandwidth_hz", fw.control_bandwidth_hz, RANGE_FW_POSITIVE),
+    KEY("firmware", "speed_kp_v_per_rad_s", fw.speed_kp_v_per_rad_s, RANGE_FW_NONNEG),
+    KEY("firmware", "speed_ki_v_per_rad", fw.speed_ki_v_per_rad, RANGE_FW_NONNEG),
+    KEY("firmware", "max_linear_speed_m_s", fw.max_linear_speed_m_s, RANGE_FW_POSITIVE),
+    KEY("firmware", "max_angular_speed_rad_s", fw.max_angular_speed_rad_s, RANGE_FW_POSITIVE),
+    KEY("firmware", "max_linear_accel_m_s2", fw.max_linear_accel_m_s2, RANGE_FW_POSITIVE),
+    KEY("firmware", "max_angular_accel_rad_s2", fw.max_angular_accel_rad_s2, RANGE_FW_POSITIVE),
+    /* [imperfections]: docs/imperfections.md, every item off by default */
+    KEY("imperfections", "seed", imp.seed, RANGE_SEED),
+    KEY("imperfections", "wheel_radius_left_m", imp.wheel_radius_m[0], RANGE_OPT_POSITIVE),
+    KEY("imperfections", "wheel_radius_right_m", imp.wheel_radius_m[1], RANGE_OPT_POSITIVE),
+    KEY("imperfections", "effective_track_m", imp.effective_track_m, RANGE_OPT_POSITIVE),
+    KEY("imperfections", "resistance_scale_left", imp.resistance_scale[0], RANGE_POSITIVE),
+    KEY("imperfections", "resistance_scale_right", imp.resistance_scale[1], RANGE_POSITIVE),
+    KEY("imperfections", "motor_constant_scale_left", imp.motor_constant_scale[0], RANGE_POSITIVE),
+    KEY("imperfections", "motor_constant_scale_right", imp.motor_constant_scale[1], RANGE_POSITIVE),
+    KEY("imperfections", "coulomb_friction_nm", imp.coulomb_friction_nm, RANGE_NONNEG),
+    KEY("imperfections", "static_friction_nm", imp.static_friction_nm, RANGE_NONNEG),
+    KEY("imperfections", "backlash_rad", imp.backlash_rad, RANGE_NONNEG),
+    KEY("imperfections", "gear_stiffness_nm_per_rad", imp.gear_stiffness_nm_per_rad, RANGE_POSITIVE),
+    KEY("imperfections", "mu", imp.mu, RANGE_OPT_POSITIVE),
+    KEY("imperfections", "caster_offset_m", imp.caster_offset_m, RANGE_ANY),
+    KEY("imperfections", "slip_speed_m_s", imp.slip_speed_m_s, RANGE_POSITIVE),
+    KEY("imperfections", "encoder_noise_counts", imp.encoder_noise_counts, RANGE_NONNEG),
+    KEY("imperfections", "encoder_miss_probability", imp.encoder_miss_probability, RANGE_PROBABILITY),
+    KEY("imperfections", "current_offset_left_a", imp.current_offset_a[0], RANGE_ANY),
+    KEY("imperfections", "current_offset_right_a", imp.current_offset_a[1], RANGE_ANY),
+    KEY("imperfections", "current_noise_a", imp.current_noise_a, RANGE_NONNEG),
+    KEY("imperfections", "dead_time_s", imp.dead_time_s, RANGE_NONNEG),
+    KEY("imperfections", "pwm_frequency_hz", imp.pwm_frequency_hz, RANGE_POSITIVE),
 };
 #define N_KEYS (sizeof keys / sizeof keys[0])
 
-static const char *const sections[] = { "body", "wheel", "motor", "encoder", "battery", "firmware" };
+static const char *const sections[] = { "body", "wheel", "motor", "encoder", "battery", "firmware", "imperfections" };
 
 /* Returns NULL if v is acceptable for rng, else what is wrong. */
 static const char *range_check(range_t rng, double v)
 {
-    if ((rng == RANGE_OPT_POSITIVE || rng == RANGE_OPT_NONNEG) && isnan(v))
+    if ((rng == RANGE_FW_POSITIVE || rng == RANGE_FW_NONNEG) && isnan(v))
         return NULL;
     if (!isfinite(v))
         return "not a finite number";
@@ -106,8 +151,14 @@ static const char *range_check(range_t rng, double v)
             return "must be an integer";
         return (v >= 1.0 && v <= 4294967295.0) ? NULL : "must be an integer >= 1";
     case RANGE_OPT_POSITIVE:
+        return v >= 0.0 ? NULL : "must be > 0";
+    case RANGE_PROBABILITY:
+        return (v >= 0.0 && v < 1.0) ? NULL : "must be in [0, 1)";
+    case RANGE_SEED:
+        return NULL;
+    case RANGE_FW_POSITIVE:
         return v > 0.0 ? NULL : "must be > 0";
-    case RANGE_OPT_NONNEG:
+    case RANGE_FW_NONNEG:
         return v >= 0.0 ? NULL : "must be >= 0";
     }
     return "bad range";
@@ -121,6 +172,8 @@ static double field_get(const robot_t *r, const key_desc_t *k)
         memcpy(&u, base, sizeof u);
         return (double)u;
     }
+    if (k->range == RANGE_SEED)
+        return 0.0; /* every seed is valid */
     double d;
     memcpy(&d, base, sizeof d);
     return d;
@@ -137,23 +190,57 @@ static void field_set(robot_t *r, const key_desc_t *k, double v)
     }
 }
 
-static size_t key_index(const char *section, const char *key)
+static size_t key_index_in(const char *section, const char *name)
 {
     for (size_t i = 0; i < N_KEYS; i++)
-        if (strcmp(keys[i].section, section) == 0 && strcmp(keys[i].key, key) == 0)
+        if (strcmp(keys[i].section, section) == 0 && strcmp(keys[i].key, name) == 0)
             return i;
-    return 0; /* not reached: every caller names a key of the table */
+    return 0; /* not reached: names below are in the table */
+}
+
+static size_t key_index(const char *name)
+{
+    return key_index_in("imperfections", name);
+}
+
+/* Checks across [imperfections] keys (docs/imperfections.md). Returns NULL if
+ * fine, else what is wrong, with *key the index of the key to blame. */
+static const char *imp_cross_check(const robot_t *r, size_t *key)
+{
+    const robot_imp_t *m = &r->imp;
+    if (m->static_friction_nm != 0.0 && m->static_friction_nm < m->coulomb_friction_nm) {
+        *key = key_index("static_friction_nm");
+        return "must be >= coulomb_friction_nm";
+    }
+    if (m->mu > 0.0) {
+        if (m->caster_offset_m == 0.0 && r->com_offset_m != 0.0) {
+            *key = key_index("mu");
+            return "needs caster_offset_m (the normal load comes from the CoM and caster positions)";
+        }
+        if (m->caster_offset_m != 0.0) {
+            const double q = r->com_offset_m / m->caster_offset_m;
+            if (!(q >= 0.0 && q < 1.0)) {
+                *key = key_index("caster_offset_m");
+                return "the CoM must lie between the axle and the caster (0 <= d / caster_offset_m < 1)";
+            }
+        }
+    }
+    if (m->dead_time_s * m->pwm_frequency_hz >= 1.0) {
+        *key = key_index("dead_time_s");
+        return "must be shorter than the PWM period";
+    }
+    return NULL;
 }
 
 /* The checks across keys (docs/robots.md §3): what the firmware cannot be
  * configured with. Returns NULL if r is consistent, else what is wrong in
  * why (a buffer of why_len) with *blame the index of the key to name. */
-static const char *cross_check(const robot_t *r, size_t *blame, char *why, size_t why_len)
+static const char *fw_cross_check(const robot_t *r, size_t *blame, char *why, size_t why_len)
 {
     const double stall_a = r->battery_voltage_v / r->resistance_ohm;
     const double cpr = (double)r->counts_per_motor_rev * r->gear_ratio;
     if (cpr > ROBOT_ENCODER_CPR_MAX || cpr < ROBOT_ENCODER_CPR_MIN) {
-        *blame = key_index("encoder", "counts_per_motor_rev");
+        *blame = key_index_in("encoder", "counts_per_motor_rev");
         snprintf(why, why_len,
                  "x [motor] gear_ratio = %.6g counts per wheel revolution, outside the firmware's "
                  "encoder_cpr range %.0f..%.0f",
@@ -161,7 +248,7 @@ static const char *cross_check(const robot_t *r, size_t *blame, char *why, size_
         return why;
     }
     if (r->fw.current_limit_a > stall_a) {
-        *blame = key_index("firmware", "current_limit_a");
+        *blame = key_index_in("firmware", "current_limit_a");
         snprintf(why, why_len,
                  "%.6g A is above the stall current ([battery] voltage_v / [motor] resistance_ohm = "
                  "%.6g A)",
@@ -169,7 +256,7 @@ static const char *cross_check(const robot_t *r, size_t *blame, char *why, size_
         return why;
     }
     if (r->fw.undervoltage_trip_v >= r->battery_voltage_v - ROBOT_UNDERVOLTAGE_HYSTERESIS_V) {
-        *blame = key_index("firmware", "undervoltage_trip_v");
+        *blame = key_index_in("firmware", "undervoltage_trip_v");
         snprintf(why, why_len,
                  "%.6g V is not below [battery] voltage_v (%.6g V) by the %.1f V the fault needs to "
                  "clear",
@@ -177,12 +264,19 @@ static const char *cross_check(const robot_t *r, size_t *blame, char *why, size_
         return why;
     }
     if (isnan(r->fw.speed_kp_v_per_rad_s) != isnan(r->fw.speed_ki_v_per_rad)) {
-        *blame = isnan(r->fw.speed_kp_v_per_rad_s) ? key_index("firmware", "speed_ki_v_per_rad")
-                                                   : key_index("firmware", "speed_kp_v_per_rad_s");
+        *blame = isnan(r->fw.speed_kp_v_per_rad_s) ? key_index_in("firmware", "speed_ki_v_per_rad")
+                                                   : key_index_in("firmware", "speed_kp_v_per_rad_s");
         snprintf(why, why_len, "give speed_kp_v_per_rad_s and speed_ki_v_per_rad together, or neither");
         return why;
     }
     return NULL;
+}
+
+/* Every check across keys: the imperfections' and the firmware's. */
+static const char *cross_check(const robot_t *r, size_t *key, char *why, size_t why_len)
+{
+    const char *w = imp_cross_check(r, key);
+    return w != NULL ? w : fw_cross_check(r, key, why, why_len);
 }
 
 bool robot_validate(const robot_t *r, char *err, size_t err_len)
@@ -195,11 +289,12 @@ bool robot_validate(const robot_t *r, char *err, size_t err_len)
             return false;
         }
     }
-    size_t blame = 0;
-    char why[200];
-    if (cross_check(r, &blame, why, sizeof why) != NULL) {
+    size_t k = 0;
+    char buf[200];
+    const char *why = cross_check(r, &k, buf, sizeof buf);
+    if (why != NULL) {
         if (err_len > 0)
-            snprintf(err, err_len, "[%s] %s: %s", keys[blame].section, keys[blame].key, why);
+            snprintf(err, err_len, "[%s] %s: %s", keys[k].section, keys[k].key, why);
         return false;
     }
     return true;
@@ -212,7 +307,7 @@ typedef struct {
     const char *path;
     robot_t work;
     bool seen[N_KEYS];
-    int line[N_KEYS];   /* line of each key seen */
+    int line_of[N_KEYS];      /* line each key was read from (for the cross-key checks) */
     int lineno;
     bool failed;
     char *err;
@@ -321,15 +416,27 @@ static int ctx_handler(void *user, const char *section, const char *name, const 
             return 0;
         }
         c->seen[i] = true;
-        c->line[i] = c->lineno;
+        c->line_of[i] = c->lineno;
         char *end = NULL;
         errno = 0;
+        if (keys[i].range == RANGE_SEED) {
+            /* strtoull accepts a sign and blanks: insist on plain digits */
+            unsigned long long u = value[0] >= '0' && value[0] <= '9' ? strtoull(value, &end, 10) : 0;
+            if (end == NULL || end == value || *end != '\0' || errno == ERANGE) {
+                ctx_fail(c, section, name, "not an integer seed", value);
+                return 0;
+            }
+            const uint64_t seed = (uint64_t)u;
+            memcpy((char *)&c->work + keys[i].offset, &seed, sizeof seed);
+            return 1;
+        }
         double v = strtod(value, &end);
         if (end == value || *end != '\0' || errno == ERANGE) {
             ctx_fail(c, section, name, "not a number", value);
             return 0;
         }
-        const char *why = range_check(keys[i].range, v);
+        const char *why = keys[i].range == RANGE_OPT_POSITIVE && v == 0.0 ? "must be > 0"
+                                                                           : range_check(keys[i].range, v);
         if (why != NULL) {
             ctx_fail(c, section, name, why, NULL);
             return 0;
@@ -385,17 +492,16 @@ static bool robot_load_stream(robot_t *r, FILE *f, const char *path, char *err, 
         ctx_fail(&c, NULL, NULL, "syntax error (expected [section] or key = value)", NULL);
         return false;
     }
-    size_t blame = 0;
-    char why[200];
-    if (cross_check(&c.work, &blame, why, sizeof why) != NULL) {
-        if (err_len > 0) {
-            if (c.seen[blame])
-                snprintf(err, err_len, "%s:%d: [%s] %s: %s", path, c.line[blame], keys[blame].section,
-                         keys[blame].key, why);
-            else
-                snprintf(err, err_len, "%s: [%s] %s (not given: the default): %s", path,
-                         keys[blame].section, keys[blame].key, why);
-        }
+    size_t k = 0;
+    char buf[200];
+    const char *why = cross_check(&c.work, &k, buf, sizeof buf);
+    if (why != NULL) {
+        c.lineno = c.line_of[k];
+        if (c.lineno > 0)
+            ctx_fail(&c, keys[k].section, keys[k].key, why, NULL);
+        else if (err_len > 0)
+            snprintf(err, err_len, "%s: [%s] %s (not given: the default): %s", path, keys[k].section,
+                     keys[k].key, why);
         return false;
     }
     *r = c.work;
