@@ -12,15 +12,9 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
-bool canlink_open(canlink_t *l, const char *ifname, char *err, size_t err_len)
+/* A raw CAN socket bound to ifname, non-blocking, or -1 with a message in err. */
+static int open_socket(const char *ifname, char *err, size_t err_len)
 {
-    memset(l, 0, sizeof *l);
-    l->fd = -1;
-    snprintf(l->ifname, sizeof l->ifname, "%s", ifname);
-    if (strlen(ifname) >= IFNAMSIZ) {
-        snprintf(err, err_len, "CAN interface name too long: %s", ifname);
-        return false;
-    }
     int fd = socket(PF_CAN, SOCK_RAW, CAN_RAW);
     if (fd < 0) {
         if (errno == EAFNOSUPPORT)
@@ -29,7 +23,7 @@ bool canlink_open(canlink_t *l, const char *ifname, char *err, size_t err_len)
                      ifname, strerror(errno));
         else
             snprintf(err, err_len, "%s: socket(PF_CAN): %s", ifname, strerror(errno));
-        return false;
+        return -1;
     }
     unsigned idx = if_nametoindex(ifname);
     if (idx == 0) {
@@ -50,11 +44,47 @@ bool canlink_open(canlink_t *l, const char *ifname, char *err, size_t err_len)
         snprintf(err, err_len, "%s: fcntl(O_NONBLOCK): %s", ifname, strerror(errno));
         goto err;
     }
-    l->fd = fd;
-    return true;
+    return fd;
 err:
     close(fd);
-    return false;
+    return -1;
+}
+
+bool canlink_open(canlink_t *l, const char *ifname, char *err, size_t err_len)
+{
+    memset(l, 0, sizeof *l);
+    l->fd = l->estop_fd = -1;
+    snprintf(l->ifname, sizeof l->ifname, "%s", ifname);
+    if (strlen(ifname) >= IFNAMSIZ) {
+        snprintf(err, err_len, "CAN interface name too long: %s", ifname);
+        return false;
+    }
+    l->fd = open_socket(ifname, err, err_len);
+    if (l->fd < 0)
+        return false;
+    l->estop_fd = open_socket(ifname, err, err_len);
+    /* no filter at all: it receives nothing until canlink_set_estop_filter */
+    if (l->estop_fd < 0 || setsockopt(l->estop_fd, SOL_CAN_RAW, CAN_RAW_FILTER, NULL, 0) < 0) {
+        if (l->estop_fd >= 0)
+            snprintf(err, err_len, "%s: CAN_RAW_FILTER: %s", ifname, strerror(errno));
+        canlink_close(l);
+        return false;
+    }
+    return true;
+}
+
+bool canlink_set_estop_filter(canlink_t *l, uint16_t a, uint16_t b)
+{
+    /* the whole id, and no extended or remote frame: classic data frames only */
+    const canid_t mask = CAN_SFF_MASK | CAN_EFF_FLAG | CAN_RTR_FLAG;
+    const struct can_filter flt[2] = { { .can_id = a & CAN_SFF_MASK, .can_mask = mask },
+                                       { .can_id = b & CAN_SFF_MASK, .can_mask = mask } };
+    if (setsockopt(l->estop_fd, SOL_CAN_RAW, CAN_RAW_FILTER, flt, sizeof flt) < 0)
+        return false;
+    l->estop_id[0] = a;
+    l->estop_id[1] = b;
+    l->estop_set = true;
+    return true;
 }
 
 bool canlink_send(canlink_t *l, const hal_can_frame_t *f)
@@ -72,11 +102,12 @@ bool canlink_send(canlink_t *l, const hal_can_frame_t *f)
     return true;
 }
 
-int canlink_recv(canlink_t *l, hal_can_frame_t *f)
+/* One classic data frame from fd: 1, 0 (none waiting) or -1 (errno set). */
+static int recv_from(int fd, hal_can_frame_t *f)
 {
     for (;;) {
         struct can_frame cf;
-        ssize_t n = read(l->fd, &cf, sizeof cf);
+        ssize_t n = read(fd, &cf, sizeof cf);
         if (n < 0)
             return (errno == EAGAIN || errno == EWOULDBLOCK) ? 0 : -1;
         if (n != (ssize_t)sizeof cf)
@@ -87,14 +118,37 @@ int canlink_recv(canlink_t *l, hal_can_frame_t *f)
         f->dlc = cf.len > 8 ? 8 : cf.len;
         memset(f->data, 0, sizeof f->data);
         memcpy(f->data, cf.data, f->dlc);
-        l->rx_frames++;
         return 1;
     }
+}
+
+int canlink_recv(canlink_t *l, hal_can_frame_t *f)
+{
+    int k;
+    /* An ESTOP id is the ESTOP socket's: skipped here, so it arrives once. (A
+     * kernel filter could not say "all but these two" without
+     * CAN_RAW_JOIN_FILTERS; this works on every kernel.) */
+    while ((k = recv_from(l->fd, f)) == 1 && l->estop_set &&
+           (f->id == l->estop_id[0] || f->id == l->estop_id[1])) {
+    }
+    if (k == 1)
+        l->rx_frames++;
+    return k;
+}
+
+int canlink_recv_estop(canlink_t *l, hal_can_frame_t *f)
+{
+    int k = recv_from(l->estop_fd, f);
+    if (k == 1)
+        l->rx_frames++;
+    return k;
 }
 
 void canlink_close(canlink_t *l)
 {
     if (l->fd >= 0)
         close(l->fd);
-    l->fd = -1;
+    if (l->estop_fd >= 0)
+        close(l->estop_fd);
+    l->fd = l->estop_fd = -1;
 }

@@ -1,6 +1,8 @@
 /*
- * canlink.h - the simulator's SocketCAN link: one raw AF_CAN socket bound to an
- * interface (vcan0), non-blocking, classic frames only.
+ * canlink.h - the simulator's SocketCAN link: raw AF_CAN sockets bound to an
+ * interface (vcan0), non-blocking, classic frames only. One socket takes the
+ * ESTOP ids alone (a CAN_RAW_FILTER: the controller's ESTOP FIFO), the other
+ * every other frame (the ordinary FIFO); both also send.
  */
 #ifndef DDRIVE_SIM_CANLINK_H
 #define DDRIVE_SIM_CANLINK_H
@@ -13,6 +15,9 @@
 
 typedef struct {
     int fd;               /* raw CAN socket, -1 when closed */
+    int estop_fd;         /* raw CAN socket filtered to estop_id, -1 when closed */
+    uint16_t estop_id[2]; /* the ESTOP ids (canlink_set_estop_filter) */
+    bool estop_set;       /* estop_id is valid */
     char ifname[32];      /* interface name, for messages */
     uint32_t tx_dropped;  /* frames not sent because the socket's queue was full */
     uint32_t rx_frames;   /* frames received */
@@ -29,8 +34,17 @@ bool canlink_open(canlink_t *l, const char *ifname, char *err, size_t err_len);
 bool canlink_send(canlink_t *l, const hal_can_frame_t *f);
 
 /* Receive one frame without blocking: 1 = a frame in *f, 0 = none waiting,
- * -1 = error (errno set). Error frames, RTR and extended frames are skipped. */
+ * -1 = error (errno set). Error frames, RTR and extended frames are skipped,
+ * and so are the ESTOP ids once set (the ESTOP socket has them). */
 int canlink_recv(canlink_t *l, hal_can_frame_t *f);
+
+/* Route classic data frames with id a or b to the ESTOP socket from now on
+ * (until then it receives nothing). Returns false with errno set on failure. */
+__attribute__((warn_unused_result))
+bool canlink_set_estop_filter(canlink_t *l, uint16_t a, uint16_t b);
+
+/* Receive one frame of the ESTOP socket without blocking, as canlink_recv. */
+int canlink_recv_estop(canlink_t *l, hal_can_frame_t *f);
 
 void canlink_close(canlink_t *l);
 

@@ -3,8 +3,11 @@
  *
  * One control period (1 ms of simulated time) is, in this order:
  *   1. faults due now take effect;
- *   2. received frames reach the firmware's receive "interrupt" (from the bus,
- *      at most RX_PER_STEP_MAX, or from the --replay log at their timestamps);
+ *   2. received frames reach the firmware's receive "interrupts": from the bus,
+ *      first every frame of the ESTOP socket (the controller's ESTOP FIFO:
+ *      fw_can_estop_isr), then at most RX_PER_STEP_MAX of the ordinary one
+ *      (fw_can_rx_isr); or from the --replay log at their timestamps, each
+ *      to the interrupt its id is routed to;
  *   3. one firmware step at the simulated time; it reads the sensors (the
  *      plant's state now), sets the PWM duty and sends the telemetry that is due;
  *   4. SIM_TRUTH (with --truth) and the --log row, every odometry period;
@@ -49,6 +52,11 @@
  * excess waits in the socket's buffer, which drops it when full, as a
  * controller's FIFO would. */
 #define RX_PER_STEP_MAX (2u * CANQ_CAPACITY)
+
+/* ESTOP frames taken per step at most: not a cap on what matters (ESTOPs
+ * between two steps fold into one), only a bound that keeps an ESTOP flood
+ * from holding the step for ever; the rest is read in the next step. */
+#define ESTOP_PER_STEP_MAX 1024u
 
 static uint64_t wall_ns(void)
 {
@@ -124,6 +132,15 @@ static void send_truth(canlink_t *link, tx_log_t *tl, uint8_t node, const plant_
         (void)canlink_send(link, &f);
 }
 
+/* A frame of the ESTOP FIFO reaches the firmware's ESTOP interrupt; --estop-log
+ * records it with the step that obeys it. */
+static void rx_estop(fw_t *fw, FILE *log, const char *ifname, uint64_t t_us, const hal_can_frame_t *f)
+{
+    fw_can_estop_isr(fw);
+    if (log)
+        tx_log_frame(log, ifname, t_us, f);
+}
+
 static const char log_header[] =
     "t,x,y,theta,v,omega,left_speed,right_speed,left_current,right_current,"
     "left_voltage,right_voltage,battery_voltage,"
@@ -155,10 +172,11 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
     hal_t hal = { .nvm_fd = -1 }; /* hal_sim_close() is safe before hal_sim_init() */
     fw_t fw;
     faults_t faults;
-    canlink_t link = { .fd = -1 };
+    canlink_t link = { .fd = -1, .estop_fd = -1 };
     replay_t replay = { 0 };
     FILE *log = NULL;
     tx_log_t tl = { .f = NULL, .ifname = o->channel, .t_us = 0 };
+    FILE *estop_log = NULL;
     bool have_link = false;
 
     faults_init(&faults);
@@ -199,6 +217,15 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
         }
     }
 
+    if (o->estop_log_path) {
+        estop_log = fopen(o->estop_log_path, "w");
+        if (!estop_log) {
+            fprintf(stderr, "ddrive-sim: --estop-log %s: %s\n", o->estop_log_path, strerror(errno));
+            rc = 2;
+            goto out;
+        }
+    }
+
     plant_init(&plant, r);
     hal_sim_init(&hal, &plant, have_link ? &link : NULL);
     if (tl.f) {
@@ -211,8 +238,17 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
         goto out;
     }
     fw_init(&fw, &hal, o->epoch_us, o->node_given ? (uint8_t)o->node : 0);
+    if (hal.estop_errno) {
+        fprintf(stderr, "ddrive-sim: %s: ESTOP socket filter: %s\n", link.ifname, strerror(hal.estop_errno));
+        rc = 1;
+        goto out;
+    }
 
-    const uint64_t end_us = o->duration_s > 0.0 ? (uint64_t)llround(o->duration_s * 1e6) : UINT64_MAX;
+    uint64_t end_us = UINT64_MAX;
+    if (o->duration_s > 0.0)
+        end_us = (uint64_t)llround(o->duration_s * 1e6);
+    else if (o->replay_path) /* the tail: long enough for the robot to come to rest */
+        end_us = (replay.count ? replay.frames[replay.count - 1].t_us : 0u) + SIM_REPLAY_TAIL_US;
     const uint64_t wall0 = wall_ns();
     uint64_t next_report_us = 0;
     for (uint64_t t_us = 0; t_us < end_us && !*stop; t_us += STEP_US) {
@@ -221,7 +257,10 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
         hal_can_frame_t f;
         if (have_link && !o->replay_path) {
             int k = 0;
-            for (unsigned n = 0; n < RX_PER_STEP_MAX && (k = canlink_recv(&link, &f)) == 1; n++)
+            for (unsigned n = 0; n < ESTOP_PER_STEP_MAX && (k = canlink_recv_estop(&link, &f)) == 1; n++)
+                if (!faults_drop_rx(&faults))
+                    rx_estop(&fw, estop_log, o->channel, t_us, &f);
+            for (unsigned n = 0; n < RX_PER_STEP_MAX && k >= 0 && (k = canlink_recv(&link, &f)) == 1; n++)
                 if (!faults_drop_rx(&faults))
                     fw_can_rx_isr(&fw, &f);
             if (k < 0) {
@@ -231,9 +270,14 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
             }
         }
         const hal_can_frame_t *rf;
-        while (o->replay_path && (rf = replay_next_due(&replay, t_us)) != NULL)
-            if (!faults_drop_rx(&faults))
+        while (o->replay_path && (rf = replay_next_due(&replay, t_us)) != NULL) {
+            if (faults_drop_rx(&faults))
+                continue;
+            if (hal_sim_is_estop(&hal, rf->id))
+                rx_estop(&fw, estop_log, o->channel, t_us, rf);
+            else
                 fw_can_rx_isr(&fw, rf);
+        }
 
         /* the firmware's counter: epoch + simulated time, modulo 2^32 */
         tl.t_us = t_us;
@@ -266,6 +310,10 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
 out:
     if (log && fclose(log) != 0 && rc == 0) {
         fprintf(stderr, "ddrive-sim: --log %s: %s\n", o->log_path, strerror(errno));
+        rc = 1;
+    }
+    if (estop_log && fclose(estop_log) != 0 && rc == 0) {
+        fprintf(stderr, "ddrive-sim: --estop-log %s: %s\n", o->estop_log_path, strerror(errno));
         rc = 1;
     }
     if (tl.f && fclose(tl.f) != 0 && rc == 0) {

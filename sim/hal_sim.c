@@ -99,6 +99,21 @@ bool hal_can_send(hal_t *h, const hal_can_frame_t *frame)
     return h->link ? canlink_send(h->link, frame) : true; /* canlink counts refusals */
 }
 
+void hal_can_estop_filter(hal_t *h, uint16_t estop_a, uint16_t estop_b)
+{
+    h->estop_id[0] = estop_a;
+    h->estop_id[1] = estop_b;
+    h->estop_set = true;
+    h->estop_errno = 0;
+    if (h->link && !canlink_set_estop_filter(h->link, estop_a, estop_b))
+        h->estop_errno = errno ? errno : EINVAL;
+}
+
+bool hal_sim_is_estop(const hal_t *h, uint16_t id)
+{
+    return h->estop_set && (id == h->estop_id[0] || id == h->estop_id[1]);
+}
+
 uint32_t hal_nvm_size(hal_t *h)
 {
     (void)h;

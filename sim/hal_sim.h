@@ -4,7 +4,8 @@
  * It turns plant state into what the firmware's sensors read (16-bit encoder
  * counter registers, current and battery ADC readings), keeps the PWM duty the
  * firmware set (the host loop applies duty x battery voltage to the plant), sends
- * CAN frames on the link, and backs the NVM with a file written byte by byte, so
+ * CAN frames on the link, keeps the ESTOP filter the firmware set (on the link:
+ * the ESTOP socket's CAN_RAW_FILTER), and backs the NVM with a file written byte by byte, so
  * a process killed in the middle of a save leaves a torn store, as power loss would.
  */
 #ifndef DDRIVE_SIM_HAL_SIM_H
@@ -31,6 +32,9 @@ struct hal {
     void (*tx_tap)(void *ctx, const hal_can_frame_t *f); /* sees every frame sent, or NULL */
     void *tx_tap_ctx;                /* its first argument */
     int64_t enc_offset[HAL_SIDE_COUNT];  /* counts lost while an encoder was dead */
+    uint16_t estop_id[2];            /* hal_can_estop_filter's ids */
+    bool estop_set;                  /* estop_id is valid */
+    int estop_errno;                 /* the link refused the filter (errno), else 0 */
 };
 
 /* Set up *h on plant p and link (may be NULL), RAM-only NVM, erased. */
@@ -51,5 +55,9 @@ double hal_sim_motor_voltage(const hal_t *h, hal_side_t side);
  * encoder counts on from its frozen value (the motion it missed is lost, as
  * with a real encoder whose signal drops out), not with a jump to the truth. */
 void hal_sim_set_encoder_dead(hal_t *h, hal_side_t side, bool dead);
+
+/* True when the firmware's ESTOP filter routes id to its ESTOP FIFO: such a
+ * frame goes to fw_can_estop_isr(), every other to fw_can_rx_isr(). */
+bool hal_sim_is_estop(const hal_t *h, uint16_t id);
 
 #endif /* DDRIVE_SIM_HAL_SIM_H */

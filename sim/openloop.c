@@ -60,8 +60,8 @@ static int read_rows(const char *path, row_t **rows_out, size_t *n_out, char *er
 {
     FILE *f = fopen(path, "r");
     if (f == NULL) {
-        snprintf(err, err_len, "%s: cannot open: %s", path, strerror(errno));
-        return 1;
+        snprintf(err, err_len, "--open-loop %s: cannot open: %s", path, strerror(errno));
+        return 2; /* a bad argument, as a missing --replay or --robot file */
     }
     row_t *rows = NULL;
     size_t n = 0, cap = 0;
@@ -216,9 +216,9 @@ int openloop_run_files(const char *in_path, const char *out_path, double sample_
         return rc;
     FILE *out = fopen(out_path, "w");
     if (out == NULL) {
-        snprintf(err, err_len, "%s: cannot open for writing: %s", out_path, strerror(errno));
+        snprintf(err, err_len, "--out %s: cannot open for writing: %s", out_path, strerror(errno));
         free(rows);
-        return 1;
+        return 2;
     }
     plant_t plant;
     plant_init(&plant, r);

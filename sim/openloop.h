@@ -16,8 +16,9 @@
  * the last row's t) and write out_path (header
  * `t,x,y,theta,v,omega,left_speed,right_speed,left_current,right_current`, one
  * row per sample_period_s > 0 from t = 0, SI units). Returns the exit code:
- * 0 done; 2 bad input CSV, with "FILE:LINE: what is wrong" in err; 1 an I/O
- * error (cannot open or write a file), with the reason in err. */
+ * 0 done; 2 a file that cannot be opened ("--open-loop FILE: ...", "--out
+ * FILE: ...") or a bad input CSV ("FILE:LINE: what is wrong") in err; 1 an I/O
+ * error while writing, with the reason in err. */
 __attribute__((warn_unused_result))
 int openloop_run_files(const char *in_path, const char *out_path, double sample_period_s,
                        const robot_t *r, char *err, size_t err_len);

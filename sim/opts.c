@@ -29,6 +29,7 @@ enum {
     OPT_SAMPLE_PERIOD,
     OPT_EPOCH_US,
     OPT_TX_LOG,
+    OPT_ESTOP_LOG,
 };
 
 static const struct option long_opts[] = {
@@ -47,6 +48,7 @@ static const struct option long_opts[] = {
     { "sample-period", required_argument, NULL, OPT_SAMPLE_PERIOD },
     { "epoch-us", required_argument, NULL, OPT_EPOCH_US },
     { "tx-log", required_argument, NULL, OPT_TX_LOG },
+    { "estop-log", required_argument, NULL, OPT_ESTOP_LOG },
     { "help", no_argument, NULL, OPT_HELP },
     { NULL, 0, NULL, 0 },
 };
@@ -57,7 +59,7 @@ void sim_opts_usage(FILE *f)
           "  ddrive-sim [--channel vcan0] [--node 1] [--robot robots/default.ini] [--nvm FILE]\n"
           "             [--speed 1.0] [--duration SECONDS] [--truth] [--log FILE.csv]\n"
           "             [--replay FILE.log] [--fault KIND@T[+DURATION][:ARG]]...\n"
-          "             [--epoch-us N] [--tx-log FILE.log]\n"
+          "             [--epoch-us N] [--tx-log FILE.log] [--estop-log FILE.log]\n"
           "  ddrive-sim --open-loop VOLTAGES.csv --out STATE.csv [--robot FILE] [--sample-period 0.001]\n"
           "\n"
           "closed loop: the firmware and the plant, talking CAN on --channel\n"
@@ -67,18 +69,27 @@ void sim_opts_usage(FILE *f)
           "                     the same as robots/default.ini)\n"
           "  --nvm FILE         parameter store file (default: in memory)\n"
           "  --speed X          1 = real time, N = N times faster, 0 = as fast as possible\n"
-          "  --duration S       stop after S seconds of simulated time (default: until signalled)\n"
+          "  --duration S       stop after S seconds of simulated time (default: until\n"
+          "                     signalled; with --replay, 1 s after the log's last frame)\n"
           "  --truth            send the plant's true pose as SIM_TRUTH\n"
           "  --log FILE.csv     write a CSV row of plant and firmware state every odometry period\n"
-          "  --replay FILE.log  feed a candump-format log to the firmware at its timestamps\n"
+          "  --replay FILE.log  feed a candump-format log to the firmware at its timestamps,\n"
+          "                     with no bus unless --channel is given; the run ends 1 s of\n"
+          "                     simulated time after the last frame (--duration overrides)\n"
           "  --epoch-us N       the firmware's free-running 32-bit microsecond time base\n"
           "                     reads N at simulated time 0 (default 0), so that a short\n"
           "                     run crosses its 2^32 us wrap; the plant's time, --log and\n"
           "                     --tx-log still start at 0. Test support.\n"
-          "  --tx-log FILE.log  write every frame the firmware and the simulator send\n"
-          "                     (also with no bus) in candump -L format, stamped with\n"
-          "                     the simulated time of the step that sent it and the\n"
-          "                     --channel name. Test support: periods checked without a bus.\n",
+          "  --tx-log FILE.log  write every frame the firmware and the simulator send in\n"
+          "                     candump -L format, stamped with the simulated time of the\n"
+          "                     step that sent it and the --channel name. With --replay\n"
+          "                     and no --channel there is no bus, and this file is where\n"
+          "                     the frames go (every other run needs the CAN interface).\n"
+          "                     Test support: periods checked without a bus.\n"
+          "  --estop-log FILE.log  write every ESTOP frame that reached the firmware (its\n"
+          "                     own receive FIFO, docs/protocol.md), candump -L format,\n"
+          "                     stamped with the simulated time of the step that obeyed\n"
+          "                     it. Test support.\n",
           f);
     fputs(faults_help, f);
     fputs("open loop: the plant alone, from rest at the origin\n"
@@ -87,7 +98,9 @@ void sim_opts_usage(FILE *f)
           "                     left_current,right_current (SI units)\n"
           "  --sample-period S  output period in s (default 0.001)\n"
           "  --help             this text\n"
-          "exit status: 0 ok, 1 no CAN interface or I/O error, 2 bad arguments or input\n",
+          "exit status: 0 ok; 1 no CAN interface, or an I/O error while running;\n"
+          "  2 bad arguments, or a file named by one that cannot be opened or is\n"
+          "  malformed (the message names the option or file, the line and the key)\n",
           f);
 }
 
@@ -118,7 +131,7 @@ static bool parse_double(const char *s, double *out)
  * Returns NULL when the shape is right, else what is wrong. */
 static const char *fault_shape_error(const char *s)
 {
-    static const char shape[] = "expected KIND@T[:ARG] with T >= 0 seconds";
+    static const char shape[] = "expected KIND@T[+DURATION][:ARG] with T >= 0 seconds";
     const char *at = strchr(s, '@');
     if (at == NULL || at == s)
         return shape;
@@ -241,6 +254,10 @@ bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_
         case OPT_TX_LOG:
             o->tx_log_path = arg;
             closed_only = closed_only ? closed_only : "tx-log";
+            break;
+        case OPT_ESTOP_LOG:
+            o->estop_log_path = arg;
+            closed_only = closed_only ? closed_only : "estop-log";
             break;
         case OPT_OPEN_LOOP:
             o->open_loop_in = arg;

@@ -10,6 +10,7 @@
 #include <stdio.h>
 
 #define SIM_OPTS_MAX_FAULTS 16
+#define SIM_REPLAY_TAIL_US 1000000u /* --replay without --duration ends 1 s after its last frame */
 
 typedef struct {
     const char *channel;         /* --channel, default "vcan0" */
@@ -19,7 +20,8 @@ typedef struct {
     const char *robot_path;      /* --robot FILE; NULL = built-in default robot */
     const char *nvm_path;        /* --nvm FILE; NULL = parameter store in memory */
     double speed;                /* --speed >= 0 (0 = as fast as possible), default 1 */
-    double duration_s;           /* --duration > 0 s of simulated time; 0 = until signalled */
+    double duration_s;           /* --duration > 0 s of simulated time; 0 = until signalled
+                                    (with --replay: until SIM_REPLAY_TAIL_US after its last frame) */
     bool truth;                  /* --truth: send SIM_TRUTH */
     const char *log_path;        /* --log FILE.csv; NULL = none */
     const char *replay_path;     /* --replay FILE.log; NULL = none */
@@ -29,6 +31,8 @@ typedef struct {
                                     simulated time 0 (the plant starts at 0), default 0 */
     const char *tx_log_path;     /* --tx-log FILE: every frame sent, candump -L format,
                                     simulated timestamps; NULL = none */
+    const char *estop_log_path;  /* --estop-log FILE: every ESTOP that reached the
+                                    firmware, candump -L format, simulated timestamps */
     const char *open_loop_in;    /* --open-loop VOLTAGES.csv; NULL = closed loop */
     const char *open_loop_out;   /* --out STATE.csv (open loop only) */
     double sample_period_s;      /* --sample-period > 0 s, default 0.001 (open loop only) */

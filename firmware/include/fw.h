@@ -34,6 +34,9 @@ typedef struct fw {
     safety_t safety;                     /* state machine, watchdog, faults, warnings */
     safety_cfg_t safety_cfg;             /* from params */
     canq_t rxq;                          /* filled by fw_can_rx_isr */
+    volatile uint32_t estop_rx;          /* fw_can_estop_isr-owned: ESTOPs received, free-running */
+    volatile uint32_t estop_mark;        /* fw_can_estop_isr-owned: rxq frames pushed before the last */
+    uint32_t estop_done;                 /* step-owned: estop_rx when last obeyed */
     telem_t telem;                       /* telemetry deadlines */
     uint16_t rx_errors;                  /* HEARTBEAT rx_errors, wraps */
     uint8_t hb_counter;                  /* HEARTBEAT counter, wraps */
@@ -73,6 +76,14 @@ void fw_step(fw_t *fw, uint32_t now_us);
  * (single producer, single consumer). A full queue drops the frame and raises
  * RX_OVERRUN at the next heartbeat. */
 void fw_can_rx_isr(fw_t *fw, const hal_can_frame_t *frame);
+
+/* Called by the HAL's ESTOP FIFO interrupt (hal_can_estop_filter) for each
+ * frame there: latch an emergency stop. The next step obeys it before motion,
+ * at its place in arrival order among the queued frames (so a frame received
+ * before it cannot undo it), and zeroes the motors in that step. Never drops:
+ * ESTOPs between two steps fold into one. Safe in interrupt context against a
+ * concurrent fw_step, at the priority of the fw_can_rx_isr interrupt. */
+void fw_can_estop_isr(fw_t *fw);
 
 /* What the firmware knows, for the simulator's --log and for tests: the
  * odometry, estimates and commands in fixed integer units. */

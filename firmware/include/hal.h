@@ -70,10 +70,18 @@ bool hal_nvm_read(hal_t *hal, uint32_t addr, void *buf, uint32_t len);
 __attribute__((warn_unused_result))
 bool hal_nvm_write(hal_t *hal, uint32_t addr, const void *buf, uint32_t len);
 
+/* Set up the receive filter bank (called by fw_init, before frames may arrive;
+ * again at each fw_init): classic data frames with id estop_a or estop_b, any
+ * DLC, go to a receive FIFO of their own, whose interrupt calls
+ * fw_can_estop_isr() (fw.h) for each; they never reach fw_can_rx_isr(), so
+ * they never wait behind, nor are dropped with, ordinary frames. */
+void hal_can_estop_filter(hal_t *hal, uint16_t estop_a, uint16_t estop_b);
+
 /*
  * The receive direction is the other way round: the HAL's CAN receive
  * interrupt calls the firmware's fw_can_rx_isr() (firmware/include/fw.h) for
  * each received frame; the firmware queues it and drains the queue in its step.
+ * The ESTOP FIFO's interrupt calls fw_can_estop_isr() instead (see above).
  */
 
 #endif /* DDRIVE_HAL_H */

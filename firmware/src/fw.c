@@ -6,6 +6,8 @@
  *      odometry, currents, battery;
  *   2. received frames, oldest first: ESTOP, state requests, motion targets,
  *      pose reset, parameters (a parameter write takes effect in this step);
+ *      an ESTOP latched by fw_can_estop_isr() takes its place among them,
+ *      at the latest after the last frame of the step;
  *   3. safety: fault detection on this step's readings, then the watchdog;
  *   4. motion: limits and ramps, wheel control, PWM duty (zero unless ACTIVE);
  *   5. telemetry that is due.
@@ -26,6 +28,17 @@
 
 /* Frames decoded per step at most: a full queue; the rest wait a step. */
 #define FW_RX_PER_STEP CANQ_CAPACITY
+
+/* The id of a node's ESTOP (PROTO_NODE_BROADCAST: the broadcast one, 0x000). */
+#define FW_ESTOP_ID(node) \
+    ((uint16_t)(((uint32_t)(node) << PROTO_MSG_BITS) | (DDRIVE_CAN_ESTOP_FRAME_ID & PROTO_MSG_MASK)))
+
+/* Compiler barrier between the ESTOP latch's two words (as CANQ_BARRIER). */
+#if defined(__GNUC__)
+#define FW_BARRIER() __asm__ __volatile__("" ::: "memory")
+#else
+#define FW_BARRIER() ((void)0)
+#endif
 
 static void fw_apply_params(fw_t *fw)
 {
@@ -74,6 +87,7 @@ void fw_init(fw_t *fw, hal_t *hal, uint32_t now_us, uint8_t node_override)
     fw->node_id = (uint8_t)params_get(&fw->params, PARAM_NODE_ID);
     if (node_override >= 1 && node_override <= PROTO_NODE_ID_MAX)
         fw->node_id = node_override;
+    hal_can_estop_filter(hal, FW_ESTOP_ID(PROTO_NODE_BROADCAST), FW_ESTOP_ID(fw->node_id));
     telem_init(&fw->telem, now_us, (uint32_t)params_get(&fw->params, PARAM_ODOM_PERIOD),
                (uint32_t)params_get(&fw->params, PARAM_HEARTBEAT_PERIOD));
     fw_apply_params(fw);
@@ -91,6 +105,19 @@ void fw_init(fw_t *fw, hal_t *hal, uint32_t now_us, uint8_t node_override)
 void fw_can_rx_isr(fw_t *fw, const hal_can_frame_t *frame)
 {
     (void)canq_push(&fw->rxq, frame); /* a full queue counts the drop itself */
+}
+
+void fw_can_estop_isr(fw_t *fw)
+{
+    fw->estop_mark = fw->rxq.head; /* before the count: the step reads them the other way */
+    FW_BARRIER();
+    fw->estop_rx = fw->estop_rx + 1u; /* ours alone, so this RMW is safe */
+}
+
+static void fw_estop(fw_t *fw)
+{
+    safety_estop(&fw->safety);
+    fw_motion_stop(fw);
 }
 
 static void fw_send(fw_t *fw, const hal_can_frame_t *f)
@@ -142,8 +169,7 @@ static void fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
     bool active = safety_state(&fw->safety) == SAFETY_STATE_ACTIVE;
     switch (c->kind) {
     case PROTO_CMD_ESTOP:
-        safety_estop(&fw->safety);
-        fw_motion_stop(fw);
+        fw_estop(fw);
         break;
     case PROTO_CMD_SET_STATE:
         if (!safety_request_state(&fw->safety, c->u.set_state.request, now_us))
@@ -311,9 +337,21 @@ void fw_step(fw_t *fw, uint32_t now_us)
     fw->battery_mv = hal_battery_read_mv(fw->hal);
     odom_update(&fw->odom, &fw->odom_cfg, delta[HAL_SIDE_LEFT], delta[HAL_SIDE_RIGHT]);
 
-    /* 2. received frames */
+    /* 2. received frames; a latched ESTOP after the frames queued before it
+     * (all in the queue, so within FW_RX_PER_STEP), else after the last one */
+    const uint32_t estops = fw->estop_rx;
+    FW_BARRIER();
+    const uint32_t before = fw->estop_mark - fw->rxq.tail; /* frames queued before it */
+    bool estop = estops != fw->estop_done;
+    fw->estop_done = estops;
     hal_can_frame_t frame;
-    for (uint32_t n = 0; n < FW_RX_PER_STEP && canq_pop(&fw->rxq, &frame); n++) {
+    for (uint32_t n = 0; n < FW_RX_PER_STEP; n++) {
+        if (estop && n == before) {
+            fw_estop(fw);
+            estop = false;
+        }
+        if (!canq_pop(&fw->rxq, &frame))
+            break;
         proto_cmd_t cmd;
         proto_result_t r = proto_decode_frame(fw->node_id, &frame, &cmd);
         if (r == PROTO_OK)
@@ -321,6 +359,8 @@ void fw_step(fw_t *fw, uint32_t now_us)
         else if (r != PROTO_IGNORED)
             fw->rx_errors++;
     }
+    if (estop)
+        fw_estop(fw);
 
     /* 3. safety, on what was applied since the last step */
     safety_inputs_t in;

@@ -76,6 +76,18 @@ bool hal_can_send(hal_t *hal, const hal_can_frame_t *frame)
     return true;
 }
 
+void hal_can_estop_filter(hal_t *hal, uint16_t estop_a, uint16_t estop_b)
+{
+    hal->estop_filter_calls++;
+    hal->estop_id[0] = estop_a;
+    hal->estop_id[1] = estop_b;
+}
+
+bool fake_hal_can_is_estop(const hal_t *hal, uint16_t id)
+{
+    return hal->estop_filter_calls > 0 && (id == hal->estop_id[0] || id == hal->estop_id[1]);
+}
+
 uint32_t hal_nvm_size(hal_t *hal)
 {
     return hal->nvm_size;

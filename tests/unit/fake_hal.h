@@ -4,7 +4,9 @@
  *
  * Inputs the test sets: encoder counter registers, currents, battery voltage.
  * Outputs it inspects: the last PWM duty per side, the CAN frames sent (a
- * log it can clear), call counters, the NVM bytes.
+ * log it can clear), call counters, the NVM bytes, the ESTOP filter's ids
+ * (a test routes a frame with one of them to fw_can_estop_isr(), as the
+ * filter bank would: fake_hal_can_is_estop()).
  * Faults it can inject (the nanopb io_errors / SQLite fault-VFS idea):
  *   - NVM writes fail after N more bytes: the first N bytes land in order,
  *     then the write that crosses the budget returns false; every later write
@@ -43,6 +45,10 @@ struct hal {
     uint32_t can_send_calls;                /* hal_can_send calls, accepted or not */
     bool can_tx_full;                       /* true: hal_can_send returns false */
 
+    /* CAN receive filter */
+    uint16_t estop_id[2];                   /* ids of hal_can_estop_filter's last call */
+    uint32_t estop_filter_calls;            /* hal_can_estop_filter calls */
+
     /* NVM */
     uint8_t nvm[FAKE_HAL_NVM_SIZE];         /* the store's bytes */
     uint32_t nvm_size;                      /* what hal_nvm_size reports (<= FAKE_HAL_NVM_SIZE) */
@@ -68,6 +74,10 @@ void fake_hal_can_clear(hal_t *hal);
 
 /* Last frame sent, or NULL if the log is empty. */
 const hal_can_frame_t *fake_hal_can_last(const hal_t *hal);
+
+/* True when the ESTOP filter routes id to the ESTOP FIFO (hal_can_estop_filter
+ * has been called and id is one of its two ids). */
+bool fake_hal_can_is_estop(const hal_t *hal, uint16_t id);
 
 /* From now on let only n more NVM bytes land: see the top of this file. */
 void fake_hal_nvm_fail_after(hal_t *hal, uint32_t n_bytes);

@@ -63,7 +63,11 @@ static void rx(rig_t *r, uint16_t id, uint8_t dlc, const uint8_t *data)
     hal_can_frame_t f = { .id = id, .dlc = dlc };
     if (dlc)
         memcpy(f.data, data, dlc);
-    fw_can_rx_isr(&r->fw, &f);
+    /* the filter bank fw_init set up: ESTOP ids to their own FIFO's interrupt */
+    if (fake_hal_can_is_estop(&r->hal, id))
+        fw_can_estop_isr(&r->fw);
+    else
+        fw_can_rx_isr(&r->fw, &f);
 }
 
 static void enable(rig_t *r)
@@ -157,6 +161,84 @@ static void test_fw_step_estop_zeroes_duty_in_the_same_step(void **state)
     rx(r, ID(0x03), 0, NULL); /* CLEAR_FAULTS */
     step(r, 1);
     assert_int_equal(status(r).state, 1);
+}
+
+static void test_fw_init_routes_broadcast_and_own_estop_to_their_fifo(void **state)
+{
+    rig_t *r = *state;
+    assert_int_equal(r->hal.estop_filter_calls, 1);
+    assert_true(fake_hal_can_is_estop(&r->hal, 0x000));
+    assert_true(fake_hal_can_is_estop(&r->hal, ID(0x00)));
+    assert_false(fake_hal_can_is_estop(&r->hal, ID(0x04)));
+    assert_false(fake_hal_can_is_estop(&r->hal, (uint16_t)(2u << 5)));
+    fw_init(&r->fw, &r->hal, r->now_us, 5); /* a new node id: the filter follows */
+    assert_true(fake_hal_can_is_estop(&r->hal, 0x000));
+    assert_true(fake_hal_can_is_estop(&r->hal, (uint16_t)(5u << 5)));
+    assert_false(fake_hal_can_is_estop(&r->hal, ID(0x00)));
+}
+
+/* A flood fills the ordinary queue and overruns it; the ESTOP arriving in the
+ * middle is obeyed in the very next step, motors at zero. */
+static void test_fw_step_estop_under_overrun_obeyed_in_the_next_step(void **state)
+{
+    rig_t *r = *state;
+    enable(r);
+    velocity(r, 500, 0);
+    step(r, 50);
+    assert_true(r->hal.pwm_duty_q15[0] != 0);
+    for (unsigned i = 0; i < 2u * CANQ_CAPACITY; i++)
+        velocity(r, 500, 0);
+    rx(r, 0x000, 0, NULL);
+    for (unsigned i = 0; i < 2u * CANQ_CAPACITY; i++)
+        velocity(r, 500, 0);
+    assert_true(canq_drop_count(&r->fw.rxq) > 0); /* the queue did overrun */
+    step(r, 1);
+    assert_int_equal(status(r).state, 4);
+    assert_int_equal(r->hal.pwm_duty_q15[0], 0);
+    assert_int_equal(r->hal.pwm_duty_q15[1], 0);
+    step(r, 100);
+    assert_int_equal(status(r).state, 4);
+    assert_true(last_heartbeat(r).warnings & 0x04); /* RX_OVERRUN, as before */
+}
+
+/* The latched ESTOP keeps its place in arrival order: what was received before
+ * it cannot undo it, what came after it is obeyed after it. */
+static void test_fw_step_estop_keeps_arrival_order_with_queued_frames(void **state)
+{
+    rig_t *r = *state;
+    const uint8_t en = 1;
+    rx(r, 0x000, 0, NULL);
+    step(r, 1);
+    assert_int_equal(status(r).state, 4);
+    rx(r, ID(0x03), 0, NULL); /* CLEAR_FAULTS */
+    rx(r, ID(0x02), 1, &en);  /* ENABLE */
+    rx(r, ID(0x00), 0, NULL); /* this node's ESTOP, after them */
+    step(r, 1);
+    assert_int_equal(status(r).state, 4);
+    rx(r, ID(0x00), 0, NULL); /* and before them */
+    rx(r, ID(0x03), 0, NULL);
+    rx(r, ID(0x02), 1, &en);
+    step(r, 1);
+    assert_int_equal(status(r).state, 2);
+    for (unsigned i = 0; i < CANQ_CAPACITY; i++) /* a full queue before it */
+        velocity(r, 500, 0);
+    rx(r, 0x000, 0, NULL);
+    step(r, 1);
+    assert_int_equal(status(r).state, 4);
+    assert_int_equal(r->hal.pwm_duty_q15[0], 0);
+    step(r, 100);
+    assert_int_equal(last_heartbeat(r).rx_errors, 0); /* the velocities came before it */
+}
+
+/* A HAL without the filter hands ESTOP to the ordinary queue: still obeyed. */
+static void test_fw_step_estop_through_the_queue_obeyed(void **state)
+{
+    rig_t *r = *state;
+    enable(r);
+    hal_can_frame_t f = { .id = 0x000, .dlc = 0 };
+    fw_can_rx_isr(&r->fw, &f);
+    step(r, 1);
+    assert_int_equal(status(r).state, 4);
 }
 
 static void test_fw_step_bad_frames_count_and_change_nothing(void **state)
@@ -333,6 +415,10 @@ int main(void)
         cmocka_unit_test_setup(test_fw_step_motion_while_idle_not_obeyed_counts_rx_error, setup),
         cmocka_unit_test_setup(test_fw_step_velocity_drives_both_wheels_forward, setup),
         cmocka_unit_test_setup(test_fw_step_estop_zeroes_duty_in_the_same_step, setup),
+        cmocka_unit_test_setup(test_fw_init_routes_broadcast_and_own_estop_to_their_fifo, setup),
+        cmocka_unit_test_setup(test_fw_step_estop_under_overrun_obeyed_in_the_next_step, setup),
+        cmocka_unit_test_setup(test_fw_step_estop_keeps_arrival_order_with_queued_frames, setup),
+        cmocka_unit_test_setup(test_fw_step_estop_through_the_queue_obeyed, setup),
         cmocka_unit_test_setup(test_fw_step_bad_frames_count_and_change_nothing, setup),
         cmocka_unit_test_setup(test_fw_step_heartbeat_every_100_ms_counter_increments, setup),
         cmocka_unit_test_setup(test_fw_step_watchdog_stop_ramps_then_standstill_releases, setup),

@@ -204,20 +204,22 @@ static void test_openloop_run_files_bad_csv_exit_2_with_line(void **state)
                "4: t: must increase (by >= 1 ns), got 0.4 after 0.5");
 }
 
-static void test_openloop_run_files_io_errors_exit_1(void **state)
+/* A file named on the command line that cannot be opened is a bad argument
+ * (exit 2, as --replay, --robot, --log); 1 is for I/O errors while running. */
+static void test_openloop_run_files_unopenable_files_exit_2_naming_the_option(void **state)
 {
     tmp_t *t = *state;
     robot_t r;
     robot_defaults(&r);
     char err[256], want[384];
-    assert_int_equal(openloop_run_files(t->in, t->out, 0.001, &r, err, sizeof err), 1);
-    snprintf(want, sizeof want, "%s: cannot open: No such file or directory", t->in);
+    assert_int_equal(openloop_run_files(t->in, t->out, 0.001, &r, err, sizeof err), 2);
+    snprintf(want, sizeof want, "--open-loop %s: cannot open: No such file or directory", t->in);
     assert_string_equal(err, want);
     write_file(t->in, "t,left_voltage,right_voltage\n0,1,1\n");
     char bad_out[192];
     snprintf(bad_out, sizeof bad_out, "%s/no/such/dir.csv", t->dir);
-    assert_int_equal(openloop_run_files(t->in, bad_out, 0.001, &r, err, sizeof err), 1);
-    snprintf(want, sizeof want, "%s: cannot open for writing: No such file or directory", bad_out);
+    assert_int_equal(openloop_run_files(t->in, bad_out, 0.001, &r, err, sizeof err), 2);
+    snprintf(want, sizeof want, "--out %s: cannot open for writing: No such file or directory", bad_out);
     assert_string_equal(err, want);
 }
 
@@ -282,9 +284,12 @@ static void test_sim_opts_parse_bad_arguments_name_the_option(void **state)
     EXPECT_OPT_ERROR("--node: must be an integer in 1..62, got '1x'", "--node", "1x");
     EXPECT_OPT_ERROR("--speed: must be a number >= 0, got '-1'", "--speed", "-1");
     EXPECT_OPT_ERROR("--duration: must be a number of seconds > 0, got '0'", "--duration", "0");
-    EXPECT_OPT_ERROR("--fault: expected KIND@T[:ARG] with T >= 0 seconds, got 'stall'", "--fault", "stall");
-    EXPECT_OPT_ERROR("--fault: expected KIND@T[:ARG] with T >= 0 seconds, got 'stall@-1'", "--fault", "stall@-1");
-    EXPECT_OPT_ERROR("--fault: expected KIND@T[:ARG] with T >= 0 seconds, got '@1'", "--fault", "@1");
+    EXPECT_OPT_ERROR("--fault: expected KIND@T[+DURATION][:ARG] with T >= 0 seconds, got 'stall'", "--fault",
+                     "stall");
+    EXPECT_OPT_ERROR("--fault: expected KIND@T[+DURATION][:ARG] with T >= 0 seconds, got 'stall@-1'",
+                     "--fault", "stall@-1");
+    EXPECT_OPT_ERROR("--fault: expected KIND@T[+DURATION][:ARG] with T >= 0 seconds, got '@1'", "--fault",
+                     "@1");
     EXPECT_OPT_ERROR("--sample-period: must be a number of seconds > 0, got '0'", "--open-loop", "a", "--out",
                      "b", "--sample-period", "0");
     EXPECT_OPT_ERROR("--open-loop: needs --out STATE.csv", "--open-loop", "a");
@@ -311,7 +316,7 @@ int main(void)
         cmocka_unit_test_setup_teardown(test_openloop_run_files_left_right_columns_not_swapped, setup, teardown),
         cmocka_unit_test_setup_teardown(test_openloop_run_files_single_row_writes_initial_state, setup, teardown),
         cmocka_unit_test_setup_teardown(test_openloop_run_files_bad_csv_exit_2_with_line, setup, teardown),
-        cmocka_unit_test_setup_teardown(test_openloop_run_files_io_errors_exit_1, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_openloop_run_files_unopenable_files_exit_2_naming_the_option, setup, teardown),
         cmocka_unit_test(test_sim_opts_parse_open_loop_and_defaults),
         cmocka_unit_test(test_sim_opts_parse_bad_arguments_name_the_option),
     };

@@ -5,7 +5,8 @@
  *   TIM2/TIM3 (0x40000000/0x40000400) encoder counters, CNT at +0x24;
  *   TIM1 (0x40012C00) PWM, CCR1/CCR2 at +0x34/+0x38, direction pins on GPIOB;
  *   ADC (0x40012400) injected channels: left/right current, battery;
- *   bxCAN (0x40006400) transmit mailboxes and receive FIFO 0;
+ *   bxCAN (0x40006400) transmit mailboxes, receive FIFO 0 (every frame)
+ *   and FIFO 1 (the ESTOP ids, through filter bank 1);
  *   byte-programmable data EEPROM (0x08080000, 2 KiB, as on STM32L0)
  *   behind the flash interface (0x40022000).
  * Nothing here needs the real chip: the code must compile and link, and would
@@ -27,6 +28,7 @@
 #define BOARD_PWM_PERIOD_COUNTS 1600u            /* TIM1 ARR + 1: 20 kHz PWM at 32 MHz */
 #define BOARD_NVM_SIZE 2048u                     /* bytes of data EEPROM */
 #define BOARD_CAN_RX_IRQN 20u                    /* NVIC line of the CAN FIFO 0 interrupt */
+#define BOARD_CAN_RX1_IRQN 21u                   /* NVIC line of the CAN FIFO 1 (ESTOP) interrupt */
 
 /* Current sense: an INA-style amplifier centred at mid-scale of the 12-bit
  * ADC; BOARD_CURRENT_UA_PER_LSB microamps per count (±16.4 A full scale). */
@@ -56,5 +58,10 @@ void board_hal_init(hal_t *hal);
 /* From the CAN receive interrupt: move the oldest frame of receive FIFO 0
  * into *frame and release it. Returns false when the FIFO is empty. */
 bool board_can_rx_pop(hal_t *hal, hal_can_frame_t *frame);
+
+/* From the CAN FIFO 1 interrupt: release its oldest frame (an ESTOP: the
+ * filter passes nothing else, so its contents do not matter). Returns false
+ * when the FIFO is empty. */
+bool board_can_rx1_pop(hal_t *hal);
 
 #endif /* DDRIVE_BOARD_H */

@@ -44,6 +44,7 @@
 #define CAN_BASE 0x40006400u
 #define CAN_TSR (0x008u / 4u)
 #define CAN_RF0R (0x00Cu / 4u)
+#define CAN_RF1R (0x010u / 4u)
 #define CAN_IER (0x014u / 4u)
 #define CAN_TIR(n) ((0x180u + 0x10u * (n)) / 4u)
 #define CAN_TDTR(n) ((0x184u + 0x10u * (n)) / 4u)
@@ -53,10 +54,20 @@
 #define CAN_RDT0R (0x1B4u / 4u)
 #define CAN_RDL0R (0x1B8u / 4u)
 #define CAN_RDH0R (0x1BCu / 4u)
+#define CAN_FMR (0x200u / 4u)            /* filter master: FINIT */
+#define CAN_FM1R (0x204u / 4u)           /* filter mode: 1 = identifier list */
+#define CAN_FS1R (0x20Cu / 4u)           /* filter scale: 1 = 32-bit */
+#define CAN_FFA1R (0x214u / 4u)          /* filter FIFO: 1 = FIFO 1 */
+#define CAN_FA1R (0x21Cu / 4u)           /* filter active */
+#define CAN_FR1(n) ((0x240u + 8u * (n)) / 4u)
+#define CAN_FR2(n) ((0x244u + 8u * (n)) / 4u)
+#define CAN_FMR_FINIT 0x01u
+#define CAN_FILTER_ESTOP_BANK 1u         /* bank 0: mask 0, every frame to FIFO 0 */
 #define CAN_TSR_TME0 (1u << 26)          /* transmit mailbox n empty: TME0 << n */
 #define CAN_RF0R_FMP0 0x03u              /* frames pending in FIFO 0 */
 #define CAN_RF0R_RFOM0 (1u << 5)         /* release the FIFO's output mailbox */
 #define CAN_IER_FMPIE0 (1u << 1)         /* interrupt on a frame pending in FIFO 0 */
+#define CAN_IER_FMPIE1 (1u << 4)         /* interrupt on a frame pending in FIFO 1 */
 #define CAN_TIR_TXRQ 0x01u
 #define CAN_XIR_STID_SHIFT 21u
 #define CAN_RIR_IDE (1u << 2)            /* extended id: not ours (classic 11-bit only) */
@@ -120,7 +131,7 @@ void board_hal_init(hal_t *hal)
 
     /* CAN: interrupt on a pending received frame (the NVIC line is enabled
      * by main() once the firmware is initialised). */
-    hal->can[CAN_IER] = CAN_IER_FMPIE0;
+    hal->can[CAN_IER] = CAN_IER_FMPIE0 | CAN_IER_FMPIE1;
 }
 
 /* ---------------------------------------------------------------- sensors, PWM */
@@ -182,6 +193,38 @@ bool hal_can_send(hal_t *hal, const hal_can_frame_t *frame)
     can[CAN_TDHR(mb)] = (uint32_t)d[4] | (uint32_t)d[5] << 8 | (uint32_t)d[6] << 16 |
                         (uint32_t)d[7] << 24;
     can[CAN_TIR(mb)] = ((uint32_t)(frame->id & 0x7FFu) << CAN_XIR_STID_SHIFT) | CAN_TIR_TXRQ;
+    return true;
+}
+
+void hal_can_estop_filter(hal_t *hal, uint16_t estop_a, uint16_t estop_b)
+{
+    volatile uint32_t *can = hal->can;
+    const uint32_t bank = 1u << CAN_FILTER_ESTOP_BANK;
+
+    /* Bank 0 masks nothing (every frame to FIFO 0); bank 1 lists the two ids
+     * as 32-bit words with IDE = RTR = 0, so only classic data frames match.
+     * A 32-bit list filter wins over a 32-bit mask filter, so an ESTOP goes to
+     * FIFO 1 alone. */
+    can[CAN_FMR] = CAN_FMR_FINIT;
+    can[CAN_FM1R] = bank;
+    can[CAN_FS1R] = bank | 1u;
+    can[CAN_FFA1R] = bank;
+    can[CAN_FR1(0)] = 0u;
+    can[CAN_FR2(0)] = 0u;
+    can[CAN_FR1(CAN_FILTER_ESTOP_BANK)] = (uint32_t)(estop_a & 0x7FFu) << CAN_XIR_STID_SHIFT;
+    can[CAN_FR2(CAN_FILTER_ESTOP_BANK)] = (uint32_t)(estop_b & 0x7FFu) << CAN_XIR_STID_SHIFT;
+    can[CAN_FA1R] = bank | 1u;
+    can[CAN_FMR] = 0u;
+}
+
+bool board_can_rx1_pop(hal_t *hal)
+{
+    volatile uint32_t *can = hal->can;
+
+    if ((can[CAN_RF1R] & CAN_RF0R_FMP0) == 0u) {
+        return false;
+    }
+    can[CAN_RF1R] = CAN_RF0R_RFOM0; /* same bits as FIFO 0's */
     return true;
 }
 

@@ -28,6 +28,7 @@ static volatile uint32_t systick_us;
 
 void SysTick_Handler(void);
 void CAN_RX0_IRQHandler(void);
+void CAN_RX1_IRQHandler(void);
 
 void SysTick_Handler(void)
 {
@@ -40,6 +41,15 @@ void CAN_RX0_IRQHandler(void)
     /* Empty the 3-deep hardware FIFO into the firmware's queue. */
     while (board_can_rx_pop(&hal, &frame)) {
         fw_can_rx_isr(&fw, &frame);
+    }
+}
+
+void CAN_RX1_IRQHandler(void)
+{
+    /* The ESTOP FIFO (hal_can_estop_filter): latched, never queued. Same
+     * priority as FIFO 0's interrupt, so neither preempts the other. */
+    while (board_can_rx1_pop(&hal)) {
+        fw_can_estop_isr(&fw);
     }
 }
 
@@ -69,7 +79,7 @@ int main(void)
     uint32_t step_us = systick_us;
     fw_init(&fw, &hal, step_us, 0);
     /* Frames may arrive only once fw is initialised. */
-    NVIC_ISER0 = 1u << BOARD_CAN_RX_IRQN;
+    NVIC_ISER0 = 1u << BOARD_CAN_RX_IRQN | 1u << BOARD_CAN_RX1_IRQN;
 
     for (;;) {
         /* With interrupts masked a pending interrupt still ends the WFI, so a

@@ -32,6 +32,7 @@ void DebugMon_Handler(void) DEFAULT_HANDLER;   /* M4 only */
 void PendSV_Handler(void) DEFAULT_HANDLER;
 void SysTick_Handler(void) DEFAULT_HANDLER;
 void CAN_RX0_IRQHandler(void) DEFAULT_HANDLER; /* IRQ 20 (board.h BOARD_CAN_RX_IRQN) */
+void CAN_RX1_IRQHandler(void) DEFAULT_HANDLER; /* IRQ 21 (board.h BOARD_CAN_RX1_IRQN) */
 
 typedef void (*vector_t)(void);
 
@@ -64,7 +65,7 @@ const vector_table_t vector_table = {
         Default_Handler, Default_Handler, Default_Handler, Default_Handler,       /* 8..11 */
         Default_Handler, Default_Handler, Default_Handler, Default_Handler,       /* 12..15 */
         Default_Handler, Default_Handler, Default_Handler, Default_Handler,       /* 16..19 */
-        CAN_RX0_IRQHandler, Default_Handler, Default_Handler, Default_Handler,    /* 20..23 */
+        CAN_RX0_IRQHandler, CAN_RX1_IRQHandler, Default_Handler, Default_Handler, /* 20..23 */
         Default_Handler, Default_Handler, Default_Handler, Default_Handler,       /* 24..27 */
         Default_Handler, Default_Handler, Default_Handler, Default_Handler,       /* 28..31 */
     },
