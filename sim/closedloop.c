@@ -137,8 +137,10 @@ static void send_truth(canlink_t *link, tx_log_t *tl, uint8_t node, const plant_
 static void rx_estop(fw_t *fw, FILE *log, const char *ifname, uint64_t t_us, const hal_can_frame_t *f)
 {
     fw_can_estop_isr(fw);
-    if (log)
+    if (log) {
         tx_log_frame(log, ifname, t_us, f);
+        fflush(log); /* rare, and readable while the run goes on */
+    }
 }
 
 static const char log_header[] =
