@@ -29,7 +29,7 @@ Q := @
 endif
 
 # ---------------------------------------------------------------- sources
-FW_SRC    := $(sort $(wildcard firmware/src/*.c)) $(GEN)/ddrive_can.c
+FW_SRC    := $(sort $(wildcard firmware/src/*.c)) $(GEN)/ddrive_can.c $(GEN)/ddrive_params.c
 SIM_SRC   := $(filter-out sim/main.c,$(sort $(wildcard sim/*.c)))
 FAKE_SRC  := $(sort $(wildcard tests/unit/fake_*.c))
 TEST_SRC  := $(sort $(wildcard tests/unit/test_*.c))
@@ -91,16 +91,18 @@ clean:
 	rm -rf $(BUILD) out
 
 # ---------------------------------------------------------------- generated codec (from the DBC)
-$(GEN)/ddrive_can.c $(GEN)/ddrive_can.h &: proto/ddrive.dbc tools/gen_codec.py
+# the frame codec and the parameter table; proto/gen_codec.py says how to add a parameter
+$(GEN)/ddrive_can.c $(GEN)/ddrive_can.h $(GEN)/ddrive_params.c $(GEN)/ddrive_params.h &: \
+        proto/ddrive.dbc proto/gen_codec.py host/pyproject.toml
 	@mkdir -p $(GEN)
-	@echo "  GEN     $(GEN)/ddrive_can.{c,h}"
-	$(Q)$(PY) tools/gen_codec.py $< $(GEN)
+	@echo "  GEN     $(GEN)/ddrive_can.{c,h} $(GEN)/ddrive_params.{c,h}"
+	$(Q)$(PY) proto/gen_codec.py $< $(GEN)
 
 # golden vectors for tests/unit/test_codec.c, computed by cantools (never committed)
-$(GEN)/golden.h: proto/ddrive.dbc tools/gen_golden.py
+$(GEN)/golden.h: proto/ddrive.dbc proto/gen_golden.py
 	@mkdir -p $(GEN)
 	@echo "  GEN     $@"
-	$(Q)$(PY) tools/gen_golden.py $< $@
+	$(Q)$(PY) proto/gen_golden.py $< $@
 $(BUILD)/test/tests/unit/test_codec.o: $(GEN)/golden.h
 
 # every object may include the generated header

@@ -1,12 +1,14 @@
 /*
- * params.h - the firmware's parameters (SPEC §3): one const descriptor table
- * and the values in force.
+ * params.h - the firmware's parameters: the values in force and the rules for
+ * changing them.
  *
- * Every parameter is an int32 "raw" value, physical = raw x scale, with
- * exactly the scale of the DBC's multiplexed PARAM_REQUEST/PARAM_RESPONSE
- * signal value_<name> (proto/ddrive.dbc), and min/max equal to that signal's
- * range divided by its scale. The table in params.c is the only place the
- * defaults, ranges and write permissions are written down.
+ * Every fact about a parameter (index, unit, scale, range, default, when it is
+ * writable) is declared once, in proto/ddrive.dbc: its multiplexed
+ * PARAM_RESPONSE signal value_<name>. proto/gen_codec.py turns them into the
+ * generated ddrive_params.h (build/gen): the param_index_t indices
+ * PARAM_<NAME>, PARAM_<NAME>_{DEFAULT,MIN,MAX}_RAW, PARAM_<NAME>_SCALE_{NUM,DEN}
+ * and the table ddrive_params_table. Every parameter is an int32 "raw" value,
+ * physical = raw x scale in the DBC unit. No name or unit string is in flash.
  *
  * Pure functions on caller-owned data; none may run in interrupt context
  * concurrently with a writer of the same params_t.
@@ -17,29 +19,26 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+#include "ddrive_params.h"
 #include "safety.h"
-#include "wheel_ctl.h"
 
-/* Parameter indices (PARAM_REQUEST `index`; the DBC's values). */
-typedef enum {
-    PARAM_NODE_ID = 0,
-    PARAM_WHEEL_RADIUS = 1,
-    PARAM_WHEEL_SEPARATION = 2,
-    PARAM_ENCODER_CPR = 3,
-    PARAM_MAX_LINEAR_SPEED = 4,
-    PARAM_MAX_ANGULAR_SPEED = 5,
-    PARAM_MAX_LINEAR_ACCEL = 6,
-    PARAM_MAX_ANGULAR_ACCEL = 7,
-    PARAM_SPEED_KP = 8,
-    PARAM_SPEED_KI = 9,
-    PARAM_CURRENT_LIMIT = 10,
-    PARAM_CMD_TIMEOUT = 11,
-    PARAM_TIMEOUT_ACTION = 12,
-    PARAM_ODOM_PERIOD = 13,
-    PARAM_HEARTBEAT_PERIOD = 14,
-    PARAM_FIRMWARE_VERSION = 15,
-    PARAM_COUNT = 16
-} param_index_t;
+/* A parameter's raw value in the firmware's unit 1/per_unit of the DBC unit
+ * (per_unit 1000: ms of a parameter in s), derived from the DBC's scale:
+ * raw x SCALE_NUM x per_unit / SCALE_DEN. PARAMS_UNIT_CHECK(NAME, per_unit)
+ * makes it a compile-time error when that is not an exact integer multiple of
+ * raw, or when the range times it leaves int32, so a scale change in the DBC
+ * either carries through or stops the build. */
+#define PARAMS_RAW_PER_UNIT(name, per_unit) \
+    ((PARAM_##name##_SCALE_NUM * (int64_t)(per_unit)) / PARAM_##name##_SCALE_DEN)
+#define PARAMS_TO_UNIT(name, raw, per_unit) \
+    ((int32_t)((raw) * PARAMS_RAW_PER_UNIT(name, per_unit)))
+#define PARAMS_UNIT_CHECK(name, per_unit)                                               \
+    typedef char params_unit_check_##name[                                              \
+        ((PARAM_##name##_SCALE_NUM * (int64_t)(per_unit)) % PARAM_##name##_SCALE_DEN == 0 && \
+         PARAMS_RAW_PER_UNIT(name, per_unit) >= 1 &&                                    \
+         (int64_t)PARAM_##name##_MAX_RAW * PARAMS_RAW_PER_UNIT(name, per_unit) <= INT32_MAX && \
+         (int64_t)PARAM_##name##_MIN_RAW * PARAMS_RAW_PER_UNIT(name, per_unit) >= INT32_MIN)  \
+            ? 1 : -1]
 
 /* PARAM_RESPONSE `status` (the DBC's values). */
 typedef enum {
@@ -51,36 +50,6 @@ typedef enum {
     PARAM_STATUS_NVM_ERROR = 5 /* used by the SAVE glue when nvm_save() fails */
 } param_status_t;
 
-/* Speed PI gains for the default robot: the wheel controller's tuning
- * (wheel_ctl.h; test_wheel_ctl and the SPEC §6 step benchmark check it). */
-#define PARAMS_SPEED_KP_DEFAULT_RAW WHEEL_CTL_DEFAULT_KP_RAW
-#define PARAMS_SPEED_KI_DEFAULT_RAW WHEEL_CTL_DEFAULT_KI_RAW
-
-/* firmware_version: major << 16 | minor << 8 | patch. */
-#define PARAMS_FIRMWARE_VERSION_MAJOR 0
-#define PARAMS_FIRMWARE_VERSION_MINOR 1
-#define PARAMS_FIRMWARE_VERSION_PATCH 0
-#define PARAMS_FIRMWARE_VERSION_RAW                                                 \
-    ((PARAMS_FIRMWARE_VERSION_MAJOR << 16) | (PARAMS_FIRMWARE_VERSION_MINOR << 8) | \
-     PARAMS_FIRMWARE_VERSION_PATCH)
-
-/* Write permission: a mask of (1u << safety_state_t). */
-#define PARAMS_WRITABLE_IDLE (1u << SAFETY_STATE_IDLE)
-#define PARAMS_WRITABLE_ANY ((1u << SAFETY_STATE_COUNT) - 1u)
-
-/* One parameter's descriptor. */
-typedef struct {
-    uint8_t index;            /* PARAM_REQUEST index, == its position in the table */
-    const char *name;         /* the DBC's value_<name> without "value_" */
-    const char *unit;         /* the DBC signal's unit string ("" if none) */
-    const char *scale;        /* physical = raw x scale, as the DBC writes the factor */
-    int32_t default_raw;      /* value after params_defaults() */
-    int32_t min_raw;          /* smallest writable / storable raw value */
-    int32_t max_raw;          /* largest writable / storable raw value */
-    uint8_t writable_states;  /* mask of (1u << safety_state_t) in which a write is allowed */
-    bool read_only;           /* never writable; fixed at its default by the build */
-} param_desc_t;
-
 /* The values in force, raw, indexed by param_index_t. Always within the
  * table's ranges when only these functions write it. */
 typedef struct {
@@ -90,7 +59,8 @@ typedef struct {
 /* Number of parameters (PARAM_COUNT): valid indices are 0..count-1. */
 uint32_t params_count(void);
 
-/* Descriptor of parameter index, or NULL for an unknown index. */
+/* Table row (generated from the DBC) of parameter index, or NULL for an
+ * unknown index. */
 const param_desc_t *params_desc(uint32_t index);
 
 /* Every parameter to its default (LOAD_DEFAULTS, or no valid store). */
@@ -105,8 +75,13 @@ int32_t params_get(const params_t *p, param_index_t idx);
 __attribute__((warn_unused_result))
 param_status_t params_read(const params_t *p, uint32_t index, int32_t *value_raw);
 
+/* True when parameter index is known and never writable (fixed at its default
+ * by the build: firmware_version). */
+bool params_read_only(uint32_t index);
+
 /* PARAM_REQUEST WRITE of value_raw to index in state `state`. Checks, in
- * this order: UNKNOWN_INDEX, READ_ONLY, NOT_IN_THIS_STATE, OUT_OF_RANGE (min_raw
+ * this order: UNKNOWN_INDEX, READ_ONLY, NOT_IN_THIS_STATE (access IDLE outside
+ * SAFETY_STATE_IDLE), OUT_OF_RANGE (min_raw
  * <= value_raw <= max_raw); the first that fails is returned and the old value
  * stays. Returns OK when the value was stored. */
 __attribute__((warn_unused_result))

@@ -30,9 +30,9 @@
 
 #include "fx.h"
 
-/* Defaults for the default robot (SPEC §4), found by test_wheel_ctl's plant. */
-#define WHEEL_CTL_DEFAULT_KP_RAW 3000         /* speed_kp raw, 0.001 V per rad/s */
-#define WHEEL_CTL_DEFAULT_KI_RAW 15000        /* speed_ki raw, 0.001 V per rad */
+/* Defaults for the default robot (SPEC §4), found by test_wheel_ctl's plant. The PI
+ * gains are the parameters speed_kp and speed_ki: their defaults are in the DBC
+ * (PARAM_SPEED_KP_DEFAULT_RAW, PARAM_SPEED_KI_DEFAULT_RAW of ddrive_params.h). */
 #define WHEEL_CTL_DEFAULT_KFF_V_PER_RAD_S FX_Q16(1000, 2880) /* 1 / 2.88 V per rad/s */
 #define WHEEL_CTL_DEFAULT_KCL_V_PER_A FX_Q16(2, 1)           /* ~ R = 2.18 ohm */
 #define WHEEL_CTL_MIN_BATTERY_MV 1000u       /* below this the output is 0 V, duty 0 */

@@ -1,42 +1,18 @@
 /*
- * params.c - the parameter table (SPEC §3; raw units of proto/ddrive.dbc).
+ * params.c - the rules for changing parameters; their table (defaults, ranges,
+ * access) is generated from proto/ddrive.dbc (ddrive_params.c, params.h).
  */
 #include "params.h"
 
 #include <stddef.h>
 
-#define W_IDLE ((uint8_t)PARAMS_WRITABLE_IDLE)
-#define W_ANY ((uint8_t)PARAMS_WRITABLE_ANY)
-
-/* Ranges are the DBC's value_<name> ranges divided by their scale. */
-static const param_desc_t params_table[PARAM_COUNT] = {
-    /* node_id takes effect after SAVE and a restart (the caller's business). */
-    {PARAM_NODE_ID, "node_id", "", "1", 1, 1, 62, W_IDLE, false},
-    {PARAM_WHEEL_RADIUS, "wheel_radius", "m", "1e-06", 50000, 5000, 500000, W_IDLE, false},
-    {PARAM_WHEEL_SEPARATION, "wheel_separation", "m", "1e-06", 200000, 20000, 2000000, W_IDLE,
-     false},
-    {PARAM_ENCODER_CPR, "encoder_cpr", "counts/rev", "1", 1920, 16, 1000000, W_IDLE, false},
-    {PARAM_MAX_LINEAR_SPEED, "max_linear_speed", "m/s", "0.001", 1500, 0, 10000, W_ANY, false},
-    {PARAM_MAX_ANGULAR_SPEED, "max_angular_speed", "rad/s", "0.001", 6000, 0, 30000, W_ANY, false},
-    /* accel limits: 0 = no limit */
-    {PARAM_MAX_LINEAR_ACCEL, "max_linear_accel", "m/s^2", "0.001", 2000, 0, 100000, W_ANY, false},
-    {PARAM_MAX_ANGULAR_ACCEL, "max_angular_accel", "rad/s^2", "0.001", 10000, 0, 500000, W_ANY,
-     false},
-    {PARAM_SPEED_KP, "speed_kp", "V/(rad/s)", "0.001", PARAMS_SPEED_KP_DEFAULT_RAW, 0, 100000,
-     W_ANY, false},
-    {PARAM_SPEED_KI, "speed_ki", "V/rad", "0.001", PARAMS_SPEED_KI_DEFAULT_RAW, 0, 1000000, W_ANY,
-     false},
-    /* current_limit 0 = off; cmd_timeout 0 = watchdog off */
-    {PARAM_CURRENT_LIMIT, "current_limit", "A", "0.001", 4000, 0, 30000, W_ANY, false},
-    {PARAM_CMD_TIMEOUT, "cmd_timeout", "s", "0.001", 250, 0, 60000, W_ANY, false},
-    {PARAM_TIMEOUT_ACTION, "timeout_action", "", "1", SAFETY_TIMEOUT_ACTION_STOP,
-     SAFETY_TIMEOUT_ACTION_STOP, SAFETY_TIMEOUT_ACTION_COAST, W_ANY, false},
-    {PARAM_ODOM_PERIOD, "odom_period", "ms", "1", 20, 1, 1000, W_ANY, false},
-    {PARAM_HEARTBEAT_PERIOD, "heartbeat_period", "ms", "1", 100, 10, 10000, W_ANY, false},
-    /* The range is the DBC signal's (24 bits of major.minor.patch). */
-    {PARAM_FIRMWARE_VERSION, "firmware_version", "", "1", PARAMS_FIRMWARE_VERSION_RAW, 0,
-     0xFFFFFF, 0u, true},
-};
+/* The safety module takes current_limit in mA and cmd_timeout in ms. */
+PARAMS_UNIT_CHECK(CURRENT_LIMIT, 1000);
+PARAMS_UNIT_CHECK(CMD_TIMEOUT, 1000);
+/* timeout_action is passed through: the DBC's value table is safety's. */
+typedef char params_check_timeout_action[(PARAM_TIMEOUT_ACTION_STOP == SAFETY_TIMEOUT_ACTION_STOP &&
+                                          PARAM_TIMEOUT_ACTION_COAST == SAFETY_TIMEOUT_ACTION_COAST)
+                                             ? 1 : -1];
 
 uint32_t params_count(void)
 {
@@ -45,13 +21,13 @@ uint32_t params_count(void)
 
 const param_desc_t *params_desc(uint32_t index)
 {
-    return index < (uint32_t)PARAM_COUNT ? &params_table[index] : NULL;
+    return index < (uint32_t)PARAM_COUNT ? &ddrive_params_table[index] : NULL;
 }
 
 void params_defaults(params_t *p)
 {
     for (uint32_t i = 0; i < (uint32_t)PARAM_COUNT; i++) {
-        p->raw[i] = params_table[i].default_raw;
+        p->raw[i] = ddrive_params_table[i].default_raw;
     }
 }
 
@@ -70,6 +46,12 @@ param_status_t params_read(const params_t *p, uint32_t index, int32_t *value_raw
     return PARAM_STATUS_OK;
 }
 
+bool params_read_only(uint32_t index)
+{
+    const param_desc_t *d = params_desc(index);
+    return d != NULL && d->access == (uint8_t)PARAM_ACCESS_READ_ONLY;
+}
+
 bool params_value_in_range(uint32_t index, int32_t value_raw)
 {
     const param_desc_t *d = params_desc(index);
@@ -83,12 +65,19 @@ param_status_t params_set(params_t *p, uint32_t index, int32_t value_raw, safety
     if (d == NULL) {
         return PARAM_STATUS_UNKNOWN_INDEX;
     }
-    if (d->read_only) {
+    switch (d->access) {
+    case PARAM_ACCESS_ANY:
+        if ((uint32_t)state >= (uint32_t)SAFETY_STATE_COUNT) {
+            return PARAM_STATUS_NOT_IN_THIS_STATE;
+        }
+        break;
+    case PARAM_ACCESS_IDLE:
+        if (state != SAFETY_STATE_IDLE) {
+            return PARAM_STATUS_NOT_IN_THIS_STATE;
+        }
+        break;
+    default: /* PARAM_ACCESS_READ_ONLY */
         return PARAM_STATUS_READ_ONLY;
-    }
-    if ((uint32_t)state >= (uint32_t)SAFETY_STATE_COUNT ||
-        (d->writable_states & (1u << (uint32_t)state)) == 0u) {
-        return PARAM_STATUS_NOT_IN_THIS_STATE;
     }
     if (value_raw < d->min_raw || value_raw > d->max_raw) {
         return PARAM_STATUS_OUT_OF_RANGE;
@@ -99,9 +88,10 @@ param_status_t params_set(params_t *p, uint32_t index, int32_t value_raw, safety
 
 void params_safety_cfg(const params_t *p, safety_cfg_t *cfg)
 {
-    /* Raw units are already mA (0.001 A) and ms (0.001 s); the ranges are
+    /* Units from the DBC's scale (PARAMS_UNIT_CHECK above); the ranges are
      * non-negative, so the conversion to unsigned is exact. */
-    cfg->current_limit_ma = p->raw[PARAM_CURRENT_LIMIT];
-    cfg->cmd_timeout_ms = p->raw[PARAM_CMD_TIMEOUT] > 0 ? (uint32_t)p->raw[PARAM_CMD_TIMEOUT] : 0u;
+    const int32_t timeout_ms = PARAMS_TO_UNIT(CMD_TIMEOUT, p->raw[PARAM_CMD_TIMEOUT], 1000);
+    cfg->current_limit_ma = PARAMS_TO_UNIT(CURRENT_LIMIT, p->raw[PARAM_CURRENT_LIMIT], 1000);
+    cfg->cmd_timeout_ms = timeout_ms > 0 ? (uint32_t)timeout_ms : 0u;
     cfg->timeout_action = p->raw[PARAM_TIMEOUT_ACTION];
 }

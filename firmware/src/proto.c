@@ -8,6 +8,8 @@
 
 #include <string.h>
 
+#include "ddrive_params.h"
+
 #define MSG_OF(frame_id) ((uint32_t)(frame_id) & PROTO_MSG_MASK)
 #define ID_MAX 0x7FFu /* 11-bit identifiers */
 
@@ -55,26 +57,8 @@ static proto_result_t decode_param_request(const hal_can_frame_t *frame, proto_c
     if (!ddrive_can_param_request_op_is_in_range(m.op)) {
         return PROTO_ERR_RANGE;
     }
-    /* The multiplexer selects which value_<name> the codec filled in. */
-    switch (m.index) {
-    case DDRIVE_CAN_PARAM_REQUEST_INDEX_NODE_ID_CHOICE: value = m.value_node_id; break;
-    case DDRIVE_CAN_PARAM_REQUEST_INDEX_WHEEL_RADIUS_CHOICE: value = m.value_wheel_radius; break;
-    case DDRIVE_CAN_PARAM_REQUEST_INDEX_WHEEL_SEPARATION_CHOICE: value = m.value_wheel_separation; break;
-    case DDRIVE_CAN_PARAM_REQUEST_INDEX_ENCODER_CPR_CHOICE: value = m.value_encoder_cpr; break;
-    case DDRIVE_CAN_PARAM_REQUEST_INDEX_MAX_LINEAR_SPEED_CHOICE: value = m.value_max_linear_speed; break;
-    case DDRIVE_CAN_PARAM_REQUEST_INDEX_MAX_ANGULAR_SPEED_CHOICE: value = m.value_max_angular_speed; break;
-    case DDRIVE_CAN_PARAM_REQUEST_INDEX_MAX_LINEAR_ACCEL_CHOICE: value = m.value_max_linear_accel; break;
-    case DDRIVE_CAN_PARAM_REQUEST_INDEX_MAX_ANGULAR_ACCEL_CHOICE: value = m.value_max_angular_accel; break;
-    case DDRIVE_CAN_PARAM_REQUEST_INDEX_SPEED_KP_CHOICE: value = m.value_speed_kp; break;
-    case DDRIVE_CAN_PARAM_REQUEST_INDEX_SPEED_KI_CHOICE: value = m.value_speed_ki; break;
-    case DDRIVE_CAN_PARAM_REQUEST_INDEX_CURRENT_LIMIT_CHOICE: value = m.value_current_limit; break;
-    case DDRIVE_CAN_PARAM_REQUEST_INDEX_CMD_TIMEOUT_CHOICE: value = m.value_cmd_timeout; break;
-    case DDRIVE_CAN_PARAM_REQUEST_INDEX_TIMEOUT_ACTION_CHOICE: value = m.value_timeout_action; break;
-    case DDRIVE_CAN_PARAM_REQUEST_INDEX_ODOM_PERIOD_CHOICE: value = m.value_odom_period; break;
-    case DDRIVE_CAN_PARAM_REQUEST_INDEX_HEARTBEAT_PERIOD_CHOICE: value = m.value_heartbeat_period; break;
-    case DDRIVE_CAN_PARAM_REQUEST_INDEX_FIRMWARE_VERSION_CHOICE: value = m.value_firmware_version; break;
-    default: value = 0; break; /* an index the DBC lacks: params answers UNKNOWN_INDEX */
-    }
+    /* The multiplexer get (generated): the raw value, 0 for an index without a parameter. */
+    value = ddrive_param_value_get(m.index, m.value);
     cmd->kind = PROTO_CMD_PARAM_REQUEST;
     cmd->u.param.op = m.op;
     cmd->u.param.index = m.index;
@@ -203,25 +187,7 @@ void proto_encode_param_response(uint8_t node_id, const proto_param_response_t *
     m.op = resp->op;
     m.index = resp->index;
     m.status = resp->status;
-    switch (resp->index) {
-    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_NODE_ID_CHOICE: m.value_node_id = v; break;
-    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_WHEEL_RADIUS_CHOICE: m.value_wheel_radius = v; break;
-    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_WHEEL_SEPARATION_CHOICE: m.value_wheel_separation = v; break;
-    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_ENCODER_CPR_CHOICE: m.value_encoder_cpr = v; break;
-    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_MAX_LINEAR_SPEED_CHOICE: m.value_max_linear_speed = v; break;
-    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_MAX_ANGULAR_SPEED_CHOICE: m.value_max_angular_speed = v; break;
-    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_MAX_LINEAR_ACCEL_CHOICE: m.value_max_linear_accel = v; break;
-    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_MAX_ANGULAR_ACCEL_CHOICE: m.value_max_angular_accel = v; break;
-    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_SPEED_KP_CHOICE: m.value_speed_kp = v; break;
-    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_SPEED_KI_CHOICE: m.value_speed_ki = v; break;
-    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_CURRENT_LIMIT_CHOICE: m.value_current_limit = v; break;
-    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_CMD_TIMEOUT_CHOICE: m.value_cmd_timeout = v; break;
-    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_TIMEOUT_ACTION_CHOICE: m.value_timeout_action = v; break;
-    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_ODOM_PERIOD_CHOICE: m.value_odom_period = v; break;
-    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_HEARTBEAT_PERIOD_CHOICE: m.value_heartbeat_period = v; break;
-    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_FIRMWARE_VERSION_CHOICE: m.value_firmware_version = v; break;
-    default: break; /* unknown index: the value bytes stay zero */
-    }
+    m.value = ddrive_param_value_set(resp->index, v); /* 0 for an unknown index */
     frame_begin(frame, node_id, DDRIVE_CAN_PARAM_RESPONSE_FRAME_ID,
                 DDRIVE_CAN_PARAM_RESPONSE_LENGTH);
     (void)ddrive_can_param_response_pack(frame->data, &m, sizeof frame->data);

@@ -1,6 +1,6 @@
 /* test_codec.c - the C protocol layer against cantools' golden vectors.
  *
- * build/gen/golden.h is written by tools/gen_golden.py with cantools from
+ * build/gen/golden.h is written by proto/gen_golden.py with cantools from
  * proto/ddrive.dbc (ids, DLCs, bytes and raw signal values). Both ways:
  *   host->robot: proto_decode_frame(golden bytes) gives cantools' raw values,
  *                and the generated pack of those raw values gives its bytes;
@@ -17,6 +17,7 @@
 
 #include <cmocka.h>
 
+#include "ddrive_params.h"
 #include "golden.h"
 #include "proto.h"
 
@@ -61,6 +62,20 @@ static void test_proto_decode_frame_golden_estop_matches_cantools(void **state)
     for (size_t i = 0; i < GOLDEN_ESTOP_N; i++) {
         const golden_estop_t *g = &golden_estop[i];
         (void)decode_ok(g->node_id, g->id, g->dlc, g->data, PROTO_CMD_ESTOP);
+    }
+}
+
+/* ESTOP_BROADCAST (id 0x000, node 0): every node obeys it. */
+static void test_proto_decode_frame_golden_estop_broadcast_every_node(void **state)
+{
+    (void)state;
+    assert_true(GOLDEN_ESTOP_BROADCAST_N >= 1u);
+    for (size_t i = 0; i < GOLDEN_ESTOP_BROADCAST_N; i++) {
+        const golden_estop_broadcast_t *g = &golden_estop_broadcast[i];
+        assert_int_equal(g->id, DDRIVE_CAN_ESTOP_BROADCAST_FRAME_ID);
+        for (uint8_t node = 1; node <= PROTO_NODE_ID_MAX; node++) {
+            (void)decode_ok(node, g->id, g->dlc, g->data, PROTO_CMD_ESTOP);
+        }
     }
 }
 
@@ -142,7 +157,7 @@ static void test_proto_decode_frame_golden_set_pose_matches_cantools(void **stat
 static void test_proto_decode_frame_golden_param_request_matches_cantools(void **state)
 {
     (void)state;
-    uint32_t seen_index = 0u; /* bit per parameter index covered */
+    uint64_t seen_index = 0u; /* bit per parameter index covered */
     for (size_t i = 0; i < GOLDEN_PARAM_REQUEST_N; i++) {
         const golden_param_request_t *g = &golden_param_request[i];
         const proto_cmd_t c =
@@ -150,9 +165,11 @@ static void test_proto_decode_frame_golden_param_request_matches_cantools(void *
         assert_int_equal(c.u.param.op, g->op);
         assert_int_equal(c.u.param.index, g->index);
         assert_int_equal(c.u.param.value, g->value);
-        seen_index |= 1u << g->index;
+        if (g->index < PARAM_COUNT) {
+            seen_index |= UINT64_C(1) << g->index;
+        }
     }
-    assert_int_equal(seen_index, 0xFFFFu); /* every DBC index exercised */
+    assert_int_equal(seen_index, (UINT64_C(1) << PARAM_COUNT) - 1u); /* every DBC index exercised */
 }
 
 /* ---------------------------------------------------------------- robot->host */
@@ -191,29 +208,6 @@ static void test_proto_encode_heartbeat_golden_matches_cantools(void **state)
     }
 }
 
-static int32_t response_value(const struct ddrive_can_param_response_t *m)
-{
-    switch (m->index) {
-    case 0: return m->value_node_id;
-    case 1: return m->value_wheel_radius;
-    case 2: return m->value_wheel_separation;
-    case 3: return m->value_encoder_cpr;
-    case 4: return m->value_max_linear_speed;
-    case 5: return m->value_max_angular_speed;
-    case 6: return m->value_max_linear_accel;
-    case 7: return m->value_max_angular_accel;
-    case 8: return m->value_speed_kp;
-    case 9: return m->value_speed_ki;
-    case 10: return m->value_current_limit;
-    case 11: return m->value_cmd_timeout;
-    case 12: return m->value_timeout_action;
-    case 13: return m->value_odom_period;
-    case 14: return m->value_heartbeat_period;
-    case 15: return m->value_firmware_version;
-    default: fail_msg("index %u not in the DBC", m->index); return 0;
-    }
-}
-
 static void test_proto_encode_param_response_golden_matches_cantools(void **state)
 {
     (void)state;
@@ -232,7 +226,7 @@ static void test_proto_encode_param_response_golden_matches_cantools(void **stat
         assert_int_equal(m.op, g->op);
         assert_int_equal(m.index, g->index);
         assert_int_equal(m.status, g->status);
-        assert_int_equal(response_value(&m), g->value);
+        assert_int_equal(m.value, g->value); /* one raw field: gen_codec.py */
         assert_rejected_as_unknown(g->node_id, g->id, g->dlc, g->data);
     }
 }
@@ -419,6 +413,7 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_proto_decode_frame_golden_estop_matches_cantools),
+        cmocka_unit_test(test_proto_decode_frame_golden_estop_broadcast_every_node),
         cmocka_unit_test(test_proto_decode_frame_golden_clear_faults_matches_cantools),
         cmocka_unit_test(test_proto_decode_frame_golden_set_state_matches_cantools),
         cmocka_unit_test(test_proto_decode_frame_golden_cmd_velocity_matches_cantools),

@@ -279,7 +279,7 @@ static void test_fw_param_write_in_wrong_state_refused(void **state)
     struct ddrive_can_param_response_t pr;
     assert_int_equal(ddrive_can_param_response_unpack(&pr, f->data, f->dlc), 0);
     assert_int_equal(pr.status, 4);                 /* NOT_IN_THIS_STATE */
-    assert_int_equal(pr.value_wheel_radius, 50000); /* the old value stays */
+    assert_int_equal(pr.value, PARAM_WHEEL_RADIUS_DEFAULT_RAW); /* the old value stays */
 }
 
 static void test_fw_set_pose_resets_odometry(void **state)

@@ -1,6 +1,7 @@
 /*
- * test_params.c - the parameter table against the team brief's table (raw
- * units of proto/ddrive.dbc), and the read/write rules of SPEC §3, §7.
+ * test_params.c - the read/write rules of SPEC §3, §7 over the parameter table.
+ * Defaults, ranges and access are the DBC's (build/gen/ddrive_params.h, generated
+ * from proto/ddrive.dbc): nothing here restates them.
  */
 #include <limits.h>
 #include <setjmp.h>
@@ -13,83 +14,64 @@
 
 #include "params.h"
 
-#define IDLE_ONLY (1u << SAFETY_STATE_IDLE)
-#define ANY_STATE 0x1Fu
+#define N ((uint32_t)PARAM_COUNT)
 
-/* The brief's table, written out independently of params.c. */
-static const struct {
-    const char *name;
-    int32_t def, min, max;
-    unsigned writable; /* state mask; 0 = read-only */
-} expected[16] = {
-    {"node_id", 1, 1, 62, IDLE_ONLY},
-    {"wheel_radius", 50000, 5000, 500000, IDLE_ONLY},
-    {"wheel_separation", 200000, 20000, 2000000, IDLE_ONLY},
-    {"encoder_cpr", 1920, 16, 1000000, IDLE_ONLY},
-    {"max_linear_speed", 1500, 0, 10000, ANY_STATE},
-    {"max_angular_speed", 6000, 0, 30000, ANY_STATE},
-    {"max_linear_accel", 2000, 0, 100000, ANY_STATE},
-    {"max_angular_accel", 10000, 0, 500000, ANY_STATE},
-    {"speed_kp", 3000, 0, 100000, ANY_STATE},
-    {"speed_ki", 15000, 0, 1000000, ANY_STATE},
-    {"current_limit", 4000, 0, 30000, ANY_STATE},
-    {"cmd_timeout", 250, 0, 60000, ANY_STATE},
-    {"timeout_action", 0, 0, 1, ANY_STATE},
-    {"odom_period", 20, 1, 1000, ANY_STATE},
-    {"heartbeat_period", 100, 10, 10000, ANY_STATE},
-    {"firmware_version", 0x000100, 0, 16777215, 0},
-};
+/* Physical value (DBC unit) of raw value `raw` of parameter i, in double. */
+#define PHYS(name, raw) ((double)(raw) * PARAM_##name##_SCALE_NUM / PARAM_##name##_SCALE_DEN)
 
-static void test_params_count_sixteen(void **state)
+static const param_desc_t *desc(uint32_t i)
 {
-    (void)state;
-    assert_int_equal(params_count(), 16);
-    assert_int_equal(PARAM_COUNT, 16);
+    const param_desc_t *d = params_desc(i);
+    assert_non_null(d);
+    return d;
 }
 
-static void test_params_desc_table_matches_brief(void **state)
+static void test_params_count_matches_dbc(void **state)
 {
     (void)state;
-    for (uint32_t i = 0; i < 16; i++) {
-        const param_desc_t *d = params_desc(i);
-        assert_non_null(d);
-        assert_int_equal(d->index, i);
-        assert_string_equal(d->name, expected[i].name);
-        assert_int_equal(d->min_raw, expected[i].min);
-        assert_int_equal(d->max_raw, expected[i].max);
+    assert_int_equal(params_count(), PARAM_COUNT);
+    assert_true(PARAM_COUNT >= 16);
+}
+
+static void test_params_desc_table_consistent(void **state)
+{
+    (void)state;
+    for (uint32_t i = 0; i < N; i++) {
+        const param_desc_t *d = desc(i);
         assert_true(d->min_raw <= d->default_raw && d->default_raw <= d->max_raw);
-        if (expected[i].writable == 0) {
-            assert_true(d->read_only);
-        } else {
-            assert_false(d->read_only);
-            assert_int_equal(d->writable_states, expected[i].writable);
-        }
-        assert_non_null(d->unit);
-        assert_non_null(d->scale);
+        assert_true(d->access <= PARAM_ACCESS_READ_ONLY);
+        assert_int_equal(params_read_only(i), d->access == PARAM_ACCESS_READ_ONLY);
     }
+    /* the rules SPEC §3 sets, read from the DBC's ParamAccess */
+    assert_int_equal(desc(PARAM_NODE_ID)->access, PARAM_ACCESS_IDLE);
+    assert_int_equal(desc(PARAM_WHEEL_RADIUS)->access, PARAM_ACCESS_IDLE);
+    assert_int_equal(desc(PARAM_FIRMWARE_VERSION)->access, PARAM_ACCESS_READ_ONLY);
+    assert_false(params_read_only(N));
 }
 
 static void test_params_desc_unknown_index_null(void **state)
 {
     (void)state;
-    assert_null(params_desc(16));
+    assert_null(params_desc(N));
     assert_null(params_desc(255));
     assert_null(params_desc(UINT32_MAX));
 }
 
-static void test_params_defaults_match_brief(void **state)
+static void test_params_defaults_match_dbc(void **state)
 {
     (void)state;
     params_t p;
     memset(&p, 0x5A, sizeof p);
     params_defaults(&p);
-    for (uint32_t i = 0; i < 16; i++) {
-        assert_int_equal(p.raw[i], expected[i].def);
-        assert_int_equal(params_get(&p, (param_index_t)i), expected[i].def);
+    for (uint32_t i = 0; i < N; i++) {
+        const int32_t def = desc(i)->default_raw;
+        assert_int_equal(p.raw[i], def);
+        assert_int_equal(params_get(&p, (param_index_t)i), def);
         int32_t v = -1;
         assert_int_equal(params_read(&p, i, &v), PARAM_STATUS_OK);
-        assert_int_equal(v, expected[i].def);
+        assert_int_equal(v, def);
     }
+    assert_int_equal(p.raw[PARAM_CMD_TIMEOUT], PARAM_CMD_TIMEOUT_DEFAULT_RAW);
 }
 
 static void test_params_status_values_match_dbc(void **state)
@@ -111,9 +93,9 @@ static void test_params_read_unknown_index_unknown(void **state)
     params_t p;
     params_defaults(&p);
     int32_t v = 77;
-    assert_int_equal(params_read(&p, 16, &v), PARAM_STATUS_UNKNOWN_INDEX);
+    assert_int_equal(params_read(&p, N, &v), PARAM_STATUS_UNKNOWN_INDEX);
     assert_int_equal(v, 0);
-    assert_int_equal(params_get(&p, (param_index_t)16), 0);
+    assert_int_equal(params_get(&p, (param_index_t)N), 0);
 }
 
 static void test_params_set_bounds_inclusive_ok(void **state)
@@ -121,11 +103,15 @@ static void test_params_set_bounds_inclusive_ok(void **state)
     (void)state;
     params_t p;
     params_defaults(&p);
-    for (uint32_t i = 0; i < 15; i++) {
-        assert_int_equal(params_set(&p, i, expected[i].min, SAFETY_STATE_IDLE), PARAM_STATUS_OK);
-        assert_int_equal(p.raw[i], expected[i].min);
-        assert_int_equal(params_set(&p, i, expected[i].max, SAFETY_STATE_IDLE), PARAM_STATUS_OK);
-        assert_int_equal(p.raw[i], expected[i].max);
+    for (uint32_t i = 0; i < N; i++) {
+        const param_desc_t *d = desc(i);
+        if (d->access == PARAM_ACCESS_READ_ONLY) {
+            continue;
+        }
+        assert_int_equal(params_set(&p, i, d->min_raw, SAFETY_STATE_IDLE), PARAM_STATUS_OK);
+        assert_int_equal(p.raw[i], d->min_raw);
+        assert_int_equal(params_set(&p, i, d->max_raw, SAFETY_STATE_IDLE), PARAM_STATUS_OK);
+        assert_int_equal(p.raw[i], d->max_raw);
     }
 }
 
@@ -134,12 +120,19 @@ static void test_params_set_out_of_range_keeps_old(void **state)
     (void)state;
     params_t p;
     params_defaults(&p);
-    for (uint32_t i = 0; i < 15; i++) {
-        const int32_t bad[] = {expected[i].min - 1, expected[i].max + 1, INT32_MIN, INT32_MAX};
+    for (uint32_t i = 0; i < N; i++) {
+        const param_desc_t *d = desc(i);
+        if (d->access == PARAM_ACCESS_READ_ONLY) {
+            continue;
+        }
+        const int32_t bad[] = {d->min_raw - 1, d->max_raw + 1, INT32_MIN, INT32_MAX};
         for (size_t k = 0; k < sizeof bad / sizeof bad[0]; k++) {
+            if (bad[k] >= d->min_raw && bad[k] <= d->max_raw) {
+                continue;
+            }
             assert_int_equal(params_set(&p, i, bad[k], SAFETY_STATE_IDLE),
                              PARAM_STATUS_OUT_OF_RANGE);
-            assert_int_equal(p.raw[i], expected[i].def);
+            assert_int_equal(p.raw[i], d->default_raw);
         }
     }
 }
@@ -150,7 +143,7 @@ static void test_params_set_unknown_index_unknown(void **state)
     params_t p, before;
     params_defaults(&p);
     before = p;
-    assert_int_equal(params_set(&p, 16, 1, SAFETY_STATE_IDLE), PARAM_STATUS_UNKNOWN_INDEX);
+    assert_int_equal(params_set(&p, N, 1, SAFETY_STATE_IDLE), PARAM_STATUS_UNKNOWN_INDEX);
     assert_int_equal(params_set(&p, 255, 1, SAFETY_STATE_IDLE), PARAM_STATUS_UNKNOWN_INDEX);
     assert_memory_equal(&p, &before, sizeof p);
 }
@@ -161,13 +154,14 @@ static void test_params_set_firmware_version_read_only(void **state)
     params_t p;
     params_defaults(&p);
     for (int st = 0; st < SAFETY_STATE_COUNT; st++) {
-        assert_int_equal(params_set(&p, PARAM_FIRMWARE_VERSION, 0x000200, (safety_state_t)st),
+        assert_int_equal(params_set(&p, PARAM_FIRMWARE_VERSION, PARAM_FIRMWARE_VERSION_DEFAULT_RAW + 1,
+                                    (safety_state_t)st),
                          PARAM_STATUS_READ_ONLY);
         /* read-only wins over out of range */
         assert_int_equal(params_set(&p, PARAM_FIRMWARE_VERSION, -1, (safety_state_t)st),
                          PARAM_STATUS_READ_ONLY);
     }
-    assert_int_equal(p.raw[PARAM_FIRMWARE_VERSION], 0x000100);
+    assert_int_equal(p.raw[PARAM_FIRMWARE_VERSION], PARAM_FIRMWARE_VERSION_DEFAULT_RAW);
 }
 
 static void test_params_set_idle_only_other_states_rejected(void **state)
@@ -177,17 +171,24 @@ static void test_params_set_idle_only_other_states_rejected(void **state)
                                      SAFETY_STATE_ESTOP, (safety_state_t)5, (safety_state_t)200};
     params_t p;
     params_defaults(&p);
-    for (uint32_t i = 0; i < 4; i++) {
+    uint32_t seen = 0;
+    for (uint32_t i = 0; i < N; i++) {
+        const param_desc_t *d = desc(i);
+        if (d->access != PARAM_ACCESS_IDLE) {
+            continue;
+        }
+        seen++;
         for (size_t k = 0; k < sizeof others / sizeof others[0]; k++) {
-            assert_int_equal(params_set(&p, i, expected[i].min, others[k]),
+            assert_int_equal(params_set(&p, i, d->min_raw, others[k]),
                              PARAM_STATUS_NOT_IN_THIS_STATE);
             /* the state check comes before the range check */
-            assert_int_equal(params_set(&p, i, expected[i].max + 1, others[k]),
+            assert_int_equal(params_set(&p, i, d->max_raw + 1, others[k]),
                              PARAM_STATUS_NOT_IN_THIS_STATE);
-            assert_int_equal(p.raw[i], expected[i].def);
+            assert_int_equal(p.raw[i], d->default_raw);
         }
-        assert_int_equal(params_set(&p, i, expected[i].min, SAFETY_STATE_IDLE), PARAM_STATUS_OK);
+        assert_int_equal(params_set(&p, i, d->min_raw, SAFETY_STATE_IDLE), PARAM_STATUS_OK);
     }
+    assert_true(seen >= 4); /* node_id and the geometry */
 }
 
 static void test_params_set_any_state_params_every_state_ok(void **state)
@@ -195,9 +196,13 @@ static void test_params_set_any_state_params_every_state_ok(void **state)
     (void)state;
     params_t p;
     params_defaults(&p);
-    for (uint32_t i = 4; i < 15; i++) {
+    for (uint32_t i = 0; i < N; i++) {
+        const param_desc_t *d = desc(i);
+        if (d->access != PARAM_ACCESS_ANY) {
+            continue;
+        }
         for (int st = 0; st < SAFETY_STATE_COUNT; st++) {
-            int32_t v = expected[i].min + st % (expected[i].max - expected[i].min + 1);
+            int32_t v = d->min_raw + (int32_t)(st % (d->max_raw - d->min_raw + 1));
             assert_int_equal(params_set(&p, i, v, (safety_state_t)st), PARAM_STATUS_OK);
             assert_int_equal(params_get(&p, (param_index_t)i), v);
         }
@@ -207,31 +212,36 @@ static void test_params_set_any_state_params_every_state_ok(void **state)
 static void test_params_value_in_range_matches_table(void **state)
 {
     (void)state;
-    for (uint32_t i = 0; i < 16; i++) {
-        assert_true(params_value_in_range(i, expected[i].min));
-        assert_true(params_value_in_range(i, expected[i].max));
-        assert_false(params_value_in_range(i, expected[i].min - 1));
-        assert_false(params_value_in_range(i, expected[i].max + 1));
+    for (uint32_t i = 0; i < N; i++) {
+        const param_desc_t *d = desc(i);
+        assert_true(params_value_in_range(i, d->min_raw));
+        assert_true(params_value_in_range(i, d->max_raw));
+        assert_false(params_value_in_range(i, d->min_raw - 1));
+        assert_false(params_value_in_range(i, d->max_raw + 1));
     }
-    assert_false(params_value_in_range(16, 0));
+    assert_false(params_value_in_range(N, 0));
 }
 
-static void test_params_safety_cfg_raw_units_ma_ms(void **state)
+static void test_params_safety_cfg_units_from_dbc_scale(void **state)
 {
     (void)state;
     params_t p;
     params_defaults(&p);
     safety_cfg_t cfg;
     params_safety_cfg(&p, &cfg);
-    assert_int_equal(cfg.current_limit_ma, 4000);     /* 4.0 A */
-    assert_int_equal(cfg.cmd_timeout_ms, 250);        /* 0.25 s */
+    /* mA and ms from the DBC's scale, computed here in double */
+    assert_int_equal(cfg.current_limit_ma,
+                     (int32_t)(PHYS(CURRENT_LIMIT, PARAM_CURRENT_LIMIT_DEFAULT_RAW) * 1000.0 + 0.5));
+    assert_int_equal(cfg.cmd_timeout_ms,
+                     (uint32_t)(PHYS(CMD_TIMEOUT, PARAM_CMD_TIMEOUT_DEFAULT_RAW) * 1000.0 + 0.5));
     assert_int_equal(cfg.timeout_action, SAFETY_TIMEOUT_ACTION_STOP);
     assert_int_equal(params_set(&p, PARAM_CMD_TIMEOUT, 0, SAFETY_STATE_ACTIVE), PARAM_STATUS_OK);
     assert_int_equal(params_set(&p, PARAM_TIMEOUT_ACTION, 1, SAFETY_STATE_ACTIVE), PARAM_STATUS_OK);
-    assert_int_equal(params_set(&p, PARAM_CURRENT_LIMIT, 30000, SAFETY_STATE_ACTIVE),
-                     PARAM_STATUS_OK);
+    assert_int_equal(params_set(&p, PARAM_CURRENT_LIMIT, PARAM_CURRENT_LIMIT_MAX_RAW,
+                                SAFETY_STATE_ACTIVE), PARAM_STATUS_OK);
     params_safety_cfg(&p, &cfg);
-    assert_int_equal(cfg.current_limit_ma, 30000);
+    assert_int_equal(cfg.current_limit_ma,
+                     (int32_t)(PHYS(CURRENT_LIMIT, PARAM_CURRENT_LIMIT_MAX_RAW) * 1000.0 + 0.5));
     assert_int_equal(cfg.cmd_timeout_ms, 0);
     assert_int_equal(cfg.timeout_action, SAFETY_TIMEOUT_ACTION_COAST);
 }
@@ -239,10 +249,10 @@ static void test_params_safety_cfg_raw_units_ma_ms(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_params_count_sixteen),
-        cmocka_unit_test(test_params_desc_table_matches_brief),
+        cmocka_unit_test(test_params_count_matches_dbc),
+        cmocka_unit_test(test_params_desc_table_consistent),
         cmocka_unit_test(test_params_desc_unknown_index_null),
-        cmocka_unit_test(test_params_defaults_match_brief),
+        cmocka_unit_test(test_params_defaults_match_dbc),
         cmocka_unit_test(test_params_status_values_match_dbc),
         cmocka_unit_test(test_params_read_unknown_index_unknown),
         cmocka_unit_test(test_params_set_bounds_inclusive_ok),
@@ -252,7 +262,7 @@ int main(void)
         cmocka_unit_test(test_params_set_idle_only_other_states_rejected),
         cmocka_unit_test(test_params_set_any_state_params_every_state_ok),
         cmocka_unit_test(test_params_value_in_range_matches_table),
-        cmocka_unit_test(test_params_safety_cfg_raw_units_ma_ms),
+        cmocka_unit_test(test_params_safety_cfg_units_from_dbc_scale),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -21,6 +21,7 @@
 #include <cmocka.h>
 
 #include "speed_est.h"
+#include "ddrive_params.h"
 #include "wheel_ctl.h"
 
 #define Q16 65536.0
@@ -149,7 +150,7 @@ static void test_wheel_ctl_step_default_gains_meets_spec_step_targets(void **sta
 {
     (void)state;
     j_scale = 1.0;
-    step_result_t s = run_step(WHEEL_CTL_DEFAULT_KP_RAW, WHEEL_CTL_DEFAULT_KI_RAW,
+    step_result_t s = run_step(PARAM_SPEED_KP_DEFAULT_RAW, PARAM_SPEED_KI_DEFAULT_RAW,
                                SPEED_EST_DEFAULT_BANDWIDTH_RAD_S, 4000, 10.0);
     printf("      0->10 rad/s: rise %.1f ms, overshoot %.2f %%, mean error %.3f %%, peak %.2f A\n",
            s.rise_s * 1e3, s.overshoot * 100, s.mean_err * 100, s.imax);
@@ -167,7 +168,7 @@ static void test_wheel_ctl_step_negative_step_symmetric(void **state)
 {
     (void)state;
     j_scale = 1.0;
-    step_result_t s = run_step(WHEEL_CTL_DEFAULT_KP_RAW, WHEEL_CTL_DEFAULT_KI_RAW,
+    step_result_t s = run_step(PARAM_SPEED_KP_DEFAULT_RAW, PARAM_SPEED_KI_DEFAULT_RAW,
                                SPEED_EST_DEFAULT_BANDWIDTH_RAD_S, 4000, -10.0);
     assert_true(s.rise_s <= 0.075);
     assert_true(s.overshoot <= 0.05);
@@ -182,7 +183,7 @@ static void test_wheel_ctl_step_inertia_mismatch_still_within_overshoot(void **s
     const double js[] = {0.8, 1.25};
     for (int k = 0; k < 2; k++) {
         j_scale = js[k];
-        step_result_t s = run_step(WHEEL_CTL_DEFAULT_KP_RAW, WHEEL_CTL_DEFAULT_KI_RAW,
+        step_result_t s = run_step(PARAM_SPEED_KP_DEFAULT_RAW, PARAM_SPEED_KI_DEFAULT_RAW,
                                    SPEED_EST_DEFAULT_BANDWIDTH_RAD_S, 4000, 10.0);
         printf("      J x%.2f: rise %.1f ms, overshoot %.2f %%, mean error %.3f %%\n", js[k],
                s.rise_s * 1e3, s.overshoot * 100, s.mean_err * 100);
@@ -198,10 +199,10 @@ static void test_wheel_ctl_step_current_limit_off_and_lower(void **state)
 {
     (void)state;
     j_scale = 1.0;
-    step_result_t off = run_step(WHEEL_CTL_DEFAULT_KP_RAW, WHEEL_CTL_DEFAULT_KI_RAW,
+    step_result_t off = run_step(PARAM_SPEED_KP_DEFAULT_RAW, PARAM_SPEED_KI_DEFAULT_RAW,
                                  SPEED_EST_DEFAULT_BANDWIDTH_RAD_S, 0, 10.0);
     assert_true(off.imax > 5.0);
-    step_result_t two = run_step(WHEEL_CTL_DEFAULT_KP_RAW, WHEEL_CTL_DEFAULT_KI_RAW,
+    step_result_t two = run_step(PARAM_SPEED_KP_DEFAULT_RAW, PARAM_SPEED_KI_DEFAULT_RAW,
                                  SPEED_EST_DEFAULT_BANDWIDTH_RAD_S, 2000, 10.0);
     printf("      limit off: peak %.2f A; 2 A limit: peak %.2f A, rise %.1f ms\n", off.imax,
            two.imax, two.rise_s * 1e3);
@@ -216,7 +217,7 @@ static void test_wheel_ctl_step_feedforward_mismatch_integral_removes_error(void
     (void)state;
     static wheel_rig_t r;
     j_scale = 1.0;
-    rig_init(&r, WHEEL_CTL_DEFAULT_KP_RAW, WHEEL_CTL_DEFAULT_KI_RAW,
+    rig_init(&r, PARAM_SPEED_KP_DEFAULT_RAW, PARAM_SPEED_KI_DEFAULT_RAW,
              SPEED_EST_DEFAULT_BANDWIDTH_RAD_S, 4000);
     r.cfg.kff_v_per_rad_s = (q16_t)(r.cfg.kff_v_per_rad_s * 8 / 10);
     double sum = 0;
@@ -230,7 +231,7 @@ static void test_wheel_ctl_step_feedforward_mismatch_integral_removes_error(void
     }
     assert_true(fabs(sum / n - 5.0) <= 0.05);
     /* and without the integral a P-only loop keeps a visible error */
-    rig_init(&r, WHEEL_CTL_DEFAULT_KP_RAW, 0, SPEED_EST_DEFAULT_BANDWIDTH_RAD_S, 4000);
+    rig_init(&r, PARAM_SPEED_KP_DEFAULT_RAW, 0, SPEED_EST_DEFAULT_BANDWIDTH_RAD_S, 4000);
     r.cfg.kff_v_per_rad_s = (q16_t)(r.cfg.kff_v_per_rad_s * 8 / 10);
     sum = 0;
     n = 0;
@@ -255,7 +256,7 @@ static void saturate_then(double target, double *peak_a, double *peak_b, double 
 {
     static wheel_rig_t a, b;
     j_scale = 1.0;
-    rig_init(&a, WHEEL_CTL_DEFAULT_KP_RAW, WHEEL_CTL_DEFAULT_KI_RAW,
+    rig_init(&a, PARAM_SPEED_KP_DEFAULT_RAW, PARAM_SPEED_KI_DEFAULT_RAW,
              SPEED_EST_DEFAULT_BANDWIDTH_RAD_S, 4000);
     a.vbat = 3.0;
     for (int k = 0; k < 3000; k++) {

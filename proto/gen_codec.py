@@ -1,0 +1,299 @@
+#!/usr/bin/env python3
+"""Generate the firmware's C codec and parameter table from proto/ddrive.dbc with cantools.
+
+    gen_codec.py DBC OUTDIR
+
+Writes OUTDIR/ddrive_can.{c,h} (the frame codec) and OUTDIR/ddrive_params.{c,h} (the
+parameter table). Both come from the DBC alone; nothing here knows a parameter by name.
+
+Adding a parameter is one DBC edit (plus the firmware behaviour that uses it):
+
+    1. a name for its index in the `index` value tables (VAL_ 40 and VAL_ 41), the next
+       free index (indices stay 0..N-1 without holes; then move the first id of
+       value_unknown's SG_MUL_VAL_ ranges up by one);
+    2. a multiplexed signal `value_<name> m<index> : 32|32@1- (scale,0) [min|max] "unit"`
+       in PARAM_REQUEST and the same line in PARAM_RESPONSE;
+    3. on the PARAM_RESPONSE signal, `BA_ "GenSigStartValue" SG_ 41 value_<name> <raw>;`
+       (the default, raw) and `BA_ "ParamAccess" SG_ 41 value_<name> <0 ANY|1 IDLE|2
+       READ_ONLY>;` (when a write is allowed).
+
+The firmware gets PARAM_<NAME> (its index), PARAM_<NAME>_DEFAULT_RAW / _MIN_RAW /
+_MAX_RAW, PARAM_<NAME>_SCALE_NUM / _DEN (the DBC factor as a fraction, so firmware code
+converts raw values to its own units from the DBC, see params.h) and a table row; the
+host (`ddrive param list`), the fake robot and the tests read the same signal through
+cantools. No name or unit string is emitted: they stay in the DBC, not in flash. Adding
+a parameter changes the NVM layout (nvm.h: NVM_FORMAT_VERSION and the slot size).
+
+The frame codec is cantools' C generator with --no-floating-point-numbers, run on a view
+of the DBC in which the parameter messages' multiplexed value_* signals are one raw int32
+`value` signal: the generator checks that every value_* signal has that one layout
+(32|32@1-), so the multiplexer selects no different bits and the firmware's mux get/set
+is the generated ddrive_param_value_{get,set}(). The golden-frame test
+(tests/unit/test_codec.c, proto/gen_golden.py) ties those bytes to the real DBC.
+The `*_is_in_phys_range(double)` helpers cantools still emits are dropped: the firmware
+has no floating point, not even in dead code.
+
+The generator refuses to run with another cantools than the one pinned in
+host/pyproject.toml (the single pin: this code goes into flash).
+"""
+from __future__ import annotations
+
+import copy
+import re
+import sys
+from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
+
+import cantools
+from cantools.database.can import Database, Message, Signal
+from cantools.database.can.c_source import generate
+
+NAME = "ddrive_can"
+PARAMS = "ddrive_params"
+PARAM_MESSAGES = ("PARAM_REQUEST", "PARAM_RESPONSE")
+DECLARES = "PARAM_RESPONSE"  # the message whose value_* signals carry default and access
+MUX = "index"
+UNKNOWN = "value_unknown"    # the signal of every index that has no parameter
+VALUE = "value"              # the one raw field of the collapsed codec
+LAYOUT = (32, 32, "little_endian", True)  # start, length, byte order, signed: int32 raw
+ACCESS_ATTR, DEFAULT_ATTR = "ParamAccess", "GenSigStartValue"
+INT32 = (-(2**31), 2**31 - 1)
+PYPROJECT = Path(__file__).resolve().parent.parent / "host" / "pyproject.toml"
+
+DECL = re.compile(r"/\*\*\n(?: \*[^\n]*\n)*? \*/\nbool \w+_is_in_phys_range\(double value\);\n\n?")
+DEFN = re.compile(r"bool \w+_is_in_phys_range\(double value\)\n\{\n.*?\n\}\n\n?", re.DOTALL)
+
+
+class DbcError(Exception):
+    """The DBC breaks a rule the firmware's parameter table needs."""
+
+
+@dataclass(frozen=True)
+class Param:
+    index: int
+    name: str
+    default_raw: int
+    min_raw: int
+    max_raw: int
+    scale: Fraction
+    access: str
+    choices: tuple[tuple[int, str], ...]
+
+
+def pinned_cantools() -> str | None:
+    """The cantools version host/pyproject.toml pins (``cantools==X``), if it pins one."""
+    if not PYPROJECT.is_file():
+        return None
+    m = re.search(r'"cantools==([^"]+)"', PYPROJECT.read_text())
+    return m.group(1) if m else None
+
+
+def to_raw(value: float, sig: Signal, what: str) -> int:
+    raw = (Fraction(str(value)) - Fraction(str(sig.offset))) / Fraction(str(sig.scale))
+    if raw.denominator != 1 or not INT32[0] <= raw <= INT32[1]:
+        raise DbcError(f"{sig.name}: {what} {value} is not an int32 number of steps of {sig.scale}")
+    return int(raw)
+
+
+def read_params(db: Database) -> list[Param]:
+    """The parameters, by index, checked against every rule the firmware relies on."""
+    msgs = {n: db.get_message_by_name(n) for n in PARAM_MESSAGES}
+    tables = {n: {int(k): str(v) for k, v in (m.get_signal_by_name(MUX).choices or {}).items()}
+              for n, m in msgs.items()}
+    names = tables[DECLARES]
+    if any(t != names for t in tables.values()):
+        raise DbcError(f"the {MUX} value tables of {' and '.join(PARAM_MESSAGES)} differ")
+    if sorted(names) != list(range(len(names))):
+        raise DbcError(f"parameter indices must be 0..N-1 without holes, not {sorted(names)}")
+    access_def = db.dbc.attribute_definitions.get(ACCESS_ATTR) if db.dbc else None
+    if access_def is None or not access_def.choices:
+        raise DbcError(f'the DBC lacks BA_DEF_ SG_ "{ACCESS_ATTR}" ENUM ...')
+    for msg in msgs.values():
+        for sig in msg.signals:
+            if sig.multiplexer_ids is None:
+                continue
+            if (sig.start, sig.length, sig.byte_order, sig.is_signed) != LAYOUT:
+                raise DbcError(f"{msg.name}.{sig.name}: every value_* signal must be 32|32@1- "
+                               "(the firmware keeps each parameter as an int32 raw value)")
+            if sig.name == UNKNOWN:
+                want = [i for i in range(256) if i not in names]
+                if sorted(sig.multiplexer_ids) != want:
+                    raise DbcError(f"{msg.name}.{UNKNOWN} must cover exactly the indices "
+                                   f"without a parameter ({len(names)}-255)")
+            elif sig.name.removeprefix("value_") not in names.values():
+                raise DbcError(f"{msg.name}.{sig.name}: no {MUX} value names it")
+    params = []
+    for index, name in sorted(names.items()):
+        sig = msgs[DECLARES].get_signal_by_name(f"value_{name}")
+        if sig.multiplexer_ids != [index]:
+            raise DbcError(f"value_{name} is multiplexed on {sig.multiplexer_ids}, not [{index}]")
+        for other in msgs.values():
+            twin = other.get_signal_by_name(f"value_{name}")
+            fields = ("start", "length", "byte_order", "is_signed", "scale", "offset",
+                      "minimum", "maximum", "unit", "multiplexer_ids", "choices")
+            diff = [f for f in fields if getattr(twin, f) != getattr(sig, f)]
+            if diff:
+                raise DbcError(f"{other.name}.value_{name} differs from {DECLARES}'s in {diff}")
+        if sig.offset != 0:
+            raise DbcError(f"value_{name}: offset must be 0 (physical = raw x scale)")
+        if sig.minimum is None or sig.maximum is None:
+            raise DbcError(f"value_{name}: needs a [min|max] range")
+        if sig.raw_initial is None:
+            raise DbcError(f'value_{name}: needs BA_ "{DEFAULT_ATTR}" SG_ {msgs[DECLARES].frame_id} '
+                           f"value_{name} <raw default>;")
+        attr = sig.dbc.attributes.get(ACCESS_ATTR) if sig.dbc else None
+        if attr is None:
+            raise DbcError(f'value_{name}: needs BA_ "{ACCESS_ATTR}" SG_ ... (one of '
+                           f"{access_def.choices})")
+        lo, hi = to_raw(sig.minimum, sig, "minimum"), to_raw(sig.maximum, sig, "maximum")
+        default = int(sig.raw_initial)
+        if default != sig.raw_initial or not lo <= default <= hi:
+            raise DbcError(f"value_{name}: default {sig.raw_initial} is not an integer in {lo}..{hi}")
+        choices = tuple(sorted((int(k), str(v)) for k, v in (sig.choices or {}).items()))
+        params.append(Param(index, name, default, lo, hi, Fraction(str(sig.scale)),
+                            str(access_def.choices[int(attr.value)]), choices))
+    return params
+
+
+def collapsed(db: Database) -> Database:
+    """A copy of ``db`` whose parameter messages carry one raw int32 ``value`` signal in
+    place of the multiplexed value_* group (read_params checked they share that layout)."""
+    view = copy.deepcopy(db)
+    for name in PARAM_MESSAGES:
+        msg: Message = view.get_message_by_name(name)
+        kept = [s for s in msg.signals if s.multiplexer_ids is None]
+        for s in kept:
+            s.is_multiplexer = False
+        start, length, order, signed = LAYOUT
+        kept.append(Signal(VALUE, start, length, order, signed,
+                           minimum=INT32[0], maximum=INT32[1], receivers=list(kept[0].receivers)))
+        msg.signals[:] = kept
+        msg.refresh()
+    view.refresh()
+    return view
+
+
+def c_int(v: int) -> str:
+    return "INT32_MIN" if v == INT32[0] else f"{v}"
+
+
+def params_header(params: list[Param], access: list[str], dbc: Path) -> str:
+    n = len(params)
+    out = [
+        f"/* {PARAMS}.h - generated by proto/gen_codec.py from {dbc.name} with cantools "
+        f"{cantools.__version__}. Do not edit, do not commit. */",
+        "#ifndef DDRIVE_PARAMS_GEN_H",
+        "#define DDRIVE_PARAMS_GEN_H",
+        "",
+        "#include <stdint.h>",
+        "",
+        "/* Parameter indices (PARAM_REQUEST/PARAM_RESPONSE `index`). */",
+        "typedef enum {",
+        *[f"    PARAM_{p.name.upper()} = {p.index}," for p in params],
+        f"    PARAM_COUNT = {n}",
+        "} param_index_t;",
+        "",
+        f"/* When a write is allowed (the DBC's {ACCESS_ATTR} attribute). */",
+        "typedef enum {",
+        *[f"    PARAM_ACCESS_{a.upper()} = {i}," for i, a in enumerate(access)],
+        "} param_access_t;",
+        "",
+        "/* Per parameter: default, range (raw) and scale, physical = raw x SCALE_NUM / SCALE_DEN",
+        " * in the DBC signal's unit. */",
+    ]
+    for p in params:
+        u = f"PARAM_{p.name.upper()}"
+        out += [f"#define {u}_DEFAULT_RAW {c_int(p.default_raw)}",
+                f"#define {u}_MIN_RAW {c_int(p.min_raw)}",
+                f"#define {u}_MAX_RAW {c_int(p.max_raw)}",
+                f"#define {u}_SCALE_NUM {p.scale.numerator}",
+                f"#define {u}_SCALE_DEN {p.scale.denominator}",
+                f"#define {u}_ACCESS PARAM_ACCESS_{p.access.upper()}"]
+        out += [f"#define {u}_{label.upper()} {number} /* value table */"
+                for number, label in p.choices]
+    out += [
+        "",
+        "/* One parameter's row of the table. */",
+        "typedef struct {",
+        "    int32_t default_raw; /* value after LOAD_DEFAULTS, or with no valid store */",
+        "    int32_t min_raw;     /* smallest writable / storable raw value */",
+        "    int32_t max_raw;     /* largest writable / storable raw value */",
+        "    uint8_t access;      /* param_access_t */",
+        "} param_desc_t;",
+        "",
+        "/* The table, indexed by param_index_t. */",
+        "extern const param_desc_t ddrive_params_table[PARAM_COUNT];",
+        "",
+        "/* The multiplexer get/set of PARAM_REQUEST/PARAM_RESPONSE: every value_<name> signal",
+        " * is the same int32 at bytes 4..7 (checked by the generator), so the codec's `value`",
+        " * field is the raw value of index; an index without a parameter (value_unknown)",
+        " * carries 0 both ways. */",
+        "static inline int32_t ddrive_param_value_get(uint32_t index, int32_t value)",
+        "{",
+        "    return index < (uint32_t)PARAM_COUNT ? value : 0;",
+        "}",
+        "static inline int32_t ddrive_param_value_set(uint32_t index, int32_t value)",
+        "{",
+        "    return index < (uint32_t)PARAM_COUNT ? value : 0;",
+        "}",
+        "",
+        "#endif /* DDRIVE_PARAMS_GEN_H */",
+        "",
+    ]
+    return "\n".join(out)
+
+
+def params_source(params: list[Param], dbc: Path) -> str:
+    rows = [f"    {{PARAM_{p.name.upper()}_DEFAULT_RAW, PARAM_{p.name.upper()}_MIN_RAW, "
+            f"PARAM_{p.name.upper()}_MAX_RAW, (uint8_t)PARAM_{p.name.upper()}_ACCESS}},"
+            for p in params]
+    return "\n".join([
+        f"/* {PARAMS}.c - generated by proto/gen_codec.py from {dbc.name}. Do not edit. */",
+        f'#include "{PARAMS}.h"',
+        "",
+        "const param_desc_t ddrive_params_table[PARAM_COUNT] = {",
+        *rows,
+        "};",
+        "",
+    ])
+
+
+def main() -> int:
+    if len(sys.argv) != 3:
+        print(__doc__.strip().splitlines()[2].strip(), file=sys.stderr)
+        return 2
+    dbc, out = Path(sys.argv[1]), Path(sys.argv[2])
+    pin = pinned_cantools()
+    if pin is not None and pin != cantools.__version__:
+        print(f"gen_codec: cantools {cantools.__version__} installed, host/pyproject.toml pins "
+              f"{pin}: run tools/bootstrap", file=sys.stderr)
+        return 1
+    db = cantools.database.load_file(str(dbc), strict=True)
+    assert isinstance(db, Database)
+    try:
+        params = read_params(db)
+    except DbcError as exc:
+        print(f"gen_codec: {dbc}: {exc}", file=sys.stderr)
+        return 1
+    assert db.dbc is not None
+    access = [str(c) for c in db.dbc.attribute_definitions[ACCESS_ATTR].choices]
+
+    header, source, _, _ = generate(collapsed(db), NAME, f"{NAME}.h", f"{NAME}.c",
+                                    f"{NAME}_fuzzer.c", floating_point_numbers=False)
+    files = {f"{NAME}.h": DECL.sub("", header), f"{NAME}.c": DEFN.sub("", source),
+             f"{PARAMS}.h": params_header(params, access, dbc),
+             f"{PARAMS}.c": params_source(params, dbc)}
+    out.mkdir(parents=True, exist_ok=True)
+    for name, text in files.items():
+        if re.search(r"\b(double|float)\b", text):
+            print(f"gen_codec: floating point left in {name}", file=sys.stderr)
+            return 1
+        tmp = out / f"{name}.tmp"
+        tmp.write_text(text)
+        tmp.replace(out / name)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
