@@ -2,18 +2,21 @@
 
 It answers as SPEC §2-§3 say the firmware does, with frames packed by hand with
 ``struct`` from the SPEC's tables (not through cantools), so the tests check the DBC and
-the host's decoding against an independent reading of the protocol. Motion is ideal:
-commanded speeds take effect at once and the pose integrates them exactly (arc).
+the host's decoding against an independent reading of the protocol. Its parameter table
+(defaults, ranges, scales, access) is the DBC's, read with cantools (``load_params``).
+Motion is ideal: commanded speeds take effect at once and the pose integrates them exactly (arc).
 """
 
 from __future__ import annotations
 
 import math
+import os
 import struct
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from types import TracebackType
 
 import can
@@ -41,7 +44,7 @@ DLC = {
 
 @dataclass
 class ParamRow:
-    """The team brief's parameter table: raw int32 values, physical = raw x scale."""
+    """One parameter as the DBC declares it: raw int32 values, physical = raw x scale."""
 
     name: str
     scale: float
@@ -52,24 +55,32 @@ class ParamRow:
     read_only: bool = False
 
 
-PARAMS = [
-    ParamRow("node_id", 1, 1, 1, 62, idle_only=True),
-    ParamRow("wheel_radius", 1e-6, 50000, 5000, 500000, idle_only=True),
-    ParamRow("wheel_separation", 1e-6, 200000, 20000, 2000000, idle_only=True),
-    ParamRow("encoder_cpr", 1, 1920, 16, 1000000, idle_only=True),
-    ParamRow("max_linear_speed", 1e-3, 1500, 0, 10000),
-    ParamRow("max_angular_speed", 1e-3, 6000, 0, 30000),
-    ParamRow("max_linear_accel", 1e-3, 2000, 0, 100000),
-    ParamRow("max_angular_accel", 1e-3, 10000, 0, 500000),
-    ParamRow("speed_kp", 1e-3, 500, 0, 100000),
-    ParamRow("speed_ki", 1e-3, 5000, 0, 1000000),
-    ParamRow("current_limit", 1e-3, 4000, 0, 30000),
-    ParamRow("cmd_timeout", 1e-3, 250, 0, 60000),
-    ParamRow("timeout_action", 1, 0, 0, 1),
-    ParamRow("odom_period", 1, 20, 1, 1000),
-    ParamRow("heartbeat_period", 1, 100, 10, 10000),
-    ParamRow("firmware_version", 1, 0x000100, 0, 0xFFFFFF, read_only=True),
-]
+def load_params(dbc: str | os.PathLike[str] | None = None) -> list[ParamRow]:
+    """The parameter table, by index, read with cantools from the DBC (``$DDRIVE_DBC`` or
+    proto/ddrive.dbc): default (GenSigStartValue), range, scale and ParamAccess are the
+    DBC's, as for the firmware, so the fake cannot drift from it."""
+    import cantools
+
+    path = dbc or os.environ.get("DDRIVE_DBC") or ROOT / "proto" / "ddrive.dbc"
+    db = cantools.database.load_file(str(path), strict=True)
+    msg = db.get_message_by_name("PARAM_RESPONSE")
+    names = msg.get_signal_by_name("index").choices or {}
+    rows = []
+    for index in sorted(names):
+        sig = msg.get_signal_by_name(f"value_{names[index]}")
+        attr = sig.dbc.attributes.get("ParamAccess") if sig.dbc else None
+        access = attr.definition.choices[attr.value] if attr is not None else "ANY"
+        assert sig.raw_initial is not None, f"value_{names[index]} has no GenSigStartValue"
+        rows.append(ParamRow(
+            str(names[index]), sig.scale, int(sig.raw_initial),
+            round(sig.minimum / sig.scale), round(sig.maximum / sig.scale),
+            idle_only=access == "IDLE", read_only=access == "READ_ONLY",
+        ))
+    return rows
+
+
+ROOT = Path(__file__).resolve().parents[2]
+PARAMS = load_params()
 
 
 def i24(value: float, scale: float) -> bytes:
@@ -100,6 +111,7 @@ class FakeRobot:
         truth_offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
         wheel_radius: float = 0.05,
         half_track: float = 0.10,
+        dbc: str | os.PathLike[str] | None = None,
     ) -> None:
         self.channel = channel
         self.node = node
@@ -110,9 +122,11 @@ class FakeRobot:
         self.warnings = 0
         self.rx_errors = 0
         self.counter = 0
-        self.params = {i: p.default for i, p in enumerate(PARAMS)}
-        self.params[14] = heartbeat_ms
-        self.params[13] = odom_ms
+        self.table = load_params(dbc) if dbc is not None else PARAMS
+        self.index = {row.name: i for i, row in enumerate(self.table)}
+        self.params = {i: p.default for i, p in enumerate(self.table)}
+        self.params[self.index["heartbeat_period"]] = round(heartbeat_ms / self.scale("heartbeat_period"))
+        self.params[self.index["odom_period"]] = round(odom_ms / self.scale("odom_period"))
         self.truth = truth
         self.truth_offset = truth_offset
         self.r = wheel_radius
@@ -134,6 +148,15 @@ class FakeRobot:
         self._thread = threading.Thread(target=self._run, name=f"fakebot {channel} {node}")
 
     # ---------------------------------------------------------------- lifetime
+    def scale(self, name: str) -> float:
+        """The DBC scale of parameter ``name`` (physical = raw x scale)."""
+        return self.table[self.index[name]].scale
+
+    def value(self, name: str) -> float:
+        """Parameter ``name`` now in force, physical (the DBC's unit; periods in s)."""
+        v = self.params[self.index[name]] * self.scale(name)
+        return v * 1e-3 if name.endswith("_period") else v  # the DBC's periods are in ms
+
     def __enter__(self) -> FakeRobot:
         self._running = True
         self._thread.start()
@@ -179,10 +202,10 @@ class FakeRobot:
                 self._integrate(now - last)
                 last = now
                 if now >= next_hb:
-                    next_hb = now + self.params[14] / 1000.0
+                    next_hb = now + self.value("heartbeat_period")
                     self._send_heartbeat()
                 if now >= next_odom:
-                    next_odom = now + self.params[13] / 1000.0
+                    next_odom = now + self.value("odom_period")
                     self._send_odometry()
 
     def _send(self, msg: int, data: bytes) -> None:
@@ -255,7 +278,7 @@ class FakeRobot:
         )
 
     def _watchdog(self, now: float) -> None:
-        timeout = self.params[11] / 1000.0
+        timeout = self.value("cmd_timeout")
         if self.state == ACTIVE and timeout > 0 and now - self.last_cmd > timeout:
             self.v = self.w = 0.0
             self.warnings |= CMD_TIMEOUT
@@ -295,7 +318,7 @@ class FakeRobot:
             else:
                 left, right = (raw * 1e-3 for raw in struct.unpack("<ii", data))
                 v, w = self.r * (left + right) / 2, self.r * (right - left) / (2 * self.b)
-            vmax, wmax = self.params[4] * 1e-3, self.params[5] * 1e-3
+            vmax, wmax = self.value("max_linear_speed"), self.value("max_angular_speed")
             if self.state == ACTIVE:
                 self.v, self.w = max(-vmax, min(vmax, v)), max(-wmax, min(wmax, w))
         elif number == SET_POSE:
@@ -305,12 +328,12 @@ class FakeRobot:
             self._param(*struct.unpack("<BBxxi", data))
 
     def _param(self, op: int, index: int, value: int) -> None:
-        known = index < len(PARAMS)
+        known = index < len(self.table)
         status = OK
         if op in (READ, WRITE) and not known:
             status = UNKNOWN_INDEX
         elif op == WRITE:
-            row = PARAMS[index]
+            row = self.table[index]
             if row.read_only:
                 status = READ_ONLY
             elif row.idle_only and self.state != IDLE:
@@ -322,7 +345,7 @@ class FakeRobot:
         elif op == SAVE:
             status = NVM_ERROR if self.nvm_fail else OK
         elif op == LOAD_DEFAULTS:
-            self.params = {i: p.default for i, p in enumerate(PARAMS)}
+            self.params = {i: p.default for i, p in enumerate(self.table)}
         if self.param_status is not None:
             status = self.param_status
         if self.param_silent:

@@ -4,7 +4,10 @@
 ``(n << 5) | (dbc_id & 0x1F)``; the low five bits say which message it is (``msg``), so
 ``SIM_TRUTH`` (msg 0x1F) maps the same way. Parameters are the multiplexed ``value_<name>``
 signals of ``PARAM_REQUEST``/``PARAM_RESPONSE``; their names come from the value table of
-``index``, their unit, scale and range from each signal. Nothing here repeats a number
+``index``, their unit, scale and range from each signal, their default from its
+``GenSigStartValue`` attribute and when they are writable from its ``ParamAccess``
+attribute. Indices without a parameter carry ``value_unknown``. The broadcast
+``ESTOP_BROADCAST`` (id 0x000) is the one message of node 0. Nothing here repeats a number
 the DBC already holds.
 """
 
@@ -15,6 +18,7 @@ import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -97,6 +101,8 @@ class ParamInfo:
     minimum: float | None
     maximum: float | None
     choices: Mapping[int, str]
+    default: float | None = None  #: physical, from GenSigStartValue
+    access: str = "ANY"  #: ParamAccess: ANY, IDLE (writable in IDLE only) or READ_ONLY
 
     @property
     def signal(self) -> str:
@@ -166,7 +172,12 @@ class Protocol:
     def __init__(self, db: Database, path: Path | None = None) -> None:
         self.db = db
         self.path = path
-        self._by_msg: dict[int, Message] = {m.frame_id & MSG_MASK: m for m in db.messages}
+        self._by_msg: dict[int, Message] = {
+            m.frame_id & MSG_MASK: m for m in db.messages if m.frame_id >> NODE_SHIFT != BROADCAST_NODE
+        }
+        self._broadcast: dict[int, Message] = {
+            m.frame_id: m for m in db.messages if m.frame_id >> NODE_SHIFT == BROADCAST_NODE
+        }
         self._params = self._read_params()
 
     @classmethod
@@ -184,12 +195,18 @@ class Protocol:
             raise DbcError(f"{self.path or 'the DBC'} has no message {name}") from None
 
     def frame_id(self, name: str, node: int) -> int:
-        """The id of message ``name`` for ``node``."""
-        return frame_id_for(self.message(name).frame_id, node)
+        """The id of message ``name`` for ``node`` (a broadcast message keeps its id)."""
+        frame_id = self.message(name).frame_id
+        if frame_id >> NODE_SHIFT == BROADCAST_NODE:
+            return frame_id
+        return frame_id_for(frame_id, node)
 
     def message_for(self, arbitration_id: int) -> tuple[int, Message] | None:
         """``(node, message)`` for a frame id, or ``None`` if no DBC message has its msg bits."""
         node, msg = split_id(arbitration_id)
+        if node == BROADCAST_NODE:
+            message = self._broadcast.get(arbitration_id)
+            return None if message is None else (node, message)
         message = self._by_msg.get(msg)
         return None if message is None else (node, message)
 
@@ -298,6 +315,15 @@ class Protocol:
         except KeyError:
             raise DbcError(f"{self.path or 'the DBC'}: {message} has no signal {signal}") from None
 
+    def _access(self, sig: Signal) -> str:
+        """The signal's ``ParamAccess`` attribute by name (``ANY`` when the DBC has none)."""
+        attr = sig.dbc.attributes.get("ParamAccess") if sig.dbc is not None else None
+        if attr is None:
+            return "ANY"
+        choices = attr.definition.choices or []
+        value = attr.value
+        return str(choices[value]) if isinstance(value, int) and value < len(choices) else str(value)
+
     def _read_params(self) -> dict[str, ParamInfo]:
         if self.PARAM_MESSAGE not in {m.name for m in self.db.messages}:
             return {}
@@ -317,6 +343,13 @@ class Protocol:
                 minimum=None if sig.minimum is None else float(sig.minimum),
                 maximum=None if sig.maximum is None else float(sig.maximum),
                 choices={int(k): str(v) for k, v in (sig.choices or {}).items()},
+                default=None
+                if sig.raw_initial is None
+                else float(
+                    Fraction(str(sig.raw_initial)) * Fraction(str(sig.scale))
+                    + Fraction(str(sig.offset))
+                ),
+                access=self._access(sig),
             )
         return params
 
