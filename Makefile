@@ -12,6 +12,7 @@ BUILD     ?= build
 VENV      ?= .venv
 PY        := $(VENV)/bin/python
 GEN       := $(BUILD)/gen
+DBC       ?= proto/ddrive.dbc
 
 WARN      := -std=c99 -Wall -Wextra -Wconversion -Wshadow -Wdouble-promotion \
              -Wstrict-prototypes -Werror
@@ -59,7 +60,7 @@ unit-test: $(TEST_BIN)
 host-test:
 	$(Q)if [ -d host/tests ]; then cd host && ../$(PY) -m pytest -q tests; fi
 
-tools-test:
+tools-test: all
 	$(Q)$(PY) -m pytest -q -p no:cacheprovider tests/tools
 
 integration-test: all
@@ -93,13 +94,13 @@ clean:
 # ---------------------------------------------------------------- generated codec (from the DBC)
 # the frame codec and the parameter table; proto/gen_codec.py says how to add a parameter
 $(GEN)/ddrive_can.c $(GEN)/ddrive_can.h $(GEN)/ddrive_params.c $(GEN)/ddrive_params.h &: \
-        proto/ddrive.dbc proto/gen_codec.py host/pyproject.toml
+        $(DBC) proto/gen_codec.py host/pyproject.toml
 	@mkdir -p $(GEN)
 	@echo "  GEN     $(GEN)/ddrive_can.{c,h} $(GEN)/ddrive_params.{c,h}"
 	$(Q)$(PY) proto/gen_codec.py $< $(GEN)
 
 # golden vectors for tests/unit/test_codec.c, computed by cantools (never committed)
-$(GEN)/golden.h: proto/ddrive.dbc proto/gen_golden.py
+$(GEN)/golden.h: $(DBC) proto/gen_golden.py
 	@mkdir -p $(GEN)
 	@echo "  GEN     $@"
 	$(Q)$(PY) proto/gen_golden.py $< $@
