@@ -52,33 +52,47 @@ DEFAULT_SIM = ROOT / "build" / "rel" / "ddrive-sim"
 NODE = 1
 # message ids for node 1 (proto/ddrive.dbc: id = node << 5 | msg)
 ID_SET_STATE, ID_CMD_VELOCITY, ID_CMD_WHEELS, ID_SET_POSE = 0x22, 0x24, 0x25, 0x27
-PERIODIC_US = {0x21: 100_000, 0x2D: 100_000, 0x2A: 20_000, 0x2B: 20_000, 0x2C: 20_000}
 NAMES = {0x21: "HEARTBEAT", 0x2D: "POWER_STATE", 0x2A: "ODOM_POSE", 0x2B: "ODOM_TWIST",
          0x2C: "WHEEL_STATE"}
 
-# the default robot (SPEC section 4) and the firmware's default limits
-WHEEL_RADIUS_M, TRACK_M, CPR = 0.05, 0.20, 1920
-HEADING_BOUND_RAD = 2 * (2 * math.pi / CPR) * WHEEL_RADIUS_M / TRACK_M + 1e-4
-HEADING_BOUND_AFTER_RESET_RAD = 4 * (2 * math.pi / CPR) * WHEEL_RADIUS_M / TRACK_M + 1e-4
-POSITION_BOUND_BASE_M = 1e-3
-WRAP_US = 1 << 32
-ENCODER_WRAP_RAD = 65536 * 2 * math.pi / CPR
-FAULT_STATE = 3
-CMD_TIMEOUT_US = 250_000  # cmd_timeout's default
 WARN_CMD_TIMEOUT = 1
 
 
 DB = None  # cantools database of proto/ddrive.dbc, loaded on first use
 
 
-def encode(name: str, **signals: float) -> bytes:
-    """The payload of `name` (node 1) by cantools from the DBC: no scale written twice."""
+def dbc():
     global DB
     if DB is None:
         import cantools  # the project venv's
 
         DB = cantools.database.load_file(str(ROOT / "proto" / "ddrive.dbc"))
-    return DB.get_message_by_name(name).encode(signals)
+    return DB
+
+
+def encode(name: str, **signals: float) -> bytes:
+    """The payload of `name` (node 1) by cantools from the DBC: no scale written twice."""
+    return dbc().get_message_by_name(name).encode(signals)
+
+
+def param_default(name: str) -> float:
+    """A parameter's default, physical, from the DBC (its GenSigStartValue)."""
+    sig = dbc().get_message_by_name("PARAM_RESPONSE").get_signal_by_name(f"value_{name}")
+    return sig.raw_initial * sig.scale + sig.offset
+
+
+CMD_TIMEOUT_US = round(param_default("cmd_timeout") * 1e6)  # cmd_timeout's default
+# the firmware's default geometry (the DBC's defaults; the default robot matches them)
+WHEEL_RADIUS_M, TRACK_M = param_default("wheel_radius"), param_default("wheel_separation")
+CPR = round(param_default("encoder_cpr"))
+_HB_US, _ODOM_US = (round(param_default(n) * 1000) for n in ("heartbeat_period", "odom_period"))  # ms
+PERIODIC_US = {0x21: _HB_US, 0x2D: _HB_US, 0x2A: _ODOM_US, 0x2B: _ODOM_US, 0x2C: _ODOM_US}
+HEADING_BOUND_RAD = 2 * (2 * math.pi / CPR) * WHEEL_RADIUS_M / TRACK_M + 1e-4
+HEADING_BOUND_AFTER_RESET_RAD = 4 * (2 * math.pi / CPR) * WHEEL_RADIUS_M / TRACK_M + 1e-4
+POSITION_BOUND_BASE_M = 1e-3
+WRAP_US = 1 << 32
+ENCODER_WRAP_RAD = 65536 * 2 * math.pi / CPR
+FAULT_STATE = 3
 
 
 def line(t_us: int, fid: int, data: bytes) -> str:

@@ -40,6 +40,12 @@
          (int64_t)PARAM_##name##_MIN_RAW * PARAMS_RAW_PER_UNIT(name, per_unit) >= INT32_MIN)  \
             ? 1 : -1]
 
+/* Compile-time check that a parameter's raw step is exactly 1/per_unit of its
+ * DBC unit, for code that takes the raw value as is in that unit. */
+#define PARAMS_UNIT_IS(name, per_unit)                                        \
+    typedef char params_unit_is_##name[(PARAM_##name##_SCALE_NUM * (int64_t)(per_unit) == \
+                                        PARAM_##name##_SCALE_DEN) ? 1 : -1]
+
 /* PARAM_RESPONSE `status` (the DBC's values). */
 typedef enum {
     PARAM_STATUS_OK = 0,

@@ -24,6 +24,20 @@
  * 0.5 rad/s is 25 mm/s at the default rim, a few counts per 10 ms. */
 #define FW_STANDSTILL_RAD_S FX_Q16(1, 2)
 
+/* The modules take the parameters' raw values as is, in these units (1/N of
+ * the DBC unit); a DBC scale that does not give exactly them stops the build. */
+PARAMS_UNIT_IS(WHEEL_RADIUS, 1000000);      /* um */
+PARAMS_UNIT_IS(WHEEL_SEPARATION, 1000000);  /* um */
+PARAMS_UNIT_IS(ENCODER_CPR, 1);             /* counts per rev */
+PARAMS_UNIT_IS(MAX_LINEAR_SPEED, 1000);     /* mm/s */
+PARAMS_UNIT_IS(MAX_ANGULAR_SPEED, 1000);    /* mrad/s */
+PARAMS_UNIT_IS(MAX_LINEAR_ACCEL, 1000);     /* mm/s^2 */
+PARAMS_UNIT_IS(MAX_ANGULAR_ACCEL, 1000);    /* mrad/s^2 */
+PARAMS_UNIT_IS(SPEED_KP, 1000);             /* mV per rad/s */
+PARAMS_UNIT_IS(SPEED_KI, 1000);             /* mV per rad */
+PARAMS_UNIT_IS(ODOM_PERIOD, 1);             /* ms */
+PARAMS_UNIT_IS(HEARTBEAT_PERIOD, 1);        /* ms */
+
 /* Frames decoded per step at most: a full queue; the rest wait a step. */
 #define FW_RX_PER_STEP CANQ_CAPACITY
 

@@ -60,17 +60,20 @@ def load_params(dbc: str | os.PathLike[str] | None = None) -> list[ParamRow]:
     proto/ddrive.dbc): default (GenSigStartValue), range, scale and ParamAccess are the
     DBC's, as for the firmware, so the fake cannot drift from it."""
     import cantools
+    from cantools.database.can import Database
 
     path = dbc or os.environ.get("DDRIVE_DBC") or ROOT / "proto" / "ddrive.dbc"
     db = cantools.database.load_file(str(path), strict=True)
+    assert isinstance(db, Database)
     msg = db.get_message_by_name("PARAM_RESPONSE")
-    names = msg.get_signal_by_name("index").choices or {}
+    names: dict[int, object] = dict(msg.get_signal_by_name("index").choices or {})
     rows = []
     for index in sorted(names):
         sig = msg.get_signal_by_name(f"value_{names[index]}")
         attr = sig.dbc.attributes.get("ParamAccess") if sig.dbc else None
-        access = attr.definition.choices[attr.value] if attr is not None else "ANY"
+        access = attr.definition.choices[int(attr.value)] if attr is not None else "ANY"
         assert sig.raw_initial is not None, f"value_{names[index]} has no GenSigStartValue"
+        assert sig.minimum is not None and sig.maximum is not None, f"value_{names[index]}: range"
         rows.append(ParamRow(
             str(names[index]), sig.scale, int(sig.raw_initial),
             round(sig.minimum / sig.scale), round(sig.maximum / sig.scale),
@@ -125,8 +128,8 @@ class FakeRobot:
         self.table = load_params(dbc) if dbc is not None else PARAMS
         self.index = {row.name: i for i, row in enumerate(self.table)}
         self.params = {i: p.default for i, p in enumerate(self.table)}
-        self.params[self.index["heartbeat_period"]] = round(heartbeat_ms / self.scale("heartbeat_period"))
-        self.params[self.index["odom_period"]] = round(odom_ms / self.scale("odom_period"))
+        for name, ms in (("heartbeat_period", heartbeat_ms), ("odom_period", odom_ms)):
+            self.params[self.index[name]] = round(ms / self.scale(name))  # the DBC's unit: ms
         self.truth = truth
         self.truth_offset = truth_offset
         self.r = wheel_radius

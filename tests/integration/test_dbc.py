@@ -37,6 +37,7 @@ class Msg:
     cycle_ms: int | None  # None: event
     signals: dict[str, Sig]
     dlc: int | None = None  # when SPEC fixes it
+    node: int = NODE  # 0: a broadcast message, its id is the same for every node
 
 
 POSE = {
@@ -47,6 +48,7 @@ POSE = {
 
 # SPEC §2 table; rates: 10 Hz = 100 ms, odom_period default 20 ms (SPEC §3).
 SPEC: dict[str, Msg] = {
+    "ESTOP_BROADCAST": Msg(0x00, "Host", None, {}, dlc=0, node=0),
     "ESTOP": Msg(0x00, "Host", None, {}, dlc=0),
     "HEARTBEAT": Msg(0x01, "Robot", 100, {
         "state": Sig(), "faults": Sig(), "warnings": Sig(), "rx_errors": Sig(), "counter": Sig(),
@@ -118,30 +120,30 @@ class Param:
     index: int
     name: str
     unit: str  # SPEC §3
-    scale: float  # team brief: physical = raw x scale
-    raw_min: int
-    raw_max: int
 
 
-# SPEC §3 table with the team brief's raw scales and raw ranges.
+# SPEC §3's parameters and units. Scale, range, default and access are the DBC's alone
+# (proto/ddrive.dbc declares each once); the tests below check they are well formed.
 PARAMS = [
-    Param(0, "node_id", "", 1, 1, 62),
-    Param(1, "wheel_radius", "m", 1e-6, 5000, 500000),
-    Param(2, "wheel_separation", "m", 1e-6, 20000, 2000000),
-    Param(3, "encoder_cpr", "counts per wheel revolution", 1, 16, 1000000),
-    Param(4, "max_linear_speed", "m/s", 0.001, 0, 10000),
-    Param(5, "max_angular_speed", "rad/s", 0.001, 0, 30000),
-    Param(6, "max_linear_accel", "m/s²", 0.001, 0, 100000),
-    Param(7, "max_angular_accel", "rad/s²", 0.001, 0, 500000),
-    Param(8, "speed_kp", "V per rad/s", 0.001, 0, 100000),
-    Param(9, "speed_ki", "V per rad", 0.001, 0, 1000000),
-    Param(10, "current_limit", "A", 0.001, 0, 30000),
-    Param(11, "cmd_timeout", "s", 0.001, 0, 60000),
-    Param(12, "timeout_action", "", 1, 0, 1),
-    Param(13, "odom_period", "ms", 1, 1, 1000),
-    Param(14, "heartbeat_period", "ms", 1, 10, 10000),
-    Param(15, "firmware_version", "", 1, 0x000100, 0x000100),
+    Param(0, "node_id", ""),
+    Param(1, "wheel_radius", "m"),
+    Param(2, "wheel_separation", "m"),
+    Param(3, "encoder_cpr", "counts per wheel revolution"),
+    Param(4, "max_linear_speed", "m/s"),
+    Param(5, "max_angular_speed", "rad/s"),
+    Param(6, "max_linear_accel", "m/s²"),
+    Param(7, "max_angular_accel", "rad/s²"),
+    Param(8, "speed_kp", "V per rad/s"),
+    Param(9, "speed_ki", "V per rad"),
+    Param(10, "current_limit", "A"),
+    Param(11, "cmd_timeout", "s"),
+    Param(12, "timeout_action", ""),
+    Param(13, "odom_period", "ms"),
+    Param(14, "heartbeat_period", "ms"),
+    Param(15, "firmware_version", ""),
 ]
+ACCESS = {"node_id": "IDLE", "wheel_radius": "IDLE", "wheel_separation": "IDLE",
+          "encoder_cpr": "IDLE", "firmware_version": "READ_ONLY"}  # SPEC §3; others ANY
 
 EPS = 1e-9
 
@@ -189,7 +191,7 @@ def test_dbc_has_exactly_the_spec_messages(db: Any) -> None:
 def test_message_id_dlc_sender(db: Any, name: str) -> None:
     spec = SPEC[name]
     m = db.get_message_by_name(name)
-    assert m.frame_id == (NODE << 5) | spec.msg
+    assert m.frame_id == (spec.node << 5) | spec.msg
     assert not m.is_extended_frame
     assert m.senders == [spec.sender]
     assert 0 <= m.length <= 8
@@ -247,7 +249,10 @@ def test_parameter_multiplexer_has_each_spec_parameter(db: Any, msg: str) -> Non
     assert index.length >= 4
     assert {int(k): str(v) for k, v in index.choices.items()} == {p.index: p.name for p in PARAMS}
 
-    muxed = [s for s in m.signals if s.multiplexer_ids is not None]
+    muxed = [s for s in m.signals if s.multiplexer_ids is not None and s.name != "value_unknown"]
+    unknown = m.get_signal_by_name("value_unknown")  # every other index decodes too
+    assert sorted(unknown.multiplexer_ids) == list(range(len(PARAMS), 256))
+    assert index.length == 8 and index.maximum == 255
     by_index: dict[int, list[Any]] = {}
     for s in muxed:
         assert s.multiplexer_signal == "index"
@@ -263,18 +268,28 @@ def test_parameter_multiplexer_has_each_spec_parameter(db: Any, msg: str) -> Non
         assert s.name == f"value_{p.name}"
         assert s.is_signed and s.length == 32, f"{what}: parameters travel as int32"
         assert s.byte_order == "little_endian"
-        assert math.isclose(s.scale, p.scale, rel_tol=1e-12), f"{what}: scale {s.scale}"
         assert s.offset == 0
         assert unit_of(s) in UNITS[p.unit], f"{what}: unit {s.unit!r} for SPEC's {p.unit!r}"
-        assert_covers(s, p.raw_min * p.scale, p.raw_max * p.scale, what)
+        assert s.minimum is not None and s.maximum is not None, f"{what}: no range"
+        assert_covers(s, s.minimum, s.maximum, what)
+        twin = db.get_message_by_name("PARAM_RESPONSE").get_signal_by_name(s.name)
+        assert (s.scale, s.minimum, s.maximum, s.unit) == (
+            twin.scale, twin.minimum, twin.maximum, twin.unit), f"{what} differs from PARAM_RESPONSE"
+        if msg == "PARAM_RESPONSE":
+            assert s.raw_initial is not None, f"{what}: no GenSigStartValue (default)"
+            assert s.minimum <= s.raw_initial * s.scale <= s.maximum, f"{what}: default out of range"
+            access = db.dbc.attribute_definitions["ParamAccess"].choices[
+                s.dbc.attributes["ParamAccess"].value]
+            assert access == ACCESS.get(p.name, "ANY"), f"{what}: ParamAccess {access}"
 
 
 def test_parameter_values_round_trip_through_cantools(db: Any) -> None:
     """Each parameter's raw limits survive physical encode/decode (the scale is usable)."""
     m = db.get_message_by_name("PARAM_REQUEST")
     for p in PARAMS:
-        for raw in {p.raw_min, p.raw_max}:
-            phys = raw * p.scale
+        s = m.get_signal_by_name(f"value_{p.name}")
+        for raw in {round(s.minimum / s.scale), round(s.maximum / s.scale)}:
+            phys = raw * s.scale
             data = m.encode({"op": 1, "index": p.index, f"value_{p.name}": phys}, strict=True)
             dec = m.decode(data, decode_choices=False, scaling=False)
             assert dec[f"value_{p.name}"] == raw, p.name

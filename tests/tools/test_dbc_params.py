@@ -30,8 +30,8 @@ SIM = ROOT / "build" / "rel" / "ddrive-sim"
 sys.path.insert(0, str(ROOT / "host" / "tests"))
 sys.path.insert(0, str(ROOT / "host" / "src"))
 
-from ddrive.dbc import Protocol  # noqa: E402
-from fakebot import FakeRobot, load_params  # noqa: E402
+from ddrive.dbc import Protocol
+from fakebot import FakeRobot, load_params
 
 DB = cantools.database.load_file(str(DBC), strict=True)
 REQ, RESP = DB.get_message_by_name("PARAM_REQUEST"), DB.get_message_by_name("PARAM_RESPONSE")
@@ -91,7 +91,7 @@ def changed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, int]:
 
 
 def test_changed_default_reaches_the_generated_firmware_table(changed):
-    dbc, build, new = changed
+    _dbc, build, new = changed
     header = (build / "gen" / "ddrive_params.h").read_text()
     assert f"#define PARAM_{NAME.upper()}_DEFAULT_RAW {new}\n" in header
     table = (build / "gen" / "ddrive_params.c").read_text()

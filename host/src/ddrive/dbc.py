@@ -172,11 +172,10 @@ class Protocol:
     def __init__(self, db: Database, path: Path | None = None) -> None:
         self.db = db
         self.path = path
+        broadcast = [m for m in db.messages if m.frame_id >> NODE_SHIFT == BROADCAST_NODE]
+        self._broadcast: dict[int, Message] = {m.frame_id: m for m in broadcast}
         self._by_msg: dict[int, Message] = {
-            m.frame_id & MSG_MASK: m for m in db.messages if m.frame_id >> NODE_SHIFT != BROADCAST_NODE
-        }
-        self._broadcast: dict[int, Message] = {
-            m.frame_id: m for m in db.messages if m.frame_id >> NODE_SHIFT == BROADCAST_NODE
+            m.frame_id & MSG_MASK: m for m in db.messages if m not in broadcast
         }
         self._params = self._read_params()
 
@@ -322,7 +321,9 @@ class Protocol:
             return "ANY"
         choices = attr.definition.choices or []
         value = attr.value
-        return str(choices[value]) if isinstance(value, int) and value < len(choices) else str(value)
+        if isinstance(value, int) and 0 <= value < len(choices):
+            return str(choices[value])
+        return str(value)
 
     def _read_params(self) -> dict[str, ParamInfo]:
         if self.PARAM_MESSAGE not in {m.name for m in self.db.messages}:
