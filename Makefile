@@ -12,6 +12,7 @@ BUILD     ?= build
 VENV      ?= .venv
 PY        := $(VENV)/bin/python
 GEN       := $(BUILD)/gen
+DBC       ?= proto/ddrive.dbc
 
 WARN      := -std=c99 -Wall -Wextra -Wconversion -Wshadow -Wdouble-promotion \
              -Wstrict-prototypes -Werror
@@ -29,7 +30,7 @@ Q := @
 endif
 
 # ---------------------------------------------------------------- sources
-FW_SRC    := $(sort $(wildcard firmware/src/*.c)) $(GEN)/ddrive_can.c
+FW_SRC    := $(sort $(wildcard firmware/src/*.c)) $(GEN)/ddrive_can.c $(GEN)/ddrive_params.c
 SIM_SRC   := $(filter-out sim/main.c,$(sort $(wildcard sim/*.c))) $(GEN)/default_robot.c
 FAKE_SRC  := $(sort $(wildcard tests/unit/fake_*.c))
 TEST_SRC  := $(sort $(wildcard tests/unit/test_*.c))
@@ -59,7 +60,7 @@ unit-test: $(TEST_BIN)
 host-test:
 	$(Q)if [ -d host/tests ]; then cd host && ../$(PY) -m pytest -q tests; fi
 
-tools-test:
+tools-test: all
 	$(Q)$(PY) -m pytest -q -p no:cacheprovider tests/tools
 
 integration-test: all
@@ -91,10 +92,12 @@ clean:
 	rm -rf $(BUILD) out
 
 # ---------------------------------------------------------------- generated codec (from the DBC)
-$(GEN)/ddrive_can.c $(GEN)/ddrive_can.h &: proto/ddrive.dbc tools/gen_codec.py
+# the frame codec and the parameter table; proto/gen_codec.py says how to add a parameter
+$(GEN)/ddrive_can.c $(GEN)/ddrive_can.h $(GEN)/ddrive_params.c $(GEN)/ddrive_params.h &: \
+        $(DBC) proto/gen_codec.py host/pyproject.toml
 	@mkdir -p $(GEN)
-	@echo "  GEN     $(GEN)/ddrive_can.{c,h}"
-	$(Q)$(PY) tools/gen_codec.py $< $(GEN)
+	@echo "  GEN     $(GEN)/ddrive_can.{c,h} $(GEN)/ddrive_params.{c,h}"
+	$(Q)$(PY) proto/gen_codec.py $< $(GEN)
 
 # the default robot's constants: robots/default.ini, embedded as a C string (sim/robot.c)
 $(GEN)/default_robot.c: robots/default.ini
@@ -106,10 +109,10 @@ $(GEN)/default_robot.c: robots/default.ini
 	      echo ';'; } > $@.tmp && mv $@.tmp $@
 
 # golden vectors for tests/unit/test_codec.c, computed by cantools (never committed)
-$(GEN)/golden.h: proto/ddrive.dbc tools/gen_golden.py
+$(GEN)/golden.h: $(DBC) proto/gen_golden.py
 	@mkdir -p $(GEN)
 	@echo "  GEN     $@"
-	$(Q)$(PY) tools/gen_golden.py $< $@
+	$(Q)$(PY) proto/gen_golden.py $< $@
 $(BUILD)/test/tests/unit/test_codec.o: $(GEN)/golden.h
 
 # every object may include the generated header
@@ -160,9 +163,10 @@ $(BUILD)/rel/canecho: $(BUILD)/rel/tools/canecho.o
 # ---------------------------------------------------------------- firmware for Cortex-M
 ARM_DIR   := firmware/board/cortex-m
 ARM_SRC   := $(FW_SRC) $(sort $(wildcard $(ARM_DIR)/*.c))
-ARM_FLAGS := $(WARN) -Os -mthumb -mfloat-abi=soft -ffreestanding -fno-common \
+# -flto: the modules' small accessors inline across files (about 1.6 KiB less on the M0+)
+ARM_FLAGS := $(WARN) -Os -flto -mthumb -mfloat-abi=soft -ffreestanding -fno-common \
              -ffunction-sections -fdata-sections -Ifirmware/include -I$(GEN) -MMD -MP
-ARM_LD     = -nostartfiles -Wl,--gc-sections -T$(ARM_DIR)/link.ld -Wl,-Map=$(BUILD)/$(1)/ddrive-fw.map
+ARM_LD     = -Os -flto -nostartfiles -Wl,--gc-sections -T$(ARM_DIR)/link.ld -Wl,-Map=$(BUILD)/$(1)/ddrive-fw.map
 
 $(BUILD)/arm-m4/%.o: %.c
 	@mkdir -p $(@D)
@@ -182,7 +186,7 @@ $(BUILD)/arm-m0p/ddrive-fw.elf: $(call obj,arm-m0p,$(ARM_SRC)) $(ARM_DIR)/link.l
 firmware-arm: bootstrap
 	$(Q)if [ -f $(ARM_DIR)/link.ld ]; then \
 	    $(MAKE) --no-print-directory $(BUILD)/arm-m4/ddrive-fw.elf $(BUILD)/arm-m0p/ddrive-fw.elf && \
-	    tools/check-firmware --budget $(BUILD)/arm-m4/ddrive-fw.elf $(BUILD)/arm-m0p/ddrive-fw.elf; \
+	    tools/check-firmware --budget $(BUILD)/arm-m4/ddrive-fw.elf --budget $(BUILD)/arm-m0p/ddrive-fw.elf; \
 	else echo "firmware-arm: the Cortex-M board files arrive with issue 4"; fi
 
 -include $(shell find $(BUILD) -name '*.d' 2>/dev/null)
