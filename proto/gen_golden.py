@@ -88,7 +88,7 @@ VALUES: dict[str, list[dict[str, Any]]] = {
         {"op": "WRITE", "index": "speed_ki", "value_speed_ki": "raw:2147483647"},
         {"op": "WRITE", "index": "wheel_radius", "value_wheel_radius": "raw:-5"},
         # indices without a parameter (value_unknown, SG_MUL_VAL_): value 0
-        {"op": "READ", "index": 16, "value_unknown": "raw:0"},
+        {"op": "READ", "index": 27, "value_unknown": "raw:0"},
         {"op": "WRITE", "index": 255, "value_unknown": "raw:0"},
     ],
     "PARAM_RESPONSE": [
@@ -101,7 +101,7 @@ VALUES: dict[str, list[dict[str, Any]]] = {
         {"op": "READ", "index": "heartbeat_period", "status": "UNKNOWN_INDEX", "value_heartbeat_period": 10000},
         {"op": "READ", "index": "speed_kp", "status": "OK", "value_speed_kp": "raw:-2147483648"},
         {"op": "READ", "index": "max_angular_accel", "status": "OK", "value_max_angular_accel": "raw:2147483647"},
-        {"op": "READ", "index": 16, "status": "UNKNOWN_INDEX", "value_unknown": "raw:0"},
+        {"op": "READ", "index": 27, "status": "UNKNOWN_INDEX", "value_unknown": "raw:0"},
         {"op": "WRITE", "index": 200, "status": "UNKNOWN_INDEX", "value_unknown": "raw:0"},
     ],
     "ODOM_POSE": [
@@ -203,6 +203,15 @@ def main(argv: list[str]) -> int:
     out = Path(argv[2]) if len(argv) > 2 else Path("build/gen/golden.h")
     db = cantools.database.load_file(str(dbc), strict=True)
     assert isinstance(db, cantools.database.can.Database)
+
+    # every parameter the list above does not name: a WRITE of its maximum, so the
+    # vectors cover every index the DBC declares (test_codec checks that they do)
+    req = db.get_message_by_name("PARAM_REQUEST")
+    named = {v["index"] for v in VALUES["PARAM_REQUEST"]}
+    for sig in req.signals:
+        name = sig.name.removeprefix("value_")
+        if sig.name.startswith("value_") and name != "unknown" and name not in named:
+            VALUES["PARAM_REQUEST"].append({"op": "WRITE", "index": name, sig.name: sig.maximum})
 
     names = {m.name for m in db.messages}
     if names != set(VALUES):

@@ -182,7 +182,7 @@ def test_param_get_set_list(
     ]
     assert run(channel, "param", "list") == 0
     lines = capsys.readouterr().out.splitlines()
-    assert len(lines) == 16
+    assert len(lines) == len(fake.params)
     assert lines[1].split() == ["1", "wheel_radius", "0.051", "m"]
     assert lines[15].split()[:3] == ["15", "firmware_version", "0.1.0"]
 

@@ -107,7 +107,11 @@ UNITS = {
     "rad/s": {"rad/s"},
     "m/s²": {"m/s^2", "m/s2", "m/s²"},
     "rad/s²": {"rad/s^2", "rad/s2", "rad/s²"},
-    "V per rad/s": {"V/(rad/s)", "V*s/rad", "Vs/rad"},
+    "V per rad/s": {"V/(rad/s)", "V*s/rad", "Vs/rad", "V.s/rad"},
+    "ohm": {"Ohm"},
+    "V": {"V"},
+    "Hz": {"Hz"},
+    "rad": {"rad"},
     "V per rad": {"V/rad"},
     "A": {"A"},
     "s": {"s"},
@@ -141,9 +145,22 @@ PARAMS = [
     Param(13, "odom_period", "ms"),
     Param(14, "heartbeat_period", "ms"),
     Param(15, "firmware_version", ""),
+    # version 2 (docs/protocol.md): any robot, goto, end-to-end protection, UMBmark
+    Param(16, "gear_ratio", ""),
+    Param(17, "motor_resistance", "ohm"),
+    Param(18, "motor_back_emf", "V per rad/s"),
+    Param(19, "undervoltage_trip", "V"),
+    Param(20, "control_bandwidth", "Hz"),
+    Param(21, "goal_pos_tol", "m"),
+    Param(22, "goal_heading_tol", "rad"),
+    Param(23, "goal_blend", "m"),
+    Param(24, "e2e_mode", ""),
+    Param(25, "e2e_max_delta", ""),
+    Param(26, "wheel_diameter_ratio", ""),
 ]
 ACCESS = {"node_id": "IDLE", "wheel_radius": "IDLE", "wheel_separation": "IDLE",
-          "encoder_cpr": "IDLE", "firmware_version": "READ_ONLY"}  # SPEC §3; others ANY
+          "encoder_cpr": "IDLE", "firmware_version": "READ_ONLY", "gear_ratio": "IDLE",
+          "motor_resistance": "IDLE", "motor_back_emf": "IDLE", "wheel_diameter_ratio": "IDLE"}  # SPEC §3; others ANY
 
 EPS = 1e-9
 

@@ -115,7 +115,9 @@ def test_every_parameter_reads_writes_rejects_saves_and_survives_restart(sim, bu
     pr = sim(nvm=nvm)
     index = DB.get_message_by_name("PARAM_REQUEST").get_signal_by_name("index").choices
     names = [str(v) for _, v in sorted(index.items())]
-    assert len(names) == 16
+    declared = [s for s in DB.get_message_by_name("PARAM_RESPONSE").signals
+                if s.name.startswith("value_") and s.name != "value_unknown"]
+    assert len(names) == len(declared)  # every declared parameter has an index name
     new = {}
     for name in names:
         sig = DB.get_message_by_name("PARAM_REQUEST").get_signal_by_name(f"value_{name}")
@@ -129,8 +131,10 @@ def test_every_parameter_reads_writes_rejects_saves_and_survives_restart(sim, bu
         assert rej["status"] == "OUT_OF_RANGE", name
         assert rej["value"] == pytest.approx(r["value"]), name
         lo, hi = sig.minimum, sig.maximum
-        target = lo + (hi - lo) * 0.25 if name not in ("node_id", "timeout_action") else \
-            (2 if name == "node_id" else 1)
+        # a quarter into the range; discrete ones and the undervoltage trip (kept below
+        # the 12 V battery, or the robot faults and refuses the IDLE-only writes) by hand
+        special = {"node_id": 2, "timeout_action": 1, "e2e_mode": 0, "undervoltage_trip": 6.0}
+        target = special.get(name, lo + (hi - lo) * 0.25)
         target = round(target / sig.scale) * sig.scale
         w = param(bus, "WRITE", name, target)
         assert w["status"] == "OK", name

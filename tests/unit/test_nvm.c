@@ -55,23 +55,23 @@ static uint32_t rd32(const uint8_t *b)
 static void put_slot(uint32_t addr, uint32_t magic, uint32_t version, uint32_t count,
                      uint32_t seq, const int32_t *raw)
 {
-    uint8_t img[12 + 4 * 16 + 4];
+    uint8_t img[12 + 4 * PARAM_COUNT + 4];
     le32(&img[0], magic);
     img[4] = (uint8_t)version;
     img[5] = (uint8_t)(version >> 8);
     img[6] = (uint8_t)count;
     img[7] = (uint8_t)(count >> 8);
     le32(&img[8], seq);
-    for (int i = 0; i < 16; i++) {
+    for (int i = 0; i < PARAM_COUNT; i++) {
         le32(&img[12 + 4 * i], (uint32_t)raw[i]);
     }
-    le32(&img[76], ref_crc32(img, 76));
+    le32(&img[12 + 4 * PARAM_COUNT], ref_crc32(img, 12 + 4 * PARAM_COUNT));
     memcpy(&hal.nvm[addr], img, sizeof img);
 }
 
 static void put_good_slot(uint32_t addr, uint32_t seq, const params_t *p)
 {
-    put_slot(addr, 0x564E4444u, 1, 16, seq, p->raw);
+    put_slot(addr, 0x564E4444u, 1, PARAM_COUNT, seq, p->raw);
 }
 
 /* A non-default set, every value in range, distinct per tag. */
@@ -164,16 +164,16 @@ static void test_nvm_save_format_matches_header(void **state)
     params_t a;
     make_set(&a, 2);
     assert_int_equal(nvm_save(&hal, &a), NVM_OK);
-    assert_int_equal(NVM_SLOT_SIZE, 80);
+    assert_int_equal(NVM_SLOT_SIZE, 12 + 4 * PARAM_COUNT + 4);
     const uint8_t *s = &hal.nvm[NVM_SLOT_A_ADDR];
     assert_memory_equal(s, "DDNV", 4);
     assert_int_equal(s[4] | s[5] << 8, 1);
-    assert_int_equal(s[6] | s[7] << 8, 16);
+    assert_int_equal(s[6] | s[7] << 8, PARAM_COUNT);
     assert_int_equal(rd32(&s[8]), 1);
     for (int i = 0; i < 16; i++) {
         assert_int_equal((int32_t)rd32(&s[12 + 4 * i]), a.raw[i]);
     }
-    assert_int_equal(rd32(&s[76]), ref_crc32(s, 76));
+    assert_int_equal(rd32(&s[12 + 4 * PARAM_COUNT]), ref_crc32(s, 12 + 4 * PARAM_COUNT));
     /* slot B untouched */
     for (uint32_t i = 0; i < NVM_SLOT_SIZE; i++) {
         assert_int_equal(hal.nvm[NVM_SLOT_B_ADDR + i], FAKE_HAL_NVM_ERASED);
@@ -287,13 +287,13 @@ static void test_nvm_load_wrong_header_good_crc_invalid(void **state)
     (void)state;
     params_t a;
     make_set(&a, 1);
-    put_slot(NVM_SLOT_A_ADDR, 0x564E4445u, 1, 16, 1, a.raw); /* magic */
+    put_slot(NVM_SLOT_A_ADDR, 0x564E4445u, 1, PARAM_COUNT, 1, a.raw); /* magic */
     assert_loads_defaults();
-    put_slot(NVM_SLOT_A_ADDR, 0x564E4444u, 2, 16, 1, a.raw); /* format version */
+    put_slot(NVM_SLOT_A_ADDR, 0x564E4444u, 2, PARAM_COUNT, 1, a.raw); /* format version */
     assert_loads_defaults();
-    put_slot(NVM_SLOT_A_ADDR, 0x564E4444u, 1, 15, 1, a.raw); /* count */
+    put_slot(NVM_SLOT_A_ADDR, 0x564E4444u, 1, PARAM_COUNT - 1, 1, a.raw); /* count */
     assert_loads_defaults();
-    put_slot(NVM_SLOT_A_ADDR, 0x564E4444u, 1, 16, 1, a.raw);
+    put_slot(NVM_SLOT_A_ADDR, 0x564E4444u, 1, PARAM_COUNT, 1, a.raw);
     assert_loads(&a);
 }
 

@@ -11,6 +11,7 @@
 #include <cmocka.h>
 
 #include "proto.h"
+#include "params.h"
 
 #define NODE 1u
 
@@ -231,7 +232,7 @@ static void test_proto_decode_frame_param_request_op_range(void **state)
 static void test_proto_decode_frame_param_request_unknown_index_passed_through(void **state)
 {
     (void)state;
-    const uint8_t indices[] = {16u, 99u, 255u};
+    const uint8_t indices[] = {(uint8_t)PARAM_COUNT, 99u, 255u};
     for (size_t i = 0; i < sizeof indices; i++) {
         proto_cmd_t c;
         hal_can_frame_t f = mk(NODE, MSG_PARAM_REQUEST, 8u);
@@ -412,10 +413,10 @@ static void test_proto_encode_odom_twist_saturates_and_pads(void **state)
 static void test_proto_encode_param_response_unknown_index_value_zero(void **state)
 {
     (void)state;
-    const proto_param_response_t r = {.op = 0, .index = 16, .status = 1, .value = 0x12345678};
+    const proto_param_response_t r = {.op = 0, .index = PARAM_COUNT, .status = 1, .value = 0x12345678};
     hal_can_frame_t f;
     proto_encode_param_response(NODE, &r, &f);
-    const uint8_t want[8] = {0x00, 0x10, 0x01, 0x00, 0x00, 0x00, 0x00, 0x00};
+    const uint8_t want[8] = {0x00, (uint8_t)PARAM_COUNT, 0x01, 0x00, 0x00, 0x00, 0x00, 0x00};
     assert_memory_equal(f.data, want, 8);
 }
 
