@@ -339,3 +339,70 @@ def test_square_stops_when_odometry_stops(
     assert "no ODOM_POSE from node 1 for 1 s" in capsys.readouterr().err
     frames = fake.wait_frames(CMD_VELOCITY, lambda f: bool(f) and not any(f[-1].data))
     assert not any(frames[-1].data)  # it stopped the robot on the way out
+
+
+GARBAGE = bytes(range(256)) * 3 + b"\n(1.0) vcan0 zz#\n,,,\n"
+
+
+@pytest.mark.parametrize("suffix", [".blf", ".log", ".asc", ".csv"])
+@pytest.mark.parametrize("content", [b"", GARBAGE], ids=["empty", "garbage"])
+def test_plot_of_an_empty_or_garbage_file_is_one_error_line_naming_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], suffix: str, content: bytes
+) -> None:
+    log = tmp_path / f"bad{suffix}"
+    log.write_bytes(content)
+    assert main(["plot", str(log), "-o", str(tmp_path / "x.png")]) == 1
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and str(log) in lines[0], err
+    assert not (tmp_path / "x.png").exists()
+
+
+class _ClosedPipe:
+    """A stdout whose reader has gone: every write and flush raises EPIPE."""
+
+    def write(self, _text: str) -> int:
+        raise BrokenPipeError(32, "Broken pipe")
+
+    def flush(self) -> None:
+        raise BrokenPipeError(32, "Broken pipe")
+
+
+def test_status_into_a_closed_pipe_exits_quietly(
+    fake: FakeRobot,
+    channel: str,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr("sys.stdout", _ClosedPipe())
+    assert run(channel, "status") == 141  # 128 + SIGPIPE, as a shell reports `yes | head`
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("unbuffered", ["", "1"], ids=["buffered", "unbuffered"])
+def test_output_into_a_closed_pipe_is_silent(tmp_path: Path, unbuffered: str) -> None:
+    """A real pipe whose read end is closed before ddrive writes (``ddrive ... | head -0``)."""
+    import os
+    import subprocess
+    import sys
+
+    from ddrive.dbc import Protocol
+
+    protocol = Protocol.load()
+    data = protocol.message("ODOM_POSE").encode({"x": 0.1, "y": 0.2, "theta": 0.3})
+    frame_id = protocol.frame_id("ODOM_POSE", 1)
+    log = tmp_path / "one.log"
+    log.write_text(f"(1.000000) vcan0 {frame_id:03X}#{data.hex().upper()}\n")
+    env = dict(os.environ, PYTHONUNBUFFERED=unbuffered)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ddrive", "plot", str(log), "-o", str(tmp_path / "x.png")],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=env,
+    )
+    assert proc.stdout is not None
+    proc.stdout.close()  # no reader left: the first write gets EPIPE
+    _, err = proc.communicate(timeout=300)
+    assert err == b""
+    assert proc.returncode == 141
+    assert (tmp_path / "x.png").stat().st_size > 0  # the work was done; only the words were lost

@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
+import signal
 import sys
 import traceback
 from collections.abc import Sequence
@@ -126,16 +128,45 @@ def _reportable(exc: BaseException) -> bool:
     return can is not None and isinstance(exc, can.CanError)
 
 
+#: Exit status after the reader of stdout went away (``ddrive status | head -1``): what a
+#: shell reports for a C tool killed by SIGPIPE.
+EXIT_BROKEN_PIPE = 128 + signal.SIGPIPE
+
+
+def _stdout_gone() -> int:
+    """The reader of stdout has gone: exit quietly, as Unix tools do.
+
+    Whatever is still buffered for stdout is dropped (stdout now points at /dev/null), so
+    that the interpreter's own flush at exit does not complain about the pipe again.
+    """
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # stdout is not a file (tests, embedding)
+        pass
+    return EXIT_BROKEN_PIPE
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI with ``argv`` (default ``sys.argv[1:]``); return the exit status.
 
     0 on success, 1 with one ``error: ...`` line for a ddrive, CAN or OS error (and a
-    traceback before it with ``--debug``), 2 for bad arguments, 130 on Ctrl-C.
+    traceback before it with ``--debug``), 2 for bad arguments, 130 on Ctrl-C, and 141
+    (128 + SIGPIPE) without a word when the reader of stdout goes away.
     """
+    try:
+        return _main(argv)
+    except BrokenPipeError:
+        return _stdout_gone()
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: --help, --version (0) or a usage error (2)
+        sys.stdout.flush()  # a closed pipe shows here, while BrokenPipeError can be caught
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
 
     if args.debug:
@@ -144,7 +175,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         # python-can logs what it then raises; the one-line `error:` below says it
         logging.getLogger("can").setLevel(logging.CRITICAL)
     try:
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, while BrokenPipeError can be caught
+        return status
+    except BrokenPipeError:
+        raise  # not an error of the world: main() exits quietly
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

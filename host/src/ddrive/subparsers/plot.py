@@ -48,6 +48,8 @@ class Recording:
 
         if not path.is_file():
             raise DdriveError(f"no recording {path}: record one with `ddrive record {path}`")
+        if path.stat().st_size == 0:
+            raise DdriveError(f"{path} is empty: record one with `ddrive record {path}`")
         protocol = Protocol.load()
         self.path = path
         self.node = node
@@ -78,8 +80,15 @@ class Recording:
                         ts, vs = self.series[frame.name][name]
                         ts.append(frame.timestamp - t0)
                         vs.append(float(frame.signals[name]))
-        except (ValueError, EOFError, IndexError) as exc:
-            raise DdriveError(f"cannot read {path}: {exc}") from exc
+        except DdriveError:
+            raise
+        except Exception as exc:
+            # python-can's readers fail on a damaged file with whatever their parser hits
+            # (struct.error in BLF, ValueError or IndexError in text formats, zlib.error...)
+            raise DdriveError(
+                f"cannot read {path} as a {path.suffix.lower()} recording "
+                f"({type(exc).__name__}: {exc})"
+            ) from exc
         if self.frames == 0:
             others = ", ".join(str(n) for n in sorted(self.nodes))
             hint = (
