@@ -406,3 +406,49 @@ def test_output_into_a_closed_pipe_is_silent(tmp_path: Path, unbuffered: str) ->
     assert err == b""
     assert proc.returncode == 141
     assert (tmp_path / "x.png").stat().st_size > 0  # the work was done; only the words were lost
+
+
+def test_status_waits_for_a_late_sim_truth(
+    fake: FakeRobot, channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """SIM_TRUTH comes after the period's odometry frames (40 ms after ODOM_POSE here):
+    status must not print before it has had the chance."""
+    import threading
+
+    from fakebot import ODOM_POSE, SIM_TRUTH, pose_bytes
+
+    fake.params[13] = 100  # odom_period: 100 ms
+    stop = threading.Event()
+
+    def late_truth() -> None:
+        with can.Bus(interface="virtual", channel=channel) as bus:
+            while not stop.is_set():
+                msg = bus.recv(0.05)
+                if msg is not None and msg.arbitration_id == (1 << 5) | ODOM_POSE:
+                    stop.wait(0.04)
+                    frame = (1 << 5) | SIM_TRUTH
+                    bus.send(
+                        can.Message(
+                            arbitration_id=frame,
+                            data=pose_bytes(1.5, -2.5, 0.25),
+                            is_extended_id=False,
+                        )
+                    )
+
+    sender = threading.Thread(target=late_truth, name="late SIM_TRUTH")
+    sender.start()
+    try:
+        for _ in range(3):
+            assert run(channel, "status") == 0
+            assert "truth     x 1.5000 m  y -2.5000 m" in capsys.readouterr().out
+    finally:
+        stop.set()
+        sender.join(5)
+
+
+def test_status_without_sim_truth_has_no_truth_line(
+    fake: FakeRobot, channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert run(channel, "status") == 0
+    out = capsys.readouterr().out
+    assert "pose      x" in out and "\n  truth " not in out

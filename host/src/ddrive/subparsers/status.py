@@ -18,7 +18,7 @@ def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser
         "--timeout",
         type=positive_float,
         default=1.0,
-        help="seconds to wait for a heartbeat (default: %(default)s)",
+        help="seconds to wait for a heartbeat, and then for telemetry (default: %(default)s)",
     )
     parser.set_defaults(func=_do_status)
 
@@ -30,11 +30,22 @@ def _do_status(args: argparse.Namespace) -> int:
     with connect(args) as robot:
         hb = robot.wait_heartbeat(args.timeout)
 
-        def complete(r: Robot) -> bool:
-            return None not in (r.pose, r.twist, r.wheels, r.power)
+        # The simulator sends SIM_TRUTH in every odometry period, after that period's
+        # ODOM_POSE: once a second ODOM_POSE has come, a SIM_TRUTH has too if there is one.
+        poses = 0
 
-        with contextlib.suppress(NoResponse):  # the rest comes as often as the heartbeat
-            robot.wait_for(complete, 0.3, "telemetry")
+        def count(name: str, _value: object) -> None:
+            nonlocal poses
+            poses += name == "ODOM_POSE"
+
+        def complete(r: Robot) -> bool:
+            odometry = None not in (r.pose, r.twist, r.wheels, r.power)
+            return odometry and (r.truth is not None or poses >= 2)
+
+        robot.add_listener(count)
+        with contextlib.suppress(NoResponse):  # telemetry may be off (a long odom_period)
+            robot.wait_for(complete, args.timeout, "telemetry")
+        robot.remove_listener(count)
         twist, wheels, power, truth = robot.twist, robot.wheels, robot.power, robot.truth
         lines = [
             f"node {robot.node_id} on {args.interface} {args.channel}: {hb.state}",
