@@ -95,12 +95,71 @@ def test_debug_shows_the_traceback(channel: str, capsys: pytest.CaptureFixture[s
     assert "error: no heartbeat" in err
 
 
-def test_missing_socketcan_interface_says_make_vcan(capsys: pytest.CaptureFixture[str]) -> None:
+def test_missing_socketcan_interface_is_one_error_line(capsys: pytest.CaptureFixture[str]) -> None:
+    """Whatever this kernel has, a channel that is not there gives one line naming it."""
     assert main(["-c", "ddrvnone0", "status"]) == 1
     err = capsys.readouterr().err
-    assert err.startswith("error: no CAN interface ddrvnone0")
-    assert "make vcan" in err
+    assert err.count("\n") == 1 and err.startswith("error: ") and "ddrvnone0" in err
     assert "Traceback" not in err
+
+
+def _open_fails(monkeypatch: pytest.MonkeyPatch, number: int, present: list[str]) -> None:
+    """python-can's socketcan bus raising ``OSError(number)``; ``present`` CAN interfaces."""
+    import os
+
+    def bus(**_kwargs: object) -> can.BusABC:
+        raise OSError(number, os.strerror(number))
+
+    monkeypatch.setattr(can, "Bus", bus)
+    monkeypatch.setattr("ddrive.subparsers.can_interfaces", lambda: present)
+
+
+@pytest.mark.parametrize("present", [[], ["vcan0"]])
+def test_kernel_without_socketcan_points_to_vcan_run_not_make_vcan(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], present: list[str]
+) -> None:
+    import errno
+
+    _open_fails(monkeypatch, errno.EAFNOSUPPORT, present)
+    assert main(["-c", "vcan0", "status"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error: this kernel has no SocketCAN")
+    assert "tools/vcan-run" in err and "`make vcan` cannot" in err
+
+
+@pytest.mark.parametrize(
+    ("channel", "present", "expect"),
+    [
+        ("vcan0", [], "this machine has no CAN interface at all: bring it up with `make vcan`"),
+        ("vcan1", ["vcan0"], "the CAN interfaces here are vcan0: bring it up with `sudo ip link"),
+        ("nosuchcan", ["vcan0"], "the CAN interfaces here are vcan0: is -c nosuchcan a typo?"),
+        ("nosuchcan", [], "no CAN interface at all: is -c nosuchcan a typo?"),
+    ],
+)
+def test_missing_channel_tells_a_typo_from_a_missing_vcan(
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    channel: str,
+    present: list[str],
+    expect: str,
+) -> None:
+    import errno
+
+    _open_fails(monkeypatch, errno.ENODEV, present)
+    assert main(["-c", channel, "status"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"error: no CAN interface {channel} ")
+    assert expect in err
+    assert ("make vcan" in err) == (channel == "vcan0")
+
+
+def test_no_heartbeat_does_not_send_the_user_to_a_make_run_they_cannot_reach(
+    channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert run(channel, "status", "--timeout", "0.1") == 1
+    err = capsys.readouterr().err
+    assert "is the robot (ddrive-sim, `make run`) up" not in err
+    assert "same `tools/vcan-run` session" in err
 
 
 def test_unknown_interface_type(capsys: pytest.CaptureFixture[str]) -> None:

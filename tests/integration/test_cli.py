@@ -126,9 +126,15 @@ def test_killed_drive_leaves_robot_stopped_by_watchdog(sim, bus, spawn):
     drain(bus)
 
 
-def test_no_interface_gives_one_line_error():
-    r = subprocess.run([DDRIVE, "-c", "nosuchcan0", "status"], capture_output=True, text=True, check=False,
-                       timeout=30)
+@pytest.mark.parametrize(("channel", "says"), [
+    ("nosuchcan0", f"the CAN interfaces here are {CHANNEL}: is -c nosuchcan0 a typo?"),
+    ("vcan7", "bring it up with `sudo ip link add dev vcan7 type vcan"),
+])
+def test_no_interface_gives_one_line_error_telling_a_typo_from_a_missing_vcan(channel, says):
+    r = subprocess.run([DDRIVE, "-c", channel, "status"], capture_output=True, text=True, check=False,
+                       timeout=120)
     assert r.returncode != 0
     lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error:") and "nosuchcan0" in lines[0]
+    assert len(lines) == 1 and lines[0].startswith(f"error: no CAN interface {channel} "), r.stderr
+    assert says in lines[0]
+    assert "make vcan" not in lines[0]  # vcan0 is up here: `make vcan` would change nothing

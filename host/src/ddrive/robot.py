@@ -254,8 +254,9 @@ class Robot:
     def _no_heartbeat(self, timeout: float) -> str:
         return (
             f"no heartbeat from node {self.node_id} on {self.bus.channel_info} within "
-            f"{timeout:g} s: is the robot (ddrive-sim, `make run`) up on this bus, "
-            "with this node id?"
+            f"{timeout:g} s: is ddrive-sim running on this bus with this node id? (a "
+            "`make run` on a kernel without CAN has its own guest, out of this bus's reach: "
+            "start ddrive-sim in the same `tools/vcan-run` session)"
         )
 
     # ------------------------------------------------------------------ state requests

@@ -7,7 +7,9 @@ argparse; ``open_bus``/``connect`` load python-can when a command runs.
 from __future__ import annotations
 
 import argparse
+import errno
 import math
+import re
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import TYPE_CHECKING
@@ -66,7 +68,7 @@ def open_bus(args: argparse.Namespace) -> Iterator[can.BusABC]:
     except (OSError, can.CanError, ValueError) as exc:
         reason = getattr(exc, "strerror", None) or str(exc)
         if args.interface == "socketcan":
-            raise BusError(f"no CAN interface {args.channel} ({reason}): run `make vcan`") from exc
+            raise BusError(socketcan_hint(args.channel, exc)) from exc
         raise BusError(
             f"cannot open {args.interface} channel {args.channel} ({reason}): check -i/-c"
         ) from exc
@@ -74,6 +76,79 @@ def open_bus(args: argparse.Namespace) -> Iterator[can.BusABC]:
         yield bus
     finally:
         bus.shutdown()
+
+
+#: Where Linux lists network interfaces; a CAN one has type ARPHRD_CAN (280).
+SYSFS_NET = "/sys/class/net"
+ARPHRD_CAN = 280
+
+#: What runs the robot and ddrive together on a kernel without SocketCAN.
+IN_A_GUEST = "tools/vcan-run -- bash -c 'build/rel/ddrive-sim & ddrive status --timeout 5'"
+
+
+def can_interfaces() -> list[str]:
+    """The CAN interfaces (vcan0, can0, ...) this kernel has, sorted; [] if none or unknown."""
+    from pathlib import Path
+
+    found = []
+    try:
+        entries = list(Path(SYSFS_NET).iterdir())
+    except OSError:
+        return []
+    for entry in entries:
+        try:
+            if int((entry / "type").read_text().strip()) == ARPHRD_CAN:
+                found.append(entry.name)
+        except (OSError, ValueError):
+            continue
+    return sorted(found)
+
+
+def _errno_of(exc: BaseException) -> int | None:
+    """The errno of ``exc`` or of an OSError it was raised from (python-can wraps some)."""
+    seen: BaseException | None = exc
+    while seen is not None:
+        if isinstance(seen, OSError) and seen.errno is not None:
+            return seen.errno
+        number = getattr(seen, "error_code", None)
+        if isinstance(number, int):
+            return number
+        seen = seen.__cause__ or seen.__context__
+    return None
+
+
+def socketcan_hint(channel: str, exc: BaseException) -> str:
+    """One line saying why SocketCAN ``channel`` would not open, and what does work here.
+
+    No AF_CAN at all (EAFNOSUPPORT): this kernel has no SocketCAN, and `make vcan` cannot
+    help; only a tools/vcan-run guest can. No such interface (ENODEV): a missing vcan if
+    the name is one (`make vcan`), else most likely a typo (the CAN interfaces there are
+    named).
+    """
+    reason = getattr(exc, "strerror", None) or str(exc)
+    number = _errno_of(exc)
+    if number == errno.EAFNOSUPPORT:
+        return (
+            f"this kernel has no SocketCAN ({reason}), so there is no {channel} here and "
+            f"`make vcan` cannot make one: run the robot and ddrive together inside a guest "
+            f"with vcan0, e.g. `{IN_A_GUEST}`"
+        )
+    if number == errno.ENODEV:
+        present = can_interfaces()
+        here = (
+            f"the CAN interfaces here are {', '.join(present)}"
+            if present
+            else "this machine has no CAN interface at all"
+        )
+        if re.fullmatch(r"vcan\d+", channel):
+            make = (
+                "`make vcan`"
+                if channel == "vcan0"
+                else f"`sudo ip link add dev {channel} type vcan && sudo ip link set up {channel}`"
+            )
+            return f"no CAN interface {channel} ({reason}); {here}: bring it up with {make}"
+        return f"no CAN interface {channel} ({reason}); {here}: is -c {channel} a typo?"
+    return f"cannot open CAN interface {channel} ({reason}): check -c"
 
 
 @contextmanager
