@@ -37,17 +37,38 @@ def test_vcan0_is_up_and_cwd_env_and_streams_pass_through():
     assert "to-stderr" in r.stderr and "to-stderr" not in r.stdout
 
 
+def _running(pattern: str) -> str:
+    """`pgrep -a -f pattern`: the processes whose command line matches, one a line."""
+    return subprocess.run(["pgrep", "-a", "-f", pattern], capture_output=True, text=True,
+                          check=False).stdout
+
+
+def _gone(pattern: str, timeout: float = 60.0) -> str:
+    """Wait until no process matches pattern; return what still matched at the timeout."""
+    deadline = time.monotonic() + timeout
+    while (left := _running(pattern)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return left
+
+
 def test_timeout_kills_everything_and_returns_124():
+    """Only what this test started is checked: other guests may run on this host."""
     mark = f"ddrive-sleep-{uuid.uuid4().hex[:8]}"
+    sleep_s = 600
     t0 = time.monotonic()
-    r = run("--timeout", "3", "--", "bash", "-c", f"exec -a {mark} sleep 120")
-    assert r.returncode == 124
-    assert time.monotonic() - t0 < 30
-    time.sleep(0.5)
-    left = subprocess.run(["pgrep", "-f", mark], capture_output=True, text=True, check=False).stdout
+    runner = subprocess.Popen([RUN, "--mode", MODE, "--timeout", "3", "--", "bash", "-c",
+                               f"exec -a {mark} sleep {sleep_s}"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT / "tests")
+    # the guest of this runner: tools/vcan-run names it umid=ddrive-<its pid>
+    guest = f"umid=ddrive-{runner.pid}( |$)"
+    _, err = runner.communicate(timeout=sleep_s / 2)
+    assert runner.returncode == 124, err
+    assert time.monotonic() - t0 < sleep_s / 2, "the command ran on past --timeout"
+    left = _gone(mark)
     assert left == "", f"processes left behind: {left}"
     if HAVE_UML:
-        assert subprocess.run(["pgrep", "-f", "ddrive-uml"], capture_output=True, check=False).returncode != 0
+        left = _gone(guest)
+        assert left == "", f"this test's guest is still running: {left}"
 
 
 def test_bad_arguments_exit_2():
