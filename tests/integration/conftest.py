@@ -50,7 +50,7 @@ class Proc:
         )
         self.out: list[str] = []
 
-    def wait_line(self, text: str, timeout: float = 5.0) -> str:
+    def wait_line(self, text: str, timeout: float = 120.0) -> str:
         """Read stdout until a line containing text; fail the test on timeout or exit."""
         assert self.p.stdout is not None
         deadline = time.monotonic() + timeout
@@ -66,7 +66,7 @@ class Proc:
         err = self.p.stderr.read() if self.p.poll() is not None and self.p.stderr else ""
         pytest.fail(f"{self.name}: no line with {text!r} within {timeout}s; stderr: {err}")
 
-    def stop(self, sig: int = signal.SIGTERM, timeout: float = 5.0) -> int:
+    def stop(self, sig: int = signal.SIGTERM, timeout: float = 60.0) -> int:
         if self.p.poll() is None:
             self.p.send_signal(sig)
         try:
@@ -109,8 +109,10 @@ def no_leaks() -> Iterator[None]:
     """Fail a test that leaves a child process running or a bus open."""
     before = _children()
     yield
-    time.sleep(0.05)
-    leaked = _children() - before
+    # a child the test stopped may take a moment to be gone: wait for that, not a guess
+    deadline = time.monotonic() + 30.0
+    while (leaked := _children() - before) and time.monotonic() < deadline:
+        time.sleep(0.05)
     for pid in leaked:
         os.kill(pid, signal.SIGKILL)
     gc.collect()
@@ -132,6 +134,6 @@ def sim(spawn, bus, tmp_path):
         nvm = nvm or tmp_path / "nvm.bin"
         pr = spawn([BUILD / "ddrive-sim", "--channel", CHANNEL, "--truth", "--nvm", nvm, *extra],
                    "ddrive-sim")
-        wait_for(bus, "HEARTBEAT", timeout=5)
+        wait_for(bus, "HEARTBEAT", timeout=120)
         return pr
     return start

@@ -54,8 +54,12 @@ def drain(bus: can.BusABC) -> int:
     return n
 
 
+#: Seconds to wait for an event that is due at once: generous, for a loaded 2-core host.
+PATIENCE = 30.0
+
+
 def wait_for(bus: can.BusABC, name: str, pred: Callable[[dict[str, Any]], bool] | None = None,
-             timeout: float = 2.0, node: int = 1, fresh: bool = False) -> dict[str, Any]:
+             timeout: float = PATIENCE, node: int = 1, fresh: bool = False) -> dict[str, Any]:
     """The next frame `name` (whose signals satisfy pred) within timeout, else AssertionError.
     fresh: ignore what was received before the call."""
     if fresh:
@@ -64,7 +68,8 @@ def wait_for(bus: can.BusABC, name: str, pred: Callable[[dict[str, Any]], bool] 
     while True:
         left = deadline - time.monotonic()
         if left <= 0:
-            raise AssertionError(f"no {name} within {timeout} s")
+            raise AssertionError(f"no {name}{'' if pred is None else ' satisfying the condition'} "
+                                 f"of node {node} within {timeout} s")
         msg = bus.recv(timeout=left)
         if msg is None:
             continue
@@ -73,15 +78,28 @@ def wait_for(bus: can.BusABC, name: str, pred: Callable[[dict[str, Any]], bool] 
             return d[1] | {"_t": msg.timestamp}
 
 
-def param(bus: can.BusABC, op: str, name: str, value: float = 0, node: int = 1,
-          timeout: float = 2.0) -> dict[str, Any]:
-    """One PARAM_REQUEST and its PARAM_RESPONSE (decoded, choices as names)."""
-    ops = {"READ": 0, "WRITE": 1, "SAVE": 2, "LOAD_DEFAULTS": 3}
+PARAM_OPS = {"READ": 0, "WRITE": 1, "SAVE": 2, "LOAD_DEFAULTS": 3}
+
+
+def param_index(name: str) -> int:
     index = MSG["PARAM_REQUEST"].get_signal_by_name("index").choices
-    idx = next(k for k, v in index.items() if str(v) == name)
+    return next(k for k, v in index.items() if str(v) == name)
+
+
+def param_request(bus: can.BusABC, op: str, name: str, value: float = 0, node: int = 1) -> int:
+    """Send one PARAM_REQUEST; return the parameter's index."""
+    idx = param_index(name)
     # strict=False: the tests also send values the DBC's range forbids
-    send(bus, "PARAM_REQUEST", node, strict=False, op=ops[op], index=idx,
+    send(bus, "PARAM_REQUEST", node, strict=False, op=PARAM_OPS[op], index=idx,
          **{f"value_{name}": value})
+    return idx
+
+
+def param(bus: can.BusABC, op: str, name: str, value: float = 0, node: int = 1,
+          timeout: float = PATIENCE) -> dict[str, Any]:
+    """One PARAM_REQUEST and its PARAM_RESPONSE (decoded, choices as names)."""
+    ops = PARAM_OPS
+    idx = param_request(bus, op, name, value, node)
     r = wait_for(bus, "PARAM_RESPONSE", lambda s: s["index"] == idx and s["op"] == ops[op],
                  timeout, node)
     status = MSG["PARAM_RESPONSE"].get_signal_by_name("status").choices[r["status"]]

@@ -15,8 +15,12 @@ from simbus import drain, wait_for
 
 DDRIVE = str(ROOT / ".venv" / "bin" / "ddrive")
 
+#: A generous bound for one event on a loaded 2-core host: a `ddrive` call alone takes
+#: 1.8-7 s of wall time inside the guest, most of it Python start-up.
+SLOW = 120.0
 
-def ddrive(*args: str, timeout: float = 60, check: bool = True) -> subprocess.CompletedProcess:
+
+def ddrive(*args: str, timeout: float = SLOW, check: bool = True) -> subprocess.CompletedProcess:
     r = subprocess.run([DDRIVE, "-c", CHANNEL, *args], capture_output=True, text=True, check=False,
                        timeout=timeout, cwd=ROOT)
     if check and r.returncode != 0:
@@ -29,15 +33,15 @@ def test_state_commands_and_status(sim, bus):
     out = ddrive("status").stdout
     assert "IDLE" in out
     ddrive("enable")
-    wait_for(bus, "HEARTBEAT", lambda s: s["state"] == 2, fresh=True)
+    wait_for(bus, "HEARTBEAT", lambda s: s["state"] == 2, fresh=True, timeout=SLOW)
     ddrive("disable")
-    wait_for(bus, "HEARTBEAT", lambda s: s["state"] == 1, fresh=True)
+    wait_for(bus, "HEARTBEAT", lambda s: s["state"] == 1, fresh=True, timeout=SLOW)
     ddrive("estop")
-    wait_for(bus, "HEARTBEAT", lambda s: s["state"] == 4, fresh=True)
+    wait_for(bus, "HEARTBEAT", lambda s: s["state"] == 4, fresh=True, timeout=SLOW)
     r = ddrive("enable", check=False)           # not from ESTOP: says why, exits non-zero
     assert r.returncode != 0 and r.stderr.startswith("error:") and "Traceback" not in r.stderr
     ddrive("clear")
-    wait_for(bus, "HEARTBEAT", lambda s: s["state"] == 1, fresh=True)
+    wait_for(bus, "HEARTBEAT", lambda s: s["state"] == 1, fresh=True, timeout=SLOW)
 
 
 def test_drive_and_wheels_move_the_robot_and_stop(sim, bus):
@@ -45,12 +49,12 @@ def test_drive_and_wheels_move_the_robot_and_stop(sim, bus):
     ddrive("enable")
     out = ddrive("drive", "0.3", "0.5", "--duration", "1.5").stdout
     assert "x" in out.lower()  # prints the final pose
-    pose = wait_for(bus, "ODOM_POSE", fresh=True)
+    pose = wait_for(bus, "ODOM_POSE", fresh=True, timeout=SLOW)
     assert math.hypot(pose["x"], pose["y"]) > 0.2
     ddrive("wheels", "4", "-4", "--duration", "1.0")
-    time.sleep(0.5)
-    tw = wait_for(bus, "ODOM_TWIST", fresh=True)
-    assert abs(tw["linear"]) < 0.01 and abs(tw["angular"]) < 0.05  # stopped after the stream
+    # and comes to rest after the stream (a zero command on exit)
+    wait_for(bus, "ODOM_TWIST", lambda s: abs(s["linear"]) < 0.01 and abs(s["angular"]) < 0.05,
+             timeout=SLOW)
 
 
 def test_param_commands(sim, bus):
@@ -87,15 +91,17 @@ def test_square_closes_within_spec_against_sim_truth(sim, bus, tmp_path):
 def test_record_then_plot(sim, bus, tmp_path, spawn, ext):
     sim()
     rec = tmp_path / f"session{ext}"
-    recorder = spawn([DDRIVE, "-c", CHANNEL, "record", str(rec), "--duration", "30"], "ddrive record")
-    for _ in range(50):
-        if rec.exists():
-            break
-        time.sleep(0.1)
+    recorder = spawn([DDRIVE, "-c", CHANNEL, "record", str(rec), "--duration", "600"],
+                     "ddrive record")
+    # the recorder is up once its file holds the heartbeats it sees (telemetry never stops)
+    deadline = time.monotonic() + SLOW
+    while not (rec.exists() and rec.stat().st_size > 0):
+        assert recorder.p.poll() is None, "ddrive record exited before recording"
+        assert time.monotonic() < deadline, f"{rec} still empty after {SLOW} s of ddrive record"
+        time.sleep(0.05)
     ddrive("enable")
     ddrive("drive", "0.3", "0.8", "--duration", "1.0")
-    time.sleep(0.3)
-    assert recorder.stop(signal.SIGTERM) == 0
+    assert recorder.stop(signal.SIGTERM, timeout=SLOW) == 0
     frames = list(can.LogReader(str(rec)))
     assert len(frames) > 200
     png = tmp_path / "plot.png"
@@ -111,18 +117,25 @@ def test_monitor_runs_and_refreshes(sim):
 
 
 def test_killed_drive_leaves_robot_stopped_by_watchdog(sim, bus, spawn):
+    """The exact timing of the watchdog is test_reliability's (simulated time); here: a real
+    `ddrive drive` killed while driving leaves the robot to the firmware's watchdog."""
     sim()
     ddrive("enable")
-    drv = spawn([DDRIVE, "-c", CHANNEL, "drive", "0.5", "0.0", "--duration", "20"], "ddrive drive")
-    wait_for(bus, "ODOM_TWIST", lambda s: s["linear"] > 0.3, timeout=5, fresh=True)
+    wait_for(bus, "HEARTBEAT", lambda s: s["state"] == 2, fresh=True, timeout=SLOW)
+    drv = spawn([DDRIVE, "-c", CHANNEL, "drive", "0.5", "0.0", "--duration", "600"], "ddrive drive")
+    # the events this needs, in order: its first command on the bus (start-up takes seconds
+    # here), then the motion it commands
+    wait_for(bus, "CMD_VELOCITY", fresh=True, timeout=SLOW)
+    wait_for(bus, "ODOM_TWIST", lambda s: s["linear"] > 0.3, timeout=SLOW)
+    assert drv.p.poll() is None, "ddrive drive ended on its own"
     drv.p.send_signal(signal.SIGKILL)
-    drv.p.wait(5)
-    killed = time.monotonic()
-    # the firmware's watchdog (cmd_timeout 0.25 s) ramps the robot to rest
-    wait_for(bus, "ODOM_TWIST", lambda s: abs(s["linear"]) < 0.005, timeout=3.0)
-    assert time.monotonic() - killed < 3.0
-    hb = wait_for(bus, "HEARTBEAT", fresh=True)
-    assert hb["warnings"] & 1  # CMD_TIMEOUT
+    drv.p.wait(SLOW)
+    # no zero command from the dead process: the watchdog (cmd_timeout 0.25 s) flags
+    # CMD_TIMEOUT and ramps the robot to rest, still ACTIVE
+    wait_for(bus, "ODOM_TWIST", lambda s: abs(s["linear"]) < 0.005, timeout=SLOW)
+    hb = wait_for(bus, "HEARTBEAT", timeout=SLOW)
+    assert hb["warnings"] & 1, "CMD_TIMEOUT"
+    assert hb["state"] == 2
     drain(bus)
 
 

@@ -25,7 +25,17 @@ from typing import Any
 
 import pytest
 from conftest import BUILD, CHANNEL
-from simbus import MSG, decode, drain, msg_id, param, send
+from simbus import (
+    MSG,
+    PARAM_OPS,
+    decode,
+    drain,
+    msg_id,
+    param,
+    param_index,
+    param_request,
+    send,
+)
 
 SIM = BUILD / "ddrive-sim"
 
@@ -330,13 +340,13 @@ def test_live_fault_latches_stops_and_clears_after_cause(spawn, bus, tmp_path, k
     pr = spawn([SIM, "--channel", CHANNEL, "--nvm", tmp_path / "nvm.bin",
                 "--fault", f"{kind}@{t_fault}+{t_gone - t_fault}{arg}"], "ddrive-sim")
     live = Live(bus)
-    assert live.pump(5.0, until=lambda h: True), "no heartbeat"
+    assert live.pump(120, until=lambda h: True), "no heartbeat"
     if not moving:  # from rest, after the fault came (heartbeat n: simulated n x 100 ms)
-        assert live.pump(5.0, until=lambda h: h["counter"] * 0.1 >= t_fault + 0.05)
+        assert live.pump(60, until=lambda h: h["counter"] * 0.1 >= t_fault + 0.05)
     t0 = live.hb["counter"] * 0.1 if not moving else t_fault  # simulated, within 0.1 s
     send(bus, "SET_STATE", request=1)
-    assert live.pump(2.0, drive, until=lambda h: h["state"] == ACTIVE)
-    hb = live.pump(4.0, drive, until=lambda h: h["faults"] != 0)
+    assert live.pump(30, drive, until=lambda h: h["state"] == ACTIVE)
+    hb = live.pump(60, drive, until=lambda h: h["faults"] != 0)
     assert hb is not None, f"{kind}: no fault flag"
     # heartbeat n goes out at simulated n x 100 ms (mod 256); the one before had no flag
     detect_hi = hb["counter"] * 0.1 - t0
@@ -352,12 +362,12 @@ def test_live_fault_latches_stops_and_clears_after_cause(spawn, bus, tmp_path, k
     assert live.hb["faults"] == bit and live.hb["state"] == FAULT
     assert live.ws is not None and live.ws["left_voltage"] == 0 and live.ws["right_voltage"] == 0
     # wait for the cause to go (simulated t_gone), then clear: IDLE, no fault
-    live.pump(10.0, until=lambda h: h["counter"] * 0.1 >= t_gone + 0.2)
+    assert live.pump(60, until=lambda h: h["counter"] * 0.1 >= t_gone + 0.2)
     assert live.hb["faults"] == bit, "latched until CLEAR_FAULTS"
     send(bus, "CLEAR_FAULTS")
-    assert live.pump(1.0, until=lambda h: h["state"] == IDLE and h["faults"] == 0)
+    assert live.pump(30, until=lambda h: h["state"] == IDLE and h["faults"] == 0)
     send(bus, "SET_STATE", request=1)
-    assert live.pump(2.0, drive, until=lambda h: h["state"] == ACTIVE)
+    assert live.pump(30, drive, until=lambda h: h["state"] == ACTIVE)
     live.pump(1.0, drive)
     assert live.hb["faults"] == 0 and live.hb["state"] == ACTIVE
     drain(bus)
@@ -368,25 +378,50 @@ def test_live_undervoltage_clear_refused_while_battery_low(spawn, bus, tmp_path)
     spawn([SIM, "--channel", CHANNEL, "--nvm", tmp_path / "nvm.bin", "--fault", "battery-sag@0.5:8.0"],
           "ddrive-sim")
     live = Live(bus)
-    assert live.pump(5.0, until=lambda h: h["faults"] == UNDERVOLTAGE)
+    assert live.pump(120, until=lambda h: h["faults"] == UNDERVOLTAGE)
     send(bus, "CLEAR_FAULTS")
-    live.pump(0.5)
-    assert live.hb["faults"] == UNDERVOLTAGE and live.hb["state"] == FAULT
+    param(bus, "READ", "firmware_version")  # answered after CLEAR_FAULTS was handled
+    hb = live.pump(30, until=lambda h: True)  # the next heartbeat
+    assert hb["faults"] == UNDERVOLTAGE and hb["state"] == FAULT
 
 
 def test_live_can_rx_drop_loses_requests_in_proportion(spawn, bus, tmp_path):
     spawn([SIM, "--channel", CHANNEL, "--nvm", tmp_path / "nvm.bin", "--fault", "can-rx-drop@0:50"],
           "ddrive-sim")
-    Live(bus).pump(5.0, until=lambda h: True)
-    # cycle through the parameters, so that a late answer cannot pass for the next one's
-    names = [n for n in PARAM_INDEX]
+    Live(bus).pump(120, until=lambda h: True)
+    # n READs, one per odometry period (the robot's 20 ms: no queue overflows); then a
+    # sentinel READ of another parameter, repeated until it is answered: the firmware
+    # answers in order, so every answer to the n has come by then. No timeout decides.
+    sentinel = "firmware_version"
+    names = [name for name in PARAM_INDEX if name != sentinel]
     answered = 0
+    sentinel_answered = False
+    deadline = time.monotonic() + 300
+
+    def one_period() -> None:
+        nonlocal answered, sentinel_answered
+        while True:
+            assert time.monotonic() < deadline, "no ODOM_TWIST for minutes"
+            m = bus.recv(timeout=1.0)
+            d = decode(m) if m is not None else None
+            if d and d[0] == "PARAM_RESPONSE" and d[1]["op"] == PARAM_OPS["READ"]:
+                if d[1]["index"] == param_index(sentinel):
+                    sentinel_answered = True
+                else:
+                    answered += 1
+            if d and d[0] == "ODOM_TWIST":
+                return
+
+    drain(bus)
     n = 80
     for k in range(n):
-        try:
-            param(bus, "READ", names[k % len(names)], timeout=0.2)
-            answered += 1
-        except AssertionError:
-            pass
+        param_request(bus, "READ", names[k % len(names)])
+        one_period()
+    for _ in range(1000):  # each try is answered with p = 0.5
+        if sentinel_answered:
+            break
+        param_request(bus, "READ", sentinel)
+        one_period()
+    assert sentinel_answered
     print(f"\ncan-rx-drop 50 % live: {answered}/{n} PARAM_REQUESTs answered")
     assert abs(answered - n / 2) <= 4 * math.sqrt(n * 0.25)

@@ -39,15 +39,30 @@ def test_heartbeat_period_and_counter(sim, bus):
     assert beats[-1]["state"] == 1  # IDLE after boot
 
 
+def at_rest(bus):
+    """Command zero until a fresh ODOM_TWIST says the robot is at rest."""
+    send(bus, "CMD_VELOCITY", linear=0.0, angular=0.0)
+    wait_for(bus, "ODOM_TWIST", lambda s: abs(s["linear"]) < 0.002 and abs(s["angular"]) < 0.005,
+             fresh=True)
+    drain(bus)
+
+
+def barrier(bus):
+    """Return once the firmware has handled every frame sent before: it answers a parameter
+    READ after the frames queued ahead of it."""
+    param(bus, "READ", "firmware_version")
+
+
 def test_velocity_command_reaches_odom_twist_within_2_percent(sim, bus):
     sim()
     enable(bus)
-    end = time.monotonic() + 2.0
+    # counted in odometry periods (20 ms of the robot's time each), not the test's clock:
+    # 2 s of commands, one per ODOM_TWIST, the last 0.5 s averaged
     twists = []
-    while time.monotonic() < end:
+    for k in range(100):
         send(bus, "CMD_VELOCITY", linear=0.3, angular=0.5)
         t = wait_for(bus, "ODOM_TWIST", fresh=True)
-        if time.monotonic() > end - 0.5:
+        if k >= 75:
             twists.append(t)
     lin = sum(t["linear"] for t in twists) / len(twists)
     ang = sum(t["angular"] for t in twists) / len(twists)
@@ -59,7 +74,7 @@ def test_sim_truth_and_odom_pose_agree_after_a_drive(sim, bus):
     sim()
     enable(bus)
     drive(bus, 2.0, linear=0.4, angular=0.6)
-    drive(bus, 0.8)
+    at_rest(bus)
     pose = wait_for(bus, "ODOM_POSE")
     truth = wait_for(bus, "SIM_TRUTH")
     moved = math.hypot(truth["x"], truth["y"])
@@ -72,7 +87,7 @@ def test_watchdog_stops_robot_when_commands_cease(sim, bus):
     sim()
     enable(bus)
     drive(bus, 1.0, linear=0.5)
-    stopped = wait_for(bus, "ODOM_TWIST", lambda s: abs(s["linear"]) < 0.002, timeout=2.0)
+    stopped = wait_for(bus, "ODOM_TWIST", lambda s: abs(s["linear"]) < 0.002)
     hb = wait_for(bus, "HEARTBEAT")
     assert hb["warnings"] & 1  # CMD_TIMEOUT
     assert hb["state"] == 2   # still ACTIVE: STOP ramps to zero, it does not disable
@@ -84,15 +99,16 @@ def test_broadcast_estop_zeroes_voltage_at_once(sim, bus):
     enable(bus)
     drive(bus, 0.5, linear=0.5)
     send_raw(bus, 0x000, b"")
-    hb = wait_for(bus, "HEARTBEAT", lambda s: s["state"] == 4, timeout=1.0)
+    hb = wait_for(bus, "HEARTBEAT", lambda s: s["state"] == 4)
     ws = wait_for(bus, "WHEEL_STATE")
     assert ws["left_voltage"] == 0 and ws["right_voltage"] == 0
     send(bus, "CMD_VELOCITY", linear=0.5, angular=0.0)  # ignored in ESTOP
-    time.sleep(0.05)
-    ws = wait_for(bus, "WHEEL_STATE", fresh=True)
-    assert ws["left_voltage"] == 0 and ws["right_voltage"] == 0
+    barrier(bus)  # the command has been handled: what follows shows its (lack of) effect
+    for _ in range(5):
+        ws = wait_for(bus, "WHEEL_STATE")
+        assert ws["left_voltage"] == 0 and ws["right_voltage"] == 0
     send(bus, "CLEAR_FAULTS")
-    wait_for(bus, "HEARTBEAT", lambda s: s["state"] == 1, timeout=1.0)
+    wait_for(bus, "HEARTBEAT", lambda s: s["state"] == 1)
     assert hb
 
 
@@ -104,8 +120,8 @@ def test_wrong_dlc_and_unknown_frames_count_rx_errors_and_change_nothing(sim, bu
     send_raw(bus, (1 << 5) | 0x06, b"\x00")                   # msg 0x06: unknown
     send_raw(bus, (1 << 5) | 0x01, bytes(6))                  # HEARTBEAT is robot->host
     send_raw(bus, (2 << 5) | 0x02, b"\x01")                   # another node: ignored
-    time.sleep(0.3)
-    hb = wait_for(bus, "HEARTBEAT", fresh=True)
+    barrier(bus)  # all five handled; the next heartbeat counts them
+    hb = wait_for(bus, "HEARTBEAT")
     assert (hb["rx_errors"] - before) % 65536 == 4
     assert hb["state"] == 1  # the bad SET_STATE did not enable
 
@@ -140,7 +156,7 @@ def test_every_parameter_reads_writes_rejects_saves_and_survives_restart(sim, bu
     pr.stop()
     # after SAVE and restart the new node id is in force: talk to node 2
     spawn([SIM, "--channel", CHANNEL, "--nvm", nvm], "ddrive-sim 2")
-    hb = wait_for(bus, "HEARTBEAT", node=2, timeout=5)
+    hb = wait_for(bus, "HEARTBEAT", node=2, timeout=120)
     assert not hb["warnings"] & 2  # not NVM_DEFAULTS
     for name, v in new.items():
         assert param(bus, "READ", name, node=2)["value"] == pytest.approx(v), name
@@ -161,7 +177,12 @@ def test_candump_log_of_a_session_decodes_completely(sim, bus, tmp_path, spawn):
     with open(log, "w") as f:
         dump = subprocess.Popen(["candump", "-L", CHANNEL], stdout=f)
         try:
-            time.sleep(0.2)
+            # candump is up once it logs the telemetry that never stops (in 4 KiB blocks)
+            deadline = time.monotonic() + 120
+            while log.stat().st_size == 0:
+                assert dump.poll() is None, "candump exited"
+                assert time.monotonic() < deadline, "candump logged nothing within 120 s"
+                time.sleep(0.05)
             enable(bus)
             drive(bus, 1.0, linear=0.2, angular=0.3)
             param(bus, "READ", "speed_kp")
