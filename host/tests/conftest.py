@@ -31,7 +31,7 @@ def no_leaks() -> Iterator[None]:
     """Fail a test that leaves a thread running or a virtual bus open."""
     before = set(threading.enumerate())
     yield
-    deadline = time.monotonic() + 3.0
+    deadline = time.monotonic() + 30.0  # threads told to stop end soon: wait, do not guess
     while True:
         extra = [t for t in threading.enumerate() if t not in before and t.is_alive()]
         if not extra or time.monotonic() > deadline:
@@ -64,6 +64,6 @@ def bus(channel: str) -> Iterator[can.BusABC]:
 
 @pytest.fixture
 def robot(bus: can.BusABC, fake: FakeRobot) -> Iterator[Robot]:
-    with Robot(bus, node_id=1, response_timeout=0.5) as r:
+    with Robot(bus, node_id=1, response_timeout=10.0) as r:
         r.wait_heartbeat()
         yield r

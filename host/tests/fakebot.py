@@ -147,7 +147,7 @@ class FakeRobot:
         self.bus.shutdown()
 
     def wait_frames(
-        self, msg: int, done: Callable[[list[can.Message]], bool], timeout: float = 2.0
+        self, msg: int, done: Callable[[list[can.Message]], bool], timeout: float = 30.0
     ) -> list[can.Message]:
         """Frames of ``msg`` received, once ``done(frames)`` holds (AssertionError if never)."""
         deadline = time.monotonic() + timeout

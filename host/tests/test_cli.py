@@ -371,10 +371,9 @@ def test_record_ends_cleanly_on_sigterm(tmp_path: Path) -> None:
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 30
-        while not log.exists():  # the handler is in place before the file is opened
+        while not log.exists():  # from here on, SIGTERM ends the recording cleanly
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.02)
-        time.sleep(0.2)
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=30)
     finally:

@@ -27,13 +27,18 @@ from fakebot import (
     IDLE,
     NOT_IN_THIS_STATE,
     NVM_ERROR,
+    ODOM_POSE,
     OUT_OF_RANGE,
     PARAMS,
     READ_ONLY,
     SET_STATE,
     UNKNOWN_INDEX,
     FakeRobot,
+    pose_bytes,
 )
+
+#: Seconds to wait for what the fake robot sends at once: generous, for a loaded machine.
+PATIENCE = 30.0
 
 
 def velocity_frames(fake: FakeRobot) -> list[tuple[float, float, float]]:
@@ -65,7 +70,7 @@ def test_every_telemetry_message_decodes(channel: str, bus: can.BusABC) -> None:
                     and r.heartbeat is not None
                     and r.heartbeat.state == "FAULT"
                 ),
-                2.0,
+                PATIENCE,
                 "all telemetry",
             )
             hb, pose, twist = robot.heartbeat, robot.pose, robot.twist
@@ -95,7 +100,7 @@ def test_telemetry_is_none_until_seen(bus: can.BusABC) -> None:
 def test_listener_callback_gets_decoded_values(robot: Robot) -> None:
     seen: list[str] = []
     robot.add_listener(lambda name, value: seen.append(name))
-    robot.wait_for(lambda r: "WHEEL_STATE" in seen and "HEARTBEAT" in seen, 1.0)
+    robot.wait_for(lambda r: "WHEEL_STATE" in seen and "HEARTBEAT" in seen, PATIENCE)
     assert robot.truth is None  # the fake sends no SIM_TRUTH by default
     assert "SIM_TRUTH" not in seen
 
@@ -104,7 +109,7 @@ def test_bad_length_frame_is_counted_not_fatal(robot: Robot, bus: can.BusABC, ch
     with can.Bus(interface="virtual", channel=channel) as other:
         other.send(can.Message(arbitration_id=0x41, data=b"\x01\x02", is_extended_id=False))
         other.send(can.Message(arbitration_id=0x21, data=b"\x01\x02", is_extended_id=False))
-        robot.wait_for(lambda r: r.decode_errors >= 1, 1.0, "a decode error")
+        robot.wait_for(lambda r: r.decode_errors >= 1, PATIENCE, "a decode error")
     robot.wait_heartbeat()  # still alive
     assert robot.decode_errors == 1  # node 2's bad frame is not node 1's business
 
@@ -126,7 +131,7 @@ def test_node_3_maps_ids_and_ignores_other_nodes(channel: str, bus: can.BusABC) 
     }
     with one, three:
         with Robot(bus, node_id=3) as robot:
-            robot.wait_for(lambda r: r.pose is not None, 1.0)
+            robot.wait_for(lambda r: r.pose is not None, PATIENCE)
             assert robot.pose is not None
             assert (robot.pose.x, robot.pose.y) == pytest.approx((3.0, -3.0))
             robot.enable()
@@ -168,7 +173,7 @@ def test_estop_broadcast_uses_id_zero(robot: Robot, fake: FakeRobot) -> None:
 
 def test_enable_refused_in_fault_names_the_faults(robot: Robot, fake: FakeRobot) -> None:
     fake.state, fake.faults = FAULT, 8
-    robot.wait_for(lambda r: r.heartbeat is not None and r.heartbeat.state == "FAULT", 1.0)
+    robot.wait_for(lambda r: r.heartbeat is not None and r.heartbeat.state == "FAULT", PATIENCE)
     with pytest.raises(StateError, match="ENCODER_LEFT") as info:
         robot.enable()
     assert info.value.faults == ("ENCODER_LEFT",)
@@ -187,8 +192,23 @@ def test_ignored_state_request_is_a_state_error(robot: Robot, fake: FakeRobot) -
 
 
 def test_silent_robot_state_request_is_no_response(robot: Robot, fake: FakeRobot) -> None:
-    fake.silent = True
-    time.sleep(0.05)
+    with fake.lock:  # the fake sends under its lock: nothing is half-sent after this
+        fake.silent = True
+    # a marker frame behind whatever the fake sent last: once the robot has seen it, no
+    # earlier heartbeat is still on its way to be taken for an answer
+    with can.Bus(interface="virtual", channel=fake.channel) as marker:
+        marker.send(
+            can.Message(
+                arbitration_id=(1 << 5) | ODOM_POSE,
+                data=pose_bytes(-7.0, 7.0, 0.5),
+                is_extended_id=False,
+            )
+        )
+        robot.wait_for(
+            lambda r: r.pose is not None and r.pose.x == pytest.approx(-7.0),
+            PATIENCE,
+            "the marker frame",
+        )
     with pytest.raises(NoResponse, match="no heartbeat from node 1"):
         robot.enable(timeout=0.2)
 
@@ -345,7 +365,7 @@ def test_drive_streams_at_rate_then_stops(robot: Robot, fake: FakeRobot) -> None
     # Frame k is never sent before t0 + k / rate: 19 periods at least (clock granularity aside).
     assert moving[-1][0] - moving[0][0] >= 19 / 50 - 0.005
     assert frames[-1][0] - moving[0][0] >= 0.4 - 0.005
-    robot.wait_for(lambda r: r.twist is not None and r.twist.linear == 0, 1.0, "stop")
+    robot.wait_for(lambda r: r.twist is not None and r.twist.linear == 0, PATIENCE, "stop")
     assert fake.v == 0.0
 
 
@@ -382,7 +402,7 @@ def test_set_velocity_moves_and_context_exit_stops(bus: can.BusABC, fake: FakeRo
     with Robot(bus) as robot:
         robot.enable()
         robot.set_velocity(0.3, 0.0)
-        robot.wait_for(lambda r: r.twist is not None and r.twist.linear > 0.29, 1.0, "motion")
+        robot.wait_for(lambda r: r.twist is not None and r.twist.linear > 0.29, PATIENCE, "motion")
     assert velocity_frames(fake)[-1][1:] == (0.0, 0.0)
 
 
@@ -395,7 +415,7 @@ def test_context_exit_without_motion_sends_no_command(bus: can.BusABC, fake: Fak
 
 def test_set_pose_resets_odometry(robot: Robot, fake: FakeRobot) -> None:
     robot.set_pose(1.5, -2.25, 3 * math.pi / 2)  # wrapped to -pi/2
-    robot.wait_for(lambda r: r.pose is not None and r.pose.x == pytest.approx(1.5), 1.0)
+    robot.wait_for(lambda r: r.pose is not None and r.pose.x == pytest.approx(1.5), PATIENCE)
     assert robot.pose is not None
     assert robot.pose.y == pytest.approx(-2.25)
     assert robot.pose.theta == pytest.approx(-math.pi / 2, abs=1e-4)

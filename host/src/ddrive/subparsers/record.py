@@ -67,10 +67,16 @@ def _do_record(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     try:
         with open_bus(args) as bus:
+            # SIGTERM waits while the file is being opened, so that it always finds the
+            # recording in the `try` below, which closes the file properly
+            if in_main:
+                signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
             logger = can.Logger(path)
             trap = ErrorTrap()
             notifier = can.Notifier(bus, [logger, count, trap], timeout=0.1)
             try:
+                if in_main:
+                    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
                 total = args.duration if args.duration is not None else 0.0
                 label = f"recording {path}"
                 with progress(label, total or 1.0) as update:
