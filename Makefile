@@ -72,7 +72,6 @@ run: bootstrap all
 	$(Q)tools/vcan-run --timeout 0 -- $(BUILD)/rel/ddrive-sim --truth
 
 demo: bootstrap
-	$(Q)$(MAKE) --no-print-directory all
 	$(Q)if [ -x tools/demo ]; then tools/demo; else echo "make demo arrives with issue 6 (host tool)"; fi
 
 bench: bootstrap all

@@ -419,3 +419,55 @@ def test_set_pose_resets_odometry(robot: Robot, fake: FakeRobot) -> None:
     assert robot.pose is not None
     assert robot.pose.y == pytest.approx(-2.25)
     assert robot.pose.theta == pytest.approx(-math.pi / 2, abs=1e-4)
+
+
+class _LaggingBus(can.BusABC):
+    """A bus on which heartbeats the robot sent before a SET_STATE reach us only after it
+    (a loaded host's receive lag): three stale IDLE ones, then the ACTIVE answer."""
+
+    def __init__(self) -> None:
+        import queue
+
+        self.rx: queue.Queue[can.Message] = queue.Queue()
+        self.counter = 0
+        super().__init__(channel="lagging")
+        self.channel_info = "lagging"
+
+    def heartbeat(self, state: int, timestamp: float) -> can.Message:
+        self.counter += 1
+        data = struct.pack("<BBBHB", state, 0, 0, 0, self.counter & 0xFF)
+        return can.Message(
+            arbitration_id=(1 << 5) | 0x01, data=data, is_extended_id=False, timestamp=timestamp
+        )
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:  # noqa: ARG002
+        import threading
+
+        if msg.arbitration_id == (1 << 5) | SET_STATE:
+            before = time.time() - 0.25
+            for k in range(3):
+                self.rx.put(self.heartbeat(IDLE, before + 0.01 * k))
+            # the answer comes a while later (a stimulus, not a wait: any delay will do)
+            answer = self.heartbeat(ACTIVE, time.time())
+            self.answer = threading.Timer(0.3, self.rx.put, (answer,))
+            self.answer.start()
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        import queue
+
+        try:
+            return self.rx.get(timeout=timeout), False
+        except queue.Empty:
+            return None, False
+
+
+def test_heartbeats_from_before_a_request_do_not_refuse_it() -> None:
+    bus = _LaggingBus()
+    try:
+        with Robot(bus, response_timeout=PATIENCE) as robot:
+            bus.rx.put(bus.heartbeat(IDLE, time.time()))
+            robot.wait_heartbeat()
+            assert robot.enable().state == "ACTIVE"
+    finally:
+        bus.answer.join()
+        bus.shutdown()

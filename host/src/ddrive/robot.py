@@ -136,6 +136,8 @@ class Robot:
         self._cond = threading.Condition()
         self._latest: dict[str, Any] = {}
         self._heartbeats = 0
+        #: Bus timestamps of the latest heartbeats (to tell those sent after a request).
+        self._heartbeat_times: deque[float] = deque(maxlen=64)
         self._param_count = 0
         self._param_log: deque[tuple[int, ParamResponse]] = deque(maxlen=64)
         self._param_lock = threading.Lock()
@@ -315,7 +317,14 @@ class Robot:
         timeout = self.response_timeout if timeout is None else timeout
         with self._cond:
             start = self._heartbeats
+        # Only heartbeats the bus received after the request may say it was refused: on a
+        # loaded machine, older ones can still be on their way to us (bus timestamps are
+        # the receive times, on time.time()'s clock).
+        sent_at = time.time()
         self._send(name, signals, node)
+
+        def since_request() -> int:
+            return sum(1 for t in self._heartbeat_times if t >= sent_at)
 
         def ready() -> Heartbeat | None:
             hb = self.heartbeat
@@ -323,7 +332,7 @@ class Robot:
                 return None
             if reached(hb):
                 return hb
-            if self._heartbeats - start >= STATE_HEARTBEATS:
+            if since_request() >= STATE_HEARTBEATS:
                 raise self._refused(name, goal, hb)
             return None
 
@@ -617,6 +626,7 @@ class Robot:
         with self._cond:
             if frame.name == "HEARTBEAT":
                 self._heartbeats += 1
+                self._heartbeat_times.append(frame.timestamp)
             if isinstance(value, ParamResponse):
                 self._param_count += 1
                 self._param_log.append((self._param_count, value))
