@@ -95,12 +95,71 @@ def test_debug_shows_the_traceback(channel: str, capsys: pytest.CaptureFixture[s
     assert "error: no heartbeat" in err
 
 
-def test_missing_socketcan_interface_says_make_vcan(capsys: pytest.CaptureFixture[str]) -> None:
+def test_missing_socketcan_interface_is_one_error_line(capsys: pytest.CaptureFixture[str]) -> None:
+    """Whatever this kernel has, a channel that is not there gives one line naming it."""
     assert main(["-c", "ddrvnone0", "status"]) == 1
     err = capsys.readouterr().err
-    assert err.startswith("error: no CAN interface ddrvnone0")
-    assert "make vcan" in err
+    assert err.count("\n") == 1 and err.startswith("error: ") and "ddrvnone0" in err
     assert "Traceback" not in err
+
+
+def _open_fails(monkeypatch: pytest.MonkeyPatch, number: int, present: list[str]) -> None:
+    """python-can's socketcan bus raising ``OSError(number)``; ``present`` CAN interfaces."""
+    import os
+
+    def bus(**_kwargs: object) -> can.BusABC:
+        raise OSError(number, os.strerror(number))
+
+    monkeypatch.setattr(can, "Bus", bus)
+    monkeypatch.setattr("ddrive.subparsers.can_interfaces", lambda: present)
+
+
+@pytest.mark.parametrize("present", [[], ["vcan0"]])
+def test_kernel_without_socketcan_points_to_vcan_run_not_make_vcan(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], present: list[str]
+) -> None:
+    import errno
+
+    _open_fails(monkeypatch, errno.EAFNOSUPPORT, present)
+    assert main(["-c", "vcan0", "status"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error: this kernel has no SocketCAN")
+    assert "tools/vcan-run" in err and "`make vcan` cannot" in err
+
+
+@pytest.mark.parametrize(
+    ("channel", "present", "expect"),
+    [
+        ("vcan0", [], "this machine has no CAN interface at all: bring it up with `make vcan`"),
+        ("vcan1", ["vcan0"], "the CAN interfaces here are vcan0: bring it up with `sudo ip link"),
+        ("nosuchcan", ["vcan0"], "the CAN interfaces here are vcan0: is -c nosuchcan a typo?"),
+        ("nosuchcan", [], "no CAN interface at all: is -c nosuchcan a typo?"),
+    ],
+)
+def test_missing_channel_tells_a_typo_from_a_missing_vcan(
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    channel: str,
+    present: list[str],
+    expect: str,
+) -> None:
+    import errno
+
+    _open_fails(monkeypatch, errno.ENODEV, present)
+    assert main(["-c", channel, "status"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"error: no CAN interface {channel} ")
+    assert expect in err
+    assert ("make vcan" in err) == (channel == "vcan0")
+
+
+def test_no_heartbeat_does_not_send_the_user_to_a_make_run_they_cannot_reach(
+    channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert run(channel, "status", "--timeout", "0.1") == 1
+    err = capsys.readouterr().err
+    assert "is the robot (ddrive-sim, `make run`) up" not in err
+    assert "same `tools/vcan-run` session" in err
 
 
 def test_unknown_interface_type(capsys: pytest.CaptureFixture[str]) -> None:
@@ -312,10 +371,9 @@ def test_record_ends_cleanly_on_sigterm(tmp_path: Path) -> None:
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 30
-        while not log.exists():  # the handler is in place before the file is opened
+        while not log.exists():  # from here on, SIGTERM ends the recording cleanly
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.02)
-        time.sleep(0.2)
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=30)
     finally:
@@ -339,3 +397,116 @@ def test_square_stops_when_odometry_stops(
     assert "no ODOM_POSE from node 1 for 1 s" in capsys.readouterr().err
     frames = fake.wait_frames(CMD_VELOCITY, lambda f: bool(f) and not any(f[-1].data))
     assert not any(frames[-1].data)  # it stopped the robot on the way out
+
+
+GARBAGE = bytes(range(256)) * 3 + b"\n(1.0) vcan0 zz#\n,,,\n"
+
+
+@pytest.mark.parametrize("suffix", [".blf", ".log", ".asc", ".csv"])
+@pytest.mark.parametrize("content", [b"", GARBAGE], ids=["empty", "garbage"])
+def test_plot_of_an_empty_or_garbage_file_is_one_error_line_naming_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], suffix: str, content: bytes
+) -> None:
+    log = tmp_path / f"bad{suffix}"
+    log.write_bytes(content)
+    assert main(["plot", str(log), "-o", str(tmp_path / "x.png")]) == 1
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and str(log) in lines[0], err
+    assert not (tmp_path / "x.png").exists()
+
+
+class _ClosedPipe:
+    """A stdout whose reader has gone: every write and flush raises EPIPE."""
+
+    def write(self, _text: str) -> int:
+        raise BrokenPipeError(32, "Broken pipe")
+
+    def flush(self) -> None:
+        raise BrokenPipeError(32, "Broken pipe")
+
+
+def test_status_into_a_closed_pipe_exits_quietly(
+    fake: FakeRobot,
+    channel: str,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr("sys.stdout", _ClosedPipe())
+    assert run(channel, "status") == 141  # 128 + SIGPIPE, as a shell reports `yes | head`
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("unbuffered", ["", "1"], ids=["buffered", "unbuffered"])
+def test_output_into_a_closed_pipe_is_silent(tmp_path: Path, unbuffered: str) -> None:
+    """A real pipe whose read end is closed before ddrive writes (``ddrive ... | head -0``)."""
+    import os
+    import subprocess
+    import sys
+
+    from ddrive.dbc import Protocol
+
+    protocol = Protocol.load()
+    data = protocol.message("ODOM_POSE").encode({"x": 0.1, "y": 0.2, "theta": 0.3})
+    frame_id = protocol.frame_id("ODOM_POSE", 1)
+    log = tmp_path / "one.log"
+    log.write_text(f"(1.000000) vcan0 {frame_id:03X}#{data.hex().upper()}\n")
+    env = dict(os.environ, PYTHONUNBUFFERED=unbuffered)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ddrive", "plot", str(log), "-o", str(tmp_path / "x.png")],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=env,
+    )
+    assert proc.stdout is not None
+    proc.stdout.close()  # no reader left: the first write gets EPIPE
+    _, err = proc.communicate(timeout=300)
+    assert err == b""
+    assert proc.returncode == 141
+    assert (tmp_path / "x.png").stat().st_size > 0  # the work was done; only the words were lost
+
+
+def test_status_waits_for_a_late_sim_truth(
+    fake: FakeRobot, channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """SIM_TRUTH comes after the period's odometry frames (40 ms after ODOM_POSE here):
+    status must not print before it has had the chance."""
+    import threading
+
+    from fakebot import ODOM_POSE, SIM_TRUTH, pose_bytes
+
+    fake.params[13] = 100  # odom_period: 100 ms
+    stop = threading.Event()
+
+    def late_truth() -> None:
+        with can.Bus(interface="virtual", channel=channel) as bus:
+            while not stop.is_set():
+                msg = bus.recv(0.05)
+                if msg is not None and msg.arbitration_id == (1 << 5) | ODOM_POSE:
+                    stop.wait(0.04)
+                    frame = (1 << 5) | SIM_TRUTH
+                    bus.send(
+                        can.Message(
+                            arbitration_id=frame,
+                            data=pose_bytes(1.5, -2.5, 0.25),
+                            is_extended_id=False,
+                        )
+                    )
+
+    sender = threading.Thread(target=late_truth, name="late SIM_TRUTH")
+    sender.start()
+    try:
+        for _ in range(3):
+            assert run(channel, "status") == 0
+            assert "truth     x 1.5000 m  y -2.5000 m" in capsys.readouterr().out
+    finally:
+        stop.set()
+        sender.join(5)
+
+
+def test_status_without_sim_truth_has_no_truth_line(
+    fake: FakeRobot, channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert run(channel, "status") == 0
+    out = capsys.readouterr().out
+    assert "pose      x" in out and "\n  truth " not in out
