@@ -9,6 +9,9 @@
  *      plant's state now), sets the PWM duty and sends the telemetry that is due;
  *   4. SIM_TRUTH (with --truth) and the --log row, every odometry period;
  *   5. the plant advances 1 ms with motor voltage = duty x battery voltage.
+ * With --lockstep, steps run only as granted by SIM_STEP (sim/lockstep.h): step 2
+ * takes its frames from what arrived before the grant, and a SIM_CLOCK follows
+ * step 4 of a grant's last step.
  * Pacing (--speed) only decides when a period starts on the wall clock; the
  * firmware sees simulated time alone, so a late wake-up changes when frames reach
  * the bus, never what the firmware computes.
@@ -34,6 +37,7 @@
 #include "faults.h"
 #include "fw.h"
 #include "hal_sim.h"
+#include "lockstep.h"
 #include "plant.h"
 #include "proto.h"
 #include "replay.h"
@@ -160,6 +164,9 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
     FILE *log = NULL;
     tx_log_t tl = { .f = NULL, .ifname = o->channel, .t_us = 0 };
     bool have_link = false;
+    lockstep_t ls;
+
+    lockstep_init(&ls, o->lockstep);
 
     faults_init(&faults);
     for (int i = 0; i < o->fault_count; i++) {
@@ -211,6 +218,9 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
         goto out;
     }
     fw_init(&fw, &hal, o->epoch_us, o->node_given ? (uint8_t)o->node : 0);
+    fw_status_t fs0;
+    fw_get_status(&fw, &fs0);
+    const uint8_t node_id = fs0.node_id; /* fixed for the run: the parameter acts at restart */
 
     const uint64_t end_us = o->duration_s > 0.0 ? (uint64_t)llround(o->duration_s * 1e6) : UINT64_MAX;
     const uint64_t wall0 = wall_ns();
@@ -219,10 +229,21 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
         faults_apply(&faults, t_us, &plant, &hal);
 
         hal_can_frame_t f;
-        if (have_link && !o->replay_path) {
+        if (o->lockstep) {
+            int k = ls.remaining ? 1 : lockstep_wait_grant(&ls, &link, node_id, t_us, stop);
+            if (k < 0) {
+                fprintf(stderr, "ddrive-sim: %s: receive: %s\n", link.ifname, strerror(errno));
+                rc = 1;
+            }
+            if (k <= 0)
+                break;
+            for (unsigned n = 0; n < CANQ_CAPACITY && lockstep_pop(&ls, &f); n++)
+                if (!faults_drop_rx(&faults))
+                    fw_can_rx_isr(&fw, &f);
+        } else if (have_link && !o->replay_path) {
             int k = 0;
             for (unsigned n = 0; n < RX_PER_STEP_MAX && (k = canlink_recv(&link, &f)) == 1; n++)
-                if (!faults_drop_rx(&faults))
+                if (!lockstep_take(&ls, &f, node_id) && !faults_drop_rx(&faults))
                     fw_can_rx_isr(&fw, &f);
             if (k < 0) {
                 fprintf(stderr, "ddrive-sim: %s: receive: %s\n", link.ifname, strerror(errno));
@@ -252,10 +273,18 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
             next_report_us = t_us + (period_us ? period_us : STEP_US);
         }
 
+        if (o->lockstep && lockstep_step_done(&ls)) {
+            /* the grant is run out: SIM_CLOCK says the time of the next step */
+            lockstep_encode_clock(node_id, t_us + STEP_US, &f);
+            if (tl.f)
+                tx_log_tap(&tl, &f);
+            (void)canlink_send(&link, &f);
+        }
+
         plant_step(&plant, hal_sim_motor_voltage(&hal, HAL_SIDE_LEFT),
                    hal_sim_motor_voltage(&hal, HAL_SIDE_RIGHT), STEP_S);
 
-        if (o->speed > 0.0) {
+        if (o->speed > 0.0 && !o->lockstep) {
             /* absolute deadlines: a late wake-up is caught up, not accumulated */
             uint64_t due = wall0 + (uint64_t)llround((double)(t_us + STEP_US) * 1000.0 / o->speed);
             if (wall_ns() < due)
@@ -279,6 +308,8 @@ out:
                     link.ifname, (unsigned)link.tx_dropped, (unsigned)link.rx_frames);
         canlink_close(&link);
     }
+    lockstep_report(&ls, o->channel);
+    lockstep_free(&ls);
     replay_free(&replay);
     return rc;
 }

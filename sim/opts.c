@@ -29,6 +29,7 @@ enum {
     OPT_SAMPLE_PERIOD,
     OPT_EPOCH_US,
     OPT_TX_LOG,
+    OPT_LOCKSTEP,
 };
 
 static const struct option long_opts[] = {
@@ -47,6 +48,7 @@ static const struct option long_opts[] = {
     { "sample-period", required_argument, NULL, OPT_SAMPLE_PERIOD },
     { "epoch-us", required_argument, NULL, OPT_EPOCH_US },
     { "tx-log", required_argument, NULL, OPT_TX_LOG },
+    { "lockstep", no_argument, NULL, OPT_LOCKSTEP },
     { "help", no_argument, NULL, OPT_HELP },
     { NULL, 0, NULL, 0 },
 };
@@ -57,7 +59,7 @@ void sim_opts_usage(FILE *f)
           "  ddrive-sim [--channel vcan0] [--node 1] [--robot robots/default.ini] [--nvm FILE]\n"
           "             [--speed 1.0] [--duration SECONDS] [--truth] [--log FILE.csv]\n"
           "             [--replay FILE.log] [--fault KIND@T[+DURATION][:ARG]]...\n"
-          "             [--epoch-us N] [--tx-log FILE.log]\n"
+          "             [--epoch-us N] [--tx-log FILE.log] [--lockstep]\n"
           "  ddrive-sim --open-loop VOLTAGES.csv --out STATE.csv [--robot FILE] [--sample-period 0.001]\n"
           "\n"
           "closed loop: the firmware and the plant, talking CAN on --channel\n"
@@ -78,7 +80,10 @@ void sim_opts_usage(FILE *f)
           "  --tx-log FILE.log  write every frame the firmware and the simulator send\n"
           "                     (also with no bus) in candump -L format, stamped with\n"
           "                     the simulated time of the step that sent it and the\n"
-          "                     --channel name. Test support: periods checked without a bus.\n",
+          "                     --channel name. Test support: periods checked without a bus.\n"
+          "  --lockstep         simulated time advances only when the host grants it:\n"
+          "                     SIM_STEP runs N control periods, then the simulator sends\n"
+          "                     SIM_CLOCK (docs/lockstep.md); not with --speed or --replay\n",
           f);
     fputs(faults_help, f);
     fputs("open loop: the plant alone, from rest at the origin\n"
@@ -159,6 +164,7 @@ bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_
         err[0] = '\0';
     const char *closed_only = NULL; /* first closed-loop-only option seen */
     bool period_given = false;
+    bool speed_given = false;
 
     optind = 0; /* full re-initialisation (glibc), so the parser can run again */
     opterr = 0;
@@ -196,6 +202,7 @@ bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_
             if (!parse_double(arg, &v) || v < 0.0)
                 return fail(err, err_len, "speed", "must be a number >= 0", arg);
             o->speed = v;
+            speed_given = true;
             closed_only = closed_only ? closed_only : "speed";
             break;
         case OPT_DURATION:
@@ -242,6 +249,10 @@ bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_
             o->tx_log_path = arg;
             closed_only = closed_only ? closed_only : "tx-log";
             break;
+        case OPT_LOCKSTEP:
+            o->lockstep = true;
+            closed_only = closed_only ? closed_only : "lockstep";
+            break;
         case OPT_OPEN_LOOP:
             o->open_loop_in = arg;
             break;
@@ -287,6 +298,10 @@ bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_
             return false;
         }
     } else {
+        if (o->lockstep && speed_given)
+            return fail(err, err_len, "speed", "not used with --lockstep (the host sets the pace)", NULL);
+        if (o->lockstep && o->replay_path != NULL)
+            return fail(err, err_len, "replay", "not used with --lockstep", NULL);
         if (o->open_loop_out != NULL)
             return fail(err, err_len, "out", "only with --open-loop", NULL);
         if (period_given)

@@ -29,6 +29,7 @@ typedef struct {
                                     simulated time 0 (the plant starts at 0), default 0 */
     const char *tx_log_path;     /* --tx-log FILE: every frame sent, candump -L format,
                                     simulated timestamps; NULL = none */
+    bool lockstep;               /* --lockstep: run only the steps SIM_STEP grants */
     const char *open_loop_in;    /* --open-loop VOLTAGES.csv; NULL = closed loop */
     const char *open_loop_out;   /* --out STATE.csv (open loop only) */
     double sample_period_s;      /* --sample-period > 0 s, default 0.001 (open loop only) */

@@ -26,6 +26,7 @@ from .errors import (
 from .telemetry import Heartbeat, ParamResponse, Pose, Power, Twist, Wheels
 
 if TYPE_CHECKING:
+    from .clock import Clock, SimClock
     from .dbc import ParamInfo, Protocol, find_dbc
     from .robot import Robot
 
@@ -33,6 +34,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "BusError",
+    "Clock",
     "DbcError",
     "DdriveError",
     "Heartbeat",
@@ -45,6 +47,7 @@ __all__ = [
     "Power",
     "Protocol",
     "Robot",
+    "SimClock",
     "StateError",
     "Twist",
     "Wheels",
@@ -53,6 +56,8 @@ __all__ = [
 ]
 
 _LAZY = {
+    "Clock": ("clock", "Clock"),
+    "SimClock": ("clock", "SimClock"),
     "Robot": ("robot", "Robot"),
     "Protocol": ("dbc", "Protocol"),
     "ParamInfo": ("dbc", "ParamInfo"),

@@ -47,7 +47,7 @@ def node_id(text: str) -> int:
 
 
 def _add_global_options(parser: argparse.ArgumentParser, top: bool) -> None:
-    """``-i -c -n --debug``. Below the top level they default to "not given", so that they
+    """``-i -c -n --lockstep --debug``. Below the top level they default to "not given", so that they
     may also follow the command (``ddrive plot run.blf -o run.png -n 2``)."""
 
     def default(value: object) -> object:
@@ -65,6 +65,13 @@ def _add_global_options(parser: argparse.ArgumentParser, top: bool) -> None:
     )
     group.add_argument(
         "-n", "--node", type=node_id, default=default(1), help="robot node id 1..62 (default: 1)"
+    )
+    group.add_argument(
+        "--lockstep",
+        action="store_true",
+        default=default(False),
+        help="the simulator runs with --lockstep: every sleep, period and timeout is "
+        "simulated time, granted with SIM_STEP (docs/lockstep.md)",
     )
     group.add_argument(
         "--debug",

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any, Final, TypeVar
 import can
 from cantools.database.errors import DecodeError
 
+from .clock import Clock
 from .dbc import BROADCAST_NODE, Frame, Protocol, SignalValue, check_node, split_id
 from .errors import BusError, DdriveError, NoResponse, OutOfRange, ParamError, StateError
 from .telemetry import Heartbeat, ParamResponse, Pose, Power, Telemetry, Twist, Wheels
@@ -103,6 +104,9 @@ class Robot:
     on ``close()`` or on leaving a ``with`` block, which also sends a zero velocity if this
     Robot commanded any motion.
 
+    Times are seconds of ``clock`` (default the wall clock; a ``SimClock`` on the same bus
+    for a simulator run with ``--lockstep``).
+
     Latest telemetry, ``None`` until seen: ``heartbeat``, ``pose``, ``twist``, ``wheels``,
     ``power``, ``truth`` (``SIM_TRUTH``, only from a simulator run with ``--truth``).
     """
@@ -114,8 +118,12 @@ class Robot:
         *,
         response_timeout: float = 1.0,
         protocol: Protocol | None = None,
+        clock: Clock | None = None,
     ) -> None:
         self.bus = bus
+        #: Every sleep, period and timeout of this Robot runs on this clock: the wall
+        #: clock by default, simulated time with a ``SimClock`` (docs/lockstep.md).
+        self.clock = clock if clock is not None else Clock()
         self.node_id = check_node(node_id)
         self.protocol = protocol if protocol is not None else Protocol.load()
         #: Default seconds to wait for a heartbeat or a parameter response.
@@ -149,6 +157,7 @@ class Robot:
             raise BusError(
                 f"{exc}: give the Robot a bus of its own, or stop the other can.Notifier"
             ) from exc
+        self.clock.attach(self._notifier)
 
     # ------------------------------------------------------------------ telemetry
     @property
@@ -232,17 +241,18 @@ class Robot:
     def _wait(
         self, ready: Callable[[], T | None], timeout: float, fail: Callable[[], DdriveError]
     ) -> T:
-        deadline = time.monotonic() + timeout
+        clock = self.clock
+        deadline = clock.deadline(timeout)  # outside the lock: a SimClock may talk first
         with self._cond:
             while True:
                 self._check_alive()
                 result = ready()
                 if result is not None:
                     return result
-                remaining = deadline - time.monotonic()
+                remaining = deadline - clock.now()
                 if remaining <= 0:
                     raise fail()
-                self._cond.wait(min(remaining, _POLL_S))
+                clock.wait(self._cond, min(remaining, _POLL_S))
 
     def _check_alive(self) -> None:
         if self._closed:
@@ -443,11 +453,12 @@ class Robot:
         self.require_active()
         count = max(1, round(duration * rate_hz)) if duration > 0 else 0
         self._moved = True
-        t0 = time.monotonic()
+        clock = self.clock
+        t0 = clock.now()
         finished = False
         try:
             for k in range(count):
-                _sleep_until(t0 + k / rate_hz)
+                clock.sleep_until(t0 + k / rate_hz)
                 with self._cond:
                     self._check_alive()
                     hb = self.heartbeat
@@ -460,8 +471,8 @@ class Robot:
                     )
                 self._send_message(name, msg)
                 if progress is not None:
-                    progress(time.monotonic() - t0)
-            _sleep_until(t0 + duration)
+                    progress(clock.now() - t0)
+            clock.sleep_until(t0 + duration)
             finished = True
         finally:
             try:
@@ -713,8 +724,3 @@ class Robot:
     def __repr__(self) -> str:
         return f"Robot(node_id={self.node_id}, bus={self.bus.channel_info!r})"
 
-
-def _sleep_until(deadline: float) -> None:
-    remaining = deadline - time.monotonic()
-    if remaining > 0:
-        time.sleep(remaining)

@@ -13,7 +13,6 @@ from __future__ import annotations
 import contextlib
 import math
 import sys
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -141,14 +140,15 @@ class _Driver:
         self.robot = robot
         self.period = 1.0 / rate_hz
         self.timeout = timeout
-        self.next_t = time.monotonic()
+        self.clock = robot.clock  # wall or simulated (docs/lockstep.md)
+        self.next_t = self.clock.now()
         self.last_pose: Pose | None = None
-        self.last_pose_t = time.monotonic()
+        self.last_pose_t = self.next_t
 
     def pose(self) -> Pose:
         """The latest ODOM_POSE; ``NoResponse`` if none came for ``STALE_S``."""
         pose = self.robot.pose
-        now = time.monotonic()
+        now = self.clock.now()
         if pose is not self.last_pose:
             self.last_pose, self.last_pose_t = pose, now
         if pose is None or now - self.last_pose_t > STALE_S:
@@ -159,11 +159,11 @@ class _Driver:
 
     def tick(self, v: float, w: float) -> None:
         self.next_t += self.period
-        delay = self.next_t - time.monotonic()
+        delay = self.next_t - self.clock.now()
         if delay > 0:
-            time.sleep(delay)
+            self.clock.sleep(delay)
         else:
-            self.next_t = time.monotonic()
+            self.next_t = self.clock.now()
         hb = self.robot.heartbeat
         if hb is not None and hb.state != "ACTIVE":
             self.robot.require_active()
@@ -171,15 +171,15 @@ class _Driver:
 
     def until(self, step: Callable[[Pose], tuple[float, float] | None], what: str) -> None:
         """Command ``step(pose)`` each period until it returns ``None``, then come to rest."""
-        deadline = time.monotonic() + self.timeout
+        deadline = self.clock.deadline(self.timeout)
         while (cmd := step(self.pose())) is not None:
-            if time.monotonic() > deadline:
+            if self.clock.expired(deadline):
                 raise NoResponse(f"square: {what} did not finish within {self.timeout:g} s")
             self.tick(*cmd)
         self.rest(what)
 
     def rest(self, what: str) -> None:
-        deadline = time.monotonic() + self.timeout
+        deadline = self.clock.deadline(self.timeout)
         seen = self.robot.twist
         while True:
             self.tick(0.0, 0.0)
@@ -191,7 +191,7 @@ class _Driver:
                 and abs(twist.angular) < REST_RAD_S
             ):
                 return
-            if time.monotonic() > deadline:
+            if self.clock.expired(deadline):
                 raise NoResponse(f"square: the robot did not come to rest after {what}")
 
 
@@ -231,7 +231,7 @@ def run_square(
     drv = _Driver(robot, rate_hz, timeout)
     start = drv.pose()
     truth_start = robot.truth
-    t0 = time.monotonic()
+    t0 = robot.clock.now()
     corners = [(0.0, 0.0), (side_m, 0.0), (side_m, side_m), (0.0, side_m)]
     c0, s0 = math.cos(start.theta), math.sin(start.theta)
 
@@ -301,7 +301,7 @@ def run_square(
         side_m=side_m,
         laps=laps,
         speed_m_s=speed_m_s,
-        seconds=time.monotonic() - t0,
+        seconds=robot.clock.now() - t0,
         odom_start=start,
         odom_end=drv.pose(),
         truth_start=truth_start,

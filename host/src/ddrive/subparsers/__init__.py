@@ -78,11 +78,15 @@ def open_bus(args: argparse.Namespace) -> Iterator[can.BusABC]:
 
 @contextmanager
 def connect(args: argparse.Namespace) -> Iterator[Robot]:
-    """A ``Robot`` for ``-n`` on the bus of ``-i/-c``; both closed on exit."""
+    """A ``Robot`` for ``-n`` on the bus of ``-i/-c``; both closed on exit. With
+    ``--lockstep`` the Robot runs on a ``SimClock`` of that node (docs/lockstep.md)."""
+    from ..clock import Clock, SimClock
     from ..robot import Robot
 
-    with open_bus(args) as bus, Robot(bus, node_id=args.node) as robot:
-        yield robot
+    with open_bus(args) as bus:
+        clock = SimClock(bus, nodes=(args.node,)) if args.lockstep else Clock()
+        with Robot(bus, node_id=args.node, clock=clock) as robot:
+            yield robot
 
 
 def format_pose(pose: Pose | None) -> str:

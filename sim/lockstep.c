@@ -1,0 +1,181 @@
+/* lockstep.c - the grant protocol of ddrive-sim --lockstep (see lockstep.h). */
+#define _GNU_SOURCE /* ppoll */
+#include "lockstep.h"
+
+#include <errno.h>
+#include <poll.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "ddrive_can.h"
+#include "proto.h"
+
+#define MSG_OF(frame_id) ((uint32_t)(frame_id) & PROTO_MSG_MASK)
+#define PENDING_CAP_MIN 64u
+
+static uint64_t wall_ms(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (uint64_t)ts.tv_sec * 1000u + (uint64_t)ts.tv_nsec / 1000000u;
+}
+
+void lockstep_init(lockstep_t *ls, bool enabled)
+{
+    memset(ls, 0, sizeof *ls);
+    ls->enabled = enabled;
+}
+
+void lockstep_free(lockstep_t *ls)
+{
+    free(ls->pending);
+    ls->pending = NULL;
+    ls->pending_cap = ls->pending_head = ls->pending_count = 0;
+}
+
+bool lockstep_take(lockstep_t *ls, const hal_can_frame_t *f, uint8_t node_id)
+{
+    if ((f->id & PROTO_MSG_MASK) != MSG_OF(DDRIVE_CAN_SIM_STEP_FRAME_ID))
+        return false;
+    uint32_t node = (uint32_t)f->id >> PROTO_MSG_BITS;
+    if (node != PROTO_NODE_BROADCAST && node != node_id)
+        return false;
+    if (!ls->enabled) {
+        if (ls->ignored_off++ == 0)
+            fprintf(stderr, "ddrive-sim: SIM_STEP ignored: this simulator runs without "
+                            "--lockstep (counted)\n");
+        return true;
+    }
+    struct ddrive_can_sim_step_t m;
+    if (f->dlc != DDRIVE_CAN_SIM_STEP_LENGTH ||
+        ddrive_can_sim_step_unpack(&m, f->data, f->dlc) != 0 || m.steps == 0) {
+        if (ls->ignored_zero++ == 0)
+            fprintf(stderr, "ddrive-sim: SIM_STEP with 0 steps (or DLC %u, not %u) ignored "
+                            "(counted)\n", (unsigned)f->dlc, (unsigned)DDRIVE_CAN_SIM_STEP_LENGTH);
+        return true;
+    }
+    /* A grant read behind another only while one runs cannot happen: the socket
+     * is not read during a grant. Adding keeps the count right all the same. */
+    ls->remaining += m.steps;
+    ls->last_seq = m.seq;
+    ls->grants++;
+    return true;
+}
+
+static bool pending_push(lockstep_t *ls, const hal_can_frame_t *f)
+{
+    if (ls->pending_count == ls->pending_cap) {
+        if (ls->pending_cap >= LOCKSTEP_PENDING_MAX) {
+            ls->pending_dropped++;
+            return false;
+        }
+        uint32_t cap = ls->pending_cap ? 2u * ls->pending_cap : PENDING_CAP_MIN;
+        hal_can_frame_t *p = malloc((size_t)cap * sizeof *p);
+        if (p == NULL) {
+            ls->pending_dropped++;
+            return false;
+        }
+        for (uint32_t i = 0; i < ls->pending_count; i++)
+            p[i] = ls->pending[(ls->pending_head + i) & (ls->pending_cap - 1u)];
+        free(ls->pending);
+        ls->pending = p;
+        ls->pending_cap = cap;
+        ls->pending_head = 0;
+    }
+    ls->pending[(ls->pending_head + ls->pending_count) & (ls->pending_cap - 1u)] = *f;
+    ls->pending_count++;
+    return true;
+}
+
+bool lockstep_pop(lockstep_t *ls, hal_can_frame_t *f)
+{
+    if (ls->pending_count == 0)
+        return false;
+    *f = ls->pending[ls->pending_head];
+    ls->pending_head = (ls->pending_head + 1u) & (ls->pending_cap - 1u);
+    ls->pending_count--;
+    return true;
+}
+
+int lockstep_wait_grant(lockstep_t *ls, canlink_t *link, uint8_t node_id, uint64_t t_us,
+                        volatile sig_atomic_t *stop)
+{
+    const uint64_t since_ms = wall_ms();
+    bool told = false;
+    while (ls->remaining == 0) {
+        hal_can_frame_t f;
+        int k = 0;
+        while (ls->remaining == 0 && (k = canlink_recv(link, &f)) == 1)
+            if (!lockstep_take(ls, &f, node_id))
+                (void)pending_push(ls, &f);
+        if (ls->remaining > 0)
+            break;
+        if (k < 0)
+            return -1;
+
+        /* Sleep until a frame or a signal: the signals are blocked from the check of
+         * *stop until ppoll unblocks them atomically, so none is missed. */
+        sigset_t block, old;
+        sigemptyset(&block);
+        sigaddset(&block, SIGINT);
+        sigaddset(&block, SIGTERM);
+        sigprocmask(SIG_BLOCK, &block, &old);
+        if (*stop) {
+            sigprocmask(SIG_SETMASK, &old, NULL);
+            return 0;
+        }
+        struct timespec ts = { 0, 0 };
+        if (!told) {
+            uint64_t waited = wall_ms() - since_ms;
+            uint64_t left = waited < LOCKSTEP_IDLE_NOTICE_MS ? LOCKSTEP_IDLE_NOTICE_MS - waited : 0;
+            ts.tv_sec = (time_t)(left / 1000u);
+            ts.tv_nsec = (long)(left % 1000u) * 1000000L;
+        }
+        struct pollfd pfd = { .fd = link->fd, .events = POLLIN, .revents = 0 };
+        int r = ppoll(&pfd, 1, told ? NULL : &ts, &old);
+        int saved = errno;
+        sigprocmask(SIG_SETMASK, &old, NULL);
+        if (*stop)
+            return 0;
+        if (r < 0 && saved != EINTR) {
+            errno = saved;
+            return -1;
+        }
+        if (r == 0 && !told) {
+            fprintf(stderr, "ddrive-sim: lockstep: no SIM_STEP for %d s of wall time at simulated "
+                            "time %llu.%06llu s; still waiting (SIGTERM or Ctrl-C ends the run)\n",
+                    LOCKSTEP_IDLE_NOTICE_MS / 1000, (unsigned long long)(t_us / 1000000u),
+                    (unsigned long long)(t_us % 1000000u));
+            told = true;
+        }
+    }
+    return 1;
+}
+
+bool lockstep_step_done(lockstep_t *ls)
+{
+    if (ls->remaining == 0)
+        return false;
+    return --ls->remaining == 0;
+}
+
+void lockstep_encode_clock(uint8_t node_id, uint64_t time_us, hal_can_frame_t *f)
+{
+    struct ddrive_can_sim_clock_t m = { .time_us = time_us };
+    f->id = (uint16_t)((((uint32_t)node_id & 0x3Fu) << PROTO_MSG_BITS) |
+                       MSG_OF(DDRIVE_CAN_SIM_CLOCK_FRAME_ID));
+    f->dlc = (uint8_t)DDRIVE_CAN_SIM_CLOCK_LENGTH;
+    memset(f->data, 0, sizeof f->data);
+    (void)ddrive_can_sim_clock_pack(f->data, &m, sizeof f->data);
+}
+
+void lockstep_report(const lockstep_t *ls, const char *ifname)
+{
+    if (ls->ignored_zero || ls->ignored_off || ls->pending_dropped)
+        fprintf(stderr, "ddrive-sim: %s: SIM_STEP ignored: %u with 0 steps or a bad DLC, %u without "
+                        "--lockstep; %u frames dropped between grants (queue full)\n",
+                ifname, (unsigned)ls->ignored_zero, (unsigned)ls->ignored_off,
+                (unsigned)ls->pending_dropped);
+}
