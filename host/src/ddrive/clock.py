@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable, Iterable
 from typing import TYPE_CHECKING, Final
 
-from .errors import DdriveError, NoResponse
+from .errors import BusError, DdriveError, NoResponse
 
 if TYPE_CHECKING:
     import can
@@ -32,6 +32,8 @@ __all__ = ["Clock", "SimClock"]
 STEP_US: Final = 1000
 #: Most steps one ``SIM_STEP`` grants (its ``steps`` signal is 16 bits).
 MAX_STEPS: Final = 65535
+#: How often a notifier thread wakes to look for a failed bus, s (wall clock).
+POLL_S: Final = 0.1
 
 
 class Clock:
@@ -65,8 +67,19 @@ class Clock:
         """Wait on ``cond`` (held by the caller) for a notification, or ``timeout`` s."""
         cond.wait(timeout)
 
-    def attach(self, notifier: can.Notifier) -> None:
-        """Called by ``Robot`` with the notifier that reads its bus (nothing to do here)."""
+    def feed(self, bus: can.BusABC, listener: can.Listener) -> can.Notifier | None:
+        """Have every frame received on ``bus`` handed to ``listener``, as ``Robot`` needs.
+
+        The wall clock starts a ``can.Notifier`` thread and returns it (its owner stops
+        it); a ``SimClock`` hands frames over itself while it sleeps and returns ``None``.
+        """
+        import can
+
+        return can.Notifier(bus, [listener], timeout=POLL_S)
+
+    def unfeed(self, listener: can.Listener) -> None:
+        """Stop handing frames to ``listener`` (the notifier ``feed`` returned is stopped
+        by its owner)."""
 
 
 class SimClock(Clock):
@@ -77,11 +90,12 @@ class SimClock(Clock):
     the bus, and a sleep ends when each listed node has answered. ``now()`` is the time of
     the slowest of them, in seconds; the first call learns it by granting one step.
 
-    Give ``Robot`` the clock with the Robot's own bus (``Robot(bus, clock=SimClock(bus))``):
-    the Robot's notifier then feeds the clock, right after the Robot has taken each frame,
-    so when a sleep returns the Robot has seen all the telemetry of the grant. Used alone
-    (a plain python-can script), the clock reads ``bus`` itself while it sleeps; give it a
-    bus of its own on the channel, and the script's bus sees every frame as usual.
+    The clock reads ``bus`` itself, in the thread that sleeps: no notifier thread, so
+    nothing depends on how threads are scheduled. Give ``Robot`` the clock with the
+    Robot's own bus (``Robot(bus, clock=SimClock(bus))``): the clock hands every frame to
+    the Robot, so when a sleep returns the Robot has seen all the telemetry of the grant.
+    A plain python-can script that reads frames with ``recv`` gives the clock a bus of its
+    own on the same channel (two sockets on one interface each see every frame).
 
     ``reply_timeout`` is the wall time to wait for a ``SIM_CLOCK`` before ``NoResponse``;
     ``wait_step`` is the simulated time granted at a time while ``wait()`` waits for a
@@ -117,16 +131,28 @@ class SimClock(Clock):
         self._cond = threading.Condition()
         self._times: dict[int, int] = {}
         self._seq = 0
-        self._attached = False
+        self._listeners: list[Callable[[can.Message], None]] = []
+        self._step_msgs: dict[tuple[int, int], can.Message] = {}
 
     # ------------------------------------------------------------------ feed
-    def attach(self, notifier: can.Notifier) -> None:
-        """Be fed by ``notifier`` (a ``Robot``'s) instead of reading the bus."""
-        notifier.add_listener(self)
-        self._attached = True
+    def feed(self, bus: can.BusABC, listener: can.Listener) -> None:
+        """Hand every frame read from ``bus`` (which must be this clock's) to ``listener``,
+        in order, before the ``SIM_CLOCK`` that ends a sleep."""
+        if bus is not self.bus:
+            raise DdriveError(
+                "a Robot and its SimClock must share one bus: Robot(bus, clock=SimClock(bus))"
+            )
+        self._listeners.append(listener)
+        return None
+
+    def unfeed(self, listener: can.Listener) -> None:
+        if listener in self._listeners:
+            self._listeners.remove(listener)
 
     def __call__(self, msg: can.Message) -> None:
-        """A received frame (a ``can.Notifier`` listener): takes the ``SIM_CLOCK`` ones."""
+        """A received frame: to the listeners, then taken if it is a ``SIM_CLOCK``."""
+        for listener in self._listeners:
+            listener(msg)
         node = self._ids.get(msg.arbitration_id)
         if node is None or msg.is_extended_id or msg.is_error_frame:
             return
@@ -188,9 +214,14 @@ class SimClock(Clock):
         import can
 
         self._seq = (self._seq + 1) & 0xFF
-        msg = self.protocol.encode(
-            "SIM_STEP", self._step_node, {"steps": steps, "seq": self._seq}
-        )
+        key = (steps, self._seq)
+        msg = self._step_msgs.get(key)
+        if msg is None:  # a loop grants the same few sizes: encode each once
+            if len(self._step_msgs) > 4096:
+                self._step_msgs.clear()
+            msg = self._step_msgs[key] = self.protocol.encode(
+                "SIM_STEP", self._step_node, {"steps": steps, "seq": self._seq}
+            )
         try:
             self.bus.send(msg)
         except (can.CanError, OSError) as exc:
@@ -199,24 +230,29 @@ class SimClock(Clock):
         self.steps += steps
 
     def _await(self, ready: Callable[[], int | None], what: str) -> int:
-        """Wait (wall clock, ``reply_timeout``) until ``ready()`` gives a time."""
+        """Read the bus until ``ready()`` gives a time (``reply_timeout`` of wall time)."""
+        import can
+
         deadline = time.monotonic() + self.reply_timeout
+        frames = 0
         while True:
             with self._cond:
                 value = ready()
-                if value is not None:
-                    return int(value)
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    raise NoResponse(
-                        f"no {what} from node(s) {', '.join(map(str, self.nodes))} within "
-                        f"{self.reply_timeout:g} s of wall time: is ddrive-sim running with "
-                        "--lockstep on this bus, with this node id?"
-                    )
-                if self._attached:
-                    self._cond.wait(remaining)
-                    continue
-            msg = self.bus.recv(timeout=remaining)  # alone: read the bus ourselves
+            if value is not None:
+                return value
+            # the wall clock is read only now and then: in a guest kernel each read is a
+            # system call, and a grant brings a handful of frames
+            if frames % 64 == 0 and time.monotonic() >= deadline:
+                raise NoResponse(
+                    f"no {what} from node(s) {', '.join(map(str, self.nodes))} within "
+                    f"{self.reply_timeout:g} s of wall time: is ddrive-sim running with "
+                    "--lockstep on this bus, with this node id?"
+                )
+            try:
+                msg = self.bus.recv(timeout=self.reply_timeout)
+            except (can.CanError, OSError) as exc:
+                raise BusError(f"receiving from {self.bus.channel_info} failed: {exc}") from exc
+            frames = frames + 1 if msg is not None else 0
             if msg is not None:
                 self(msg)
 

@@ -1,7 +1,7 @@
 """``Robot``: one ddrive base on an open CAN bus.
 
-A ``can.Notifier`` feeds every frame from the bus to a listener that keeps the latest
-decoded telemetry of this node. Requests are sent as single frames; every wait has a
+A ``can.Notifier`` (or, in lockstep, the ``SimClock`` while it sleeps) feeds every frame
+from the bus to a listener that keeps the latest decoded telemetry of this node. Requests are sent as single frames; every wait has a
 timeout and raises a ``ddrive`` error rather than hang.
 """
 
@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any, Final, TypeVar
 import can
 from cantools.database.errors import DecodeError
 
-from .clock import Clock
+from .clock import POLL_S, Clock
 from .dbc import BROADCAST_NODE, Frame, Protocol, SignalValue, check_node, split_id
 from .errors import BusError, DdriveError, NoResponse, OutOfRange, ParamError, StateError
 from .telemetry import Heartbeat, ParamResponse, Pose, Power, Telemetry, Twist, Wheels
@@ -47,7 +47,7 @@ TELEMETRY: Final = {
 #: flight while the request is processed); past these the request was refused.
 STATE_HEARTBEATS: Final = 3
 #: How often blocked waits wake to look for a failed bus.
-_POLL_S: Final = 0.1
+_POLL_S: Final = POLL_S
 _INT32_MIN: Final = -(2**31)
 _INT32_MAX: Final = 2**31 - 1
 
@@ -100,7 +100,8 @@ class Robot:
     """A ddrive robot base with node id ``node_id`` on ``bus``, an open ``can.BusABC``.
 
     The Robot never opens or shuts down the bus: its owner does. It starts a
-    ``can.Notifier`` on the bus (a bus can feed only one notifier at a time) and stops it
+    ``can.Notifier`` on the bus (a bus can feed only one notifier at a time; none with a
+    ``SimClock``, which reads the bus itself while it sleeps) and stops it
     on ``close()`` or on leaving a ``with`` block, which also sends a zero velocity if this
     Robot commanded any motion.
 
@@ -152,12 +153,12 @@ class Robot:
         self._closed = False
         self._listener = _Listener(self)
         try:
-            self._notifier = can.Notifier(bus, [self._listener], timeout=_POLL_S)
+            # a notifier thread (wall clock), or the SimClock's reads while it sleeps
+            self._notifier = self.clock.feed(bus, self._listener)
         except ValueError as exc:
             raise BusError(
                 f"{exc}: give the Robot a bus of its own, or stop the other can.Notifier"
             ) from exc
-        self.clock.attach(self._notifier)
 
     # ------------------------------------------------------------------ telemetry
     @property
@@ -197,7 +198,8 @@ class Robot:
     def add_listener(self, callback: Callback) -> None:
         """Call ``callback(message_name, value)`` for each decoded frame of this node.
 
-        It runs in the notifier's thread: keep it short. An exception it raises is logged.
+        It runs in the notifier's thread (with a ``SimClock``, in the thread that sleeps):
+        keep it short. An exception it raises is logged.
         """
         with self._cond:
             self._callbacks.append(callback)
@@ -257,7 +259,7 @@ class Robot:
     def _check_alive(self) -> None:
         if self._closed:
             raise DdriveError(f"Robot node {self.node_id} is closed")
-        exc = self._listener.error or self._notifier.exception
+        exc = self._listener.error or (self._notifier.exception if self._notifier else None)
         if exc is not None:
             raise BusError(f"receiving from {self.bus.channel_info} failed: {exc}") from exc
 
@@ -706,7 +708,9 @@ class Robot:
                     log.debug("could not send the stop on close", exc_info=True)
         finally:
             self._closed = True
-            self._notifier.stop(timeout=2.0)
+            if self._notifier is not None:
+                self._notifier.stop(timeout=2.0)
+            self.clock.unfeed(self._listener)
             with self._cond:
                 self._cond.notify_all()
 
