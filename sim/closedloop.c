@@ -222,6 +222,12 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
     fw_get_status(&fw, &fs0);
     const uint8_t node_id = fs0.node_id; /* fixed for the run: the parameter acts at restart */
 
+    if (o->lockstep) {
+        /* the socket is bound: a host that waits for this line loses no grant */
+        printf("ddrive-sim: lockstep on %s, node %u: waiting for SIM_STEP\n", link.ifname,
+               (unsigned)node_id);
+        fflush(stdout);
+    }
     const uint64_t end_us = o->duration_s > 0.0 ? (uint64_t)llround(o->duration_s * 1e6) : UINT64_MAX;
     const uint64_t wall0 = wall_ns();
     uint64_t next_report_us = 0;

@@ -1,0 +1,125 @@
+"""pytest plugin (entry point ``pytest11``): test host code against a lockstepped simulator.
+
+    def test_drive(ddrive_lockstep):
+        robot, clock = ddrive_lockstep.robot, ddrive_lockstep.clock
+        robot.enable()
+        robot.drive(0.2, 0.0, duration=1.0)     # one simulated second, as fast as it runs
+        assert robot.pose.x > 0.15
+
+The fixture starts ``ddrive-sim --lockstep`` (docs/lockstep.md) on the CAN channel, opens
+a python-can bus, and yields a ``Robot`` on a ``SimClock``; at teardown it closes both,
+stops the simulator with SIGTERM and fails the test if it did not exit cleanly.
+
+Options (or environment variables): ``--ddrive-sim PATH`` (``DDRIVE_SIM``, default
+``build/rel/ddrive-sim``), ``--ddrive-channel IF`` (``DDRIVE_CHANNEL``, default ``vcan0``),
+``--ddrive-interface NAME`` (``DDRIVE_INTERFACE``, default ``socketcan``). Extra simulator
+arguments come from the ``ddrive_sim_args`` fixture (override it; default ``--truth``).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import tempfile
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import pytest
+
+if TYPE_CHECKING:
+    import can
+
+    from .clock import SimClock
+    from .robot import Robot
+
+#: Seconds of wall time the simulator gets to exit after SIGTERM.
+STOP_TIMEOUT_S = 10.0
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    group = parser.getgroup("ddrive", "ddrive lockstep simulator")
+    group.addoption("--ddrive-sim", default=None, metavar="PATH",
+                    help="ddrive-sim to start (env DDRIVE_SIM; default build/rel/ddrive-sim)")
+    group.addoption("--ddrive-channel", default=None, metavar="IF",
+                    help="CAN channel (env DDRIVE_CHANNEL; default vcan0)")
+    group.addoption("--ddrive-interface", default=None, metavar="NAME",
+                    help="python-can interface (env DDRIVE_INTERFACE; default socketcan)")
+
+
+def _setting(config: pytest.Config, option: str, env: str, default: str) -> str:
+    value = config.getoption(option)
+    return str(value) if value else os.environ.get(env, default)
+
+
+@dataclass
+class Lockstep:
+    """What ``ddrive_lockstep`` yields."""
+
+    robot: Robot
+    clock: SimClock
+    bus: can.BusABC
+    sim: subprocess.Popen[str]
+
+
+@pytest.fixture
+def ddrive_sim_args() -> list[str]:
+    """Extra ``ddrive-sim`` arguments for ``ddrive_lockstep`` (override to change)."""
+    return ["--truth"]
+
+
+@pytest.fixture
+def ddrive_lockstep(
+    request: pytest.FixtureRequest, ddrive_sim_args: list[str]
+) -> Iterator[Lockstep]:
+    """A ``ddrive-sim --lockstep`` on the channel, a ``Robot`` (node 1) and its ``SimClock``."""
+    import can
+
+    from .clock import SimClock
+    from .robot import Robot
+
+    config = request.config
+    sim_path = _setting(config, "--ddrive-sim", "DDRIVE_SIM", "build/rel/ddrive-sim")
+    channel = _setting(config, "--ddrive-channel", "DDRIVE_CHANNEL", "vcan0")
+    interface = _setting(config, "--ddrive-interface", "DDRIVE_INTERFACE", "socketcan")
+    if not Path(sim_path).exists():
+        pytest.fail(f"ddrive_lockstep: no simulator at {sim_path}: build it (`make`) or give "
+                    "--ddrive-sim / DDRIVE_SIM")
+    bus = can.Bus(interface=interface, channel=channel)
+    with tempfile.TemporaryFile("w+") as err_file:
+        sim = subprocess.Popen(
+            [sim_path, "--lockstep", "--channel", channel, *ddrive_sim_args],
+            stdout=subprocess.PIPE, stderr=err_file, text=True,
+        )
+        robot = None
+        try:
+            # its first line says the socket is bound: no grant sent from now on is lost
+            assert sim.stdout is not None
+            ready = sim.stdout.readline()
+            if "waiting for SIM_STEP" not in ready:
+                sim.wait(STOP_TIMEOUT_S)
+                err_file.seek(0)
+                pytest.fail(f"ddrive-sim --lockstep did not start: {err_file.read().strip()}")
+            clock = SimClock(bus)
+            robot = Robot(bus, node_id=1, clock=clock)
+            yield Lockstep(robot, clock, bus, sim)
+        finally:
+            if robot is not None:
+                robot._close(suppress=True)
+            bus.shutdown()
+            if sim.poll() is None:
+                sim.send_signal(signal.SIGTERM)
+            try:
+                rc = sim.wait(STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                sim.kill()
+                sim.wait()
+                rc = None
+            if sim.stdout:
+                sim.stdout.close()
+            err_file.seek(0)
+            err = err_file.read().strip()
+        if rc != 0:
+            pytest.fail(f"ddrive-sim --lockstep did not exit cleanly (status {rc}): {err}")
