@@ -110,11 +110,18 @@ def test_simclock_sleep_until_past_does_not_grant(fakebus: FakeLockstepBus) -> N
 
 
 def test_simclock_long_sleep_is_split_into_16_bit_grants(fakebus: FakeLockstepBus) -> None:
-    clock = SimClock(fakebus)
+    clock = SimClock(fakebus, max_grant=1000.0)
     clock.now()
     clock.sleep(70.0)
     assert [g[1] for g in fakebus.grants()] == [1, 65535, 70000 - 65535]
     assert clock.now_us() == 70_001_000
+
+
+def test_simclock_grants_at_most_max_grant(fakebus: FakeLockstepBus) -> None:
+    clock = SimClock(fakebus, max_grant=0.1)
+    clock.now()
+    clock.sleep(0.25)
+    assert [g[1] for g in fakebus.grants()] == [1, 100, 100, 50]
 
 
 def test_simclock_several_nodes_grant_at_node_0_and_wait_for_each() -> None:

@@ -100,6 +100,9 @@ class SimClock(Clock):
     ``reply_timeout`` is the wall time to wait for a ``SIM_CLOCK`` before ``NoResponse``;
     ``wait_step`` is the simulated time granted at a time while ``wait()`` waits for a
     reply (its granularity: a reply is seen at most that long after it was sent).
+    ``max_grant`` bounds one grant (a long sleep is several): the frames of a grant wait
+    in the socket's receive buffer until the clock reads them, and a frame the buffer
+    has no room for is lost, the SIM_CLOCK included. The clock asks for a large buffer.
     """
 
     simulated = True
@@ -111,6 +114,7 @@ class SimClock(Clock):
         *,
         reply_timeout: float = 10.0,
         wait_step: float = 0.005,
+        max_grant: float = 0.1,
         protocol: Protocol | None = None,
     ) -> None:
         from .dbc import Protocol, check_node, frame_id_for
@@ -122,6 +126,8 @@ class SimClock(Clock):
         self.protocol = protocol if protocol is not None else Protocol.load()
         self.reply_timeout = reply_timeout
         self.wait_step = wait_step
+        self.max_steps = max(1, min(MAX_STEPS, round(max_grant * 1e6) // STEP_US))
+        _grow_receive_buffer(bus)
         #: SIM_STEP frames sent, and steps granted in all.
         self.grants = 0
         self.steps = 0
@@ -187,7 +193,7 @@ class SimClock(Clock):
         target = round(t * 1e6)
         now = self.now_us()
         while now < target:
-            steps = min(MAX_STEPS, -(-(target - now) // STEP_US))
+            steps = min(self.max_steps, -(-(target - now) // STEP_US))
             goal = now + steps * STEP_US
             self._grant(steps)
             now = self._await(lambda goal=goal: self._reached(goal), f"SIM_CLOCK {goal} us")
@@ -258,3 +264,24 @@ class SimClock(Clock):
 
     def __repr__(self) -> str:
         return f"SimClock(nodes={self.nodes}, bus={self.bus.channel_info!r})"
+
+
+#: Receive buffer a SimClock asks for on a SocketCAN bus, bytes (a frame takes ~1 KiB).
+RECEIVE_BUFFER_BYTES: Final = 4 << 20
+
+
+def _grow_receive_buffer(bus: can.BusABC) -> None:
+    """Best effort: a larger receive buffer on a SocketCAN bus's socket (the kernel caps
+    SO_RCVBUF at net.core.rmem_max; SO_RCVBUFFORCE, for root, does not)."""
+    import socket
+
+    sock = getattr(bus, "socket", None)
+    if not isinstance(sock, socket.socket):
+        return
+    force = getattr(socket, "SO_RCVBUFFORCE", 33)
+    for option in (force, socket.SO_RCVBUF):
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, option, RECEIVE_BUFFER_BYTES)
+            return
+        except OSError:
+            continue
