@@ -50,6 +50,7 @@ FIGURES = [
     ("7", "fig7_square", "measure", False),
     ("8", "fig8_odom_fixed", "measure", False),
     ("9", "fig9_plant_cost", "measure", False),
+    ("10", "fig10_lockstep", "measure", True),
 ]
 DOC = ROOT / "docs" / "benchmarks.md"
 
