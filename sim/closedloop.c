@@ -222,6 +222,11 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
     fw_get_status(&fw, &fs0);
     const uint8_t node_id = fs0.node_id; /* fixed for the run: the parameter acts at restart */
 
+    if (o->lockstep && !lockstep_open(&ls, o->channel, node_id, err, sizeof err)) {
+        fprintf(stderr, "ddrive-sim: %s\n", err);
+        rc = 1;
+        goto out;
+    }
     if (o->lockstep) {
         /* the socket is bound: a host that waits for this line loses no grant */
         printf("ddrive-sim: lockstep on %s, node %u: waiting for SIM_STEP\n", link.ifname,

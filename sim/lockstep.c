@@ -3,11 +3,16 @@
 #include "lockstep.h"
 
 #include <errno.h>
+#include <linux/can.h>
+#include <linux/can/raw.h>
+#include <net/if.h>
 #include <poll.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/socket.h>
 #include <time.h>
+#include <unistd.h>
 
 #include "ddrive_can.h"
 #include "proto.h"
@@ -26,10 +31,48 @@ void lockstep_init(lockstep_t *ls, bool enabled)
 {
     memset(ls, 0, sizeof *ls);
     ls->enabled = enabled;
+    ls->wake_fd = -1;
+}
+
+bool lockstep_open(lockstep_t *ls, const char *ifname, uint8_t node_id, char *err, size_t err_len)
+{
+    int fd = socket(PF_CAN, SOCK_RAW, CAN_RAW);
+    if (fd < 0) {
+        snprintf(err, err_len, "%s: lockstep socket: %s", ifname, strerror(errno));
+        return false;
+    }
+    const canid_t step = MSG_OF(DDRIVE_CAN_SIM_STEP_FRAME_ID);
+    struct can_filter filt[2] = {
+        { .can_id = ((canid_t)node_id << PROTO_MSG_BITS) | step, .can_mask = CAN_SFF_MASK | CAN_EFF_FLAG },
+        { .can_id = step, .can_mask = CAN_SFF_MASK | CAN_EFF_FLAG }, /* node 0: every simulator */
+    };
+    struct sockaddr_can addr;
+    memset(&addr, 0, sizeof addr);
+    addr.can_family = AF_CAN;
+    addr.can_ifindex = (int)if_nametoindex(ifname);
+    if (setsockopt(fd, SOL_CAN_RAW, CAN_RAW_FILTER, filt, sizeof filt) < 0 ||
+        bind(fd, (struct sockaddr *)&addr, sizeof addr) < 0) {
+        snprintf(err, err_len, "%s: lockstep socket: %s", ifname, strerror(errno));
+        close(fd);
+        return false;
+    }
+    ls->wake_fd = fd;
+    return true;
+}
+
+/* Empty the wake socket (its frames are copies: the main socket has each one). */
+static void wake_drain(lockstep_t *ls)
+{
+    struct can_frame cf;
+    while (recv(ls->wake_fd, &cf, sizeof cf, MSG_DONTWAIT) > 0) {
+    }
 }
 
 void lockstep_free(lockstep_t *ls)
 {
+    if (ls->wake_fd >= 0)
+        close(ls->wake_fd);
+    ls->wake_fd = -1;
     free(ls->pending);
     ls->pending = NULL;
     ls->pending_cap = ls->pending_head = ls->pending_count = 0;
@@ -107,6 +150,10 @@ int lockstep_wait_grant(lockstep_t *ls, canlink_t *link, uint8_t node_id, uint64
     while (ls->remaining == 0) {
         hal_can_frame_t f;
         int k = 0;
+        /* First the wake socket, then the main one: a SIM_STEP that comes after the
+         * main socket was read leaves its copy in the wake socket, and ppoll returns. */
+        if (ls->wake_fd >= 0)
+            wake_drain(ls);
         while (ls->remaining == 0 && (k = canlink_recv(link, &f)) == 1)
             if (!lockstep_take(ls, &f, node_id))
                 (void)pending_push(ls, &f);
@@ -133,7 +180,8 @@ int lockstep_wait_grant(lockstep_t *ls, canlink_t *link, uint8_t node_id, uint64
             ts.tv_sec = (time_t)(left / 1000u);
             ts.tv_nsec = (long)(left % 1000u) * 1000000L;
         }
-        struct pollfd pfd = { .fd = link->fd, .events = POLLIN, .revents = 0 };
+        struct pollfd pfd = { .fd = ls->wake_fd >= 0 ? ls->wake_fd : link->fd, .events = POLLIN,
+                              .revents = 0 };
         int r = ppoll(&pfd, 1, told ? NULL : &ts, &old);
         int saved = errno;
         sigprocmask(SIG_SETMASK, &old, NULL);

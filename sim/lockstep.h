@@ -28,6 +28,8 @@
 
 typedef struct {
     bool enabled;              /* --lockstep */
+    int wake_fd;               /* raw CAN socket that receives only SIM_STEP (this node's
+                                  and node 0's): what the wait blocks on, -1 = none */
     uint32_t remaining;        /* steps left in the grant being run */
     hal_can_frame_t *pending;  /* ring of frames read at a boundary, not yet delivered */
     uint32_t pending_cap;      /* slots allocated (a power of two), grows to LOCKSTEP_PENDING_MAX */
@@ -43,7 +45,14 @@ typedef struct {
 /* Start with no grant and nothing pending. */
 void lockstep_init(lockstep_t *ls, bool enabled);
 
-/* Free the pending queue. */
+/* Open the wake socket on ifname: a second raw socket with a kernel filter that
+ * passes only SIM_STEP for node_id and node 0. The wait sleeps on it, so frames
+ * the host sends before its grant, and the host's own wake-ups, cost no context
+ * switch each. Returns false with a message in err. */
+__attribute__((warn_unused_result))
+bool lockstep_open(lockstep_t *ls, const char *ifname, uint8_t node_id, char *err, size_t err_len);
+
+/* Free the pending queue, close the wake socket. */
 void lockstep_free(lockstep_t *ls);
 
 /* True if f is a SIM_STEP for node_id or for node 0: such a frame never reaches
@@ -53,7 +62,8 @@ void lockstep_free(lockstep_t *ls);
 bool lockstep_take(lockstep_t *ls, const hal_can_frame_t *f, uint8_t node_id);
 
 /* At a grant boundary (remaining == 0): read frames into the pending queue until
- * a grant is taken, blocking in ppoll (no CPU) while the socket is empty. SIGINT
+ * a grant is taken, blocking in ppoll (no CPU) on the wake socket while no
+ * SIM_STEP has come. SIGINT
  * and SIGTERM (which set *stop) end the wait. Prints one line after
  * LOCKSTEP_IDLE_NOTICE_MS of wall time with no grant. Returns 1 when a grant is
  * there, 0 when *stop was set, -1 on a socket error (errno set). */

@@ -40,8 +40,8 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     with can.Bus(interface=args.interface, channel=args.channel) as bus:
         clock_bus = can.Bus(interface=args.interface, channel=args.channel) if args.lockstep else None
+        clock = ddrive.SimClock(clock_bus) if clock_bus else ddrive.Clock()
         try:
-            clock = ddrive.SimClock(clock_bus) if clock_bus else ddrive.Clock()
             bus.send(can.Message(arbitration_id=enable.frame_id, is_extended_id=False,
                                  data=enable.encode({"request": 1})))
             drive = can.Message(arbitration_id=cmd.frame_id, is_extended_id=False,
@@ -61,6 +61,8 @@ def main(argv: Sequence[str] | None = None) -> None:
             bus.send(can.Message(arbitration_id=cmd.frame_id, is_extended_id=False,
                                  data=cmd.encode({"linear": 0.0, "angular": 0.0})))
         finally:
+            if isinstance(clock, ddrive.SimClock):
+                clock.close()
             if clock_bus is not None:
                 clock_bus.shutdown()
 

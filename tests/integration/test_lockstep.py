@@ -122,8 +122,8 @@ def test_lockstep_watchdog_fires_at_exactly_cmd_timeout(spawn, bus, tmp_path):
     zero at the step where cmd_timeout of simulated time has passed since the command."""
     tx = tmp_path / "tx.log"
     pr = start_lockstep(spawn, "--tx-log", tx)
-    clock = ddrive.SimClock(bus, max_grant=0.01)  # 4 frames a step: small grants
-    with ddrive.Robot(bus, clock=clock) as robot:
+    with ddrive.SimClock(bus, max_grant=0.01) as clock, ddrive.Robot(bus, clock=clock) as robot:
+        # 4 frames a step: small grants
         robot.param_set("timeout_action", "COAST")
         robot.param_set("odom_period", 1)
         timeout = robot.param_get("cmd_timeout")
@@ -199,9 +199,9 @@ def test_lockstep_duration_ends_the_run_at_that_simulated_time(spawn, bus, tmp_p
 def test_lockstep_one_grant_at_node_0_runs_every_simulator(spawn, bus, tmp_path):
     start_lockstep(spawn, "--nvm", tmp_path / "a.bin", node=1)
     start_lockstep(spawn, "--nvm", tmp_path / "b.bin", node=2)
-    clock = ddrive.SimClock(bus, nodes=(1, 2))
-    clock.sleep(0.05)
-    assert clock.now_us() == 51_000
+    with ddrive.SimClock(bus, nodes=(1, 2)) as clock:
+        clock.sleep(0.05)
+        assert clock.now_us() == 51_000
     grant(bus, 7, node=2)  # a grant to one node runs only that one
     t, frames = wait_clock(bus, node=2)
     assert t == 58_000

@@ -81,17 +81,15 @@ def api_run(ctx: Ctx, tag: str, odom_ms: int | None) -> tuple[float, float, int]
     sim, tx = _start(ctx, tag, True)
     try:
         with can.Bus(interface="socketcan", channel=CHANNEL) as bus:
-            clock = ddrive.SimClock(bus)
-            with ddrive.Robot(bus, clock=clock) as robot:
+            with ddrive.SimClock(bus) as clock, ddrive.Robot(bus, clock=clock) as robot:
                 if odom_ms is not None:
                     robot.param_set("odom_period", odom_ms)
                 robot.enable()
-                sent0, grants0 = clock.grants, clock.grants
+                grants0 = clock.grants
                 t = time.perf_counter()
                 res = run_square(robot, 1.0)
                 wall = time.perf_counter() - t
                 grants = clock.grants - grants0
-                del sent0
     finally:
         _stop(sim)
     sim_frames = sum(1 for _ in tx.read_text().splitlines())

@@ -17,7 +17,7 @@ import math
 import threading
 import time
 from collections.abc import Callable, Iterable
-from typing import TYPE_CHECKING, Final
+from typing import TYPE_CHECKING, Any, Final
 
 from .errors import BusError, DdriveError, NoResponse
 
@@ -96,6 +96,8 @@ class SimClock(Clock):
     the Robot, so when a sleep returns the Robot has seen all the telemetry of the grant.
     A plain python-can script that reads frames with ``recv`` gives the clock a bus of its
     own on the same channel (two sockets on one interface each see every frame).
+    On a SocketCAN bus the clock sleeps on a socket of its own that passes only SIM_CLOCK
+    (``close()`` it, or use ``with``); the simulator's frames wait in the bus's socket.
 
     ``reply_timeout`` is the wall time to wait for a ``SIM_CLOCK`` before ``NoResponse``;
     ``wait_step`` is the simulated time granted at a time while ``wait()`` waits for a
@@ -133,6 +135,9 @@ class SimClock(Clock):
         self.steps = 0
         clock_id = self.protocol.message("SIM_CLOCK").frame_id
         self._ids = {frame_id_for(clock_id, n): n for n in self.nodes}
+        self._wake = _open_wake_socket(bus, list(self._ids))
+        self._clocks_woken = 0  # SIM_CLOCKs the wake socket has seen
+        self._clocks_read = 0  # ... and the bus
         self._step_node = self.nodes[0] if len(self.nodes) == 1 else 0
         self._cond = threading.Condition()
         self._times: dict[int, int] = {}
@@ -162,6 +167,7 @@ class SimClock(Clock):
         node = self._ids.get(msg.arbitration_id)
         if node is None or msg.is_extended_id or msg.is_error_frame:
             return
+        self._clocks_read += 1
         frame = self.protocol.decode(msg)
         if frame is None:
             return
@@ -236,7 +242,12 @@ class SimClock(Clock):
         self.steps += steps
 
     def _await(self, ready: Callable[[], int | None], what: str) -> int:
-        """Read the bus until ``ready()`` gives a time (``reply_timeout`` of wall time)."""
+        """Read the bus until ``ready()`` gives a time (``reply_timeout`` of wall time).
+
+        With a wake socket, the clock sleeps on it (it passes SIM_CLOCK only) and reads
+        the bus, where the grant's frames are waiting, once per SIM_CLOCK: the
+        simulator's frames then wake nobody while it runs the grant.
+        """
         import can
 
         deadline = time.monotonic() + self.reply_timeout
@@ -254,6 +265,16 @@ class SimClock(Clock):
                     f"{self.reply_timeout:g} s of wall time: is ddrive-sim running with "
                     "--lockstep on this bus, with this node id?"
                 )
+            if self._wake is not None:
+                if self._clocks_read >= self._clocks_woken:
+                    self._clocks_woken += self._wake_wait(deadline)
+                # the grant's frames are queued: read them without python-can's select()
+                # and clock reads per frame (each a system call, dear in a guest kernel)
+                for msg in _drain_socketcan(self.bus):
+                    self(msg)
+                    frames += 1
+                if self._clocks_read >= self._clocks_woken:
+                    continue
             try:
                 msg = self.bus.recv(timeout=self.reply_timeout)
             except (can.CanError, OSError) as exc:
@@ -261,6 +282,42 @@ class SimClock(Clock):
             frames = frames + 1 if msg is not None else 0
             if msg is not None:
                 self(msg)
+
+    def _wake_wait(self, deadline: float) -> int:
+        """Block on the wake socket until SIM_CLOCKs come (or ``deadline``); how many."""
+        import select
+        import socket
+
+        assert self._wake is not None
+        count = 0
+        try:
+            while True:  # what is there already, without select()
+                self._wake.recv(16, socket.MSG_DONTWAIT)
+                count += 1
+        except BlockingIOError:
+            pass
+        if count:
+            return count
+        r, _, _ = select.select([self._wake], [], [], max(0.0, deadline - time.monotonic()))
+        while r:
+            try:
+                self._wake.recv(16, socket.MSG_DONTWAIT)
+            except BlockingIOError:
+                break
+            count += 1
+        return count
+
+    def close(self) -> None:
+        """Close the wake socket (the bus is its owner's)."""
+        if self._wake is not None:
+            self._wake.close()
+            self._wake = None
+
+    def __enter__(self) -> SimClock:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def __repr__(self) -> str:
         return f"SimClock(nodes={self.nodes}, bus={self.bus.channel_info!r})"
@@ -285,3 +342,52 @@ def _grow_receive_buffer(bus: can.BusABC) -> None:
             return
         except OSError:
             continue
+
+
+def _open_wake_socket(bus: can.BusABC, clock_ids: list[int]) -> Any:
+    """A raw CAN socket on a SocketCAN bus's interface that passes only ``clock_ids``
+    (the kernel filters), or ``None`` for any other bus: the clock then reads the bus."""
+    import socket
+    import struct
+
+    sock = getattr(bus, "socket", None)
+    channel = getattr(bus, "channel", None)
+    if not isinstance(sock, socket.socket) or not isinstance(channel, str):
+        return None
+    wake = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
+    try:
+        mask = socket.CAN_SFF_MASK | socket.CAN_EFF_FLAG | socket.CAN_RTR_FLAG
+        filters = b"".join(struct.pack("=II", cid, mask) for cid in clock_ids)
+        wake.setsockopt(socket.SOL_CAN_RAW, socket.CAN_RAW_FILTER, filters)
+        wake.bind((channel,))
+    except OSError:
+        wake.close()
+        return None
+    return wake
+
+
+def _drain_socketcan(bus: can.BusABC) -> list[can.Message]:
+    """Every classic frame queued in a SocketCAN bus's socket, read without blocking, as
+    python-can would build them (receive time from the wall clock, once for the batch)."""
+    import socket
+    import struct
+
+    import can
+
+    sock: socket.socket = bus.socket  # type: ignore[attr-defined]
+    out: list[can.Message] = []
+    stamp = time.time()
+    channel = getattr(bus, "channel", None)
+    while True:
+        try:
+            raw = sock.recv(16, socket.MSG_DONTWAIT)
+        except BlockingIOError:
+            return out
+        if len(raw) != 16:
+            continue
+        can_id, dlc = struct.unpack_from("=IB", raw)
+        if can_id & (socket.CAN_EFF_FLAG | socket.CAN_RTR_FLAG | socket.CAN_ERR_FLAG):
+            continue
+        out.append(can.Message(timestamp=stamp, arbitration_id=can_id & socket.CAN_SFF_MASK,
+                               is_extended_id=False, dlc=dlc, data=raw[8:8 + min(dlc, 8)],
+                               channel=channel, is_rx=True))

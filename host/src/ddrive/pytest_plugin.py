@@ -94,6 +94,7 @@ def ddrive_lockstep(
             stdout=subprocess.PIPE, stderr=err_file, text=True,
         )
         robot = None
+        clock = None
         try:
             # its first line says the socket is bound: no grant sent from now on is lost
             assert sim.stdout is not None
@@ -108,6 +109,8 @@ def ddrive_lockstep(
         finally:
             if robot is not None:
                 robot._close(suppress=True)
+            if clock is not None:
+                clock.close()
             bus.shutdown()
             if sim.poll() is None:
                 sim.send_signal(signal.SIGTERM)

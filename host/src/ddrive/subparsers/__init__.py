@@ -85,8 +85,12 @@ def connect(args: argparse.Namespace) -> Iterator[Robot]:
 
     with open_bus(args) as bus:
         clock = SimClock(bus, nodes=(args.node,)) if args.lockstep else Clock()
-        with Robot(bus, node_id=args.node, clock=clock) as robot:
-            yield robot
+        try:
+            with Robot(bus, node_id=args.node, clock=clock) as robot:
+                yield robot
+        finally:
+            if isinstance(clock, SimClock):
+                clock.close()
 
 
 def format_pose(pose: Pose | None) -> str:
