@@ -101,7 +101,7 @@ $(GEN)/golden.h: proto/ddrive.dbc tools/gen_golden.py
 	@mkdir -p $(GEN)
 	@echo "  GEN     $@"
 	$(Q)$(PY) tools/gen_golden.py $< $@
-$(BUILD)/test/tests/unit/test_codec.o: $(GEN)/golden.h
+$(BUILD)/test/tests/unit/test_codec.o $(BUILD)/test/tests/unit/test_lockstep.o: $(GEN)/golden.h
 
 # every object may include the generated header
 $(call obj,test,$(FW_SRC) $(SIM_SRC) $(FAKE_SRC) $(TEST_SRC) sim/main.c tools/canecho.c): | $(GEN)/ddrive_can.h

@@ -124,6 +124,18 @@ VALUES: dict[str, list[dict[str, Any]]] = {
         {"left_current": -5.5, "right_current": 0.2, "battery_voltage": 12.0},
         {"left_current": "raw:32767", "right_current": "raw:-32768", "battery_voltage": "raw:65535"},
     ],
+    "SIM_STEP": [
+        {"steps": 1, "seq": 0},
+        {"steps": 20, "seq": 7},
+        {"steps": 65535, "seq": 255},
+        {"steps": "raw:0", "seq": 1},
+    ],
+    "SIM_CLOCK": [  # time_us up to 2^63 - 1: the C vectors hold int64_t
+        {"time_us": 0},
+        {"time_us": 1000},
+        {"time_us": 4294968296},
+        {"time_us": "raw:9223372036854775807"},
+    ],
     "SIM_TRUTH": [
         {"x": 0.0, "y": 0.0, "theta": 0.0},
         {"x": -800.0, "y": 800.0, "theta": 3.1416},

@@ -12,6 +12,7 @@
 #include <cmocka.h>
 
 #include "ddrive_can.h"
+#include "golden.h"
 #include "lockstep.h"
 
 static hal_can_frame_t sim_step(uint8_t node, uint16_t steps, uint8_t seq)
@@ -110,6 +111,37 @@ static void test_lockstep_encode_clock_matches_dbc_layout(void **state)
     assert_true(m.time_us == 0x0102030405060708ull);
 }
 
+static void test_lockstep_encode_clock_golden_matches_cantools(void **state)
+{
+    (void)state;
+    for (size_t i = 0; i < GOLDEN_SIM_CLOCK_N; i++) {
+        const golden_sim_clock_t *g = &golden_sim_clock[i];
+        hal_can_frame_t f;
+        lockstep_encode_clock(g->node_id, (uint64_t)g->time_us, &f);
+        assert_int_equal(f.id, g->id);
+        assert_int_equal(f.dlc, g->dlc);
+        assert_memory_equal(f.data, g->data, 8);
+    }
+}
+
+static void test_lockstep_take_golden_sim_step_matches_cantools(void **state)
+{
+    (void)state;
+    for (size_t i = 0; i < GOLDEN_SIM_STEP_N; i++) {
+        const golden_sim_step_t *g = &golden_sim_step[i];
+        lockstep_t ls;
+        lockstep_init(&ls, true);
+        hal_can_frame_t f = { .id = g->id, .dlc = g->dlc, .data = { 0 } };
+        memcpy(f.data, g->data, 8);
+        assert_true(lockstep_take(&ls, &f, g->node_id));
+        assert_int_equal(ls.remaining, (uint32_t)g->steps);
+        assert_int_equal(ls.ignored_zero, g->steps == 0 ? 1 : 0);
+        if (g->steps != 0)
+            assert_int_equal(ls.last_seq, (uint8_t)g->seq);
+        lockstep_free(&ls);
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -119,6 +151,8 @@ int main(void)
         cmocka_unit_test(test_lockstep_take_without_lockstep_ignored_counted),
         cmocka_unit_test(test_lockstep_step_done_true_on_last_step_only),
         cmocka_unit_test(test_lockstep_encode_clock_matches_dbc_layout),
+        cmocka_unit_test(test_lockstep_encode_clock_golden_matches_cantools),
+        cmocka_unit_test(test_lockstep_take_golden_sim_step_matches_cantools),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
