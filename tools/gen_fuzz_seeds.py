@@ -103,7 +103,9 @@ class Proto:
         return self.db.get_message_by_name(name)
 
     def host_messages(self) -> list[Message]:
-        return [m for m in self.db.messages if "Host" in m.senders]
+        """Host->robot messages (not SIM_STEP, which the simulator takes for itself)."""
+        return [m for m in self.db.messages if "Host" in m.senders
+                and {r for s in m.signals for r in s.receivers} != {"Sim"}]
 
     def encode(self, name: str, values: dict[str, Any], *, raw: bool = False) -> bytes:
         m = self.msg(name)

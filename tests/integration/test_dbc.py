@@ -80,6 +80,10 @@ SPEC: dict[str, Msg] = {
         "battery_voltage": Sig("V", 0.01, 0, 60),
     }),
     "SIM_TRUTH": Msg(0x1F, "Sim", 20, POSE),
+    # --lockstep (docs/lockstep.md): simulator-only, like SIM_TRUTH
+    "SIM_STEP": Msg(0x1D, "Host", None, {"steps": Sig("", 1, 1, 65535), "seq": Sig("", 1, 0, 255)},
+                    dlc=3),
+    "SIM_CLOCK": Msg(0x1E, "Sim", None, {"time_us": Sig("us", 1, 0, 2**63)}, dlc=8),
 }
 
 ENUMS: dict[tuple[str, str], dict[int, str]] = {
