@@ -39,7 +39,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     pose_msg = db.get_message_by_name("ODOM_POSE")
 
     with can.Bus(interface=args.interface, channel=args.channel) as bus:
-        clock_bus = can.Bus(interface=args.interface, channel=args.channel) if args.lockstep else None
+        clock_bus = (
+            can.Bus(interface=args.interface, channel=args.channel) if args.lockstep else None
+        )
         clock = ddrive.SimClock(clock_bus) if clock_bus else ddrive.Clock()
         try:
             bus.send(can.Message(arbitration_id=enable.frame_id, is_extended_id=False,

@@ -28,13 +28,13 @@ class FakeLockstepBus(can.BusABC):
         self.nodes = nodes
         self.hb_period_ms = hb_period_ms
         self.mute = mute
-        self.time_us = {n: 0 for n in nodes}
+        self.time_us = dict.fromkeys(nodes, 0)
         self.rx: deque[can.Message] = deque()
         self.sent: list[can.Message] = []
         self.channel_info = "fake lockstep bus"
         super().__init__(channel="fake")
 
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:  # noqa: ARG002
         self.sent.append(msg)
         node, number = msg.arbitration_id >> 5, msg.arbitration_id & 0x1F
         if number != SIM_STEP or self.mute:

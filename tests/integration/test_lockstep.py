@@ -14,11 +14,10 @@ import time
 from pathlib import Path
 
 import can
+import ddrive
 import pytest
 from conftest import BUILD, CHANNEL, ROOT
-from simbus import decode, drain, msg_id, send, send_raw, wait_for
-
-import ddrive
+from simbus import decode, drain, msg_id, send_raw, wait_for
 
 SIM = BUILD / "ddrive-sim"
 SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)  # Linux; root in the guest
@@ -108,7 +107,7 @@ def test_lockstep_frames_between_grants_reach_the_firmware_at_the_next_step(spaw
     for _ in range(100):
         send_raw(bus, msg_id("PARAM_REQUEST"), bytes([0, idx, 0, 0, 0, 0, 0, 0]))
     grant(bus, 10)
-    t, frames = wait_clock(bus)
+    _, frames = wait_clock(bus)
     replies = [m for m in frames if decode(m) and decode(m)[0] == "PARAM_RESPONSE"]
     assert len(replies) == 100
     assert pr.stop() == 0

@@ -74,22 +74,21 @@ def cli_run(ctx: Ctx, tag: str, lockstep: bool, odom_ms: int | None) -> tuple[fl
 def api_run(ctx: Ctx, tag: str, odom_ms: int | None) -> tuple[float, float, int]:
     """(simulated s, loop wall s, frames on the bus) of run_square(1 m) in lockstep."""
     import can
-
     import ddrive
     from ddrive.square import run_square
 
     sim, tx = _start(ctx, tag, True)
     try:
-        with can.Bus(interface="socketcan", channel=CHANNEL) as bus:
-            with ddrive.SimClock(bus) as clock, ddrive.Robot(bus, clock=clock) as robot:
-                if odom_ms is not None:
-                    robot.param_set("odom_period", odom_ms)
-                robot.enable()
-                grants0 = clock.grants
-                t = time.perf_counter()
-                res = run_square(robot, 1.0)
-                wall = time.perf_counter() - t
-                grants = clock.grants - grants0
+        with can.Bus(interface="socketcan", channel=CHANNEL) as bus, \
+                ddrive.SimClock(bus) as clock, ddrive.Robot(bus, clock=clock) as robot:
+            if odom_ms is not None:
+                robot.param_set("odom_period", odom_ms)
+            robot.enable()
+            grants0 = clock.grants
+            t = time.perf_counter()
+            res = run_square(robot, 1.0)
+            wall = time.perf_counter() - t
+            grants = clock.grants - grants0
     finally:
         _stop(sim)
     sim_frames = sum(1 for _ in tx.read_text().splitlines())

@@ -47,8 +47,8 @@ def node_id(text: str) -> int:
 
 
 def _add_global_options(parser: argparse.ArgumentParser, top: bool) -> None:
-    """``-i -c -n --lockstep --debug``. Below the top level they default to "not given", so that they
-    may also follow the command (``ddrive plot run.blf -o run.png -n 2``)."""
+    """``-i -c -n --lockstep --debug``. Below the top level they default to "not given", so
+    that they may also follow the command (``ddrive plot run.blf -o run.png -n 2``)."""
 
     def default(value: object) -> object:
         return value if top else argparse.SUPPRESS
@@ -70,8 +70,8 @@ def _add_global_options(parser: argparse.ArgumentParser, top: bool) -> None:
         "--lockstep",
         action="store_true",
         default=default(False),
-        help="the simulator runs with --lockstep: every sleep, period and timeout is "
-        "simulated time, granted with SIM_STEP (docs/lockstep.md)",
+        help="the simulator runs with --lockstep: every sleep, period and timeout "
+        "is simulated time, granted with SIM_STEP (docs/lockstep.md)",
     )
     group.add_argument(
         "--debug",

@@ -13,6 +13,7 @@ The grant protocol is described in docs/lockstep.md.
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 import time
@@ -154,7 +155,6 @@ class SimClock(Clock):
                 "a Robot and its SimClock must share one bus: Robot(bus, clock=SimClock(bus))"
             )
         self._listeners.append(listener)
-        return None
 
     def unfeed(self, listener: can.Listener) -> None:
         if listener in self._listeners:
@@ -202,7 +202,7 @@ class SimClock(Clock):
             steps = min(self.max_steps, -(-(target - now) // STEP_US))
             goal = now + steps * STEP_US
             self._grant(steps)
-            now = self._await(lambda goal=goal: self._reached(goal), f"SIM_CLOCK {goal} us")
+            now = self._await(functools.partial(self._reached, goal), f"SIM_CLOCK {goal} us")
 
     def wait(self, cond: threading.Condition, timeout: float) -> None:
         """Release ``cond``, let up to ``wait_step`` of simulated time pass, take it back."""
@@ -270,8 +270,8 @@ class SimClock(Clock):
                     self._clocks_woken += self._wake_wait(deadline)
                 # the grant's frames are queued: read them without python-can's select()
                 # and clock reads per frame (each a system call, dear in a guest kernel)
-                for msg in _drain_socketcan(self.bus):
-                    self(msg)
+                for queued in _drain_socketcan(self.bus):
+                    self(queued)
                     frames += 1
                 if self._clocks_read >= self._clocks_woken:
                     continue

@@ -114,6 +114,7 @@ def ddrive_lockstep(
             bus.shutdown()
             if sim.poll() is None:
                 sim.send_signal(signal.SIGTERM)
+            rc: int | None
             try:
                 rc = sim.wait(STOP_TIMEOUT_S)
             except subprocess.TimeoutExpired:
