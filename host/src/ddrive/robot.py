@@ -2,7 +2,8 @@
 
 A ``can.Notifier`` (or, in lockstep, the ``SimClock`` while it sleeps) feeds every
 frame from the bus to a listener that keeps the latest decoded telemetry of this node.
-Requests are sent as single frames; every wait has a timeout and raises a ``ddrive`` error rather than hang.
+Requests are sent as single frames; every wait has a timeout and raises a ``ddrive``
+error rather than hang.
 """
 
 from __future__ import annotations
