@@ -73,7 +73,6 @@ run: bootstrap all
 	$(Q)tools/vcan-run --timeout 0 -- $(BUILD)/rel/ddrive-sim --truth
 
 demo: bootstrap
-	$(Q)$(MAKE) --no-print-directory all
 	$(Q)if [ -x tools/demo ]; then tools/demo; else echo "make demo arrives with issue 6 (host tool)"; fi
 
 bench: bootstrap all
@@ -113,7 +112,7 @@ $(GEN)/golden.h: $(DBC) proto/gen_golden.py
 	@mkdir -p $(GEN)
 	@echo "  GEN     $@"
 	$(Q)$(PY) proto/gen_golden.py $< $@
-$(BUILD)/test/tests/unit/test_codec.o: $(GEN)/golden.h
+$(BUILD)/test/tests/unit/test_codec.o $(BUILD)/test/tests/unit/test_lockstep.o: $(GEN)/golden.h
 
 # every object may include the generated header
 $(call obj,test,$(FW_SRC) $(SIM_SRC) $(FAKE_SRC) $(TEST_SRC) sim/main.c tools/canecho.c): | $(GEN)/ddrive_can.h

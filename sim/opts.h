@@ -33,6 +33,7 @@ typedef struct {
                                     simulated timestamps; NULL = none */
     const char *estop_log_path;  /* --estop-log FILE: every ESTOP that reached the
                                     firmware, candump -L format, simulated timestamps */
+    bool lockstep;               /* --lockstep: run only the steps SIM_STEP grants */
     const char *open_loop_in;    /* --open-loop VOLTAGES.csv; NULL = closed loop */
     const char *open_loop_out;   /* --out STATE.csv (open loop only) */
     double sample_period_s;      /* --sample-period > 0 s, default 0.001 (open loop only) */

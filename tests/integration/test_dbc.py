@@ -82,6 +82,10 @@ SPEC: dict[str, Msg] = {
         "battery_voltage": Sig("V", 0.01, 0, 60),
     }),
     "SIM_TRUTH": Msg(0x1F, "Sim", 20, POSE),
+    # --lockstep (docs/lockstep.md): simulator-only, like SIM_TRUTH
+    "SIM_STEP": Msg(0x1D, "Host", None, {"steps": Sig("", 1, 1, 65535), "seq": Sig("", 1, 0, 255)},
+                    dlc=3),
+    "SIM_CLOCK": Msg(0x1E, "Sim", None, {"time_us": Sig("us", 1, 0, 2**63)}, dlc=8),
 }
 
 ENUMS: dict[tuple[str, str], dict[int, str]] = {
@@ -107,7 +111,11 @@ UNITS = {
     "rad/s": {"rad/s"},
     "m/s²": {"m/s^2", "m/s2", "m/s²"},
     "rad/s²": {"rad/s^2", "rad/s2", "rad/s²"},
-    "V per rad/s": {"V/(rad/s)", "V*s/rad", "Vs/rad"},
+    "V per rad/s": {"V/(rad/s)", "V*s/rad", "Vs/rad", "V.s/rad"},
+    "ohm": {"Ohm"},
+    "V": {"V"},
+    "Hz": {"Hz"},
+    "rad": {"rad"},
     "V per rad": {"V/rad"},
     "A": {"A"},
     "s": {"s"},
@@ -141,9 +149,22 @@ PARAMS = [
     Param(13, "odom_period", "ms"),
     Param(14, "heartbeat_period", "ms"),
     Param(15, "firmware_version", ""),
+    # version 2 (docs/protocol.md): any robot, goto, end-to-end protection, UMBmark
+    Param(16, "gear_ratio", ""),
+    Param(17, "motor_resistance", "ohm"),
+    Param(18, "motor_back_emf", "V per rad/s"),
+    Param(19, "undervoltage_trip", "V"),
+    Param(20, "control_bandwidth", "Hz"),
+    Param(21, "goal_pos_tol", "m"),
+    Param(22, "goal_heading_tol", "rad"),
+    Param(23, "goal_blend", "m"),
+    Param(24, "e2e_mode", ""),
+    Param(25, "e2e_max_delta", ""),
+    Param(26, "wheel_diameter_ratio", ""),
 ]
 ACCESS = {"node_id": "IDLE", "wheel_radius": "IDLE", "wheel_separation": "IDLE",
-          "encoder_cpr": "IDLE", "firmware_version": "READ_ONLY"}  # SPEC §3; others ANY
+          "encoder_cpr": "IDLE", "firmware_version": "READ_ONLY", "gear_ratio": "IDLE",
+          "motor_resistance": "IDLE", "motor_back_emf": "IDLE", "wheel_diameter_ratio": "IDLE"}  # SPEC §3; others ANY
 
 EPS = 1e-9
 

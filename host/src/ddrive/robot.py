@@ -1,8 +1,9 @@
 """``Robot``: one ddrive base on an open CAN bus.
 
-A ``can.Notifier`` feeds every frame from the bus to a listener that keeps the latest
-decoded telemetry of this node. Requests are sent as single frames; every wait has a
-timeout and raises a ``ddrive`` error rather than hang.
+A ``can.Notifier`` (or, in lockstep, the ``SimClock`` while it sleeps) feeds every
+frame from the bus to a listener that keeps the latest decoded telemetry of this node.
+Requests are sent as single frames; every wait has a timeout and raises a ``ddrive``
+error rather than hang.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import TYPE_CHECKING, Any, Final, TypeVar
 import can
 from cantools.database.errors import DecodeError
 
+from .clock import POLL_S, Clock
 from .dbc import BROADCAST_NODE, Frame, Protocol, SignalValue, check_node, split_id
 from .errors import BusError, DdriveError, NoResponse, OutOfRange, ParamError, StateError
 from .telemetry import Heartbeat, ParamResponse, Pose, Power, Telemetry, Twist, Wheels
@@ -46,7 +48,7 @@ TELEMETRY: Final = {
 #: flight while the request is processed); past these the request was refused.
 STATE_HEARTBEATS: Final = 3
 #: How often blocked waits wake to look for a failed bus.
-_POLL_S: Final = 0.1
+_POLL_S: Final = POLL_S
 _INT32_MIN: Final = -(2**31)
 _INT32_MAX: Final = 2**31 - 1
 
@@ -99,9 +101,13 @@ class Robot:
     """A ddrive robot base with node id ``node_id`` on ``bus``, an open ``can.BusABC``.
 
     The Robot never opens or shuts down the bus: its owner does. It starts a
-    ``can.Notifier`` on the bus (a bus can feed only one notifier at a time) and stops it
+    ``can.Notifier`` on the bus (a bus can feed only one notifier at a time; none with a
+    ``SimClock``, which reads the bus itself while it sleeps) and stops it
     on ``close()`` or on leaving a ``with`` block, which also sends a zero velocity if this
     Robot commanded any motion.
+
+    Times are seconds of ``clock`` (default the wall clock; a ``SimClock`` on the same bus
+    for a simulator run with ``--lockstep``).
 
     Latest telemetry, ``None`` until seen: ``heartbeat``, ``pose``, ``twist``, ``wheels``,
     ``power``, ``truth`` (``SIM_TRUTH``, only from a simulator run with ``--truth``).
@@ -114,8 +120,12 @@ class Robot:
         *,
         response_timeout: float = 1.0,
         protocol: Protocol | None = None,
+        clock: Clock | None = None,
     ) -> None:
         self.bus = bus
+        #: Every sleep, period and timeout of this Robot runs on this clock: the wall
+        #: clock by default, simulated time with a ``SimClock`` (docs/lockstep.md).
+        self.clock = clock if clock is not None else Clock()
         self.node_id = check_node(node_id)
         self.protocol = protocol if protocol is not None else Protocol.load()
         #: Default seconds to wait for a heartbeat or a parameter response.
@@ -136,6 +146,8 @@ class Robot:
         self._cond = threading.Condition()
         self._latest: dict[str, Any] = {}
         self._heartbeats = 0
+        #: Bus timestamps of the latest heartbeats (to tell those sent after a request).
+        self._heartbeat_times: deque[float] = deque(maxlen=64)
         self._param_count = 0
         self._param_log: deque[tuple[int, ParamResponse]] = deque(maxlen=64)
         self._param_lock = threading.Lock()
@@ -144,7 +156,8 @@ class Robot:
         self._closed = False
         self._listener = _Listener(self)
         try:
-            self._notifier = can.Notifier(bus, [self._listener], timeout=_POLL_S)
+            # a notifier thread (wall clock), or the SimClock's reads while it sleeps
+            self._notifier = self.clock.feed(bus, self._listener)
         except ValueError as exc:
             raise BusError(
                 f"{exc}: give the Robot a bus of its own, or stop the other can.Notifier"
@@ -188,7 +201,8 @@ class Robot:
     def add_listener(self, callback: Callback) -> None:
         """Call ``callback(message_name, value)`` for each decoded frame of this node.
 
-        It runs in the notifier's thread: keep it short. An exception it raises is logged.
+        It runs in the notifier's thread (with a ``SimClock``, in the thread that sleeps):
+        keep it short. An exception it raises is logged.
         """
         with self._cond:
             self._callbacks.append(callback)
@@ -232,30 +246,32 @@ class Robot:
     def _wait(
         self, ready: Callable[[], T | None], timeout: float, fail: Callable[[], DdriveError]
     ) -> T:
-        deadline = time.monotonic() + timeout
+        clock = self.clock
+        deadline = clock.deadline(timeout)  # outside the lock: a SimClock may talk first
         with self._cond:
             while True:
                 self._check_alive()
                 result = ready()
                 if result is not None:
                     return result
-                remaining = deadline - time.monotonic()
+                remaining = deadline - clock.now()
                 if remaining <= 0:
                     raise fail()
-                self._cond.wait(min(remaining, _POLL_S))
+                clock.wait(self._cond, min(remaining, _POLL_S))
 
     def _check_alive(self) -> None:
         if self._closed:
             raise DdriveError(f"Robot node {self.node_id} is closed")
-        exc = self._listener.error or self._notifier.exception
+        exc = self._listener.error or (self._notifier.exception if self._notifier else None)
         if exc is not None:
             raise BusError(f"receiving from {self.bus.channel_info} failed: {exc}") from exc
 
     def _no_heartbeat(self, timeout: float) -> str:
         return (
             f"no heartbeat from node {self.node_id} on {self.bus.channel_info} within "
-            f"{timeout:g} s: is the robot (ddrive-sim, `make run`) up on this bus, "
-            "with this node id?"
+            f"{timeout:g} s: is ddrive-sim running on this bus with this node id? (a "
+            "`make run` on a kernel without CAN has its own guest, out of this bus's reach: "
+            "start ddrive-sim in the same `tools/vcan-run` session)"
         )
 
     # ------------------------------------------------------------------ state requests
@@ -314,7 +330,14 @@ class Robot:
         timeout = self.response_timeout if timeout is None else timeout
         with self._cond:
             start = self._heartbeats
+        # Only heartbeats the bus received after the request may say it was refused: on a
+        # loaded machine, older ones can still be on their way to us (bus timestamps are
+        # the receive times, on time.time()'s clock).
+        sent_at = time.time()
         self._send(name, signals, node)
+
+        def since_request() -> int:
+            return sum(1 for t in self._heartbeat_times if t >= sent_at)
 
         def ready() -> Heartbeat | None:
             hb = self.heartbeat
@@ -322,7 +345,7 @@ class Robot:
                 return None
             if reached(hb):
                 return hb
-            if self._heartbeats - start >= STATE_HEARTBEATS:
+            if since_request() >= STATE_HEARTBEATS:
                 raise self._refused(name, goal, hb)
             return None
 
@@ -443,11 +466,12 @@ class Robot:
         self.require_active()
         count = max(1, round(duration * rate_hz)) if duration > 0 else 0
         self._moved = True
-        t0 = time.monotonic()
+        clock = self.clock
+        t0 = clock.now()
         finished = False
         try:
             for k in range(count):
-                _sleep_until(t0 + k / rate_hz)
+                clock.sleep_until(t0 + k / rate_hz)
                 with self._cond:
                     self._check_alive()
                     hb = self.heartbeat
@@ -460,8 +484,8 @@ class Robot:
                     )
                 self._send_message(name, msg)
                 if progress is not None:
-                    progress(time.monotonic() - t0)
-            _sleep_until(t0 + duration)
+                    progress(clock.now() - t0)
+            clock.sleep_until(t0 + duration)
             finished = True
         finally:
             try:
@@ -616,6 +640,7 @@ class Robot:
         with self._cond:
             if frame.name == "HEARTBEAT":
                 self._heartbeats += 1
+                self._heartbeat_times.append(frame.timestamp)
             if isinstance(value, ParamResponse):
                 self._param_count += 1
                 self._param_log.append((self._param_count, value))
@@ -695,7 +720,9 @@ class Robot:
                     log.debug("could not send the stop on close", exc_info=True)
         finally:
             self._closed = True
-            self._notifier.stop(timeout=2.0)
+            if self._notifier is not None:
+                self._notifier.stop(timeout=2.0)
+            self.clock.unfeed(self._listener)
             with self._cond:
                 self._cond.notify_all()
 
@@ -713,8 +740,3 @@ class Robot:
     def __repr__(self) -> str:
         return f"Robot(node_id={self.node_id}, bus={self.bus.channel_info!r})"
 
-
-def _sleep_until(deadline: float) -> None:
-    remaining = deadline - time.monotonic()
-    if remaining > 0:
-        time.sleep(remaining)
