@@ -44,6 +44,7 @@
 #include "plant.h"
 #include "proto.h"
 #include "replay.h"
+#include "factory.h"
 
 #define STEP_US FW_STEP_PERIOD_US
 #define STEP_S (STEP_US * 1e-6)
@@ -170,7 +171,8 @@ static void log_row(FILE *f, uint64_t t_us, const plant_state_t *s, const hal_t 
             fs->state, fs->faults, fs->warnings);
 }
 
-int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t *stop)
+int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factory,
+                   volatile sig_atomic_t *stop)
 {
     char err[256];
     int rc = 0;
@@ -244,6 +246,12 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
     if (o->nvm_path && !hal_sim_open_nvm(&hal, o->nvm_path, err, sizeof err)) {
         fprintf(stderr, "ddrive-sim: %s\n", err);
         rc = 2;
+        goto out;
+    }
+    if (factory && !factory_seed_store(&hal, factory, o->robot_path, o->nvm_path ? o->nvm_path : "(in memory)",
+                               stderr, err, sizeof err)) {
+        fprintf(stderr, "ddrive-sim: %s\n", err);
+        rc = 1;
         goto out;
     }
     fw_init(&fw, &hal, o->epoch_us, o->node_given ? (uint8_t)o->node : 0);

@@ -10,10 +10,12 @@
 #include "openloop.h"
 #include "opts.h"
 #include "robot.h"
+#include "factory.h"
 
 static volatile sig_atomic_t stop_requested; /* set by SIGINT / SIGTERM */
 static sim_opts_t opts;
 static robot_t robot;
+static params_t factory; /* the robot file's factory configuration (sim/factory.h) */
 
 static void on_signal(int sig)
 {
@@ -39,6 +41,15 @@ int main(int argc, char **argv)
     }
     if (opts.seed_given)
         robot.imp.seed = opts.seed; /* docs/imperfections.md §8 */
+    if (opts.print_factory) {
+        if (!factory_params(&robot, opts.robot_path ? opts.robot_path : "robots/default.ini (built in)",
+                            &factory, err, sizeof err)) {
+            fprintf(stderr, "ddrive-sim: %s\n", err);
+            return 2;
+        }
+        factory_print_json(stdout, &robot, &factory);
+        return 0;
+    }
     if (opts.open_loop_in != NULL)
         return openloop_run(&opts, &robot);
 
@@ -48,5 +59,9 @@ int main(int argc, char **argv)
     sigemptyset(&sa.sa_mask);
     sigaction(SIGINT, &sa, NULL);
     sigaction(SIGTERM, &sa, NULL);
-    return closedloop_run(&opts, &robot, &stop_requested);
+    if (opts.robot_path != NULL && !factory_params(&robot, opts.robot_path, &factory, err, sizeof err)) {
+        fprintf(stderr, "ddrive-sim: %s\n", err);
+        return 2;
+    }
+    return closedloop_run(&opts, &robot, opts.robot_path != NULL ? &factory : NULL, &stop_requested);
 }

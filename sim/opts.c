@@ -32,6 +32,7 @@ enum {
     OPT_SEED,
     OPT_ESTOP_LOG,
     OPT_LOCKSTEP,
+    OPT_PRINT_FACTORY,
 };
 
 static const struct option long_opts[] = {
@@ -53,6 +54,7 @@ static const struct option long_opts[] = {
     { "seed", required_argument, NULL, OPT_SEED },
     { "estop-log", required_argument, NULL, OPT_ESTOP_LOG },
     { "lockstep", no_argument, NULL, OPT_LOCKSTEP },
+    { "print-factory", no_argument, NULL, OPT_PRINT_FACTORY },
     { "help", no_argument, NULL, OPT_HELP },
     { NULL, 0, NULL, 0 },
 };
@@ -66,6 +68,7 @@ void sim_opts_usage(FILE *f)
           "             [--epoch-us N] [--tx-log FILE.log] [--estop-log FILE.log] [--seed N]\n"
           "             [--lockstep]\n"
           "  ddrive-sim --open-loop VOLTAGES.csv --out STATE.csv [--robot FILE] [--sample-period 0.001]\n"
+          "  ddrive-sim --print-factory [--robot FILE]\n"
           "\n"
           "closed loop: the firmware and the plant, talking CAN on --channel\n"
           "  --channel IF       SocketCAN interface (default vcan0)\n"
@@ -108,6 +111,9 @@ void sim_opts_usage(FILE *f)
           "                     left_current,right_current (SI units)\n"
           "  --sample-period S  output period in s (default 0.001)\n"
           "  --help             this text\n"
+          "robot: --print-factory prints the robot file's factory configuration of the\n"
+          "  firmware (the parameters it seeds, docs/robots.md) and its physical figures,\n"
+          "  as JSON, and exits; ddrive configure uses it\n"
           "exit status: 0 ok; 1 no CAN interface, or an I/O error while running;\n"
           "  2 bad arguments, or a file named by one that cannot be opened or is\n"
           "  malformed (the message names the option or file, the line and the key)\n",
@@ -280,6 +286,9 @@ bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_
         case OPT_ESTOP_LOG:
             o->estop_log_path = arg;
             closed_only = closed_only ? closed_only : "estop-log";
+            break;
+        case OPT_PRINT_FACTORY:
+            o->print_factory = true;
             break;
         case OPT_LOCKSTEP:
             o->lockstep = true;

@@ -39,6 +39,7 @@ typedef struct {
     double sample_period_s;      /* --sample-period > 0 s, default 0.001 (open loop only) */
     uint64_t seed;               /* --seed N: overrides the robot file's [imperfections] seed */
     bool seed_given;             /* --seed was on the command line */
+    bool print_factory;          /* --print-factory: the robot's factory configuration, JSON */
     bool help;                   /* --help */
 } sim_opts_t;
 

@@ -3,10 +3,11 @@
  */
 #include "robot.h"
 
-#ifndef ROBOT_ENCODER_CPR_MAX
-#define ROBOT_ENCODER_CPR_MAX 1000000.0
-#define ROBOT_ENCODER_CPR_MIN 16.0
-#endif
+#include "ddrive_params.h"
+
+/* The firmware's range of encoder_cpr (the DBC's, via the generated table). */
+#define ROBOT_ENCODER_CPR_MAX ((double)PARAM_ENCODER_CPR_MAX_RAW * PARAM_ENCODER_CPR_SCALE_NUM / PARAM_ENCODER_CPR_SCALE_DEN)
+#define ROBOT_ENCODER_CPR_MIN ((double)PARAM_ENCODER_CPR_MIN_RAW * PARAM_ENCODER_CPR_SCALE_NUM / PARAM_ENCODER_CPR_SCALE_DEN)
 #define ROBOT_UNDERVOLTAGE_HYSTERESIS_V 0.5
 
 #include <errno.h>

@@ -76,36 +76,37 @@ typedef enum {
  * (thermal time constants are seconds). */
 #define SAFETY_OVERCURRENT_DEBOUNCE_US 10000u
 
-/* Under-voltage below 9.0 V (0.75 of the 12 V nominal battery: below it the
- * default robot's top speed falls from 34.6 to 26 rad/s and the speed loop can
- * no longer hold its limits), for 50 ms so that the dip of a current step
- * through the battery's internal resistance does not trip it. */
-#define SAFETY_UNDERVOLTAGE_TRIP_MV 9000u
+/* Under-voltage below the parameter undervoltage_trip (docs/robots.md §2: 75 %
+ * of the nominal battery by default; below it the speed loop can no longer hold
+ * its limits), for 50 ms so that the dip of a current step through the
+ * battery's internal resistance does not trip it. The cause counts as gone
+ * (CLEAR_FAULTS may clear it) only 0.5 V above the trip, so a battery sitting
+ * at the threshold cannot chatter between FAULT and IDLE. */
 #define SAFETY_UNDERVOLTAGE_DEBOUNCE_US 50000u
-/* The cause counts as gone (CLEAR_FAULTS may clear it) only at >= 9.5 V: a
- * 0.5 V hysteresis so a battery sitting at the threshold cannot chatter
- * between FAULT and IDLE. */
-#define SAFETY_UNDERVOLTAGE_CLEAR_MV 9500u
+#define SAFETY_UNDERVOLTAGE_HYSTERESIS_MV 500u
 
-/* Encoder fault: |applied motor voltage| > 3 V while |measured speed| <
- * 0.3 rad/s for 200 ms: a stalled wheel or a dead encoder. A free default
- * wheel on 3 V heads for 2.88 rad/s/V x 3 V = 8.6 rad/s with tau = 0.18 s and
- * passes 0.3 rad/s after about 6 ms, so a healthy wheel (with the speed
- * estimator's lag of some tens of ms) never stays under it for 200 ms unless
- * its load is above 96 % of stall torque. 0.3 rad/s is one encoder count per
- * 11 ms, well above the estimator's noise at rest. */
-#define SAFETY_ENCODER_DRIVE_MV 3000
+/* Encoder fault: |applied motor voltage| > drive_check_mv while |measured
+ * speed| < 0.3 rad/s for 200 ms: a stalled wheel or a dead encoder.
+ * drive_check_mv is the voltage that drives drive_check_ma through the
+ * winding at standstill (R x drive_check_ma), drive_check_ma 3/8 of the
+ * current limit: a torque that moves any healthy wheel past 0.3 rad/s well
+ * within 200 ms unless its load is near stall (on the default robot 3.3 V: a
+ * free wheel heads for 9.5 rad/s with tau = 0.18 s and passes 0.3 rad/s after
+ * about 6 ms). 0.3 rad/s is one encoder count per 11 ms at 1920 counts/rev,
+ * well above the estimator's noise at rest. */
 #define SAFETY_ENCODER_STILL_MRAD_S 300
 #define SAFETY_ENCODER_DEBOUNCE_US 200000u
+#define SAFETY_DRIVE_CHECK_NUM 3 /* drive_check_ma = current_limit x 3/8 */
+#define SAFETY_DRIVE_CHECK_DEN 8
+#define SAFETY_DRIVE_CHECK_OFF_MA 1500 /* ... and with the limiter off (current_limit 0) */
 
 /* Open circuit (a motor lead or H-bridge leg lost): the drive should draw
- * more than 1.5 A (the voltage applied minus the back-EMF at the measured
- * speed, over the winding resistance: the caller's estimate) yet less than a
- * tenth of that flows, for SAFETY_ENCODER_DEBOUNCE_US. It latches the same
- * ENCODER_<side> fault as a stall: the drive of that wheel does not work.
- * 1.5 A keeps a 20 % error in the caller's back-EMF constant at top speed
- * (2.1 V, 1.05 A on the default robot) from tripping it. */
-#define SAFETY_OPEN_EXPECT_MA 1500
+ * more than drive_check_ma (the voltage applied minus the back-EMF at the
+ * measured speed, over the winding resistance: the caller's estimate) yet less
+ * than a tenth of that flows, for SAFETY_ENCODER_DEBOUNCE_US. It latches the
+ * same ENCODER_<side> fault as a stall: the drive of that wheel does not work.
+ * 3/8 of the limit keeps a 20 % error in motor_back_emf at top speed (0.2 x
+ * battery / R: 1.1 A on the default robot, against 1.5 A) from tripping it. */
 #define SAFETY_OPEN_FRACTION_DEN 10
 
 /* What the watchdog asks the wheel controller to do (valid in ACTIVE). */
@@ -122,6 +123,11 @@ typedef struct {
     int32_t current_limit_ma;   /* parameter current_limit, mA; 0 = limiter off */
     uint32_t cmd_timeout_ms;    /* parameter cmd_timeout, ms; 0 = watchdog off */
     int32_t timeout_action;     /* parameter timeout_action: SAFETY_TIMEOUT_ACTION_* */
+    uint32_t undervoltage_trip_mv;  /* parameter undervoltage_trip, mV */
+    uint32_t undervoltage_clear_mv; /* the cause is gone from here up: trip + 0.5 V */
+    uint32_t drive_check_ma;    /* encoder and open-circuit checks: the current that
+                                   proves a drive (3/8 of current_limit) */
+    uint32_t drive_check_mv;    /* ... and the voltage that drives it at standstill, R x it */
 } safety_cfg_t;
 
 /* One control step's readings. */
@@ -171,7 +177,7 @@ bool safety_request_state(safety_t *s, uint8_t request, uint32_t now_us);
 
 /* CLEAR_FAULTS: in FAULT or ESTOP, clears each latched fault whose cause was
  * absent at the last safety_step (over-current: |i| at or below the trip;
- * under-voltage: battery >= SAFETY_UNDERVOLTAGE_CLEAR_MV; encoder: not
+ * under-voltage: battery >= cfg undervoltage_clear_mv; encoder: not
  * "driven and still"), then goes to IDLE if no fault is left latched, else to
  * (or stays in) FAULT. Returns true in FAULT or ESTOP (the request applied,
  * even if a fault stays latched: see safety_faults()); false in any other

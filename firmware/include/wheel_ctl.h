@@ -33,8 +33,6 @@
 /* Defaults for the default robot (SPEC §4), found by test_wheel_ctl's plant. The PI
  * gains are the parameters speed_kp and speed_ki: their defaults are in the DBC
  * (PARAM_SPEED_KP_DEFAULT_RAW, PARAM_SPEED_KI_DEFAULT_RAW of ddrive_params.h). */
-#define WHEEL_CTL_DEFAULT_KFF_V_PER_RAD_S FX_Q16(1000, 2880) /* 1 / 2.88 V per rad/s */
-#define WHEEL_CTL_DEFAULT_KCL_V_PER_A FX_Q16(2, 1)           /* ~ R = 2.18 ohm */
 #define WHEEL_CTL_MIN_BATTERY_MV 1000u       /* below this the output is 0 V, duty 0 */
 #define WHEEL_CTL_MAX_DT_US 100000u          /* longer dt is clamped (integration) */
 #define WHEEL_CTL_DUTY_MAX_Q15 32767         /* = HAL_PWM_DUTY_MAX_Q15 */
@@ -55,11 +53,21 @@ typedef struct {
     bool current_limited;     /* the current-limit window was the active clamp */
 } wheel_ctl_t;
 
-/* cfg from the raw parameters (SPEC §3 raw units): speed_kp 0.001 V/(rad/s),
- * speed_ki 0.001 V/rad, current_limit 0.001 A (0 = off); kff and kcl get the
- * defaults above. Negative raws are taken as 0. */
+/* The motor that cfg controls, from the raw parameters: gear ratio in 0.001,
+ * back-EMF constant at the motor shaft in 1e-7 V s/rad, terminal resistance in
+ * 1e-4 ohm (docs/robots.md §2). */
+typedef struct {
+    int32_t gear_ratio_milli;
+    int32_t back_emf_1e7_v_s_per_rad;
+    int32_t resistance_1e4_ohm;
+} wheel_ctl_motor_t;
+
+/* cfg from the raw parameters: speed_kp 0.001 V/(rad/s), speed_ki 0.001 V/rad,
+ * current_limit 0.001 A (0 = off); the feedforward kff = N K_w (V per wheel
+ * rad/s) and the current-window gain kcl = R from the motor. Negative raws are
+ * taken as 0. */
 void wheel_ctl_cfg_from_params(wheel_ctl_cfg_t *cfg, int32_t speed_kp_raw, int32_t speed_ki_raw,
-                               int32_t current_limit_raw);
+                               int32_t current_limit_raw, const wheel_ctl_motor_t *motor);
 
 /* Zero the state (integral, voltage, duty). */
 void wheel_ctl_init(wheel_ctl_t *w);

@@ -39,6 +39,9 @@ PARAMS_UNIT_IS(SPEED_KP, 1000);             /* mV per rad/s */
 PARAMS_UNIT_IS(SPEED_KI, 1000);             /* mV per rad */
 PARAMS_UNIT_IS(ODOM_PERIOD, 1);             /* ms */
 PARAMS_UNIT_IS(HEARTBEAT_PERIOD, 1);        /* ms */
+PARAMS_UNIT_IS(GEAR_RATIO, 1000);           /* 0.001 (wheel_ctl_motor_t) */
+PARAMS_UNIT_IS(MOTOR_BACK_EMF, 10000000);   /* 1e-7 V s/rad */
+PARAMS_UNIT_IS(MOTOR_RESISTANCE, 10000);    /* 1e-4 ohm */
 
 /* Frames decoded per step at most: a full queue; the rest wait a step. */
 #define FW_RX_PER_STEP CANQ_CAPACITY
@@ -58,8 +61,10 @@ static void fw_apply_params(fw_t *fw)
 {
     const params_t *p = &fw->params;
     params_safety_cfg(p, &fw->safety_cfg);
+    const wheel_ctl_motor_t motor = { params_get(p, PARAM_GEAR_RATIO), params_get(p, PARAM_MOTOR_BACK_EMF),
+                                      params_get(p, PARAM_MOTOR_RESISTANCE) };
     wheel_ctl_cfg_from_params(&fw->wheel_cfg, params_get(p, PARAM_SPEED_KP),
-                              params_get(p, PARAM_SPEED_KI), params_get(p, PARAM_CURRENT_LIMIT));
+                              params_get(p, PARAM_SPEED_KI), params_get(p, PARAM_CURRENT_LIMIT), &motor);
     /* once here, so the step multiplies (no divide on a Cortex-M0+) */
     fw->inv_kcl_a_per_v = fw->wheel_cfg.kcl_v_per_a > 0
                               ? fx_div_q16(FX_Q16_ONE, fw->wheel_cfg.kcl_v_per_a)

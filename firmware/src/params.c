@@ -9,6 +9,9 @@
 /* The safety module takes current_limit in mA and cmd_timeout in ms. */
 PARAMS_UNIT_CHECK(CURRENT_LIMIT, 1000);
 PARAMS_UNIT_CHECK(CMD_TIMEOUT, 1000);
+/* ... undervoltage_trip in mV, motor_resistance in units of 0.1 mOhm. */
+PARAMS_UNIT_CHECK(UNDERVOLTAGE_TRIP, 1000);
+PARAMS_UNIT_IS(MOTOR_RESISTANCE, 10000);
 /* timeout_action is passed through: the DBC's value table is safety's. */
 typedef char params_check_timeout_action[(PARAM_TIMEOUT_ACTION_STOP == SAFETY_TIMEOUT_ACTION_STOP &&
                                           PARAM_TIMEOUT_ACTION_COAST == SAFETY_TIMEOUT_ACTION_COAST)
@@ -94,4 +97,14 @@ void params_safety_cfg(const params_t *p, safety_cfg_t *cfg)
     cfg->current_limit_ma = PARAMS_TO_UNIT(CURRENT_LIMIT, p->raw[PARAM_CURRENT_LIMIT], 1000);
     cfg->cmd_timeout_ms = timeout_ms > 0 ? (uint32_t)timeout_ms : 0u;
     cfg->timeout_action = p->raw[PARAM_TIMEOUT_ACTION];
+    /* the thresholds this robot's motor implies (safety.h, docs/robots.md §2) */
+    const int32_t trip_mv = PARAMS_TO_UNIT(UNDERVOLTAGE_TRIP, p->raw[PARAM_UNDERVOLTAGE_TRIP], 1000);
+    cfg->undervoltage_trip_mv = trip_mv > 0 ? (uint32_t)trip_mv : 0u;
+    cfg->undervoltage_clear_mv = cfg->undervoltage_trip_mv + SAFETY_UNDERVOLTAGE_HYSTERESIS_MV;
+    cfg->drive_check_ma = cfg->current_limit_ma > 0
+                              ? (uint32_t)cfg->current_limit_ma * SAFETY_DRIVE_CHECK_NUM / SAFETY_DRIVE_CHECK_DEN
+                              : (uint32_t)SAFETY_DRIVE_CHECK_OFF_MA;
+    /* R (0.1 mOhm) x I (mA) / 10^4 = mV; both ranges are positive */
+    cfg->drive_check_mv =
+        (uint32_t)(((uint64_t)(uint32_t)p->raw[PARAM_MOTOR_RESISTANCE] * cfg->drive_check_ma + 5000u) / 10000u);
 }

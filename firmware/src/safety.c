@@ -119,7 +119,7 @@ static void safety_detect_faults(safety_t *s, const safety_cfg_t *cfg,
 
     for (unsigned side = 0; side < 2u; side++) {
         bool oc = magnitude_u32(in->current_ma[side]) > trip_ma;
-        bool still = magnitude_u32(in->voltage_mv[side]) > (uint32_t)SAFETY_ENCODER_DRIVE_MV &&
+        bool still = magnitude_u32(in->voltage_mv[side]) > cfg->drive_check_mv &&
                      magnitude_u32(in->speed_mrad_s[side]) < (uint32_t)SAFETY_ENCODER_STILL_MRAD_S;
         unsigned oc_bit = FAULT_BIT_OVERCURRENT_LEFT + side;
         unsigned enc_bit = FAULT_BIT_ENCODER_LEFT + side;
@@ -131,7 +131,7 @@ static void safety_detect_faults(safety_t *s, const safety_cfg_t *cfg,
             latch = (uint8_t)(latch | (1u << oc_bit));
         }
         uint32_t expect = magnitude_u32(in->expected_ma[side]);
-        bool open = expect > (uint32_t)SAFETY_OPEN_EXPECT_MA &&
+        bool open = expect > cfg->drive_check_ma &&
                     magnitude_u32(in->current_ma[side]) < expect / SAFETY_OPEN_FRACTION_DEN;
         bool drive_fault = still || open;
         if (drive_fault) {
@@ -142,11 +142,11 @@ static void safety_detect_faults(safety_t *s, const safety_cfg_t *cfg,
         }
     }
 
-    /* Trip below 9.0 V, but the cause only counts as gone from 9.5 V up. */
-    if (in->battery_mv < SAFETY_UNDERVOLTAGE_CLEAR_MV) {
+    /* Trip below undervoltage_trip, but the cause only counts as gone 0.5 V above. */
+    if (in->battery_mv < cfg->undervoltage_clear_mv) {
         causes = (uint8_t)(causes | SAFETY_FAULT_UNDERVOLTAGE);
     }
-    if (debounce_update(&s->deb[FAULT_BIT_UNDERVOLTAGE], in->battery_mv < SAFETY_UNDERVOLTAGE_TRIP_MV,
+    if (debounce_update(&s->deb[FAULT_BIT_UNDERVOLTAGE], in->battery_mv < cfg->undervoltage_trip_mv,
                         SAFETY_UNDERVOLTAGE_DEBOUNCE_US, now_us)) {
         latch = (uint8_t)(latch | SAFETY_FAULT_UNDERVOLTAGE);
     }

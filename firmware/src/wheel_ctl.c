@@ -12,14 +12,23 @@ static int64_t clamp64(int64_t x, int64_t lo, int64_t hi)
     return x;
 }
 
-void wheel_ctl_cfg_from_params(wheel_ctl_cfg_t *cfg, int32_t speed_kp_raw, int32_t speed_ki_raw,
-                               int32_t current_limit_raw)
+static int32_t nonneg(int32_t x)
 {
-    cfg->kp_v_per_rad_s = fx_q16_from_scaled(speed_kp_raw > 0 ? speed_kp_raw : 0, 1000);
-    cfg->ki_v_per_rad = fx_q16_from_scaled(speed_ki_raw > 0 ? speed_ki_raw : 0, 1000);
-    cfg->kff_v_per_rad_s = WHEEL_CTL_DEFAULT_KFF_V_PER_RAD_S;
-    cfg->current_limit_ma = current_limit_raw > 0 ? current_limit_raw : 0;
-    cfg->kcl_v_per_a = WHEEL_CTL_DEFAULT_KCL_V_PER_A;
+    return x > 0 ? x : 0;
+}
+
+void wheel_ctl_cfg_from_params(wheel_ctl_cfg_t *cfg, int32_t speed_kp_raw, int32_t speed_ki_raw,
+                               int32_t current_limit_raw, const wheel_ctl_motor_t *motor)
+{
+    cfg->kp_v_per_rad_s = fx_q16_from_scaled(nonneg(speed_kp_raw), 1000);
+    cfg->ki_v_per_rad = fx_q16_from_scaled(nonneg(speed_ki_raw), 1000);
+    /* kff = N K_w: (N x 1000) (K_w x 10^7) 2^16 / 10^10, rounded; at most
+     * 10^6 x 10^7 x 2^16 < 2^63, and at most 10^3 V per rad/s < 2^15 */
+    const uint64_t nk = (uint64_t)(uint32_t)nonneg(motor->gear_ratio_milli) *
+                        (uint64_t)(uint32_t)nonneg(motor->back_emf_1e7_v_s_per_rad);
+    cfg->kff_v_per_rad_s = (q16_t)((nk * 65536u + 5000000000u) / 10000000000u);
+    cfg->current_limit_ma = nonneg(current_limit_raw);
+    cfg->kcl_v_per_a = fx_q16_from_scaled(nonneg(motor->resistance_1e4_ohm), 10000);
 }
 
 void wheel_ctl_init(wheel_ctl_t *w)

@@ -246,10 +246,36 @@ static void test_params_safety_cfg_units_from_dbc_scale(void **state)
     assert_int_equal(cfg.timeout_action, SAFETY_TIMEOUT_ACTION_COAST);
 }
 
+static void test_params_safety_cfg_thresholds_follow_the_motor(void **state)
+{
+    (void)state;
+    params_t p;
+    params_defaults(&p);
+    safety_cfg_t cfg;
+    /* a 24 V robot: 2 ohm, 8.4 A limit, 21 V trip (robots/heavy.ini's figures) */
+    assert_int_equal(params_set(&p, PARAM_MOTOR_RESISTANCE, (int32_t)(2.0 / PHYS(MOTOR_RESISTANCE, 1) + 0.5),
+                                SAFETY_STATE_IDLE), PARAM_STATUS_OK);
+    assert_int_equal(params_set(&p, PARAM_CURRENT_LIMIT, (int32_t)(8.4 / PHYS(CURRENT_LIMIT, 1) + 0.5),
+                                SAFETY_STATE_IDLE), PARAM_STATUS_OK);
+    assert_int_equal(params_set(&p, PARAM_UNDERVOLTAGE_TRIP, (int32_t)(21.0 / PHYS(UNDERVOLTAGE_TRIP, 1) + 0.5),
+                                SAFETY_STATE_IDLE), PARAM_STATUS_OK);
+    params_safety_cfg(&p, &cfg);
+    assert_int_equal(cfg.undervoltage_trip_mv, 21000);
+    assert_int_equal(cfg.undervoltage_clear_mv, 21500);   /* 0.5 V above */
+    assert_int_equal(cfg.drive_check_ma, 8400 * 3 / 8);   /* 3/8 of the limit */
+    assert_int_equal(cfg.drive_check_mv, 2 * 8400 * 3 / 8); /* R x it */
+    /* the limiter off: a fixed 1.5 A */
+    assert_int_equal(params_set(&p, PARAM_CURRENT_LIMIT, 0, SAFETY_STATE_IDLE), PARAM_STATUS_OK);
+    params_safety_cfg(&p, &cfg);
+    assert_int_equal(cfg.drive_check_ma, 1500);
+    assert_int_equal(cfg.drive_check_mv, 3000);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_params_count_matches_dbc),
+        cmocka_unit_test(test_params_safety_cfg_thresholds_follow_the_motor),
         cmocka_unit_test(test_params_desc_table_consistent),
         cmocka_unit_test(test_params_desc_unknown_index_null),
         cmocka_unit_test(test_params_defaults_match_dbc),

@@ -28,6 +28,12 @@ static int setup(void **state)
     cfg.current_limit_ma = 4000;
     cfg.cmd_timeout_ms = 250;
     cfg.timeout_action = SAFETY_TIMEOUT_ACTION_STOP;
+    /* the thresholds params_safety_cfg derives for a 9 V trip and a 2 ohm motor
+     * (test_params checks the derivation) */
+    cfg.undervoltage_trip_mv = 9000;
+    cfg.undervoltage_clear_mv = 9500;
+    cfg.drive_check_ma = 1500;
+    cfg.drive_check_mv = 3000;
     memset(&in, 0, sizeof in);
     in.battery_mv = 12000;
     safety_init(&s, 0);
@@ -441,7 +447,7 @@ static void test_safety_step_open_circuit_current_flowing_or_little_expected_no_
     in.speed_mrad_s[0] = in.speed_mrad_s[1] = 20000;
     in.expected_ma[0] = 4000;  /* a tenth of it flows: healthy enough */
     in.current_ma[0] = 400;
-    in.expected_ma[1] = SAFETY_OPEN_EXPECT_MA; /* not above the threshold */
+    in.expected_ma[1] = (int32_t)cfg.drive_check_ma; /* not above the threshold */
     in.current_ma[1] = 0;
     run(0, 1000000);
     assert_int_equal(safety_faults(&s), 0);

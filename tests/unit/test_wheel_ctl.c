@@ -23,25 +23,44 @@
 #include "speed_est.h"
 #include "ddrive_params.h"
 #include "wheel_ctl.h"
+#include "robot.h"
 
 #define Q16 65536.0
 
-/* MODEL.md §5 / SPEC §4 default robot */
-#define R_OHM 2.1818
-#define L_H 0.001
-#define KT 0.011154
-#define KW 0.011154
-#define NGEAR 30.0
-#define ETA 0.746
-#define BM 2.1518e-6
-#define CPR 1920
-static const double K_TAU = ETA * NGEAR * KT;
-static const double K_E = NGEAR * KW;
-static const double B_V = ETA * NGEAR * NGEAR * BM;
+/* The robot: robots/default.ini unless a test loads another (sim/robot.c);
+ * the model's constants (docs/model.md §4) come from its file alone. */
+static robot_t rb;
+static double R_OHM, L_H, NGEAR, K_TAU, K_E, B_V, J_EQ, VBAT;
+static int32_t CPR;
+static wheel_ctl_motor_t MOTOR; /* the firmware's parameters for it */
 static double j_scale = 1.0; /* robustness runs scale the inertia */
-static double j_eq(void) /* tau_v = J_eq / c, c = K_tau K_e / R + B_v (MODEL.md §6) */
+
+static void use_robot(const char *path)
 {
-    return j_scale * 0.1797 * (K_TAU * K_E / R_OHM + B_V);
+    robot_defaults(&rb);
+    char err[256];
+    if (path != NULL && !robot_load(&rb, path, err, sizeof err))
+        fail_msg("%s", err);
+    robot_figures_t f;
+    robot_figures(&rb, 1.0, &f);
+    R_OHM = rb.resistance_ohm;
+    L_H = rb.inductance_h;
+    if (!(L_H > 0.0))
+        fail_msg("%s: this rig integrates the armature: it needs inductance_h > 0", path);
+    NGEAR = rb.gear_ratio;
+    K_TAU = rb.gear_efficiency * NGEAR * rb.torque_constant_nm_per_a;
+    K_E = NGEAR * rb.back_emf_v_s_per_rad;
+    B_V = rb.gear_efficiency * NGEAR * NGEAR * rb.viscous_friction_nm_s_per_rad;
+    J_EQ = f.wheel_inertia_straight_kg_m2; /* straight line: m_eff r^2 / 2 per wheel */
+    VBAT = rb.battery_voltage_v;
+    CPR = (int32_t)lround(rb.counts_per_motor_rev * NGEAR);
+    MOTOR = (wheel_ctl_motor_t){ (int32_t)lround(NGEAR * 1000.0), (int32_t)lround(rb.back_emf_v_s_per_rad * 1e7),
+                                 (int32_t)lround(R_OHM * 1e4) };
+}
+
+static double j_eq(void)
+{
+    return j_scale * J_EQ;
 }
 
 typedef struct {
@@ -85,10 +104,10 @@ static void plant_advance(wheel_rig_t *r, double v, double dt)
 static void rig_init(wheel_rig_t *r, int32_t kp_raw, int32_t ki_raw, int32_t bw, int32_t ilim_ma)
 {
     *r = (wheel_rig_t){0};
-    r->vbat = 12.0;
+    r->vbat = VBAT;
     assert_true(speed_est_cfg_init(&r->se_cfg, CPR, bw));
     speed_est_init(&r->se);
-    wheel_ctl_cfg_from_params(&r->cfg, kp_raw, ki_raw, ilim_ma);
+    wheel_ctl_cfg_from_params(&r->cfg, kp_raw, ki_raw, ilim_ma, &MOTOR);
     wheel_ctl_init(&r->ctl);
 }
 
@@ -318,7 +337,7 @@ static void test_wheel_ctl_step_voltage_and_duty_match_reference(void **state)
                 for (int id = 0; id < 3; id++)
                     for (int ie = 0; ie < 4; ie++) {
                         wheel_ctl_cfg_from_params(&c, (int32_t)lround(kps[ia] * 1000),
-                                                  (int32_t)lround(kis[ib] * 1000), 0);
+                                                  (int32_t)lround(kis[ib] * 1000), 0, &MOTOR);
                         wheel_ctl_init(&w);
                         double vb = bats[ie] / 1000.0;
                         double e = tgts[ic] - spds[id];
@@ -335,7 +354,7 @@ static void test_wheel_ctl_step_voltage_and_duty_match_reference(void **state)
                         assert_true(fabs(d - duty) <= 1.0);
                     }
     /* full saturation: exactly +-32767 and +-V_bat */
-    wheel_ctl_cfg_from_params(&c, 3000, 15000, 0);
+    wheel_ctl_cfg_from_params(&c, 3000, 15000, 0, &MOTOR);
     wheel_ctl_init(&w);
     assert_int_equal(wheel_ctl_step(&w, &c, 100 << 16, 0, 0, 12000u, 1000u), 32767);
     assert_true(fabs(w.voltage_v / Q16 - 12.0) < 1e-4);
@@ -349,7 +368,7 @@ static void test_wheel_ctl_reset_and_dead_battery_zero_output(void **state)
     (void)state;
     wheel_ctl_cfg_t c;
     wheel_ctl_t w;
-    wheel_ctl_cfg_from_params(&c, 3000, 15000, 4000);
+    wheel_ctl_cfg_from_params(&c, 3000, 15000, 4000, &MOTOR);
     wheel_ctl_init(&w);
     for (int k = 0; k < 100; k++)
         wheel_ctl_step(&w, &c, 1 << 16, 0, 0, 12000u, 1000u);
@@ -369,7 +388,7 @@ static void test_wheel_ctl_step_extreme_inputs_bounded(void **state)
     wheel_ctl_cfg_t c;
     wheel_ctl_t w;
     uint64_t x = 88172645463325252u;
-    wheel_ctl_cfg_from_params(&c, 100000, 1000000, 30000);
+    wheel_ctl_cfg_from_params(&c, 100000, 1000000, 30000, &MOTOR);
     wheel_ctl_init(&w);
     for (int k = 0; k < 200000; k++) {
         x ^= x << 13;
@@ -388,19 +407,64 @@ static void test_wheel_ctl_step_extreme_inputs_bounded(void **state)
     }
 }
 
+/* Every robot of robots/ with the factory configuration its file derives
+ * (docs/robots.md §2: gains placing control_bandwidth, its current limit): a
+ * step to 60 % of its top wheel speed rises within 1.3 times what its current
+ * limit allows at best, overshoots at most 5 %, settles within 1 %, and the
+ * current stays below the over-current trip (1.5 x the limit, safety.h): the
+ * window holds the limit within a few percent where L/R is well below the
+ * 1 ms step, less tightly where it is not (heavy.ini: L/R = 1 ms). */
+static void test_wheel_ctl_step_every_robot_with_derived_gains(void **state)
+{
+    (void)state;
+    static const char *const files[] = { "robots/default.ini", "robots/heavy.ini", "robots/small.ini" };
+    const robot_fw_limits_t caps = { 1e9, 1e9, 1e9, 1e9 }; /* limits do not matter here */
+    for (size_t k = 0; k < sizeof files / sizeof files[0]; k++) {
+        use_robot(files[k]);
+        robot_fw_t fw;
+        robot_fw_derive(&rb, &caps, &fw);
+        robot_figures_t f;
+        robot_figures(&rb, fw.current_limit_a, &f);
+        const double target = 0.6 * f.top_wheel_speed_rad_s;
+        const double bound = robot_min_rise_s(&rb, fw.current_limit_a, target);
+        j_scale = 1.0;
+        step_result_t st = run_step((int32_t)lround(fw.speed_kp_v_per_rad_s * 1000.0),
+                                    (int32_t)lround(fw.speed_ki_v_per_rad * 1000.0),
+                                    SPEED_EST_DEFAULT_BANDWIDTH_RAD_S,
+                                    (int32_t)lround(fw.current_limit_a * 1000.0), target);
+        printf("      %s: 0->%.1f rad/s: rise %.1f ms (bound %.1f ms, x%.2f), overshoot %.2f %%, "
+               "mean error %.3f %%, peak %.2f A (limit %.2f A)\n", files[k], target, st.rise_s * 1e3,
+               bound * 1e3, st.rise_s / bound, st.overshoot * 100, st.mean_err * 100, st.imax,
+               fw.current_limit_a);
+        assert_true(st.rise_s <= 1.3 * bound);
+        assert_true(st.overshoot <= 0.05);
+        assert_true(st.mean_err <= 0.01);
+        assert_true(st.imax < 1.5 * fw.current_limit_a);
+    }
+}
+
+static int setup_default_robot(void **state)
+{
+    (void)state;
+    use_robot(NULL);
+    j_scale = 1.0;
+    return 0;
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_wheel_ctl_step_default_gains_meets_spec_step_targets),
-        cmocka_unit_test(test_wheel_ctl_step_negative_step_symmetric),
-        cmocka_unit_test(test_wheel_ctl_step_inertia_mismatch_still_within_overshoot),
-        cmocka_unit_test(test_wheel_ctl_step_current_limit_off_and_lower),
-        cmocka_unit_test(test_wheel_ctl_step_feedforward_mismatch_integral_removes_error),
-        cmocka_unit_test(test_wheel_ctl_step_long_saturation_then_recovery_no_windup),
-        cmocka_unit_test(test_wheel_ctl_step_long_saturation_then_reversal_no_windup),
-        cmocka_unit_test(test_wheel_ctl_step_voltage_and_duty_match_reference),
-        cmocka_unit_test(test_wheel_ctl_reset_and_dead_battery_zero_output),
-        cmocka_unit_test(test_wheel_ctl_step_extreme_inputs_bounded),
+        cmocka_unit_test_setup(test_wheel_ctl_step_default_gains_meets_spec_step_targets, setup_default_robot),
+        cmocka_unit_test_setup(test_wheel_ctl_step_every_robot_with_derived_gains, setup_default_robot),
+        cmocka_unit_test_setup(test_wheel_ctl_step_negative_step_symmetric, setup_default_robot),
+        cmocka_unit_test_setup(test_wheel_ctl_step_inertia_mismatch_still_within_overshoot, setup_default_robot),
+        cmocka_unit_test_setup(test_wheel_ctl_step_current_limit_off_and_lower, setup_default_robot),
+        cmocka_unit_test_setup(test_wheel_ctl_step_feedforward_mismatch_integral_removes_error, setup_default_robot),
+        cmocka_unit_test_setup(test_wheel_ctl_step_long_saturation_then_recovery_no_windup, setup_default_robot),
+        cmocka_unit_test_setup(test_wheel_ctl_step_long_saturation_then_reversal_no_windup, setup_default_robot),
+        cmocka_unit_test_setup(test_wheel_ctl_step_voltage_and_duty_match_reference, setup_default_robot),
+        cmocka_unit_test_setup(test_wheel_ctl_reset_and_dead_battery_zero_output, setup_default_robot),
+        cmocka_unit_test_setup(test_wheel_ctl_step_extreme_inputs_bounded, setup_default_robot),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

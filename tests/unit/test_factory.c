@@ -1,0 +1,141 @@
+/*
+ * test_factory.c - a robot file's factory configuration as parameters, and
+ * seeding the parameter store (sim/factory.c, docs/robots.md §4), on the fake
+ * HAL's NVM.
+ */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "factory.h"
+#include "fake_hal.h"
+#include "nvm.h"
+
+static hal_t hal;
+
+static int setup(void **state)
+{
+    (void)state;
+    fake_hal_init(&hal);
+    return 0;
+}
+
+static void load(robot_t *r, const char *path)
+{
+    robot_defaults(r);
+    char err[256];
+    if (path != NULL && !robot_load(r, path, err, sizeof err))
+        fail_msg("%s", err);
+}
+
+#define PHYS(NAME, raw) ((double)(raw) * PARAM_##NAME##_SCALE_NUM / PARAM_##NAME##_SCALE_DEN)
+
+/* The firmware's defaults are the default robot's factory configuration:
+ * robots/default.ini through the rules of docs/robots.md §2 gives exactly the
+ * DBC's defaults, so seeding the default robot changes nothing. */
+static void test_factory_params_default_robot_is_the_firmware_default(void **state)
+{
+    (void)state;
+    robot_t r;
+    load(&r, "robots/default.ini");
+    params_t f, d;
+    char err[256];
+    assert_true(factory_params(&r, "robots/default.ini", &f, err, sizeof err));
+    params_defaults(&d);
+    for (int i = 0; i < PARAM_COUNT; i++)
+        if (f.raw[i] != d.raw[i])
+            fail_msg("parameter %d: factory %d, firmware default %d", i, f.raw[i], d.raw[i]);
+}
+
+static void test_factory_params_heavy_robot_geometry_motor_and_limits(void **state)
+{
+    (void)state;
+    robot_t r;
+    load(&r, "robots/heavy.ini");
+    params_t f;
+    char err[256];
+    assert_true(factory_params(&r, "robots/heavy.ini", &f, err, sizeof err));
+    assert_true(fabs(PHYS(WHEEL_RADIUS, f.raw[PARAM_WHEEL_RADIUS]) - r.wheel_radius_m) < 1e-6);
+    assert_true(fabs(PHYS(WHEEL_SEPARATION, f.raw[PARAM_WHEEL_SEPARATION]) - r.wheel_separation_m) < 1e-6);
+    assert_int_equal(f.raw[PARAM_ENCODER_CPR], (int32_t)lround(r.counts_per_motor_rev * r.gear_ratio));
+    assert_true(fabs(PHYS(GEAR_RATIO, f.raw[PARAM_GEAR_RATIO]) - r.gear_ratio) < 1e-3);
+    assert_true(fabs(PHYS(MOTOR_RESISTANCE, f.raw[PARAM_MOTOR_RESISTANCE]) - r.resistance_ohm) < 1e-4);
+    assert_true(fabs(PHYS(MOTOR_BACK_EMF, f.raw[PARAM_MOTOR_BACK_EMF]) - r.back_emf_v_s_per_rad) < 1e-7);
+    assert_true(fabs(PHYS(UNDERVOLTAGE_TRIP, f.raw[PARAM_UNDERVOLTAGE_TRIP]) - r.fw.undervoltage_trip_v) < 1e-3);
+    /* 70 % of the 12 A stall current */
+    assert_true(fabs(PHYS(CURRENT_LIMIT, f.raw[PARAM_CURRENT_LIMIT]) - 0.7 * 24.0 / 2.0) < 1e-3);
+    /* not configured by a robot file: the firmware default */
+    assert_int_equal(f.raw[PARAM_CMD_TIMEOUT], PARAM_CMD_TIMEOUT_DEFAULT_RAW);
+}
+
+static void test_factory_params_out_of_range_named(void **state)
+{
+    (void)state;
+    robot_t r;
+    load(&r, NULL);
+    r.wheel_radius_m = 0.6; /* the DBC's range ends at 0.5 m */
+    params_t f;
+    char err[256];
+    assert_false(factory_params(&r, "x.ini", &f, err, sizeof err));
+    assert_string_equal(err, "x.ini: the firmware cannot take wheel_radius = 0.6: its range is 0.005..0.5");
+}
+
+static void test_factory_seed_store_erased_store_gets_the_robot(void **state)
+{
+    (void)state;
+    robot_t r;
+    load(&r, "robots/small.ini");
+    params_t f, got;
+    char err[256];
+    assert_true(factory_params(&r, "robots/small.ini", &f, err, sizeof err));
+    FILE *warn = tmpfile();
+    assert_true(factory_seed_store(&hal, &f, "robots/small.ini", "p.bin", warn, err, sizeof err));
+    assert_int_equal(nvm_load(&hal, &got), NVM_OK); /* so the firmware boots without NVM_DEFAULTS */
+    assert_memory_equal(got.raw, f.raw, sizeof f.raw);
+    assert_int_equal(ftell(warn), 0);
+    fclose(warn);
+}
+
+static void test_factory_seed_store_store_that_differs_wins_with_one_warning(void **state)
+{
+    (void)state;
+    robot_t r;
+    load(&r, "robots/heavy.ini");
+    params_t heavy, stored, got;
+    char err[256];
+    assert_true(factory_params(&r, "robots/heavy.ini", &heavy, err, sizeof err));
+    params_defaults(&stored); /* a robot that still has the default configuration */
+    assert_int_equal(nvm_save(&hal, &stored), NVM_OK);
+    FILE *warn = tmpfile();
+    assert_true(factory_seed_store(&hal, &heavy, "robots/heavy.ini", "p.bin", warn, err, sizeof err));
+    assert_int_equal(nvm_load(&hal, &got), NVM_OK);
+    assert_memory_equal(got.raw, stored.raw, sizeof stored.raw); /* the store wins */
+    char line[1200] = "";
+    rewind(warn);
+    assert_non_null(fgets(line, sizeof line, warn));
+    assert_null(fgets(err, sizeof err, warn)); /* one line */
+    fclose(warn);
+    assert_non_null(strstr(line, "ddrive-sim: warning: the parameter store p.bin keeps"));
+    assert_non_null(strstr(line, "wheel_radius 0.05 (file 0.08)"));
+    assert_non_null(strstr(line, "undervoltage_trip 9 (file 21)"));
+    assert_null(strstr(line, "cmd_timeout")); /* not the robot file's */
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_factory_params_default_robot_is_the_firmware_default),
+        cmocka_unit_test(test_factory_params_heavy_robot_geometry_motor_and_limits),
+        cmocka_unit_test(test_factory_params_out_of_range_named),
+        cmocka_unit_test_setup(test_factory_seed_store_erased_store_gets_the_robot, setup),
+        cmocka_unit_test_setup(test_factory_seed_store_store_that_differs_wins_with_one_warning, setup),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
