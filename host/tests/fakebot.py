@@ -120,6 +120,7 @@ class FakeRobot:
         self.node = node
         self.bus = can.Bus(interface="virtual", channel=channel)
         self.state = IDLE
+        self.saved: dict[int, int] | None = None  # the parameters at the last good SAVE
         self.faults = 0
         self.fault_cause = False  # faults re-latch on CLEAR_FAULTS while this is set
         self.warnings = 0
@@ -347,6 +348,8 @@ class FakeRobot:
                 self.params[index] = value
         elif op == SAVE:
             status = NVM_ERROR if self.nvm_fail else OK
+            if status == OK:
+                self.saved = dict(self.params)
         elif op == LOAD_DEFAULTS:
             self.params = {i: p.default for i, p in enumerate(self.table)}
         if self.param_status is not None:

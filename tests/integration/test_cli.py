@@ -151,3 +151,22 @@ def test_no_interface_gives_one_line_error_telling_a_typo_from_a_missing_vcan(ch
     assert len(lines) == 1 and lines[0].startswith(f"error: no CAN interface {channel} "), r.stderr
     assert says in lines[0]
     assert "make vcan" not in lines[0]  # vcan0 is up here: `make vcan` would change nothing
+
+
+def test_configure_writes_a_robot_file_and_refuses_when_active(sim, bus, tmp_path):
+    """`ddrive configure` turns the default robot's firmware into robots/small.ini's, saved;
+    ACTIVE refuses with nothing written (docs/robots.md). (heavy.ini's 21 V undervoltage
+    trip would fault on the simulated default robot's 12 V battery, as it should.)"""
+    sim(nvm=tmp_path / "p.bin")
+    dry = ddrive("configure", "robots/small.ini", "--dry-run")
+    assert "wheel_radius" in dry.stdout and "nothing written" in dry.stdout
+    assert ddrive("param", "get", "wheel_radius").stdout.strip() == "wheel_radius = 0.05 m"
+    ddrive("configure", "robots/small.ini")
+    assert ddrive("param", "get", "wheel_radius").stdout.strip() == "wheel_radius = 0.016 m"
+    assert ddrive("param", "get", "undervoltage_trip").stdout.strip() == "undervoltage_trip = 6 V"
+    ddrive("configure", "robots/default.ini")
+    ddrive("enable")
+    r = ddrive("configure", "robots/small.ini", check=False)
+    assert r.returncode == 1
+    assert "ACTIVE: configure needs IDLE" in r.stderr and "nothing was written" in r.stderr
+    assert ddrive("param", "get", "wheel_radius").stdout.strip() == "wheel_radius = 0.05 m"

@@ -32,6 +32,7 @@ SUBCOMMANDS = (
     "wheels",
     "square",
     "umbmark",
+    "configure",
     "param",
     "record",
     "plot",

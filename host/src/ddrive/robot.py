@@ -541,6 +541,48 @@ class Robot:
         """Read every parameter; ``{name: value}`` in index order."""
         return {name: self.param_get(name, timeout) for name in self.protocol.params}
 
+    def configure(
+        self, values: Mapping[str, float], save: bool = True, timeout: float | None = None
+    ) -> dict[str, float]:
+        """Write ``{parameter: value}`` (physical units) together, then ``SAVE`` unless ``save``
+        is false; the robot must be IDLE.
+
+        All or nothing: every value is checked against its DBC range first, and if the
+        robot refuses one write, the ones already written are put back. Returns the old
+        values of the parameters written.
+        """
+        hb = self.wait_heartbeat(timeout)  # a fresh one: the state now
+        if hb.state != "IDLE":
+            hint = "`ddrive disable`" if hb.state == "ACTIVE" else "`ddrive clear`"
+            raise StateError(
+                f"node {self.node_id} is {hb.state}: configure needs IDLE ({hint} first); "
+                "nothing was written",
+                hb.state,
+                hb.faults,
+            )
+        infos = {name: self.protocol.param(name) for name in values}
+        for name, value in values.items():
+            info = infos[name]
+            lo, hi = info.minimum, info.maximum
+            if lo is not None and hi is not None and not lo <= value <= hi:
+                raise OutOfRange(
+                    f"{name} = {info.format(value)} is out of range ({info.range_text()}); "
+                    "nothing was written"
+                )
+        old = {name: self.param_get(name, timeout) for name in values}
+        written: list[str] = []
+        try:
+            for name, value in values.items():
+                self.param_set(name, value, timeout)
+                written.append(name)
+        except DdriveError:
+            for name in reversed(written):
+                self.param_set(name, old[name], timeout)
+            raise
+        if save:
+            self.param_save(timeout)
+        return old
+
     def _param(
         self, op: str, name: str | None, value: float | None, timeout: float | None
     ) -> ParamResponse:
