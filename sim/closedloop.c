@@ -308,7 +308,7 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
                 if (!faults_drop_rx(&faults))
                     rx_estop(&fw, estop_log, o->channel, t_us, &f);
             for (unsigned n = 0; n < RX_PER_STEP_MAX && k >= 0 && (k = canlink_recv(&link, &f)) == 1; n++)
-                if (!faults_drop_rx(&faults))
+                if (!lockstep_take(&ls, &f, node_id) && !faults_drop_rx(&faults))
                     fw_can_rx_isr(&fw, &f);
             if (k < 0) {
                 fprintf(stderr, "ddrive-sim: %s: receive: %s\n", link.ifname, strerror(errno));
