@@ -149,7 +149,7 @@ PARAMS = [
     Param(13, "odom_period", "ms"),
     Param(14, "heartbeat_period", "ms"),
     Param(15, "firmware_version", ""),
-    # version 2 (docs/protocol.md): any robot, goto, end-to-end protection, UMBmark
+    # version 2 (docs/protocol.md): any robot, goto, end-to-end protection
     Param(16, "gear_ratio", ""),
     Param(17, "motor_resistance", "ohm"),
     Param(18, "motor_back_emf", "V per rad/s"),
@@ -160,11 +160,10 @@ PARAMS = [
     Param(23, "goal_blend", "m"),
     Param(24, "e2e_mode", ""),
     Param(25, "e2e_max_delta", ""),
-    Param(26, "wheel_diameter_ratio", ""),
 ]
 ACCESS = {"node_id": "IDLE", "wheel_radius": "IDLE", "wheel_separation": "IDLE",
           "encoder_cpr": "IDLE", "firmware_version": "READ_ONLY", "gear_ratio": "IDLE",
-          "motor_resistance": "IDLE", "motor_back_emf": "IDLE", "wheel_diameter_ratio": "IDLE"}  # SPEC §3; others ANY
+          "motor_resistance": "IDLE", "motor_back_emf": "IDLE"}  # SPEC §3; others ANY
 
 EPS = 1e-9
 
