@@ -54,7 +54,10 @@ def barrier(bus):
 
 
 def test_velocity_command_reaches_odom_twist_within_2_percent(sim, bus):
-    sim()
+    # a quarter of real time: the test answers each ODOM_TWIST with the next command,
+    # and a starved host must not let the 250 ms watchdog fire (it did once in a loaded
+    # guest); the firmware sees simulated time only, so the result is the same
+    sim("--speed", "0.25")
     enable(bus)
     # counted in odometry periods (20 ms of the robot's time each), not the test's clock:
     # 2 s of commands, one per ODOM_TWIST, the last 0.5 s averaged
