@@ -57,7 +57,7 @@ test: bootstrap
 unit-test: $(TEST_BIN)
 	$(Q)tools/run-unit-tests $(TEST_BIN)
 
-host-test:
+host-test: all
 	$(Q)if [ -d host/tests ]; then cd host && ../$(PY) -m pytest -q tests; fi
 
 tools-test: all
