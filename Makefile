@@ -32,16 +32,25 @@ endif
 # ---------------------------------------------------------------- sources
 FW_SRC    := $(sort $(wildcard firmware/src/*.c)) $(GEN)/ddrive_can.c $(GEN)/ddrive_params.c
 SIM_SRC   := $(filter-out sim/main.c,$(sort $(wildcard sim/*.c))) $(GEN)/default_robot.c
+# tests/unit/firmware/ tests a firmware module, tests/unit/sim/ a simulator module; both
+# link the fake HAL in tests/unit/. A test_*.c straight in tests/unit/ (a branch that has not
+# moved it yet) builds too. Two tests of one name would share a binary: that stops make.
 FAKE_SRC  := $(sort $(wildcard tests/unit/fake_*.c))
-TEST_SRC  := $(sort $(wildcard tests/unit/test_*.c))
-TEST_BIN  := $(patsubst tests/unit/%.c,$(BUILD)/test/bin/%,$(TEST_SRC))
+TEST_SRC  := $(sort $(wildcard tests/unit/test_*.c tests/unit/firmware/test_*.c tests/unit/sim/test_*.c))
+TEST_BIN  := $(addprefix $(BUILD)/test/bin/,$(basename $(notdir $(TEST_SRC))))
+$(if $(filter-out $(words $(TEST_BIN)),$(words $(sort $(TEST_BIN)))),\
+  $(error two unit tests share a name: $(TEST_SRC)))
 
 obj = $(patsubst %.c,$(BUILD)/$(1)/%.o,$(2))
+
+# A fresh clone has no venv yet: every recipe that runs $(PY) starts with this line, so a
+# plain `make` there says what to run instead of failing with a bare "Error 127".
+need_py = @test -x $(PY) || { echo "make: $(PY) is missing: run tools/bootstrap first (it installs cantools, python-can, pytest)" >&2; exit 1; }
 
 # ---------------------------------------------------------------- phony targets
 .PHONY: all test unit-test integration-test host-test tools-test clean vcan firmware-arm bench demo run \
         bootstrap fuzz fuzz-smoke soak
-all: $(if $(wildcard sim/main.c),$(BUILD)/rel/ddrive-sim) $(BUILD)/rel/canecho
+all: $(BUILD)/rel/ddrive-sim $(BUILD)/rel/canecho
 
 bootstrap:
 	$(Q)tools/bootstrap
@@ -55,15 +64,18 @@ test: bootstrap
 	$(Q)$(MAKE) --no-print-directory integration-test
 
 unit-test: $(TEST_BIN)
-	$(Q)tools/run-unit-tests $(TEST_BIN)
+	$(Q)tests/run-unit-tests $(TEST_BIN)
 
 host-test:
-	$(Q)if [ -d host/tests ]; then cd host && ../$(PY) -m pytest -q tests; fi
+	$(need_py)
+	$(Q)cd host && ../$(PY) -m pytest -q tests
 
 tools-test: all
+	$(need_py)
 	$(Q)$(PY) -m pytest -q -p no:cacheprovider tests/tools
 
 integration-test: all
+	$(need_py)
 	$(Q)tools/vcan-run --timeout 900 -- $(PY) -m pytest -q -p no:cacheprovider tests/integration
 
 vcan:
@@ -73,7 +85,7 @@ run: bootstrap all
 	$(Q)tools/vcan-run --timeout 0 -- $(BUILD)/rel/ddrive-sim --truth
 
 demo: bootstrap
-	$(Q)if [ -x tools/demo ]; then tools/demo; else echo "make demo arrives with issue 6 (host tool)"; fi
+	$(Q)tools/demo
 
 bench: bootstrap all
 	$(Q)$(PY) tools/bench/run.py
@@ -85,7 +97,7 @@ fuzz: bootstrap $(GEN)/ddrive_can.h
 	$(Q)tools/fuzz --seconds $${FUZZ_SECONDS:-120}
 
 fuzz-smoke: $(GEN)/ddrive_can.h
-	$(Q)if [ -x tools/fuzz ]; then tools/fuzz --seconds 10; fi
+	$(Q)tools/fuzz --seconds 10
 
 clean:
 	rm -rf $(BUILD) out
@@ -94,6 +106,7 @@ clean:
 # the frame codec and the parameter table; proto/gen_codec.py says how to add a parameter
 $(GEN)/ddrive_can.c $(GEN)/ddrive_can.h $(GEN)/ddrive_params.c $(GEN)/ddrive_params.h &: \
         $(DBC) proto/gen_codec.py host/pyproject.toml
+	$(need_py)
 	@mkdir -p $(GEN)
 	@echo "  GEN     $(GEN)/ddrive_can.{c,h} $(GEN)/ddrive_params.{c,h}"
 	$(Q)$(PY) proto/gen_codec.py $< $(GEN)
@@ -107,16 +120,17 @@ $(GEN)/default_robot.c: robots/default.ini
 	      sed -e 's/\\/\\\\/g' -e 's/"/\\"/g' -e 's/^/    "/' -e 's/$$/\\n"/' $<; \
 	      echo ';'; } > $@.tmp && mv $@.tmp $@
 
-# golden vectors for tests/unit/test_codec.c, computed by cantools (never committed)
+# golden vectors for tests/unit/firmware/test_codec.c and tests/unit/sim/test_lockstep.c, computed by cantools (never committed)
 $(GEN)/golden.h: $(DBC) proto/gen_golden.py
+	$(need_py)
 	@mkdir -p $(GEN)
 	@echo "  GEN     $@"
 	$(Q)$(PY) proto/gen_golden.py $< $@
-$(BUILD)/test/tests/unit/test_codec.o $(BUILD)/test/tests/unit/test_lockstep.o: $(GEN)/golden.h
+$(call obj,test,$(filter %/test_codec.c %/test_lockstep.c,$(TEST_SRC))): $(GEN)/golden.h
 
 # every object may include the generated header
-$(call obj,test,$(FW_SRC) $(SIM_SRC) $(FAKE_SRC) $(TEST_SRC) sim/main.c tools/canecho.c): | $(GEN)/ddrive_can.h
-$(call obj,rel,$(FW_SRC) $(SIM_SRC) sim/main.c tools/canecho.c): | $(GEN)/ddrive_can.h
+$(call obj,test,$(FW_SRC) $(SIM_SRC) $(FAKE_SRC) $(TEST_SRC) sim/main.c tests/support/canecho.c): | $(GEN)/ddrive_can.h
+$(call obj,rel,$(FW_SRC) $(SIM_SRC) sim/main.c tests/support/canecho.c): | $(GEN)/ddrive_can.h
 
 # ---------------------------------------------------------------- host builds
 $(BUILD)/test/%.o: %.c
@@ -146,16 +160,21 @@ $(eval $(call archives,rel))
 
 # A unit test links its module (pulled from the archives by what it calls) and
 # the fakes; libfake.a comes before libsim.a so the fake HAL wins over hal_sim.
-$(BUILD)/test/bin/test_%: $(BUILD)/test/tests/unit/test_%.o $(BUILD)/test/libfw.a $(BUILD)/test/libfake.a $(BUILD)/test/libsim.a
-	@mkdir -p $(@D)
-	@echo "  LD      $@"
-	$(Q)$(CC) $(SAN) $< $(BUILD)/test/libfw.a $(BUILD)/test/libfake.a $(BUILD)/test/libsim.a -lcmocka $(LDLIBS) -o $@
+define unit_test
+$(BUILD)/test/bin/$(basename $(notdir $(1))): $(call obj,test,$(1)) $(BUILD)/test/libfw.a $(BUILD)/test/libfake.a $(BUILD)/test/libsim.a
+	@mkdir -p $$(@D)
+	@echo "  LD      $$@"
+	$$(Q)$$(CC) $$(SAN) $$< $(BUILD)/test/libfw.a $(BUILD)/test/libfake.a $(BUILD)/test/libsim.a -lcmocka $$(LDLIBS) -o $$@
+endef
+$(foreach t,$(TEST_SRC),$(eval $(call unit_test,$(t))))
+# the tests include the fake HAL's header from tests/unit/
+$(call obj,test,$(TEST_SRC)): CPPFLAGS += -Itests/unit
 
 $(BUILD)/rel/ddrive-sim: $(BUILD)/rel/sim/main.o $(BUILD)/rel/libsim.a $(BUILD)/rel/libfw.a
 	@echo "  LD      $@"
 	$(Q)$(CC) $^ $(LDLIBS) -o $@
 
-$(BUILD)/rel/canecho: $(BUILD)/rel/tools/canecho.o
+$(BUILD)/rel/canecho: $(BUILD)/rel/tests/support/canecho.o
 	@echo "  LD      $@"
 	$(Q)$(CC) $^ -o $@
 
@@ -183,9 +202,7 @@ $(BUILD)/arm-m0p/ddrive-fw.elf: $(call obj,arm-m0p,$(ARM_SRC)) $(ARM_DIR)/link.l
 	$(Q)$(ARM_CC) -mcpu=cortex-m0plus -mthumb -mfloat-abi=soft $(call ARM_LD,arm-m0p) $(filter %.o,$^) -lc -lgcc -o $@
 
 firmware-arm: bootstrap
-	$(Q)if [ -f $(ARM_DIR)/link.ld ]; then \
-	    $(MAKE) --no-print-directory $(BUILD)/arm-m4/ddrive-fw.elf $(BUILD)/arm-m0p/ddrive-fw.elf && \
-	    tools/check-firmware --budget $(BUILD)/arm-m4/ddrive-fw.elf --budget $(BUILD)/arm-m0p/ddrive-fw.elf; \
-	else echo "firmware-arm: the Cortex-M board files arrive with issue 4"; fi
+	$(Q)$(MAKE) --no-print-directory $(BUILD)/arm-m4/ddrive-fw.elf $(BUILD)/arm-m0p/ddrive-fw.elf
+	$(Q)tools/check-firmware --budget $(BUILD)/arm-m4/ddrive-fw.elf --budget $(BUILD)/arm-m0p/ddrive-fw.elf
 
 -include $(shell find $(BUILD) -name '*.d' 2>/dev/null)

@@ -29,7 +29,7 @@ of the DBC in which the parameter messages' multiplexed value_* signals are one 
 `value` signal: the generator checks that every value_* signal has that one layout
 (32|32@1-), so the multiplexer selects no different bits and the firmware's mux get/set
 is the generated ddrive_param_value_{get,set}(). The golden-frame test
-(tests/unit/test_codec.c, proto/gen_golden.py) ties those bytes to the real DBC.
+(tests/unit/firmware/test_codec.c, proto/gen_golden.py) ties those bytes to the real DBC.
 The `*_is_in_phys_range(double)` helpers cantools still emits are dropped: the firmware
 has no floating point, not even in dead code.
 

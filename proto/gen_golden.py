@@ -13,7 +13,7 @@ For the robot->host messages the C encoders saturate raw values to the
 signal's bit width; `golden_sat_<msg>` vectors give inputs beyond the width and
 the bytes cantools produces for the clamped value.
 
-tests/unit/test_codec.c includes the header and checks the C side against it.
+tests/unit/firmware/test_codec.c includes the header and checks the C side against it.
 """
 
 from __future__ import annotations

@@ -48,6 +48,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_SIM = ROOT / "build" / "rel" / "ddrive-sim"
+sys.path.insert(0, str(ROOT / "tests" / "support"))  # the candump -L helper the tests use
+import candump  # noqa: E402
 
 NODE = 1
 # message ids for node 1 (proto/ddrive.dbc: id = node << 5 | msg)
@@ -96,7 +98,7 @@ FAULT_STATE = 3
 
 
 def line(t_us: int, fid: int, data: bytes) -> str:
-    return f"({t_us // 1_000_000}.{t_us % 1_000_000:06d}) vcan0 {fid:03X}#{data.hex().upper()}\n"
+    return candump.line(t_us / 1e6, fid, data) + "\n"
 
 
 def cmd_velocity(v_m_s: float, w_rad_s: float) -> bytes:

@@ -3,7 +3,7 @@
  * Layout, lengths and enum ranges come from the generated codec; the only
  * facts written here are the id rule (SPEC §2) and, for saturation, the
  * widths of the signals wider types carry (checked against cantools by
- * tests/unit/test_codec.c, so a DBC change that breaks them fails a test). */
+ * tests/unit/firmware/test_codec.c, so a DBC change that breaks them fails a test). */
 #include "proto.h"
 
 #include <string.h>

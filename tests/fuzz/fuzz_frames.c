@@ -5,7 +5,7 @@
  *
  * Input: one byte choosing the start time t0, then records to the end of the
  * input (a record cut short by the end is dropped). Multi-byte fields are
- * little-endian. tools/gen_fuzz_seeds.py writes this format.
+ * little-endian. tests/fuzz/gen_fuzz_seeds.py writes this format.
  *
  *   byte 0       t0: s < 128: t0 = 0xFFFFFFFF - s x 31250 us, so the 32-bit
  *                microsecond clock wraps within the first 4 s; s >= 128:

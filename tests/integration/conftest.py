@@ -10,6 +10,7 @@ import os
 import select
 import signal
 import subprocess
+import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -19,6 +20,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 BUILD = ROOT / "build" / "rel"
+sys.path.insert(0, str(ROOT / "tests" / "support"))  # `import candump` (candump -L logs)
 CHANNEL = os.environ.get("DDRIVE_CHANNEL", "vcan0")
 
 

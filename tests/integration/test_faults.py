@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import candump
 import pytest
 from conftest import BUILD, CHANNEL
 from simbus import (
@@ -63,7 +64,7 @@ def frame_line(t: float, name: str, node: int = 1, **signals: Any) -> str:
     """One candump -L line of message `name` at t seconds."""
     m = MSG[name]
     data = m.encode(signals, strict=False) if m.signals else b""
-    return f"({t:.6f}) vcan0 {msg_id(name, node):03X}#{data.hex().upper()}"
+    return candump.line(t, msg_id(name, node), data)
 
 
 def param_line(t: float, op: int, name: str, value: float = 0) -> str:
@@ -96,13 +97,7 @@ def run_replay(tmp_path: Path, lines: list[str], duration: float,
 
 def read_tx_log(path: Path) -> list[tuple[float, int, bytes]]:
     """(t, id, data) of each line of a candump -L file."""
-    frames = []
-    with open(path) as f:
-        for line in f:
-            ts, _, fr = line.split()
-            fid, data = fr.split("#")
-            frames.append((float(ts[1:-1]), int(fid, 16), bytes.fromhex(data)))
-    return frames
+    return candump.read(path)
 
 
 def first(rows: list[dict[str, float]], pred, after: float = -1.0) -> dict[str, float] | None:

@@ -9,6 +9,7 @@ import signal
 import subprocess
 import time
 
+import candump
 import pytest
 from conftest import BUILD, CHANNEL, ROOT
 from simbus import DB, drain, msg_id, param, send, send_raw, wait_for
@@ -208,12 +209,12 @@ def test_candump_log_of_a_session_decodes_completely(sim, bus, tmp_path, spawn):
 def test_replay_at_speed_0_is_deterministic(tmp_path):
     # a recorded session: enable, drive with changing commands, a parameter write
     t0 = 1700000000.0
-    lines = [f"({t0:.6f}) vcan0 {msg_id('SET_STATE'):03X}#01"]
+    lines = [candump.line(t0, msg_id("SET_STATE"), b"\x01")]
     m = DB.get_message_by_name("CMD_VELOCITY")
     for k in range(150):
         t = t0 + 0.05 + k * 0.02
         data = m.encode({"linear": 0.4 * math.sin(k / 30), "angular": 0.8 * math.cos(k / 20)})
-        lines.append(f"({t:.6f}) vcan0 {msg_id('CMD_VELOCITY'):03X}#{data.hex().upper()}")
+        lines.append(candump.line(t, msg_id("CMD_VELOCITY"), data))
     log = tmp_path / "session.log"
     log.write_text("\n".join(lines) + "\n")
     outs = []

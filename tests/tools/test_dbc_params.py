@@ -28,8 +28,10 @@ DBC = ROOT / "proto" / "ddrive.dbc"
 PY = ROOT / ".venv" / "bin" / "python"
 SIM = ROOT / "build" / "rel" / "ddrive-sim"
 sys.path.insert(0, str(ROOT / "host" / "tests"))
+sys.path.insert(0, str(ROOT / "tests" / "support"))
 sys.path.insert(0, str(ROOT / "host" / "src"))
 
+import candump
 from ddrive.dbc import Protocol
 from fakebot import FakeRobot, load_params
 
@@ -51,7 +53,7 @@ def default_raw(db: cantools.database.can.Database, name: str) -> int:
 
 
 def line(t: float, frame_id: int, data: bytes) -> str:
-    return f"({t:.6f}) vcan0 {frame_id:03X}#{data.hex().upper()}"
+    return candump.line(t, frame_id, data)
 
 
 def replay(sim: Path, tmp: Path, lines: list[str], duration: float) -> tuple[Path, list[tuple[float, int, bytes]]]:
@@ -60,12 +62,7 @@ def replay(sim: Path, tmp: Path, lines: list[str], duration: float) -> tuple[Pat
     log.write_text("\n".join(lines) + "\n")
     subprocess.run([sim, "--replay", log, "--speed", "0", "--duration", str(duration),
                     "--log", out, "--tx-log", tx], check=True, timeout=120)
-    frames = []
-    for text in tx.read_text().splitlines():
-        ts, _, fr = text.split()
-        fid, data = fr.split("#")
-        frames.append((float(ts[1:-1]), int(fid, 16), bytes.fromhex(data)))
-    return out, frames
+    return out, candump.read(tx)
 
 
 def param_request(op: int, index: int, raw: int = 0) -> bytes:

@@ -21,6 +21,8 @@ import cantools
 
 ROOT = Path(__file__).resolve().parents[2]
 SIM = ROOT / "build" / "rel" / "ddrive-sim"
+sys.path.insert(0, str(ROOT / "tests" / "support"))  # the candump -L helper the tests use
+import candump  # noqa: E402
 DBC = ROOT / "proto" / "ddrive.dbc"
 DB = cast("cantools.database.can.Database", cantools.database.load_file(str(DBC)))
 MSG = {m.name: m for m in DB.messages}
@@ -85,21 +87,20 @@ class CandumpLog:
     """A candump -L format log built in simulated time (seconds from 0)."""
 
     def __init__(self) -> None:
-        self.lines: list[tuple[float, str]] = []
+        self.lines: list[tuple[float, int, bytes]] = []
 
     def add(self, t_s: float, name: str, **signals: Any) -> None:
         self.add_raw(t_s, msg_id(name), encode(name, **signals))
 
     def add_raw(self, t_s: float, frame_id: int, data: bytes) -> None:
-        self.lines.append((t_s, f"{frame_id:03X}#{data.hex().upper()}"))
+        self.lines.append((t_s, frame_id, data))
 
     def write(self, path: Path) -> Path:
         # stable sort: frames at the same time keep the order they were added in
         rows = sorted(self.lines, key=lambda x: x[0])
-        # integer microseconds, so the times are exact
-        us = [(round(t * 1e6), f) for t, f in rows]
-        path.write_text("".join(f"({int(T0) + u // 1000000}.{u % 1000000:06d}) vcan0 {f}\n" for u, f in us))
-        return path
+        # whole microseconds, so the times are exact (tests/support/candump.py)
+        return candump.write(path, [((int(T0) * 1_000_000 + round(t * 1e6)) / 1e6, fid, data)
+                                    for t, fid, data in rows])
 
 
 def run(argv: list[Any], timeout: float = 120, check: bool = True, **kw: Any) -> subprocess.CompletedProcess:

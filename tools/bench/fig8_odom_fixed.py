@@ -1,7 +1,7 @@
 """SPEC §6 figure 8: fixed-point odometry against the same algorithm in double
 precision, on the same counts, over 1 km of mixed driving.
 
-Uses the unit test that computes exactly this (tests/unit/test_odom.c,
+Uses the unit test that computes exactly this (tests/unit/firmware/test_odom.c,
 test_odom_update_1km_mixed_driving_within_1mm_of_double: random segments of v, w and
 duration, exact wheel angles quantized to 1920-count 16-bit registers, int16 deltas
 every 1 ms, odom_update against a double reference fed the same deltas) and reads
@@ -25,7 +25,7 @@ BIN = "build/test/bin/test_odom"
 def plain_build(ctx: Ctx) -> str:
     exe = str(ctx.path("test_odom_nosan"))
     run(["cc", "-std=c99", "-O1", "-g", "-D_DEFAULT_SOURCE", "-D_POSIX_C_SOURCE=200809L", "-Ifirmware/include",
-         "-Ibuild/gen", "-Isim", "tests/unit/test_odom.c", "build/rel/libfw.a", "-lcmocka", "-lm", "-o", exe],
+         "-Ibuild/gen", "-Isim", "tests/unit/firmware/test_odom.c", "build/rel/libfw.a", "-lcmocka", "-lm", "-o", exe],
         timeout=300)
     return exe
 
@@ -36,7 +36,7 @@ def measure(ctx: Ctx) -> list[Row]:
         run(["make", "--no-print-directory", BIN], timeout=600)
         out = run([BIN], timeout=300).stdout
     except RuntimeError:
-        used = (f"`{BIN}` cannot run here (AddressSanitizer in the UML guest), so tests/unit/test_odom.c "
+        used = (f"`{BIN}` cannot run here (AddressSanitizer in the UML guest), so tests/unit/firmware/test_odom.c "
                 f"compiled without sanitizers (`cc -O1 -g` + build/rel/libfw.a -lcmocka)")
         out = run([plain_build(ctx)], timeout=300).stdout
     m = re.search(r"1 km mixed driving \((\d+) steps.*?position error (\S+) m \(worst on the way (\S+) m\), "

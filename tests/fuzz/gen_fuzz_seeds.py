@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Write the seed corpus of a fuzz target, from the DBC through cantools.
 
-    .venv/bin/python tools/gen_fuzz_seeds.py [--dbc proto/ddrive.dbc] --target fuzz_frames \
+    .venv/bin/python tests/fuzz/gen_fuzz_seeds.py [--dbc proto/ddrive.dbc] --target fuzz_frames \
         --out DIR [--dict FILE]
 
 fuzz_frames (record format at the top of tests/fuzz/fuzz_frames.c): one seed
