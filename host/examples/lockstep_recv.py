@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+from typing import cast
 
 import can
 import cantools
@@ -33,7 +34,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--seconds", type=float, default=2.0)
     args = ap.parse_args(argv)
 
-    db = cantools.database.load_file(str(ddrive.find_dbc()))
+    db = cast("cantools.database.can.Database", cantools.database.load_file(str(ddrive.find_dbc())))
     enable = db.get_message_by_name("SET_STATE")
     cmd = db.get_message_by_name("CMD_VELOCITY")
     pose_msg = db.get_message_by_name("ODOM_POSE")
@@ -56,7 +57,7 @@ def main(argv: Sequence[str] | None = None) -> None:
                 clock.sleep_until(t0 + k * PERIOD_S)
                 while (msg := bus.recv(timeout=0)) is not None:
                     if msg.arbitration_id == pose_msg.frame_id:
-                        pose = pose_msg.decode(msg.data)
+                        pose = cast("dict[str, float]", pose_msg.decode(bytes(msg.data)))
                 if k % 25 == 0 and pose is not None:
                     print(f"t {k * PERIOD_S:5.2f} s  x {pose['x']:.4f} m  y {pose['y']:.4f} m  "
                           f"theta {pose['theta']:.4f} rad")

@@ -10,7 +10,7 @@ import can
 import pytest
 
 from ddrive.cli import main
-from ddrive.subparsers.plot import Recording
+from ddrive.commands.plot import Recording
 from fakebot import ACTIVE, CMD_VELOCITY, ESTOPPED, IDLE, FakeRobot
 
 
@@ -111,7 +111,7 @@ def _open_fails(monkeypatch: pytest.MonkeyPatch, number: int, present: list[str]
         raise OSError(number, os.strerror(number))
 
     monkeypatch.setattr(can, "Bus", bus)
-    monkeypatch.setattr("ddrive.subparsers.can_interfaces", lambda: present)
+    monkeypatch.setattr("ddrive.commands.can_interfaces", lambda: present)
 
 
 @pytest.mark.parametrize("present", [[], ["vcan0"]])

@@ -44,14 +44,14 @@ def test_configure_writes_all_and_saves(robot: Robot, fake: FakeRobot) -> None:
 def test_configure_refused_when_active_writes_nothing(robot: Robot, fake: FakeRobot) -> None:
     fake.state = ACTIVE
     before = dict(fake.params)
-    with pytest.raises(StateError, match="ACTIVE: configure needs IDLE .* nothing was written"):
+    with pytest.raises(StateError, match=r"ACTIVE: configure needs IDLE .* nothing was written"):
         robot.configure(factory_config(ROBOTS / "heavy.ini"))
     assert fake.params == before
 
 
 def test_configure_out_of_range_writes_nothing(robot: Robot, fake: FakeRobot) -> None:
     before = dict(fake.params)
-    with pytest.raises(OutOfRange, match="wheel_radius .* nothing was written"):
+    with pytest.raises(OutOfRange, match=r"wheel_radius .* nothing was written"):
         robot.configure({"gear_ratio": 20.0, "wheel_radius": 5.0})
     assert fake.params == before
 

@@ -1,7 +1,7 @@
 """The ``ddrive`` command line: global options, one module per subcommand, error handling.
 
-Each module in ``ddrive.subparsers`` has ``add_subparser(subparsers)`` (the layout of
-cantools' ``subparsers/``). Only argparse loads before a subcommand runs, so
+Each module in ``ddrive.commands`` (the CLI commands) has ``add_subparser(subparsers)`` (the
+layout of cantools' ``subparsers/``). Only argparse loads before a subcommand runs, so
 ``ddrive --help`` stays fast; python-can, cantools, rich and matplotlib load inside the
 subcommand that needs them.
 """
@@ -109,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(title="commands", dest="command", metavar="COMMAND")
     subparsers.required = True
     for name in SUBCOMMANDS:
-        module = importlib.import_module(f".subparsers.{name}", __package__)
+        module = importlib.import_module(f".commands.{name}", __package__)
         module.add_subparser(subparsers)
     todo = _subparsers_of(parser)
     while todo:

@@ -15,18 +15,25 @@ import time
 from collections import deque
 from collections.abc import Callable, Mapping
 from types import TracebackType
-from typing import TYPE_CHECKING, Any, Final, TypeVar
+from typing import Any, Final, TypeVar
 
 import can
 from cantools.database.errors import DecodeError
 
 from .clock import POLL_S, Clock
-from .dbc import BROADCAST_NODE, Frame, Protocol, SignalValue, check_node, split_id
-from .errors import BusError, DdriveError, NoResponse, OutOfRange, ParamError, StateError
-from .telemetry import Heartbeat, ParamResponse, Pose, Power, Telemetry, Twist, Wheels
-
-if TYPE_CHECKING:
-    from .dbc import ParamInfo
+from .dbc import BROADCAST_NODE, Protocol, SignalValue, check_node, split_id
+from .errors import BusError, DdriveError, NoResponse, OutOfRange, StateError
+from .params import ParamsMixin
+from .telemetry import (
+    Heartbeat,
+    ParamResponse,
+    Pose,
+    Power,
+    Telemetry,
+    TelemetryDecoder,
+    Twist,
+    Wheels,
+)
 
 __all__ = ["Robot"]
 
@@ -49,8 +56,6 @@ TELEMETRY: Final = {
 STATE_HEARTBEATS: Final = 3
 #: How often blocked waits wake to look for a failed bus.
 _POLL_S: Final = POLL_S
-_INT32_MIN: Final = -(2**31)
-_INT32_MAX: Final = 2**31 - 1
 
 
 class ErrorTrap(can.Listener):
@@ -97,7 +102,7 @@ def _wrap_angle(theta: float) -> float:
     return math.pi if wrapped == -math.pi else wrapped
 
 
-class Robot:
+class Robot(ParamsMixin):
     """A ddrive robot base with node id ``node_id`` on ``bus``, an open ``can.BusABC``.
 
     The Robot never opens or shuts down the bus: its owner does. It starts a
@@ -134,14 +139,10 @@ class Robot:
         self.decode_errors = 0
 
         p = self.protocol
-        self._states = p.choices("HEARTBEAT", "state")
+        #: frames -> telemetry values (telemetry.py)
+        self._decoder = TelemetryDecoder(p)
         self._req_ops = {v: k for k, v in p.choices("PARAM_REQUEST", "op").items()}
-        self._resp_ops = p.choices("PARAM_RESPONSE", "op")
-        self._statuses = p.choices("PARAM_RESPONSE", "status")
         self._requests = {v: k for k, v in p.choices("SET_STATE", "request").items()}
-        self._rx_names = frozenset(
-            m.name for m in p.db.messages if any(s in ("Robot", "Sim") for s in m.senders)
-        )
 
         self._cond = threading.Condition()
         self._latest: dict[str, Any] = {}
@@ -499,157 +500,6 @@ class Robot:
         """``SET_POSE``: reset odometry to (x, y) m, heading theta rad (wrapped to (-pi, pi])."""
         self._send("SET_POSE", {"x": x, "y": y, "theta": _wrap_angle(theta)})
 
-    # ------------------------------------------------------------------ parameters
-    @property
-    def params(self) -> dict[str, ParamInfo]:
-        """Every parameter the DBC knows, by name, in index order."""
-        return self.protocol.params
-
-    def param_get(self, name: str, timeout: float | None = None) -> float:
-        """Read parameter ``name``; its value in physical units (the DBC's unit)."""
-        resp = self._param("READ", name, None, timeout)
-        assert resp.value is not None
-        return resp.value
-
-    def param_set(self, name: str, value: float | str, timeout: float | None = None) -> float:
-        """Write parameter ``name`` (physical units, or a value-table name such as ``COAST``).
-
-        Returns the value now in force. Raises ``ParamError`` with the robot's status.
-        """
-        info = self.protocol.param(name)
-        number = info.parse(value) if isinstance(value, str) else float(value)
-        if not math.isfinite(number):
-            raise OutOfRange(f"{name}: {value} is not a finite number")
-        raw = round(number / info.scale)
-        if not _INT32_MIN <= raw <= _INT32_MAX:
-            raise OutOfRange(
-                f"{name} = {number:g} {info.unit} does not fit a parameter (int32 raw)"
-            )
-        resp = self._param("WRITE", name, number, timeout)
-        assert resp.value is not None
-        return resp.value
-
-    def param_save(self, timeout: float | None = None) -> None:
-        """``SAVE``: store the parameters in NVM so they survive a restart."""
-        self._param("SAVE", None, None, timeout)
-
-    def param_defaults(self, timeout: float | None = None) -> None:
-        """``LOAD_DEFAULTS``: put every parameter back to its default (not saved)."""
-        self._param("LOAD_DEFAULTS", None, None, timeout)
-
-    def param_list(self, timeout: float | None = None) -> dict[str, float]:
-        """Read every parameter; ``{name: value}`` in index order."""
-        return {name: self.param_get(name, timeout) for name in self.protocol.params}
-
-    def configure(
-        self, values: Mapping[str, float], save: bool = True, timeout: float | None = None
-    ) -> dict[str, float]:
-        """Write ``{parameter: value}`` (physical units) together, then ``SAVE`` unless ``save``
-        is false; the robot must be IDLE.
-
-        All or nothing: every value is checked against its DBC range first, and if the
-        robot refuses one write, the ones already written are put back. Returns the old
-        values of the parameters written.
-        """
-        hb = self.wait_heartbeat(timeout)  # a fresh one: the state now
-        if hb.state != "IDLE":
-            hint = "`ddrive disable`" if hb.state == "ACTIVE" else "`ddrive clear`"
-            raise StateError(
-                f"node {self.node_id} is {hb.state}: configure needs IDLE ({hint} first); "
-                "nothing was written",
-                hb.state,
-                hb.faults,
-            )
-        infos = {name: self.protocol.param(name) for name in values}
-        for name, value in values.items():
-            info = infos[name]
-            lo, hi = info.minimum, info.maximum
-            if lo is not None and hi is not None and not lo <= value <= hi:
-                raise OutOfRange(
-                    f"{name} = {info.format(value)} is out of range ({info.range_text()}); "
-                    "nothing was written"
-                )
-        old = {name: self.param_get(name, timeout) for name in values}
-        written: list[str] = []
-        try:
-            for name, value in values.items():
-                self.param_set(name, value, timeout)
-                written.append(name)
-        except DdriveError:
-            for name in reversed(written):
-                self.param_set(name, old[name], timeout)
-            raise
-        if save:
-            self.param_save(timeout)
-        return old
-
-    def _param(
-        self, op: str, name: str | None, value: float | None, timeout: float | None
-    ) -> ParamResponse:
-        timeout = self.response_timeout if timeout is None else timeout
-        info = self.protocol.param(name) if name is not None else None
-        first = next(iter(self.protocol.params.values()))
-        target = info or first
-        signals: dict[str, SignalValue] = {
-            "op": self._req_ops[op],
-            "index": target.index,
-            target.signal: 0 if value is None else value,
-        }
-        with self._param_lock:
-            with self._cond:
-                start = self._param_count
-            self._send("PARAM_REQUEST", signals)
-
-            def ready() -> ParamResponse | None:
-                for seq, resp in self._param_log:
-                    if seq > start and resp.op == op and (info is None or resp.index == info.index):
-                        return resp
-                return None
-
-            what = f"{op} {name}" if name else op
-            resp = self._wait(
-                ready,
-                timeout,
-                lambda: NoResponse(
-                    f"no PARAM_RESPONSE to {what} from node {self.node_id} within {timeout:g} s: "
-                    "is the robot up on this bus with this node id?"
-                ),
-            )
-        if resp.status != "OK":
-            raise self._param_refused(op, info, value, resp)
-        return resp
-
-    def _param_refused(
-        self, op: str, info: ParamInfo | None, value: float | None, resp: ParamResponse
-    ) -> ParamError:
-        status = resp.status
-        now = f"; it stays {info.format(resp.value)}" if info and resp.value is not None else ""
-        subject = info.name if info else op
-        request = f"{op} {info.name}" if info else op
-        hb = self.heartbeat
-        state = hb.state if hb else "unknown"
-        if status == "UNKNOWN_INDEX":
-            text = (
-                f"node {self.node_id} does not know parameter {subject}: firmware and DBC disagree"
-            )
-        elif status == "OUT_OF_RANGE" and info is not None and value is not None:
-            text = f"{info.name} = {info.format(value)} is out of range ({info.range_text()}){now}"
-        elif status == "READ_ONLY":
-            text = f"{subject} is read-only{now}"
-        elif status == "NOT_IN_THIS_STATE":
-            if state == "ACTIVE":
-                hint = "disable it first (`ddrive disable`)"
-            elif state in ("FAULT", "ESTOP"):
-                hint = "bring it to IDLE first (`ddrive clear`)"
-            else:
-                hint = "it must be IDLE"
-            text = f"{request} is not allowed while the robot is {state}: {hint}{now}"
-        elif status == "NVM_ERROR":
-            text = f"{op} failed: the parameter store (NVM) reported an error{now}"
-        else:
-            text = f"{request}: {status}{now}"
-        return ParamError(text, status, info.name if info else None, resp.value)
-
     # ------------------------------------------------------------------ frames
     def _send(self, name: str, signals: Mapping[str, SignalValue], node: int | None = None) -> None:
         msg = self.protocol.encode(name, self.node_id if node is None else node, signals)
@@ -674,9 +524,9 @@ class Robot:
                 self.decode_errors += 1
             log.debug("undecodable frame %s", msg)
             return
-        if frame is None or frame.node != self.node_id or frame.name not in self._rx_names:
+        if frame is None or frame.node != self.node_id or frame.name not in self._decoder.rx_names:
             return
-        value = self._telemetry(frame)
+        value = self._decoder.decode(frame)
         if value is None:
             return
         with self._cond:
@@ -695,54 +545,6 @@ class Robot:
                 callback(frame.name, value)
             except Exception:
                 log.exception("telemetry callback %r failed", callback)
-
-    def _telemetry(self, frame: Frame) -> Telemetry | None:
-        s = frame.signals
-        ts = frame.timestamp
-        name = frame.name
-        if name == "HEARTBEAT":
-            state = int(s["state"])
-            return Heartbeat(
-                state=self._states.get(state, f"UNKNOWN({state})"),
-                faults=self.protocol.bit_names(name, "faults", int(s["faults"])),
-                warnings=self.protocol.bit_names(name, "warnings", int(s["warnings"])),
-                rx_errors=int(s["rx_errors"]),
-                counter=int(s["counter"]),
-                timestamp=ts,
-            )
-        if name in ("ODOM_POSE", "SIM_TRUTH"):
-            return Pose(float(s["x"]), float(s["y"]), float(s["theta"]), ts)
-        if name == "ODOM_TWIST":
-            return Twist(float(s["linear"]), float(s["angular"]), ts)
-        if name == "WHEEL_STATE":
-            return Wheels(
-                float(s["left_speed"]),
-                float(s["right_speed"]),
-                float(s["left_voltage"]),
-                float(s["right_voltage"]),
-                ts,
-            )
-        if name == "POWER_STATE":
-            return Power(
-                float(s["left_current"]),
-                float(s["right_current"]),
-                float(s["battery_voltage"]),
-                ts,
-            )
-        if name == "PARAM_RESPONSE":
-            index = int(s["index"])
-            info = self.protocol.param_by_index(index)
-            raw = s.get(info.signal) if info else None
-            op, status = int(s["op"]), int(s["status"])
-            return ParamResponse(
-                op=self._resp_ops.get(op, str(op)),
-                name=info.name if info else None,
-                index=index,
-                status=self._statuses.get(status, str(status)),
-                value=None if raw is None else float(raw),
-                timestamp=ts,
-            )
-        return None
 
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:

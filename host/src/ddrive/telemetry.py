@@ -1,4 +1,5 @@
-"""The latest decoded telemetry, one small immutable dataclass per robot message.
+"""The latest decoded telemetry, one small immutable dataclass per robot message, and
+``TelemetryDecoder``, which turns a decoded frame of a robot into one of them.
 
 Field names are the DBC's signal names; units are SI as the DBC gives them. ``timestamp``
 is the bus timestamp of the frame, in seconds (python-can's ``Message.timestamp``).
@@ -7,6 +8,10 @@ is the bus timestamp of the frame, in seconds (python-can's ``Message.timestamp`
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .dbc import Frame, Protocol
 
 
 @dataclass(frozen=True)
@@ -74,3 +79,68 @@ class ParamResponse:
 
 
 Telemetry = Heartbeat | Pose | Twist | Wheels | Power | ParamResponse
+
+
+class TelemetryDecoder:
+    """A robot's (or the simulator's) frames, decoded by ``protocol``, as telemetry values;
+    state, operation and status numbers become the DBC's value-table names."""
+
+    def __init__(self, protocol: Protocol) -> None:
+        self.protocol = protocol
+        p = protocol
+        self._states = p.choices("HEARTBEAT", "state")
+        self._resp_ops = p.choices("PARAM_RESPONSE", "op")
+        self._statuses = p.choices("PARAM_RESPONSE", "status")
+        #: The messages a robot or the simulator sends (the DBC's senders).
+        self.rx_names = frozenset(
+            m.name for m in p.db.messages if any(s in ("Robot", "Sim") for s in m.senders)
+        )
+
+    def decode(self, frame: Frame) -> Telemetry | None:
+        """The telemetry value of ``frame``; ``None`` for a message that carries none."""
+        s = frame.signals
+        ts = frame.timestamp
+        name = frame.name
+        if name == "HEARTBEAT":
+            state = int(s["state"])
+            return Heartbeat(
+                state=self._states.get(state, f"UNKNOWN({state})"),
+                faults=self.protocol.bit_names(name, "faults", int(s["faults"])),
+                warnings=self.protocol.bit_names(name, "warnings", int(s["warnings"])),
+                rx_errors=int(s["rx_errors"]),
+                counter=int(s["counter"]),
+                timestamp=ts,
+            )
+        if name in ("ODOM_POSE", "SIM_TRUTH"):
+            return Pose(float(s["x"]), float(s["y"]), float(s["theta"]), ts)
+        if name == "ODOM_TWIST":
+            return Twist(float(s["linear"]), float(s["angular"]), ts)
+        if name == "WHEEL_STATE":
+            return Wheels(
+                float(s["left_speed"]),
+                float(s["right_speed"]),
+                float(s["left_voltage"]),
+                float(s["right_voltage"]),
+                ts,
+            )
+        if name == "POWER_STATE":
+            return Power(
+                float(s["left_current"]),
+                float(s["right_current"]),
+                float(s["battery_voltage"]),
+                ts,
+            )
+        if name == "PARAM_RESPONSE":
+            index = int(s["index"])
+            info = self.protocol.param_by_index(index)
+            raw = s.get(info.signal) if info else None
+            op, status = int(s["op"]), int(s["status"])
+            return ParamResponse(
+                op=self._resp_ops.get(op, str(op)),
+                name=info.name if info else None,
+                index=index,
+                status=self._statuses.get(status, str(status)),
+                value=None if raw is None else float(raw),
+                timestamp=ts,
+            )
+        return None
