@@ -12,6 +12,7 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+#include "calib.h"
 #include "canq.h"
 #include "diffdrive.h"
 #include "fx.h"
@@ -55,6 +56,8 @@ typedef struct fw {
     diffdrive_twist_t command;           /* limited command of the last step */
     odom_cfg_t odom_cfg;                 /* geometry and encoder resolution */
     odom_t odom;                         /* pose of A */
+    calib_t calib;                       /* motor calibration, while CALIBRATING */
+    uint32_t calib_status_us;            /* last CALIB_STATUS sent */
 } fw_t;
 
 /* Initialise the firmware: load parameters from NVM (defaults and
@@ -89,7 +92,7 @@ void fw_can_estop_isr(fw_t *fw);
  * odometry, estimates and commands in fixed integer units. */
 typedef struct {
     uint8_t node_id;                 /* in force */
-    uint8_t state;                   /* FW state: BOOT 0, IDLE 1, ACTIVE 2, FAULT 3, ESTOP 4 */
+    uint8_t state;                   /* FW state: BOOT 0, IDLE 1, ACTIVE 2, FAULT 3, ESTOP 4, CALIBRATING 5 */
     uint8_t faults;                  /* latched fault bits (HEARTBEAT) */
     uint8_t warnings;                /* live warning bits (HEARTBEAT) */
     int32_t x_um, y_um;              /* odometry pose of A */

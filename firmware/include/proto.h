@@ -35,7 +35,7 @@ typedef enum {
     PROTO_IGNORED = 1,       /* not addressed to this node (or a broadcast other than ESTOP): not an error */
     PROTO_ERR_DLC = -1,      /* for this node, but DLC differs from the DBC's */
     PROTO_ERR_UNKNOWN = -2,  /* for this node, msg is not a host->robot message */
-    PROTO_ERR_RANGE = -3     /* SET_STATE request not 0/1, or PARAM_REQUEST op > 3 */
+    PROTO_ERR_RANGE = -3     /* SET_STATE request not 0..2, or PARAM_REQUEST op > 3 */
 } proto_result_t;
 
 typedef enum {
@@ -59,7 +59,7 @@ typedef struct {
     proto_cmd_kind_t kind; /* which member of u is valid */
     union {
         struct {
-            uint8_t request;        /* DDRIVE_CAN_SET_STATE_REQUEST_{DISABLE,ENABLE}_CHOICE */
+            uint8_t request;        /* DDRIVE_CAN_SET_STATE_REQUEST_{DISABLE,ENABLE,CALIBRATE}_CHOICE */
         } set_state;
         struct {
             int32_t linear_mm_s;    /* v target of A, mm/s (0.001 m/s) */
@@ -116,6 +116,14 @@ typedef struct {
     uint32_t battery_voltage_10mv; /* 10 mV (16-bit unsigned signal) */
 } proto_power_state_t;
 
+/* CALIB_STATUS payload. */
+typedef struct {
+    uint8_t step;       /* DDRIVE_CAN_CALIB_STATUS_STEP_*_CHOICE */
+    uint8_t side;       /* 0 both or none, 1 left, 2 right */
+    uint8_t progress;   /* percent */
+    uint8_t result;     /* DDRIVE_CAN_CALIB_STATUS_RESULT_*_CHOICE */
+} proto_calib_status_t;
+
 /* Decode one received frame for node node_id (1..62).
  * - id 0x000 (broadcast ESTOP) and this node's ESTOP: PROTO_OK, kind ESTOP,
  *   whatever the DLC. Any other broadcast id, or another node's id: PROTO_IGNORED.
@@ -123,7 +131,7 @@ typedef struct {
  *   the command in raw DBC units (through ddrive_can_<msg>_unpack).
  * - this node, wrong DLC: PROTO_ERR_DLC; msg that is not host->robot
  *   (including robot->host ids such as HEARTBEAT, and SIM_TRUTH):
- *   PROTO_ERR_UNKNOWN; SET_STATE request outside the DBC's range (0..1) or
+ *   PROTO_ERR_UNKNOWN; SET_STATE request outside the DBC's range (0..2) or
  *   PARAM_REQUEST op outside 0..3: PROTO_ERR_RANGE.
  * Parameter index and value are passed through unchecked (params owns them);
  * motion targets are passed through unclamped (motion clamps them).
@@ -149,6 +157,8 @@ void proto_encode_wheel_state(uint8_t node_id, const proto_wheel_state_t *ws,
                               hal_can_frame_t *frame);
 void proto_encode_power_state(uint8_t node_id, const proto_power_state_t *ps,
                               hal_can_frame_t *frame);
+void proto_encode_calib_status(uint8_t node_id, const proto_calib_status_t *cs,
+                               hal_can_frame_t *frame);
 /* SIM_TRUTH: the simulator's true pose, same units as ODOM_POSE. Sent by the
  * simulator, never by the firmware. */
 void proto_encode_sim_truth(uint8_t node_id, const proto_pose_t *truth,

@@ -29,7 +29,8 @@ typedef enum {
     SAFETY_STATE_ACTIVE = 2, /* closed loop on the motion targets */
     SAFETY_STATE_FAULT = 3,  /* a fault is latched: motors off until CLEAR_FAULTS */
     SAFETY_STATE_ESTOP = 4,  /* emergency stop: motors off until CLEAR_FAULTS */
-    SAFETY_STATE_COUNT = 5
+    SAFETY_STATE_CALIBRATING = 5, /* the calibration drives the motors (calib.h), then IDLE */
+    SAFETY_STATE_COUNT = 6
 } safety_state_t;
 
 /* HEARTBEAT `faults` bits (latched; the DBC's values). */
@@ -45,10 +46,12 @@ typedef enum {
 #define SAFETY_WARN_CMD_TIMEOUT 0x01u
 #define SAFETY_WARN_NVM_DEFAULTS 0x02u
 #define SAFETY_WARN_RX_OVERRUN 0x04u
+#define SAFETY_WARN_CALIBRATION_FAILED 0x20u /* the last calibration gave no result it trusts */
 
 /* SET_STATE `request` values (the DBC's). */
 #define SAFETY_REQUEST_DISABLE 0u
 #define SAFETY_REQUEST_ENABLE 1u
+#define SAFETY_REQUEST_CALIBRATE 2u
 
 /* Parameter `timeout_action` values (the DBC's). */
 #define SAFETY_TIMEOUT_ACTION_STOP 0
@@ -152,6 +155,7 @@ typedef struct {
     uint8_t causes;             /* SAFETY_FAULT_* conditions present at the last step (undebounced) */
     bool nvm_defaults;          /* warning NVM_DEFAULTS */
     bool rx_overrun;            /* warning RX_OVERRUN, until the next heartbeat */
+    bool calibration_failed;    /* warning CALIBRATION_FAILED, until the next CALIBRATE */
     bool wd_expired;            /* warning CMD_TIMEOUT: watchdog expired, until the next motion command */
     uint32_t wd_last_feed_us;   /* last motion command, or entry to ACTIVE */
     bool wd_off;                /* cmd_timeout was 0 at the last ACTIVE step */
@@ -169,8 +173,9 @@ void safety_estop(safety_t *s);
 
 /* SET_STATE: request SAFETY_REQUEST_ENABLE moves IDLE -> ACTIVE (the caller
  * then zeroes the motion targets and the controllers) and re-arms the
- * watchdog from now_us with CMD_TIMEOUT cleared; SAFETY_REQUEST_DISABLE moves
- * ACTIVE -> IDLE. Returns true when the state changed; false (nothing
+ * watchdog from now_us with CMD_TIMEOUT cleared; SAFETY_REQUEST_CALIBRATE
+ * moves IDLE -> CALIBRATING and drops CALIBRATION_FAILED;
+ * SAFETY_REQUEST_DISABLE moves ACTIVE or CALIBRATING -> IDLE. Returns true when the state changed; false (nothing
  * changed: count it in rx_errors) for any other request or state. */
 __attribute__((warn_unused_result))
 bool safety_request_state(safety_t *s, uint8_t request, uint32_t now_us);
@@ -190,7 +195,7 @@ bool safety_clear_faults(safety_t *s);
 void safety_feed(safety_t *s, uint32_t now_us);
 
 /* Once per control step, after the received commands were handled: run the
- * fault detection on *in (latching a debounced fault moves IDLE or ACTIVE to
+ * fault detection on *in (latching a debounced fault moves IDLE, ACTIVE or CALIBRATING to
  * FAULT; in ESTOP the fault latches and the state stays ESTOP), then the
  * watchdog: in ACTIVE with cfg->cmd_timeout_ms != 0 it expires when
  * now_us - (last feed or entry to ACTIVE) >= cmd_timeout_ms x 1000, not one
@@ -200,6 +205,10 @@ void safety_feed(safety_t *s, uint32_t now_us);
  * read at every ACTIVE step. */
 void safety_step(safety_t *s, const safety_cfg_t *cfg, const safety_inputs_t *in,
                  uint32_t now_us);
+
+/* The calibration ended: CALIBRATING -> IDLE (no change in any other state);
+ * failed = true raises CALIBRATION_FAILED. */
+void safety_calibration_done(safety_t *s, bool failed);
 
 /* The current state. */
 safety_state_t safety_state(const safety_t *s);

@@ -339,6 +339,71 @@ static void fw_motion(fw_t *fw, uint32_t dt_us)
     }
 }
 
+/* CALIB_STATUS period while calibrating (docs/calibration.md) */
+#define FW_CALIB_STATUS_US 100000u
+
+static void fw_calib_status(fw_t *fw, uint32_t now_us)
+{
+    const calib_t *c = &fw->calib;
+    proto_calib_status_t cs = { .step = (uint8_t)c->step, .side = c->side,
+                                .progress = calib_progress(c, now_us), .result = (uint8_t)c->result };
+    hal_can_frame_t f;
+    proto_encode_calib_status(fw->node_id, &cs, &f);
+    fw_send(fw, &f);
+    fw->calib_status_us = now_us;
+}
+
+/* Step 4 in CALIBRATING: the calibration drives the motors (calib.h) and,
+ * when it ends, sets its results (OK only) and returns to IDLE. Returns
+ * false outside CALIBRATING; leaving it any other way (ESTOP, a fault,
+ * DISABLE) aborts the run and keeps the old values. */
+static bool fw_calibrate(fw_t *fw, const int32_t delta[HAL_SIDE_COUNT], uint32_t now_us)
+{
+    calib_t *c = &fw->calib;
+    if (safety_state(&fw->safety) != SAFETY_STATE_CALIBRATING) {
+        if (calib_running(c)) {
+            calib_abort(c);
+            fw_calib_status(fw, now_us);
+        }
+        return false;
+    }
+    if (!calib_running(c)) {
+        calib_start(c, &fw->params, now_us);
+        fw_calib_status(fw, now_us);
+    }
+    calib_inputs_t in = { .battery_mv = fw->battery_mv };
+    for (int s = 0; s < HAL_SIDE_COUNT; s++) {
+        in.delta_counts[s] = delta[s];
+        in.current_ma[s] = fw->current_ma[s];
+        in.speed_rad_s[s] = fw->speed[s].speed_rad_s;
+    }
+    int16_t duty[HAL_SIDE_COUNT];
+    calib_result_t r = calib_step(c, &in, now_us, duty);
+    for (int s = 0; s < HAL_SIDE_COUNT; s++) {
+        hal_pwm_set(fw->hal, (hal_side_t)s, duty[s]);
+        /* the voltage applied, for the safety checks and WHEEL_STATE */
+        fw->wheel[s].voltage_v = fx_q16_from_scaled((int32_t)duty[s] * (int32_t)fw->battery_mv / 32767, 1000);
+    }
+    if (r != CALIB_RESULT_RUNNING) {
+        safety_calibration_done(&fw->safety, r != CALIB_RESULT_OK);
+        if (r == CALIB_RESULT_OK) {
+            const param_index_t idx[] = { PARAM_MOTOR_RESISTANCE, PARAM_MOTOR_BACK_EMF, PARAM_SPEED_KP, PARAM_SPEED_KI };
+            const int32_t val[] = { c->out.resistance_raw, c->out.back_emf_raw, c->out.kp_raw, c->out.ki_raw };
+            for (unsigned k = 0; k < 4u; k++) {
+                /* in range (calib checked): cannot fail; if one did, it keeps its old value */
+                param_status_t st = params_set(&fw->params, idx[k], val[k], SAFETY_STATE_IDLE);
+                (void)st;
+            }
+            fw_apply_params(fw);
+        }
+        fw_motors_off(fw);
+        fw_calib_status(fw, now_us);
+    } else if ((uint32_t)(now_us - fw->calib_status_us) >= FW_CALIB_STATUS_US) {
+        fw_calib_status(fw, now_us);
+    }
+    return true;
+}
+
 void fw_step(fw_t *fw, uint32_t now_us)
 {
     uint32_t dt_us = now_us - fw->last_step_us; /* unsigned: wrap-safe */
@@ -391,12 +456,15 @@ void fw_step(fw_t *fw, uint32_t now_us)
         q16_t emf = fx_mul_q16(fw->wheel_cfg.kff_v_per_rad_s, fw->speed[s].speed_rad_s);
         q16_t drive_v = fx_sub_sat(fw->wheel[s].voltage_v, emf);
         in.expected_ma[s] = fx_q16_to_scaled(fx_mul_q16(drive_v, fw->inv_kcl_a_per_v), 1000);
+        if (safety_state(&fw->safety) == SAFETY_STATE_CALIBRATING)
+            in.expected_ma[s] = 0; /* the motor constants are what is being measured */
     }
     in.battery_mv = fw->battery_mv;
     safety_step(&fw->safety, &fw->safety_cfg, &in, now_us);
 
-    /* 4. motion */
-    fw_motion(fw, dt_us);
+    /* 4. motion, or the calibration */
+    if (!fw_calibrate(fw, delta, now_us))
+        fw_motion(fw, dt_us);
 
     /* 5. telemetry */
     fw_telemetry(fw, now_us);

@@ -247,3 +247,15 @@ void proto_encode_power_state(uint8_t node_id, const proto_power_state_t *ps,
     frame_begin(frame, node_id, DDRIVE_CAN_POWER_STATE_FRAME_ID, DDRIVE_CAN_POWER_STATE_LENGTH);
     (void)ddrive_can_power_state_pack(frame->data, &m, sizeof frame->data);
 }
+
+void proto_encode_calib_status(uint8_t node_id, const proto_calib_status_t *cs,
+                               hal_can_frame_t *frame)
+{
+    struct ddrive_can_calib_status_t m;
+    m.step = cs->step;
+    m.side = cs->side;
+    m.progress = cs->progress;
+    m.result = cs->result;
+    frame_begin(frame, node_id, DDRIVE_CAN_CALIB_STATUS_FRAME_ID, DDRIVE_CAN_CALIB_STATUS_LENGTH);
+    (void)ddrive_can_calib_status_pack(frame->data, &m, sizeof frame->data);
+}

@@ -78,7 +78,13 @@ bool safety_request_state(safety_t *s, uint8_t request, uint32_t now_us)
         s->wd_off = false;
         return true;
     }
-    if (request == SAFETY_REQUEST_DISABLE && s->state == SAFETY_STATE_ACTIVE) {
+    if (request == SAFETY_REQUEST_CALIBRATE && s->state == SAFETY_STATE_IDLE) {
+        s->state = SAFETY_STATE_CALIBRATING;
+        s->calibration_failed = false;
+        return true;
+    }
+    if (request == SAFETY_REQUEST_DISABLE &&
+        (s->state == SAFETY_STATE_ACTIVE || s->state == SAFETY_STATE_CALIBRATING)) {
         s->state = SAFETY_STATE_IDLE;
         return true;
     }
@@ -154,7 +160,8 @@ static void safety_detect_faults(safety_t *s, const safety_cfg_t *cfg,
     s->causes = causes;
     if (latch != 0u) {
         s->faults = (uint8_t)(s->faults | latch);
-        if (s->state == SAFETY_STATE_IDLE || s->state == SAFETY_STATE_ACTIVE) {
+        if (s->state == SAFETY_STATE_IDLE || s->state == SAFETY_STATE_ACTIVE ||
+            s->state == SAFETY_STATE_CALIBRATING) {
             s->state = SAFETY_STATE_FAULT;
         }
     }
@@ -192,6 +199,14 @@ void safety_step(safety_t *s, const safety_cfg_t *cfg, const safety_inputs_t *in
     safety_run_watchdog(s, cfg, now_us);
 }
 
+void safety_calibration_done(safety_t *s, bool failed)
+{
+    if (s->state == SAFETY_STATE_CALIBRATING) {
+        s->state = SAFETY_STATE_IDLE;
+    }
+    s->calibration_failed = failed;
+}
+
 safety_state_t safety_state(const safety_t *s)
 {
     return s->state;
@@ -227,6 +242,9 @@ uint8_t safety_warnings(const safety_t *s)
     }
     if (s->rx_overrun) {
         w = (uint8_t)(w | SAFETY_WARN_RX_OVERRUN);
+    }
+    if (s->calibration_failed) {
+        w = (uint8_t)(w | SAFETY_WARN_CALIBRATION_FAILED);
     }
     return w;
 }
