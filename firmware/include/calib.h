@@ -66,12 +66,17 @@ typedef struct {
     int32_t tau_us;          /* spin-in-place mechanical time constant, us */
 } calib_out_t;
 
-/* Sums of one window per side: int64 so no run can overflow them. */
+/* The control period calib_step() is called at, us: the window sums are
+ * sums of samples, one per step (fw.h FW_STEP_PERIOD_US). */
+#define CALIB_STEP_US 1000u
+
+/* Sums of one window per side, one sample per step: int64 so no run can
+ * overflow them. */
 typedef struct {
-    int64_t v[2];            /* sum of V dt, uV us / 1024 */
-    int64_t i[2];            /* sum of (i - offset) dt, mA us */
+    int64_t v[2];            /* sum of V, mV / 32767 (duty x battery mV) */
+    int64_t i[2];            /* sum of i - offset, mA */
     int32_t c[2];            /* encoder counts */
-    uint32_t t_us;           /* length of the window */
+    int32_t n;               /* samples */
 } calib_sums_t;
 
 /* Indices of the windows in calib_t.win. */
@@ -82,17 +87,17 @@ typedef struct {
     calib_result_t result;   /* result of the last run (RUNNING while it runs) */
     uint8_t side;            /* CALIB_STATUS side a failure concerns: 0 both/none, 1 left, 2 right */
     uint32_t step_start_us;  /* when the current step began */
-    uint32_t last_us;        /* previous calib_step */
+    uint32_t run_start_us;   /* when the run began */
     int32_t spin_mrad_s;     /* wheel speed of the spin, mrad/s */
     int32_t ramp_mv_per_s;   /* ramp rate: the old K_e's voltage for the spin, per second */
-    int32_t ramp_uv;         /* spin voltage, uV (left gets -, right +) */
-    int32_t hold_mv;         /* voltage held from the end of the ramp, mV */
+    uint32_t ramp_uv;        /* spin voltage, uV (left gets -, right +) */
+    uint32_t hold_mv;        /* voltage held from the end of the ramp, mV */
     uint32_t battery_min_mv; /* below this: CALIB_RESULT_BATTERY */
     int32_t encoder_cpr;     /* counts per wheel revolution */
     int32_t gear_ratio_milli; /* N x 1000 */
     int32_t bandwidth_raw;   /* control_bandwidth, 0.001 Hz */
-    int64_t offset_sum[2];   /* current readings at rest, mA, summed */
-    int32_t offset_n;        /* ... over this many steps */
+    int32_t offset_sum[2];   /* current readings at rest, mA, summed over CALIB_OFFSET_N steps */
+    int32_t offset_n;        /* ... steps summed so far */
     int32_t offset_ma[2];    /* current-sense offset, mA */
     int16_t duty_q15[2];     /* duty applied since the last step */
     calib_sums_t win[CALIB_WIN_COUNT]; /* B1 steady +, T reversal transient, B2 steady - */
@@ -118,7 +123,7 @@ void calib_abort(calib_t *c);
 /* True while a run is going on. */
 bool calib_running(const calib_t *c);
 
-/* One control step of a running run: account for what the duties of the last
+/* One control step of a running run, every CALIB_STEP_US: account for what the duties of the last
  * step did, then choose the next duties (duty_q15[side], Q0.15, signed; 0 at
  * the end). Returns CALIB_RESULT_RUNNING, or the result when the run ended at
  * this step (then step is NONE and, for OK, out holds the new values). */

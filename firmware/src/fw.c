@@ -382,18 +382,16 @@ static bool fw_calibrate(fw_t *fw, const int32_t delta[HAL_SIDE_COUNT], uint32_t
     for (int s = 0; s < HAL_SIDE_COUNT; s++) {
         hal_pwm_set(fw->hal, (hal_side_t)s, duty[s]);
         /* the voltage applied, for the safety checks and WHEEL_STATE */
-        fw->wheel[s].voltage_v = fx_q16_from_scaled((int32_t)duty[s] * (int32_t)fw->battery_mv / 32767, 1000);
+        fw->wheel[s].voltage_v = fx_q16_from_scaled(((int32_t)duty[s] * (int32_t)fw->battery_mv) >> 15, 1000);
     }
     if (r != CALIB_RESULT_RUNNING) {
         safety_calibration_done(&fw->safety, r != CALIB_RESULT_OK);
         if (r == CALIB_RESULT_OK) {
-            const param_index_t idx[] = { PARAM_MOTOR_RESISTANCE, PARAM_MOTOR_BACK_EMF, PARAM_SPEED_KP, PARAM_SPEED_KI };
-            const int32_t val[] = { c->out.resistance_raw, c->out.back_emf_raw, c->out.kp_raw, c->out.ki_raw };
-            for (unsigned k = 0; k < 4u; k++) {
-                /* in range (calib checked): cannot fail; if one did, it keeps its old value */
-                param_status_t st = params_set(&fw->params, idx[k], val[k], SAFETY_STATE_IDLE);
-                (void)st;
-            }
+            /* calib checked each against its parameter's range */
+            fw->params.raw[PARAM_MOTOR_RESISTANCE] = c->out.resistance_raw;
+            fw->params.raw[PARAM_MOTOR_BACK_EMF] = c->out.back_emf_raw;
+            fw->params.raw[PARAM_SPEED_KP] = c->out.kp_raw;
+            fw->params.raw[PARAM_SPEED_KI] = c->out.ki_raw;
             fw_apply_params(fw);
         }
         fw_motors_off(fw);
