@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from .errors import (
     BusError,
+    CalibrationError,
     DbcError,
     DdriveError,
     NoResponse,
@@ -23,7 +24,16 @@ from .errors import (
     ParamError,
     StateError,
 )
-from .telemetry import Heartbeat, ParamResponse, Pose, Power, Twist, Wheels
+from .telemetry import (
+    Calibration,
+    CalibStatus,
+    Heartbeat,
+    ParamResponse,
+    Pose,
+    Power,
+    Twist,
+    Wheels,
+)
 
 if TYPE_CHECKING:
     from .clock import Clock, SimClock
@@ -34,6 +44,9 @@ __version__ = "0.1.0"
 
 __all__ = [
     "BusError",
+    "CalibStatus",
+    "Calibration",
+    "CalibrationError",
     "Clock",
     "DbcError",
     "DdriveError",

@@ -23,6 +23,7 @@ from .errors import DdriveError
 #: Subcommand modules, in the order ``--help`` lists them.
 SUBCOMMANDS = (
     "status",
+    "calibrate",
     "monitor",
     "enable",
     "disable",

@@ -38,6 +38,16 @@ class StateError(DdriveError):
         self.faults = faults
 
 
+class CalibrationError(DdriveError):
+    """A calibration ended without a result the robot trusts, or was aborted.
+
+    ``calibration`` is the ``Calibration`` (result name, constants before and after)."""
+
+    def __init__(self, message: str, calibration: object) -> None:
+        super().__init__(message)
+        self.calibration = calibration
+
+
 class ParamError(DdriveError):
     """A parameter operation was refused.
 

@@ -22,8 +22,26 @@ from cantools.database.errors import DecodeError
 
 from .clock import POLL_S, Clock
 from .dbc import BROADCAST_NODE, Frame, Protocol, SignalValue, check_node, split_id
-from .errors import BusError, DdriveError, NoResponse, OutOfRange, ParamError, StateError
-from .telemetry import Heartbeat, ParamResponse, Pose, Power, Telemetry, Twist, Wheels
+from .errors import (
+    BusError,
+    CalibrationError,
+    DdriveError,
+    NoResponse,
+    OutOfRange,
+    ParamError,
+    StateError,
+)
+from .telemetry import (
+    Calibration,
+    CalibStatus,
+    Heartbeat,
+    ParamResponse,
+    Pose,
+    Power,
+    Telemetry,
+    Twist,
+    Wheels,
+)
 
 if TYPE_CHECKING:
     from .dbc import ParamInfo
@@ -43,7 +61,10 @@ TELEMETRY: Final = {
     "WHEEL_STATE": "wheels",
     "POWER_STATE": "power",
     "SIM_TRUTH": "truth",
+    "CALIB_STATUS": "calib",
 }
+#: What a calibration sets (docs/calibration.md).
+CALIBRATED: Final = ("motor_resistance", "motor_back_emf", "speed_kp", "speed_ki")
 #: Heartbeats after a state request that may still show the old state (one can be in
 #: flight while the request is processed); past these the request was refused.
 STATE_HEARTBEATS: Final = 3
@@ -149,6 +170,7 @@ class Robot:
         #: Bus timestamps of the latest heartbeats (to tell those sent after a request).
         self._heartbeat_times: deque[float] = deque(maxlen=64)
         self._param_count = 0
+        self._calib_count = 0
         self._param_log: deque[tuple[int, ParamResponse]] = deque(maxlen=64)
         self._param_lock = threading.Lock()
         self._callbacks: list[Callback] = []
@@ -193,6 +215,11 @@ class Robot:
     def truth(self) -> Pose | None:
         """Latest ``SIM_TRUTH`` (the simulator's true pose), if the simulator sends it."""
         return self._get("truth", Pose)
+
+    @property
+    def calib(self) -> CalibStatus | None:
+        """Latest ``CALIB_STATUS`` (sent while CALIBRATING and when a calibration ends)."""
+        return self._get("calib", CalibStatus)
 
     def _get(self, key: str, kind: type[T]) -> T | None:
         value = self._latest.get(key)
@@ -317,6 +344,61 @@ class Robot:
             lambda hb: hb.state not in ("FAULT", "ESTOP") and not hb.faults,
             timeout,
         )
+
+    def calibrate(
+        self,
+        timeout: float = 60.0,
+        progress: Callable[[CalibStatus], None] | None = None,
+        save: bool = False,
+    ) -> Calibration:
+        """``SET_STATE CALIBRATE`` (IDLE only): the firmware measures its motors while the
+        robot spins in place, sets ``motor_resistance``, ``motor_back_emf``, ``speed_kp`` and
+        ``speed_ki`` and returns to IDLE (docs/calibration.md). ``progress`` is called with
+        each ``CALIB_STATUS``; ``save`` SAVEs the new values when the result is OK.
+
+        Returns the ``Calibration`` (before and after). Raises ``CalibrationError`` when the
+        result is not OK (the old values stay), ``StateError`` if the robot is not IDLE,
+        ``NoResponse`` if the run does not end within ``timeout`` seconds.
+        """
+        before = {k: self.param_get(k) for k in CALIBRATED}
+        with self._cond:
+            seen = self._calib_count
+
+        def on_frame(_name: str, value: Telemetry) -> None:
+            if progress is not None and isinstance(value, CalibStatus):
+                progress(value)
+
+        self.add_listener(on_frame)
+        try:
+            self._request_state(
+                "SET_STATE",
+                {"request": self._requests["CALIBRATE"]},
+                "CALIBRATING",
+                lambda hb: hb.state == "CALIBRATING" or self._calib_count > seen,
+                None,
+            )
+
+            def ended() -> bool:
+                st = self.calib
+                return self._calib_count > seen and st is not None and st.result != "RUNNING"
+
+            self.wait_for(lambda _r: ended(), timeout, "the calibration to end (CALIB_STATUS)")
+        finally:
+            self.remove_listener(on_frame)
+        st = self.calib
+        assert st is not None
+        after = {k: self.param_get(k) for k in CALIBRATED}
+        cal = Calibration(result=st.result, before=before, after=after, side=st.side)
+        if not cal.ok:
+            side = {1: " (left)", 2: " (right)"}.get(st.side, "")
+            raise CalibrationError(
+                f"calibration of node {self.node_id} ended {st.result}{side}: the old values "
+                "stay (docs/calibration.md §5)",
+                cal,
+            )
+        if save:
+            self.param_save()
+        return cal
 
     def _request_state(
         self,
@@ -641,6 +723,8 @@ class Robot:
             if frame.name == "HEARTBEAT":
                 self._heartbeats += 1
                 self._heartbeat_times.append(frame.timestamp)
+            if isinstance(value, CalibStatus):
+                self._calib_count += 1
             if isinstance(value, ParamResponse):
                 self._param_count += 1
                 self._param_log.append((self._param_count, value))
@@ -686,6 +770,17 @@ class Robot:
                 float(s["right_current"]),
                 float(s["battery_voltage"]),
                 ts,
+            )
+        if name == "CALIB_STATUS":
+            steps = self.protocol.choices(name, "step")
+            results = self.protocol.choices(name, "result")
+            step, result = int(s["step"]), int(s["result"])
+            return CalibStatus(
+                step=steps.get(step, str(step)),
+                side=int(s["side"]),
+                progress=int(s["progress"]),
+                result=results.get(result, str(result)),
+                timestamp=ts,
             )
         if name == "PARAM_RESPONSE":
             index = int(s["index"])

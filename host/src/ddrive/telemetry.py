@@ -73,4 +73,31 @@ class ParamResponse:
     timestamp: float
 
 
-Telemetry = Heartbeat | Pose | Twist | Wheels | Power | ParamResponse
+@dataclass(frozen=True)
+class CalibStatus:
+    """``CALIB_STATUS``: the calibration's step, the side a failure concerns, percent done,
+    the last result (names from the DBC's value tables)."""
+
+    step: str
+    side: int
+    progress: int
+    result: str
+    timestamp: float
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """What ``Robot.calibrate()`` found: the result name, and the motor constants and speed
+    gains before and after (physical units; equal when the result is not ``OK``)."""
+
+    result: str
+    before: dict[str, float]
+    after: dict[str, float]
+    side: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return self.result == "OK"
+
+
+Telemetry = Heartbeat | Pose | Twist | Wheels | Power | ParamResponse | CalibStatus

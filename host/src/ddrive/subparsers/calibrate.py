@@ -1,0 +1,56 @@
+"""``ddrive calibrate [--save]``: the firmware measures its motors and tunes its speed loops."""
+
+from __future__ import annotations
+
+import argparse
+
+from . import connect, progress
+
+
+def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    parser = subparsers.add_parser(
+        "calibrate",
+        help="measure the motors and set motor_resistance, motor_back_emf and the speed gains",
+        description="SET_STATE CALIBRATE (the robot must be IDLE, with room to spin in "
+        "place): the firmware measures each motor's resistance and back-EMF constant and the "
+        "mechanical time constant, sets motor_resistance, motor_back_emf, speed_kp and "
+        "speed_ki for control_bandwidth, and returns to IDLE (docs/calibration.md). Prints "
+        "the values before and after; --save stores them in NVM. Exit 1 when the robot "
+        "reports a result it cannot trust (the old values stay).",
+    )
+    parser.add_argument("--save", action="store_true", help="SAVE the new values to NVM")
+    parser.add_argument(
+        "--timeout", type=float, default=60.0, help="seconds to wait (default: %(default)s)"
+    )
+    parser.set_defaults(func=_do_calibrate)
+
+
+def _table(before: dict[str, float], after: dict[str, float]) -> str:
+    rows = [f"{'parameter':<18} {'before':>12} {'after':>12} {'change':>9}"]
+    for k, b in before.items():
+        a = after[k]
+        change = f"{(a / b - 1) * 100:+.1f} %" if b else "-"
+        rows.append(f"{k:<18} {b:>12.6g} {a:>12.6g} {change:>9}")
+    return "\n".join(rows)
+
+
+def _do_calibrate(args: argparse.Namespace) -> int:
+    from ..errors import CalibrationError
+    from ..telemetry import Calibration, CalibStatus
+
+    with connect(args) as robot, progress("calibrating", 100.0, unit="%") as update:
+
+        def show(st: CalibStatus) -> None:
+            update(float(st.progress), f"calibrating: {st.step.lower()}")
+
+        try:
+            cal = robot.calibrate(timeout=args.timeout, progress=show, save=args.save)
+        except CalibrationError as exc:
+            failed = exc.calibration
+            assert isinstance(failed, Calibration)
+            print(_table(failed.before, failed.after))
+            raise
+        update(100.0, "calibrated")
+    print(_table(cal.before, cal.after))
+    print("saved to NVM" if args.save else "not saved: `ddrive param save` keeps them")
+    return 0
