@@ -50,16 +50,21 @@ def faults_seen(c: dict[str, list[float]]) -> int:
     return bits
 
 
-def tracking(ctx: Ctx, robot: Path) -> dict[str, float]:
+def tracking(ctx: Ctx, robot: Path, pre: list[tuple[int, bytes]] | None = None,
+             name: str | None = None) -> dict[str, float]:
+    """0.4 m/s then 1 rad/s; `pre`: frames (id, data) written first (figure 12's constants)."""
     log = CandumpLog()
     log.add_raw(0.0, *param_write("odom_period", 1))
+    for i, frame in enumerate(pre or []):
+        log.add_raw(0.0002 * (i + 1), *frame)
     log.add(0.001, "SET_STATE", request=1)
     t = 0.01
     while t < 6.0:
         lin, ang = (0.4, 0.0) if t < 3.0 else (0.0, 1.0)
         log.add(t, "CMD_VELOCITY", linear=lin, angular=ang)
         t = round(t + 0.02, 6)
-    c = replay(ctx, robot, log.write(ctx.path(f"track-{robot.stem}.log")), 6.0, f"track-{robot.stem}")
+    name = name or f"track-{robot.stem}"
+    c = replay(ctx, robot, log.write(ctx.path(f"{name}.log")), 6.0, name)
     v = [x for tt, x in zip(c["t"], c["v"]) if 2.0 <= tt < 3.0]
     w = [x for tt, x in zip(c["t"], c["omega"]) if 5.0 <= tt < 6.0]
     return {"v": sum(v) / len(v), "omega": sum(w) / len(w), "faults": faults_seen(c)}

@@ -18,8 +18,20 @@ from pathlib import Path
 from typing import Any
 
 import fig11_robots as f11
-from common import DB, MSG, CandumpLog, Ctx, Row, main_for, msg_id, param_index, param_write, read_csv, run
-from common import SIM
+from common import (
+    DB,
+    MSG,
+    SIM,
+    CandumpLog,
+    Ctx,
+    Row,
+    main_for,
+    msg_id,
+    param_index,
+    param_write,
+    read_csv,
+    run,
+)
 
 CONSTANTS = ("motor_resistance", "motor_back_emf", "speed_kp", "speed_ki")
 CALIBRATING = 5
