@@ -39,8 +39,14 @@ VALUES: dict[str, list[dict[str, Any]]] = {
         {"state": "ACTIVE", "faults": 0b10101, "warnings": 4, "rx_errors": 1234, "counter": 17},
         {"state": "FAULT", "faults": 8, "warnings": 2, "rx_errors": 256, "counter": 128},
         {"state": "IDLE", "faults": 1, "warnings": 1, "rx_errors": 0x8001, "counter": 1},
+        {"state": "CALIBRATING", "faults": 0, "warnings": 32, "rx_errors": 3, "counter": 9},
     ],
-    "SET_STATE": [{"request": "DISABLE"}, {"request": "ENABLE"}],
+    "SET_STATE": [{"request": "DISABLE"}, {"request": "ENABLE"}, {"request": "CALIBRATE"}],
+    "CALIB_STATUS": [
+        {"step": "NONE", "side": 0, "progress": 0, "result": "RUNNING"},
+        {"step": "REVERSE", "side": 2, "progress": 100, "result": "IMPLAUSIBLE"},
+        {"step": "HOLD", "side": 1, "progress": 37, "result": "OK"},
+    ],
     "CMD_VELOCITY": [
         {"linear": 0.0, "angular": 0.0},
         {"linear": 10.0, "angular": 30.0},

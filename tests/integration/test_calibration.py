@@ -113,4 +113,6 @@ def test_ddrive_calibrate_over_vcan_prints_before_and_after_and_saves(sim, bus, 
     # not from ACTIVE: refused with a message
     assert run("enable").returncode == 0
     r = run("calibrate")
-    assert r.returncode != 0 and r.stderr.startswith("error:") and "Traceback" not in r.stderr
+    last = r.stderr.strip().splitlines()[-1]
+    assert r.returncode != 0 and last.startswith("error:") and "only IDLE can calibrate" in last, r.stderr
+    assert "Traceback" not in r.stderr

@@ -339,6 +339,21 @@ static void test_proto_encode_power_state_golden_matches_cantools(void **state)
     }
 }
 
+static void test_proto_encode_calib_status_golden_matches_cantools(void **state)
+{
+    (void)state;
+    for (size_t i = 0; i < GOLDEN_CALIB_STATUS_N; i++) {
+        const golden_calib_status_t *g = &golden_calib_status[i];
+        const proto_calib_status_t p = {.step = (uint8_t)g->step, .side = (uint8_t)g->side,
+                                        .progress = (uint8_t)g->progress, .result = (uint8_t)g->result};
+        hal_can_frame_t f;
+        memset(&f, 0xEE, sizeof f);
+        proto_encode_calib_status(g->node_id, &p, &f);
+        assert_frame(&f, g->id, g->dlc, g->data, g->what);
+        assert_rejected_as_unknown(g->node_id, g->id, g->dlc, g->data);
+    }
+}
+
 /* ---------------------------------------------------------------- saturation */
 
 static void test_proto_encode_odom_pose_beyond_width_saturates_like_cantools(void **state)
@@ -427,6 +442,7 @@ int main(void)
         cmocka_unit_test(test_proto_encode_odom_twist_golden_matches_cantools),
         cmocka_unit_test(test_proto_encode_wheel_state_golden_matches_cantools),
         cmocka_unit_test(test_proto_encode_power_state_golden_matches_cantools),
+        cmocka_unit_test(test_proto_encode_calib_status_golden_matches_cantools),
         cmocka_unit_test(test_proto_encode_odom_pose_beyond_width_saturates_like_cantools),
         cmocka_unit_test(test_proto_encode_sim_truth_beyond_width_saturates_like_cantools),
         cmocka_unit_test(test_proto_encode_odom_twist_beyond_width_saturates_like_cantools),

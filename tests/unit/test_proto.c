@@ -198,7 +198,7 @@ static void test_proto_decode_frame_set_state_request_range(void **state)
         hal_can_frame_t f = mk(NODE, MSG_SET_STATE, 1u);
         f.data[0] = (uint8_t)req;
         const proto_result_t r = decode(NODE, &f, &c);
-        if (req <= 1u) {
+        if (req <= 2u) { /* DISABLE, ENABLE, CALIBRATE */
             assert_int_equal(r, PROTO_OK);
             assert_int_equal(c.kind, PROTO_CMD_SET_STATE);
             assert_int_equal(c.u.set_state.request, req);

@@ -52,6 +52,7 @@ FIGURES = [
     ("9", "fig9_plant_cost", "measure", False),
     ("10", "fig10_lockstep", "measure", True),
     ("11", "fig11_robots", "measure", False),
+    ("12", "fig12_calibration", "measure", False),
 ]
 DOC = ROOT / "docs" / "benchmarks.md"
 

@@ -449,6 +449,8 @@ class Robot:
             why = f"it is in FAULT (faults: {faults}): remove the cause, then `ddrive clear`"
         elif hb.state == "BOOT":
             why = "it is still booting: try again"
+        elif request == "SET_STATE" and goal == "CALIBRATING":
+            why = f"it is {hb.state}, and only IDLE can calibrate (`ddrive disable` first)"
         elif request == "SET_STATE" and goal == "IDLE":
             why = f"it is {hb.state}, and only ACTIVE can be disabled"
         else:
