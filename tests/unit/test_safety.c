@@ -112,7 +112,7 @@ static void test_safety_request_state_not_applicable_false_unchanged(void **stat
     (void)state;
     /* IDLE: DISABLE and unknown requests do not apply */
     assert_false(safety_request_state(&s, SAFETY_REQUEST_DISABLE, 0));
-    assert_false(safety_request_state(&s, 2, 0));
+    assert_false(safety_request_state(&s, 3, 0));
     assert_false(safety_request_state(&s, 255, 0));
     assert_int_equal(safety_state(&s), SAFETY_STATE_IDLE);
     /* ACTIVE: ENABLE again does not apply */
@@ -125,6 +125,39 @@ static void test_safety_request_state_not_applicable_false_unchanged(void **stat
     assert_false(safety_request_state(&s, SAFETY_REQUEST_ENABLE, 0));
     assert_false(safety_request_state(&s, SAFETY_REQUEST_DISABLE, 0));
     assert_int_equal(safety_state(&s), SAFETY_STATE_ESTOP);
+}
+
+static void test_safety_request_state_calibrate_idle_only_then_done_idle(void **state)
+{
+    (void)state;
+    assert_true(safety_request_state(&s, SAFETY_REQUEST_CALIBRATE, 0));
+    assert_int_equal(safety_state(&s), SAFETY_STATE_CALIBRATING);
+    assert_false(safety_motors_enabled(&s)); /* the calibration drives them, not the speed loop */
+    assert_false(safety_request_state(&s, SAFETY_REQUEST_ENABLE, 0));
+    assert_false(safety_request_state(&s, SAFETY_REQUEST_CALIBRATE, 0));
+    safety_calibration_done(&s, true);
+    assert_int_equal(safety_state(&s), SAFETY_STATE_IDLE);
+    assert_true((safety_warnings(&s) & SAFETY_WARN_CALIBRATION_FAILED) != 0u);
+    /* a new run drops the warning; DISABLE aborts it */
+    assert_true(safety_request_state(&s, SAFETY_REQUEST_CALIBRATE, 0));
+    assert_true((safety_warnings(&s) & SAFETY_WARN_CALIBRATION_FAILED) == 0u);
+    assert_true(safety_request_state(&s, SAFETY_REQUEST_DISABLE, 0));
+    assert_int_equal(safety_state(&s), SAFETY_STATE_IDLE);
+    /* not from ACTIVE */
+    enable(0);
+    assert_false(safety_request_state(&s, SAFETY_REQUEST_CALIBRATE, 0));
+    assert_int_equal(safety_state(&s), SAFETY_STATE_ACTIVE);
+}
+
+static void test_safety_step_fault_while_calibrating_goes_fault(void **state)
+{
+    (void)state;
+    assert_true(safety_request_state(&s, SAFETY_REQUEST_CALIBRATE, 0));
+    in.battery_mv = 8000;
+    run(0, 60000);
+    assert_int_equal(safety_state(&s), SAFETY_STATE_FAULT);
+    safety_calibration_done(&s, false); /* the caller's abort: stays FAULT */
+    assert_int_equal(safety_state(&s), SAFETY_STATE_FAULT);
 }
 
 static void test_safety_request_state_in_fault_false_unchanged(void **state)
@@ -658,6 +691,8 @@ int main(void)
         T(test_safety_request_state_disable_active_idle),
         T(test_safety_request_state_not_applicable_false_unchanged),
         T(test_safety_request_state_in_fault_false_unchanged),
+        T(test_safety_request_state_calibrate_idle_only_then_done_idle),
+        T(test_safety_step_fault_while_calibrating_goes_fault),
         T(test_safety_estop_any_state_estop_motors_off),
         T(test_safety_clear_faults_estop_no_fault_idle),
         T(test_safety_clear_faults_idle_active_false_unchanged),
