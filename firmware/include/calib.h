@@ -70,11 +70,11 @@ typedef struct {
  * sums of samples, one per step (fw.h FW_STEP_PERIOD_US). */
 #define CALIB_STEP_US 1000u
 
-/* Sums of one window per side, one sample per step: int64 so no run can
- * overflow them. */
+/* Sums of one window per side, one sample per step (at most 2000 per
+ * window: |V| <= 65.5 V keeps the sum below 2^31). */
 typedef struct {
-    int64_t v[2];            /* sum of V, mV / 32767 (duty x battery mV) */
-    int64_t i[2];            /* sum of i - offset, mA */
+    int32_t v[2];            /* sum of V, 1/8 mV (duty x battery mV / 4096) */
+    int32_t i[2];            /* sum of i - offset, mA */
     int32_t c[2];            /* encoder counts */
     int32_t n;               /* samples */
 } calib_sums_t;

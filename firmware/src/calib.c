@@ -107,53 +107,64 @@ static calib_result_t calib_end(calib_t *c, calib_result_t r, uint8_t side)
     return r;
 }
 
-/* Both sides' R and K_e from windows B (= B1 - B2) and T; then c/a, tau and
- * the gains from the spin mode (docs/calibration.md §2). Units: S_V mV/32767
- * and S_i mA per sample of CALIB_STEP_US (1 ms). */
+/* R and K_e of both sides from windows B (= B1 - B2) and T; then c/a, tau and
+ * the gains from the spin mode (docs/calibration.md §2). Units: S_V 1/8 mV
+ * and S_i mA per sample of CALIB_STEP_US (1 ms). Index 0 left, 1 right, 2 the
+ * spin mode right - left (twice the mode: the factors cancel). */
 static calib_result_t calib_solve(calib_t *c)
 {
     const calib_sums_t *b1 = &c->win[CALIB_WIN_B1], *t = &c->win[CALIB_WIN_T], *b2 = &c->win[CALIB_WIN_B2];
     calib_out_t *o = &c->out;
+    int32_t vb[3], ib[3], cb[3], vt[3], it[3], ct[3];
     for (int s = 0; s < 2; s++) {
-        const int64_t svb = b1->v[s] - b2->v[s], sib = b1->i[s] - b2->i[s];
-        const int64_t cb = (int64_t)b1->c[s] - b2->c[s];
-        const int64_t det = sib * t->c[s] - t->i[s] * cb;
-        /* R = (S_V,B dc_T - S_V,T dc_B) / det ohm x 1/32767: raw x 10^4/32767 */
-        const int64_t r_raw = muldiv(svb * t->c[s] - t->v[s] * cb, 10000, det * CALIB_DUTY_FULL);
-        /* k = (S_V,B - R S_i,B) / dc_B, R S_i,B = R_raw S_i,B 32767 / 10^4 */
-        const int64_t num_k = svb - muldiv(r_raw, sib * CALIB_DUTY_FULL, 10000);
-        /* K_w raw = k cpr 10^4 / (32767 x 2 pi x N_milli) */
-        const int64_t ke_raw = muldiv(muldiv(num_k, c->encoder_cpr, cb), 10000 * 65536,
-                                      CALIB_DUTY_FULL * CALIB_TWO_PI_Q16 * c->gear_ratio_milli);
-        if (r_raw > INT32_MAX || ke_raw > INT32_MAX ||
-            !params_value_in_range(PARAM_MOTOR_RESISTANCE, (int32_t)r_raw) ||
-            !params_value_in_range(PARAM_MOTOR_BACK_EMF, (int32_t)ke_raw))
-            return calib_end(c, CALIB_RESULT_IMPLAUSIBLE, (uint8_t)(s + 1));
-        o->side_r_raw[s] = (int32_t)r_raw;
-        o->side_ke_raw[s] = (int32_t)ke_raw;
+        vb[s] = b1->v[s] - b2->v[s];
+        ib[s] = b1->i[s] - b2->i[s];
+        cb[s] = b1->c[s] - b2->c[s];
+        vt[s] = t->v[s];
+        it[s] = t->i[s];
+        ct[s] = t->c[s];
     }
-    if (apart_10_percent(o->side_r_raw[0], o->side_r_raw[1]) ||
-        apart_10_percent(o->side_ke_raw[0], o->side_ke_raw[1]))
+    vb[2] = vb[1] - vb[0];
+    cb[2] = cb[1] - cb[0];
+    vt[2] = vt[1] - vt[0];
+    ct[2] = ct[1] - ct[0];
+    int32_t r[2], ke[2];
+    for (int s = 0; s < 2; s++) {
+        /* R = (S_V,B dc_T - S_V,T dc_B) / (S_i,B dc_T - S_i,T dc_B) x 1/8 ohm: raw x 1250 */
+        const int64_t rr = muldiv((int64_t)vb[s] * ct[s] - (int64_t)vt[s] * cb[s], 1250,
+                                  (int64_t)ib[s] * ct[s] - (int64_t)it[s] * cb[s]);
+        /* k = (S_V,B - R S_i,B) / dc_B; K_w raw = k cpr 1250 / (2 pi N_milli) */
+        const int64_t num_k = vb[s] - muldiv(rr, ib[s], 1250);
+        const int64_t kr = muldiv(num_k, (int64_t)c->encoder_cpr * 1250 * 65536,
+                                  (int64_t)cb[s] * CALIB_TWO_PI_Q16 * c->gear_ratio_milli);
+        r[s] = (int32_t)(rr > INT32_MAX ? INT32_MAX : rr < 0 ? -1 : rr);
+        ke[s] = (int32_t)(kr > INT32_MAX ? INT32_MAX : kr < 0 ? -1 : kr);
+    }
+    if (apart_10_percent(r[0], r[1]) || apart_10_percent(ke[0], ke[1]))
         return calib_end(c, CALIB_RESULT_DISAGREE, 0);
-    o->resistance_raw = (o->side_r_raw[0] + o->side_r_raw[1] + 1) / 2;
-    o->back_emf_raw = (o->side_ke_raw[0] + o->side_ke_raw[1] + 1) / 2;
-
-    /* spin mode d = right - left (twice the mode: the factors cancel) */
-    const int64_t svb = (b1->v[1] - b1->v[0]) - (b2->v[1] - b2->v[0]);
-    const int64_t cb = ((int64_t)b1->c[1] - b1->c[0]) - ((int64_t)b2->c[1] - b2->c[0]);
-    const int64_t svt = t->v[1] - t->v[0], ct = (int64_t)t->c[1] - t->c[0];
     /* tau = n_B (dc_T S_V,B - S_V,T dc_B) / (dc_B S_V,B) samples   (eq. 5) */
-    const int64_t tau_us = muldiv(muldiv(ct * svb - svt * cb, (int64_t)b1->n * CALIB_STEP_US, cb), 1, svb);
-    /* ki = 2 pi f_c c/a: raw = bw_raw cpr S_V,B / (dc_B 32767 10^6) */
-    const int64_t ki_raw = muldiv(svb, (int64_t)c->bandwidth_raw * c->encoder_cpr, cb * CALIB_DUTY_FULL * 1000000);
-    const int64_t kp_raw = ki_raw * tau_us / 1000000;
-    if (tau_us <= 0 || tau_us * CALIB_TAU_PER_TRANSIENT > (int64_t)CALIB_TRANSIENT_US || ki_raw > INT32_MAX ||
-        !params_value_in_range(PARAM_SPEED_KI, (int32_t)ki_raw) ||
-        !params_value_in_range(PARAM_SPEED_KP, (int32_t)kp_raw))
+    const int64_t tau_us = muldiv((int64_t)ct[2] * vb[2] - (int64_t)vt[2] * cb[2], (int64_t)b1->n * CALIB_STEP_US,
+                                  (int64_t)cb[2] * vb[2]);
+    /* ki = 2 pi f_c c/a: raw = bw_raw cpr S_V,B / (dc_B 8 10^6) */
+    const int64_t ki = muldiv(vb[2], (int64_t)c->bandwidth_raw * c->encoder_cpr, (int64_t)cb[2] * 8000000);
+    const int64_t val[4] = { ((int64_t)r[0] + r[1] + 1) / 2, ((int64_t)ke[0] + ke[1] + 1) / 2,
+                             ki * tau_us / 1000000, ki };
+    static const param_index_t idx[4] = { PARAM_MOTOR_RESISTANCE, PARAM_MOTOR_BACK_EMF, PARAM_SPEED_KP,
+                                          PARAM_SPEED_KI };
+    for (int k = 0; k < 4; k++)
+        if (val[k] > INT32_MAX || !params_value_in_range(idx[k], (int32_t)val[k]))
+            return calib_end(c, CALIB_RESULT_IMPLAUSIBLE, 0);
+    if (tau_us <= 0 || tau_us * CALIB_TAU_PER_TRANSIENT > (int64_t)CALIB_TRANSIENT_US)
         return calib_end(c, CALIB_RESULT_IMPLAUSIBLE, 0);
+    o->side_r_raw[0] = r[0];
+    o->side_r_raw[1] = r[1];
+    o->side_ke_raw[0] = ke[0];
+    o->side_ke_raw[1] = ke[1];
+    o->resistance_raw = (int32_t)val[0];
+    o->back_emf_raw = (int32_t)val[1];
+    o->kp_raw = (int32_t)val[2];
+    o->ki_raw = (int32_t)val[3];
     o->tau_us = (int32_t)tau_us;
-    o->ki_raw = (int32_t)ki_raw;
-    o->kp_raw = (int32_t)kp_raw;
     return calib_end(c, CALIB_RESULT_OK, 0);
 }
 
@@ -175,7 +186,7 @@ calib_result_t calib_step(calib_t *c, const calib_inputs_t *in, uint32_t now_us,
         w = &c->win[el <= CALIB_TRANSIENT_US ? CALIB_WIN_T : CALIB_WIN_B2];
     if (w != NULL) {
         for (int s = 0; s < 2; s++) {
-            w->v[s] += (int32_t)c->duty_q15[s] * (int32_t)bat; /* < 2^31 */
+            w->v[s] += (int32_t)c->duty_q15[s] * (int32_t)bat / 4096; /* 1/8 mV */
             w->i[s] += in->current_ma[s] - c->offset_ma[s];
             w->c[s] += in->delta_counts[s];
         }
