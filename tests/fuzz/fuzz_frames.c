@@ -31,8 +31,8 @@
  * Invariants, checked after fw_init and after every fw_step (abort() after a
  * line on stderr, so libFuzzer reports the input):
  *   - no crash, no ASan/UBSan report (the build makes them fatal);
- *   - state is 1..4 (never BOOT after init);
- *   - while the state is not ACTIVE the last PWM duty the fake recorded on
+ *   - state is 1..5 (never BOOT after init);
+ *   - while the state is neither ACTIVE nor CALIBRATING (docs/calibration.md) the last PWM duty the fake recorded on
  *     both sides is 0, and the commanded voltages in fw_get_status are 0;
  *     every duty is within +-HAL_PWM_DUTY_MAX_Q15;
  *   - latched faults only in FAULT or ESTOP; IDLE and ACTIVE have none;
@@ -72,6 +72,7 @@
 #define STATE_ACTIVE 2u
 #define STATE_FAULT 3u
 #define STATE_ESTOP 4u
+#define STATE_CALIBRATING 5u
 #define WARN_RX_OVERRUN 0x04u
 #define THETA_MAX_URAD 3141593 /* pi, rounded up: the status heading is in (-pi, pi] */
 
@@ -126,12 +127,12 @@ static void check_status(void)
     fw_get_status(&fz.fw, &st);
     fz.node = st.node_id;
 
-    CHECK(st.state >= STATE_IDLE && st.state <= STATE_ESTOP, "state %u", st.state);
+    CHECK(st.state >= STATE_IDLE && st.state <= STATE_CALIBRATING, "state %u", st.state);
     for (int s = 0; s < HAL_SIDE_COUNT; s++) {
         int16_t duty = fz.hal.pwm_duty_q15[s];
         CHECK(duty >= -HAL_PWM_DUTY_MAX_Q15 && duty <= HAL_PWM_DUTY_MAX_Q15, "side %d duty %d", s,
               duty);
-        if (st.state != STATE_ACTIVE) {
+        if (st.state != STATE_ACTIVE && st.state != STATE_CALIBRATING) {
             CHECK(duty == 0, "motor %d driven (duty %d) in state %u", s, duty, st.state);
             CHECK(st.voltage_mv[s] == 0, "motor %d voltage %ld mV in state %u", s,
                   (long)st.voltage_mv[s], st.state);

@@ -81,6 +81,10 @@ SPEC: dict[str, Msg] = {
         "right_current": Sig("A", 0.001, -30, 30),
         "battery_voltage": Sig("V", 0.01, 0, 60),
     }),
+    # calibration progress (docs/calibration.md): event, 100 ms while CALIBRATING
+    "CALIB_STATUS": Msg(0x0F, "Robot", None, {
+        "step": Sig(), "side": Sig(), "progress": Sig("%", 1, 0, 100), "result": Sig(),
+    }, dlc=4),
     "SIM_TRUTH": Msg(0x1F, "Sim", 20, POSE),
     # --lockstep (docs/lockstep.md): simulator-only, like SIM_TRUTH
     "SIM_STEP": Msg(0x1D, "Host", None, {"steps": Sig("", 1, 1, 65535), "seq": Sig("", 1, 0, 255)},
@@ -89,11 +93,16 @@ SPEC: dict[str, Msg] = {
 }
 
 ENUMS: dict[tuple[str, str], dict[int, str]] = {
-    ("HEARTBEAT", "state"): {0: "BOOT", 1: "IDLE", 2: "ACTIVE", 3: "FAULT", 4: "ESTOP"},
+    ("HEARTBEAT", "state"): {0: "BOOT", 1: "IDLE", 2: "ACTIVE", 3: "FAULT", 4: "ESTOP",
+                             5: "CALIBRATING"},
     ("HEARTBEAT", "faults"): {1: "OVERCURRENT_LEFT", 2: "OVERCURRENT_RIGHT", 4: "UNDERVOLTAGE",
                               8: "ENCODER_LEFT", 16: "ENCODER_RIGHT"},
-    ("HEARTBEAT", "warnings"): {1: "CMD_TIMEOUT", 2: "NVM_DEFAULTS", 4: "RX_OVERRUN"},
-    ("SET_STATE", "request"): {0: "DISABLE", 1: "ENABLE"},
+    ("HEARTBEAT", "warnings"): {1: "CMD_TIMEOUT", 2: "NVM_DEFAULTS", 4: "RX_OVERRUN",
+                                32: "CALIBRATION_FAILED"},
+    ("SET_STATE", "request"): {0: "DISABLE", 1: "ENABLE", 2: "CALIBRATE"},
+    ("CALIB_STATUS", "step"): {0: "NONE", 1: "SETTLE", 2: "RAMP", 3: "HOLD", 4: "REVERSE", 5: "STOP"},
+    ("CALIB_STATUS", "result"): {0: "RUNNING", 1: "OK", 2: "ABORTED", 3: "DISAGREE", 4: "NO_TURN",
+                                 5: "BATTERY", 6: "NOT_STILL", 7: "IMPLAUSIBLE"},
     ("PARAM_REQUEST", "op"): {0: "READ", 1: "WRITE", 2: "SAVE", 3: "LOAD_DEFAULTS"},
     ("PARAM_RESPONSE", "op"): {0: "READ", 1: "WRITE", 2: "SAVE", 3: "LOAD_DEFAULTS"},
     ("PARAM_RESPONSE", "status"): {0: "OK", 1: "UNKNOWN_INDEX", 2: "OUT_OF_RANGE", 3: "READ_ONLY",
