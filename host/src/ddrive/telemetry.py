@@ -78,7 +78,34 @@ class ParamResponse:
     timestamp: float
 
 
-Telemetry = Heartbeat | Pose | Twist | Wheels | Power | ParamResponse
+@dataclass(frozen=True)
+class CalibStatus:
+    """``CALIB_STATUS``: the calibration's step, the side a failure concerns, percent done,
+    the last result (names from the DBC's value tables)."""
+
+    step: str
+    side: int
+    progress: int
+    result: str
+    timestamp: float
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """What ``Robot.calibrate()`` found: the result name, and the motor constants and speed
+    gains before and after (physical units; equal when the result is not ``OK``)."""
+
+    result: str
+    before: dict[str, float]
+    after: dict[str, float]
+    side: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return self.result == "OK"
+
+
+Telemetry = Heartbeat | Pose | Twist | Wheels | Power | ParamResponse | CalibStatus
 
 
 class TelemetryDecoder:
@@ -129,6 +156,17 @@ class TelemetryDecoder:
                 float(s["right_current"]),
                 float(s["battery_voltage"]),
                 ts,
+            )
+        if name == "CALIB_STATUS":
+            steps = self.protocol.choices(name, "step")
+            results = self.protocol.choices(name, "result")
+            step, result = int(s["step"]), int(s["result"])
+            return CalibStatus(
+                step=steps.get(step, str(step)),
+                side=int(s["side"]),
+                progress=int(s["progress"]),
+                result=results.get(result, str(result)),
+                timestamp=ts,
             )
         if name == "PARAM_RESPONSE":
             index = int(s["index"])
