@@ -33,16 +33,6 @@ is the generated ddrive_param_value_{get,set}(). The golden-frame test
 The `*_is_in_phys_range(double)` helpers cantools still emits are dropped: the firmware
 has no floating point, not even in dead code.
 
-The header (structs, macros, prototypes) and the `*_init` / `*_is_in_range` functions are
-cantools' own; its per-signal pack/unpack code is replaced by a table-driven codec
-(table_codec below): per message a const table of signal descriptors (start bit, length,
-signedness, the struct field's offset and size) and one generic pack and one generic unpack
-routine (bit copies between frame and fields, whole bytes where aligned), so a frame costs a few bytes of table instead of a few hundred bytes of code. It
-produces the same bytes and the same structs as cantools' code (same size checks and return
-values, masking, sign extension); it handles any DBC whose signals are little-endian
-integers of 1..64 bits, not multiplexed (the parameter messages are collapsed first), and
-refuses any other.
-
 The generator refuses to run with another cantools than the one pinned in
 host/pyproject.toml (the single pin: this code goes into flash).
 """
@@ -57,7 +47,7 @@ from pathlib import Path
 
 import cantools
 from cantools.database.can import Database, Message, Signal
-from cantools.database.can.c_source import camel_to_snake_case, generate
+from cantools.database.can.c_source import generate
 
 NAME = "ddrive_can"
 PARAMS = "ddrive_params"
@@ -73,11 +63,6 @@ PYPROJECT = Path(__file__).resolve().parent.parent / "host" / "pyproject.toml"
 
 DECL = re.compile(r"/\*\*\n(?: \*[^\n]*\n)*? \*/\nbool \w+_is_in_phys_range\(double value\);\n\n?")
 DEFN = re.compile(r"bool \w+_is_in_phys_range\(double value\)\n\{\n.*?\n\}\n\n?", re.DOTALL)
-# cantools' per-signal pack/unpack definitions and their shift helpers (table_codec replaces them)
-PACK_DEFN = re.compile(r"^int \w+_(?:pack|unpack)\(\n.*?^\}\n\n?", re.DOTALL | re.MULTILINE)
-HELPER_DEFN = re.compile(r"^static inline uint\d+_t (?:pack|unpack)_(?:left|right)_shift_u\d+\(\n.*?^\}\n\n?",
-                         re.DOTALL | re.MULTILINE)
-INCLUDE = f'#include "{NAME}.h"\n'
 
 
 class DbcError(Exception):
@@ -189,142 +174,6 @@ def collapsed(db: Database) -> Database:
     return view
 
 
-GENERIC = f"""
-/* Table-driven codec (proto/gen_codec.py): each signal of a message is a descriptor, and one
- * generic routine packs or unpacks all of them. Every signal is a little-endian (Intel)
- * integer: bit i of its raw value is bit (start + i) % 8 of frame byte (start + i) / 8. The
- * struct fields are read and written as bytes, so bit i of a field is bit i % 8 of its byte
- * i / 8 on a little-endian machine (every target of this code). */
-#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__
-#error "{NAME}.c: the table-driven codec reads struct fields as little-endian bytes"
-#endif
-
-#define SIG_SIGNED 0x80u /* flags: the signal is signed (sign-extended on unpack) */
-#define SIG_SIZE 0x0fu   /* flags: sizeof the struct field, 1, 2, 4 or 8 */
-
-typedef struct {{
-    uint8_t start;  /* first bit in the frame */
-    uint8_t length; /* bits, 1..64 */
-    uint8_t offset; /* offsetof the field in the message struct */
-    uint8_t flags;  /* SIG_SIZE | SIG_SIGNED */
-}} sig_desc_t;
-
-/* ORs n bits of src from bit s into dst from bit d (whole bytes where both are aligned). */
-static void copy_bits(uint8_t *dst, unsigned d, const uint8_t *src, unsigned s, unsigned n)
-{{
-    while (n > 0u) {{
-        if (((s | d) & 7u) == 0u && n >= 8u) {{
-            dst[d >> 3] |= src[s >> 3];
-            s += 8u;
-            d += 8u;
-            n -= 8u;
-        }} else {{
-            dst[d >> 3] |= (uint8_t)(((src[s >> 3] >> (s & 7u)) & 1u) << (d & 7u));
-            s++;
-            d++;
-            n--;
-        }}
-    }}
-}}
-
-static int {NAME}_pack_frame(uint8_t *dst_p, const void *src_p, size_t size,
-                             const sig_desc_t *sig, unsigned count, unsigned length)
-{{
-    if (size < length) {{
-        return (-EINVAL);
-    }}
-    memset(dst_p, 0, length);
-    for (; count > 0u; count--, sig++) {{
-        copy_bits(dst_p, sig->start, (const uint8_t *)src_p + sig->offset, 0u, sig->length);
-    }}
-    return (int)length;
-}}
-
-static int {NAME}_unpack_frame(void *dst_p, const uint8_t *src_p, size_t size,
-                               const sig_desc_t *sig, unsigned count, unsigned length)
-{{
-    if (size < length) {{
-        return (-EINVAL);
-    }}
-    for (; count > 0u; count--, sig++) {{
-        uint8_t *field = (uint8_t *)dst_p + sig->offset;
-        unsigned bits = 8u * (sig->flags & SIG_SIZE);
-        unsigned i = sig->length;
-        memset(field, 0, bits / 8u);
-        copy_bits(field, 0u, src_p, sig->start, i);
-        /* a negative signal: ones above its top bit, up to the field's width */
-        if ((sig->flags & SIG_SIGNED) != 0u && ((field[(i - 1u) >> 3] >> ((i - 1u) & 7u)) & 1u) != 0u) {{
-            for (; i < bits; i++) {{
-                field[i >> 3] |= (uint8_t)(1u << (i & 7u));
-            }}
-        }}
-    }}
-    return (0);
-}}
-"""
-
-
-def table_codec(view: Database) -> str:
-    """The signal tables and the per-message pack/unpack functions of the table-driven codec
-    (the C API of cantools' generator); raises DbcError on a signal it cannot encode."""
-    out = [GENERIC]
-    for msg in view.messages:
-        m = camel_to_snake_case(msg.name)
-        struct = f"struct {NAME}_{m}_t"
-        rows = []
-        for sig in msg.signals:
-            where = f"{msg.name}.{sig.name}"
-            if sig.byte_order != "little_endian":
-                raise DbcError(f"{where}: big-endian (Motorola) signals are not supported; "
-                               "every signal must be @1 (little-endian)")
-            if sig.is_float:
-                raise DbcError(f"{where}: floating-point signals are not supported")
-            if sig.is_multiplexer or sig.multiplexer_ids is not None:
-                raise DbcError(f"{where}: multiplexed signals are not supported "
-                               f"(only {' and '.join(PARAM_MESSAGES)}'s, collapsed)")
-            if not 1 <= sig.length <= 64 or sig.start + sig.length > 8 * msg.length:
-                raise DbcError(f"{where}: {sig.start}|{sig.length} does not fit the "
-                               f"{msg.length}-byte frame")
-            f = camel_to_snake_case(sig.name)
-            flags = f"(uint8_t)sizeof(((const {struct} *)0)->{f})"
-            if sig.is_signed:
-                flags += " | SIG_SIGNED"
-            rows.append(f"    {{{sig.start}u, {sig.length}u, (uint8_t)offsetof({struct}, {f}), "
-                        f"{flags}}},")
-        if not rows:
-            # cantools: a message without signals packs and unpacks nothing, at any size
-            for fn, args in (("pack", f"uint8_t *dst_p, const {struct} *src_p"),
-                             ("unpack", f"{struct} *dst_p, const uint8_t *src_p")):
-                out += [f"int {NAME}_{m}_{fn}({args}, size_t size)", "{",
-                        "    (void)dst_p;", "    (void)src_p;", "    (void)size;",
-                        "    return (0);", "}", ""]
-            continue
-        n = len(rows)
-        out += [f"static const sig_desc_t {m}_sigs[{n}] = {{", *rows, "};",
-                f"/* each field's offset fits the descriptor's uint8_t */",
-                f"typedef char {m}_offsets_fit[sizeof({struct}) <= 256u ? 1 : -1];",
-                "",
-                f"int {NAME}_{m}_pack(uint8_t *dst_p, const {struct} *src_p, size_t size)",
-                "{",
-                f"    return {NAME}_pack_frame(dst_p, src_p, size, {m}_sigs, {n}u, {msg.length}u);",
-                "}",
-                "",
-                f"int {NAME}_{m}_unpack({struct} *dst_p, const uint8_t *src_p, size_t size)",
-                "{",
-                f"    return {NAME}_unpack_frame(dst_p, src_p, size, {m}_sigs, {n}u, {msg.length}u);",
-                "}",
-                ""]
-    return "\n".join(out)
-
-
-def codec_source(view: Database, source: str) -> str:
-    """cantools' C source with its pack/unpack code replaced by the table-driven codec."""
-    kept = HELPER_DEFN.sub("", PACK_DEFN.sub("", DEFN.sub("", source)))
-    if INCLUDE not in kept or re.search(r"\b\w+_shift_u\d+\b|_pack\(|_unpack\(", kept):
-        raise DbcError("cantools' C source has an unexpected layout (see table_codec)")
-    return kept.replace(INCLUDE, INCLUDE + table_codec(view) + "\n", 1)
-
-
 def c_int(v: int) -> str:
     return "INT32_MIN" if v == INT32[0] else f"{v}"
 
@@ -430,15 +279,9 @@ def main() -> int:
     assert db.dbc is not None
     access = [str(c) for c in db.dbc.attribute_definitions[ACCESS_ATTR].choices]
 
-    view = collapsed(db)
-    header, source, _, _ = generate(view, NAME, f"{NAME}.h", f"{NAME}.c",
+    header, source, _, _ = generate(collapsed(db), NAME, f"{NAME}.h", f"{NAME}.c",
                                     f"{NAME}_fuzzer.c", floating_point_numbers=False)
-    try:
-        codec = codec_source(view, source)
-    except DbcError as exc:
-        print(f"gen_codec: {dbc}: {exc}", file=sys.stderr)
-        return 1
-    files = {f"{NAME}.h": DECL.sub("", header), f"{NAME}.c": codec,
+    files = {f"{NAME}.h": DECL.sub("", header), f"{NAME}.c": DEFN.sub("", source),
              f"{PARAMS}.h": params_header(params, access, dbc),
              f"{PARAMS}.c": params_source(params, dbc)}
     out.mkdir(parents=True, exist_ok=True)
