@@ -162,6 +162,8 @@ $(BUILD)/rel/canecho: $(BUILD)/rel/tools/canecho.o
 # ---------------------------------------------------------------- firmware for Cortex-M
 ARM_DIR   := firmware/board/cortex-m
 ARM_SRC   := $(FW_SRC) $(sort $(wildcard $(ARM_DIR)/*.c))
+# assembly: div64.S, the 64-bit divisions in place of libgcc's (about 0.9 KiB less on the M0+)
+ARM_ASM   := $(sort $(wildcard $(ARM_DIR)/*.S))
 # -flto: the modules' small accessors inline across files (about 1.6 KiB less on the M0+)
 ARM_FLAGS := $(WARN) -Os -flto -mthumb -mfloat-abi=soft -ffreestanding -fno-common \
              -ffunction-sections -fdata-sections -Ifirmware/include -I$(GEN) -MMD -MP
@@ -176,10 +178,18 @@ $(BUILD)/arm-m0p/%.o: %.c
 	@echo "  ARMCC   $< (m0+)"
 	$(Q)$(ARM_CC) -mcpu=cortex-m0plus $(ARM_FLAGS) -c $< -o $@
 $(call obj,arm-m4,$(ARM_SRC)) $(call obj,arm-m0p,$(ARM_SRC)): | $(GEN)/ddrive_can.h
+$(BUILD)/arm-m4/%.o: %.S
+	@mkdir -p $(@D)
+	@echo "  ARMAS   $< (m4)"
+	$(Q)$(ARM_CC) -mcpu=cortex-m4 -mthumb -c $< -o $@
+$(BUILD)/arm-m0p/%.o: %.S
+	@mkdir -p $(@D)
+	@echo "  ARMAS   $< (m0+)"
+	$(Q)$(ARM_CC) -mcpu=cortex-m0plus -mthumb -c $< -o $@
 
-$(BUILD)/arm-m4/ddrive-fw.elf: $(call obj,arm-m4,$(ARM_SRC)) $(ARM_DIR)/link.ld
+$(BUILD)/arm-m4/ddrive-fw.elf: $(call obj,arm-m4,$(ARM_SRC)) $(patsubst %.S,$(BUILD)/arm-m4/%.o,$(ARM_ASM)) $(ARM_DIR)/link.ld
 	$(Q)$(ARM_CC) -mcpu=cortex-m4 -mthumb -mfloat-abi=soft $(call ARM_LD,arm-m4) $(filter %.o,$^) -lc -lgcc -o $@
-$(BUILD)/arm-m0p/ddrive-fw.elf: $(call obj,arm-m0p,$(ARM_SRC)) $(ARM_DIR)/link.ld
+$(BUILD)/arm-m0p/ddrive-fw.elf: $(call obj,arm-m0p,$(ARM_SRC)) $(patsubst %.S,$(BUILD)/arm-m0p/%.o,$(ARM_ASM)) $(ARM_DIR)/link.ld
 	$(Q)$(ARM_CC) -mcpu=cortex-m0plus -mthumb -mfloat-abi=soft $(call ARM_LD,arm-m0p) $(filter %.o,$^) -lc -lgcc -o $@
 
 firmware-arm: bootstrap
