@@ -1,9 +1,9 @@
-"""The firmware's own 64-bit divisions (firmware/board/cortex-m/div64.S, linked in place of
-libgcc's __udivmoddi4 and __divdi3) give C's results: quotient truncated toward zero,
+"""The firmware's own divisions (firmware/board/cortex-m/div64.S, linked in place of libgcc's
+__udivmoddi4, __divdi3 and, on the M0+, __udivsi3) give C's results: quotient truncated toward zero,
 remainder with the numerator's sign, for unsigned and signed operands.
 
 A bare Thumb program, compiled for the Cortex-M0+ with arm-none-eabi-gcc and linked with
-div64.S, divides a table of operands (edge cases and random ones of every magnitude) with
+div64.S, divides tables of 64-bit and 32-bit operands (edge cases and random ones of every magnitude) with
 C's / and % and compares each result with Python's; it runs under qemu-arm (qemu-user), the
 number of mismatches is its exit status.
 """
@@ -24,7 +24,9 @@ PROGRAM = r"""
 #include <stdint.h>
 typedef struct { uint64_t n, d, q, r; } uvec_t;
 typedef struct { int64_t n, d, q, r; } svec_t;
+typedef struct { uint32_t n, d, q, r; } wvec_t;
 static const uvec_t uv[] = { %(uv)s };
+static const wvec_t wv[] = { %(wv)s };
 static const svec_t sv[] = { %(sv)s };
 
 static void sys_exit(int code)
@@ -42,6 +44,10 @@ void _start(void)
     for (unsigned i = 0; i < sizeof uv / sizeof uv[0]; i++) {
         volatile uint64_t n = uv[i].n, d = uv[i].d;
         bad += (n / d != uv[i].q) + (n %% d != uv[i].r);
+    }
+    for (unsigned i = 0; i < sizeof wv / sizeof wv[0]; i++) {
+        volatile uint32_t n = wv[i].n, d = wv[i].d;
+        bad += (n / d != wv[i].q) + (n %% d != wv[i].r);
     }
     for (unsigned i = 0; i < sizeof sv / sizeof sv[0]; i++) {
         volatile int64_t n = sv[i].n, d = sv[i].d;
@@ -65,7 +71,10 @@ def operands(rng: random.Random, count: int) -> list[int]:
     return edge + [rng.getrandbits(rng.randint(1, 64)) or 1 for _ in range(count)]
 
 
-def vectors() -> tuple[list[tuple[int, int, int, int]], list[tuple[int, int, int, int]]]:
+Vec = list[tuple[int, int, int, int]]
+
+
+def vectors() -> tuple[Vec, Vec, Vec]:
     rng = random.Random(20261216)
     ns, ds = operands(rng, 400), operands(rng, 400)
     uv = [(n, d, n // d, n % d) for n in ns for d in ds[:12]]
@@ -79,7 +88,9 @@ def vectors() -> tuple[list[tuple[int, int, int, int]], list[tuple[int, int, int
     int64_min = -(1 << 63)
     sv += [(int64_min, 1, int64_min, 0), (int64_min, 3, *c_trunc(int64_min, 3)),
            (int64_min + 1, -1, (1 << 63) - 1, 0), (-7, 2, -3, -1), (7, -2, -3, 1)]
-    return uv, sv
+    w32 = [v for v in ns + ds if v < 1 << 32] + [(v & 0xFFFFFFFF) or 1 for v in ns]
+    wv = [(n, d, n // d, n % d) for n in w32 for d in w32[:40]]
+    return uv, sv, wv
 
 
 def c_u64(v: int) -> str:
@@ -93,18 +104,21 @@ def c_s64(v: int) -> str:
 @pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None or shutil.which("qemu-arm") is None,
                     reason="needs arm-none-eabi-gcc and qemu-arm (apt-get install qemu-user)")
 def test_div64_matches_c_division(tmp_path: Path) -> None:
-    uv, sv = vectors()
+    uv, sv, wv = vectors()
     src = tmp_path / "div64_test.c"
     src.write_text(PROGRAM % {
         "uv": ",\n".join("{%s, %s, %s, %s}" % tuple(map(c_u64, v)) for v in uv),
         "sv": ",\n".join("{%s, %s, %s, %s}" % tuple(map(c_s64, v)) for v in sv),
+        "wv": ",\n".join("{%#xu, %#xu, %#xu, %#xu}" % v for v in wv),
     })
     elf = tmp_path / "div64_test.elf"
     subprocess.run(["arm-none-eabi-gcc", "-mcpu=cortex-m0plus", "-mthumb", "-Os", "-std=c99",
                     "-ffreestanding", "-nostdlib", "-static", "-Wl,-e,_start", str(src), str(DIV64),
                     "-o", str(elf)], check=True)
     nm = subprocess.run(["arm-none-eabi-nm", str(elf)], capture_output=True, text=True, check=True)
-    assert "ddrive_udivmod64" in nm.stdout, "the test program did not link div64.S's divisions"
+    for sym in ("ddrive_udivmod64", "__aeabi_uidiv"):
+        assert f" T {sym}" in nm.stdout or f" t {sym}" in nm.stdout, f"no {sym} linked"
+    assert "__udivsi3" not in nm.stdout, "libgcc's 32-bit division was linked, not div64.S's"
     r = subprocess.run(["qemu-arm", str(elf)], capture_output=True, timeout=120, check=False)
-    assert r.returncode == 0, (f"{r.returncode} of {2 * (len(uv) + len(sv))} results differ from C's "
+    assert r.returncode == 0, (f"{r.returncode} of {2 * (len(uv) + len(sv) + len(wv))} results differ from C's "
                                f"division ({r.stderr!r})")

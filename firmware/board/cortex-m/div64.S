@@ -1,6 +1,7 @@
 /*
  * div64.S - the run-time ABI's 64-bit divisions (__aeabi_uldivmod,
- * __aeabi_ldivmod) as one small shift-subtract loop, in place of libgcc's
+ * __aeabi_ldivmod, and the M0+'s 32-bit __aeabi_uidiv/__aeabi_uidivmod at the
+ * end) as small shift-subtract loops, in place of libgcc's
  * __udivmoddi4 and __divdi3 (two separate, speed-tuned routines of about
  * 0.9 KiB together on the M0+). The firmware divides 64-bit values only at
  * parameter time and in a few per-step fixed-point conversions, where 32 to
@@ -102,3 +103,32 @@ __aeabi_ldivmod:
     movs r3, r6
 4:  pop {r4, r5, r6, r7, pc}
     .size __aeabi_ldivmod, . - __aeabi_ldivmod
+
+/* unsigned division and remainder, 32 bits (the M0+ has no divide
+ * instruction; the M4's udiv leaves these unreferenced, so --gc-sections
+ * drops them): r0 / r1 -> quotient r0, remainder r1, in place of libgcc's
+ * unrolled __udivsi3 (about 0.25 KiB). After k turns the remainder is at most
+ * the numerator's top k bits, so it never carries out of r2. */
+    .section .text.__aeabi_uidivmod, "ax", %progbits
+    .global __aeabi_uidivmod
+    .type __aeabi_uidivmod, %function
+    .global __aeabi_uidiv
+    .type __aeabi_uidiv, %function
+    .thumb_func
+__aeabi_uidivmod:
+    .thumb_func
+__aeabi_uidiv:
+    movs r2, #0                 /* remainder */
+    movs r3, #32                /* quotient bits to go */
+1:  adds r0, r0, r0             /* remainder:numerator <<= 1 */
+    adcs r2, r2, r2
+    cmp r2, r1
+    blo 2f
+    subs r2, r2, r1             /* remainder >= divisor: subtract, quotient bit 1 */
+    adds r0, r0, #1
+2:  subs r3, r3, #1
+    bne 1b
+    movs r1, r2
+    bx lr
+    .size __aeabi_uidivmod, . - __aeabi_uidivmod
+    .size __aeabi_uidiv, . - __aeabi_uidiv
