@@ -15,6 +15,7 @@
 #include "canq.h"
 #include "diffdrive.h"
 #include "fx.h"
+#include "goto.h"
 #include "hal.h"
 #include "odom.h"
 #include "params.h"
@@ -52,6 +53,8 @@ typedef struct fw {
     diffdrive_twist_t command;           /* limited command of the last step */
     odom_cfg_t odom_cfg;                 /* geometry and encoder resolution */
     odom_t odom;                         /* pose of A */
+    goto_cfg_t goto_cfg;                 /* arrival tolerances, blend radius */
+    goto_t go;                           /* goal queue (CMD_GOTO) */
 } fw_t;
 
 /* Initialise the firmware: load parameters from NVM (defaults and

@@ -38,7 +38,10 @@ typedef enum {
     PARAM_ODOM_PERIOD = 13,
     PARAM_HEARTBEAT_PERIOD = 14,
     PARAM_FIRMWARE_VERSION = 15,
-    PARAM_COUNT = 16
+    PARAM_GOAL_POS_TOL = 16,     /* goto arrival distance (docs/goto.md) */
+    PARAM_GOAL_HEADING_TOL = 17, /* goto arrival heading error */
+    PARAM_GOAL_BLEND = 18,       /* goto: intermediate goals passed within this */
+    PARAM_COUNT = 19
 } param_index_t;
 
 /* PARAM_RESPONSE `status` (the DBC's values). */

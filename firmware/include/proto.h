@@ -45,7 +45,8 @@ typedef enum {
     PROTO_CMD_VELOCITY,         /* u.velocity */
     PROTO_CMD_WHEELS,           /* u.wheels */
     PROTO_CMD_SET_POSE,         /* u.pose */
-    PROTO_CMD_PARAM_REQUEST     /* u.param */
+    PROTO_CMD_PARAM_REQUEST,    /* u.param */
+    PROTO_CMD_GOTO              /* u.go */
 } proto_cmd_kind_t;
 
 /* Pose, raw ODOM_POSE / SET_POSE / SIM_TRUTH units. */
@@ -70,6 +71,13 @@ typedef struct {
             int32_t right_mrad_s;   /* right wheel speed target, mrad/s */
         } wheels;
         proto_pose_t pose;          /* new odometry pose */
+        struct {
+            int16_t x_mm;           /* goal x, mm, odometry frame */
+            int16_t y_mm;           /* goal y, mm */
+            int16_t theta_100urad;  /* goal heading, 0.1 mrad (unchecked: goto checks) */
+            uint8_t goal_id;        /* unchecked (goto rejects 0) */
+            uint8_t flags;          /* DDRIVE_CAN_CMD_GOTO_FLAGS_* bits, unchecked */
+        } go;
         struct {
             uint8_t op;             /* DDRIVE_CAN_PARAM_REQUEST_OP_*_CHOICE, 0..3 */
             uint8_t index;          /* parameter index, unchecked (0..255): params validates */
@@ -116,6 +124,16 @@ typedef struct {
     uint32_t battery_voltage_10mv; /* 10 mV (16-bit unsigned signal) */
 } proto_power_state_t;
 
+/* GOAL_STATUS payload. */
+typedef struct {
+    uint8_t goal_id;               /* active (or last) goal */
+    uint8_t status;                /* DDRIVE_CAN_GOAL_STATUS_STATUS_*_CHOICE */
+    uint8_t reason;                /* DDRIVE_CAN_GOAL_STATUS_REASON_*_CHOICE */
+    uint8_t queued;                /* goals waiting after the active one */
+    uint32_t distance_mm;          /* to the active goal, mm (24-bit signal, saturates) */
+    int32_t heading_error_100urad; /* goal heading - heading, 0.1 mrad (16-bit signal) */
+} proto_goal_status_t;
+
 /* Decode one received frame for node node_id (1..62).
  * - id 0x000 (broadcast ESTOP) and this node's ESTOP: PROTO_OK, kind ESTOP,
  *   whatever the DLC. Any other broadcast id, or another node's id: PROTO_IGNORED.
@@ -148,6 +166,8 @@ void proto_encode_odom_twist(uint8_t node_id, const proto_twist_t *twist,
 void proto_encode_wheel_state(uint8_t node_id, const proto_wheel_state_t *ws,
                               hal_can_frame_t *frame);
 void proto_encode_power_state(uint8_t node_id, const proto_power_state_t *ps,
+                              hal_can_frame_t *frame);
+void proto_encode_goal_status(uint8_t node_id, const proto_goal_status_t *gs,
                               hal_can_frame_t *frame);
 /* SIM_TRUTH: the simulator's true pose, same units as ODOM_POSE. Sent by the
  * simulator, never by the firmware. */

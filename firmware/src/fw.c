@@ -51,6 +51,8 @@ static void fw_apply_params(fw_t *fw)
     ok = odom_cfg_init(&fw->odom_cfg, params_get(p, PARAM_WHEEL_RADIUS),
                        params_get(p, PARAM_WHEEL_SEPARATION), params_get(p, PARAM_ENCODER_CPR)) && ok;
     (void)ok;
+    goto_cfg_set(&fw->goto_cfg, params_get(p, PARAM_GOAL_POS_TOL),
+                 params_get(p, PARAM_GOAL_HEADING_TOL), params_get(p, PARAM_GOAL_BLEND));
     telem_set_odom_period(&fw->telem, (uint32_t)params_get(p, PARAM_ODOM_PERIOD));
     telem_set_heartbeat_period(&fw->telem, (uint32_t)params_get(p, PARAM_HEARTBEAT_PERIOD));
 }
@@ -84,6 +86,7 @@ void fw_init(fw_t *fw, hal_t *hal, uint32_t now_us, uint8_t node_override)
         hal_pwm_set(hal, (hal_side_t)s, 0);
     }
     odom_init(&fw->odom);
+    goto_init(&fw->go);
     fw_motion_stop(fw);
     fw->last_step_us = now_us - FW_STEP_PERIOD_US;
 }
@@ -160,6 +163,7 @@ static void fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
             fw->rx_errors++;
             break;
         }
+        (void)goto_abort(&fw->go, GOTO_REASON_MOTION);
         fw->target.v_m_s = fx_q16_from_scaled(c->u.velocity.linear_mm_s, 1000);
         fw->target.w_rad_s = fx_q16_from_scaled(c->u.velocity.angular_mrad_s, 1000);
         safety_feed(&fw->safety, now_us);
@@ -176,6 +180,7 @@ static void fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
                 .left_rad_s = fx_q16_from_scaled(c->u.wheels.left_mrad_s, 1000),
                 .right_rad_s = fx_q16_from_scaled(c->u.wheels.right_mrad_s, 1000),
             };
+            (void)goto_abort(&fw->go, GOTO_REASON_MOTION);
             fw->target = diffdrive_from_wheels(&fw->dd_cfg, diffdrive_clamp_wheels(&fw->dd_cfg, w));
         }
         safety_feed(&fw->safety, now_us);
@@ -186,6 +191,15 @@ static void fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
                    fx_q16_from_scaled(c->u.pose.y_100um, 10000),
                    fx_div_q(c->u.pose.theta_100urad, 10000, 29));
         break;
+    case PROTO_CMD_GOTO: {
+        const goto_goal_t g = { c->u.go.x_mm, c->u.go.y_mm, c->u.go.theta_100urad,
+                                c->u.go.goal_id, c->u.go.flags };
+        if (!active || goto_command(&fw->go, &g) == GOTO_CMD_REJECTED)
+            fw->rx_errors++; /* IDLE, bad goal or full queue: nothing changes */
+        else
+            safety_feed(&fw->safety, now_us);
+        break;
+    }
     case PROTO_CMD_PARAM_REQUEST:
         fw_param_request(fw, c->u.param.op, c->u.param.index, c->u.param.value);
         break;
@@ -195,9 +209,16 @@ static void fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
 static void fw_telemetry(fw_t *fw, uint32_t now_us)
 {
     uint32_t due = telem_due(&fw->telem, now_us);
+    hal_can_frame_t f;
+    goto_report_t gr;
+    if (goto_take_report(&fw->go, now_us, &gr)) {
+        proto_goal_status_t gs = { gr.goal_id, gr.status, gr.reason, gr.queued, gr.distance_mm,
+                                   gr.heading_error_100urad };
+        proto_encode_goal_status(fw->node_id, &gs, &f);
+        fw_send(fw, &f);
+    }
     if (!due)
         return;
-    hal_can_frame_t f;
     if (due & TELEM_DUE_HEARTBEAT) {
         if (canq_take_overrun(&fw->rxq))
             safety_note_rx_overrun(&fw->safety);
@@ -265,7 +286,13 @@ static void fw_motion(fw_t *fw, uint32_t dt_us)
 {
     /* NONE outside ACTIVE, where the motors are off anyway */
     safety_watchdog_action_t wd = safety_watchdog_action(&fw->safety);
-    if (!safety_motors_enabled(&fw->safety) || wd == SAFETY_WATCHDOG_COAST) {
+    bool enabled = safety_motors_enabled(&fw->safety);
+    /* goals: dropped on DISABLE, ESTOP, a fault or the watchdog, else they steer */
+    if (!enabled || wd != SAFETY_WATCHDOG_NONE)
+        (void)goto_abort(&fw->go, GOTO_REASON_STOPPED);
+    else if (goto_engaged(&fw->go))
+        fw->target = goto_step(&fw->go, &fw->goto_cfg, &fw->dd_cfg, odom_get_pose(&fw->odom));
+    if (!enabled || wd == SAFETY_WATCHDOG_COAST) {
         fw_motors_off(fw);
         return;
     }

@@ -36,6 +36,10 @@ static const param_desc_t params_table[PARAM_COUNT] = {
     /* The range is the DBC signal's (24 bits of major.minor.patch). */
     {PARAM_FIRMWARE_VERSION, "firmware_version", "", "1", PARAMS_FIRMWARE_VERSION_RAW, 0,
      0xFFFFFF, 0u, true},
+    /* goto (docs/goto.md): 5 mm, 0.5 deg (8726 urad = 0.49996 deg), 50 mm */
+    {PARAM_GOAL_POS_TOL, "goal_pos_tol", "m", "1e-06", 5000, 100, 1000000, W_ANY, false},
+    {PARAM_GOAL_HEADING_TOL, "goal_heading_tol", "rad", "1e-06", 8726, 10, 500000, W_ANY, false},
+    {PARAM_GOAL_BLEND, "goal_blend", "m", "1e-06", 50000, 0, 1000000, W_ANY, false},
 };
 
 uint32_t params_count(void)

@@ -73,6 +73,9 @@ static proto_result_t decode_param_request(const hal_can_frame_t *frame, proto_c
     case DDRIVE_CAN_PARAM_REQUEST_INDEX_ODOM_PERIOD_CHOICE: value = m.value_odom_period; break;
     case DDRIVE_CAN_PARAM_REQUEST_INDEX_HEARTBEAT_PERIOD_CHOICE: value = m.value_heartbeat_period; break;
     case DDRIVE_CAN_PARAM_REQUEST_INDEX_FIRMWARE_VERSION_CHOICE: value = m.value_firmware_version; break;
+    case DDRIVE_CAN_PARAM_REQUEST_INDEX_GOAL_POS_TOL_CHOICE: value = m.value_goal_pos_tol; break;
+    case DDRIVE_CAN_PARAM_REQUEST_INDEX_GOAL_HEADING_TOL_CHOICE: value = m.value_goal_heading_tol; break;
+    case DDRIVE_CAN_PARAM_REQUEST_INDEX_GOAL_BLEND_CHOICE: value = m.value_goal_blend; break;
     default: value = 0; break; /* an index the DBC lacks: params answers UNKNOWN_INDEX */
     }
     cmd->kind = PROTO_CMD_PARAM_REQUEST;
@@ -169,6 +172,21 @@ proto_result_t proto_decode_frame(uint8_t node_id, const hal_can_frame_t *frame,
         return PROTO_OK;
     }
 
+    case MSG_OF(DDRIVE_CAN_CMD_GOTO_FRAME_ID): {
+        struct ddrive_can_cmd_goto_t m;
+        if (dlc != DDRIVE_CAN_CMD_GOTO_LENGTH) {
+            return PROTO_ERR_DLC;
+        }
+        (void)ddrive_can_cmd_goto_unpack(&m, frame->data, dlc);
+        cmd->kind = PROTO_CMD_GOTO; /* ranges are the goto module's to check */
+        cmd->u.go.x_mm = m.x;
+        cmd->u.go.y_mm = m.y;
+        cmd->u.go.theta_100urad = m.theta;
+        cmd->u.go.goal_id = m.goal_id;
+        cmd->u.go.flags = m.flags;
+        return PROTO_OK;
+    }
+
     case MSG_OF(DDRIVE_CAN_PARAM_REQUEST_FRAME_ID):
         if (dlc != DDRIVE_CAN_PARAM_REQUEST_LENGTH) {
             return PROTO_ERR_DLC;
@@ -220,6 +238,9 @@ void proto_encode_param_response(uint8_t node_id, const proto_param_response_t *
     case DDRIVE_CAN_PARAM_RESPONSE_INDEX_ODOM_PERIOD_CHOICE: m.value_odom_period = v; break;
     case DDRIVE_CAN_PARAM_RESPONSE_INDEX_HEARTBEAT_PERIOD_CHOICE: m.value_heartbeat_period = v; break;
     case DDRIVE_CAN_PARAM_RESPONSE_INDEX_FIRMWARE_VERSION_CHOICE: m.value_firmware_version = v; break;
+    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_GOAL_POS_TOL_CHOICE: m.value_goal_pos_tol = v; break;
+    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_GOAL_HEADING_TOL_CHOICE: m.value_goal_heading_tol = v; break;
+    case DDRIVE_CAN_PARAM_RESPONSE_INDEX_GOAL_BLEND_CHOICE: m.value_goal_blend = v; break;
     default: break; /* unknown index: the value bytes stay zero */
     }
     frame_begin(frame, node_id, DDRIVE_CAN_PARAM_RESPONSE_FRAME_ID,
@@ -280,4 +301,18 @@ void proto_encode_power_state(uint8_t node_id, const proto_power_state_t *ps,
     m.battery_voltage = sat_u16(ps->battery_voltage_10mv);
     frame_begin(frame, node_id, DDRIVE_CAN_POWER_STATE_FRAME_ID, DDRIVE_CAN_POWER_STATE_LENGTH);
     (void)ddrive_can_power_state_pack(frame->data, &m, sizeof frame->data);
+}
+
+void proto_encode_goal_status(uint8_t node_id, const proto_goal_status_t *gs,
+                              hal_can_frame_t *frame)
+{
+    struct ddrive_can_goal_status_t m;
+    m.goal_id = gs->goal_id;
+    m.status = gs->status;
+    m.reason = gs->reason;
+    m.queued = gs->queued;
+    m.distance = gs->distance_mm > 0xFFFFFFu ? 0xFFFFFFu : gs->distance_mm;
+    m.heading_error = sat_i16(gs->heading_error_100urad);
+    frame_begin(frame, node_id, DDRIVE_CAN_GOAL_STATUS_FRAME_ID, DDRIVE_CAN_GOAL_STATUS_LENGTH);
+    (void)ddrive_can_goal_status_pack(frame->data, &m, sizeof frame->data);
 }

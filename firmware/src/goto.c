@@ -1,0 +1,286 @@
+/*
+ * goto.c - goal queue and polar posture regulation (see goto.h, docs/goto.md).
+ */
+#include "goto.h"
+
+/* Gains of the law (docs/goto.md §Gains): k1 1/s caps V(rho) near the goal,
+ * k2 1/s the bearing loop, k3 the weight of the goal heading. */
+#define GOTO_K1 FX_Q16(3, 1)
+#define GOTO_K2 FX_Q16(6, 1)
+#define GOTO_K3 FX_Q16(3, 2)
+/* The deceleration profiles use this share of the acceleration limits, so
+ * the limiter's ramp can follow them with margin. */
+#define GOTO_DECEL_NUM 3
+#define GOTO_DECEL_SHIFT 2u /* 3/4 */
+
+#define GOTO_HALF_PI_Q29 ((q29_t)(FX_PI_Q29 / 2 + 1))
+
+/* atan(z), 0 <= z <= 1: Abramowitz & Stegun 4.4.49, |error| <= 1e-5 rad. */
+static const q30_t atan_poly_q30[5] = {
+    FX_Q30(208351, 10000000), FX_Q30(-851330, 10000000), FX_Q30(1801410, 10000000),
+    FX_Q30(-3302995, 10000000), FX_Q30(9998660, 10000000),
+};
+
+static uint32_t abs_u32(int32_t v)
+{
+    return v < 0 ? (uint32_t)0 - (uint32_t)v : (uint32_t)v;
+}
+
+q29_t goto_atan2_q29(int32_t y, int32_t x)
+{
+    uint32_t ax = abs_u32(x), ay = abs_u32(y);
+    if (ax == 0u && ay == 0u)
+        return 0;
+    bool swap = ay > ax;
+    uint64_t num = swap ? ax : ay, den = swap ? ay : ax;
+    int32_t z = (int32_t)(((num << 30) + den / 2u) / den); /* Q1.30 in [0, 1] */
+    int32_t z2 = fx_mul_q(z, z, 30u);
+    int32_t p = atan_poly_q30[0];
+    for (unsigned i = 1; i < 5u; i++)
+        p = fx_mul_q(p, z2, 30u) + atan_poly_q30[i];
+    q29_t a = fx_mul_q(z, p, 31u); /* Q30 x Q30 >> 31: Q29 */
+    if (swap)
+        a = GOTO_HALF_PI_Q29 - a;
+    if (x < 0)
+        a = FX_PI_Q29 - a;
+    return y < 0 ? -a : a;
+}
+
+/* min(k e, sqrt(2 a' e)) for e >= 0 (a' = 3/4 a; a = 0: no cap), Q15.16. */
+static q16_t profile(q16_t e, q16_t k, q16_t a)
+{
+    int64_t out = ((int64_t)k * e) >> 16;
+    if (a > 0) {
+        uint64_t a_dec = ((uint64_t)a * GOTO_DECEL_NUM) >> GOTO_DECEL_SHIFT;
+        int64_t s = fx_sqrt_u64(2u * a_dec * (uint64_t)e); /* Q32 -> Q16 */
+        if (s < out)
+            out = s;
+    }
+    return fx_sat32(out);
+}
+
+static q16_t sgn_profile(q16_t e, q16_t k, q16_t a)
+{
+    return e < 0 ? -profile(-e, k, a) : profile(e, k, a);
+}
+
+static q16_t mm_q16(int32_t mm)
+{
+    return fx_q16_from_scaled(mm, 1000);
+}
+
+static goto_goal_t *slot(goto_t *g, uint32_t i)
+{
+    return &g->q[(g->head + i) % GOTO_QUEUE_LEN];
+}
+
+/* Path length from the active goal through the queue (changes only when the
+ * queue does, so the square roots are not in the step). */
+static void update_rest(goto_t *g)
+{
+    int64_t sum = 0;
+    for (uint32_t i = 1; i < g->count; i++) {
+        const goto_goal_t *a = slot(g, i - 1), *b = slot(g, i);
+        int64_t dx = (int64_t)b->x_mm - a->x_mm, dy = (int64_t)b->y_mm - a->y_mm;
+        sum += fx_sqrt_u64((uint64_t)(dx * dx + dy * dy));
+    }
+    g->rest_m = mm_q16(fx_sat32(sum));
+}
+
+static void start_goal(goto_t *g)
+{
+    g->choose = 1;
+    g->captured = 0;
+    g->changed = 1;
+    update_rest(g);
+}
+
+void goto_init(goto_t *g)
+{
+    *g = (goto_t){ 0 };
+}
+
+void goto_cfg_set(goto_cfg_t *cfg, int32_t pos_tol_um, int32_t heading_tol_urad, int32_t blend_um)
+{
+    cfg->pos_tol_m = fx_q16_from_scaled(pos_tol_um > 0 ? pos_tol_um : 0, 1000000);
+    cfg->heading_tol_rad = fx_div_q(heading_tol_urad > 0 ? heading_tol_urad : 0, 1000000, 29u);
+    cfg->blend_m = fx_q16_from_scaled(blend_um > 0 ? blend_um : 0, 1000000);
+}
+
+goto_cmd_result_t goto_command(goto_t *g, const goto_goal_t *goal)
+{
+    if (goal->id == 0u || (goal->flags & ~GOTO_FLAGS_KNOWN) != 0u ||
+        goal->theta_100urad > GOTO_THETA_MAX_100URAD || goal->theta_100urad < -GOTO_THETA_MAX_100URAD)
+        return GOTO_CMD_REJECTED;
+    /* the held goals: the queue, or the reached one */
+    uint32_t held = g->count ? g->count : (g->status == GOTO_STATUS_REACHED);
+    for (uint32_t i = 0; i < held; i++) {
+        const goto_goal_t *e = slot(g, i);
+        if (e->id == goal->id && e->x_mm == goal->x_mm && e->y_mm == goal->y_mm &&
+            e->theta_100urad == goal->theta_100urad &&
+            ((e->flags ^ goal->flags) & ~GOTO_FLAG_APPEND) == 0u)
+            return GOTO_CMD_REPEAT;
+    }
+    if ((goal->flags & GOTO_FLAG_APPEND) && g->count) {
+        if (g->count >= GOTO_QUEUE_LEN) {
+            g->reason = GOTO_REASON_QUEUE_FULL;
+            g->changed = 1;
+            return GOTO_CMD_REJECTED;
+        }
+        *slot(g, g->count++) = *goal;
+        g->changed = 1;
+        update_rest(g);
+    } else {
+        g->head = 0;
+        g->q[0] = *goal;
+        g->count = 1;
+        g->status = GOTO_STATUS_ACTIVE;
+        g->reason = GOTO_REASON_NONE;
+        start_goal(g);
+    }
+    return GOTO_CMD_ACCEPTED;
+}
+
+bool goto_abort(goto_t *g, goto_reason_t reason)
+{
+    if (!g->count)
+        return false;
+    g->count = 0;
+    g->status = GOTO_STATUS_ABORTED;
+    g->reason = (uint8_t)reason;
+    g->changed = 1;
+    return true;
+}
+
+bool goto_engaged(const goto_t *g)
+{
+    return g->count != 0u;
+}
+
+static q29_t wrap(int64_t a)
+{
+    return fx_wrap_pi_q29(a);
+}
+
+static q29_t abs_q29(q29_t a)
+{
+    return a < 0 ? -a : a;
+}
+
+diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cfg_t *dd,
+                            odom_pose_t pose)
+{
+    diffdrive_twist_t out = { 0, 0 };
+    const goto_goal_t *goal;
+    q16_t rho;
+    q29_t los, theta_g;
+    bool last;
+    for (;;) {
+        if (!g->count)
+            return out;
+        goal = slot(g, 0);
+        last = g->count == 1u;
+        int64_t dx = (int64_t)mm_q16(goal->x_mm) - pose.x_m;
+        int64_t dy = (int64_t)mm_q16(goal->y_mm) - pose.y_m;
+        /* |dx|, |dy| < 2^31 + 2^21: the squares' sum < 2^63 */
+        rho = fx_sat32(fx_sqrt_u64((uint64_t)(dx * dx + dy * dy)));
+        los = goto_atan2_q29(fx_sat32(dy), fx_sat32(dx));
+        theta_g = fx_div_q(goal->theta_100urad, 10000, 29u);
+        g->rho_m = rho;
+        g->heading_err_rad = wrap((int64_t)theta_g - pose.theta_rad);
+        q16_t reach = cfg->pos_tol_m;
+        if (!last && cfg->blend_m > reach)
+            reach = cfg->blend_m;
+        if (last || rho > reach)
+            break;
+        /* an intermediate goal passed: on to the next, without stopping */
+        g->head = (uint8_t)((g->head + 1u) % GOTO_QUEUE_LEN);
+        g->count--;
+        start_goal(g);
+    }
+    bool any = !last || (goal->flags & GOTO_FLAG_ANY_HEADING);
+    if (rho <= cfg->pos_tol_m)
+        g->captured = 1;
+    else if (rho > 2 * cfg->pos_tol_m)
+        g->captured = 0;
+    if (g->captured) {
+        /* at the goal position the bearing is undefined (the polar map is
+         * singular): turn in place to the goal heading */
+        q29_t e = g->heading_err_rad;
+        if (any || abs_q29(e) <= cfg->heading_tol_rad) {
+            g->count = 0;
+            g->status = GOTO_STATUS_REACHED;
+            g->changed = 1;
+            return out;
+        }
+        out.w_rad_s = sgn_profile((q16_t)fx_rshift_round64(e, 13u), GOTO_K2, dd->max_alpha_rad_s2);
+        if (out.w_rad_s > dd->max_w_rad_s)
+            out.w_rad_s = dd->max_w_rad_s;
+        if (out.w_rad_s < -dd->max_w_rad_s)
+            out.w_rad_s = -dd->max_w_rad_s;
+        return out;
+    }
+    q29_t gam = wrap((int64_t)los - pose.theta_rad);
+    q29_t del = wrap((int64_t)los - theta_g);
+    if (g->choose) {
+        /* forward or reverse, once per goal: the smaller total turn */
+        g->choose = 0;
+        g->reverse = 0;
+        if (goal->flags & GOTO_FLAG_REVERSE_OK) {
+            int64_t fwd = abs_q29(gam), rev = abs_q29(wrap((int64_t)gam + FX_PI_Q29));
+            if (!any) {
+                fwd += abs_q29(del);
+                rev += abs_q29(wrap((int64_t)del + FX_PI_Q29));
+            }
+            g->reverse = rev < fwd;
+        }
+    }
+    if (g->reverse) { /* the law for the robot turned by pi, then v negated */
+        gam = wrap((int64_t)gam + FX_PI_Q29);
+        del = wrap((int64_t)del + FX_PI_Q29);
+    }
+    q30_t s, c;
+    fx_sincos_bam(fx_q29_to_bam(gam), &s, &c);
+    (void)s;
+    if (c < 0)
+        c = 0; /* never against the chosen direction: turn first (V still falls) */
+    q16_t vp = profile(fx_add_sat(rho, last ? 0 : g->rest_m), GOTO_K1, dd->max_accel_m_s2);
+    if (vp > dd->max_v_m_s)
+        vp = dd->max_v_m_s;
+    q16_t k1_eff = fx_div_q16(vp, rho); /* rho > pos_tol >= 0 here */
+    int64_t v = fx_mul_q(vp, c, 30u);
+    q16_t gam16 = (q16_t)fx_rshift_round64(gam, 13u);
+    int64_t sum = gam16;
+    if (!any)
+        sum += fx_mul_q16(GOTO_K3, (q16_t)fx_rshift_round64(del, 13u));
+    /* (v / rho) sinc(gamma) (gamma + k3 delta): the textbook
+     * k1 sin(g) cos(g) / g (g + k3 d), with no division by gamma */
+    q16_t t = fx_mul_q(k1_eff, fx_mul_q(c, fx_sinc_q29(gam), 30u), 30u);
+    int64_t w = (int64_t)sgn_profile(gam16, GOTO_K2, dd->max_alpha_rad_s2) +
+                fx_rshift_round64((int64_t)t * sum, 16u);
+    /* into the speed limits by one common factor: the path's curvature stays */
+    int64_t aw = w < 0 ? -w : w;
+    if (aw > dd->max_w_rad_s) {
+        v = v * dd->max_w_rad_s / aw;
+        w = w < 0 ? -(int64_t)dd->max_w_rad_s : dd->max_w_rad_s;
+    }
+    out.v_m_s = fx_sat32(g->reverse ? -v : v);
+    out.w_rad_s = fx_sat32(w);
+    return out;
+}
+
+bool goto_take_report(goto_t *g, uint32_t now_us, goto_report_t *r)
+{
+    if (!g->changed &&
+        !(g->status == GOTO_STATUS_ACTIVE && now_us - g->last_report_us >= GOTO_REPORT_PERIOD_US))
+        return false;
+    g->changed = 0;
+    g->last_report_us = now_us;
+    r->goal_id = g->status == GOTO_STATUS_NONE ? 0u : g->q[g->head].id;
+    r->status = g->status;
+    r->reason = g->reason;
+    r->queued = g->count ? (uint8_t)(g->count - 1u) : 0u;
+    r->distance_mm = (uint32_t)fx_q16_to_scaled(g->rho_m, 1000);
+    r->heading_error_100urad = (int32_t)fx_rshift_round64((int64_t)g->heading_err_rad * 10000, 29u);
+    return true;
+}
