@@ -29,6 +29,8 @@ SUBCOMMANDS = (
     "drive",
     "wheels",
     "square",
+    "goto",
+    "path",
     "param",
     "record",
     "plot",

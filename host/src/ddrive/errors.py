@@ -62,3 +62,8 @@ class ParamError(DdriveError):
 
 class OutOfRange(DdriveError, ValueError):  # noqa: N818
     """A value does not fit the signal the DBC gives it (for example linear speed 20 m/s)."""
+
+
+class GoalAborted(DdriveError):  # noqa: N818
+    """The robot dropped the goals (a motion command, DISABLE, ESTOP, a fault, the
+    watchdog) or rejected one (a full queue)."""

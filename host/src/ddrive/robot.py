@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import logging
 import math
+import random
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from types import TracebackType
 from typing import TYPE_CHECKING, Any, Final, TypeVar
 
@@ -21,10 +22,20 @@ from cantools.database.errors import DecodeError
 
 from .dbc import BROADCAST_NODE, Frame, Protocol, SignalValue, check_node, split_id
 from .errors import BusError, DdriveError, NoResponse, OutOfRange, ParamError, StateError
-from .telemetry import Heartbeat, ParamResponse, Pose, Power, Telemetry, Twist, Wheels
+from .telemetry import (
+    GoalStatus,
+    Heartbeat,
+    ParamResponse,
+    Pose,
+    Power,
+    Telemetry,
+    Twist,
+    Wheels,
+)
 
 if TYPE_CHECKING:
     from .dbc import ParamInfo
+    from .goals import Goal, GoalProgress, GoalResult
 
 __all__ = ["Robot"]
 
@@ -41,6 +52,7 @@ TELEMETRY: Final = {
     "WHEEL_STATE": "wheels",
     "POWER_STATE": "power",
     "SIM_TRUTH": "truth",
+    "GOAL_STATUS": "goal_status",
 }
 #: Heartbeats after a state request that may still show the old state (one can be in
 #: flight while the request is processed); past these the request was refused.
@@ -129,6 +141,10 @@ class Robot:
         self._resp_ops = p.choices("PARAM_RESPONSE", "op")
         self._statuses = p.choices("PARAM_RESPONSE", "status")
         self._requests = {v: k for k, v in p.choices("SET_STATE", "request").items()}
+        self._goal_statuses = p.choices("GOAL_STATUS", "status")
+        self._goal_reasons = p.choices("GOAL_STATUS", "reason")
+        # a fresh process must not "repeat" the goal a robot still holds
+        self._next_goal_id = random.randint(1, 255)
         self._rx_names = frozenset(
             m.name for m in p.db.messages if any(s in ("Robot", "Sim") for s in m.senders)
         )
@@ -180,6 +196,11 @@ class Robot:
     def truth(self) -> Pose | None:
         """Latest ``SIM_TRUTH`` (the simulator's true pose), if the simulator sends it."""
         return self._get("truth", Pose)
+
+    @property
+    def goal_status(self) -> GoalStatus | None:
+        """Latest ``GOAL_STATUS``."""
+        return self._get("goal_status", GoalStatus)
 
     def _get(self, key: str, kind: type[T]) -> T | None:
         value = self._latest.get(key)
@@ -362,6 +383,50 @@ class Robot:
         """One ``CMD_WHEELS`` frame: wheel speed targets (rad/s)."""
         self._moved = True
         self._send("CMD_WHEELS", {"left": left, "right": right})
+
+    def send_goal(self, x: float, y: float, theta: float, goal_id: int, flags: int = 0) -> None:
+        """One ``CMD_GOTO`` frame: pose (m, m, rad) in the odometry frame, ``goal_id``
+        1..255, ``flags`` the DBC's bits (1 APPEND, 2 ANY_HEADING, 4 REVERSE_OK)."""
+        self._moved = True
+        signals = {"x": x, "y": y, "theta": _wrap_angle(theta), "goal_id": goal_id, "flags": flags}
+        self._send("CMD_GOTO", signals)
+
+    def new_goal_id(self) -> int:
+        """The next goal id of this Robot, 1..255, cycling."""
+        goal_id = self._next_goal_id
+        self._next_goal_id = goal_id % 255 + 1
+        return goal_id
+
+    def goto(
+        self,
+        x: float,
+        y: float,
+        theta: float | None = None,
+        *,
+        reverse_ok: bool = False,
+        timeout: float = 60.0,
+        progress: GoalProgress | None = None,
+    ) -> GoalResult:
+        """Drive to (x, y, theta) (m, rad; ``theta`` ``None``: any heading) on the robot's
+        own posture regulation, repeating ``CMD_GOTO`` to feed the watchdog; returns the
+        final pose error. Raises ``GoalAborted`` if the robot drops the goal."""
+        return self.follow(
+            [(x, y, theta)], reverse_ok=reverse_ok, timeout=timeout, progress=progress
+        )
+
+    def follow(
+        self,
+        path: Sequence[Goal],
+        *,
+        reverse_ok: bool = False,
+        timeout: float = 120.0,
+        progress: GoalProgress | None = None,
+    ) -> GoalResult:
+        """Pass through the goals of ``path`` ((x, y) or (x, y, theta) each) without
+        stopping and stop at the last one (see ``ddrive.goals.follow``)."""
+        from .goals import follow
+
+        return follow(self, path, reverse_ok=reverse_ok, timeout=timeout, progress=progress)
 
     def stop(self) -> None:
         """One zero ``CMD_VELOCITY`` frame."""
@@ -661,6 +726,17 @@ class Robot:
                 float(s["right_current"]),
                 float(s["battery_voltage"]),
                 ts,
+            )
+        if name == "GOAL_STATUS":
+            status, reason = int(s["status"]), int(s["reason"])
+            return GoalStatus(
+                goal_id=int(s["goal_id"]),
+                status=self._goal_statuses.get(status, str(status)),
+                reason=self._goal_reasons.get(reason, str(reason)),
+                queued=int(s["queued"]),
+                distance=float(s["distance"]),
+                heading_error=float(s["heading_error"]),
+                timestamp=ts,
             )
         if name == "PARAM_RESPONSE":
             index = int(s["index"])

@@ -1,8 +1,8 @@
 """Drive a square on odometry feedback and measure how well it closes.
 
-Legs run from ideal corners fixed at the start (so errors do not add up leg to leg),
-with a speed profile that slows down on the remaining distance and a heading and
-cross-track correction; turns are in place, to the ideal heading. The closing error is
+The corners, fixed at the start (so errors do not add up leg to leg), are a path
+of goals for the firmware's posture regulation (docs/goto.md), passed without
+stopping. The closing error is
 the pose change from start to end, in the start frame: once from ``ODOM_POSE`` and, when
 the simulator sends it, once from ``SIM_TRUTH``; their difference is the odometry's
 error, whatever frame each starts in.
@@ -218,83 +218,64 @@ def run_square(
 ) -> SquareResult:
     """Drive ``laps`` counter-clockwise squares of side ``side_m`` and return the result.
 
-    The robot must be ACTIVE and sending ``ODOM_POSE``. ``progress(done, text)`` gets the
-    number of segments done (4 legs and 4 turns a lap).
+    The square is a path of ``CMD_GOTO`` goals (``Robot.follow``): the corners are
+    passed without stopping, the last one is reached with the start heading; the
+    firmware's ``max_linear_speed``/``max_angular_speed`` are ``speed_m_s``/``turn_rad_s``
+    for the run. The robot must be ACTIVE and sending ``ODOM_POSE``. ``progress(done,
+    text)`` gets the number of corners done (4 a lap).
     """
     robot.require_active()
     robot.wait_for(lambda r: r.pose is not None, robot.response_timeout, "ODOM_POSE")
     if robot.truth is None:
         with contextlib.suppress(NoResponse):
             robot.wait_for(lambda r: r.truth is not None, 0.2, "SIM_TRUTH")
-    leg_time = side_m / speed_m_s + speed_m_s / DECEL_M_S2 + 2.0
-    timeout = segment_timeout_s or max(10.0, 3.0 * leg_time)
-    drv = _Driver(robot, rate_hz, timeout)
+    drv = _Driver(robot, rate_hz, 10.0)
     start = drv.pose()
     truth_start = robot.truth
     t0 = time.monotonic()
     corners = [(0.0, 0.0), (side_m, 0.0), (side_m, side_m), (0.0, side_m)]
     c0, s0 = math.cos(start.theta), math.sin(start.theta)
 
-    def corner(i: int) -> tuple[float, float, float]:
+    def corner(i: int) -> tuple[float, float, float | None]:
         cx, cy = corners[i % 4]
+        last = i == 4 * laps
         return (
             start.x + c0 * cx - s0 * cy,
             start.y + s0 * cx + c0 * cy,
-            start.theta + i * math.pi / 2,
+            wrap(start.theta) if last else None,  # corners are passed, blended
         )
 
-    done = 0
-    try:
-        for lap in range(laps):
-            for i in range(4):
-                ax, ay, heading = corner(i)
-                ux, uy = math.cos(heading), math.sin(heading)
-                label = f"lap {lap + 1}/{laps} leg {i + 1}/4"
-                if progress:
-                    progress(done, label)
+    path = [corner(i) for i in range(1, 4 * laps + 1)]
+    leg_time = side_m / speed_m_s + speed_m_s / DECEL_M_S2 + 2.0
+    timeout = (
+        segment_timeout_s * len(path)
+        if segment_timeout_s
+        else max(30.0, 3.0 * leg_time * len(path))
+    )
+    # the firmware's speed limits shape the run: set for it, restored after
+    limits = {"max_linear_speed": speed_m_s, "max_angular_speed": turn_rad_s}
+    saved = {name: robot.param_get(name) for name in limits}
 
-                def leg(
-                    p: Pose,
-                    ax: float = ax,
-                    ay: float = ay,
-                    heading: float = heading,
-                    ux: float = ux,
-                    uy: float = uy,
-                ) -> tuple[float, float] | None:
-                    along = (p.x - ax) * ux + (p.y - ay) * uy
-                    across = -(p.x - ax) * uy + (p.y - ay) * ux
-                    remaining = side_m - along
-                    if abs(remaining) < POSITION_TOL_M:
-                        return None
-                    v = _profile(remaining, speed_m_s, DECEL_M_S2, CREEP_M_S)
-                    w = HEADING_GAIN * wrap(heading - p.theta) - CROSS_GAIN * v * across
-                    return v, max(-turn_rad_s, min(turn_rad_s, w))
-
-                drv.until(leg, label)
-                done += 1
-                label = f"lap {lap + 1}/{laps} turn {i + 1}/4"
-                if progress:
-                    progress(done, label)
-                target = heading + math.pi / 2
-
-                def turn(p: Pose, target: float = target) -> tuple[float, float] | None:
-                    err = wrap(target - p.theta)
-                    if abs(err) < HEADING_TOL_RAD:
-                        return None
-                    w = _profile(err, turn_rad_s, DECEL_RAD_S2, CREEP_RAD_S)
-                    return 0.0, w
-
-                drv.until(turn, label)
-                done += 1
+    def show(index: int, distance: float) -> None:
         if progress:
-            progress(done, "done")
+            lap, leg = divmod(index, 4)
+            progress(index, f"lap {lap + 1}/{laps} corner {leg + 1}/4: {distance * 1000:.0f} mm")
+
+    try:
+        for name, value in limits.items():
+            robot.param_set(name, value)
+        robot.follow(path, timeout=timeout, progress=show)
+        if progress:
+            progress(len(path), "done")
     finally:
         try:
-            robot.stop()
+            for name, value in saved.items():
+                robot.param_set(name, value)
         except DdriveError:
             if sys.exc_info()[0] is None:
                 raise
     # A fresh pose (and truth) of the robot at rest.
+    drv.rest("the square")
     last = robot.pose
     robot.wait_for(lambda r: r.pose is not last, robot.response_timeout, "ODOM_POSE")
     return SquareResult(

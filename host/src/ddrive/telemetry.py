@@ -73,4 +73,18 @@ class ParamResponse:
     timestamp: float
 
 
-Telemetry = Heartbeat | Pose | Twist | Wheels | Power | ParamResponse
+@dataclass(frozen=True)
+class GoalStatus:
+    """``GOAL_STATUS``: the active (or last) goal, its status, why it last changed, goals
+    waiting after it, distance (m) and heading error (rad) to it."""
+
+    goal_id: int
+    status: str
+    reason: str
+    queued: int
+    distance: float
+    heading_error: float
+    timestamp: float
+
+
+Telemetry = Heartbeat | Pose | Twist | Wheels | Power | ParamResponse | GoalStatus

@@ -23,8 +23,8 @@ def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser
     parser = subparsers.add_parser(
         "square",
         help="drive a square on odometry and report the closing error",
-        description="Drive a counter-clockwise square of side SIDE metres on ODOM_POSE "
-        "feedback (straight legs, then 90 degree turns in place) and report the closing "
+        description="Drive a counter-clockwise square of side SIDE metres as a path of "
+        "CMD_GOTO goals (corners passed without stopping) and report the closing "
         "error in mm and degrees, also against SIM_TRUTH when the simulator sends it. "
         "The robot must be ACTIVE.",
     )
@@ -57,7 +57,7 @@ def _do_square(args: argparse.Namespace) -> int:
 
     with connect(args) as robot:
         robot.require_active()
-        with progress(f"square {args.side:g} m", 8.0 * args.laps, unit="segments") as update:
+        with progress(f"square {args.side:g} m", 4.0 * args.laps, unit="corners") as update:
             result = run_square(
                 robot,
                 args.side,
