@@ -124,6 +124,17 @@ VALUES: dict[str, list[dict[str, Any]]] = {
         {"left_current": -5.5, "right_current": 0.2, "battery_voltage": 12.0},
         {"left_current": "raw:32767", "right_current": "raw:-32768", "battery_voltage": "raw:65535"},
     ],
+    "CMD_GOTO": [
+        {"x": 1.0, "y": 0.5, "theta": 1.5708, "goal_id": 1, "flags": 0},
+        {"x": -32.768, "y": 32.767, "theta": -3.1416, "goal_id": 255, "flags": 7},
+        {"x": "raw:-1", "y": "raw:1", "theta": "raw:32767", "goal_id": "raw:0", "flags": "raw:255"},
+    ],
+    "GOAL_STATUS": [
+        {"goal_id": 0, "status": "NONE", "reason": "NONE", "queued": 0, "distance": 0.0,
+         "heading_error": 0.0},
+        {"goal_id": 255, "status": "ABORTED", "reason": "QUEUE_FULL", "queued": 15,
+         "distance": 12.345, "heading_error": -3.1416},
+    ],
     "SIM_TRUTH": [
         {"x": 0.0, "y": 0.0, "theta": 0.0},
         {"x": -800.0, "y": 800.0, "theta": 3.1416},

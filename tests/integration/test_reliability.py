@@ -57,7 +57,7 @@ def nvm_slots(path: Path) -> list[tuple[int, tuple[int, ...]] | None]:
         s = data[a:a + NVM_SLOT_SIZE]
         magic, ver, count, seq = s[:4], *struct.unpack_from("<HHI", s, 4)
         body, crc = s[:-4], struct.unpack_from("<I", s, NVM_SLOT_SIZE - 4)[0]
-        ok = magic == NVM_MAGIC and ver == 1 and count == 16 and zlib.crc32(body) == crc
+        ok = magic == NVM_MAGIC and ver == 1 and count == 19 and zlib.crc32(body) == crc
         out.append((seq, struct.unpack_from("<16i", s, 12)) if ok else None)
     return out
 

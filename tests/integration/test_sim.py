@@ -115,7 +115,7 @@ def test_every_parameter_reads_writes_rejects_saves_and_survives_restart(sim, bu
     pr = sim(nvm=nvm)
     index = DB.get_message_by_name("PARAM_REQUEST").get_signal_by_name("index").choices
     names = [str(v) for _, v in sorted(index.items())]
-    assert len(names) == 16
+    assert len(names) == 19
     new = {}
     for name in names:
         sig = DB.get_message_by_name("PARAM_REQUEST").get_signal_by_name(f"value_{name}")

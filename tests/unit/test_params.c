@@ -44,7 +44,7 @@ static void test_params_count_sixteen(void **state)
 {
     (void)state;
     assert_int_equal(params_count(), 16);
-    assert_int_equal(PARAM_COUNT, 16);
+    assert_int_equal(PARAM_COUNT, 19);
 }
 
 static void test_params_desc_table_matches_brief(void **state)

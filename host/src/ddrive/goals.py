@@ -130,8 +130,11 @@ def follow(
                 status = st
                 k = ids.index(st.goal_id, max(0, index - 1), sent)
                 if st.status == "ABORTED":
+                    hb = robot.heartbeat
+                    why = "" if hb is None else f"; state {hb.state}, faults {hb.faults}, "
+                    why += "" if hb is None else f"warnings {hb.warnings}"
                     raise GoalAborted(
-                        f"goal {k + 1}/{len(goals)} aborted by the robot ({st.reason})"
+                        f"goal {k + 1}/{len(goals)} aborted by the robot ({st.reason}{why})"
                     )
                 if st.reason == "QUEUE_FULL":
                     raise GoalAborted(f"the robot's goal queue is full at goal {sent}")
