@@ -2,27 +2,36 @@
 
 It answers as SPEC §2-§3 say the firmware does, with frames packed by hand with
 ``struct`` from the SPEC's tables (not through cantools), so the tests check the DBC and
-the host's decoding against an independent reading of the protocol. Motion is ideal:
-commanded speeds take effect at once and the pose integrates them exactly (arc).
+the host's decoding against an independent reading of the protocol. Its parameter table
+(defaults, ranges, scales, access) is the DBC's, read with cantools (``load_params``).
+Motion is ideal: commanded speeds take effect at once and the pose integrates them exactly (arc).
+``CMD_GOTO`` goals are driven turn-then-straight at the speed limits (not the firmware's law:
+only the queue, the repeats and ``GOAL_STATUS`` are the protocol's).
 """
 
 from __future__ import annotations
 
 import math
+import os
 import struct
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from types import TracebackType
 
 import can
 
 # SPEC §2 message numbers (low five bits of the id).
 ESTOP, HEARTBEAT, SET_STATE, CLEAR_FAULTS = 0x00, 0x01, 0x02, 0x03
-CMD_VELOCITY, CMD_WHEELS, SET_POSE = 0x04, 0x05, 0x07
+CMD_VELOCITY, CMD_WHEELS, CMD_GOTO, SET_POSE = 0x04, 0x05, 0x06, 0x07
 PARAM_REQUEST, PARAM_RESPONSE = 0x08, 0x09
 ODOM_POSE, ODOM_TWIST, WHEEL_STATE, POWER_STATE, SIM_TRUTH = 0x0A, 0x0B, 0x0C, 0x0D, 0x1F
+GOAL_STATUS = 0x0E
+GOAL_NONE, GOAL_ACTIVE, GOAL_REACHED, GOAL_ABORTED = range(4)
+REASON_NONE, REASON_QUEUE_FULL, REASON_MOTION, REASON_STOPPED = range(4)
+APPEND, ANY_HEADING = 1, 2
 BOOT, IDLE, ACTIVE, FAULT, ESTOPPED = 0, 1, 2, 3, 4
 OK, UNKNOWN_INDEX, OUT_OF_RANGE, READ_ONLY, NOT_IN_THIS_STATE, NVM_ERROR = range(6)
 READ, WRITE, SAVE, LOAD_DEFAULTS = range(4)
@@ -34,6 +43,7 @@ DLC = {
     CLEAR_FAULTS: 0,
     CMD_VELOCITY: 4,
     CMD_WHEELS: 8,
+    CMD_GOTO: 8,
     SET_POSE: 8,
     PARAM_REQUEST: 8,
 }
@@ -41,7 +51,7 @@ DLC = {
 
 @dataclass
 class ParamRow:
-    """The team brief's parameter table: raw int32 values, physical = raw x scale."""
+    """One parameter as the DBC declares it: raw int32 values, physical = raw x scale."""
 
     name: str
     scale: float
@@ -52,24 +62,35 @@ class ParamRow:
     read_only: bool = False
 
 
-PARAMS = [
-    ParamRow("node_id", 1, 1, 1, 62, idle_only=True),
-    ParamRow("wheel_radius", 1e-6, 50000, 5000, 500000, idle_only=True),
-    ParamRow("wheel_separation", 1e-6, 200000, 20000, 2000000, idle_only=True),
-    ParamRow("encoder_cpr", 1, 1920, 16, 1000000, idle_only=True),
-    ParamRow("max_linear_speed", 1e-3, 1500, 0, 10000),
-    ParamRow("max_angular_speed", 1e-3, 6000, 0, 30000),
-    ParamRow("max_linear_accel", 1e-3, 2000, 0, 100000),
-    ParamRow("max_angular_accel", 1e-3, 10000, 0, 500000),
-    ParamRow("speed_kp", 1e-3, 500, 0, 100000),
-    ParamRow("speed_ki", 1e-3, 5000, 0, 1000000),
-    ParamRow("current_limit", 1e-3, 4000, 0, 30000),
-    ParamRow("cmd_timeout", 1e-3, 250, 0, 60000),
-    ParamRow("timeout_action", 1, 0, 0, 1),
-    ParamRow("odom_period", 1, 20, 1, 1000),
-    ParamRow("heartbeat_period", 1, 100, 10, 10000),
-    ParamRow("firmware_version", 1, 0x000100, 0, 0xFFFFFF, read_only=True),
-]
+def load_params(dbc: str | os.PathLike[str] | None = None) -> list[ParamRow]:
+    """The parameter table, by index, read with cantools from the DBC (``$DDRIVE_DBC`` or
+    proto/ddrive.dbc): default (GenSigStartValue), range, scale and ParamAccess are the
+    DBC's, as for the firmware, so the fake cannot drift from it."""
+    import cantools
+    from cantools.database.can import Database
+
+    path = dbc or os.environ.get("DDRIVE_DBC") or ROOT / "proto" / "ddrive.dbc"
+    db = cantools.database.load_file(str(path), strict=True)
+    assert isinstance(db, Database)
+    msg = db.get_message_by_name("PARAM_RESPONSE")
+    names: dict[int, object] = dict(msg.get_signal_by_name("index").choices or {})
+    rows = []
+    for index in sorted(names):
+        sig = msg.get_signal_by_name(f"value_{names[index]}")
+        attr = sig.dbc.attributes.get("ParamAccess") if sig.dbc else None
+        access = attr.definition.choices[int(attr.value)] if attr is not None else "ANY"
+        assert sig.raw_initial is not None, f"value_{names[index]} has no GenSigStartValue"
+        assert sig.minimum is not None and sig.maximum is not None, f"value_{names[index]}: range"
+        rows.append(ParamRow(
+            str(names[index]), sig.scale, int(sig.raw_initial),
+            round(sig.minimum / sig.scale), round(sig.maximum / sig.scale),
+            idle_only=access == "IDLE", read_only=access == "READ_ONLY",
+        ))
+    return rows
+
+
+ROOT = Path(__file__).resolve().parents[2]
+PARAMS = load_params()
 
 
 def i24(value: float, scale: float) -> bytes:
@@ -100,6 +121,7 @@ class FakeRobot:
         truth_offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
         wheel_radius: float = 0.05,
         half_track: float = 0.10,
+        dbc: str | os.PathLike[str] | None = None,
     ) -> None:
         self.channel = channel
         self.node = node
@@ -110,9 +132,11 @@ class FakeRobot:
         self.warnings = 0
         self.rx_errors = 0
         self.counter = 0
-        self.params = {i: p.default for i, p in enumerate(PARAMS)}
-        self.params[14] = heartbeat_ms
-        self.params[13] = odom_ms
+        self.table = load_params(dbc) if dbc is not None else PARAMS
+        self.index = {row.name: i for i, row in enumerate(self.table)}
+        self.params = {i: p.default for i, p in enumerate(self.table)}
+        for name, ms in (("heartbeat_period", heartbeat_ms), ("odom_period", odom_ms)):
+            self.params[self.index[name]] = round(ms / self.scale(name))  # the DBC's unit: ms
         self.truth = truth
         self.truth_offset = truth_offset
         self.r = wheel_radius
@@ -129,11 +153,25 @@ class FakeRobot:
         self.nvm_fail = False
         self.telemetry: dict[str, tuple[float, ...]] | None = None  # fixed values to send
         self.received: list[can.Message] = []
+        self.goals: list[tuple[float, float, float, int, int]] = []  # x, y, theta, id, flags
+        self.goal_report = (0, GOAL_NONE, REASON_NONE)  # id, status, reason of the last change
+        self.goal_changed = False
+        self.next_goal_report = 0.0
+        self.held = (0.0, 0.0, 0.0, 0, 0)  # the last goal reached
         self.lock = threading.Lock()
         self._running = False
         self._thread = threading.Thread(target=self._run, name=f"fakebot {channel} {node}")
 
     # ---------------------------------------------------------------- lifetime
+    def scale(self, name: str) -> float:
+        """The DBC scale of parameter ``name`` (physical = raw x scale)."""
+        return self.table[self.index[name]].scale
+
+    def value(self, name: str) -> float:
+        """Parameter ``name`` now in force, physical (the DBC's unit; periods in s)."""
+        v = self.params[self.index[name]] * self.scale(name)
+        return v * 1e-3 if name.endswith("_period") else v  # the DBC's periods are in ms
+
     def __enter__(self) -> FakeRobot:
         self._running = True
         self._thread.start()
@@ -147,7 +185,7 @@ class FakeRobot:
         self.bus.shutdown()
 
     def wait_frames(
-        self, msg: int, done: Callable[[list[can.Message]], bool], timeout: float = 2.0
+        self, msg: int, done: Callable[[list[can.Message]], bool], timeout: float = 30.0
     ) -> list[can.Message]:
         """Frames of ``msg`` received, once ``done(frames)`` holds (AssertionError if never)."""
         deadline = time.monotonic() + timeout
@@ -176,14 +214,19 @@ class FakeRobot:
             now = time.monotonic()
             with self.lock:
                 self._watchdog(now)
+                self._steer()
                 self._integrate(now - last)
                 last = now
                 if now >= next_hb:
-                    next_hb = now + self.params[14] / 1000.0
+                    next_hb = now + self.value("heartbeat_period")
                     self._send_heartbeat()
                 if now >= next_odom:
-                    next_odom = now + self.params[13] / 1000.0
+                    next_odom = now + self.value("odom_period")
                     self._send_odometry()
+                if self.goal_changed or (self.goals and now >= self.next_goal_report):
+                    self.goal_changed = False
+                    self.next_goal_report = now + 0.1
+                    self._send_goal_status()
 
     def _send(self, msg: int, data: bytes) -> None:
         if not self.silent:
@@ -255,10 +298,81 @@ class FakeRobot:
         )
 
     def _watchdog(self, now: float) -> None:
-        timeout = self.params[11] / 1000.0
+        timeout = self.value("cmd_timeout")
         if self.state == ACTIVE and timeout > 0 and now - self.last_cmd > timeout:
             self.v = self.w = 0.0
             self.warnings |= CMD_TIMEOUT
+            self._abort_goals(REASON_STOPPED)
+        if self.state != ACTIVE:
+            self._abort_goals(REASON_STOPPED)
+
+    # ---------------------------------------------------------------- goals
+    def _abort_goals(self, reason: int) -> None:
+        if self.goals:
+            self.goal_report = (self.goals[0][3], GOAL_ABORTED, reason)
+            self.goals = []
+            self.goal_changed = True
+
+    def _goto(self, data: bytes) -> None:
+        x, y, theta, goal_id, flags = struct.unpack("<hhhBB", data)
+        goal = (x * 1e-3, y * 1e-3, theta * 1e-4, goal_id, flags)
+        if self.state != ACTIVE or goal_id == 0 or flags & ~7:
+            self.rx_errors += 1
+            return
+        self.last_cmd = time.monotonic()
+        self.warnings &= ~CMD_TIMEOUT
+        held = self.goals or ([self.held] if self.goal_report[1] == GOAL_REACHED else [])
+        if any(g[:4] == goal[:4] for g in held):
+            return  # a repeat: feeds the watchdog only
+        if flags & APPEND and self.goals:
+            if len(self.goals) >= 16:
+                self.rx_errors += 1
+                self.goal_report = (*self.goal_report[:2], REASON_QUEUE_FULL)
+                self.goal_changed = True
+                return
+            self.goals.append(goal)
+        else:
+            self.goals = [goal]
+            self.goal_report = (goal_id, GOAL_ACTIVE, REASON_NONE)
+        self.goal_changed = True
+
+    def _steer(self) -> None:
+        """Turn to the active goal, then straight to it; the last one: turn to its heading."""
+        if not self.goals or self.state != ACTIVE:
+            return
+        gx, gy, gth, goal_id, flags = self.goals[0]
+        last = len(self.goals) == 1
+        dx, dy = gx - self.x, gy - self.y
+        dist = math.hypot(dx, dy)
+        tol = 0.002 if last else 0.02
+        if dist > tol:
+            err = math.atan2(math.sin(math.atan2(dy, dx) - self.theta),
+                             math.cos(math.atan2(dy, dx) - self.theta))
+            self.w = max(-1.0, min(1.0, 10 * err)) * self.value("max_angular_speed")
+            self.v = 0.0 if abs(err) > 0.05 else min(self.value("max_linear_speed"), 5 * dist)
+            return
+        if not last:
+            self.goals.pop(0)
+            self.goal_report = (self.goals[0][3], GOAL_ACTIVE, REASON_NONE)
+            self.goal_changed = True
+            return
+        err = math.atan2(math.sin(gth - self.theta), math.cos(gth - self.theta))
+        if flags & ANY_HEADING or abs(err) < 0.002:
+            self.v = self.w = 0.0
+            self.held = self.goals.pop(0)
+            self.goal_report = (goal_id, GOAL_REACHED, REASON_NONE)
+            self.goal_changed = True
+            return
+        self.v, self.w = 0.0, max(-1.0, min(1.0, 10 * err)) * self.value("max_angular_speed")
+
+    def _send_goal_status(self) -> None:
+        goal_id, status, reason = self.goal_report
+        dist = math.hypot(self.goals[0][0] - self.x, self.goals[0][1] - self.y) if self.goals else 0
+        head = self.goals[0][2] - self.theta if self.goals else 0.0
+        head = math.atan2(math.sin(head), math.cos(head))
+        data = struct.pack("<BBB", goal_id, status | reason << 4, max(0, len(self.goals) - 1))
+        data += round(dist * 1000).to_bytes(3, "little") + struct.pack("<h", round(head / 1e-4))
+        self._send(GOAL_STATUS, data)
 
     # ---------------------------------------------------------------- requests
     def _receive(self, msg: can.Message) -> None:
@@ -286,7 +400,11 @@ class FakeRobot:
         elif number == CLEAR_FAULTS and not self.ignore_state_requests:
             if self.state in (FAULT, ESTOPPED) and not self.fault_cause:
                 self.state, self.faults = IDLE, 0
+        elif number == CMD_GOTO:
+            self._goto(data)
         elif number in (CMD_VELOCITY, CMD_WHEELS):
+            if self.state == ACTIVE:
+                self._abort_goals(REASON_MOTION)
             self.last_cmd = time.monotonic()
             self.warnings &= ~CMD_TIMEOUT
             if number == CMD_VELOCITY:
@@ -295,7 +413,7 @@ class FakeRobot:
             else:
                 left, right = (raw * 1e-3 for raw in struct.unpack("<ii", data))
                 v, w = self.r * (left + right) / 2, self.r * (right - left) / (2 * self.b)
-            vmax, wmax = self.params[4] * 1e-3, self.params[5] * 1e-3
+            vmax, wmax = self.value("max_linear_speed"), self.value("max_angular_speed")
             if self.state == ACTIVE:
                 self.v, self.w = max(-vmax, min(vmax, v)), max(-wmax, min(wmax, w))
         elif number == SET_POSE:
@@ -305,12 +423,12 @@ class FakeRobot:
             self._param(*struct.unpack("<BBxxi", data))
 
     def _param(self, op: int, index: int, value: int) -> None:
-        known = index < len(PARAMS)
+        known = index < len(self.table)
         status = OK
         if op in (READ, WRITE) and not known:
             status = UNKNOWN_INDEX
         elif op == WRITE:
-            row = PARAMS[index]
+            row = self.table[index]
             if row.read_only:
                 status = READ_ONLY
             elif row.idle_only and self.state != IDLE:
@@ -322,7 +440,7 @@ class FakeRobot:
         elif op == SAVE:
             status = NVM_ERROR if self.nvm_fail else OK
         elif op == LOAD_DEFAULTS:
-            self.params = {i: p.default for i, p in enumerate(PARAMS)}
+            self.params = {i: p.default for i, p in enumerate(self.table)}
         if self.param_status is not None:
             status = self.param_status
         if self.param_silent:

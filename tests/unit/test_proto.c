@@ -11,15 +11,17 @@
 #include <cmocka.h>
 
 #include "proto.h"
+#include "params.h"
 
 #define NODE 1u
 
 /* msg numbers from SPEC §2 (written independently of the DBC on purpose) */
 enum {
     MSG_ESTOP = 0x00, MSG_HEARTBEAT = 0x01, MSG_SET_STATE = 0x02, MSG_CLEAR_FAULTS = 0x03,
-    MSG_CMD_VELOCITY = 0x04, MSG_CMD_WHEELS = 0x05, MSG_SET_POSE = 0x07,
+    MSG_CMD_VELOCITY = 0x04, MSG_CMD_WHEELS = 0x05, MSG_CMD_GOTO = 0x06, MSG_SET_POSE = 0x07,
     MSG_PARAM_REQUEST = 0x08, MSG_PARAM_RESPONSE = 0x09, MSG_ODOM_POSE = 0x0A,
-    MSG_ODOM_TWIST = 0x0B, MSG_WHEEL_STATE = 0x0C, MSG_POWER_STATE = 0x0D, MSG_SIM_TRUTH = 0x1F
+    MSG_ODOM_TWIST = 0x0B, MSG_WHEEL_STATE = 0x0C, MSG_POWER_STATE = 0x0D, MSG_GOAL_STATUS = 0x0E,
+    MSG_SIM_TRUTH = 0x1F
 };
 
 static hal_can_frame_t mk(uint32_t node, uint32_t msg, uint8_t dlc)
@@ -47,7 +49,7 @@ static proto_result_t decode(uint8_t node, const hal_can_frame_t *f, proto_cmd_t
 /* Host->robot messages with their DBC DLCs as SPEC §2 implies them. */
 static const struct { uint32_t msg; uint8_t dlc; } host_msgs[] = {
     {MSG_SET_STATE, 1}, {MSG_CLEAR_FAULTS, 0}, {MSG_CMD_VELOCITY, 4},
-    {MSG_CMD_WHEELS, 8}, {MSG_SET_POSE, 8}, {MSG_PARAM_REQUEST, 8},
+    {MSG_CMD_WHEELS, 8}, {MSG_CMD_GOTO, 8}, {MSG_SET_POSE, 8}, {MSG_PARAM_REQUEST, 8},
 };
 #define N_HOST_MSGS (sizeof host_msgs / sizeof host_msgs[0])
 
@@ -180,7 +182,7 @@ static void test_proto_decode_frame_robot_to_host_id_rejected(void **state)
     (void)state;
     const struct { uint32_t msg; uint8_t dlc; } r2h[] = {
         {MSG_HEARTBEAT, 6}, {MSG_PARAM_RESPONSE, 8}, {MSG_ODOM_POSE, 8}, {MSG_ODOM_TWIST, 4},
-        {MSG_WHEEL_STATE, 8}, {MSG_POWER_STATE, 6}, {MSG_SIM_TRUTH, 8},
+        {MSG_WHEEL_STATE, 8}, {MSG_POWER_STATE, 6}, {MSG_GOAL_STATUS, 8}, {MSG_SIM_TRUTH, 8},
     };
     for (size_t i = 0; i < sizeof r2h / sizeof r2h[0]; i++) {
         proto_cmd_t c;
@@ -231,7 +233,7 @@ static void test_proto_decode_frame_param_request_op_range(void **state)
 static void test_proto_decode_frame_param_request_unknown_index_passed_through(void **state)
 {
     (void)state;
-    const uint8_t indices[] = {16u, 99u, 255u};
+    const uint8_t indices[] = {(uint8_t)PARAM_COUNT, 99u, 255u};
     for (size_t i = 0; i < sizeof indices; i++) {
         proto_cmd_t c;
         hal_can_frame_t f = mk(NODE, MSG_PARAM_REQUEST, 8u);
@@ -412,10 +414,10 @@ static void test_proto_encode_odom_twist_saturates_and_pads(void **state)
 static void test_proto_encode_param_response_unknown_index_value_zero(void **state)
 {
     (void)state;
-    const proto_param_response_t r = {.op = 0, .index = 16, .status = 1, .value = 0x12345678};
+    const proto_param_response_t r = {.op = 0, .index = PARAM_COUNT, .status = 1, .value = 0x12345678};
     hal_can_frame_t f;
     proto_encode_param_response(NODE, &r, &f);
-    const uint8_t want[8] = {0x00, 0x10, 0x01, 0x00, 0x00, 0x00, 0x00, 0x00};
+    const uint8_t want[8] = {0x00, (uint8_t)PARAM_COUNT, 0x01, 0x00, 0x00, 0x00, 0x00, 0x00};
     assert_memory_equal(f.data, want, 8);
 }
 

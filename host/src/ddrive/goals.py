@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -30,6 +29,7 @@ FLAG_ANY_HEADING = 2
 FLAG_REVERSE_OK = 4
 QUEUE_DEPTH = 16  # the firmware's queue, active goal included (docs/goto.md)
 REPEAT_HZ = 20.0  # CMD_GOTO repeats: well inside the default 250 ms cmd_timeout
+STALE_S = 1.0  # no fresh ODOM_POSE for this long: the robot has gone away
 
 
 def _wrap(theta: float) -> float:
@@ -114,21 +114,23 @@ def follow(
         x, y, theta = goals[i]
         robot.send_goal(x, y, theta or 0.0, ids[i], flags(i))
 
-    t0 = time.monotonic()
-    deadline = t0 + timeout
+    clock = robot.clock  # wall or simulated (docs/lockstep.md)
+    t0 = clock.now()
+    deadline = clock.deadline(timeout)
     period = 1.0 / REPEAT_HZ
     sent, index = 0, 0
     status: GoalStatus | None = None
+    pose, pose_t = robot.pose, t0
     try:
         while sent < min(len(goals), QUEUE_DEPTH):
             send(sent)
             sent += 1
-        first_seen_by = time.monotonic() + robot.response_timeout
+        first_seen_by = clock.deadline(robot.response_timeout)
         while True:
             st = robot.goal_status
             if st is not held and st is not None and st.goal_id in ids[:sent]:
                 status = st
-                k = ids.index(st.goal_id, max(0, index - 1), sent)
+                k = ids.index(st.goal_id, index, sent)
                 if st.status == "ABORTED":
                     hb = robot.heartbeat
                     why = "" if hb is None else f"; state {hb.state}, faults {hb.faults}, "
@@ -143,9 +145,14 @@ def follow(
                 index = k
                 if progress:
                     progress(index, st.distance)
-            elif status is None and time.monotonic() > first_seen_by:
+            elif status is None and clock.expired(first_seen_by):
                 raise NoResponse(f"no GOAL_STATUS from node {robot.node_id} for the goal")
-            if time.monotonic() > deadline:
+            now = clock.now()
+            if robot.pose is not pose:
+                pose, pose_t = robot.pose, now
+            elif now - pose_t > STALE_S:
+                raise NoResponse(f"no ODOM_POSE from node {robot.node_id} for {STALE_S:g} s")
+            if clock.expired(deadline):
                 raise NoResponse(f"goal {index + 1}/{len(goals)} not reached within {timeout:g} s")
             hb = robot.heartbeat
             if hb is not None and hb.state != "ACTIVE":
@@ -153,13 +160,16 @@ def follow(
             while sent < len(goals) and sent - index < QUEUE_DEPTH:
                 send(sent)
                 sent += 1
-            send(index)  # the repeat: feeds the watchdog only
-            time.sleep(period)
+            # The repeat that feeds the watchdog: the newest goal sent, which stays in
+            # the robot's queue until it is reached (and then is the held goal). A goal
+            # the robot has passed is no longer held: repeated, it would be appended again.
+            send(sent - 1)
+            clock.sleep(period)
     except BaseException:
         with contextlib.suppress(DdriveError):
             robot.stop()
         raise
-    seconds = time.monotonic() - t0
+    seconds = clock.now() - t0
     last = robot.pose
     robot.wait_for(lambda r: r.pose is not last, robot.response_timeout, "ODOM_POSE")
     truth = robot.truth
