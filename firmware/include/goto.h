@@ -16,8 +16,8 @@
  * place to the goal heading (the polar map is singular at rho = 0).
  *
  * Intermediate goals of a queue are passed without stopping (any heading,
- * switched within the blend radius; the speed profile sees the remaining
- * path length); the last goal is reached within the tolerances and held.
+ * switched within the blend radius), at a corner speed the turn there and the
+ * angular limits allow; the last goal is reached within the tolerances and held.
  *
  * Pure: no HAL, no globals, time passed in. Not for interrupt context.
  */
@@ -96,9 +96,9 @@ typedef struct {
     uint8_t reason;         /* goto_reason_t of the last change */
     uint8_t reverse;        /* the active goal is approached backwards */
     uint8_t captured;       /* within the position tolerance: turning in place */
-    uint8_t choose;         /* the active goal's direction is still to be chosen */
+    uint8_t choose;         /* 1: the active goal's direction and corner speed are to be chosen; 2: its corner speed */
     uint8_t changed;        /* a GOAL_STATUS is due now */
-    q16_t rest_m;           /* path length from the active goal to the last one, Q15.16 */
+    q16_t corner_m_s;       /* speed the active goal is passed at (not the last), m/s, Q15.16 */
     q16_t rho_m;            /* last distance to the active goal, Q15.16 */
     q29_t heading_err_rad;  /* last goal heading - heading, Q2.29 */
     uint32_t last_report_us; /* time of the last GOAL_STATUS */

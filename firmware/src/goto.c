@@ -13,6 +13,9 @@
 #define GOTO_DECEL_NUM 3
 #define GOTO_DECEL_SHIFT 2u /* 3/4 */
 
+/* Corner turns below this are taken as this (no division by 0): 0.01 rad. */
+#define GOTO_PHI_MIN FX_Q16(1, 100)
+
 #define GOTO_HALF_PI_Q29 ((q29_t)(FX_PI_Q29 / 2 + 1))
 
 /* atan(z), 0 <= z <= 1: Abramowitz & Stegun 4.4.49, |error| <= 1e-5 rad. */
@@ -74,25 +77,11 @@ static goto_goal_t *slot(goto_t *g, uint32_t i)
     return &g->q[(g->head + i) % GOTO_QUEUE_LEN];
 }
 
-/* Path length from the active goal through the queue (changes only when the
- * queue does, so the square roots are not in the step). */
-static void update_rest(goto_t *g)
-{
-    int64_t sum = 0;
-    for (uint32_t i = 1; i < g->count; i++) {
-        const goto_goal_t *a = slot(g, i - 1), *b = slot(g, i);
-        int64_t dx = (int64_t)b->x_mm - a->x_mm, dy = (int64_t)b->y_mm - a->y_mm;
-        sum += fx_sqrt_u64((uint64_t)(dx * dx + dy * dy));
-    }
-    g->rest_m = mm_q16(fx_sat32(sum));
-}
-
 static void start_goal(goto_t *g)
 {
     g->choose = 1;
     g->captured = 0;
     g->changed = 1;
-    update_rest(g);
 }
 
 void goto_init(goto_t *g)
@@ -129,7 +118,8 @@ goto_cmd_result_t goto_command(goto_t *g, const goto_goal_t *goal)
         }
         *slot(g, g->count++) = *goal;
         g->changed = 1;
-        update_rest(g);
+        if (g->count == 2u)
+            g->choose = 2; /* the active goal is no longer the last: its corner speed */
     } else {
         g->head = 0;
         g->q[0] = *goal;
@@ -165,6 +155,40 @@ static q29_t wrap(int64_t a)
 static q29_t abs_q29(q29_t a)
 {
     return a < 0 ? -a : a;
+}
+
+/* sqrt(v^2 + 2 a' e), Q15.16 (a = 0: no limit, INT32_MAX). */
+static q16_t corner_profile(q16_t v, q16_t e, q16_t a)
+{
+    if (a <= 0)
+        return INT32_MAX;
+    uint64_t a_dec = ((uint64_t)a * GOTO_DECEL_NUM) >> GOTO_DECEL_SHIFT;
+    return fx_sat32(fx_sqrt_u64((uint64_t)((int64_t)v * v) + 2u * a_dec * (uint64_t)e));
+}
+
+/* The speed at which an intermediate goal is passed (docs/goto.md §Paths): the
+ * turn phi there (from the line of sight to the next leg) done within
+ * +-blend of it: a bang-bang turn at alpha' takes 2 sqrt(phi / alpha'), at
+ * most w_max, so v <= blend sqrt(alpha' / phi) and v <= 2 blend w_max / phi;
+ * and no faster than the next leg can stop from, if it ends the path. */
+static q16_t corner_speed(const goto_cfg_t *cfg, const diffdrive_cfg_t *dd, const goto_goal_t *a,
+                          const goto_goal_t *b, q29_t los)
+{
+    int32_t dx = (int32_t)b->x_mm - a->x_mm, dy = (int32_t)b->y_mm - a->y_mm;
+    q16_t len = mm_q16((int32_t)fx_sqrt_u64((uint64_t)((int64_t)dx * dx + (int64_t)dy * dy)));
+    q16_t phi = (q16_t)fx_rshift_round64(abs_q29(wrap((int64_t)goto_atan2_q29(dy, dx) - los)), 13u);
+    if (phi < GOTO_PHI_MIN)
+        phi = GOTO_PHI_MIN;
+    q16_t v = fx_div_q16(2 * fx_mul_q16(cfg->blend_m, dd->max_w_rad_s), phi);
+    if (dd->max_alpha_rad_s2 > 0) {
+        q16_t ratio = fx_div_q16((q16_t)(((int64_t)dd->max_alpha_rad_s2 * GOTO_DECEL_NUM) >>
+                                         GOTO_DECEL_SHIFT), phi);
+        q16_t vb = fx_mul_q16(cfg->blend_m, (q16_t)fx_sqrt_u64((uint64_t)ratio << 16));
+        if (vb < v)
+            v = vb;
+    }
+    q16_t stop = profile(len, GOTO_K1, dd->max_accel_m_s2);
+    return stop < v ? stop : v;
 }
 
 diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cfg_t *dd,
@@ -223,17 +247,19 @@ diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cf
     q29_t gam = wrap((int64_t)los - pose.theta_rad);
     q29_t del = wrap((int64_t)los - theta_g);
     if (g->choose) {
-        /* forward or reverse, once per goal: the smaller total turn */
-        g->choose = 0;
-        g->reverse = 0;
-        if (goal->flags & GOTO_FLAG_REVERSE_OK) {
+        /* once per goal: forward or reverse, and its corner speed */
+        if (g->choose == 1u && (goal->flags & GOTO_FLAG_REVERSE_OK)) {
             int64_t fwd = abs_q29(gam), rev = abs_q29(wrap((int64_t)gam + FX_PI_Q29));
             if (!any) {
                 fwd += abs_q29(del);
                 rev += abs_q29(wrap((int64_t)del + FX_PI_Q29));
             }
             g->reverse = rev < fwd;
+        } else if (g->choose == 1u) {
+            g->reverse = 0;
         }
+        g->choose = 0;
+        g->corner_m_s = last ? 0 : corner_speed(cfg, dd, goal, slot(g, 1), los);
     }
     if (g->reverse) { /* the law for the robot turned by pi, then v negated */
         gam = wrap((int64_t)gam + FX_PI_Q29);
@@ -244,7 +270,9 @@ diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cf
     (void)s;
     if (c < 0)
         c = 0; /* never against the chosen direction: turn first (V still falls) */
-    q16_t vp = profile(fx_add_sat(rho, last ? 0 : g->rest_m), GOTO_K1, dd->max_accel_m_s2);
+    /* the last goal: min(k1 rho, sqrt(2 a' rho)); one passed: down to its corner speed */
+    q16_t vp = last ? profile(rho, GOTO_K1, dd->max_accel_m_s2)
+                    : corner_profile(g->corner_m_s, rho, dd->max_accel_m_s2);
     if (vp > dd->max_v_m_s)
         vp = dd->max_v_m_s;
     q16_t k1_eff = fx_div_q16(vp, rho); /* rho > pos_tol >= 0 here */

@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import math
 import signal
+import struct
 
 import pytest
 from conftest import ROOT
+from simbus import msg_id, send_raw
 
 from ddrive.errors import GoalAborted
 from ddrive.robot import Robot
@@ -36,8 +38,6 @@ def test_goto_reaches_pose_within_tolerances_against_truth(sim, bus):
         assert robot.goal_status is not None and robot.goal_status.status == "REACHED"
 
 
-@pytest.mark.xfail(reason="open: the 16-goal circle stalls or aborts on the simulator "
-                   "(blending at speed, under investigation)", strict=False)
 def test_path_of_16_goals_completes(sim, bus):
     sim()
     path = [(0.6 * math.sin(2 * math.pi * k / 16), 0.6 - 0.6 * math.cos(2 * math.pi * k / 16))
@@ -96,21 +96,38 @@ def test_estop_mid_path_aborts(sim, bus):
             raise GoalAborted(robot.goal_status.reason)
 
 
+def _raw_goto(robot: Robot, x_mm: int, goal_id: int, flags: int) -> None:
+    """A CMD_GOTO packed by hand: the host's encoder refuses what the DBC's ranges do."""
+    send_raw(robot.bus, msg_id("CMD_GOTO", robot.node_id),
+             struct.pack("<hhhBB", x_mm, 0, 0, goal_id, flags))
+
+
 def test_bad_goals_counted_and_change_nothing(sim, bus):
     sim()
     with Robot(bus) as robot:
         hb = robot.wait_heartbeat()
         robot.send_goal(0.5, 0.0, 0.0, 1, 0)  # in IDLE
+        robot.wait_for(lambda r: r.heartbeat is not None and r.heartbeat.rx_errors > hb.rx_errors,
+                       5, "rx_errors to count the goal sent in IDLE")
         robot.enable()
         before = robot.wait_heartbeat().rx_errors
-        robot.send_goal(0.5, 0.0, 0.0, 0, 0)  # goal_id 0
-        robot.send_goal(0.5, 0.0, 0.0, 2, 8)  # unknown flag bit
+        _raw_goto(robot, 500, 0, 0)  # goal_id 0
+        _raw_goto(robot, 500, 2, 8)  # unknown flag bit
         robot.wait_for(lambda r: r.heartbeat is not None and r.heartbeat.rx_errors >= before + 2,
-                       2, "two more rx_errors")
-        assert before >= hb.rx_errors + 1
+                       5, "two more rx_errors")
         assert robot.goal_status is None  # nothing ever became a goal
+        # far goals: none is reached or passed while the queue fills (an APPEND to an
+        # empty queue would start a new one)
         for k in range(16):
-            robot.send_goal(0.01 * k, 0.0, 0.0, 30 + k, 0 if k == 0 else 1)
+            robot.send_goal(2.0 + 0.1 * k, 0.0, 0.0, 30 + k, 0 if k == 0 else 1)
+        robot.wait_for(lambda r: r.goal_status is not None and r.goal_status.queued == 15,
+                       5, "GOAL_STATUS with 15 goals queued behind the active one")
+        errors = robot.wait_heartbeat().rx_errors
         robot.send_goal(1.0, 0.0, 0.0, 99, 1)  # the 17th: queue full
         robot.wait_for(lambda r: r.goal_status is not None
-                       and r.goal_status.reason == "QUEUE_FULL", 2, "QUEUE_FULL in GOAL_STATUS")
+                       and r.goal_status.reason == "QUEUE_FULL", 5, "QUEUE_FULL in GOAL_STATUS")
+        st = robot.goal_status
+        assert st is not None and st.status == "ACTIVE" and st.goal_id == 30 and st.queued == 15
+        robot.wait_for(lambda r: r.heartbeat is not None and r.heartbeat.rx_errors == errors + 1,
+                       5, "the full queue's APPEND counted in rx_errors")
+        robot.stop()
