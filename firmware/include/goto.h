@@ -108,7 +108,7 @@ typedef struct {
 void goto_init(goto_t *g);
 
 /* From the raw parameters goal_pos_tol (1e-6 m), goal_heading_tol (1e-6 rad)
- * and goal_blend (1e-6 m); negative raws are taken as 0. */
+ * and goal_blend (1e-6 m), each >= 0 (the parameter table's ranges). */
 void goto_cfg_set(goto_cfg_t *cfg, int32_t pos_tol_um, int32_t heading_tol_urad, int32_t blend_um);
 
 /* A CMD_GOTO in ACTIVE (the caller rejects it in any other state). Without

@@ -91,15 +91,16 @@ void goto_init(goto_t *g)
 
 void goto_cfg_set(goto_cfg_t *cfg, int32_t pos_tol_um, int32_t heading_tol_urad, int32_t blend_um)
 {
-    cfg->pos_tol_m = fx_q16_from_scaled(pos_tol_um > 0 ? pos_tol_um : 0, 1000000);
-    cfg->heading_tol_rad = fx_div_q(heading_tol_urad > 0 ? heading_tol_urad : 0, 1000000, 29u);
-    cfg->blend_m = fx_q16_from_scaled(blend_um > 0 ? blend_um : 0, 1000000);
+    /* the parameter table's ranges are >= 0 */
+    cfg->pos_tol_m = fx_q16_from_scaled(pos_tol_um, 1000000);
+    cfg->heading_tol_rad = fx_div_q(heading_tol_urad, 1000000, 29u);
+    cfg->blend_m = fx_q16_from_scaled(blend_um, 1000000);
 }
 
 goto_cmd_result_t goto_command(goto_t *g, const goto_goal_t *goal)
 {
     if (goal->id == 0u || (goal->flags & ~GOTO_FLAGS_KNOWN) != 0u ||
-        goal->theta_100urad > GOTO_THETA_MAX_100URAD || goal->theta_100urad < -GOTO_THETA_MAX_100URAD)
+        (uint32_t)(goal->theta_100urad + GOTO_THETA_MAX_100URAD) > 2u * GOTO_THETA_MAX_100URAD)
         return GOTO_CMD_REJECTED;
     /* the held goals: the queue, or the reached one */
     uint32_t held = g->count ? g->count : (g->status == GOTO_STATUS_REACHED);
@@ -157,11 +158,14 @@ static q29_t abs_q29(q29_t a)
     return a < 0 ? -a : a;
 }
 
-/* sqrt(v^2 + 2 a' e), Q15.16 (a = 0: no limit, INT32_MAX). */
+/* sqrt(v^2 + 2 a' e), Q15.16: down to v where the goal is switched (e = rho -
+ * blend <= 0, v); a = 0: no limit, INT32_MAX. */
 static q16_t corner_profile(q16_t v, q16_t e, q16_t a)
 {
     if (a <= 0)
         return INT32_MAX;
+    if (e < 0)
+        e = 0;
     uint64_t a_dec = ((uint64_t)a * GOTO_DECEL_NUM) >> GOTO_DECEL_SHIFT;
     return fx_sat32(fx_sqrt_u64((uint64_t)((int64_t)v * v) + 2u * a_dec * (uint64_t)e));
 }
@@ -272,7 +276,7 @@ diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cf
         c = 0; /* never against the chosen direction: turn first (V still falls) */
     /* the last goal: min(k1 rho, sqrt(2 a' rho)); one passed: down to its corner speed */
     q16_t vp = last ? profile(rho, GOTO_K1, dd->max_accel_m_s2)
-                    : corner_profile(g->corner_m_s, rho, dd->max_accel_m_s2);
+                    : corner_profile(g->corner_m_s, fx_sub_sat(rho, cfg->blend_m), dd->max_accel_m_s2);
     if (vp > dd->max_v_m_s)
         vp = dd->max_v_m_s;
     q16_t k1_eff = fx_div_q16(vp, rho); /* rho > pos_tol >= 0 here */

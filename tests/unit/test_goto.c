@@ -248,9 +248,37 @@ static void test_goto_step_path_blends_without_stopping(void **state)
     }
     assert_int_equal(s->g.status, GOTO_STATUS_REACHED);
     assert_int_equal(passed, 3);
-    assert_true(min_v_after_start > 0.2); /* no stop at the corners */
+    /* no stop at the corners: a 90 deg corner at blend 50 mm and 10 rad/s^2 is
+     * passed at 0.05 sqrt(7.5 / (pi/2)) = 0.109 m/s (docs/goto.md, Paths) */
+    assert_true(min_v_after_start > 0.09);
     assert_true(run(s, 5));
     assert_at(s, 0, 0, -M_PI / 2, true);
+}
+
+static void test_goto_step_circle_of_16_goals_passes_each_once(void **state)
+{
+    sim_t *s = *state;
+    /* 16 goals 0.23 m apart on a 0.6 m circle, at the full 1.5 m/s: each passed in
+     * turn (not orbited: the angular acceleration limit bounds the corner speed) */
+    for (int k = 1; k <= 16; k++) {
+        double a = 2 * M_PI * k / 16;
+        send(s, goal(0.6 * sin(a), 0.6 - 0.6 * cos(a), 0, (uint8_t)k,
+                     (k > 1 ? GOTO_FLAG_APPEND : 0) | (k < 16 ? GOTO_FLAG_ANY_HEADING : 0)),
+             GOTO_CMD_ACCEPTED);
+    }
+    uint8_t id = 1;
+    uint32_t n;
+    for (n = 0; n < 20000 && s->g.status != GOTO_STATUS_REACHED; n++) {
+        step(s);
+        if (s->g.count && s->g.q[s->g.head].id != id) {
+            assert_int_equal(s->g.q[s->g.head].id, id + 1); /* in order */
+            id = s->g.q[s->g.head].id;
+        }
+    }
+    assert_int_equal(s->g.status, GOTO_STATUS_REACHED);
+    assert_int_equal(id, 16);
+    assert_true(n < 12000); /* 3.8 m of circle in < 12 s */
+    assert_at(s, 0, 0, 0, true);
 }
 
 static void test_goto_command_bad_input_changes_nothing(void **state)
@@ -363,6 +391,7 @@ int main(void)
         cmocka_unit_test_setup(test_goto_step_reverse_ok_backs_up_to_goal_behind, setup),
         cmocka_unit_test_setup(test_goto_step_any_heading_ignores_theta, setup),
         cmocka_unit_test_setup(test_goto_step_path_blends_without_stopping, setup),
+        cmocka_unit_test_setup(test_goto_step_circle_of_16_goals_passes_each_once, setup),
         cmocka_unit_test_setup(test_goto_command_bad_input_changes_nothing, setup),
         cmocka_unit_test_setup(test_goto_command_full_queue_rejected_and_reported, setup),
         cmocka_unit_test_setup(test_goto_command_repeat_only_feeds, setup),
