@@ -128,9 +128,11 @@ bool goto_engaged(const goto_t *g);
 
 /* One control step at the odometry pose: the twist target (before the
  * acceleration limits, which the caller applies with diffdrive_limit();
- * speeds already within dd's limits). Zero when holding. */
+ * speeds already within dd's limits). Zero when holding. prev is the
+ * caller's last limited command: the last goal is REACHED only within the
+ * tolerances and with prev at rest (|v| < 0.01 m/s, |w| < k2 tol + 0.01). */
 diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cfg_t *dd,
-                            odom_pose_t pose);
+                            odom_pose_t pose, diffdrive_twist_t prev);
 
 /* GOAL_STATUS due at now_us (on every change; every GOTO_REPORT_PERIOD_US
  * while a goal is active): fill *r and return true. */

@@ -334,7 +334,8 @@ static void fw_motion(fw_t *fw, uint32_t dt_us)
     if (!enabled || wd != SAFETY_WATCHDOG_NONE)
         (void)goto_abort(&fw->go, GOTO_REASON_STOPPED);
     else if (goto_engaged(&fw->go))
-        fw->target = goto_step(&fw->go, &fw->goto_cfg, &fw->dd_cfg, odom_get_pose(&fw->odom));
+        fw->target = goto_step(&fw->go, &fw->goto_cfg, &fw->dd_cfg, odom_get_pose(&fw->odom),
+                               fw->command);
     if (!enabled || wd == SAFETY_WATCHDOG_COAST) {
         fw_motors_off(fw);
         return;

@@ -16,6 +16,9 @@
 /* Corner turns below this are taken as this (no division by 0): 0.01 rad. */
 #define GOTO_PHI_MIN FX_Q16(1, 100)
 
+/* At rest for REACHED: |v| below this, |w| below k2 tol plus this (0.01). */
+#define GOTO_REST_M_S FX_Q16(1, 100)
+
 #define GOTO_HALF_PI_Q29 ((q29_t)(FX_PI_Q29 / 2 + 1))
 
 /* atan(z), 0 <= z <= 1: Abramowitz & Stegun 4.4.49, |error| <= 1e-5 rad. */
@@ -196,7 +199,7 @@ static q16_t corner_speed(const goto_cfg_t *cfg, const diffdrive_cfg_t *dd, cons
 }
 
 diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cfg_t *dd,
-                            odom_pose_t pose)
+                            odom_pose_t pose, diffdrive_twist_t prev)
 {
     diffdrive_twist_t out = { 0, 0 };
     const goto_goal_t *goal;
@@ -235,7 +238,11 @@ diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cf
         /* at the goal position the bearing is undefined (the polar map is
          * singular): turn in place to the goal heading */
         q29_t e = g->heading_err_rad;
-        if (any || abs_q29(e) <= cfg->heading_tol_rad) {
+        /* reached only at rest: a turn still running when the heading passes
+         * through the tolerance would carry it on (the limiter's ramp) */
+        q16_t rest_w = fx_mul_q16(GOTO_K2, (q16_t)(cfg->heading_tol_rad >> 13)) + GOTO_REST_M_S;
+        if ((any || abs_q29(e) <= cfg->heading_tol_rad) && prev.w_rad_s <= rest_w &&
+            prev.w_rad_s >= -rest_w && prev.v_m_s <= GOTO_REST_M_S && prev.v_m_s >= -GOTO_REST_M_S) {
             g->count = 0;
             g->status = GOTO_STATUS_REACHED;
             g->changed = 1;

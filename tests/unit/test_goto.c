@@ -74,8 +74,9 @@ static odom_pose_t pose_of(const sim_t *s)
 
 static void step(sim_t *s)
 {
-    diffdrive_twist_t t = goto_engaged(&s->g) ? goto_step(&s->g, &s->cfg, &s->dd, pose_of(s))
-                                              : (diffdrive_twist_t){ 0, 0 };
+    diffdrive_twist_t t = goto_engaged(&s->g)
+                              ? goto_step(&s->g, &s->cfg, &s->dd, pose_of(s), s->cmd)
+                              : (diffdrive_twist_t){ 0, 0 };
     diffdrive_twist_t prev = s->cmd;
     s->cmd = diffdrive_limit(&s->dd, t, prev, DT_US);
     double v = s->cmd.v_m_s / Q16, w = s->cmd.w_rad_s / Q16;
@@ -281,6 +282,23 @@ static void test_goto_step_circle_of_16_goals_passes_each_once(void **state)
     assert_at(s, 0, 0, 0, true);
 }
 
+static void test_goto_step_fast_turn_through_tolerance_not_reached_until_rest(void **state)
+{
+    sim_t *s = *state;
+    /* on the goal position, the heading within the tolerance, but still turning
+     * at 2.8 rad/s (the simulator's bench start 7, fig11: stopping there let the
+     * limiter's ramp carry the turn on by 67 deg) */
+    place(s, 0.5, 0.5, 1.0 - HEAD_TOL_RAD / 2);
+    send(s, goal(0.5, 0.5, 1.0, 1, 0), GOTO_CMD_ACCEPTED);
+    const diffdrive_twist_t turning = { 0, (q16_t)lround(2.8 * Q16) };
+    diffdrive_twist_t t = goto_step(&s->g, &s->cfg, &s->dd, pose_of(s), turning);
+    assert_int_equal(s->g.status, GOTO_STATUS_ACTIVE);
+    assert_true(t.w_rad_s < turning.w_rad_s); /* the in-place law brakes it */
+    const diffdrive_twist_t rest = { 0, 0 };
+    (void)goto_step(&s->g, &s->cfg, &s->dd, pose_of(s), rest);
+    assert_int_equal(s->g.status, GOTO_STATUS_REACHED);
+}
+
 static void test_goto_command_bad_input_changes_nothing(void **state)
 {
     sim_t *s = *state;
@@ -345,7 +363,7 @@ static void test_goto_abort_reports_aborted_and_stops(void **state)
     assert_int_equal(r.reason, GOTO_REASON_MOTION);
     assert_int_equal(r.queued, 0);
     assert_false(goto_take_report(&s->g, 500000, &r)); /* no periodic report when not active */
-    diffdrive_twist_t t = goto_step(&s->g, &s->cfg, &s->dd, pose_of(s));
+    diffdrive_twist_t t = goto_step(&s->g, &s->cfg, &s->dd, pose_of(s), s->cmd);
     assert_int_equal(t.v_m_s, 0);
     assert_int_equal(t.w_rad_s, 0);
 }
@@ -392,6 +410,7 @@ int main(void)
         cmocka_unit_test_setup(test_goto_step_any_heading_ignores_theta, setup),
         cmocka_unit_test_setup(test_goto_step_path_blends_without_stopping, setup),
         cmocka_unit_test_setup(test_goto_step_circle_of_16_goals_passes_each_once, setup),
+        cmocka_unit_test_setup(test_goto_step_fast_turn_through_tolerance_not_reached_until_rest, setup),
         cmocka_unit_test_setup(test_goto_command_bad_input_changes_nothing, setup),
         cmocka_unit_test_setup(test_goto_command_full_queue_rejected_and_reported, setup),
         cmocka_unit_test_setup(test_goto_command_repeat_only_feeds, setup),
