@@ -226,7 +226,10 @@ class SimTimeRecorder(can.Listener):
                               f"{msg.arbitration_id:03X}#{bytes(msg.data).hex().upper()}")
 
 
-def run_square_once(spawn, bus, tmp_path: Path, tag: str) -> tuple[str, list[str], str]:
+def run_square_once(spawn, bus, tmp_path: Path, tag: str,
+                    command: tuple[str, ...] | None = None) -> tuple[str, list[str], str]:
+    """One lockstepped session of `ddrive --lockstep enable` and `command` (default: square 1,
+    with --json; goto/path print their result, compared instead)."""
     tx = tmp_path / f"tx-{tag}.log"
     pr = start_lockstep(spawn, "--truth", "--nvm", tmp_path / f"nvm-{tag}.bin", "--tx-log", tx)
     rec = SimTimeRecorder()
@@ -234,10 +237,13 @@ def run_square_once(spawn, bus, tmp_path: Path, tag: str) -> tuple[str, list[str
     bus.socket.setsockopt(socket.SOL_SOCKET, SO_RCVBUFFORCE, 16 << 20)
     notifier = can.Notifier(bus, [rec], timeout=0.1)
     try:
-        for argv in (["enable"], ["square", "1", "--json", str(tmp_path / f"sq-{tag}.json")]):
-            r = subprocess.run([DDRIVE, "--lockstep", "-c", CHANNEL, *argv], cwd=ROOT,
+        argv = list(command) if command else ["square", "1", "--json",
+                                              str(tmp_path / f"sq-{tag}.json")]
+        for args in (["enable"], argv):
+            r = subprocess.run([DDRIVE, "--lockstep", "-c", CHANNEL, *args], cwd=ROOT,
                                capture_output=True, text=True, timeout=600, check=False)
             assert r.returncode == 0, r.stderr
+        out = r.stdout
         # every frame the simulator sent is on the bus before its last SIM_CLOCK
         grant(bus, 1)
         deadline = time.monotonic() + 10
@@ -247,7 +253,8 @@ def run_square_once(spawn, bus, tmp_path: Path, tag: str) -> tuple[str, list[str
     finally:
         notifier.stop()
     assert pr.stop() == 0
-    return tx.read_text(), list(rec.lines), (tmp_path / f"sq-{tag}.json").read_text()
+    result = out if command else (tmp_path / f"sq-{tag}.json").read_text()
+    return tx.read_text(), list(rec.lines), result
 
 
 def test_lockstep_square_twice_gives_identical_logs(spawn, bus, tmp_path):
@@ -259,6 +266,29 @@ def test_lockstep_square_twice_gives_identical_logs(spawn, bus, tmp_path):
     assert tx_a == tx_b
     assert bus_a == bus_b
     assert json_a == json_b
+
+
+@pytest.mark.parametrize("kind", ["goto", "path"])
+def test_lockstep_goto_and_path_twice_give_identical_logs(spawn, bus, tmp_path, kind):
+    """`ddrive --lockstep goto 1 0.5 1.5708` (and a 5-goal path), twice: the same frames at
+    the same simulated times on both sides, CMD_GOTO repeats and GOAL_STATUS included, and
+    the same printed result (docs/goto.md)."""
+    if kind == "goto":
+        command: tuple[str, ...] = ("goto", "1", "0.5", "1.5708")
+    else:
+        csv = tmp_path / "path.csv"
+        csv.write_text("x,y,theta\n0.5,0\n1,0.5\n0.5,1\n0,0.5\n0,0,0\n")
+        command = ("path", str(csv))
+    tx_a, bus_a, out_a = run_square_once(spawn, bus, tmp_path, "a", command)
+    tx_b, bus_b, out_b = run_square_once(spawn, bus, tmp_path, "b", command)
+    goto_id = f"{msg_id('CMD_GOTO'):03X}#"
+    status_id = f"{msg_id('GOAL_STATUS'):03X}#"
+    assert sum(goto_id in line for line in bus_a) > 20  # the repeats are in the record
+    assert any(status_id in line for line in bus_a)
+    assert "final pose error (SIM_TRUTH)" in out_a
+    assert tx_a == tx_b
+    assert bus_a == bus_b
+    assert out_a == out_b
 
 
 def test_plain_python_can_example_runs_unchanged_and_repeats(spawn, tmp_path):

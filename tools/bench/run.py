@@ -51,6 +51,7 @@ FIGURES = [
     ("8", "fig8_odom_fixed", "measure", False),
     ("9", "fig9_plant_cost", "measure", False),
     ("10", "fig10_lockstep", "measure", True),
+    ("11", "fig11_goto", "measure", False),
 ]
 DOC = ROOT / "docs" / "benchmarks.md"
 

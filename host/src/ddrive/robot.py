@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import logging
 import math
-import random
 import threading
 import time
 from collections import deque
@@ -153,8 +152,10 @@ class Robot:
         self._requests = {v: k for k, v in p.choices("SET_STATE", "request").items()}
         self._goal_statuses = p.choices("GOAL_STATUS", "status")
         self._goal_reasons = p.choices("GOAL_STATUS", "reason")
-        # a fresh process must not "repeat" the goal a robot still holds
-        self._next_goal_id = random.randint(1, 255)
+        # Goal ids count from 1, so a run repeats frame for frame (docs/lockstep.md). A
+        # fresh process reusing the id of a goal the robot still holds is harmless: the
+        # robot takes a frame as a repeat only with the same target too.
+        self._next_goal_id = 1
         self._rx_names = frozenset(
             m.name for m in p.db.messages if any(s in ("Robot", "Sim") for s in m.senders)
         )
