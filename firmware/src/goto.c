@@ -38,8 +38,9 @@ q29_t goto_atan2_q29(int32_t y, int32_t x)
     if (ax == 0u && ay == 0u)
         return 0;
     bool swap = ay > ax;
-    uint64_t num = swap ? ax : ay, den = swap ? ay : ax;
-    int32_t z = (int32_t)(((num << 30) + den / 2u) / den); /* Q1.30 in [0, 1] */
+    uint32_t num = swap ? ax : ay, den = swap ? ay : ax;
+    /* the shared rounded divide (int32 operands: 2^31 halved, 1 bit of 31 lost) */
+    int32_t z = fx_div_q((int32_t)(num >> (den >> 31)), (int32_t)(den >> (den >> 31)), 30u);
     int32_t z2 = fx_mul_q(z, z, 30u);
     int32_t p = atan_poly_q30[0];
     for (unsigned i = 1; i < 5u; i++)
@@ -198,6 +199,18 @@ static q16_t corner_speed(const goto_cfg_t *cfg, const diffdrive_cfg_t *dd, cons
     return stop < v ? stop : v;
 }
 
+/* The angle turned by pi, wrapped. */
+static q29_t flip(q29_t a)
+{
+    return wrap((int64_t)a + FX_PI_Q29);
+}
+
+/* w within +-w_max. */
+static q16_t clamp_w(q16_t w, const diffdrive_cfg_t *dd)
+{
+    return w > dd->max_w_rad_s ? dd->max_w_rad_s : w < -dd->max_w_rad_s ? -dd->max_w_rad_s : w;
+}
+
 diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cfg_t *dd,
                             odom_pose_t pose, diffdrive_twist_t prev)
 {
@@ -248,11 +261,8 @@ diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cf
             g->changed = 1;
             return out;
         }
-        out.w_rad_s = sgn_profile((q16_t)fx_rshift_round64(e, 13u), GOTO_K2, dd->max_alpha_rad_s2);
-        if (out.w_rad_s > dd->max_w_rad_s)
-            out.w_rad_s = dd->max_w_rad_s;
-        if (out.w_rad_s < -dd->max_w_rad_s)
-            out.w_rad_s = -dd->max_w_rad_s;
+        out.w_rad_s = clamp_w(sgn_profile((q16_t)fx_rshift_round64(e, 13u), GOTO_K2,
+                                          dd->max_alpha_rad_s2), dd);
         return out;
     }
     q29_t gam = wrap((int64_t)los - pose.theta_rad);
@@ -260,10 +270,10 @@ diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cf
     if (g->choose) {
         /* once per goal: forward or reverse, and its corner speed */
         if (g->choose == 1u && (goal->flags & GOTO_FLAG_REVERSE_OK)) {
-            int64_t fwd = abs_q29(gam), rev = abs_q29(wrap((int64_t)gam + FX_PI_Q29));
+            int64_t fwd = abs_q29(gam), rev = abs_q29(flip(gam));
             if (!any) {
                 fwd += abs_q29(del);
-                rev += abs_q29(wrap((int64_t)del + FX_PI_Q29));
+                rev += abs_q29(flip(del));
             }
             g->reverse = rev < fwd;
         } else if (g->choose == 1u) {
@@ -273,8 +283,8 @@ diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cf
         g->corner_m_s = last ? 0 : corner_speed(cfg, dd, goal, slot(g, 1), los);
     }
     if (g->reverse) { /* the law for the robot turned by pi, then v negated */
-        gam = wrap((int64_t)gam + FX_PI_Q29);
-        del = wrap((int64_t)del + FX_PI_Q29);
+        gam = flip(gam);
+        del = flip(del);
     }
     q30_t s, c;
     fx_sincos_bam(fx_q29_to_bam(gam), &s, &c);
@@ -298,13 +308,14 @@ diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cf
     int64_t w = (int64_t)sgn_profile(gam16, GOTO_K2, dd->max_alpha_rad_s2) +
                 fx_rshift_round64((int64_t)t * sum, 16u);
     /* into the speed limits by one common factor: the path's curvature stays */
-    int64_t aw = w < 0 ? -w : w;
+    q16_t w32 = fx_sat32(w), v32 = fx_sat32(v);
+    q16_t aw = w32 < 0 ? -w32 : w32; /* (|w| of INT32_MIN: saturated, a huge turn all the same) */
     if (aw > dd->max_w_rad_s) {
-        v = v * dd->max_w_rad_s / aw;
-        w = w < 0 ? -(int64_t)dd->max_w_rad_s : dd->max_w_rad_s;
+        v32 = fx_mul_q16(v32, fx_div_q16(dd->max_w_rad_s, aw)); /* factor < 1: no 64-bit divide */
+        w32 = clamp_w(w32, dd);
     }
-    out.v_m_s = fx_sat32(g->reverse ? -v : v);
-    out.w_rad_s = fx_sat32(w);
+    out.v_m_s = g->reverse ? -v32 : v32;
+    out.w_rad_s = w32;
     return out;
 }
 

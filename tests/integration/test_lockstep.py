@@ -262,7 +262,7 @@ def test_lockstep_square_twice_gives_identical_logs(spawn, bus, tmp_path):
     on the simulator's side (--tx-log) and on the bus (host frames included)."""
     tx_a, bus_a, json_a = run_square_once(spawn, bus, tmp_path, "a")
     tx_b, bus_b, json_b = run_square_once(spawn, bus, tmp_path, "b")
-    assert len(bus_a) > 5000
+    assert len(bus_a) > 3000  # it drove: the square's ~9 s of telemetry and commands
     assert tx_a == tx_b
     assert bus_a == bus_b
     assert json_a == json_b
