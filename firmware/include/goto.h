@@ -58,7 +58,8 @@ typedef enum {
 /* Result of goto_command(). */
 typedef enum {
     GOTO_CMD_ACCEPTED = 0, /* a new goal (active or queued) */
-    GOTO_CMD_REPEAT = 1,   /* same goal_id and target as a held goal: feeds the watchdog only */
+    GOTO_CMD_REPEAT = 1,   /* same goal_id and target as a queued goal or the newest one
+                            * accepted (even reached or aborted): feeds the watchdog only */
     GOTO_CMD_REJECTED = -1 /* goal_id 0, unknown flag, |theta| > pi or a full queue: nothing changed */
 } goto_cmd_result_t;
 
@@ -90,6 +91,7 @@ typedef struct {
 
 typedef struct {
     goto_goal_t q[GOTO_QUEUE_LEN]; /* ring: q[head] is the active (or held) goal */
+    goto_goal_t newest;     /* the goal accepted last (id 0: none): its repeats only feed */
     uint8_t head;           /* index of the active goal */
     uint8_t count;          /* goals in the queue incl. the active one; 0 when none is active */
     uint8_t status;         /* goto_status_t */

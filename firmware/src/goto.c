@@ -101,20 +101,26 @@ void goto_cfg_set(goto_cfg_t *cfg, int32_t pos_tol_um, int32_t heading_tol_urad,
     cfg->blend_m = fx_q16_from_scaled(blend_um, 1000000);
 }
 
+/* Same id, target and flags (APPEND aside). */
+static bool same_goal(const goto_goal_t *e, const goto_goal_t *goal)
+{
+    return e->id == goal->id && e->x_mm == goal->x_mm && e->y_mm == goal->y_mm &&
+           e->theta_100urad == goal->theta_100urad &&
+           ((e->flags ^ goal->flags) & ~GOTO_FLAG_APPEND) == 0u;
+}
+
 goto_cmd_result_t goto_command(goto_t *g, const goto_goal_t *goal)
 {
     if (goal->id == 0u || (goal->flags & ~GOTO_FLAGS_KNOWN) != 0u ||
         (uint32_t)(goal->theta_100urad + GOTO_THETA_MAX_100URAD) > 2u * GOTO_THETA_MAX_100URAD)
         return GOTO_CMD_REJECTED;
-    /* the held goals: the queue, or the reached one */
-    uint32_t held = g->count ? g->count : (g->status == GOTO_STATUS_REACHED);
-    for (uint32_t i = 0; i < held; i++) {
-        const goto_goal_t *e = slot(g, i);
-        if (e->id == goal->id && e->x_mm == goal->x_mm && e->y_mm == goal->y_mm &&
-            e->theta_100urad == goal->theta_100urad &&
-            ((e->flags ^ goal->flags) & ~GOTO_FLAG_APPEND) == 0u)
+    /* a repeat: a goal in the queue, or the newest one accepted, even reached
+     * or aborted (a host still repeating it after an abort must not restart it) */
+    if (same_goal(&g->newest, goal))
+        return GOTO_CMD_REPEAT;
+    for (uint32_t i = 0; i < g->count; i++)
+        if (same_goal(slot(g, i), goal))
             return GOTO_CMD_REPEAT;
-    }
     if ((goal->flags & GOTO_FLAG_APPEND) && g->count) {
         if (g->count >= GOTO_QUEUE_LEN) {
             g->reason = GOTO_REASON_QUEUE_FULL;
@@ -133,6 +139,7 @@ goto_cmd_result_t goto_command(goto_t *g, const goto_goal_t *goal)
         g->reason = GOTO_REASON_NONE;
         start_goal(g);
     }
+    g->newest = *goal;
     return GOTO_CMD_ACCEPTED;
 }
 

@@ -357,6 +357,9 @@ static void test_goto_abort_reports_aborted_and_stops(void **state)
         step(s);
     assert_true(goto_abort(&s->g, GOTO_REASON_MOTION));
     assert_false(goto_engaged(&s->g));
+    /* the newest goal, still repeated by its host: only feeds, never restarts */
+    send(s, goal(2, 0, 0, 6, GOTO_FLAG_APPEND), GOTO_CMD_REPEAT);
+    assert_false(goto_engaged(&s->g));
     goto_report_t r;
     assert_true(goto_take_report(&s->g, 5000, &r));
     assert_int_equal(r.status, GOTO_STATUS_ABORTED);

@@ -178,7 +178,8 @@ def gotos(ctx: Ctx, robot: Path) -> Row:
                ok, how, extra={"robot": str(robot), "runs": res})
 
 
-def square_path(ctx: Ctx, blend_m: float, side: float = 2.0, speed: float = 0.5) -> dict[str, float]:
+def square_path(ctx: Ctx, blend_m: float, side: float = 2.0, speed: float = 0.5,
+                robot: Path | None = None) -> dict[str, float]:
     log = CandumpLog()
     log.add_raw(0.0, *param_write("max_linear_speed", speed))
     log.add_raw(0.0005, *param_write("goal_blend", blend_m))
@@ -188,7 +189,8 @@ def square_path(ctx: Ctx, blend_m: float, side: float = 2.0, speed: float = 0.5)
     name = f"path_{round(blend_m * 1000)}mm"
     path = log.write(ctx.path(f"{name}.log"))
     csv, tx = ctx.path(f"{name}.csv"), ctx.path(f"{name}.tx.log")
-    run([SIM, "--replay", path, "--speed", "0", "--truth", "--log", csv, "--tx-log", tx])
+    run([SIM, "--robot", robot or ROOT / "robots" / "default.ini", "--replay", path, "--speed", "0",
+         "--truth", "--log", csv, "--tx-log", tx])
     c = read_csv(csv)
     pts = list(zip(c["x"], c["y"]))
     legs = [((0.0, 0.0), (side, 0.0)), ((side, 0.0), (side, side)), ((side, side), (0.0, side)),

@@ -28,7 +28,9 @@ FLAG_APPEND = 1
 FLAG_ANY_HEADING = 2
 FLAG_REVERSE_OK = 4
 QUEUE_DEPTH = 16  # the firmware's queue, active goal included (docs/goto.md)
-REPEAT_HZ = 20.0  # CMD_GOTO repeats: well inside the default 250 ms cmd_timeout
+# CMD_GOTO repeats, as often as square's CMD_VELOCITY were: a loaded simulator that
+# catches up on its real-time schedule sees the gap between two as a whole
+REPEAT_HZ = 50.0
 STALE_S = 1.0  # no fresh ODOM_POSE for this long: the robot has gone away
 
 

@@ -152,10 +152,10 @@ class Robot:
         self._requests = {v: k for k, v in p.choices("SET_STATE", "request").items()}
         self._goal_statuses = p.choices("GOAL_STATUS", "status")
         self._goal_reasons = p.choices("GOAL_STATUS", "reason")
-        # Goal ids count from 1, so a run repeats frame for frame (docs/lockstep.md). A
-        # fresh process reusing the id of a goal the robot still holds is harmless: the
-        # robot takes a frame as a repeat only with the same target too.
-        self._next_goal_id = 1
+        # The first goal id comes from the clock (new_goal_id): another process's, or an
+        # aborted goal's repeat would only feed the watchdog; in simulated time it is the
+        # same in every run, so a lockstepped run repeats frame for frame (docs/lockstep.md).
+        self._next_goal_id = 0
         self._rx_names = frozenset(
             m.name for m in p.db.messages if any(s in ("Robot", "Sim") for s in m.senders)
         )
@@ -417,7 +417,7 @@ class Robot:
 
     def new_goal_id(self) -> int:
         """The next goal id of this Robot, 1..255, cycling."""
-        goal_id = self._next_goal_id
+        goal_id = self._next_goal_id or int(self.clock.now() * 1000) % 255 + 1
         self._next_goal_id = goal_id % 255 + 1
         return goal_id
 
