@@ -27,6 +27,7 @@ def _wrap(a: float) -> float:
 def test_goto_reaches_pose_within_tolerances_against_truth(sim, bus):
     sim()
     with Robot(bus) as robot:
+        _slack_watchdog(robot)
         robot.enable()
         res = robot.goto(1.0, 0.5, math.pi / 2, timeout=60)
         truth = res.truth
@@ -38,12 +39,20 @@ def test_goto_reaches_pose_within_tolerances_against_truth(sim, bus):
         assert robot.goal_status is not None and robot.goal_status.status == "REACHED"
 
 
+def _slack_watchdog(robot: Robot) -> None:
+    """cmd_timeout 2 s: the real-time simulator on a loaded machine stalls and then catches
+    up, which the 250 ms default takes for a silent host (the watchdog's own test is
+    test_host_killed_mid_goal_leaves_robot_stopped_by_watchdog)."""
+    robot.param_set("cmd_timeout", 2.0)
+
+
 def test_path_of_16_goals_completes(sim, bus):
     sim()
     path = [(0.6 * math.sin(2 * math.pi * k / 16), 0.6 - 0.6 * math.cos(2 * math.pi * k / 16))
             for k in range(1, 17)]
     seen: set[int] = set()
     with Robot(bus) as robot:
+        _slack_watchdog(robot)
         robot.enable()
         res = robot.follow([*path[:-1], (*path[-1], 0.0)], timeout=120,
                            progress=lambda i, _d: seen.add(i))

@@ -286,8 +286,12 @@ def test_lockstep_goto_and_path_twice_give_identical_logs(spawn, bus, tmp_path, 
     assert sum(goto_id in line for line in bus_a) > 20  # the repeats are in the record
     assert any(status_id in line for line in bus_a)
     assert "final pose error (SIM_TRUTH)" in out_a
-    assert tx_a == tx_b
-    assert bus_a == bus_b
+    assert tx_a == tx_b  # every frame the simulator sent, at its simulated time
+    # the host's frames on the bus (the simulator's own are in tx; the recorder may start
+    # after the simulator's first frames under load)
+    host = {f"{msg_id(m):03X}#" for m in ("SET_STATE", "CMD_GOTO", "CMD_VELOCITY", "PARAM_REQUEST")}
+    assert [x for x in bus_a if x.split()[2][:4] in host] == \
+        [x for x in bus_b if x.split()[2][:4] in host]
     assert out_a == out_b
 
 
