@@ -91,8 +91,9 @@ typedef struct {
 
 typedef struct {
     goto_goal_t q[GOTO_QUEUE_LEN]; /* ring: q[head] is the active (or held) goal */
-    goto_goal_t newest;     /* the goal accepted last (id 0: none): its repeats only feed */
     uint8_t head;           /* index of the active goal */
+    uint8_t newest;         /* index of the goal accepted last (kept when reached or
+                             * aborted, until the next one): its repeats only feed */
     uint8_t count;          /* goals in the queue incl. the active one; 0 when none is active */
     uint8_t status;         /* goto_status_t */
     uint8_t reason;         /* goto_reason_t of the last change */

@@ -116,7 +116,7 @@ goto_cmd_result_t goto_command(goto_t *g, const goto_goal_t *goal)
         return GOTO_CMD_REJECTED;
     /* a repeat: a goal in the queue, or the newest one accepted, even reached
      * or aborted (a host still repeating it after an abort must not restart it) */
-    if (same_goal(&g->newest, goal))
+    if (g->status != GOTO_STATUS_NONE && same_goal(&g->q[g->newest], goal))
         return GOTO_CMD_REPEAT;
     for (uint32_t i = 0; i < g->count; i++)
         if (same_goal(slot(g, i), goal))
@@ -127,19 +127,19 @@ goto_cmd_result_t goto_command(goto_t *g, const goto_goal_t *goal)
             g->changed = 1;
             return GOTO_CMD_REJECTED;
         }
-        *slot(g, g->count++) = *goal;
+        g->newest = (uint8_t)((g->head + g->count++) % GOTO_QUEUE_LEN);
+        g->q[g->newest] = *goal;
         g->changed = 1;
         if (g->count == 2u)
             g->choose = 2; /* the active goal is no longer the last: its corner speed */
     } else {
-        g->head = 0;
+        g->head = g->newest = 0;
         g->q[0] = *goal;
         g->count = 1;
         g->status = GOTO_STATUS_ACTIVE;
         g->reason = GOTO_REASON_NONE;
         start_goal(g);
     }
-    g->newest = *goal;
     return GOTO_CMD_ACCEPTED;
 }
 
@@ -338,6 +338,6 @@ bool goto_take_report(goto_t *g, uint32_t now_us, goto_report_t *r)
     r->reason = g->reason;
     r->queued = g->count ? (uint8_t)(g->count - 1u) : 0u;
     r->distance_mm = (uint32_t)fx_q16_to_scaled(g->rho_m, 1000);
-    r->heading_error_100urad = (int32_t)fx_rshift_round64((int64_t)g->heading_err_rad * 10000, 29u);
+    r->heading_error_100urad = fx_q16_to_scaled((q16_t)(g->heading_err_rad >> 13), 10000);
     return true;
 }

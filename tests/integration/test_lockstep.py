@@ -250,9 +250,15 @@ def run_square_once(spawn, bus, tmp_path: Path, tag: str,
         while not rec.lines or not rec.lines[-1].split()[2].startswith("03E#"):
             assert time.monotonic() < deadline, "no final SIM_CLOCK"
             time.sleep(0.05)
+        assert pr.stop() == 0
+        # a recorder that lags may have shown an earlier SIM_CLOCK last: wait for the
+        # simulator's very last one (its --tx-log is complete once it has exited)
+        clocks = [x.split()[2] for x in tx.read_text().splitlines() if x.split()[2][:4] == "03E#"]
+        while clocks and rec.lines[-1].split()[2] != clocks[-1]:
+            assert time.monotonic() < deadline, f"the recorder never got {clocks[-1]}"
+            time.sleep(0.05)
     finally:
         notifier.stop()
-    assert pr.stop() == 0
     result = out if command else (tmp_path / f"sq-{tag}.json").read_text()
     return tx.read_text(), list(rec.lines), result
 
