@@ -10,10 +10,9 @@ import struct
 
 import pytest
 from conftest import ROOT
-from simbus import msg_id, send_raw
-
 from ddrive.errors import GoalAborted
 from ddrive.robot import Robot
+from simbus import msg_id, send_raw
 
 DDRIVE = str(ROOT / ".venv" / "bin" / "ddrive")
 POS_TOL_M = 0.005  # the goal_pos_tol default

@@ -28,7 +28,19 @@ import random
 import sys
 from pathlib import Path
 
-from common import MSG, ROOT, SIM, CandumpLog, Ctx, Row, main_for, median, param_write, read_csv, run
+from common import (
+    MSG,
+    ROOT,
+    SIM,
+    CandumpLog,
+    Ctx,
+    Row,
+    main_for,
+    median,
+    param_write,
+    read_csv,
+    run,
+)
 
 RUNS = 50
 SEED = 15

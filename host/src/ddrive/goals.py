@@ -78,7 +78,7 @@ class GoalResult:
 def _normalise(goal: Goal) -> tuple[float, float, float | None]:
     if len(goal) == 2:
         return float(goal[0]), float(goal[1]), None
-    x, y, theta = goal  # type: ignore[misc]
+    x, y, theta = goal
     return float(x), float(y), None if theta is None else float(theta)
 
 
