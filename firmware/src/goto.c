@@ -333,7 +333,7 @@ bool goto_take_report(goto_t *g, uint32_t now_us, goto_report_t *r)
         return false;
     g->changed = 0;
     g->last_report_us = now_us;
-    r->goal_id = g->status == GOTO_STATUS_NONE ? 0u : g->q[g->head].id;
+    r->goal_id = g->q[g->head].id; /* 0 before the first goal (goto_init) */
     r->status = g->status;
     r->reason = g->reason;
     r->queued = g->count ? (uint8_t)(g->count - 1u) : 0u;
