@@ -151,7 +151,8 @@ def signal_sets(m: Message) -> list[tuple[str, dict[str, Any], bool]]:
     if not sigs:
         return [("empty", {}, False)]
     out: list[tuple[str, dict[str, Any], bool]] = []
-    out.append(("zero", {s.name: 0 for s in sigs}, False))
+    # raw: all-zero bytes even where 0 is outside a signal's DBC range (CMD_GOTO's goal_id)
+    out.append(("zero", {s.name: 0 for s in sigs}, True))
 
     def phys(s: Any, frac: float) -> float:
         lo = s.minimum if s.minimum is not None else 0
