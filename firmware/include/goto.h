@@ -52,7 +52,7 @@ typedef enum {
     GOTO_REASON_NONE = 0,
     GOTO_REASON_QUEUE_FULL = 1, /* an APPEND found the queue full: rejected */
     GOTO_REASON_MOTION = 2,     /* CMD_VELOCITY / CMD_WHEELS took over */
-    GOTO_REASON_STOPPED = 3     /* DISABLE, ESTOP, a fault or the watchdog */
+    GOTO_REASON_STOPPED = 3     /* DISABLE, ESTOP or a fault (the watchdog only stops) */
 } goto_reason_t;
 
 /* Result of goto_command(). */

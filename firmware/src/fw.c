@@ -330,8 +330,10 @@ static void fw_motion(fw_t *fw, uint32_t dt_us)
     /* NONE outside ACTIVE, where the motors are off anyway */
     safety_watchdog_action_t wd = safety_watchdog_action(&fw->safety);
     bool enabled = safety_motors_enabled(&fw->safety);
-    /* goals: dropped on DISABLE, ESTOP, a fault or the watchdog, else they steer */
-    if (!enabled || wd != SAFETY_WATCHDOG_NONE)
+    /* goals: dropped on DISABLE, ESTOP or a fault, else they steer; the watchdog
+     * stops the robot below (as for CMD_VELOCITY) and the goals wait for the
+     * host's next CMD_GOTO (docs/goto.md) */
+    if (!enabled)
         (void)goto_abort(&fw->go, GOTO_REASON_STOPPED);
     else if (goto_engaged(&fw->go))
         fw->target = goto_step(&fw->go, &fw->goto_cfg, &fw->dd_cfg, odom_get_pose(&fw->odom),

@@ -301,8 +301,7 @@ class FakeRobot:
         timeout = self.value("cmd_timeout")
         if self.state == ACTIVE and timeout > 0 and now - self.last_cmd > timeout:
             self.v = self.w = 0.0
-            self.warnings |= CMD_TIMEOUT
-            self._abort_goals(REASON_STOPPED)
+            self.warnings |= CMD_TIMEOUT  # goals wait (stopped) for the next CMD_GOTO
         if self.state != ACTIVE:
             self._abort_goals(REASON_STOPPED)
 
@@ -338,7 +337,7 @@ class FakeRobot:
 
     def _steer(self) -> None:
         """Turn to the active goal, then straight to it; the last one: turn to its heading."""
-        if not self.goals or self.state != ACTIVE:
+        if not self.goals or self.state != ACTIVE or self.warnings & CMD_TIMEOUT:
             return
         gx, gy, gth, goal_id, flags = self.goals[0]
         last = len(self.goals) == 1

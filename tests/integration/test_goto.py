@@ -69,14 +69,19 @@ def test_host_killed_mid_goal_leaves_robot_stopped_by_watchdog(sim, bus, spawn):
         robot.wait_for(lambda r: r.twist is not None and r.twist.linear > 0.3, 20,
                        "the robot to drive towards the goal")
         host.stop(signal.SIGKILL)
-        robot.wait_for(lambda r: r.goal_status is not None and r.goal_status.status == "ABORTED",
-                       5, "GOAL_STATUS ABORTED after the watchdog")
-        assert robot.goal_status is not None and robot.goal_status.reason == "STOPPED"
         robot.wait_for(lambda r: r.heartbeat is not None and "CMD_TIMEOUT" in r.heartbeat.warnings,
                        5, "the CMD_TIMEOUT warning")
         robot.wait_for(lambda r: r.twist is not None and abs(r.twist.linear) < 0.002
                        and abs(r.twist.angular) < 0.005, 5, "the robot at rest")
         assert robot.pose is not None and robot.pose.x < 2.5
+        # stopped, not done: the goal waits for a host to repeat it (as CMD_VELOCITY would)
+        st = robot.goal_status
+        assert st is not None and st.status == "ACTIVE"
+        rest = robot.pose
+        last = robot.heartbeat
+        robot.wait_for(lambda r: r.heartbeat is not last, 5, "one more heartbeat")
+        robot.wait_for(lambda r: r.pose is not rest, 5, "one more ODOM_POSE")
+        assert robot.pose is not None and abs(robot.pose.x - rest.x) < 0.002  # still at rest
 
 
 def test_estop_mid_path_aborts(sim, bus):
