@@ -63,6 +63,10 @@ SPEC: dict[str, Msg] = {
         "left": Sig("rad/s", 0.001, -100, 100),
         "right": Sig("rad/s", 0.001, -100, 100),
     }),
+    "CMD_GOTO": Msg(0x06, "Host", None, {  # docs/goto.md
+        "x": Sig("m", 0.001, -32.768, 32.767), "y": Sig("m", 0.001, -32.768, 32.767),
+        "theta": Sig("rad", 0.0001, -PI, PI), "goal_id": Sig("", 1, 1, 255), "flags": Sig(),
+    }, dlc=8),
     "SET_POSE": Msg(0x07, "Host", None, POSE),
     "PARAM_REQUEST": Msg(0x08, "Host", None, {"op": Sig(), "index": Sig()}),
     "PARAM_RESPONSE": Msg(0x09, "Robot", None, {"op": Sig(), "index": Sig(), "status": Sig()}),
@@ -81,6 +85,10 @@ SPEC: dict[str, Msg] = {
         "right_current": Sig("A", 0.001, -30, 30),
         "battery_voltage": Sig("V", 0.01, 0, 60),
     }),
+    "GOAL_STATUS": Msg(0x0E, "Robot", 100, {  # on change, and 10 Hz while a goal is active
+        "goal_id": Sig(), "status": Sig(), "reason": Sig(), "queued": Sig("", 1, 0, 15),
+        "distance": Sig("m", 0.001, 0, 16000), "heading_error": Sig("rad", 0.0001, -PI, PI),
+    }, dlc=8),
     "SIM_TRUTH": Msg(0x1F, "Sim", 20, POSE),
     # --lockstep (docs/lockstep.md): simulator-only, like SIM_TRUTH
     "SIM_STEP": Msg(0x1D, "Host", None, {"steps": Sig("", 1, 1, 65535), "seq": Sig("", 1, 0, 255)},
