@@ -43,8 +43,11 @@ ACTIVE = 2
 READ, WRITE, SAVE = 0, 1, 2
 
 # firmware/include/nvm.h, read independently of the firmware: two 80-byte slots
+# the parameters the DBC declares, as the firmware's generated table counts them
+PARAM_COUNT = sum(1 for s in DB.get_message_by_name("PARAM_RESPONSE").signals
+                  if s.name.startswith("value_") and s.name != "value_unknown")
 NVM_SLOT_ADDR = (0, 128)
-NVM_SLOT_SIZE = 12 + 4 * 16 + 4
+NVM_SLOT_SIZE = 12 + 4 * PARAM_COUNT + 4
 NVM_MAGIC = b"DDNV"
 
 
@@ -57,8 +60,8 @@ def nvm_slots(path: Path) -> list[tuple[int, tuple[int, ...]] | None]:
         s = data[a:a + NVM_SLOT_SIZE]
         magic, ver, count, seq = s[:4], *struct.unpack_from("<HHI", s, 4)
         body, crc = s[:-4], struct.unpack_from("<I", s, NVM_SLOT_SIZE - 4)[0]
-        ok = magic == NVM_MAGIC and ver == 1 and count == 19 and zlib.crc32(body) == crc
-        out.append((seq, struct.unpack_from("<16i", s, 12)) if ok else None)
+        ok = magic == NVM_MAGIC and ver == 1 and count == PARAM_COUNT and zlib.crc32(body) == crc
+        out.append((seq, struct.unpack_from(f"<{PARAM_COUNT}i", s, 12)) if ok else None)
     return out
 
 
