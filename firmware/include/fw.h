@@ -16,6 +16,7 @@
 #include "canq.h"
 #include "diffdrive.h"
 #include "fx.h"
+#include "goto.h"
 #include "hal.h"
 #include "odom.h"
 #include "params.h"
@@ -58,6 +59,8 @@ typedef struct fw {
     odom_t odom;                         /* pose of A */
     calib_t calib;                       /* motor calibration, while CALIBRATING */
     uint32_t calib_status_us;            /* last CALIB_STATUS sent */
+    goto_cfg_t goto_cfg;                 /* arrival tolerances, blend radius */
+    goto_t go;                           /* goal queue (CMD_GOTO) */
 } fw_t;
 
 /* Initialise the firmware: load parameters from NVM (defaults and

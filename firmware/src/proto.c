@@ -153,6 +153,21 @@ proto_result_t proto_decode_frame(uint8_t node_id, const hal_can_frame_t *frame,
         return PROTO_OK;
     }
 
+    case MSG_OF(DDRIVE_CAN_CMD_GOTO_FRAME_ID): {
+        struct ddrive_can_cmd_goto_t m;
+        if (dlc != DDRIVE_CAN_CMD_GOTO_LENGTH) {
+            return PROTO_ERR_DLC;
+        }
+        (void)ddrive_can_cmd_goto_unpack(&m, frame->data, dlc);
+        cmd->kind = PROTO_CMD_GOTO; /* ranges are the goto module's to check */
+        cmd->u.go.x_mm = m.x;
+        cmd->u.go.y_mm = m.y;
+        cmd->u.go.theta_100urad = m.theta;
+        cmd->u.go.goal_id = m.goal_id;
+        cmd->u.go.flags = m.flags;
+        return PROTO_OK;
+    }
+
     case MSG_OF(DDRIVE_CAN_PARAM_REQUEST_FRAME_ID):
         if (dlc != DDRIVE_CAN_PARAM_REQUEST_LENGTH) {
             return PROTO_ERR_DLC;
@@ -258,4 +273,18 @@ void proto_encode_calib_status(uint8_t node_id, const proto_calib_status_t *cs,
     m.result = cs->result;
     frame_begin(frame, node_id, DDRIVE_CAN_CALIB_STATUS_FRAME_ID, DDRIVE_CAN_CALIB_STATUS_LENGTH);
     (void)ddrive_can_calib_status_pack(frame->data, &m, sizeof frame->data);
+}
+
+void proto_encode_goal_status(uint8_t node_id, const proto_goal_status_t *gs,
+                              hal_can_frame_t *frame)
+{
+    struct ddrive_can_goal_status_t m;
+    m.goal_id = gs->goal_id;
+    m.status = gs->status;
+    m.reason = gs->reason;
+    m.queued = gs->queued;
+    m.distance = gs->distance_mm > 0xFFFFFFu ? 0xFFFFFFu : gs->distance_mm;
+    m.heading_error = sat_i16(gs->heading_error_100urad);
+    frame_begin(frame, node_id, DDRIVE_CAN_GOAL_STATUS_FRAME_ID, DDRIVE_CAN_GOAL_STATUS_LENGTH);
+    (void)ddrive_can_goal_status_pack(frame->data, &m, sizeof frame->data);
 }

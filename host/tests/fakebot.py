@@ -5,6 +5,8 @@ It answers as SPEC §2-§3 say the firmware does, with frames packed by hand wit
 the host's decoding against an independent reading of the protocol. Its parameter table
 (defaults, ranges, scales, access) is the DBC's, read with cantools (``load_params``).
 Motion is ideal: commanded speeds take effect at once and the pose integrates them exactly (arc).
+``CMD_GOTO`` goals are driven turn-then-straight at the speed limits (not the firmware's law:
+only the queue, the repeats and ``GOAL_STATUS`` are the protocol's).
 """
 
 from __future__ import annotations
@@ -23,9 +25,13 @@ import can
 
 # SPEC §2 message numbers (low five bits of the id).
 ESTOP, HEARTBEAT, SET_STATE, CLEAR_FAULTS = 0x00, 0x01, 0x02, 0x03
-CMD_VELOCITY, CMD_WHEELS, SET_POSE = 0x04, 0x05, 0x07
+CMD_VELOCITY, CMD_WHEELS, CMD_GOTO, SET_POSE = 0x04, 0x05, 0x06, 0x07
 PARAM_REQUEST, PARAM_RESPONSE = 0x08, 0x09
 ODOM_POSE, ODOM_TWIST, WHEEL_STATE, POWER_STATE, SIM_TRUTH = 0x0A, 0x0B, 0x0C, 0x0D, 0x1F
+GOAL_STATUS = 0x0E
+GOAL_NONE, GOAL_ACTIVE, GOAL_REACHED, GOAL_ABORTED = range(4)
+REASON_NONE, REASON_QUEUE_FULL, REASON_MOTION, REASON_STOPPED = range(4)
+APPEND, ANY_HEADING = 1, 2
 BOOT, IDLE, ACTIVE, FAULT, ESTOPPED = 0, 1, 2, 3, 4
 OK, UNKNOWN_INDEX, OUT_OF_RANGE, READ_ONLY, NOT_IN_THIS_STATE, NVM_ERROR = range(6)
 READ, WRITE, SAVE, LOAD_DEFAULTS = range(4)
@@ -37,6 +43,7 @@ DLC = {
     CLEAR_FAULTS: 0,
     CMD_VELOCITY: 4,
     CMD_WHEELS: 8,
+    CMD_GOTO: 8,
     SET_POSE: 8,
     PARAM_REQUEST: 8,
 }
@@ -147,6 +154,11 @@ class FakeRobot:
         self.nvm_fail = False
         self.telemetry: dict[str, tuple[float, ...]] | None = None  # fixed values to send
         self.received: list[can.Message] = []
+        self.goals: list[tuple[float, float, float, int, int]] = []  # x, y, theta, id, flags
+        self.goal_report = (0, GOAL_NONE, REASON_NONE)  # id, status, reason of the last change
+        self.goal_changed = False
+        self.next_goal_report = 0.0
+        self.held = (0.0, 0.0, 0.0, 0, 0)  # the last goal reached
         self.lock = threading.Lock()
         self._running = False
         self._thread = threading.Thread(target=self._run, name=f"fakebot {channel} {node}")
@@ -203,6 +215,7 @@ class FakeRobot:
             now = time.monotonic()
             with self.lock:
                 self._watchdog(now)
+                self._steer()
                 self._integrate(now - last)
                 last = now
                 if now >= next_hb:
@@ -211,6 +224,10 @@ class FakeRobot:
                 if now >= next_odom:
                     next_odom = now + self.value("odom_period")
                     self._send_odometry()
+                if self.goal_changed or (self.goals and now >= self.next_goal_report):
+                    self.goal_changed = False
+                    self.next_goal_report = now + 0.1
+                    self._send_goal_status()
 
     def _send(self, msg: int, data: bytes) -> None:
         if not self.silent:
@@ -285,7 +302,77 @@ class FakeRobot:
         timeout = self.value("cmd_timeout")
         if self.state == ACTIVE and timeout > 0 and now - self.last_cmd > timeout:
             self.v = self.w = 0.0
-            self.warnings |= CMD_TIMEOUT
+            self.warnings |= CMD_TIMEOUT  # goals wait (stopped) for the next CMD_GOTO
+        if self.state != ACTIVE:
+            self._abort_goals(REASON_STOPPED)
+
+    # ---------------------------------------------------------------- goals
+    def _abort_goals(self, reason: int) -> None:
+        if self.goals:
+            self.goal_report = (self.goals[0][3], GOAL_ABORTED, reason)
+            self.goals = []
+            self.goal_changed = True
+
+    def _goto(self, data: bytes) -> None:
+        x, y, theta, goal_id, flags = struct.unpack("<hhhBB", data)
+        goal = (x * 1e-3, y * 1e-3, theta * 1e-4, goal_id, flags)
+        if self.state != ACTIVE or goal_id == 0 or flags & ~7:
+            self.rx_errors += 1
+            return
+        self.last_cmd = time.monotonic()
+        self.warnings &= ~CMD_TIMEOUT
+        held = self.goals or ([self.held] if self.goal_report[1] == GOAL_REACHED else [])
+        if any(g[:4] == goal[:4] for g in held):
+            return  # a repeat: feeds the watchdog only
+        if flags & APPEND and self.goals:
+            if len(self.goals) >= 16:
+                self.rx_errors += 1
+                self.goal_report = (*self.goal_report[:2], REASON_QUEUE_FULL)
+                self.goal_changed = True
+                return
+            self.goals.append(goal)
+        else:
+            self.goals = [goal]
+            self.goal_report = (goal_id, GOAL_ACTIVE, REASON_NONE)
+        self.goal_changed = True
+
+    def _steer(self) -> None:
+        """Turn to the active goal, then straight to it; the last one: turn to its heading."""
+        if not self.goals or self.state != ACTIVE or self.warnings & CMD_TIMEOUT:
+            return
+        gx, gy, gth, goal_id, flags = self.goals[0]
+        last = len(self.goals) == 1
+        dx, dy = gx - self.x, gy - self.y
+        dist = math.hypot(dx, dy)
+        tol = 0.002 if last else 0.02
+        if dist > tol:
+            err = math.atan2(math.sin(math.atan2(dy, dx) - self.theta),
+                             math.cos(math.atan2(dy, dx) - self.theta))
+            self.w = max(-1.0, min(1.0, 10 * err)) * self.value("max_angular_speed")
+            self.v = 0.0 if abs(err) > 0.05 else min(self.value("max_linear_speed"), 5 * dist)
+            return
+        if not last:
+            self.goals.pop(0)
+            self.goal_report = (self.goals[0][3], GOAL_ACTIVE, REASON_NONE)
+            self.goal_changed = True
+            return
+        err = math.atan2(math.sin(gth - self.theta), math.cos(gth - self.theta))
+        if flags & ANY_HEADING or abs(err) < 0.002:
+            self.v = self.w = 0.0
+            self.held = self.goals.pop(0)
+            self.goal_report = (goal_id, GOAL_REACHED, REASON_NONE)
+            self.goal_changed = True
+            return
+        self.v, self.w = 0.0, max(-1.0, min(1.0, 10 * err)) * self.value("max_angular_speed")
+
+    def _send_goal_status(self) -> None:
+        goal_id, status, reason = self.goal_report
+        dist = math.hypot(self.goals[0][0] - self.x, self.goals[0][1] - self.y) if self.goals else 0
+        head = self.goals[0][2] - self.theta if self.goals else 0.0
+        head = math.atan2(math.sin(head), math.cos(head))
+        data = struct.pack("<BBB", goal_id, status | reason << 4, max(0, len(self.goals) - 1))
+        data += round(dist * 1000).to_bytes(3, "little") + struct.pack("<h", round(head / 1e-4))
+        self._send(GOAL_STATUS, data)
 
     # ---------------------------------------------------------------- requests
     def _receive(self, msg: can.Message) -> None:
@@ -313,7 +400,11 @@ class FakeRobot:
         elif number == CLEAR_FAULTS and not self.ignore_state_requests:
             if self.state in (FAULT, ESTOPPED) and not self.fault_cause:
                 self.state, self.faults = IDLE, 0
+        elif number == CMD_GOTO:
+            self._goto(data)
         elif number in (CMD_VELOCITY, CMD_WHEELS):
+            if self.state == ACTIVE:
+                self._abort_goals(REASON_MOTION)
             self.last_cmd = time.monotonic()
             self.warnings &= ~CMD_TIMEOUT
             if number == CMD_VELOCITY:

@@ -53,6 +53,7 @@ FIGURES = [
     ("10", "fig10_lockstep", "measure", True),
     ("11", "fig11_robots", "measure", False),
     ("12", "fig12_calibration", "measure", False),
+    ("13", "fig13_goto", "measure", False),
 ]
 DOC = ROOT / "docs" / "benchmarks.md"
 

@@ -32,6 +32,8 @@ SUBCOMMANDS = (
     "drive",
     "wheels",
     "square",
+    "goto",
+    "path",
     "umbmark",
     "configure",
     "param",

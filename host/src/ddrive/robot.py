@@ -13,7 +13,7 @@ import math
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from types import TracebackType
 from typing import Any, Final, TypeVar
 
@@ -27,6 +27,7 @@ from .params import ParamsMixin
 from .telemetry import (
     Calibration,
     CalibStatus,
+    GoalStatus,
     Heartbeat,
     ParamResponse,
     Pose,
@@ -36,6 +37,9 @@ from .telemetry import (
     Twist,
     Wheels,
 )
+
+if TYPE_CHECKING:
+    from .goals import Goal, GoalProgress, GoalResult
 
 __all__ = ["Robot"]
 
@@ -53,6 +57,7 @@ TELEMETRY: Final = {
     "POWER_STATE": "power",
     "SIM_TRUTH": "truth",
     "CALIB_STATUS": "calib",
+    "GOAL_STATUS": "goal_status",
 }
 #: What a calibration sets (docs/calibration.md).
 CALIBRATED: Final = ("motor_resistance", "motor_back_emf", "speed_kp", "speed_ki")
@@ -156,6 +161,10 @@ class Robot(ParamsMixin):
         self._heartbeat_times: deque[float] = deque(maxlen=64)
         self._param_count = 0
         self._calib_count = 0
+        # The first goal id comes from the clock (new_goal_id): another process's, or an
+        # aborted goal's repeat would only feed the watchdog; in simulated time it is the
+        # same in every run, so a lockstepped run repeats frame for frame (docs/lockstep.md).
+        self._next_goal_id = 0
         self._param_log: deque[tuple[int, ParamResponse]] = deque(maxlen=64)
         self._param_lock = threading.Lock()
         self._callbacks: list[Callback] = []
@@ -205,6 +214,11 @@ class Robot(ParamsMixin):
     def calib(self) -> CalibStatus | None:
         """Latest ``CALIB_STATUS`` (sent while CALIBRATING and when a calibration ends)."""
         return self._get("calib", CalibStatus)
+
+    @property
+    def goal_status(self) -> GoalStatus | None:
+        """Latest ``GOAL_STATUS``."""
+        return self._get("goal_status", GoalStatus)
 
     def _get(self, key: str, kind: type[T]) -> T | None:
         value = self._latest.get(key)
@@ -454,6 +468,50 @@ class Robot(ParamsMixin):
         """One ``CMD_WHEELS`` frame: wheel speed targets (rad/s)."""
         self._moved = True
         self._send("CMD_WHEELS", {"left": left, "right": right})
+
+    def send_goal(self, x: float, y: float, theta: float, goal_id: int, flags: int = 0) -> None:
+        """One ``CMD_GOTO`` frame: pose (m, m, rad) in the odometry frame, ``goal_id``
+        1..255, ``flags`` the DBC's bits (1 APPEND, 2 ANY_HEADING, 4 REVERSE_OK)."""
+        self._moved = True
+        signals = {"x": x, "y": y, "theta": _wrap_angle(theta), "goal_id": goal_id, "flags": flags}
+        self._send("CMD_GOTO", signals)
+
+    def new_goal_id(self) -> int:
+        """The next goal id of this Robot, 1..255, cycling."""
+        goal_id = self._next_goal_id or int(self.clock.now() * 1000) % 255 + 1
+        self._next_goal_id = goal_id % 255 + 1
+        return goal_id
+
+    def goto(
+        self,
+        x: float,
+        y: float,
+        theta: float | None = None,
+        *,
+        reverse_ok: bool = False,
+        timeout: float = 60.0,
+        progress: GoalProgress | None = None,
+    ) -> GoalResult:
+        """Drive to (x, y, theta) (m, rad; ``theta`` ``None``: any heading) on the robot's
+        own posture regulation, repeating ``CMD_GOTO`` to feed the watchdog; returns the
+        final pose error. Raises ``GoalAborted`` if the robot drops the goal."""
+        return self.follow(
+            [(x, y, theta)], reverse_ok=reverse_ok, timeout=timeout, progress=progress
+        )
+
+    def follow(
+        self,
+        path: Sequence[Goal],
+        *,
+        reverse_ok: bool = False,
+        timeout: float = 120.0,
+        progress: GoalProgress | None = None,
+    ) -> GoalResult:
+        """Pass through the goals of ``path`` ((x, y) or (x, y, theta) each) without
+        stopping and stop at the last one (see ``ddrive.goals.follow``)."""
+        from .goals import follow
+
+        return follow(self, path, reverse_ok=reverse_ok, timeout=timeout, progress=progress)
 
     def stop(self) -> None:
         """One zero ``CMD_VELOCITY`` frame."""

@@ -105,7 +105,21 @@ class Calibration:
         return self.result == "OK"
 
 
-Telemetry = Heartbeat | Pose | Twist | Wheels | Power | ParamResponse | CalibStatus
+@dataclass(frozen=True)
+class GoalStatus:
+    """``GOAL_STATUS``: the active (or last) goal, its status, why it last changed, goals
+    waiting after it, distance (m) and heading error (rad) to it."""
+
+    goal_id: int
+    status: str
+    reason: str
+    queued: int
+    distance: float
+    heading_error: float
+    timestamp: float
+
+
+Telemetry = Heartbeat | Pose | Twist | Wheels | Power | ParamResponse | CalibStatus | GoalStatus
 
 
 class TelemetryDecoder:
@@ -118,6 +132,8 @@ class TelemetryDecoder:
         self._states = p.choices("HEARTBEAT", "state")
         self._resp_ops = p.choices("PARAM_RESPONSE", "op")
         self._statuses = p.choices("PARAM_RESPONSE", "status")
+        self._goal_statuses = p.choices("GOAL_STATUS", "status")
+        self._goal_reasons = p.choices("GOAL_STATUS", "reason")
         #: The messages a robot or the simulator sends (the DBC's senders).
         self.rx_names = frozenset(
             m.name for m in p.db.messages if any(s in ("Robot", "Sim") for s in m.senders)
@@ -166,6 +182,17 @@ class TelemetryDecoder:
                 side=int(s["side"]),
                 progress=int(s["progress"]),
                 result=results.get(result, str(result)),
+                timestamp=ts,
+            )
+        if name == "GOAL_STATUS":
+            status, reason = int(s["status"]), int(s["reason"])
+            return GoalStatus(
+                goal_id=int(s["goal_id"]),
+                status=self._goal_statuses.get(status, str(status)),
+                reason=self._goal_reasons.get(reason, str(reason)),
+                queued=int(s["queued"]),
+                distance=float(s["distance"]),
+                heading_error=float(s["heading_error"]),
                 timestamp=ts,
             )
         if name == "PARAM_RESPONSE":

@@ -18,9 +18,10 @@
 /* msg numbers from SPEC §2 (written independently of the DBC on purpose) */
 enum {
     MSG_ESTOP = 0x00, MSG_HEARTBEAT = 0x01, MSG_SET_STATE = 0x02, MSG_CLEAR_FAULTS = 0x03,
-    MSG_CMD_VELOCITY = 0x04, MSG_CMD_WHEELS = 0x05, MSG_SET_POSE = 0x07,
+    MSG_CMD_VELOCITY = 0x04, MSG_CMD_WHEELS = 0x05, MSG_CMD_GOTO = 0x06, MSG_SET_POSE = 0x07,
     MSG_PARAM_REQUEST = 0x08, MSG_PARAM_RESPONSE = 0x09, MSG_ODOM_POSE = 0x0A,
-    MSG_ODOM_TWIST = 0x0B, MSG_WHEEL_STATE = 0x0C, MSG_POWER_STATE = 0x0D, MSG_SIM_TRUTH = 0x1F
+    MSG_ODOM_TWIST = 0x0B, MSG_WHEEL_STATE = 0x0C, MSG_POWER_STATE = 0x0D, MSG_GOAL_STATUS = 0x0E,
+    MSG_SIM_TRUTH = 0x1F
 };
 
 static hal_can_frame_t mk(uint32_t node, uint32_t msg, uint8_t dlc)
@@ -48,7 +49,7 @@ static proto_result_t decode(uint8_t node, const hal_can_frame_t *f, proto_cmd_t
 /* Host->robot messages with their DBC DLCs as SPEC §2 implies them. */
 static const struct { uint32_t msg; uint8_t dlc; } host_msgs[] = {
     {MSG_SET_STATE, 1}, {MSG_CLEAR_FAULTS, 0}, {MSG_CMD_VELOCITY, 4},
-    {MSG_CMD_WHEELS, 8}, {MSG_SET_POSE, 8}, {MSG_PARAM_REQUEST, 8},
+    {MSG_CMD_WHEELS, 8}, {MSG_CMD_GOTO, 8}, {MSG_SET_POSE, 8}, {MSG_PARAM_REQUEST, 8},
 };
 #define N_HOST_MSGS (sizeof host_msgs / sizeof host_msgs[0])
 
@@ -181,7 +182,7 @@ static void test_proto_decode_frame_robot_to_host_id_rejected(void **state)
     (void)state;
     const struct { uint32_t msg; uint8_t dlc; } r2h[] = {
         {MSG_HEARTBEAT, 6}, {MSG_PARAM_RESPONSE, 8}, {MSG_ODOM_POSE, 8}, {MSG_ODOM_TWIST, 4},
-        {MSG_WHEEL_STATE, 8}, {MSG_POWER_STATE, 6}, {MSG_SIM_TRUTH, 8},
+        {MSG_WHEEL_STATE, 8}, {MSG_POWER_STATE, 6}, {MSG_GOAL_STATUS, 8}, {MSG_SIM_TRUTH, 8},
     };
     for (size_t i = 0; i < sizeof r2h / sizeof r2h[0]; i++) {
         proto_cmd_t c;
