@@ -188,31 +188,32 @@ ARM_FLAGS := $(WARN) -Os -flto -mthumb -mfloat-abi=soft -ffreestanding -fno-comm
              -ffunction-sections -fdata-sections -Ifirmware/include -I$(GEN) -MMD -MP
 ARM_LD     = -Os -flto -nostartfiles -Wl,--gc-sections -T$(ARM_DIR)/link.ld -Wl,-Map=$(BUILD)/$(1)/ddrive-fw.map
 
-$(BUILD)/arm-m4/%.o: %.c
-	@mkdir -p $(@D)
-	@echo "  ARMCC   $< (m4)"
-	$(Q)$(ARM_CC) -mcpu=cortex-m4 $(ARM_FLAGS) -c $< -o $@
-$(BUILD)/arm-m0p/%.o: %.c
-	@mkdir -p $(@D)
-	@echo "  ARMCC   $< (m0+)"
-	$(Q)$(ARM_CC) -mcpu=cortex-m0plus $(ARM_FLAGS) -c $< -o $@
-$(call obj,arm-m4,$(ARM_SRC)) $(call obj,arm-m0p,$(ARM_SRC)): | $(GEN)/ddrive_can.h
-$(BUILD)/arm-m4/%.o: %.S
-	@mkdir -p $(@D)
-	@echo "  ARMAS   $< (m4)"
-	$(Q)$(ARM_CC) -mcpu=cortex-m4 -mthumb -c $< -o $@
-$(BUILD)/arm-m0p/%.o: %.S
-	@mkdir -p $(@D)
-	@echo "  ARMAS   $< (m0+)"
-	$(Q)$(ARM_CC) -mcpu=cortex-m0plus -mthumb -c $< -o $@
-
-$(BUILD)/arm-m4/ddrive-fw.elf: $(call obj,arm-m4,$(ARM_SRC)) $(patsubst %.S,$(BUILD)/arm-m4/%.o,$(ARM_ASM)) $(ARM_DIR)/link.ld
-	$(Q)$(ARM_CC) -mcpu=cortex-m4 -mthumb -mfloat-abi=soft $(call ARM_LD,arm-m4) $(filter %.o,$^) -lc -lgcc -o $@
-$(BUILD)/arm-m0p/ddrive-fw.elf: $(call obj,arm-m0p,$(ARM_SRC)) $(patsubst %.S,$(BUILD)/arm-m0p/%.o,$(ARM_ASM)) $(ARM_DIR)/link.ld
-	$(Q)$(ARM_CC) -mcpu=cortex-m0plus -mthumb -mfloat-abi=soft $(call ARM_LD,arm-m0p) $(filter %.o,$^) -lc -lgcc -o $@
+# The images: one per part. The 16 KiB parts (SPEC size budget, enforced) build the
+# product without the two application features that need more flash (goto and
+# calibration: fw.c's FW_WITH_*); arm-m4-full is everything, for a 32 KiB part
+# (size reported, float helpers checked). docs/firmware.md says which is which.
+ARM_BASE  := -DFW_WITH_GOTO=0 -DFW_WITH_CALIB=0
+define arm_image
+$(BUILD)/$(1)/%.o: %.c
+	@mkdir -p $$(@D)
+	@echo "  ARMCC   $$< ($(1))"
+	$$(Q)$$(ARM_CC) -mcpu=$(2) $$(ARM_FLAGS) $(3) -c $$< -o $$@
+$(BUILD)/$(1)/%.o: %.S
+	@mkdir -p $$(@D)
+	@echo "  ARMAS   $$< ($(1))"
+	$$(Q)$$(ARM_CC) -mcpu=$(2) -mthumb -c $$< -o $$@
+$(call obj,$(1),$(ARM_SRC)): | $(GEN)/ddrive_can.h
+$(BUILD)/$(1)/ddrive-fw.elf: $(call obj,$(1),$(ARM_SRC)) $(patsubst %.S,$(BUILD)/$(1)/%.o,$(ARM_ASM)) $(ARM_DIR)/link.ld
+	$$(Q)$$(ARM_CC) -mcpu=$(2) -mthumb -mfloat-abi=soft $$(call ARM_LD,$(1)) $$(filter %.o,$$^) -lc -lgcc -o $$@
+endef
+$(eval $(call arm_image,arm-m4,cortex-m4,$(ARM_BASE)))
+$(eval $(call arm_image,arm-m0p,cortex-m0plus,$(ARM_BASE)))
+$(eval $(call arm_image,arm-m4-full,cortex-m4,))
 
 firmware-arm: bootstrap
-	$(Q)$(MAKE) --no-print-directory $(BUILD)/arm-m4/ddrive-fw.elf $(BUILD)/arm-m0p/ddrive-fw.elf
-	$(Q)tools/check-firmware --budget $(BUILD)/arm-m4/ddrive-fw.elf --budget $(BUILD)/arm-m0p/ddrive-fw.elf
+	$(Q)$(MAKE) --no-print-directory $(BUILD)/arm-m4/ddrive-fw.elf $(BUILD)/arm-m0p/ddrive-fw.elf \
+	    $(BUILD)/arm-m4-full/ddrive-fw.elf
+	$(Q)tools/check-firmware --budget $(BUILD)/arm-m4/ddrive-fw.elf --budget $(BUILD)/arm-m0p/ddrive-fw.elf \
+	    $(BUILD)/arm-m4-full/ddrive-fw.elf
 
 -include $(shell find $(BUILD) -name '*.d' 2>/dev/null)

@@ -46,6 +46,17 @@ PARAMS_UNIT_IS(GOAL_POS_TOL, 1000000);      /* um (goto) */
 PARAMS_UNIT_IS(GOAL_HEADING_TOL, 1000000);  /* urad */
 PARAMS_UNIT_IS(GOAL_BLEND, 1000000);        /* um */
 
+/* Features a board may build without (docs/firmware.md): a 16 KiB part leaves
+ * out goto and calibration (Makefile, firmware-arm); the simulator has both.
+ * Without one, its request (CMD_GOTO, SET_STATE CALIBRATE) is a frame that does
+ * not apply: counted in rx_errors, nothing changes. */
+#ifndef FW_WITH_GOTO
+#define FW_WITH_GOTO 1
+#endif
+#ifndef FW_WITH_CALIB
+#define FW_WITH_CALIB 1
+#endif
+
 /* Frames decoded per step at most: a full queue; the rest wait a step. */
 #define FW_RX_PER_STEP CANQ_CAPACITY
 
@@ -86,10 +97,17 @@ static void fw_apply_params(fw_t *fw)
     ok = odom_cfg_init(&fw->odom_cfg, params_get(p, PARAM_WHEEL_RADIUS),
                        params_get(p, PARAM_WHEEL_SEPARATION), params_get(p, PARAM_ENCODER_CPR)) && ok;
     (void)ok;
-    goto_cfg_set(&fw->goto_cfg, params_get(p, PARAM_GOAL_POS_TOL),
+    if (FW_WITH_GOTO)
+        goto_cfg_set(&fw->goto_cfg, params_get(p, PARAM_GOAL_POS_TOL),
                  params_get(p, PARAM_GOAL_HEADING_TOL), params_get(p, PARAM_GOAL_BLEND));
     telem_set_odom_period(&fw->telem, (uint32_t)params_get(p, PARAM_ODOM_PERIOD));
     telem_set_heartbeat_period(&fw->telem, (uint32_t)params_get(p, PARAM_HEARTBEAT_PERIOD));
+}
+
+static void fw_goto_abort(fw_t *fw, goto_reason_t why)
+{
+    if (FW_WITH_GOTO)
+        (void)goto_abort(&fw->go, why);
 }
 
 static void fw_motion_stop(fw_t *fw)
@@ -122,7 +140,8 @@ void fw_init(fw_t *fw, hal_t *hal, uint32_t now_us, uint8_t node_override)
         hal_pwm_set(hal, (hal_side_t)s, 0);
     }
     odom_init(&fw->odom);
-    goto_init(&fw->go);
+    if (FW_WITH_GOTO)
+        goto_init(&fw->go);
     fw_motion_stop(fw);
     fw->last_step_us = now_us - FW_STEP_PERIOD_US;
 }
@@ -197,7 +216,8 @@ static void fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
         fw_estop(fw);
         break;
     case PROTO_CMD_SET_STATE:
-        if (!safety_request_state(&fw->safety, c->u.set_state.request, now_us))
+        if ((!FW_WITH_CALIB && c->u.set_state.request == SAFETY_REQUEST_CALIBRATE) ||
+            !safety_request_state(&fw->safety, c->u.set_state.request, now_us))
             fw->rx_errors++;
         else
             fw_motion_stop(fw); /* ENABLE starts from zero targets; DISABLE stops */
@@ -211,7 +231,7 @@ static void fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
             fw->rx_errors++;
             break;
         }
-        (void)goto_abort(&fw->go, GOTO_REASON_MOTION);
+        fw_goto_abort(fw, GOTO_REASON_MOTION);
         fw->target.v_m_s = fx_q16_from_scaled(c->u.velocity.linear_mm_s, 1000);
         fw->target.w_rad_s = fx_q16_from_scaled(c->u.velocity.angular_mrad_s, 1000);
         safety_feed(&fw->safety, now_us);
@@ -228,7 +248,7 @@ static void fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
                 .left_rad_s = fx_q16_from_scaled(c->u.wheels.left_mrad_s, 1000),
                 .right_rad_s = fx_q16_from_scaled(c->u.wheels.right_mrad_s, 1000),
             };
-            (void)goto_abort(&fw->go, GOTO_REASON_MOTION);
+            fw_goto_abort(fw, GOTO_REASON_MOTION);
             fw->target = diffdrive_from_wheels(&fw->dd_cfg, diffdrive_clamp_wheels(&fw->dd_cfg, w));
         }
         safety_feed(&fw->safety, now_us);
@@ -242,7 +262,7 @@ static void fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
     case PROTO_CMD_GOTO: {
         const goto_goal_t g = { c->u.go.x_mm, c->u.go.y_mm, c->u.go.theta_100urad,
                                 c->u.go.goal_id, c->u.go.flags };
-        if (!active || goto_command(&fw->go, &g) == GOTO_CMD_REJECTED)
+        if (!FW_WITH_GOTO || !active || goto_command(&fw->go, &g) == GOTO_CMD_REJECTED)
             fw->rx_errors++; /* IDLE, bad goal or full queue: nothing changes */
         else
             safety_feed(&fw->safety, now_us);
@@ -259,7 +279,7 @@ static void fw_telemetry(fw_t *fw, uint32_t now_us)
     uint32_t due = telem_due(&fw->telem, now_us);
     hal_can_frame_t f;
     goto_report_t gr;
-    if (goto_take_report(&fw->go, now_us, &gr)) {
+    if (FW_WITH_GOTO && goto_take_report(&fw->go, now_us, &gr)) {
         proto_goal_status_t gs = { gr.goal_id, gr.status, gr.reason, gr.queued, gr.distance_mm,
                                    gr.heading_error_100urad };
         proto_encode_goal_status(fw->node_id, &gs, &f);
@@ -339,8 +359,8 @@ static void fw_motion(fw_t *fw, uint32_t dt_us)
      * stops the robot below (as for CMD_VELOCITY) and the goals wait for the
      * host's next CMD_GOTO (docs/goto.md) */
     if (!enabled)
-        (void)goto_abort(&fw->go, GOTO_REASON_STOPPED);
-    else if (goto_engaged(&fw->go))
+        fw_goto_abort(fw, GOTO_REASON_STOPPED);
+    else if (FW_WITH_GOTO && goto_engaged(&fw->go))
         fw->target = goto_step(&fw->go, &fw->goto_cfg, &fw->dd_cfg, odom_get_pose(&fw->odom),
                                fw->command);
     if (!enabled || wd == SAFETY_WATCHDOG_COAST) {
@@ -392,6 +412,8 @@ static void fw_calib_status(fw_t *fw, uint32_t now_us)
  * DISABLE) aborts the run and keeps the old values. */
 static bool fw_calibrate(fw_t *fw, const int32_t delta[HAL_SIDE_COUNT], uint32_t now_us)
 {
+    if (!FW_WITH_CALIB)
+        return false;
     calib_t *c = &fw->calib;
     if (safety_state(&fw->safety) != SAFETY_STATE_CALIBRATING) {
         if (calib_running(c)) {
