@@ -10,7 +10,7 @@
 #include "opts.h"
 #include "robot.h"
 
-/* Run the closed loop per SPEC.md §4 until o->duration_s of simulated time (if
+/* Run the closed loop per docs/simulator.md §1, §3 until o->duration_s of simulated time (if
  * > 0) or until *stop becomes non-zero (set by the SIGINT/SIGTERM handler).
  * Returns the process exit code: 0 done, 1 no CAN interface, 2 bad input. */
 int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t *stop);

@@ -1,5 +1,5 @@
 /*
- * openloop.c - the plant alone on a voltage schedule (SPEC.md §4 --open-loop).
+ * openloop.c - the plant alone on a voltage schedule (docs/simulator.md §5).
  */
 #include "openloop.h"
 

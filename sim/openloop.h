@@ -1,6 +1,6 @@
 /*
  * openloop.h - `ddrive-sim --open-loop`: the plant alone, driven by a voltage
- * CSV, writing a state CSV (SPEC.md §4).
+ * CSV, writing a state CSV (docs/simulator.md §5).
  */
 #ifndef DDRIVE_SIM_OPENLOOP_H
 #define DDRIVE_SIM_OPENLOOP_H

@@ -1,5 +1,5 @@
 /*
- * opts.h - ddrive-sim's command line (SPEC.md §4), parsed with getopt_long.
+ * opts.h - ddrive-sim's command line (docs/simulator.md §2), parsed with getopt_long.
  */
 #ifndef DDRIVE_SIM_OPTS_H
 #define DDRIVE_SIM_OPTS_H
@@ -45,7 +45,7 @@ typedef struct {
 __attribute__((warn_unused_result))
 bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_len);
 
-/* Print SPEC.md §4's usage to f. */
+/* Print the usage (docs/simulator.md §2) to f. */
 void sim_opts_usage(FILE *f);
 
 #endif /* DDRIVE_SIM_OPTS_H */

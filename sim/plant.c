@@ -1,8 +1,8 @@
 /*
- * plant.c - MODEL.md §5 full model (and its L = 0 reduced order).
+ * plant.c - docs/model.md §4 full model (and its L = 0 reduced order).
  *
  * The velocity subsystem s = (v, omega, i_l, i_r) does not depend on the pose
- * (MODEL.md §4: M is constant and m(w) q-independent), so it is integrated on
+ * (docs/model.md §3.2: M is constant and m(w) q-independent), so it is integrated on
  * its own and the pose follows by quadrature. Written as
  *     s' = A s + B E + g(s),   g = (m d omega^2 / m_eff, -m d omega v / I_eff, 0, 0),
  * the stiff part (the electrical pole near -2200 1/s) is linear and is
@@ -24,7 +24,7 @@ enum { SV = 0, SW = 1, SIL = 2, SIR = 3, NS = 4, NA = 6 };
 
 /* ---------------------------------------------------------------- setup */
 
-/* Linear part A, B of the current fault mode (MODEL.md §5, §4 closed form). */
+/* Linear part A, B of the current fault mode (docs/model.md §4, §3.2 closed form). */
 static void plant_build_linear(plant_t *p)
 {
     const robot_t *r = &p->robot;
@@ -44,7 +44,7 @@ static void plant_build_linear(plant_t *p)
         if (p->open[k]) {
             /* no current */
         } else if (p->reduced) {
-            /* MODEL.md §5, L = 0: i = (E - K_e w)/R */
+            /* docs/model.md §4, L = 0: i = (E - K_e w)/R */
             for (int j = 0; j < NS; j++)
                 i_s[k][j] = -p->k_e_v_s / r->resistance_ohm * wf[k][j];
             i_e[k][k] = 1.0 / r->resistance_ohm;
@@ -229,12 +229,12 @@ void plant_init(plant_t *p, const robot_t *r)
     const double n = r->gear_ratio, eta = r->gear_efficiency;
     const double b = 0.5 * r->wheel_separation_m;
     p->b_m = b;
-    /* MODEL.md §5 */
+    /* docs/model.md §4 */
     p->j_w_kg_m2 = r->wheel_inertia_kg_m2 + eta * n * n * r->rotor_inertia_kg_m2;
     p->k_tau_nm_per_a = eta * n * r->torque_constant_nm_per_a;
     p->b_v_nm_s = eta * n * n * r->viscous_friction_nm_s_per_rad;
     p->k_e_v_s = n * r->back_emf_v_s_per_rad;
-    /* MODEL.md §4 */
+    /* docs/model.md §3.2 */
     const double i_a = r->yaw_inertia_kg_m2 + m * d * d;
     p->md_kg_m = m * d;
     p->m_eff_kg = m + 2.0 * p->j_w_kg_m2 / (rad * rad);
@@ -259,7 +259,7 @@ int plant_substeps(const plant_t *p, double dt_s)
 
 static inline void gyro(const plant_t *p, const double s[NS], double g[2])
 {
-    /* MODEL.md §4-5: + m d w^2 in v', - m d w v in w' */
+    /* docs/model.md §3.2, §4: + m d w^2 in v', - m d w v in w' */
     g[0] = p->kv_gyro * s[SW] * s[SW];
     g[1] = -p->kw_gyro * s[SW] * s[SV];
 }
@@ -350,7 +350,7 @@ void plant_step(plant_t *p, double e_left_v, double e_right_v, double dt_s)
         etd_step(p, c, e, u, out);
         memcpy(u, out, sizeof u);
         arc_advance(p, out[4], out[5]);
-        /* MODEL.md §2: phi_l' = (v - b w)/r, phi_r' = (v + b w)/r */
+        /* docs/model.md §2: phi_l' = (v - b w)/r, phi_r' = (v + b w)/r */
         if (!p->locked[0])
             p->phi_rad[0] += (out[4] - p->b_m * out[5]) / rad;
         if (!p->locked[1])
@@ -373,7 +373,7 @@ void plant_step(plant_t *p, double e_left_v, double e_right_v, double dt_s)
         } else if (p->reduced) {
             const double w = p->locked[k] ? 0.0
                                           : (p->v_m_s + (k == 1 ? 1.0 : -1.0) * p->b_m * p->omega_rad_s) / rad;
-            p->i_a[k] = (e[k] - p->k_e_v_s * w) / p->robot.resistance_ohm; /* MODEL.md §5, L = 0 */
+            p->i_a[k] = (e[k] - p->k_e_v_s * w) / p->robot.resistance_ohm; /* docs/model.md §4, L = 0 */
         } else {
             p->i_a[k] = u[SIL + k];
         }

@@ -1,11 +1,11 @@
 /*
- * plant.h - the physics plant: MODEL.md §5's full model of the differential-drive
+ * plant.h - the physics plant: docs/model.md §4's full model of the differential-drive
  * robot (rigid body on two rolling wheels, two geared DC motors with armature
  * inductance), integrated in double precision. No globals, no I/O: the caller
  * owns the plant_t.
  *
  * Side convention (the firmware's hal_side_t): side 0 = left, 1 = right. Where a
- * function deals in MODEL.md's vectors (w = [phi_r', phi_l']) it says "(r, l)".
+ * function deals in docs/model.md §1's vectors (w = [phi_r', phi_l']) it says "(r, l)".
  *
  * Integration: the velocity subsystem s = (v, omega, i_l, i_r) is
  * s' = A s + B E + g(s), with A, B constant for a given fault mode and the only
@@ -39,7 +39,7 @@ typedef struct {
     double current_a[2];      /* armature currents, [left, right] */
 } plant_state_t;
 
-/* Time derivatives at a state (MODEL.md §5), returned by plant_derivatives(). */
+/* Time derivatives at a state (docs/model.md §4), returned by plant_derivatives(). */
 typedef struct {
     double v_dot_m_s2;          /* forward acceleration of A */
     double omega_dot_rad_s2;    /* yaw acceleration */
@@ -49,7 +49,7 @@ typedef struct {
 
 typedef struct {
     robot_t robot;            /* parameters, copied at init */
-    /* derived constants (MODEL.md §4-5) */
+    /* derived constants (docs/model.md §3.2, §4) */
     double b_m;               /* half track b */
     double j_w_kg_m2;         /* J_w = I_w + eta N^2 I_s */
     double k_tau_nm_per_a;    /* K_tau = eta N K_t */
@@ -144,13 +144,13 @@ void plant_set_battery_voltage(plant_t *p, double volts);
 
 /* --- model matrices, for checks ------------------------------------------ */
 
-/* MODEL.md §4 mass matrix M = G^T B G, (r, l) order. Constant. */
+/* docs/model.md §3.2 mass matrix M = G^T B G, (r, l) order. Constant. */
 void plant_mass_matrix(const plant_t *p, double m_out[2][2]);
 
-/* MODEL.md §4 gyroscopic vector m(w), (r, l) order, for w_rl = [phi_r', phi_l']. */
+/* docs/model.md §3.2 gyroscopic vector m(w), (r, l) order, for w_rl = [phi_r', phi_l']. */
 void plant_gyro_vector(const plant_t *p, const double w_rl[2], double m_out[2]);
 
-/* MODEL.md §2 constraint matrix A^T(q) (3x5) and G(q) (5x2) at heading theta. */
+/* docs/model.md §2 constraint matrix A^T(q) (3x5) and G(q) (5x2) at heading theta. */
 void plant_constraint_at(const plant_t *p, double theta_rad, double at[3][5]);
 void plant_constraint_g(const plant_t *p, double theta_rad, double g[5][2]);
 

@@ -12,7 +12,7 @@
 
 void robot_defaults(robot_t *r)
 {
-    /* SPEC.md §4; origins of each number are in robots/default.ini. */
+    /* docs/simulator.md §4; origins of each number are in robots/default.ini. */
     r->mass_kg = 4.0;
     r->yaw_inertia_kg_m2 = 0.038667;
     r->com_offset_m = 0.03;

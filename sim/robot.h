@@ -1,9 +1,9 @@
 /*
- * robot.h - the physical parameters of one robot (SPEC.md §4 robot file), SI units.
+ * robot.h - the physical parameters of one robot (docs/simulator.md §4 robot file), SI units.
  *
- * A robot_t is plain data: robot_defaults() fills in the default robot (SPEC.md §4,
+ * A robot_t is plain data: robot_defaults() fills in the default robot (docs/simulator.md §4,
  * robots/default.ini), robot_load() overrides it key by key from an INI file.
- * Symbols in the trailing comments are MODEL.md §1's.
+ * Symbols in the trailing comments are docs/model.md §1's.
  */
 #ifndef DDRIVE_SIM_ROBOT_H
 #define DDRIVE_SIM_ROBOT_H
@@ -23,7 +23,7 @@ typedef struct {
     double wheel_inertia_kg_m2;            /* I_w, spin inertia of one wheel about its axle, >= 0 */
     /* [motor] (motor-shaft quantities, per side) */
     double resistance_ohm;                 /* R, > 0 */
-    double inductance_h;                   /* L, >= 0; 0 selects the reduced-order model (MODEL.md §5) */
+    double inductance_h;                   /* L, >= 0; 0 selects the reduced-order model (docs/model.md §4) */
     double torque_constant_nm_per_a;       /* K_t, > 0 */
     double back_emf_v_s_per_rad;           /* K_w, > 0 */
     double rotor_inertia_kg_m2;            /* I_s, >= 0 */
@@ -36,11 +36,11 @@ typedef struct {
     double battery_voltage_v;              /* ideal source, > 0 */
 } robot_t;
 
-/* Fill *r with the default robot of SPEC.md §4 (the values of robots/default.ini). */
+/* Fill *r with the default robot of docs/simulator.md §4 (the values of robots/default.ini). */
 void robot_defaults(robot_t *r);
 
 /* Parse the INI robot file at path (sections [body] [wheel] [motor] [encoder]
- * [battery], keys as SPEC.md §4; every key optional) over the values already in
+ * [battery], keys as docs/simulator.md §4; every key optional) over the values already in
  * *r (call robot_defaults() first). Returns true on success. On failure returns
  * false, writes "FILE:LINE: [section] key: what is wrong" (or "FILE: ..." for a
  * file that cannot be opened) into err (always NUL-terminated when err_len > 0),

@@ -56,7 +56,7 @@ PERIODIC_US = {0x21: 100_000, 0x2D: 100_000, 0x2A: 20_000, 0x2B: 20_000, 0x2C: 2
 NAMES = {0x21: "HEARTBEAT", 0x2D: "POWER_STATE", 0x2A: "ODOM_POSE", 0x2B: "ODOM_TWIST",
          0x2C: "WHEEL_STATE"}
 
-# the default robot (SPEC section 4) and the firmware's default limits
+# the default robot (robots/default.ini) and the firmware's default limits
 WHEEL_RADIUS_M, TRACK_M, CPR = 0.05, 0.20, 1920
 HEADING_BOUND_RAD = 2 * (2 * math.pi / CPR) * WHEEL_RADIUS_M / TRACK_M + 1e-4
 HEADING_BOUND_AFTER_RESET_RAD = 4 * (2 * math.pi / CPR) * WHEEL_RADIUS_M / TRACK_M + 1e-4

@@ -12,7 +12,7 @@
  * A STOP is diffdrive_limit() with a zero target: it ramps down at the
  * acceleration limits (immediately when they are 0 = no limit).
  *
- * Kinematics (MODEL.md §2): v = r (w_r + w_l) / 2, w = r (w_r - w_l) / (2 b),
+ * Kinematics (docs/model.md §2): v = r (w_r + w_l) / 2, w = r (w_r - w_l) / (2 b),
  * inversely w_r = (v + b w) / r, w_l = (v - b w) / r, b = separation / 2.
  *
  * Pure: no HAL, no globals, dt passed in; reentrant.
@@ -51,7 +51,7 @@ typedef struct {
 } diffdrive_cfg_t;
 
 /* Geometry from the raw parameters: wheel_radius and wheel_separation in um
- * (SPEC §3 ranges 5000..500000 and 20000..2000000). Returns false (cfg
+ * (the DBC's parameter ranges 5000..500000 and 20000..2000000). Returns false (cfg
  * untouched) when out of range. */
 __attribute__((warn_unused_result))
 bool diffdrive_cfg_set_geometry(diffdrive_cfg_t *cfg, int32_t wheel_radius_um,

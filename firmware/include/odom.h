@@ -1,6 +1,6 @@
 /*
  * odom.h - wheel odometry of the axle midpoint A by exact arc integration of
- * encoder counts, in fixed point (MODEL.md §1-2; SPEC §3).
+ * encoder counts, in fixed point (docs/model.md §1-2; docs/firmware.md §5).
  *
  * Per update with count deltas dl, dr (dn = dr + dl, dd = dr - dl):
  *   ds      = r (dphi_r + dphi_l) / 2 = (r pi / cpr) dn           travel of A

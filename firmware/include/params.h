@@ -1,5 +1,5 @@
 /*
- * params.h - the firmware's parameters (SPEC §3): one const descriptor table
+ * params.h - the firmware's parameters (docs/firmware.md §7): one const descriptor table
  * and the values in force.
  *
  * Every parameter is an int32 "raw" value, physical = raw x scale, with
@@ -52,7 +52,7 @@ typedef enum {
 } param_status_t;
 
 /* Speed PI gains for the default robot: the wheel controller's tuning
- * (wheel_ctl.h; test_wheel_ctl and the SPEC §6 step benchmark check it). */
+ * (wheel_ctl.h; test_wheel_ctl and the step benchmark (docs/targets.md figure 6) check it). */
 #define PARAMS_SPEED_KP_DEFAULT_RAW WHEEL_CTL_DEFAULT_KP_RAW
 #define PARAMS_SPEED_KI_DEFAULT_RAW WHEEL_CTL_DEFAULT_KI_RAW
 

@@ -5,7 +5,7 @@
  * Pure functions, no state: every bit position, length and range comes from
  * the C codec cantools generates from proto/ddrive.dbc (build/gen/ddrive_can.h,
  * ddrive_can_<msg>_pack/unpack); nothing here restates the DBC's layout.
- * Identifiers are id = node_id << 5 | msg (SPEC §2); node 0 is broadcast.
+ * Identifiers are id = node_id << 5 | msg (docs/protocol.md §2); node 0 is broadcast.
  *
  * Enumerated signal values (SET_STATE request, PARAM_REQUEST op, HEARTBEAT
  * state/fault/warning bits, PARAM_RESPONSE status) are the generated
@@ -29,7 +29,7 @@
 #define PROTO_MSG_MASK 0x1Fu
 
 /* Result of proto_decode_frame(). Negative values are bad frames for this
- * node: count each in HEARTBEAT rx_errors and change nothing (SPEC §3, §7). */
+ * node: count each in HEARTBEAT rx_errors and change nothing (docs/protocol.md §7). */
 typedef enum {
     PROTO_OK = 0,            /* *cmd holds a command for this node */
     PROTO_IGNORED = 1,       /* not addressed to this node (or a broadcast other than ESTOP): not an error */

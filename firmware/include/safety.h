@@ -1,6 +1,6 @@
 /*
  * safety.h - the firmware's state machine, command watchdog, latched faults
- * and live warnings (SPEC §2, §3, §7).
+ * and live warnings (docs/firmware.md §2, §4, §6).
  *
  * One safety_t, owned by the caller (fw_t). The protocol glue hands in the
  * requests it decoded (ESTOP, SET_STATE, CLEAR_FAULTS, each motion command)

@@ -3,8 +3,8 @@
  * at a step, from the time handed in.
  *
  * Two schedules:
- *   - heartbeat_period (parameter 14, ms): HEARTBEAT and POWER_STATE. SPEC §2
- *     gives POWER_STATE as "10 Hz", the default heartbeat rate; it is tied to
+ *   - heartbeat_period (parameter 14, ms): HEARTBEAT and POWER_STATE. POWER_STATE runs at
+ *     the heartbeat rate (docs/protocol.md §3), 10 Hz by default: it is tied to
  *     heartbeat_period so the DBC cycle times (100 ms both) stay true and a
  *     host that slows the heartbeat slows the power report with it.
  *   - odom_period (parameter 13, ms): ODOM_POSE, ODOM_TWIST, WHEEL_STATE.

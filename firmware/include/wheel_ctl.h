@@ -9,7 +9,7 @@
  *                       is always allowed; |I| <= battery voltage)
  *
  * The feedforward kff * w_target is the steady-state back-EMF plus friction
- * voltage (MODEL.md §6: w_ss = K_t E / (N (K_t K_w + R b_m)), i.e. E = w / 2.88
+ * voltage (docs/model.md §7.1: w_ss = K_t E / (N (K_t K_w + R b_m)), i.e. E = w / 2.88
  * V per rad/s on the default robot), so the PI only closes the residual.
  *
  * V is then clamped to the battery voltage, and to the current-limit window
@@ -30,7 +30,7 @@
 
 #include "fx.h"
 
-/* Defaults for the default robot (SPEC §4), found by test_wheel_ctl's plant. */
+/* Defaults for the default robot (robots/default.ini), found by test_wheel_ctl's plant. */
 #define WHEEL_CTL_DEFAULT_KP_RAW 3000         /* speed_kp raw, 0.001 V per rad/s */
 #define WHEEL_CTL_DEFAULT_KI_RAW 15000        /* speed_ki raw, 0.001 V per rad */
 #define WHEEL_CTL_DEFAULT_KFF_V_PER_RAD_S FX_Q16(1000, 2880) /* 1 / 2.88 V per rad/s */
@@ -55,7 +55,7 @@ typedef struct {
     bool current_limited;     /* the current-limit window was the active clamp */
 } wheel_ctl_t;
 
-/* cfg from the raw parameters (SPEC §3 raw units): speed_kp 0.001 V/(rad/s),
+/* cfg from the raw parameters (the DBC's raw units): speed_kp 0.001 V/(rad/s),
  * speed_ki 0.001 V/rad, current_limit 0.001 A (0 = off); kff and kcl get the
  * defaults above. Negative raws are taken as 0. */
 void wheel_ctl_cfg_from_params(wheel_ctl_cfg_t *cfg, int32_t speed_kp_raw, int32_t speed_ki_raw,

@@ -1,5 +1,5 @@
 /*
- * params.c - the parameter table (SPEC §3; raw units of proto/ddrive.dbc).
+ * params.c - the parameter table (docs/firmware.md §7; raw units of proto/ddrive.dbc).
  */
 #include "params.h"
 

@@ -1,7 +1,7 @@
 /* proto.c - CAN frames <-> commands/telemetry; contract in proto.h.
  *
  * Layout, lengths and enum ranges come from the generated codec; the only
- * facts written here are the id rule (SPEC §2) and, for saturation, the
+ * facts written here are the id rule (docs/protocol.md §2) and, for saturation, the
  * widths of the signals wider types carry (checked against cantools by
  * tests/unit/test_codec.c, so a DBC change that breaks them fails a test). */
 #include "proto.h"
@@ -108,7 +108,7 @@ proto_result_t proto_decode_frame(uint8_t node_id, const hal_can_frame_t *frame,
      * checks the exact DLC first, so its return value cannot be an error. */
     switch (msg) {
     case MSG_OF(DDRIVE_CAN_ESTOP_FRAME_ID):
-        cmd->kind = PROTO_CMD_ESTOP; /* obeyed whatever its DLC (SPEC §2) */
+        cmd->kind = PROTO_CMD_ESTOP; /* obeyed whatever its DLC (docs/protocol.md §1) */
         return PROTO_OK;
 
     case MSG_OF(DDRIVE_CAN_SET_STATE_FRAME_ID): {

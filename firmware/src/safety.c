@@ -1,5 +1,5 @@
 /*
- * safety.c - state machine, watchdog, faults and warnings (SPEC §2, §3, §7).
+ * safety.c - state machine, watchdog, faults and warnings (docs/firmware.md §2, §4, §6).
  */
 #include "safety.h"
 

@@ -1,7 +1,7 @@
 """A scripted stand-in for the ddrive firmware on python-can's virtual bus.
 
-It answers as SPEC §2-§3 say the firmware does, with frames packed by hand with
-``struct`` from the SPEC's tables (not through cantools), so the tests check the DBC and
+It answers as docs/firmware.md says the firmware does, with frames packed by hand with
+``struct`` from the documented tables (not through cantools), so the tests check the DBC and
 the host's decoding against an independent reading of the protocol. Motion is ideal:
 commanded speeds take effect at once and the pose integrates them exactly (arc).
 """
@@ -18,7 +18,7 @@ from types import TracebackType
 
 import can
 
-# SPEC §2 message numbers (low five bits of the id).
+# docs/protocol.md §3 message numbers (low five bits of the id).
 ESTOP, HEARTBEAT, SET_STATE, CLEAR_FAULTS = 0x00, 0x01, 0x02, 0x03
 CMD_VELOCITY, CMD_WHEELS, SET_POSE = 0x04, 0x05, 0x07
 PARAM_REQUEST, PARAM_RESPONSE = 0x08, 0x09

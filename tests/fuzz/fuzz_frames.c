@@ -38,7 +38,7 @@
  *   - latched faults only in FAULT or ESTOP; IDLE and ACTIVE have none;
  *   - an ESTOP (id 0x000, or this node's, any DLC) among the frames the
  *     receive queue accepted before a step, not followed by this node's
- *     CLEAR_FAULTS, leaves the state ESTOP after that step (SPEC §3: zero
+ *     CLEAR_FAULTS, leaves the state ESTOP after that step (docs/firmware.md §2: zero
  *     voltage in the same control step);
  *   - the heading stays in (-pi, pi];
  *   - every frame sent has an 11-bit id and DLC <= 8; its id is this node's

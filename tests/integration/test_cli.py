@@ -76,7 +76,7 @@ def test_square_closes_within_spec_against_sim_truth(sim, bus, tmp_path):
     result = tmp_path / "square.json"
     ddrive("square", "1", "--speed", "0.5", "--json", str(result), timeout=120)
     r = json.loads(result.read_text())
-    # SPEC section 6: odometry within 10 mm and 0.1 degree of the plant
+    # docs/targets.md figure 7: odometry within 10 mm and 0.1 degree of the plant
     assert r["odom_vs_truth_mm"] <= 10.0
     assert r["odom_vs_truth_deg"] <= 0.1
     # and the square closed on odometry feedback

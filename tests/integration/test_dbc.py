@@ -1,8 +1,8 @@
-"""proto/ddrive.dbc against the product contract (SPEC §2 messages, SPEC §3 parameters).
+"""proto/ddrive.dbc against the product contract (docs/protocol.md §3-4, docs/firmware.md §7).
 
 Needs no CAN interface: it only loads the DBC with cantools. The expected
-values below are transcribed from SPEC.md and the team brief's parameter
-table, not from the DBC, so the two cannot silently drift apart.
+values below are transcribed from docs/protocol.md §3-4, docs/firmware.md §7 and the
+parameter table the project started from, not from the DBC, so the two cannot silently drift apart.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ PI = math.pi
 
 @dataclass(frozen=True)
 class Sig:
-    unit: str = ""  # SPEC's unit ("" = none)
+    unit: str = ""  # the documented unit ("" = none)
     resolution: float | None = None  # upper bound on the scale
     lo: float | None = None  # the DBC range must include [lo, hi]
     hi: float | None = None
@@ -36,7 +36,7 @@ class Msg:
     sender: str  # DBC node: Host, Robot, Sim
     cycle_ms: int | None  # None: event
     signals: dict[str, Sig]
-    dlc: int | None = None  # when SPEC fixes it
+    dlc: int | None = None  # when docs/protocol.md fixes it
 
 
 POSE = {
@@ -45,8 +45,8 @@ POSE = {
     "theta": Sig("rad", 0.0001, -PI, PI),
 }
 
-# SPEC §2 table; rates: 10 Hz = 100 ms, odom_period default 20 ms (SPEC §3).
-SPEC: dict[str, Msg] = {
+# docs/protocol.md §3-4 tables; rates: 10 Hz = 100 ms, odom_period default 20 ms.
+MESSAGES: dict[str, Msg] = {
     "ESTOP": Msg(0x00, "Host", None, {}, dlc=0),
     "HEARTBEAT": Msg(0x01, "Robot", 100, {
         "state": Sig(), "faults": Sig(), "warnings": Sig(), "rx_errors": Sig(), "counter": Sig(),
@@ -96,7 +96,7 @@ ENUMS: dict[tuple[str, str], dict[int, str]] = {
     ("PARAM_RESPONSE", "value_timeout_action"): {0: "STOP", 1: "COAST"},
 }
 
-# SPEC §3 units, and the DBC spellings accepted for each.
+# Parameter units, and the DBC spellings accepted for each.
 UNITS = {
     "": {""},
     "m": {"m"},
@@ -117,13 +117,13 @@ UNITS = {
 class Param:
     index: int
     name: str
-    unit: str  # SPEC §3
+    unit: str  # physical unit
     scale: float  # team brief: physical = raw x scale
     raw_min: int
     raw_max: int
 
 
-# SPEC §3 table with the team brief's raw scales and raw ranges.
+# docs/firmware.md §7's parameters, with their raw scales and raw ranges.
 PARAMS = [
     Param(0, "node_id", "", 1, 1, 62),
     Param(1, "wheel_radius", "m", 1e-6, 5000, 500000),
@@ -182,12 +182,12 @@ def test_dbc_loads_strict_without_warnings(caplog: pytest.LogCaptureFixture) -> 
 
 
 def test_dbc_has_exactly_the_spec_messages(db: Any) -> None:
-    assert {m.name for m in db.messages} == set(SPEC)
+    assert {m.name for m in db.messages} == set(MESSAGES)
 
 
-@pytest.mark.parametrize("name", sorted(SPEC))
+@pytest.mark.parametrize("name", sorted(MESSAGES))
 def test_message_id_dlc_sender(db: Any, name: str) -> None:
-    spec = SPEC[name]
+    spec = MESSAGES[name]
     m = db.get_message_by_name(name)
     assert m.frame_id == (NODE << 5) | spec.msg
     assert not m.is_extended_frame
@@ -200,9 +200,9 @@ def test_message_id_dlc_sender(db: Any, name: str) -> None:
     assert m.length == (end_bit + 7) // 8
 
 
-@pytest.mark.parametrize("name", sorted(SPEC))
+@pytest.mark.parametrize("name", sorted(MESSAGES))
 def test_message_cycle_time(db: Any, name: str) -> None:
-    spec = SPEC[name]
+    spec = MESSAGES[name]
     m = db.get_message_by_name(name)
     if spec.cycle_ms is None:
         assert not m.cycle_time, f"{name} is an event message"
@@ -211,9 +211,9 @@ def test_message_cycle_time(db: Any, name: str) -> None:
         assert m.send_type == "Cyclic"
 
 
-@pytest.mark.parametrize("name", sorted(SPEC))
+@pytest.mark.parametrize("name", sorted(MESSAGES))
 def test_message_signals_units_resolution_range(db: Any, name: str) -> None:
-    spec = SPEC[name]
+    spec = MESSAGES[name]
     m = db.get_message_by_name(name)
     plain = {s.name for s in m.signals if s.multiplexer_ids is None}
     assert plain == set(spec.signals)
@@ -265,7 +265,7 @@ def test_parameter_multiplexer_has_each_spec_parameter(db: Any, msg: str) -> Non
         assert s.byte_order == "little_endian"
         assert math.isclose(s.scale, p.scale, rel_tol=1e-12), f"{what}: scale {s.scale}"
         assert s.offset == 0
-        assert unit_of(s) in UNITS[p.unit], f"{what}: unit {s.unit!r} for SPEC's {p.unit!r}"
+        assert unit_of(s) in UNITS[p.unit], f"{what}: unit {s.unit!r} for the expected {p.unit!r}"
         assert_covers(s, p.raw_min * p.scale, p.raw_max * p.scale, what)
 
 

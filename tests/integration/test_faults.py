@@ -1,5 +1,5 @@
 """Fault injection (ddrive-sim --fault KIND@T[+DURATION][:ARG]) against the firmware's
-fault handling (SPEC sections 2, 3 and 7): each injected fault raises its flag within a
+fault handling (docs/firmware.md §6, §9): each injected fault raises its flag within a
 stated bound, stops the motors, stays latched until CLEAR_FAULTS and clears only once
 the cause is gone.
 

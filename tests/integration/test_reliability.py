@@ -1,4 +1,4 @@
-"""Reliability (SPEC sections 3 and 7, issue 8): a parameter store torn by SIGKILL in the
+"""Reliability (docs/firmware.md §8-9, issue 8): a parameter store torn by SIGKILL in the
 middle of a SAVE, corrupt and truncated stores, a receive flood, a host that dies while
 driving, ddrive-sim under valgrind, and a short soak across the 32-bit time wrap.
 

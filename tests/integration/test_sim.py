@@ -1,5 +1,5 @@
 """System tests of ddrive-sim on vcan0: firmware + plant + SocketCAN, seen through
-python-can and cantools only (SPEC sections 2-4)."""
+python-can and cantools only (docs/protocol.md, docs/simulator.md)."""
 from __future__ import annotations
 
 import itertools

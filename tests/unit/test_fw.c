@@ -38,7 +38,7 @@ static int setup(void **state)
 }
 
 /* One wheel per side: 2.88 rad/s per V, tau 0.18 s, 12 V battery, 1920 counts
- * per wheel revolution (the default robot, MODEL.md section 6). */
+ * per wheel revolution (the default robot, docs/model.md §7.2). */
 static void wheels_advance(rig_t *r)
 {
     for (int s = 0; s < HAL_SIDE_COUNT; s++) {

@@ -217,7 +217,7 @@ static void test_odom_update_counter_wrap_no_count_lost(void **state)
     assert_true(ang_err(heading(&f->o), ref_theta(&ref)) < 1e-12);
 }
 
-/* SPEC §6: 1 km of mixed random driving (segments of random v, w and duration,
+/* docs/targets.md figure 8: 1 km of mixed random driving (segments of random v, w and duration,
  * wheel angles exact in double, floor-quantized 16-bit registers, int16 deltas
  * every 1 ms) against the double-precision algorithm on the same counts:
  * <= 1 mm. The measured figure is printed. */

@@ -1,5 +1,5 @@
 /*
- * test_openloop.c - `ddrive-sim --open-loop`: CSV in, CSV out, against MODEL.md §6's
+ * test_openloop.c - `ddrive-sim --open-loop`: CSV in, CSV out, against docs/model.md §7's
  * first-order straight-line response (L = 0); every bad-CSV path with its exit
  * code and message; and the command-line parser (sim_opts_parse) that feeds it.
  */
@@ -96,7 +96,7 @@ static robot_t reduced_robot(void)
     return r;
 }
 
-/* MODEL.md §6 (L = 0): tau_v and v_ss from the parameters, computed here. */
+/* docs/model.md §7 (L = 0): tau_v and v_ss from the parameters, computed here. */
 static void first_order(const robot_t *r, double e, double *tau_v, double *v_ss)
 {
     const double n = r->gear_ratio, eta = r->gear_efficiency;
@@ -148,7 +148,7 @@ static void test_openloop_run_files_left_right_columns_not_swapped(void **state)
     assert_int_equal(n, 201);
     const out_row_t *last = &rows[n - 1];
     assert_true(fabs(last->t - 2.0) < 1e-12);
-    assert_true(last->omega > 2.0 && last->omega < 2.3); /* MODEL.md §6: 2.1606 rad/s at steady state */
+    assert_true(last->omega > 2.0 && last->omega < 2.3); /* docs/model.md §7: 2.1606 rad/s at steady state */
     assert_true(last->rs > last->ls);
     assert_true(last->rc > last->lc);
     assert_true(last->y > 0.0);

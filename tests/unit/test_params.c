@@ -1,6 +1,6 @@
 /*
  * test_params.c - the parameter table against the team brief's table (raw
- * units of proto/ddrive.dbc), and the read/write rules of SPEC §3, §7.
+ * units of proto/ddrive.dbc), and the read/write rules of docs/firmware.md §7, §9.
  */
 #include <limits.h>
 #include <setjmp.h>

@@ -1,8 +1,8 @@
 /*
- * test_plant.c - the plant against MODEL.md §6's analytic results and against
+ * test_plant.c - the plant against docs/model.md §7's analytic results and against
  * independent references written here: the 5-coordinate Lagrangian form of
- * MODEL.md §3 reduced numerically, and a tight-tolerance Dormand-Prince
- * integration of MODEL.md §5 in wheel coordinates.
+ * docs/model.md §3.1 reduced numerically, and a tight-tolerance Dormand-Prince
+ * integration of docs/model.md §4 in wheel coordinates.
  */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -72,7 +72,7 @@ static robot_t random_robot(void)
 
 /* ------------------------------------------------------------------ independent model */
 
-/* Derived constants of MODEL.md §5, computed here from the robot. */
+/* Derived constants of docs/model.md §4, computed here from the robot. */
 typedef struct {
     double m, d, ic, r, b, jw, ktau, bv, ke, res, l;
 } consts_t;
@@ -95,7 +95,7 @@ static consts_t consts_of(const robot_t *rb)
     return c;
 }
 
-/* MODEL.md §3: B(q), n(q, q') for q = [x y theta phi_r phi_l]. */
+/* docs/model.md §3.1: B(q), n(q, q') for q = [x y theta phi_r phi_l]. */
 static void lagrange_b_n(const consts_t *c, double th, const double qd[5], double bm[5][5], double nv[5])
 {
     memset(bm, 0, sizeof(double) * 25);
@@ -112,7 +112,7 @@ static void lagrange_b_n(const consts_t *c, double th, const double qd[5], doubl
     nv[2] = nv[3] = nv[4] = 0.0;
 }
 
-/* MODEL.md §2: G(q) and its time derivative along q' = G w. */
+/* docs/model.md §2: G(q) and its time derivative along q' = G w. */
 static void g_and_gdot(const consts_t *c, double th, const double w[2], double g[5][2], double gd[5][2])
 {
     const double s = sin(th), co = cos(th), r = c->r, b = c->b;
@@ -125,7 +125,7 @@ static void g_and_gdot(const consts_t *c, double th, const double w[2], double g
     memcpy(gd, gdd, sizeof gdd);
 }
 
-/* M = G^T B G and m = G^T (B G' w + n), numerically (MODEL.md §4). w = (r, l). */
+/* M = G^T B G and m = G^T (B G' w + n), numerically (docs/model.md §3.2). w = (r, l). */
 static void reduce_numeric(const consts_t *c, double th, const double w[2], double mm[2][2], double mv[2])
 {
     double g[5][2], gd[5][2], bm[5][5], nv[5], qd[5];
@@ -156,7 +156,7 @@ static void reduce_numeric(const consts_t *c, double th, const double w[2], doub
     }
 }
 
-/* Wheel accelerations (r, l) from M w' + m(w) = tau (MODEL.md §4-5). */
+/* Wheel accelerations (r, l) from M w' + m(w) = tau (docs/model.md §3.2, §4). */
 static void wheel_accel_numeric(const consts_t *c, double th, const double w[2], const double i[2],
                                 double wd[2])
 {
@@ -169,7 +169,7 @@ static void wheel_accel_numeric(const consts_t *c, double th, const double w[2],
     wd[1] = (-mm[1][0] * f0 + mm[0][0] * f1) / det;
 }
 
-/* Kinetic energy 1/2 q'^T B q' with q' = G w (MODEL.md §3). */
+/* Kinetic energy 1/2 q'^T B q' with q' = G w (docs/model.md §3.1). */
 static double kinetic_energy(const consts_t *c, double th, const double w[2])
 {
     double g[5][2], gd[5][2], bm[5][5], nv[5], qd[5];
@@ -269,7 +269,7 @@ static void test_plant_derivatives_random_states_match_lagrangian_reduction(void
         const double e[2] = { er, el };
         if (rb.inductance_h == 0.0)
             for (int k = 0; k < 2; k++)
-                i[k] = (e[k] - c.ke * w[k]) / c.res; /* MODEL.md §5, L = 0 */
+                i[k] = (e[k] - c.ke * w[k]) / c.res; /* docs/model.md §4, L = 0 */
         double wd[2];
         wheel_accel_numeric(&c, s.theta_rad, w, i, wd);
         assert_abs(d.accel_rad_s2[R_], wd[0], 1e-9 * (1.0 + fabs(wd[0])), "phi_r''");
@@ -284,7 +284,7 @@ static void test_plant_derivatives_random_states_match_lagrangian_reduction(void
     }
 }
 
-/* ------------------------------------------------------------------ MODEL.md §6 */
+/* ------------------------------------------------------------------ docs/model.md §7 */
 
 static void run(plant_t *p, double el, double er, double seconds)
 {
@@ -295,7 +295,7 @@ static void run(plant_t *p, double el, double er, double seconds)
 
 static double phi_ss(const robot_t *r, double e)
 {
-    /* MODEL.md §6: phi'_ss = K_t E / (N (K_t K_w + R b_m)) */
+    /* docs/model.md §7: phi'_ss = K_t E / (N (K_t K_w + R b_m)) */
     const double kt = r->torque_constant_nm_per_a, kw = r->back_emf_v_s_per_rad;
     return kt * e / (r->gear_ratio * (kt * kw + r->resistance_ohm * r->viscous_friction_nm_s_per_rad));
 }
@@ -337,8 +337,8 @@ static void test_plant_step_reduced_order_straight_is_first_order(void **state)
     robot_t rb = default_robot();
     rb.inductance_h = 0.0;
     consts_t c = consts_of(&rb);
-    const double cc = c.ktau * c.ke / c.res + c.bv;                 /* MODEL.md §5: c */
-    const double tau_v = (c.m * c.r * c.r / 2.0 + c.jw) / cc;       /* MODEL.md §6 */
+    const double cc = c.ktau * c.ke / c.res + c.bv;                 /* docs/model.md §4: c */
+    const double tau_v = (c.m * c.r * c.r / 2.0 + c.jw) / cc;       /* docs/model.md §7 */
     assert_abs(tau_v, 0.1797, 5e-5, "table: tau_v");
     const double v_ss = c.r * phi_ss(&rb, 12.0);
     plant_t p;
@@ -355,7 +355,7 @@ static void test_plant_step_reduced_order_straight_is_first_order(void **state)
     }
 }
 
-/* Real root of MODEL.md §6's cubic c3 w^3 + c1 w - c0 = 0 (Newton from the d = 0 root). */
+/* Real root of docs/model.md §7's cubic c3 w^3 + c1 w - c0 = 0 (Newton from the d = 0 root). */
 static void steady_turn(const robot_t *rb, double er, double el, double *omega, double *v)
 {
     consts_t c = consts_of(rb);
@@ -444,7 +444,7 @@ static double stored_energy(const plant_t *p, const consts_t *c)
            0.5 * c->l * (s.current_a[0] * s.current_a[0] + s.current_a[1] * s.current_a[1]);
 }
 
-/* eta = 1: d/dt(T + L|i|^2/2) = E.i - R|i|^2 - N^2 b_m |w|^2 (MODEL.md §5). */
+/* eta = 1: d/dt(T + L|i|^2/2) = E.i - R|i|^2 - N^2 b_m |w|^2 (docs/model.md §4). */
 static void test_plant_step_lossless_gear_energy_balances(void **state)
 {
     (void)state;
@@ -486,7 +486,7 @@ static void test_plant_step_lossless_gear_energy_balances(void **state)
 
 /* ------------------------------------------------------------------ convergence */
 
-/* MODEL.md §5 in wheel coordinates, written independently of the plant:
+/* docs/model.md §4 in wheel coordinates, written independently of the plant:
  * y = [x, y, theta, phi_r, phi_l, w_r, w_l, i_r, i_l]. */
 typedef struct {
     consts_t c;
@@ -744,7 +744,7 @@ static void test_plant_set_wheel_locked_left_pivots_on_left_wheel(void **state)
         /* locked motor stalls: E / R, 5.5 A */
         assert_rel(s.current_a[L_], 12.0 / rb.resistance_ohm, 1e-9, "stall current");
         assert_abs(s.current_a[L_], 5.5, 1e-3, "stall current 5.5 A");
-        /* pivot dynamics time constant: alpha / c (MODEL.md §4: alpha = I_P r^2/4b^2 + J_w) */
+        /* pivot dynamics time constant: alpha / c (docs/model.md §3.2: alpha = I_P r^2/4b^2 + J_w) */
         const double cc = c.ktau * c.ke / c.res + c.bv;
         const double ip = c.ic + c.m * (c.d * c.d + c.b * c.b);
         const double tau = (ip * c.r * c.r / (4 * c.b * c.b) + c.jw) / cc;

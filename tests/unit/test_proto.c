@@ -1,6 +1,6 @@
 /* test_proto.c - CMocka tests of frame checking and the encoders' framing
  * (firmware/src/proto.c). Byte-level agreement with cantools is in
- * test_codec.c; here: addressing, DLC and range rules of SPEC §2/§3/§7,
+ * test_codec.c; here: addressing, DLC and range rules of docs/protocol.md §1-2, §7,
  * hand-computed little-endian bytes, saturation and padding. */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -14,7 +14,7 @@
 
 #define NODE 1u
 
-/* msg numbers from SPEC §2 (written independently of the DBC on purpose) */
+/* msg numbers from docs/protocol.md §3 (written independently of the DBC on purpose) */
 enum {
     MSG_ESTOP = 0x00, MSG_HEARTBEAT = 0x01, MSG_SET_STATE = 0x02, MSG_CLEAR_FAULTS = 0x03,
     MSG_CMD_VELOCITY = 0x04, MSG_CMD_WHEELS = 0x05, MSG_SET_POSE = 0x07,
@@ -44,7 +44,7 @@ static proto_result_t decode(uint8_t node, const hal_can_frame_t *f, proto_cmd_t
     return r;
 }
 
-/* Host->robot messages with their DBC DLCs as SPEC §2 implies them. */
+/* Host->robot messages with their DBC DLCs as docs/protocol.md §3 gives them. */
 static const struct { uint32_t msg; uint8_t dlc; } host_msgs[] = {
     {MSG_SET_STATE, 1}, {MSG_CLEAR_FAULTS, 0}, {MSG_CMD_VELOCITY, 4},
     {MSG_CMD_WHEELS, 8}, {MSG_SET_POSE, 8}, {MSG_PARAM_REQUEST, 8},

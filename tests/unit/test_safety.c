@@ -1,6 +1,6 @@
 /*
- * test_safety.c - state machine, watchdog, faults and warnings (SPEC §2, §3,
- * §7): every transition, every fault's debounce, latch and clear, the
+ * test_safety.c - state machine, watchdog, faults and warnings (docs/firmware.md §2, §4,
+ * §6): every transition, every fault's debounce, latch and clear, the
  * watchdog at exactly cmd_timeout across a 32-bit microsecond wrap.
  */
 #include <setjmp.h>

@@ -103,7 +103,7 @@ static void test_speed_est_cfg_init_out_of_range_rejected(void **state)
     assert_true(speed_est_cfg_init(&c, 1000000, SPEED_EST_MAX_BANDWIDTH_RAD_S));
 }
 
-/* SPEC §3: a steady 1 rad/s reads within 2 % averaged over 0.1 s. */
+/* docs/firmware.md §3: a steady 1 rad/s reads within 2 % averaged over 0.1 s. */
 static void test_speed_est_update_steady_1rad_s_within_2pct(void **state)
 {
     rig_t *r = *state;

@@ -1,14 +1,14 @@
 /*
  * test_wheel_ctl.c - the wheel speed controller in fixed point, closed around
- * a double-precision model of one default-robot wheel (MODEL.md §5/§6):
+ * a double-precision model of one default-robot wheel (docs/model.md §4, §7):
  *
  *   J_eq dw/dt = K_tau i - B_v w,   L di/dt = E - R i - K_e w
  *   K_tau = eta N K_t, K_e = N K_w, B_v = eta N^2 b_m, J_eq from tau_v = 0.1797 s
  *
  * through a quantized encoder (floor of the exact angle, 16-bit register,
  * int16 deltas) and speed_est, a current reading in whole mA, and the duty
- * applied as duty * V_bat for the next 1 ms (zero-order hold). The SPEC §6
- * step targets are asserted on the plant's true speed.
+ * applied as duty * V_bat for the next 1 ms (zero-order hold). The docs/targets.md
+ * figure 6 step targets are asserted on the plant's true speed.
  */
 #include <math.h>
 #include <setjmp.h>
@@ -25,7 +25,7 @@
 
 #define Q16 65536.0
 
-/* MODEL.md §5 / SPEC §4 default robot */
+/* docs/model.md §4; robots/default.ini: the default robot */
 #define R_OHM 2.1818
 #define L_H 0.001
 #define KT 0.011154
@@ -38,7 +38,7 @@ static const double K_TAU = ETA * NGEAR * KT;
 static const double K_E = NGEAR * KW;
 static const double B_V = ETA * NGEAR * NGEAR * BM;
 static double j_scale = 1.0; /* robustness runs scale the inertia */
-static double j_eq(void) /* tau_v = J_eq / c, c = K_tau K_e / R + B_v (MODEL.md §6) */
+static double j_eq(void) /* tau_v = J_eq / c, c = K_tau K_e / R + B_v (docs/model.md §7) */
 {
     return j_scale * 0.1797 * (K_TAU * K_E / R_OHM + B_V);
 }
@@ -143,7 +143,7 @@ static step_result_t run_step(int32_t kp_raw, int32_t ki_raw, int32_t bw, int32_
 }
 
 #ifndef WHEEL_TUNE
-/* SPEC §6: 0 -> 10 rad/s, rise (10-90 %) <= 75 ms, overshoot <= 5 %, mean
+/* docs/targets.md figure 6: 0 -> 10 rad/s, rise (10-90 %) <= 75 ms, overshoot <= 5 %, mean
  * error over 0.5-1.0 s <= 1 %, with the default gains and the 4 A limit. */
 static void test_wheel_ctl_step_default_gains_meets_spec_step_targets(void **state)
 {

@@ -1,4 +1,4 @@
-"""Shared helpers for the SPEC §6 benchmark scripts (tools/bench/fig*.py).
+"""Shared helpers for the benchmark scripts of docs/targets.md (tools/bench/fig*.py).
 
 Each figure script has `measure(ctx) -> list[Row]` and can also be run on its
 own (`python tools/bench/figN_*.py`); tools/bench/run.py runs them all and

@@ -1,4 +1,4 @@
-"""SPEC §6 figure 1: simulator speed at --speed 0, closed loop, 60 s simulated.
+"""docs/targets.md figure 1: simulator speed at --speed 0, closed loop, 60 s simulated.
 
 Row 1 (the figure, `measure`): `ddrive-sim --replay LOG --speed 0 --duration 60`, LOG enabling
 the robot and streaming CMD_VELOCITY every 20 ms (replay mode opens no bus: no CAN
@@ -81,7 +81,7 @@ def measure_live(ctx: Ctx) -> list[Row]:
     lr = [DURATION_S / w for w in lw]
     lm = median(lr)
     rows.append(Row("1b the same on the live bus (vcan0, nobody sending)",
-                    f"{lm:,.0f} x real time", f"none (SPEC's {TARGET:,.0f} x is without CAN traffic)", None,
+                    f"{lm:,.0f} x real time", f"none (the target's {TARGET:,.0f} x is without CAN traffic)", None,
                     f"`ddrive-sim --channel vcan0 --speed 0 --duration 60`, robot idle, its telemetry "
                     f"(~250 frames/s of sim time) sent, one non-blocking read() per step; {lruns} runs, "
                     f"median (min {min(lr):,.0f}, max {max(lr):,.0f}); {'below' if lm < TARGET else 'above'} {TARGET:,.0f} x: "

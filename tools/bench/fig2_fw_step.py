@@ -1,4 +1,4 @@
-"""SPEC §6 figure 2: instructions per firmware control step, x86-64 -O2, telemetry included.
+"""docs/targets.md figure 2: instructions per firmware control step, x86-64 -O2, telemetry included.
 
 tools/bench/fw_step_bench.c (its own HAL; fw_init, ENABLE, CMD_VELOCITY every 20 ms,
 default telemetry) is compiled here with `cc -O2` against build/rel/libfw.a (the
@@ -83,7 +83,7 @@ def measure(ctx: Ctx) -> list[Row]:
     return [Row("2 firmware control step, x86-64 -O2, telemetry included", f"{per:,.0f} instructions/step",
                 f"<= {TARGET:,} on average", per <= TARGET, how, {"per_step": per, "whole": whole}),
             Row("2a heaviest single step (of the first 200)", f"{worst:,} instructions",
-                f"none (SPEC's {TARGET:,} is the average)", None,
+                f"none (the target's {TARGET:,} is the average)", None,
                 f"same harness, `--toggle-collect=fw_step --dump-after=fw_step` for 200 steps, one profile per "
                 f"call: step {at} (t = {at} ms; the odometry telemetry group falls on steps 10, 30, ..., the "
                 f"heartbeat group on 1, 101, ..., CMD_VELOCITY arrives before steps 1, 21, ...); median step "

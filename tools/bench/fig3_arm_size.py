@@ -1,11 +1,11 @@
-"""SPEC §6 figure 3: firmware size for Cortex-M4 (thumb, -Os) and Cortex-M0+, and no
+"""docs/targets.md figure 3: firmware size for Cortex-M4 (thumb, -Os) and Cortex-M0+, and no
 floating-point helper symbols in either.
 
 Builds the two ELFs the Makefile's `firmware-arm` target builds (the same make rules,
 without its bootstrap step) and reads `arm-none-eabi-size -B` (Berkeley: text = every
 allocated read-only section, i.e. vectors + code + rodata; data; bss) and
 `arm-none-eabi-nm` for the run-time ABI's and libgcc's float helpers (the pattern of
-tools/check-firmware). SPEC §6's 16 KiB / 2 KiB budget is for the M4; the M0+ sizes
+tools/check-firmware). docs/targets.md's 16 KiB / 2 KiB budget is for the M4; the M0+ sizes
 are reported against the same numbers for comparison. Deterministic: one build.
 """
 from __future__ import annotations

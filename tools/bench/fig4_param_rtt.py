@@ -1,4 +1,4 @@
-"""SPEC §6 figure 4: PARAM_REQUEST READ round trip over vcan0 at --speed 1.
+"""docs/targets.md figure 4: PARAM_REQUEST READ round trip over vcan0 at --speed 1.
 
 `ddrive-sim --channel vcan0 --speed 1` (real time); a python-can SocketCAN bus
 (kernel filters: this node's PARAM_REQUEST and PARAM_RESPONSE; our own requests come

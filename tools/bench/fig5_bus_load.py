@@ -1,4 +1,4 @@
-"""SPEC §6 figure 5: bus load at 500 kbit/s of the default traffic with --truth,
+"""docs/targets.md figure 5: bus load at 500 kbit/s of the default traffic with --truth,
 worst-case bit stuffing.
 
 `ddrive-sim --channel vcan0 --truth` (real time, default parameters, robot idle:

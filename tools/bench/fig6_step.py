@@ -1,4 +1,4 @@
-"""SPEC §6 figure 6: wheel-speed step 0 -> 10 rad/s on both wheels with CMD_WHEELS,
+"""docs/targets.md figure 6: wheel-speed step 0 -> 10 rad/s on both wheels with CMD_WHEELS,
 default robot, acceleration limits off; and docs/step-response.png.
 
 A deterministic `--replay` log at `--speed 0`: PARAM WRITE max_linear_accel 0,

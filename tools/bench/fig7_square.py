@@ -1,4 +1,4 @@
-"""SPEC §6 figure 7: odometry against the plant after 4 laps of a 1 m square at
+"""docs/targets.md figure 7: odometry against the plant after 4 laps of a 1 m square at
 0.5 m/s (16 m of legs), default robot and default limits.
 
 A deterministic `--replay` log at `--speed 0` (CMD_VELOCITY every 20 ms; a command

@@ -1,4 +1,4 @@
-"""SPEC §6 figure 8: fixed-point odometry against the same algorithm in double
+"""docs/targets.md figure 8: fixed-point odometry against the same algorithm in double
 precision, on the same counts, over 1 km of mixed driving.
 
 Uses the unit test that computes exactly this (tests/unit/test_odom.c,

@@ -1,4 +1,4 @@
-"""Issue 3's figure (no SPEC target): the plant's cost per simulated millisecond.
+"""Issue 3's figure (no target in docs/targets.md): the plant's cost per simulated millisecond.
 
 tools/bench/plant_bench.c steps sim/plant.c in 1 ms calls (straight, arc, spin,
 reversal), built -O2 like build/rel; median of 7 runs of 20 s simulated time.

@@ -1,5 +1,5 @@
 /*
- * fw_step_bench.c - SPEC §6 figure 2 harness: the firmware's control step on
+ * fw_step_bench.c - docs/targets.md figure 2 harness: the firmware's control step on
  * x86-64 at -O2, telemetry included, for counting instructions with callgrind.
  *
  *   fw_step_bench STEPS

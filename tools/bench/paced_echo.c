@@ -1,5 +1,5 @@
 /*
- * paced_echo.c - SPEC §6 figure 4 baseline: a responder paced like ddrive-sim
+ * paced_echo.c - docs/targets.md figure 4 baseline: a responder paced like ddrive-sim
  * at --speed 1, without the simulator.
  *
  *   paced_echo IFACE SECONDS

@@ -41,7 +41,7 @@ def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser
 
 
 def _format(name: str, value: float, fmt: str) -> str:
-    if name == "firmware_version":  # SPEC: major << 16 | minor << 8 | patch
+    if name == "firmware_version":  # docs/firmware.md §7: major << 16 | minor << 8 | patch
         raw = round(value)
         return f"{raw >> 16}.{(raw >> 8) & 0xFF}.{raw & 0xFF} (0x{raw:06x})"
     return fmt

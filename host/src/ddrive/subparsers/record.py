@@ -11,7 +11,7 @@ from types import FrameType
 
 from . import open_bus, positive_float, progress
 
-#: python-can writers this command offers, by extension (SPEC §5).
+#: python-can writers this command offers, by extension (docs/host.md §2).
 FORMATS = (".log", ".asc", ".blf", ".csv")
 
 
