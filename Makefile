@@ -188,7 +188,7 @@ ARM_FLAGS := $(WARN) -Os -flto -mthumb -mfloat-abi=soft -ffreestanding -fno-comm
              -ffunction-sections -fdata-sections -Ifirmware/include -I$(GEN) -MMD -MP
 ARM_LD     = -Os -flto -nostartfiles -Wl,--gc-sections -T$(ARM_DIR)/link.ld -Wl,-Map=$(BUILD)/$(1)/ddrive-fw.map
 
-# The images: one per part. The 16 KiB parts (SPEC size budget, enforced) build the
+# The images: one per part. The 16 KiB parts (the size budget of docs/targets.md, enforced) build the
 # product without the two application features that need more flash (goto and
 # calibration: fw.c's FW_WITH_*); arm-m4-full is everything, for a 32 KiB part
 # (size reported, float helpers checked). docs/firmware.md says which is which.

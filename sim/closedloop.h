@@ -11,7 +11,7 @@
 #include "params.h"
 #include "robot.h"
 
-/* Run the closed loop per SPEC.md §4 until o->duration_s of simulated time (if
+/* Run the closed loop per docs/simulator.md §1, §3 until o->duration_s of simulated time (if
  * > 0) or until *stop becomes non-zero (set by the SIGINT/SIGTERM handler).
  * factory, when not NULL, is the robot file's factory configuration: an erased
  * parameter store is seeded with it before the firmware boots, and a store that

@@ -9,7 +9,7 @@
  *                       is always allowed; |I| <= battery voltage)
  *
  * The feedforward kff * w_target is the steady-state back-EMF plus friction
- * voltage (MODEL.md §6: w_ss = K_t E / (N (K_t K_w + R b_m)), i.e. E = w / 2.88
+ * voltage (docs/model.md §7.1: w_ss = K_t E / (N (K_t K_w + R b_m)), i.e. E = w / 2.88
  * V per rad/s on the default robot), so the PI only closes the residual.
  *
  * V is then clamped to the battery voltage, and to the current-limit window
@@ -30,7 +30,7 @@
 
 #include "fx.h"
 
-/* Defaults for the default robot (SPEC §4), found by test_wheel_ctl's plant. The PI
+/* Defaults for the default robot (robots/default.ini), found by test_wheel_ctl's plant. The PI
  * gains are the parameters speed_kp and speed_ki: their defaults are in the DBC
  * (PARAM_SPEED_KP_DEFAULT_RAW, PARAM_SPEED_KI_DEFAULT_RAW of ddrive_params.h). */
 #define WHEEL_CTL_MIN_BATTERY_MV 1000u       /* below this the output is 0 V, duty 0 */

@@ -1,8 +1,8 @@
-"""proto/ddrive.dbc against the product contract (SPEC §2 messages, SPEC §3 parameters).
+"""proto/ddrive.dbc against the product contract (docs/protocol.md §3-4, docs/firmware.md §7).
 
 Needs no CAN interface: it only loads the DBC with cantools. The expected
-values below are transcribed from SPEC.md and the team brief's parameter
-table, not from the DBC, so the two cannot silently drift apart.
+values below are transcribed from docs/protocol.md §3-4, docs/firmware.md §7 and the
+parameter table the project started from, not from the DBC, so the two cannot silently drift apart.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ PI = math.pi
 
 @dataclass(frozen=True)
 class Sig:
-    unit: str = ""  # SPEC's unit ("" = none)
+    unit: str = ""  # the documented unit ("" = none)
     resolution: float | None = None  # upper bound on the scale
     lo: float | None = None  # the DBC range must include [lo, hi]
     hi: float | None = None
@@ -36,7 +36,7 @@ class Msg:
     sender: str  # DBC node: Host, Robot, Sim
     cycle_ms: int | None  # None: event
     signals: dict[str, Sig]
-    dlc: int | None = None  # when SPEC fixes it
+    dlc: int | None = None  # when docs/protocol.md fixes it
     node: int = NODE  # 0: a broadcast message, its id is the same for every node
 
 
@@ -46,8 +46,8 @@ POSE = {
     "theta": Sig("rad", 0.0001, -PI, PI),
 }
 
-# SPEC §2 table; rates: 10 Hz = 100 ms, odom_period default 20 ms (SPEC §3).
-SPEC: dict[str, Msg] = {
+# docs/protocol.md §3-4 tables; rates: 10 Hz = 100 ms, odom_period default 20 ms.
+MESSAGES: dict[str, Msg] = {
     "ESTOP_BROADCAST": Msg(0x00, "Host", None, {}, dlc=0, node=0),
     "ESTOP": Msg(0x00, "Host", None, {}, dlc=0),
     "HEARTBEAT": Msg(0x01, "Robot", 100, {
@@ -119,7 +119,7 @@ ENUMS: dict[tuple[str, str], dict[int, str]] = {
     ("PARAM_RESPONSE", "value_timeout_action"): {0: "STOP", 1: "COAST"},
 }
 
-# SPEC §3 units, and the DBC spellings accepted for each.
+# Parameter units, and the DBC spellings accepted for each.
 UNITS = {
     "": {""},
     "m": {"m"},
@@ -144,10 +144,10 @@ UNITS = {
 class Param:
     index: int
     name: str
-    unit: str  # SPEC §3
+    unit: str  # physical unit
 
 
-# SPEC §3's parameters and units. Scale, range, default and access are the DBC's alone
+# docs/firmware.md's parameters and units. Scale, range, default and access are the DBC's alone
 # (proto/ddrive.dbc declares each once); the tests below check they are well formed.
 PARAMS = [
     Param(0, "node_id", ""),
@@ -180,7 +180,7 @@ PARAMS = [
 ]
 ACCESS = {"node_id": "IDLE", "wheel_radius": "IDLE", "wheel_separation": "IDLE",
           "encoder_cpr": "IDLE", "firmware_version": "READ_ONLY", "gear_ratio": "IDLE",
-          "motor_resistance": "IDLE", "motor_back_emf": "IDLE"}  # SPEC §3; others ANY
+          "motor_resistance": "IDLE", "motor_back_emf": "IDLE"}  # docs/firmware.md; others ANY
 
 EPS = 1e-9
 
@@ -221,12 +221,12 @@ def test_dbc_loads_strict_without_warnings(caplog: pytest.LogCaptureFixture) -> 
 
 
 def test_dbc_has_exactly_the_spec_messages(db: Any) -> None:
-    assert {m.name for m in db.messages} == set(SPEC)
+    assert {m.name for m in db.messages} == set(MESSAGES)
 
 
-@pytest.mark.parametrize("name", sorted(SPEC))
+@pytest.mark.parametrize("name", sorted(MESSAGES))
 def test_message_id_dlc_sender(db: Any, name: str) -> None:
-    spec = SPEC[name]
+    spec = MESSAGES[name]
     m = db.get_message_by_name(name)
     assert m.frame_id == (spec.node << 5) | spec.msg
     assert not m.is_extended_frame
@@ -239,9 +239,9 @@ def test_message_id_dlc_sender(db: Any, name: str) -> None:
     assert m.length == (end_bit + 7) // 8
 
 
-@pytest.mark.parametrize("name", sorted(SPEC))
+@pytest.mark.parametrize("name", sorted(MESSAGES))
 def test_message_cycle_time(db: Any, name: str) -> None:
-    spec = SPEC[name]
+    spec = MESSAGES[name]
     m = db.get_message_by_name(name)
     if spec.cycle_ms is None:
         assert not m.cycle_time, f"{name} is an event message"
@@ -250,9 +250,9 @@ def test_message_cycle_time(db: Any, name: str) -> None:
         assert m.send_type == "Cyclic"
 
 
-@pytest.mark.parametrize("name", sorted(SPEC))
+@pytest.mark.parametrize("name", sorted(MESSAGES))
 def test_message_signals_units_resolution_range(db: Any, name: str) -> None:
-    spec = SPEC[name]
+    spec = MESSAGES[name]
     m = db.get_message_by_name(name)
     plain = {s.name for s in m.signals if s.multiplexer_ids is None}
     assert plain == set(spec.signals)
@@ -306,7 +306,7 @@ def test_parameter_multiplexer_has_each_spec_parameter(db: Any, msg: str) -> Non
         assert s.is_signed and s.length == 32, f"{what}: parameters travel as int32"
         assert s.byte_order == "little_endian"
         assert s.offset == 0
-        assert unit_of(s) in UNITS[p.unit], f"{what}: unit {s.unit!r} for SPEC's {p.unit!r}"
+        assert unit_of(s) in UNITS[p.unit], f"{what}: unit {s.unit!r} for the expected {p.unit!r}"
         assert s.minimum is not None and s.maximum is not None, f"{what}: no range"
         assert_covers(s, s.minimum, s.maximum, what)
         twin = db.get_message_by_name("PARAM_RESPONSE").get_signal_by_name(s.name)

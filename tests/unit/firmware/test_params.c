@@ -1,5 +1,5 @@
 /*
- * test_params.c - the read/write rules of SPEC §3, §7 over the parameter table.
+ * test_params.c - the read/write rules of docs/firmware.md over the parameter table.
  * Defaults, ranges and access are the DBC's (build/gen/ddrive_params.h, generated
  * from proto/ddrive.dbc): nothing here restates them.
  */
@@ -42,7 +42,7 @@ static void test_params_desc_table_consistent(void **state)
         assert_true(d->access <= PARAM_ACCESS_READ_ONLY);
         assert_int_equal(params_read_only(i), d->access == PARAM_ACCESS_READ_ONLY);
     }
-    /* the rules SPEC §3 sets, read from the DBC's ParamAccess */
+    /* the rules docs/firmware.md sets, read from the DBC's ParamAccess */
     assert_int_equal(desc(PARAM_NODE_ID)->access, PARAM_ACCESS_IDLE);
     assert_int_equal(desc(PARAM_WHEEL_RADIUS)->access, PARAM_ACCESS_IDLE);
     assert_int_equal(desc(PARAM_FIRMWARE_VERSION)->access, PARAM_ACCESS_READ_ONLY);

@@ -1,14 +1,14 @@
 /*
  * test_wheel_ctl.c - the wheel speed controller in fixed point, closed around
- * a double-precision model of one default-robot wheel (MODEL.md §5/§6):
+ * a double-precision model of one default-robot wheel (docs/model.md §4, §7):
  *
  *   J_eq dw/dt = K_tau i - B_v w,   L di/dt = E - R i - K_e w
  *   K_tau = eta N K_t, K_e = N K_w, B_v = eta N^2 b_m, J_eq from tau_v = 0.1797 s
  *
  * through a quantized encoder (floor of the exact angle, 16-bit register,
  * int16 deltas) and speed_est, a current reading in whole mA, and the duty
- * applied as duty * V_bat for the next 1 ms (zero-order hold). The SPEC §6
- * step targets are asserted on the plant's true speed.
+ * applied as duty * V_bat for the next 1 ms (zero-order hold). The docs/targets.md
+ * figure 6 step targets are asserted on the plant's true speed.
  */
 #include <math.h>
 #include <setjmp.h>
@@ -163,7 +163,7 @@ static step_result_t run_step(int32_t kp_raw, int32_t ki_raw, int32_t bw, int32_
 }
 
 #ifndef WHEEL_TUNE
-/* SPEC §6: 0 -> 10 rad/s, rise (10-90 %) <= 75 ms, overshoot <= 5 %, mean
+/* docs/targets.md figure 6: 0 -> 10 rad/s, rise (10-90 %) <= 75 ms, overshoot <= 5 %, mean
  * error over 0.5-1.0 s <= 1 %, with the default gains and the 4 A limit. */
 static void test_wheel_ctl_step_default_gains_meets_spec_step_targets(void **state)
 {

@@ -124,7 +124,7 @@ static void test_coulomb_friction_lowers_steady_speed_as_predicted(void **state)
 
 /* §4 helper: per-wheel traction limit mu N and the rolling traction demand of
  * a straight start at voltage e (current e/R once L/R has passed):
- * F = K_tau i m / (r m_eff) per wheel (MODEL.md-style rolling balance). */
+ * F = K_tau i m / (r m_eff) per wheel (docs/model.md-style rolling balance). */
 static void slip_robot(robot_t *r)
 {
     robot_defaults(r);
