@@ -276,6 +276,7 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
     const uint64_t wall0 = wall_ns();
     uint64_t next_report_us = 0;
     for (uint64_t t_us = 0; t_us < end_us && !*stop; t_us += STEP_US) {
+        hal_sim_set_time(&hal, t_us);
         faults_apply(&faults, t_us, &plant, &hal);
 
         hal_can_frame_t f;
@@ -289,18 +290,18 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
                 break;
             int e = 0;
             for (unsigned m = 0; m < ESTOP_PER_STEP_MAX && (e = canlink_recv_estop(&link, &f)) == 1; m++)
-                if (!faults_drop_rx(&faults))
+                if (!faults_drop_rx(&faults) && hal_sim_can_rx_ok(&hal))
                     rx_estop(&fw, estop_log, o->channel, t_us, &f);
             for (unsigned n = 0; n < CANQ_CAPACITY && lockstep_pop(&ls, &f); n++)
-                if (!faults_drop_rx(&faults))
+                if (!faults_drop_rx(&faults) && hal_sim_can_rx_ok(&hal))
                     fw_can_rx_isr(&fw, &f);
         } else if (have_link && !o->replay_path) {
             int k = 0;
             for (unsigned n = 0; n < ESTOP_PER_STEP_MAX && (k = canlink_recv_estop(&link, &f)) == 1; n++)
-                if (!faults_drop_rx(&faults))
+                if (!faults_drop_rx(&faults) && hal_sim_can_rx_ok(&hal))
                     rx_estop(&fw, estop_log, o->channel, t_us, &f);
             for (unsigned n = 0; n < RX_PER_STEP_MAX && k >= 0 && (k = canlink_recv(&link, &f)) == 1; n++)
-                if (!faults_drop_rx(&faults))
+                if (!faults_drop_rx(&faults) && hal_sim_can_rx_ok(&hal))
                     fw_can_rx_isr(&fw, &f);
             if (k < 0) {
                 fprintf(stderr, "ddrive-sim: %s: receive: %s\n", link.ifname, strerror(errno));
@@ -310,7 +311,7 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
         }
         const hal_can_frame_t *rf;
         while (o->replay_path && (rf = replay_next_due(&replay, t_us)) != NULL) {
-            if (faults_drop_rx(&faults))
+            if (faults_drop_rx(&faults) || !hal_sim_can_rx_ok(&hal))
                 continue;
             if (hal_sim_is_estop(&hal, rf->id))
                 rx_estop(&fw, estop_log, o->channel, t_us, rf);

@@ -21,6 +21,12 @@ const char faults_help[] =
     "                                below 9.0 V, clearable from 9.5 V)\n"
     "      can-rx-drop:PERCENT       PERCENT (0..100) of received frames never reach the\n"
     "                                firmware (a repeatable pseudo-random choice)\n"
+    "      can-bus-off               the CAN controller goes bus-off; recovers 2.8 ms\n"
+    "                                (128 x 11 bits at 500 kbit/s) after the cause ends\n"
+    "                                (at once without +DURATION) (firmware: CAN_ERROR,\n"
+    "                                ACTIVE -> IDLE)\n"
+    "      can-tx-fail:PERCENT       PERCENT (0..100) of transmissions fail (error\n"
+    "                                counter +8 each: error-passive, bus-off)\n"
     "      e.g. --fault wheel-stall-left@1.0+2.0   --fault battery-sag@3:8.5\n";
 
 void faults_init(faults_t *f)
@@ -43,6 +49,8 @@ static const struct {
     { "motor-open-right", FAULT_MOTOR_OPEN, HAL_SIDE_RIGHT, false },
     { "battery-sag", FAULT_BATTERY_SAG, -1, true },
     { "can-rx-drop", FAULT_CAN_RX_DROP, -1, true },
+    { "can-bus-off", FAULT_CAN_BUS_OFF, -1, false },
+    { "can-tx-fail", FAULT_CAN_TX_FAIL, -1, true },
 };
 
 bool faults_add(faults_t *f, const char *spec, char *err, size_t err_len)
@@ -97,7 +105,8 @@ bool faults_add(faults_t *f, const char *spec, char *err, size_t err_len)
             snprintf(err, err_len, "--fault %s: VOLTS must be 0..60", spec);
             return false;
         }
-        if (kinds[k].kind == FAULT_CAN_RX_DROP && (bad || arg < 0.0 || arg > 100.0)) {
+        if ((kinds[k].kind == FAULT_CAN_RX_DROP || kinds[k].kind == FAULT_CAN_TX_FAIL) &&
+            (bad || arg < 0.0 || arg > 100.0)) {
             snprintf(err, err_len, "--fault %s: PERCENT must be 0..100", spec);
             return false;
         }
@@ -130,6 +139,8 @@ static void faults_end_due(faults_t *f, uint64_t t_us, plant_t *p, hal_t *h)
         case FAULT_MOTOR_OPEN: plant_set_motor_open(p, (int)x->side, false); break;
         case FAULT_BATTERY_SAG: plant_set_battery_voltage(p, p->robot.battery_voltage_v); break;
         case FAULT_CAN_RX_DROP: f->rx_drop_percent = 0.0; break;
+        case FAULT_CAN_BUS_OFF: hal_sim_can_bus_off(h, false); break;
+        case FAULT_CAN_TX_FAIL: h->can_tx_fail_percent = 0.0; break;
         }
     }
 }
@@ -149,6 +160,12 @@ void faults_apply(faults_t *f, uint64_t t_us, plant_t *p, hal_t *h)
         case FAULT_MOTOR_OPEN: plant_set_motor_open(p, (int)x->side, true); break;
         case FAULT_BATTERY_SAG: plant_set_battery_voltage(p, x->arg); break;
         case FAULT_CAN_RX_DROP: f->rx_drop_percent = x->arg; break;
+        case FAULT_CAN_BUS_OFF:
+            hal_sim_can_bus_off(h, true);
+            if (x->end_us == UINT64_MAX)
+                hal_sim_can_bus_off(h, false); /* a one-off burst: recovery from now */
+            break;
+        case FAULT_CAN_TX_FAIL: h->can_tx_fail_percent = x->arg; break;
         }
     }
     /* a fault whose start and end both fell due since the last call: undone now */

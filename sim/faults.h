@@ -12,6 +12,12 @@
  *                             (end: back to the robot file's voltage_v)
  *   can-rx-drop:PERCENT       that share of received frames never reaches the
  *                             firmware (end: no more drops)
+ *   can-bus-off               the CAN controller goes bus-off (sends and
+ *                             receives nothing); without +DURATION a one-off
+ *                             error burst, with it a bus broken for DURATION;
+ *                             the recovery (hal_sim.h) starts when it ends
+ *   can-tx-fail:PERCENT       that share of transmissions fails (TEC +8 each:
+ *                             error-passive, then bus-off) (end: none fails)
  *
  * An end restores the nominal condition of that kind, whatever other faults of
  * the same kind did in between (faults of one kind are not stacked).
@@ -33,7 +39,9 @@ typedef enum {
     FAULT_WHEEL_STALL,
     FAULT_MOTOR_OPEN,
     FAULT_BATTERY_SAG,
-    FAULT_CAN_RX_DROP
+    FAULT_CAN_RX_DROP,
+    FAULT_CAN_BUS_OFF,
+    FAULT_CAN_TX_FAIL
 } fault_kind_t;
 
 typedef struct {

@@ -15,6 +15,49 @@ void hal_sim_init(hal_t *h, plant_t *p, canlink_t *link)
     h->link = link;
     h->nvm_fd = -1;
     memset(h->nvm, 0xFF, sizeof h->nvm);
+    h->can_rng = 0xD1B54A32D192ED03u;
+}
+
+void hal_sim_set_time(hal_t *h, uint64_t t_us)
+{
+    h->now_us = t_us;
+    if (h->can_bus_off && !h->can_off_held && t_us >= h->can_recover_us) {
+        h->can_bus_off = false;
+        h->can_tec = 0;
+    }
+}
+
+static void can_go_bus_off(hal_t *h, bool held)
+{
+    if (!h->can_bus_off)
+        h->can_bus_offs++;
+    h->can_bus_off = true;
+    h->can_off_held = held;
+    h->can_recover_us = h->now_us + HAL_SIM_CAN_RECOVERY_US;
+}
+
+void hal_sim_can_bus_off(hal_t *h, bool on)
+{
+    if (on)
+        can_go_bus_off(h, true);
+    else if (h->can_bus_off && h->can_off_held)
+        can_go_bus_off(h, false); /* the recovery counts from now */
+}
+
+bool hal_sim_can_rx_ok(const hal_t *h)
+{
+    return !h->can_bus_off;
+}
+
+/* One draw of can-tx-fail. */
+static bool can_tx_fails(hal_t *h)
+{
+    if (h->can_tx_fail_percent <= 0.0)
+        return false;
+    h->can_rng ^= h->can_rng << 13;
+    h->can_rng ^= h->can_rng >> 7;
+    h->can_rng ^= h->can_rng << 17;
+    return (double)(h->can_rng % 1000000u) < h->can_tx_fail_percent * 10000.0;
 }
 
 bool hal_sim_open_nvm(hal_t *h, const char *path, char *err, size_t err_len)
@@ -94,9 +137,28 @@ uint32_t hal_battery_read_mv(hal_t *h)
 
 bool hal_can_send(hal_t *h, const hal_can_frame_t *frame)
 {
+    if (h->can_bus_off)
+        return false;
+    if (can_tx_fails(h)) {
+        /* no acknowledgement, say: the frame is lost after its retries */
+        h->can_tx_failed++;
+        h->can_tec += HAL_SIM_CAN_TEC_FAIL;
+        if (h->can_tec > HAL_SIM_CAN_TEC_BUS_OFF)
+            can_go_bus_off(h, false);
+        return false;
+    }
+    if (h->can_tec > 0)
+        h->can_tec--;
     if (h->tx_tap)
         h->tx_tap(h->tx_tap_ctx, frame);
     return h->link ? canlink_send(h->link, frame) : true; /* canlink counts refusals */
+}
+
+hal_can_error_state_t hal_can_error_state(hal_t *h)
+{
+    if (h->can_bus_off)
+        return HAL_CAN_BUS_OFF;
+    return h->can_tec > HAL_SIM_CAN_TEC_PASSIVE ? HAL_CAN_ERROR_PASSIVE : HAL_CAN_ERROR_ACTIVE;
 }
 
 void hal_can_estop_filter(hal_t *h, uint16_t estop_a, uint16_t estop_b)

@@ -21,6 +21,18 @@
 
 #define HAL_SIM_NVM_SIZE 1024u /* bytes of parameter store */
 
+/* The bus's bit rate, and the bus-off recovery it sets: ISO 11898-1 lets a
+ * bus-off node back after 128 occurrences of 11 consecutive recessive bits,
+ * 1408 bit times = 2816 us at 500 kbit/s (an idle bus). */
+#define HAL_SIM_CAN_BITRATE 500000u
+#define HAL_SIM_CAN_RECOVERY_US (128u * 11u * 1000000u / HAL_SIM_CAN_BITRATE)
+/* Transmit error counter steps (ISO 11898-1 fault confinement): +8 per
+ * failed transmission, -1 per good one; error-passive above 127, bus-off
+ * above 255. */
+#define HAL_SIM_CAN_TEC_FAIL 8u
+#define HAL_SIM_CAN_TEC_PASSIVE 127u
+#define HAL_SIM_CAN_TEC_BUS_OFF 255u
+
 struct hal {
     plant_t *plant;                  /* the plant the sensors read */
     canlink_t *link;                 /* NULL: no bus, frames are only counted */
@@ -35,6 +47,15 @@ struct hal {
     uint16_t estop_id[2];            /* hal_can_estop_filter's ids */
     bool estop_set;                  /* estop_id is valid */
     int estop_errno;                 /* the link refused the filter (errno), else 0 */
+    uint64_t now_us;                 /* simulated time of the step (hal_sim_set_time) */
+    uint32_t can_tec;                /* transmit error counter */
+    bool can_bus_off;                /* the controller is bus-off */
+    bool can_off_held;               /* the cause of the bus-off lasts (a --fault +DURATION) */
+    uint64_t can_recover_us;         /* bus-off ends at this time (when not held) */
+    double can_tx_fail_percent;      /* share of transmissions that fail (can-tx-fail) */
+    uint64_t can_rng;                /* xorshift64 state of the failures: repeatable */
+    uint32_t can_tx_failed;          /* transmissions that failed, total */
+    uint32_t can_bus_offs;           /* times the controller went bus-off */
 };
 
 /* Set up *h on plant p and link (may be NULL), RAM-only NVM, erased. */
@@ -55,6 +76,19 @@ double hal_sim_motor_voltage(const hal_t *h, hal_side_t side);
  * encoder counts on from its frozen value (the motion it missed is lost, as
  * with a real encoder whose signal drops out), not with a jump to the truth. */
 void hal_sim_set_encoder_dead(hal_t *h, hal_side_t side, bool dead);
+
+/* The simulated time of the step about to run: a bus-off whose recovery is
+ * due by then ends (error-active, TEC 0). */
+void hal_sim_set_time(hal_t *h, uint64_t t_us);
+
+/* Fault can-bus-off: on = the controller goes bus-off now and stays so while
+ * the cause lasts; off = the cause is gone, the recovery sequence starts
+ * (HAL_SIM_CAN_RECOVERY_US). */
+void hal_sim_can_bus_off(hal_t *h, bool on);
+
+/* True when the controller can receive (not bus-off): frames that arrive
+ * otherwise never reach the firmware. */
+bool hal_sim_can_rx_ok(const hal_t *h);
 
 /* True when the firmware's ESTOP filter routes id to its ESTOP FIFO: such a
  * frame goes to fw_can_estop_isr(), every other to fw_can_rx_isr(). */

@@ -14,10 +14,12 @@
 
 #include "canq.h"
 #include "diffdrive.h"
+#include "e2e.h"
 #include "fx.h"
 #include "hal.h"
 #include "odom.h"
 #include "params.h"
+#include "proof.h"
 #include "proto.h"
 #include "safety.h"
 #include "speed_est.h"
@@ -40,7 +42,12 @@ typedef struct fw {
     telem_t telem;                       /* telemetry deadlines */
     uint16_t rx_errors;                  /* HEARTBEAT rx_errors, wraps */
     uint8_t hb_counter;                  /* HEARTBEAT counter, wraps */
-    uint32_t tx_dropped;                 /* frames the HAL could not queue */
+    uint32_t tx_dropped;                 /* frames the HAL could not send (mailboxes full, bus-off) */
+    bool tx_failed;                      /* a send failed since the last heartbeat that went out */
+    e2e_rx_t e2e[3];                     /* E2E state of SET_STATE, CMD_VELOCITY, CMD_WHEELS */
+    proof_t proof;                       /* CLEAR_FAULTS' test of an ENCODER_* fault */
+    proof_cfg_t proof_cfg;               /* its thresholds, from the parameters at its start */
+    int32_t enc_delta[HAL_SIDE_COUNT];   /* this step's encoder deltas */
     uint32_t last_step_us;               /* time of the previous step */
     uint16_t enc_prev[HAL_SIDE_COUNT];   /* last encoder register values */
     int32_t current_ma[HAL_SIDE_COUNT];  /* this step's current readings */

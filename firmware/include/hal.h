@@ -52,9 +52,23 @@ int32_t hal_current_read_ma(hal_t *hal, hal_side_t side);
 uint32_t hal_battery_read_mv(hal_t *hal);
 
 /* Queue one frame for transmission. Returns false (frame dropped) when the
- * transmit mailboxes are full; never blocks. */
+ * transmit mailboxes are full or the controller is bus-off; never blocks. */
 __attribute__((warn_unused_result))
 bool hal_can_send(hal_t *hal, const hal_can_frame_t *frame);
+
+/* The CAN controller's fault confinement state (ISO 11898-1 §12.1.4), from
+ * its error counters: error-active (TEC and REC <= 127), error-passive (one
+ * above 127), bus-off (TEC > 255: the controller neither sends nor receives).
+ * A bus-off controller recovers by itself after 128 occurrences of 11
+ * consecutive recessive bits (2.8 ms at 500 kbit/s on an idle bus), then
+ * reads error-active again. */
+typedef enum {
+    HAL_CAN_ERROR_ACTIVE = 0,
+    HAL_CAN_ERROR_PASSIVE = 1,
+    HAL_CAN_BUS_OFF = 2
+} hal_can_error_state_t;
+
+hal_can_error_state_t hal_can_error_state(hal_t *hal);
 
 /* Size in bytes of the parameter store (NVM). */
 uint32_t hal_nvm_size(hal_t *hal);

@@ -57,6 +57,8 @@ typedef struct {
 
 typedef struct {
     proto_cmd_kind_t kind; /* which member of u is valid */
+    uint8_t e2e_counter;   /* SET_STATE, CMD_VELOCITY, CMD_WHEELS: the E2E alive counter (e2e.h);
+                              the CRC is the frame's last byte, checked by the caller */
     union {
         struct {
             uint8_t request;        /* DDRIVE_CAN_SET_STATE_REQUEST_{DISABLE,ENABLE}_CHOICE */
@@ -125,6 +127,7 @@ typedef struct {
  *   (including robot->host ids such as HEARTBEAT, and SIM_TRUTH):
  *   PROTO_ERR_UNKNOWN; SET_STATE request outside the DBC's range (0..1) or
  *   PARAM_REQUEST op outside 0..3: PROTO_ERR_RANGE.
+ * The E2E fields are passed through unchecked (e2e.h: the check needs state).
  * Parameter index and value are passed through unchecked (params owns them);
  * motion targets are passed through unclamped (motion clamps them).
  * *cmd is written only on PROTO_OK. Constant time, a few dozen instructions. */

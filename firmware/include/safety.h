@@ -45,6 +45,9 @@ typedef enum {
 #define SAFETY_WARN_CMD_TIMEOUT 0x01u
 #define SAFETY_WARN_NVM_DEFAULTS 0x02u
 #define SAFETY_WARN_RX_OVERRUN 0x04u
+#define SAFETY_WARN_E2E_ERROR 0x08u     /* a protected frame was rejected, until the next good one */
+#define SAFETY_WARN_CAN_ERROR 0x10u     /* controller not error-active, or a transmit failed */
+#define SAFETY_WARN_CLEAR_REFUSED 0x20u /* CLEAR_FAULTS' test found an ENCODER_* cause present */
 
 /* SET_STATE `request` values (the DBC's). */
 #define SAFETY_REQUEST_DISABLE 0u
@@ -147,6 +150,10 @@ typedef struct {
     bool nvm_defaults;          /* warning NVM_DEFAULTS */
     bool rx_overrun;            /* warning RX_OVERRUN, until the next heartbeat */
     bool wd_expired;            /* warning CMD_TIMEOUT: watchdog expired, until the next motion command */
+    bool e2e_error;             /* warning E2E_ERROR */
+    bool can_error;             /* warning CAN_ERROR */
+    bool clear_refused;         /* warning CLEAR_REFUSED, until the next CLEAR_FAULTS */
+    uint8_t proof_wanted;       /* ENCODER_* bits CLEAR_FAULTS asks the caller to test */
     uint32_t wd_last_feed_us;   /* last motion command, or entry to ACTIVE */
     bool wd_off;                /* cmd_timeout was 0 at the last ACTIVE step */
     int32_t wd_action;          /* timeout_action at the last ACTIVE step */
@@ -171,13 +178,35 @@ bool safety_request_state(safety_t *s, uint8_t request, uint32_t now_us);
 
 /* CLEAR_FAULTS: in FAULT or ESTOP, clears each latched fault whose cause was
  * absent at the last safety_step (over-current: |i| at or below the trip;
- * under-voltage: battery >= SAFETY_UNDERVOLTAGE_CLEAR_MV; encoder: not
- * "driven and still"), then goes to IDLE if no fault is left latched, else to
- * (or stays in) FAULT. Returns true in FAULT or ESTOP (the request applied,
- * even if a fault stays latched: see safety_faults()); false in any other
- * state (nothing to clear: nothing changed). */
+ * under-voltage: battery >= SAFETY_UNDERVOLTAGE_CLEAR_MV), then goes to IDLE
+ * if no fault is left latched, else to (or stays in) FAULT. An ENCODER_*
+ * fault's cause cannot be seen with the motors off: it stays latched, and
+ * safety_proof_wanted() names it for the caller's test (proof.h), whose
+ * verdict safety_proof_done() takes. Drops CLEAR_REFUSED. Returns true in
+ * FAULT or ESTOP (the request applied, even if a fault stays latched: see
+ * safety_faults()); false in any other state (nothing to clear: nothing
+ * changed). */
 __attribute__((warn_unused_result))
 bool safety_clear_faults(safety_t *s);
+
+/* The ENCODER_* bits the last CLEAR_FAULTS asks to test, and forget them
+ * (each request is taken once). */
+uint8_t safety_proof_wanted(safety_t *s);
+
+/* The caller's test of CLEAR_FAULTS ended: clear the ENCODER_* bits in passed
+ * (their cause is gone), keep those in failed latched and raise CLEAR_REFUSED;
+ * then, in FAULT with no fault left, go to IDLE (an ESTOP meanwhile stays). */
+void safety_proof_done(safety_t *s, uint8_t passed, uint8_t failed);
+
+/* A protected frame was rejected (rejected = true: E2E_ERROR) or passed
+ * (false: E2E_ERROR drops). */
+void safety_note_e2e(safety_t *s, bool rejected);
+
+/* The CAN controller this step: error (CAN_ERROR while true: not error-active,
+ * or a transmit failed since the last heartbeat went out) and bus_off (ACTIVE
+ * goes to IDLE at once: the caller zeroes the motors in this step; after the
+ * controller's recovery the host enables again). */
+void safety_can_status(safety_t *s, bool error, bool bus_off);
 
 /* A motion command (CMD_VELOCITY or CMD_WHEELS) was accepted at now_us: feed
  * the watchdog and clear CMD_TIMEOUT. Only motion commands may call this. */

@@ -131,13 +131,40 @@ void fw_can_estop_isr(fw_t *fw)
 static void fw_estop(fw_t *fw)
 {
     safety_estop(&fw->safety);
+    proof_abort(&fw->proof);
     fw_motion_stop(fw);
 }
 
-static void fw_send(fw_t *fw, const hal_can_frame_t *f)
+static bool fw_send(fw_t *fw, const hal_can_frame_t *f)
 {
-    if (!hal_can_send(fw->hal, f))
-        fw->tx_dropped++;
+    if (hal_can_send(fw->hal, f))
+        return true;
+    fw->tx_dropped++;
+    fw->tx_failed = true; /* CAN_ERROR until a heartbeat goes out */
+    return false;
+}
+
+/* E2E check of a protected command (e2e.h) with e2e_mode CHECK; true when
+ * it may be obeyed. A rejected frame changes nothing and feeds nothing.
+ * CMD_GOTO (no room for the fields) is confirmed by repetition in its own
+ * handler: see E2E_GOTO_CONFIRM_US. */
+static bool fw_e2e_pass(fw_t *fw, const proto_cmd_t *c, const hal_can_frame_t *frame)
+{
+    unsigned k;
+    switch (c->kind) {
+    case PROTO_CMD_SET_STATE: k = 0; break;
+    case PROTO_CMD_VELOCITY: k = 1; break;
+    case PROTO_CMD_WHEELS: k = 2; break;
+    default: return true; /* not protected */
+    }
+    if (params_get(&fw->params, PARAM_E2E_MODE) != PARAM_E2E_MODE_CHECK) {
+        fw->e2e[k].seen = false; /* CHECK starts afresh */
+        return true;
+    }
+    bool ok = e2e_check(&fw->e2e[k], frame, c->e2e_counter,
+                        (uint32_t)params_get(&fw->params, PARAM_E2E_MAX_DELTA)) == E2E_OK;
+    safety_note_e2e(&fw->safety, !ok);
+    return ok;
 }
 
 static void fw_param_request(fw_t *fw, uint8_t op, uint8_t index, int32_t value)
@@ -175,7 +202,7 @@ static void fw_param_request(fw_t *fw, uint8_t op, uint8_t index, int32_t value)
     resp.status = (uint8_t)st;
     hal_can_frame_t f;
     proto_encode_param_response(fw->node_id, &resp, &f);
-    fw_send(fw, &f);
+    (void)fw_send(fw, &f);
 }
 
 static void fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
@@ -192,8 +219,18 @@ static void fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
             fw_motion_stop(fw); /* ENABLE starts from zero targets; DISABLE stops */
         break;
     case PROTO_CMD_CLEAR_FAULTS:
-        if (!safety_clear_faults(&fw->safety))
+        if (!safety_clear_faults(&fw->safety)) {
             fw->rx_errors++;
+        } else {
+            uint8_t sides = (uint8_t)(safety_proof_wanted(&fw->safety) / SAFETY_FAULT_ENCODER_LEFT);
+            if (sides != 0u) {
+                proof_cfg_init(&fw->proof_cfg, params_get(&fw->params, PARAM_CURRENT_LIMIT),
+                               fw->wheel_cfg.kcl_v_per_a, fw->wheel_cfg.kff_v_per_rad_s,
+                               params_get(&fw->params, PARAM_WHEEL_RADIUS),
+                               params_get(&fw->params, PARAM_ENCODER_CPR));
+                proof_start(&fw->proof, sides);
+            }
+        }
         break;
     case PROTO_CMD_VELOCITY:
         if (!active) {
@@ -249,7 +286,8 @@ static void fw_telemetry(fw_t *fw, uint32_t now_us)
             .counter = fw->hb_counter++,
         };
         proto_encode_heartbeat(fw->node_id, &hb, &f);
-        fw_send(fw, &f);
+        if (fw_send(fw, &f))
+            fw->tx_failed = false; /* the CAN_ERROR of earlier failures is out */
         safety_heartbeat_sent(&fw->safety);
     }
     if (due & TELEM_DUE_POWER_STATE) {
@@ -259,7 +297,7 @@ static void fw_telemetry(fw_t *fw, uint32_t now_us)
             .battery_voltage_10mv = (fw->battery_mv + 5u) / 10u,
         };
         proto_encode_power_state(fw->node_id, &ps, &f);
-        fw_send(fw, &f);
+        (void)fw_send(fw, &f);
     }
     if (due & TELEM_DUE_ODOM_POSE) {
         odom_pose_t op = odom_get_pose(&fw->odom);
@@ -269,7 +307,7 @@ static void fw_telemetry(fw_t *fw, uint32_t now_us)
             .theta_100urad = (int32_t)fx_rshift_round64((int64_t)op.theta_rad * 10000, 29),
         };
         proto_encode_odom_pose(fw->node_id, &pose, &f);
-        fw_send(fw, &f);
+        (void)fw_send(fw, &f);
     }
     if (due & TELEM_DUE_ODOM_TWIST) {
         q16_t v, w;
@@ -278,7 +316,7 @@ static void fw_telemetry(fw_t *fw, uint32_t now_us)
         proto_twist_t tw = { .linear_mm_s = fx_q16_to_scaled(v, 1000),
                              .angular_mrad_s = fx_q16_to_scaled(w, 1000) };
         proto_encode_odom_twist(fw->node_id, &tw, &f);
-        fw_send(fw, &f);
+        (void)fw_send(fw, &f);
     }
     if (due & TELEM_DUE_WHEEL_STATE) {
         proto_wheel_state_t ws = {
@@ -288,7 +326,7 @@ static void fw_telemetry(fw_t *fw, uint32_t now_us)
             .right_voltage_10mv = fx_q16_to_scaled(fw->wheel[HAL_SIDE_RIGHT].voltage_v, 100),
         };
         proto_encode_wheel_state(fw->node_id, &ws, &f);
-        fw_send(fw, &f);
+        (void)fw_send(fw, &f);
     }
 }
 
@@ -300,9 +338,39 @@ static void fw_motors_off(fw_t *fw)
         hal_pwm_set(fw->hal, (hal_side_t)s, 0);
 }
 
+/* CLEAR_FAULTS' pulse test (proof.h), in FAULT only: its voltage on the
+ * sides under test, 0 V elsewhere; the verdict goes to safety. */
+static void fw_proof(fw_t *fw, uint32_t dt_us)
+{
+    fw_motion_stop(fw);
+    if (safety_state(&fw->safety) != SAFETY_STATE_FAULT) {
+        proof_abort(&fw->proof); /* e.g. a new fault's ESTOP: no verdict */
+        fw_motors_off(fw);
+        return;
+    }
+    q16_t battery_v = fx_q16_from_scaled((int32_t)fw->battery_mv, 1000);
+    for (unsigned s = 0; s < HAL_SIDE_COUNT; s++) {
+        q16_t v = proof_step_side(&fw->proof, &fw->proof_cfg, s, fw->enc_delta[s],
+                                  fw->current_ma[s], dt_us);
+        int32_t duty = 0; /* V / battery, Q16 -> Q15 */
+        if (fw->battery_mv > WHEEL_CTL_MIN_BATTERY_MV && v < battery_v)
+            duty = fx_div_q16(v, battery_v) >> 1;
+        fw->wheel[s].voltage_v = v; /* what the fault checks see next step */
+        hal_pwm_set(fw->hal, (hal_side_t)s, (int16_t)duty);
+    }
+    proof_advance(&fw->proof, dt_us);
+    if (!proof_running(&fw->proof))
+        safety_proof_done(&fw->safety, (uint8_t)(fw->proof.passed * SAFETY_FAULT_ENCODER_LEFT),
+                          (uint8_t)(fw->proof.failed * SAFETY_FAULT_ENCODER_LEFT));
+}
+
 /* Step 4: limits and ramps, wheel control, PWM duty. */
 static void fw_motion(fw_t *fw, uint32_t dt_us)
 {
+    if (proof_running(&fw->proof)) {
+        fw_proof(fw, dt_us);
+        return;
+    }
     /* NONE outside ACTIVE, where the motors are off anyway */
     safety_watchdog_action_t wd = safety_watchdog_action(&fw->safety);
     if (!safety_motors_enabled(&fw->safety) || wd == SAFETY_WATCHDOG_COAST) {
@@ -345,6 +413,7 @@ void fw_step(fw_t *fw, uint32_t now_us)
         uint16_t raw = hal_encoder_read(fw->hal, (hal_side_t)s);
         delta[s] = (int16_t)(uint16_t)(raw - fw->enc_prev[s]);
         fw->enc_prev[s] = raw;
+        fw->enc_delta[s] = delta[s];
         speed_est_update(&fw->speed[s], &fw->speed_cfg, delta[s], dt_us);
         fw->current_ma[s] = hal_current_read_ma(fw->hal, (hal_side_t)s);
     }
@@ -368,7 +437,7 @@ void fw_step(fw_t *fw, uint32_t now_us)
             break;
         proto_cmd_t cmd;
         proto_result_t r = proto_decode_frame(fw->node_id, &frame, &cmd);
-        if (r == PROTO_OK)
+        if (r == PROTO_OK && fw_e2e_pass(fw, &cmd, &frame))
             fw_handle(fw, &cmd, now_us);
         else if (r != PROTO_IGNORED)
             fw->rx_errors++;
@@ -389,6 +458,10 @@ void fw_step(fw_t *fw, uint32_t now_us)
     }
     in.battery_mv = fw->battery_mv;
     safety_step(&fw->safety, &fw->safety_cfg, &in, now_us);
+    /* the controller's state: bus-off stops the motors in this step (4.) */
+    hal_can_error_state_t can = hal_can_error_state(fw->hal);
+    safety_can_status(&fw->safety, can != HAL_CAN_ERROR_ACTIVE || fw->tx_failed,
+                      can == HAL_CAN_BUS_OFF);
 
     /* 4. motion */
     fw_motion(fw, dt_us);

@@ -105,6 +105,7 @@ proto_result_t proto_decode_frame(uint8_t node_id, const hal_can_frame_t *frame,
             return PROTO_ERR_RANGE;
         }
         cmd->kind = PROTO_CMD_SET_STATE;
+        cmd->e2e_counter = m.e2e_counter;
         cmd->u.set_state.request = m.request;
         return PROTO_OK;
     }
@@ -123,6 +124,7 @@ proto_result_t proto_decode_frame(uint8_t node_id, const hal_can_frame_t *frame,
         }
         (void)ddrive_can_cmd_velocity_unpack(&m, frame->data, dlc);
         cmd->kind = PROTO_CMD_VELOCITY;
+        cmd->e2e_counter = m.e2e_counter;
         cmd->u.velocity.linear_mm_s = m.linear;
         cmd->u.velocity.angular_mrad_s = m.angular;
         return PROTO_OK;
@@ -135,6 +137,7 @@ proto_result_t proto_decode_frame(uint8_t node_id, const hal_can_frame_t *frame,
         }
         (void)ddrive_can_cmd_wheels_unpack(&m, frame->data, dlc);
         cmd->kind = PROTO_CMD_WHEELS;
+        cmd->e2e_counter = m.e2e_counter;
         cmd->u.wheels.left_mrad_s = m.left;
         cmd->u.wheels.right_mrad_s = m.right;
         return PROTO_OK;

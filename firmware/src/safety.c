@@ -91,9 +91,13 @@ bool safety_clear_faults(safety_t *s)
         return false;
     }
     /* A fault whose cause is still present stays latched; clearing it also
-     * restarts its debounce, so it relatches only after a full debounce. */
-    uint8_t cleared = (uint8_t)(s->faults & (uint8_t)~s->causes);
-    s->faults = (uint8_t)(s->faults & s->causes);
+     * restarts its debounce, so it relatches only after a full debounce.
+     * ENCODER_*: only a test can show the cause gone (safety_proof_done). */
+    const uint8_t encoder = SAFETY_FAULT_ENCODER_LEFT | SAFETY_FAULT_ENCODER_RIGHT;
+    s->proof_wanted = (uint8_t)(s->faults & encoder);
+    s->clear_refused = false;
+    uint8_t cleared = (uint8_t)(s->faults & (uint8_t)~(s->causes | encoder));
+    s->faults = (uint8_t)(s->faults & (uint8_t)~cleared);
     for (unsigned bit = 0; bit < FAULT_BIT_COUNT; bit++) {
         if ((cleared & (1u << bit)) != 0u) {
             s->deb[bit].pending = false;
@@ -101,6 +105,44 @@ bool safety_clear_faults(safety_t *s)
     }
     s->state = s->faults == 0u ? SAFETY_STATE_IDLE : SAFETY_STATE_FAULT;
     return true;
+}
+
+uint8_t safety_proof_wanted(safety_t *s)
+{
+    uint8_t w = s->proof_wanted;
+    s->proof_wanted = 0u;
+    return w;
+}
+
+void safety_proof_done(safety_t *s, uint8_t passed, uint8_t failed)
+{
+    const uint8_t encoder = SAFETY_FAULT_ENCODER_LEFT | SAFETY_FAULT_ENCODER_RIGHT;
+    passed = (uint8_t)(passed & encoder);
+    s->faults = (uint8_t)(s->faults & (uint8_t)~passed);
+    for (unsigned bit = FAULT_BIT_ENCODER_LEFT; bit <= FAULT_BIT_ENCODER_RIGHT; bit++) {
+        if ((passed & (1u << bit)) != 0u) {
+            s->deb[bit].pending = false;
+        }
+    }
+    if ((failed & encoder) != 0u) {
+        s->clear_refused = true;
+    }
+    if (s->state == SAFETY_STATE_FAULT && s->faults == 0u) {
+        s->state = SAFETY_STATE_IDLE;
+    }
+}
+
+void safety_note_e2e(safety_t *s, bool rejected)
+{
+    s->e2e_error = rejected;
+}
+
+void safety_can_status(safety_t *s, bool error, bool bus_off)
+{
+    s->can_error = error || bus_off;
+    if (bus_off && s->state == SAFETY_STATE_ACTIVE) {
+        s->state = SAFETY_STATE_IDLE;
+    }
 }
 
 void safety_feed(safety_t *s, uint32_t now_us)
@@ -227,6 +269,15 @@ uint8_t safety_warnings(const safety_t *s)
     }
     if (s->rx_overrun) {
         w = (uint8_t)(w | SAFETY_WARN_RX_OVERRUN);
+    }
+    if (s->e2e_error) {
+        w = (uint8_t)(w | SAFETY_WARN_E2E_ERROR);
+    }
+    if (s->can_error) {
+        w = (uint8_t)(w | SAFETY_WARN_CAN_ERROR);
+    }
+    if (s->clear_refused) {
+        w = (uint8_t)(w | SAFETY_WARN_CLEAR_REFUSED);
     }
     return w;
 }

@@ -65,7 +65,7 @@ uint32_t hal_battery_read_mv(hal_t *hal)
 bool hal_can_send(hal_t *hal, const hal_can_frame_t *frame)
 {
     hal->can_send_calls++;
-    if (hal->can_tx_full) {
+    if (hal->can_tx_full || hal->can_error_state == HAL_CAN_BUS_OFF) {
         return false;
     }
     if (hal->can_log_count < FAKE_HAL_CAN_LOG_MAX) {
@@ -74,6 +74,11 @@ bool hal_can_send(hal_t *hal, const hal_can_frame_t *frame)
         hal->can_log_lost++;
     }
     return true;
+}
+
+hal_can_error_state_t hal_can_error_state(hal_t *hal)
+{
+    return hal->can_error_state;
 }
 
 void hal_can_estop_filter(hal_t *hal, uint16_t estop_a, uint16_t estop_b)

@@ -13,7 +13,8 @@
  *     returns false and writes nothing (the power is gone) until the test
  *     calls fake_hal_nvm_fail_never();
  *   - NVM reads fail (return false);
- *   - CAN transmit mailboxes full (hal_can_send returns false, nothing logged).
+ *   - CAN transmit mailboxes full (hal_can_send returns false, nothing logged);
+ *   - the CAN controller's error state (can_error_state; bus-off fails every send).
  */
 #ifndef DDRIVE_FAKE_HAL_H
 #define DDRIVE_FAKE_HAL_H
@@ -44,6 +45,7 @@ struct hal {
     uint32_t can_log_lost;                  /* frames sent while can_log was full (accepted, not kept) */
     uint32_t can_send_calls;                /* hal_can_send calls, accepted or not */
     bool can_tx_full;                       /* true: hal_can_send returns false */
+    hal_can_error_state_t can_error_state;  /* what hal_can_error_state reports; BUS_OFF also fails sends */
 
     /* CAN receive filter */
     uint16_t estop_id[2];                   /* ids of hal_can_estop_filter's last call */

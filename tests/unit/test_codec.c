@@ -95,8 +95,11 @@ static void test_proto_decode_frame_golden_set_state_matches_cantools(void **sta
         const golden_set_state_t *g = &golden_set_state[i];
         const proto_cmd_t c = decode_ok(g->node_id, g->id, g->dlc, g->data, PROTO_CMD_SET_STATE);
         assert_int_equal(c.u.set_state.request, g->request);
+        assert_int_equal(c.e2e_counter, g->e2e_counter);
 
-        struct ddrive_can_set_state_t m = {.request = (uint8_t)g->request};
+        struct ddrive_can_set_state_t m = {.request = (uint8_t)g->request,
+                                           .e2e_counter = (uint8_t)g->e2e_counter,
+                                           .e2e_crc = (uint8_t)g->e2e_crc};
         uint8_t buf[8] = {0};
         assert_int_equal(ddrive_can_set_state_pack(buf, &m, sizeof buf), g->dlc);
         assert_memory_equal(buf, g->data, 8);
@@ -112,8 +115,11 @@ static void test_proto_decode_frame_golden_cmd_velocity_matches_cantools(void **
         assert_int_equal(c.u.velocity.linear_mm_s, g->linear);
         assert_int_equal(c.u.velocity.angular_mrad_s, g->angular);
 
+        assert_int_equal(c.e2e_counter, g->e2e_counter);
         struct ddrive_can_cmd_velocity_t m = {.linear = (int16_t)g->linear,
-                                              .angular = (int16_t)g->angular};
+                                              .angular = (int16_t)g->angular,
+                                              .e2e_counter = (uint8_t)g->e2e_counter,
+                                              .e2e_crc = (uint8_t)g->e2e_crc};
         uint8_t buf[8] = {0};
         assert_int_equal(ddrive_can_cmd_velocity_pack(buf, &m, sizeof buf), g->dlc);
         assert_memory_equal(buf, g->data, 8);
@@ -129,7 +135,10 @@ static void test_proto_decode_frame_golden_cmd_wheels_matches_cantools(void **st
         assert_int_equal(c.u.wheels.left_mrad_s, g->left);
         assert_int_equal(c.u.wheels.right_mrad_s, g->right);
 
-        struct ddrive_can_cmd_wheels_t m = {.left = (int32_t)g->left, .right = (int32_t)g->right};
+        assert_int_equal(c.e2e_counter, g->e2e_counter);
+        struct ddrive_can_cmd_wheels_t m = {.left = (int32_t)g->left, .right = (int32_t)g->right,
+                                            .e2e_counter = (uint8_t)g->e2e_counter,
+                                            .e2e_crc = (uint8_t)g->e2e_crc};
         uint8_t buf[8] = {0};
         assert_int_equal(ddrive_can_cmd_wheels_pack(buf, &m, sizeof buf), g->dlc);
         assert_memory_equal(buf, g->data, 8);

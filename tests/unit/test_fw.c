@@ -11,6 +11,7 @@
 
 #include <cmocka.h>
 
+#include "e2e.h"
 #include "fake_hal.h"
 #include "fw.h"
 #include "proto.h"
@@ -24,6 +25,7 @@ typedef struct {
     uint32_t now_us;
     double pos_counts[HAL_SIDE_COUNT];   /* a crude wheel: first order from duty, */
     double speed_rad_s[HAL_SIDE_COUNT];  /* so the encoder-fault check sees motion */
+    uint8_t e2e_counter[64];             /* the host's alive counter per msg */
 } rig_t;
 
 static int setup(void **state)
@@ -70,18 +72,27 @@ static void rx(rig_t *r, uint16_t id, uint8_t dlc, const uint8_t *data)
         fw_can_rx_isr(&r->fw, &f);
 }
 
+/* A protected frame as the host tool sends it: payload d[0 .. dlc-3], then the
+ * next alive counter and the E2E CRC (e2e.h). */
+static void rx_e2e(rig_t *r, uint8_t msg, uint8_t dlc, uint8_t *d)
+{
+    d[dlc - 2] = (uint8_t)(r->e2e_counter[msg]++ & E2E_COUNTER_MASK);
+    d[dlc - 1] = e2e_crc(ID(msg), d, dlc - 1u);
+    rx(r, ID(msg), dlc, d);
+}
+
 static void enable(rig_t *r)
 {
-    const uint8_t en = 1;
-    rx(r, ID(0x02), 1, &en);
+    uint8_t en[3] = { 1 };
+    rx_e2e(r, 0x02, 3, en);
     step(r, 1);
 }
 
 static void velocity(rig_t *r, int16_t mm_s, int16_t mrad_s)
 {
-    uint8_t d[4] = { (uint8_t)mm_s, (uint8_t)((uint16_t)mm_s >> 8), (uint8_t)mrad_s,
+    uint8_t d[6] = { (uint8_t)mm_s, (uint8_t)((uint16_t)mm_s >> 8), (uint8_t)mrad_s,
                      (uint8_t)((uint16_t)mrad_s >> 8) };
-    rx(r, ID(0x04), 4, d);
+    rx_e2e(r, 0x04, 6, d);
 }
 
 /* The last HEARTBEAT the firmware sent, decoded; fails if none. */
@@ -206,18 +217,18 @@ static void test_fw_step_estop_under_overrun_obeyed_in_the_next_step(void **stat
 static void test_fw_step_estop_keeps_arrival_order_with_queued_frames(void **state)
 {
     rig_t *r = *state;
-    const uint8_t en = 1;
+    uint8_t en[3] = { 1 };
     rx(r, 0x000, 0, NULL);
     step(r, 1);
     assert_int_equal(status(r).state, 4);
     rx(r, ID(0x03), 0, NULL); /* CLEAR_FAULTS */
-    rx(r, ID(0x02), 1, &en);  /* ENABLE */
+    rx_e2e(r, 0x02, 3, en);   /* ENABLE */
     rx(r, ID(0x00), 0, NULL); /* this node's ESTOP, after them */
     step(r, 1);
     assert_int_equal(status(r).state, 4);
     rx(r, ID(0x00), 0, NULL); /* and before them */
     rx(r, ID(0x03), 0, NULL);
-    rx(r, ID(0x02), 1, &en);
+    rx_e2e(r, 0x02, 3, en);
     step(r, 1);
     assert_int_equal(status(r).state, 2);
     for (unsigned i = 0; i < CANQ_CAPACITY; i++) /* a full queue before it */
@@ -248,8 +259,8 @@ static void test_fw_step_bad_frames_count_and_change_nothing(void **state)
     rx(r, ID(0x02), 2, en);         /* SET_STATE with DLC 2 */
     rx(r, ID(0x06), 0, NULL);       /* unknown msg */
     rx(r, ID(0x01), 6, (const uint8_t[6]){ 0 }); /* HEARTBEAT is robot->host */
-    const uint8_t bad = 7;
-    rx(r, ID(0x02), 1, &bad);       /* request out of range */
+    const uint8_t bad[3] = { 7 };
+    rx(r, ID(0x02), 3, bad);        /* request out of range */
     rx(r, (uint16_t)((2u << 5) | 0x02), 1, en); /* another node: ignored, not an error */
     step(r, 101);
     assert_int_equal(status(r).state, 1);

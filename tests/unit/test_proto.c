@@ -47,7 +47,7 @@ static proto_result_t decode(uint8_t node, const hal_can_frame_t *f, proto_cmd_t
 
 /* Host->robot messages with their DBC DLCs as SPEC §2 implies them. */
 static const struct { uint32_t msg; uint8_t dlc; } host_msgs[] = {
-    {MSG_SET_STATE, 1}, {MSG_CLEAR_FAULTS, 0}, {MSG_CMD_VELOCITY, 4},
+    {MSG_SET_STATE, 3}, {MSG_CLEAR_FAULTS, 0}, {MSG_CMD_VELOCITY, 6},
     {MSG_CMD_WHEELS, 8}, {MSG_SET_POSE, 8}, {MSG_PARAM_REQUEST, 8},
 };
 #define N_HOST_MSGS (sizeof host_msgs / sizeof host_msgs[0])
@@ -112,7 +112,7 @@ static void test_proto_decode_frame_node62_addressed_decoded(void **state)
 {
     (void)state;
     proto_cmd_t c;
-    hal_can_frame_t f = mk(62u, MSG_SET_STATE, 1u);
+    hal_can_frame_t f = mk(62u, MSG_SET_STATE, 3u);
     f.data[0] = 1u;
     assert_int_equal(f.id, 0x7C2);
     assert_int_equal(decode(62u, &f, &c), PROTO_OK);
@@ -195,7 +195,7 @@ static void test_proto_decode_frame_set_state_request_range(void **state)
     (void)state;
     for (uint32_t req = 0; req < 256u; req++) {
         proto_cmd_t c;
-        hal_can_frame_t f = mk(NODE, MSG_SET_STATE, 1u);
+        hal_can_frame_t f = mk(NODE, MSG_SET_STATE, 3u);
         f.data[0] = (uint8_t)req;
         const proto_result_t r = decode(NODE, &f, &c);
         if (req <= 1u) {
@@ -262,10 +262,11 @@ static void test_proto_decode_frame_cmd_velocity_hand_bytes(void **state)
 {
     (void)state;
     proto_cmd_t c;
-    hal_can_frame_t f = mk(NODE, MSG_CMD_VELOCITY, 4u);
-    /* linear -1000 (0xFC18), angular +30000 (0x7530), little-endian */
-    f.data[0] = 0x18; f.data[1] = 0xFC; f.data[2] = 0x30; f.data[3] = 0x75;
+    hal_can_frame_t f = mk(NODE, MSG_CMD_VELOCITY, 6u);
+    /* linear -1000 (0xFC18), angular +30000 (0x7530), little-endian; counter 9 */
+    f.data[0] = 0x18; f.data[1] = 0xFC; f.data[2] = 0x30; f.data[3] = 0x75; f.data[4] = 0xF9;
     assert_int_equal(decode(NODE, &f, &c), PROTO_OK);
+    assert_int_equal(c.e2e_counter, 9); /* the low nibble; the high one is reserved */
     assert_int_equal(c.kind, PROTO_CMD_VELOCITY);
     assert_int_equal(c.u.velocity.linear_mm_s, -1000);
     assert_int_equal(c.u.velocity.angular_mrad_s, 30000);
@@ -276,11 +277,11 @@ static void test_proto_decode_frame_out_of_dbc_range_motion_passed_through(void 
     (void)state;
     proto_cmd_t c;
     hal_can_frame_t f = mk(NODE, MSG_CMD_WHEELS, 8u);
-    /* left = INT32_MIN, right = +200 rad/s (beyond the DBC's +-100): motion clamps */
-    f.data[3] = 0x80;
-    f.data[4] = 0x40; f.data[5] = 0x0D; f.data[6] = 0x03; /* 200000 */
+    /* left = the 24-bit minimum, right = +200 rad/s (beyond the DBC's +-100): motion clamps */
+    f.data[2] = 0x80;
+    f.data[3] = 0x40; f.data[4] = 0x0D; f.data[5] = 0x03; /* 200000 */
     assert_int_equal(decode(NODE, &f, &c), PROTO_OK);
-    assert_int_equal(c.u.wheels.left_mrad_s, INT32_MIN);
+    assert_int_equal(c.u.wheels.left_mrad_s, -8388608);
     assert_int_equal(c.u.wheels.right_mrad_s, 200000);
 }
 

@@ -382,10 +382,24 @@ static void encoder_side(int side, int32_t mv, int32_t speed, uint8_t bit)
     safety_step(&s, &cfg, &in, t);
     assert_true(safety_clear_faults(&s));
     assert_int_equal(safety_faults(&s), bit);
-    /* motors off: the cause is gone */
+    assert_int_equal(safety_proof_wanted(&s), bit);
+    /* motors off: the cause cannot be seen; CLEAR_FAULTS alone keeps it latched */
     in.voltage_mv[side] = 0;
     safety_step(&s, &cfg, &in, t + STEP_US);
     assert_true(safety_clear_faults(&s));
+    assert_int_equal(safety_faults(&s), bit);
+    assert_int_equal(safety_state(&s), SAFETY_STATE_FAULT);
+    assert_int_equal(safety_proof_wanted(&s), bit);
+    assert_int_equal(safety_proof_wanted(&s), 0); /* taken once */
+    /* the test failed: latched, and the heartbeat says why */
+    safety_proof_done(&s, 0, bit);
+    assert_int_equal(safety_faults(&s), bit);
+    assert_int_equal(safety_state(&s), SAFETY_STATE_FAULT);
+    assert_true(safety_warnings(&s) & SAFETY_WARN_CLEAR_REFUSED);
+    /* again, and it passes: cleared, IDLE, the warning gone */
+    assert_true(safety_clear_faults(&s));
+    assert_false(safety_warnings(&s) & SAFETY_WARN_CLEAR_REFUSED);
+    safety_proof_done(&s, safety_proof_wanted(&s), 0);
     assert_int_equal(safety_faults(&s), 0);
     assert_int_equal(safety_state(&s), SAFETY_STATE_IDLE);
 }
@@ -430,6 +444,8 @@ static void test_safety_step_open_circuit_while_turning_latches_encoder(void **s
     in.expected_ma[1] = 0;
     safety_step(&s, &cfg, &in, t + STEP_US);
     assert_true(safety_clear_faults(&s));
+    assert_int_equal(safety_faults(&s), SAFETY_FAULT_ENCODER_RIGHT); /* only a test clears it */
+    safety_proof_done(&s, safety_proof_wanted(&s), 0);
     assert_int_equal(safety_faults(&s), 0);
 }
 

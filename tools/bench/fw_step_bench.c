@@ -49,6 +49,11 @@ bool hal_can_send(hal_t *h, const hal_can_frame_t *frame)
     h->tx_frames++;
     return true;
 }
+hal_can_error_state_t hal_can_error_state(hal_t *h)
+{
+    (void)h;
+    return HAL_CAN_ERROR_ACTIVE;
+}
 uint32_t hal_nvm_size(hal_t *h)
 {
     (void)h;

@@ -42,10 +42,12 @@
 #define ADC_CODE_MASK 0x0FFFu            /* 12-bit conversions, right aligned */
 
 #define CAN_BASE 0x40006400u
+#define CAN_MCR (0x000u / 4u)            /* master control: ABOM */
 #define CAN_TSR (0x008u / 4u)
 #define CAN_RF0R (0x00Cu / 4u)
 #define CAN_RF1R (0x010u / 4u)
 #define CAN_IER (0x014u / 4u)
+#define CAN_ESR (0x018u / 4u)            /* error status: EPVF, BOFF, TEC, REC */
 #define CAN_TIR(n) ((0x180u + 0x10u * (n)) / 4u)
 #define CAN_TDTR(n) ((0x184u + 0x10u * (n)) / 4u)
 #define CAN_TDLR(n) ((0x188u + 0x10u * (n)) / 4u)
@@ -69,6 +71,9 @@
 #define CAN_IER_FMPIE0 (1u << 1)         /* interrupt on a frame pending in FIFO 0 */
 #define CAN_IER_FMPIE1 (1u << 4)         /* interrupt on a frame pending in FIFO 1 */
 #define CAN_TIR_TXRQ 0x01u
+#define CAN_MCR_ABOM (1u << 6)           /* leave bus-off by itself after 128 x 11 recessive bits */
+#define CAN_ESR_EPVF (1u << 1)           /* error-passive */
+#define CAN_ESR_BOFF (1u << 2)           /* bus-off */
 #define CAN_XIR_STID_SHIFT 21u
 #define CAN_RIR_IDE (1u << 2)            /* extended id: not ours (classic 11-bit only) */
 #define CAN_RIR_RTR (1u << 1)            /* remote frame: not ours */
@@ -132,6 +137,8 @@ void board_hal_init(hal_t *hal)
     /* CAN: interrupt on a pending received frame (the NVIC line is enabled
      * by main() once the firmware is initialised). */
     hal->can[CAN_IER] = CAN_IER_FMPIE0 | CAN_IER_FMPIE1;
+    /* the ISO 11898-1 recovery in hardware: the firmware only watches ESR */
+    hal->can[CAN_MCR] |= CAN_MCR_ABOM;
 }
 
 /* ---------------------------------------------------------------- sensors, PWM */
@@ -182,8 +189,8 @@ bool hal_can_send(hal_t *hal, const hal_can_frame_t *frame)
             break;
         }
     }
-    if (mb == 3u) {
-        return false; /* all three mailboxes busy */
+    if (mb == 3u || (can[CAN_ESR] & CAN_ESR_BOFF) != 0u) {
+        return false; /* all three mailboxes busy, or bus-off */
     }
     uint32_t dlc = frame->dlc > 8u ? 8u : frame->dlc;
     const uint8_t *d = frame->data;
@@ -194,6 +201,15 @@ bool hal_can_send(hal_t *hal, const hal_can_frame_t *frame)
                         (uint32_t)d[7] << 24;
     can[CAN_TIR(mb)] = ((uint32_t)(frame->id & 0x7FFu) << CAN_XIR_STID_SHIFT) | CAN_TIR_TXRQ;
     return true;
+}
+
+hal_can_error_state_t hal_can_error_state(hal_t *hal)
+{
+    uint32_t esr = hal->can[CAN_ESR];
+    if ((esr & CAN_ESR_BOFF) != 0u) {
+        return HAL_CAN_BUS_OFF;
+    }
+    return (esr & CAN_ESR_EPVF) != 0u ? HAL_CAN_ERROR_PASSIVE : HAL_CAN_ERROR_ACTIVE;
 }
 
 void hal_can_estop_filter(hal_t *hal, uint16_t estop_a, uint16_t estop_b)

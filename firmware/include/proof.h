@@ -1,0 +1,82 @@
+/*
+ * proof.h - CLEAR_FAULTS' test of an ENCODER_* fault (docs/protocol.md
+ * "Clearing a fault"): a short voltage pulse on the wheel, which must show
+ * current flowing and the wheel turning before the fault may clear.
+ *
+ * Per side under test, each control step: apply +V_test (the voltage that
+ * drives I_test = current_limit / 2 through the resistance estimate R), count
+ * the encoder, keep the largest current, and integrate the wheel angle the
+ * electrical model implies, theta += max(0, V_test - |i| R) / K_e dt (K_e: the
+ * back-EMF estimate, V per wheel rad/s). The side
+ *   - passes once |counts| >= counts_ok (1 mm of rim, at least
+ *     PROOF_MIN_COUNTS) and the current reached I_test / 2;
+ *   - fails once the model angle reaches theta_max (PROOF_ARC_UM of rim: the
+ *     wheel turned, or no current flowed, yet the encoder says nothing: a
+ *     dead encoder or an open circuit), or after PROOF_TIME_US (a locked
+ *     wheel: the current flows, nothing turns).
+ * The pulse ends on the verdict, so the rim moves at most about PROOF_ARC_UM
+ * plus its coast-down, whatever the robot's mass; the axle midpoint half of
+ * that per side. Every threshold comes from the parameters in force
+ * (current_limit, the wheel controller's R and K_e, wheel_radius,
+ * encoder_cpr), not from one motor.
+ *
+ * Pure, no HAL; from the control step.
+ */
+#ifndef DDRIVE_PROOF_H
+#define DDRIVE_PROOF_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "fx.h"
+
+#define PROOF_ARC_UM 3000          /* model rim travel that ends a pulse: 3 mm */
+#define PROOF_OK_ARC_UM 1000       /* encoder rim travel that proves turning: 1 mm */
+#define PROOF_MIN_COUNTS 2         /* ... but at least this many counts */
+#define PROOF_TIME_US 200000u      /* a pulse lasts at most 200 ms */
+#define PROOF_NO_LIMIT_MA 2000     /* I_test with current_limit 0 (limiter off) */
+
+typedef struct {
+    q16_t volt_v;                  /* V_test, V, Q15.16 */
+    int32_t i_min_ma;              /* current that must be seen, mA */
+    q16_t r_ohm;                   /* resistance estimate, Q15.16 */
+    q16_t inv_ke_rad_s_per_v;      /* 1 / K_e, wheel rad/s per V, Q15.16 */
+    int64_t theta_max_q16;         /* model angle that ends the pulse, rad x 1e6 (rad/s x us), Q47.16 */
+    int32_t counts_ok;             /* encoder counts that prove turning */
+} proof_cfg_t;
+
+typedef struct {
+    uint8_t testing;               /* bit per hal side still under test */
+    uint8_t passed;                /* sides that passed */
+    uint8_t failed;                /* sides that failed */
+    uint32_t elapsed_us;           /* since the pulse started */
+    int32_t counts[2];             /* encoder counts since the start */
+    int32_t i_max_ma[2];           /* largest |current| seen */
+    int64_t theta_q16[2];          /* model angle, rad x 1e6 (rad/s x us), Q47.16 */
+} proof_t;
+
+/* cfg from the parameters in force: current_limit_ma (0 = off), the wheel
+ * controller's r_ohm (kcl) and ke_v_per_rad_s (kff), wheel_radius_um,
+ * encoder_cpr. */
+void proof_cfg_init(proof_cfg_t *cfg, int32_t current_limit_ma, q16_t r_ohm, q16_t ke_v_per_rad_s,
+                    int32_t wheel_radius_um, int32_t encoder_cpr);
+
+/* Start a test of the sides in mask (bit s = hal side s). */
+void proof_start(proof_t *p, uint8_t mask);
+
+/* Abort: nothing under test, no verdict. */
+void proof_abort(proof_t *p);
+
+/* True while a side is under test. */
+bool proof_running(const proof_t *p);
+
+/* One step of side s: its encoder delta and current since the last step.
+ * Returns the voltage to apply (0 once the side has its verdict). Call
+ * proof_advance once per step after the sides. */
+q16_t proof_step_side(proof_t *p, const proof_cfg_t *cfg, unsigned s, int32_t delta_counts,
+                      int32_t current_ma, uint32_t dt_us);
+
+/* Advance the test's clock by dt_us. */
+void proof_advance(proof_t *p, uint32_t dt_us);
+
+#endif /* DDRIVE_PROOF_H */

@@ -1,0 +1,69 @@
+/* proof.c - CLEAR_FAULTS' pulse test of an ENCODER_* fault; contract in proof.h. */
+#include "proof.h"
+
+#include <string.h>
+
+/* 2 pi in Q15.16, for the counts of an arc. */
+#define PROOF_TWO_PI_Q16 FX_Q16(710, 113)
+
+void proof_cfg_init(proof_cfg_t *cfg, int32_t current_limit_ma, q16_t r_ohm, q16_t ke_v_per_rad_s,
+                    int32_t wheel_radius_um, int32_t encoder_cpr)
+{
+    const int32_t i_test_ma = current_limit_ma > 0 ? current_limit_ma / 2 : PROOF_NO_LIMIT_MA;
+    const int64_t radius_um = wheel_radius_um > 0 ? wheel_radius_um : 1;
+    cfg->r_ohm = r_ohm;
+    cfg->volt_v = fx_mul_q16(fx_q16_from_scaled(i_test_ma, 1000), r_ohm);
+    cfg->i_min_ma = i_test_ma / 2;
+    cfg->inv_ke_rad_s_per_v = ke_v_per_rad_s > 0 ? fx_div_q16(FX_Q16_ONE, ke_v_per_rad_s) : 0;
+    cfg->theta_max_q16 = ((int64_t)PROOF_ARC_UM << 16) * 1000000 / radius_um; /* rad x 1e6 */
+    /* counts of PROOF_OK_ARC_UM: arc / r x cpr / (2 pi) */
+    int64_t ok = ((int64_t)PROOF_OK_ARC_UM * encoder_cpr << 16) / (radius_um * PROOF_TWO_PI_Q16);
+    cfg->counts_ok = ok < PROOF_MIN_COUNTS ? PROOF_MIN_COUNTS : (int32_t)(ok > 65535 ? 65535 : ok);
+}
+
+void proof_start(proof_t *p, uint8_t mask)
+{
+    memset(p, 0, sizeof *p);
+    p->testing = (uint8_t)(mask & 3u);
+}
+
+void proof_abort(proof_t *p)
+{
+    p->testing = 0u;
+}
+
+bool proof_running(const proof_t *p)
+{
+    return p->testing != 0u;
+}
+
+q16_t proof_step_side(proof_t *p, const proof_cfg_t *cfg, unsigned s, int32_t delta_counts,
+                      int32_t current_ma, uint32_t dt_us)
+{
+    const uint8_t bit = (uint8_t)(1u << s);
+    if ((p->testing & bit) == 0u)
+        return 0;
+    p->counts[s] += delta_counts;
+    int32_t i = current_ma < 0 ? -current_ma : current_ma;
+    if (i > p->i_max_ma[s])
+        p->i_max_ma[s] = i;
+    /* the speed the back-EMF implies: (V - i R) / K_e, never negative */
+    q16_t emf = fx_sub_sat(cfg->volt_v, fx_mul_q16(fx_q16_from_scaled(i, 1000), cfg->r_ohm));
+    if (emf > 0) /* rad/s x us: theta_max is in the same unit */
+        p->theta_q16[s] += (int64_t)fx_mul_q16(emf, cfg->inv_ke_rad_s_per_v) * dt_us;
+    int32_t moved = p->counts[s] < 0 ? -p->counts[s] : p->counts[s];
+    if (moved >= cfg->counts_ok && p->i_max_ma[s] >= cfg->i_min_ma) {
+        p->passed = (uint8_t)(p->passed | bit);
+    } else if (p->theta_q16[s] >= cfg->theta_max_q16 || p->elapsed_us >= PROOF_TIME_US) {
+        p->failed = (uint8_t)(p->failed | bit);
+    } else {
+        return cfg->volt_v;
+    }
+    p->testing = (uint8_t)(p->testing & (uint8_t)~bit);
+    return 0;
+}
+
+void proof_advance(proof_t *p, uint32_t dt_us)
+{
+    p->elapsed_us += dt_us;
+}
