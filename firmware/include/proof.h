@@ -4,11 +4,11 @@
  * current flowing and the wheel turning before the fault may clear.
  *
  * Per side under test, each control step: apply +V_test (the voltage that
- * drives I_test = current_limit / 2 through the resistance estimate R), count
+ * drives I_test = current_limit / 4 through the resistance estimate R), count
  * the encoder, keep the largest current, and integrate the wheel angle the
  * electrical model implies, theta += max(0, V_test - |i| R) / K_e dt (K_e: the
  * back-EMF estimate, V per wheel rad/s). The side
- *   - passes once |counts| >= counts_ok (1 mm of rim, at least
+ *   - passes once |counts| >= counts_ok (0.3 mm of rim, at least
  *     PROOF_MIN_COUNTS) and the current reached I_test / 2;
  *   - fails once the model angle reaches theta_max (PROOF_ARC_UM of rim: the
  *     wheel turned, or no current flowed, yet the encoder says nothing: a
@@ -31,7 +31,7 @@
 #include "fx.h"
 
 #define PROOF_ARC_UM 3000          /* model rim travel that ends a pulse: 3 mm */
-#define PROOF_OK_ARC_UM 1000       /* encoder rim travel that proves turning: 1 mm */
+#define PROOF_OK_ARC_UM 300        /* encoder rim travel that proves turning: 0.3 mm */
 #define PROOF_MIN_COUNTS 2         /* ... but at least this many counts */
 #define PROOF_TIME_US 200000u      /* a pulse lasts at most 200 ms */
 #define PROOF_NO_LIMIT_MA 2000     /* I_test with current_limit 0 (limiter off) */

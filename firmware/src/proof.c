@@ -9,7 +9,7 @@
 void proof_cfg_init(proof_cfg_t *cfg, int32_t current_limit_ma, q16_t r_ohm, q16_t ke_v_per_rad_s,
                     int32_t wheel_radius_um, int32_t encoder_cpr)
 {
-    const int32_t i_test_ma = current_limit_ma > 0 ? current_limit_ma / 2 : PROOF_NO_LIMIT_MA;
+    const int32_t i_test_ma = current_limit_ma > 0 ? current_limit_ma / 4 : PROOF_NO_LIMIT_MA;
     const int64_t radius_um = wheel_radius_um > 0 ? wheel_radius_um : 1;
     cfg->r_ohm = r_ohm;
     cfg->volt_v = fx_mul_q16(fx_q16_from_scaled(i_test_ma, 1000), r_ohm);

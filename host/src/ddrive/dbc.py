@@ -147,6 +147,25 @@ class Frame:
     timestamp: float
 
 
+E2E_COUNTER = "e2e_counter"
+E2E_CRC = "e2e_crc"
+
+
+def crc8_j1850(data: bytes, crc: int = 0xFF) -> int:
+    """CRC-8 SAE J1850: polynomial 0x1D, MSB first, init 0xFF, final XOR 0xFF ("123456789" -> 0x4B)."""
+    for b in data:
+        crc ^= b
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+    return crc ^ 0xFF
+
+
+def e2e_crc(arbitration_id: int, payload: bytes) -> int:
+    """The E2E CRC of a protected frame (docs/protocol.md): over the 11-bit id as two bytes,
+    little-endian, then every payload byte but the last (the CRC's own)."""
+    return crc8_j1850(bytes((arbitration_id & 0xFF, arbitration_id >> 8)) + payload[:-1])
+
+
 def frame_id_for(dbc_frame_id: int, node: int) -> int:
     """The 11-bit id of a DBC message (described for node 1) sent to or by ``node``."""
     return (node << NODE_SHIFT) | (dbc_frame_id & MSG_MASK)
@@ -255,16 +274,27 @@ class Protocol:
                 )
         from cantools.database.errors import EncodeError
 
+        protected = any(sig.name == E2E_CRC for sig in message.signals)
+        if protected:  # filled below, or by the caller's counter (Robot)
+            data_in.setdefault(E2E_COUNTER, 0)
+            data_in[E2E_CRC] = 0
         try:
             data = message.encode(data_in, strict=False)
         except (EncodeError, KeyError, ValueError, OverflowError) as exc:
             raise OutOfRange(f"cannot encode {name} {data_in}: {exc}") from exc
+        arbitration_id = frame_id_for(message.frame_id, node)
+        if protected:
+            data = bytes(data[:-1]) + bytes((e2e_crc(arbitration_id, bytes(data)),))
         return can.Message(
-            arbitration_id=frame_id_for(message.frame_id, node),
+            arbitration_id=arbitration_id,
             data=data,
             is_extended_id=False,
             dlc=len(data),
         )
+
+    def is_protected(self, name: str) -> bool:
+        """True when DBC message ``name`` carries the E2E counter and CRC."""
+        return any(sig.name == E2E_CRC for sig in self.message(name).signals)
 
     def decode(self, msg: can.Message, decode_choices: bool = False) -> Frame | None:
         """Decode a received frame, or ``None`` if it is not a ddrive frame.

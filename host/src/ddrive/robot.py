@@ -144,6 +144,8 @@ class Robot:
         )
 
         self._cond = threading.Condition()
+        #: The E2E alive counter of the next frame, per protected message (docs/protocol.md).
+        self._e2e_counters: dict[str, int] = {}
         self._latest: dict[str, Any] = {}
         self._heartbeats = 0
         #: Bus timestamps of the latest heartbeats (to tell those sent after a request).
@@ -461,8 +463,7 @@ class Robot:
             raise OutOfRange(f"duration {duration} s: give a finite duration >= 0")
         if not (rate_hz > 0 and math.isfinite(rate_hz)):
             raise OutOfRange(f"rate {rate_hz} Hz: give a rate > 0")
-        msg = self.protocol.encode(name, self.node_id, signals)
-        stop = self.protocol.encode(name, self.node_id, zeros)
+        self.protocol.encode(name, self.node_id, signals)  # OutOfRange before anything moves
         self.require_active()
         count = max(1, round(duration * rate_hz)) if duration > 0 else 0
         self._moved = True
@@ -482,14 +483,14 @@ class Robot:
                         hb.state,
                         hb.faults,
                     )
-                self._send_message(name, msg)
+                self._send(name, signals)
                 if progress is not None:
                     progress(clock.now() - t0)
             clock.sleep_until(t0 + duration)
             finished = True
         finally:
             try:
-                self._send_message(name, stop)
+                self._send(name, zeros)
             except DdriveError:
                 if finished:
                     raise
@@ -610,6 +611,12 @@ class Robot:
 
     # ------------------------------------------------------------------ frames
     def _send(self, name: str, signals: Mapping[str, SignalValue], node: int | None = None) -> None:
+        if self.protocol.is_protected(name):
+            # E2E (docs/protocol.md): every frame of a protected message the next counter
+            with self._cond:
+                counter = self._e2e_counters.get(name, 0)
+                self._e2e_counters[name] = (counter + 1) & 0x0F
+            signals = {**signals, "e2e_counter": counter}
         msg = self.protocol.encode(name, self.node_id if node is None else node, signals)
         self._send_message(name, msg)
 
