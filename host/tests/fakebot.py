@@ -33,9 +33,9 @@ CMD_TIMEOUT = 1
 
 DLC = {
     ESTOP: None,
-    SET_STATE: 1,
+    SET_STATE: 3,  # request, E2E counter, E2E CRC
     CLEAR_FAULTS: 0,
-    CMD_VELOCITY: 4,
+    CMD_VELOCITY: 6,
     CMD_WHEELS: 8,
     SET_POSE: 8,
     PARAM_REQUEST: 8,
@@ -316,10 +316,11 @@ class FakeRobot:
             self.last_cmd = time.monotonic()
             self.warnings &= ~CMD_TIMEOUT
             if number == CMD_VELOCITY:
-                lin, ang = struct.unpack("<hh", data)
+                lin, ang = struct.unpack("<hh", data[:4])
                 v, w = lin * 1e-3, ang * 1e-3
             else:
-                left, right = (raw * 1e-3 for raw in struct.unpack("<ii", data))
+                left, right = (int.from_bytes(data[k:k + 3], "little", signed=True) * 1e-3
+                               for k in (0, 3))
                 v, w = self.r * (left + right) / 2, self.r * (right - left) / (2 * self.b)
             vmax, wmax = self.value("max_linear_speed"), self.value("max_angular_speed")
             if self.state == ACTIVE:

@@ -45,8 +45,8 @@ def velocity_frames(fake: FakeRobot) -> list[tuple[float, float, float]]:
     """(timestamp, linear m/s, angular rad/s) of every CMD_VELOCITY the fake received,
     once the last one it received is a stop."""
     out = []
-    for m in fake.wait_frames(CMD_VELOCITY, lambda f: bool(f) and not any(f[-1].data)):
-        lin, ang = struct.unpack("<hh", bytes(m.data))
+    for m in fake.wait_frames(CMD_VELOCITY, lambda f: bool(f) and not any(f[-1].data[:4])):
+        lin, ang = struct.unpack("<hh", bytes(m.data[:4]))
         out.append((m.timestamp, lin * 1e-3, ang * 1e-3))
     return out
 
@@ -372,8 +372,9 @@ def test_drive_streams_at_rate_then_stops(robot: Robot, fake: FakeRobot) -> None
 def test_drive_wheels_streams_and_stops(robot: Robot, fake: FakeRobot) -> None:
     robot.enable()
     robot.drive_wheels(2.0, -2.0, duration=0.1, rate_hz=100)
-    received = fake.wait_frames(CMD_WHEELS, lambda f: bool(f) and not any(f[-1].data))
-    frames = [struct.unpack("<ii", bytes(m.data)) for m in received]
+    received = fake.wait_frames(CMD_WHEELS, lambda f: bool(f) and not any(f[-1].data[:6]))
+    frames = [tuple(int.from_bytes(m.data[k:k + 3], "little", signed=True) for k in (0, 3))
+              for m in received]
     assert frames[:-1] == [(2000, -2000)] * 10
     assert frames[-1] == (0, 0)
 
