@@ -192,8 +192,8 @@ def test_drive_streams_stops_and_prints_pose(
 ) -> None:
     fake.state = ACTIVE
     assert run(channel, "drive", "0.2", "0", "--duration", "0.3") == 0
-    frames = fake.wait_frames(CMD_VELOCITY, lambda f: bool(f) and not any(f[-1].data))
-    commands = [struct.unpack("<hh", bytes(m.data)) for m in frames]
+    frames = fake.wait_frames(CMD_VELOCITY, lambda f: bool(f) and not any(f[-1].data[:4]))
+    commands = [struct.unpack("<hh", bytes(m.data[:4])) for m in frames]
     assert [c for c in commands if c != (0, 0)] == [(200, 0)] * 15
     assert commands[15:] and set(commands[15:]) == {(0, 0)}
     moving_s = frames[15].timestamp - frames[0].timestamp  # first command to the stop
@@ -206,8 +206,8 @@ def test_drive_streams_stops_and_prints_pose(
 def test_drive_negative_speed(fake: FakeRobot, channel: str) -> None:
     fake.state = ACTIVE
     assert run(channel, "drive", "-0.2", "-1", "--duration", "0.1") == 0
-    frames = fake.wait_frames(CMD_VELOCITY, lambda f: bool(f) and not any(f[-1].data))
-    assert struct.unpack("<hh", bytes(frames[0].data)) == (-200, -1000)
+    frames = fake.wait_frames(CMD_VELOCITY, lambda f: bool(f) and not any(f[-1].data[:4]))
+    assert struct.unpack("<hh", bytes(frames[0].data[:4])) == (-200, -1000)
 
 
 def test_drive_when_idle_says_enable(
@@ -395,8 +395,8 @@ def test_square_stops_when_odometry_stops(
     threading.Timer(0.3, lambda: setattr(fake, "silent", True)).start()
     assert run(channel, "square", "1.0", "--speed", "0.1") == 1
     assert "no ODOM_POSE from node 1 for 1 s" in capsys.readouterr().err
-    frames = fake.wait_frames(CMD_VELOCITY, lambda f: bool(f) and not any(f[-1].data))
-    assert not any(frames[-1].data)  # it stopped the robot on the way out
+    frames = fake.wait_frames(CMD_VELOCITY, lambda f: bool(f) and not any(f[-1].data[:4]))
+    assert not any(frames[-1].data[:4])  # it stopped the robot on the way out
 
 
 GARBAGE = bytes(range(256)) * 3 + b"\n(1.0) vcan0 zz#\n,,,\n"

@@ -86,9 +86,15 @@ def test_encode_checks_dbc_range() -> None:
     p = Protocol.load()
     msg = p.encode("CMD_VELOCITY", 2, {"linear": 0.5, "angular": -1.0})
     assert msg.arbitration_id == 0x44
-    assert bytes(msg.data) == (500).to_bytes(2, "little", signed=True) + (-1000).to_bytes(
-        2, "little", signed=True
-    )
+    payload = (500).to_bytes(2, "little", signed=True) + (-1000).to_bytes(2, "little", signed=True)
+    # counter 0, then the E2E CRC computed by hand (CRC-8 SAE J1850 over id LE + bytes 0..4)
+    assert bytes(msg.data[:5]) == payload + b"\x00"
+    crc = 0xFF
+    for b in bytes((0x44, 0x00)) + payload + b"\x00":
+        crc ^= b
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+    assert msg.data[5] == crc ^ 0xFF
     with pytest.raises(OutOfRange, match="linear"):
         p.encode("CMD_VELOCITY", 1, {"linear": 20.0, "angular": 0.0})
 
@@ -101,7 +107,7 @@ def test_bit_names_come_from_the_value_table() -> None:
         "ENCODER_RIGHT",
     )
     assert p.bit_names("HEARTBEAT", "warnings", 0) == ()
-    assert p.bit_names("HEARTBEAT", "warnings", 0x0A) == ("NVM_DEFAULTS", "0x08")
+    assert p.bit_names("HEARTBEAT", "warnings", 0x42) == ("NVM_DEFAULTS", "0x40")
 
 
 def test_format_number_shows_one_step_of_the_scale() -> None:
