@@ -35,7 +35,7 @@ VALUES: dict[str, list[dict[str, Any]]] = {
     "CLEAR_FAULTS": [{}, {}],
     "HEARTBEAT": [
         {"state": "BOOT", "faults": 0, "warnings": 0, "rx_errors": 0, "counter": 0},
-        {"state": "ESTOP", "faults": 31, "warnings": 63, "rx_errors": 65535, "counter": 255},
+        {"state": "ESTOP", "faults": 31, "warnings": 127, "rx_errors": 65535, "counter": 255},
         {"state": "ACTIVE", "faults": 0b10101, "warnings": 4, "rx_errors": 1234, "counter": 17},
         {"state": "FAULT", "faults": 8, "warnings": 2, "rx_errors": 256, "counter": 128},
         {"state": "IDLE", "faults": 1, "warnings": 1, "rx_errors": 0x8001, "counter": 1},
@@ -91,7 +91,7 @@ VALUES: dict[str, list[dict[str, Any]]] = {
         {"op": "WRITE", "index": "speed_ki", "value_speed_ki": "raw:2147483647"},
         {"op": "WRITE", "index": "wheel_radius", "value_wheel_radius": "raw:-5"},
         # indices without a parameter (value_unknown, SG_MUL_VAL_): value 0
-        {"op": "READ", "index": 27, "value_unknown": "raw:0"},
+        {"op": "READ", "index": 26, "value_unknown": "raw:0"},
         {"op": "WRITE", "index": 255, "value_unknown": "raw:0"},
     ],
     "PARAM_RESPONSE": [
@@ -104,7 +104,7 @@ VALUES: dict[str, list[dict[str, Any]]] = {
         {"op": "READ", "index": "heartbeat_period", "status": "UNKNOWN_INDEX", "value_heartbeat_period": 10000},
         {"op": "READ", "index": "speed_kp", "status": "OK", "value_speed_kp": "raw:-2147483648"},
         {"op": "READ", "index": "max_angular_accel", "status": "OK", "value_max_angular_accel": "raw:2147483647"},
-        {"op": "READ", "index": 27, "status": "UNKNOWN_INDEX", "value_unknown": "raw:0"},
+        {"op": "READ", "index": 26, "status": "UNKNOWN_INDEX", "value_unknown": "raw:0"},
         {"op": "WRITE", "index": 200, "status": "UNKNOWN_INDEX", "value_unknown": "raw:0"},
     ],
     "ODOM_POSE": [

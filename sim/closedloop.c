@@ -44,6 +44,7 @@
 #include "plant.h"
 #include "proto.h"
 #include "replay.h"
+#include "factory.h"
 
 #define STEP_US FW_STEP_PERIOD_US
 #define STEP_S (STEP_US * 1e-6)
@@ -170,7 +171,8 @@ static void log_row(FILE *f, uint64_t t_us, const plant_state_t *s, const hal_t 
             fs->state, fs->faults, fs->warnings);
 }
 
-int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t *stop)
+int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factory,
+                   volatile sig_atomic_t *stop)
 {
     char err[256];
     int rc = 0;
@@ -246,6 +248,12 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
         rc = 2;
         goto out;
     }
+    if (factory && !factory_seed_store(&hal, factory, o->robot_path, o->nvm_path ? o->nvm_path : "(in memory)",
+                               stderr, err, sizeof err)) {
+        fprintf(stderr, "ddrive-sim: %s\n", err);
+        rc = 1;
+        goto out;
+    }
     fw_init(&fw, &hal, o->epoch_us, o->node_given ? (uint8_t)o->node : 0);
     if (hal.estop_errno) {
         fprintf(stderr, "ddrive-sim: %s: ESTOP socket filter: %s\n", link.ifname, strerror(hal.estop_errno));
@@ -301,7 +309,8 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, volatile sig_atomic_t 
                 if (!faults_drop_rx(&faults) && hal_sim_can_rx_ok(&hal))
                     rx_estop(&fw, estop_log, o->channel, t_us, &f);
             for (unsigned n = 0; n < RX_PER_STEP_MAX && k >= 0 && (k = canlink_recv(&link, &f)) == 1; n++)
-                if (!faults_drop_rx(&faults) && hal_sim_can_rx_ok(&hal))
+                if (!lockstep_take(&ls, &f, node_id) && !faults_drop_rx(&faults) &&
+                    hal_sim_can_rx_ok(&hal))
                     fw_can_rx_isr(&fw, &f);
             if (k < 0) {
                 fprintf(stderr, "ddrive-sim: %s: receive: %s\n", link.ifname, strerror(errno));

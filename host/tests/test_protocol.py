@@ -107,7 +107,7 @@ def test_bit_names_come_from_the_value_table() -> None:
         "ENCODER_RIGHT",
     )
     assert p.bit_names("HEARTBEAT", "warnings", 0) == ()
-    assert p.bit_names("HEARTBEAT", "warnings", 0x42) == ("NVM_DEFAULTS", "0x40")
+    assert p.bit_names("HEARTBEAT", "warnings", 0x22) == ("NVM_DEFAULTS", "0x20")
 
 
 def test_format_number_shows_one_step_of_the_scale() -> None:
