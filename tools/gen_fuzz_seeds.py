@@ -109,6 +109,8 @@ class Proto:
 
     def encode(self, name: str, values: dict[str, Any], *, raw: bool = False) -> bytes:
         m = self.msg(name)
+        if any(s.name == "e2e_crc" for s in m.signals):  # E2E bytes: unchecked with e2e_mode OFF
+            values = {"e2e_counter": 0, "e2e_crc": 0, **values}
         return frame(m.frame_id, m.encode(values, scaling=not raw, strict=not raw))
 
     def enable(self) -> bytes:

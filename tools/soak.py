@@ -45,6 +45,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Callable
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_SIM = ROOT / "build" / "rel" / "ddrive-sim"
@@ -70,9 +71,22 @@ def dbc():
     return DB
 
 
+E2E_COUNTERS: dict[str, int] = {}  # the next alive counter per protected message
+
+
 def encode(name: str, **signals: float) -> bytes:
-    """The payload of `name` (node 1) by cantools from the DBC: no scale written twice."""
-    return dbc().get_message_by_name(name).encode(signals)
+    """The payload of `name` (node 1) by cantools from the DBC: no scale written twice.
+    A protected message (docs/protocol.md, end-to-end protection) gets the next alive
+    counter of its kind and its CRC, as the host tool sends it."""
+    from ddrive.dbc import e2e_crc  # the project venv's
+
+    msg = dbc().get_message_by_name(name)
+    if not any(s.name == "e2e_crc" for s in msg.signals):
+        return msg.encode(signals)
+    counter = E2E_COUNTERS.get(name, 0)
+    E2E_COUNTERS[name] = (counter + 1) & 0x0F
+    data = msg.encode({**signals, "e2e_counter": counter, "e2e_crc": 0})
+    return data[:-1] + bytes((e2e_crc(msg.frame_id | NODE << 5, data),))
 
 
 def param_default(name: str) -> float:
@@ -99,12 +113,13 @@ def line(t_us: int, fid: int, data: bytes) -> str:
     return f"({t_us // 1_000_000}.{t_us % 1_000_000:06d}) vcan0 {fid:03X}#{data.hex().upper()}\n"
 
 
-def cmd_velocity(v_m_s: float, w_rad_s: float) -> bytes:
-    return encode("CMD_VELOCITY", linear=round(v_m_s, 3), angular=round(w_rad_s, 3))
+def cmd_velocity(v_m_s: float, w_rad_s: float) -> Callable[[], bytes]:
+    """Frames of one command: each call the next alive counter."""
+    return lambda: encode("CMD_VELOCITY", linear=round(v_m_s, 3), angular=round(w_rad_s, 3))
 
 
-def cmd_wheels(left: float, right: float) -> bytes:
-    return encode("CMD_WHEELS", left=round(left, 3), right=round(right, 3))
+def cmd_wheels(left: float, right: float) -> Callable[[], bytes]:
+    return lambda: encode("CMD_WHEELS", left=round(left, 3), right=round(right, 3))
 
 
 def set_pose(x_m: float, y_m: float, theta_rad: float) -> bytes:
@@ -127,10 +142,10 @@ def generate(path: Path, duration_s: float, rng: random.Random) -> tuple[list[in
     t = 0
     step = 100_000
     with open(path, "w") as f:
-        f.write(line(0, ID_SET_STATE, b"\x01"))
+        f.write(line(0, ID_SET_STATE, encode("SET_STATE", request=1)))
         t = step
 
-        def emit(fid: int, data: bytes, seconds: float) -> None:
+        def emit(fid: int, data: Callable[[], bytes], seconds: float) -> None:
             nonlocal t, last_cmd
             n = max(1, int(seconds * 10))
             for _ in range(n):
@@ -138,7 +153,7 @@ def generate(path: Path, duration_s: float, rng: random.Random) -> tuple[list[in
                     return
                 if t - last_cmd >= CMD_TIMEOUT_US:
                     pauses.append((last_cmd, t))
-                chunk.append(line(t, fid, data))
+                chunk.append(line(t, fid, data()))
                 last_cmd = t
                 t += step
             if len(chunk) > 10000:

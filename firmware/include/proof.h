@@ -14,9 +14,14 @@
  *     wheel turned, or no current flowed, yet the encoder says nothing: a
  *     dead encoder or an open circuit), or after PROOF_TIME_US (a locked
  *     wheel: the current flows, nothing turns).
- * The pulse ends on the verdict, so the rim moves at most about PROOF_ARC_UM
- * plus its coast-down, whatever the robot's mass; the axle midpoint half of
- * that per side. Every threshold comes from the parameters in force
+ * The pulse ends on the verdict; then the side brakes with -V_test for as
+ * long as the pulse lasted (not after a timeout: a locked wheel gained no
+ * speed), which takes back the speed the pulse gave (the
+ * wheel's speed rises and falls at about the same rate while the pulse is
+ * short against the mechanical time constant), so the rim moves about
+ * PROOF_ARC_UM and no coast-down follows, whatever the robot's mass; the axle
+ * midpoint half of that per side (docs/protocol.md "Clearing a fault"). The
+ * verdict stands once every side has braked. Every threshold comes from the parameters in force
  * (current_limit, the wheel controller's R and K_e, wheel_radius,
  * encoder_cpr), not from one motor.
  *
@@ -53,6 +58,8 @@ typedef struct {
     int32_t counts[2];             /* encoder counts since the start */
     int32_t i_max_ma[2];           /* largest |current| seen */
     int64_t theta_q16[2];          /* model angle, rad x 1e6 (rad/s x us), Q47.16 */
+    uint32_t pulse_us[2];          /* how long +V_test was applied */
+    uint32_t brake_us[2];          /* -V_test still to apply after the verdict */
 } proof_t;
 
 /* cfg from the parameters in force: current_limit_ma (0 = off), the wheel
@@ -67,11 +74,11 @@ void proof_start(proof_t *p, uint8_t mask);
 /* Abort: nothing under test, no verdict. */
 void proof_abort(proof_t *p);
 
-/* True while a side is under test. */
+/* True while a side is under test or braking. */
 bool proof_running(const proof_t *p);
 
 /* One step of side s: its encoder delta and current since the last step.
- * Returns the voltage to apply (0 once the side has its verdict). Call
+ * Returns the voltage to apply (+V_test under test, -V_test braking, then 0). Call
  * proof_advance once per step after the sides. */
 q16_t proof_step_side(proof_t *p, const proof_cfg_t *cfg, unsigned s, int32_t delta_counts,
                       int32_t current_ma, uint32_t dt_us);

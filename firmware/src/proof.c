@@ -29,12 +29,21 @@ void proof_start(proof_t *p, uint8_t mask)
 
 void proof_abort(proof_t *p)
 {
-    p->testing = 0u;
+    memset(p, 0, sizeof *p);
 }
 
 bool proof_running(const proof_t *p)
 {
-    return p->testing != 0u;
+    return (p->testing | p->brake_us[0] | p->brake_us[1]) != 0u;
+}
+
+/* One step of the brake after a verdict: -V_test while brake time is left. */
+static q16_t proof_brake(proof_t *p, const proof_cfg_t *cfg, unsigned s, uint32_t dt_us)
+{
+    if (p->brake_us[s] == 0u)
+        return 0;
+    p->brake_us[s] = p->brake_us[s] > dt_us ? p->brake_us[s] - dt_us : 0u;
+    return -cfg->volt_v;
 }
 
 q16_t proof_step_side(proof_t *p, const proof_cfg_t *cfg, unsigned s, int32_t delta_counts,
@@ -42,7 +51,7 @@ q16_t proof_step_side(proof_t *p, const proof_cfg_t *cfg, unsigned s, int32_t de
 {
     const uint8_t bit = (uint8_t)(1u << s);
     if ((p->testing & bit) == 0u)
-        return 0;
+        return proof_brake(p, cfg, s, dt_us);
     p->counts[s] += delta_counts;
     int32_t i = current_ma < 0 ? -current_ma : current_ma;
     if (i > p->i_max_ma[s])
@@ -54,13 +63,20 @@ q16_t proof_step_side(proof_t *p, const proof_cfg_t *cfg, unsigned s, int32_t de
     int32_t moved = p->counts[s] < 0 ? -p->counts[s] : p->counts[s];
     if (moved >= cfg->counts_ok && p->i_max_ma[s] >= cfg->i_min_ma) {
         p->passed = (uint8_t)(p->passed | bit);
-    } else if (p->theta_q16[s] >= cfg->theta_max_q16 || p->elapsed_us >= PROOF_TIME_US) {
+    } else if (p->theta_q16[s] >= cfg->theta_max_q16) {
         p->failed = (uint8_t)(p->failed | bit);
+    } else if (p->elapsed_us >= PROOF_TIME_US) {
+        /* locked: the model saw the wheel gain next to no speed, so no brake
+         * (which would drive a wheel that came free meanwhile backwards) */
+        p->failed = (uint8_t)(p->failed | bit);
+        p->pulse_us[s] = 0u;
     } else {
+        p->pulse_us[s] += dt_us;
         return cfg->volt_v;
     }
     p->testing = (uint8_t)(p->testing & (uint8_t)~bit);
-    return 0;
+    p->brake_us[s] = p->pulse_us[s];
+    return proof_brake(p, cfg, s, dt_us);
 }
 
 void proof_advance(proof_t *p, uint32_t dt_us)

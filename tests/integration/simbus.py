@@ -23,9 +23,51 @@ def msg_id(name: str, node: int = 1) -> int:
     return (node << 5) | (MSG[name].frame_id & 0x1F)
 
 
-def send(bus: can.BusABC, name: str, node: int = 1, strict: bool = True, **signals: Any) -> None:
+def crc8_j1850(data: bytes) -> int:
+    """CRC-8 SAE J1850 (docs/protocol.md, end-to-end protection): polynomial 0x1D, MSB first,
+    initial value 0xFF, final XOR 0xFF. Written here again, not imported: these tests check
+    the firmware against the document, not against the host tool."""
+    crc = 0xFF
+    for b in data:
+        crc ^= b
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+    return crc ^ 0xFF
+
+
+def e2e_crc(frame_id: int, data: bytes) -> int:
+    """The E2E CRC of a protected frame: over the id (2 bytes, little-endian) and every
+    payload byte but the last (the CRC's own)."""
+    return crc8_j1850(bytes((frame_id & 0xFF, frame_id >> 8)) + bytes(data[:-1]))
+
+
+def is_protected(name: str) -> bool:
+    return any(s.name == "e2e_crc" for s in MSG[name].signals)
+
+
+E2E_COUNTERS: dict[int, int] = {}  # next alive counter per frame id (the sender's, as the host tool's)
+
+
+def payload(name: str, node: int = 1, strict: bool = True, **signals: Any) -> bytes:
+    """The data bytes of message `name`. A protected message gets the next alive counter
+    of its id and its CRC, unless the caller gives e2e_counter or e2e_crc itself."""
     m = MSG[name]
-    data = m.encode(signals, strict=strict) if m.signals else b""
+    if not m.signals:
+        return b""
+    if not is_protected(name):
+        return m.encode(signals, strict=strict)
+    fid = msg_id(name, node)
+    if "e2e_counter" not in signals:
+        counter = E2E_COUNTERS.get(fid, 0)
+        E2E_COUNTERS[fid] = (counter + 1) & 0x0F
+        signals = {**signals, "e2e_counter": counter}
+    crc = signals.pop("e2e_crc", None)
+    data = m.encode({**signals, "e2e_crc": 0}, strict=strict)
+    return data[:-1] + bytes((e2e_crc(fid, data) if crc is None else crc,))
+
+
+def send(bus: can.BusABC, name: str, node: int = 1, strict: bool = True, **signals: Any) -> None:
+    data = payload(name, node, strict, **signals)
     bus.send(can.Message(arbitration_id=msg_id(name, node), data=data, is_extended_id=False))
 
 

@@ -89,7 +89,7 @@ def test_estop_under_flood_obeyed_in_the_step_it_reaches_the_firmware(spawn, bus
         # node 1's CMD_VELOCITY id with random payloads (random velocities, clamped by
         # the firmware) as fast as the socket takes them: issue 11's reproduction
         flood = subprocess.Popen(["nice", "-n", "19", "cangen", CHANNEL, "-g", "0", "-I",
-                                  f"{msg_id('CMD_VELOCITY'):03X}", "-L", "4"])
+                                  f"{msg_id('CMD_VELOCITY'):03X}", "-L", "6"])
         for k in range(ESTOPS):
             until_state(bus, watch, ACTIVE, 60, f"re-enable before ESTOP {k + 1}")
             time.sleep(rng.uniform(0.0, 0.4))  # a random moment of the flood, not a criterion

@@ -34,6 +34,7 @@ from simbus import (
     param,
     param_index,
     param_request,
+    payload,
     send,
 )
 
@@ -53,6 +54,10 @@ STEP_S = 0.001
 ENCODER_DETECT_MAX_S = ENCODER_DEBOUNCE_S + 0.100
 # the battery reading is immediate: the debounce plus at most two steps of alignment
 UNDERVOLTAGE_DETECT_MAX_S = UNDERVOLTAGE_DEBOUNCE_S + 2 * STEP_S
+WARNINGS = {str(v): k for k, v in MSG["HEARTBEAT"].get_signal_by_name("warnings").choices.items()}
+CLEAR_REFUSED = WARNINGS["CLEAR_REFUSED"]  # CLEAR_FAULTS' test found the cause present
+# CLEAR_FAULTS' pulse test of an ENCODER_* fault lasts at most 200 ms, then brakes at most as long
+PROOF_MAX_S = 0.400 + 2 * STEP_S
 
 PARAM_INDEX = {str(v): k for k, v in MSG["PARAM_REQUEST"].get_signal_by_name("index").choices.items()}
 
@@ -61,8 +66,7 @@ PARAM_INDEX = {str(v): k for k, v in MSG["PARAM_REQUEST"].get_signal_by_name("in
 
 def frame_line(t: float, name: str, node: int = 1, **signals: Any) -> str:
     """One candump -L line of message `name` at t seconds."""
-    m = MSG[name]
-    data = m.encode(signals, strict=False) if m.signals else b""
+    data = payload(name, node, strict=False, **signals)
     return f"({t:.6f}) vcan0 {msg_id(name, node):03X}#{data.hex().upper()}"
 
 
@@ -180,23 +184,25 @@ def test_plant_fault_detected_latched_and_cleared_once_cause_gone(tmp_path, kind
         assert all(int(r["faults"]) == bit and r["state"] == FAULT
                    for r in between(rows, T_CLEAR1 + 0.002, T_GONE))
     else:
-        # With the motors off the firmware cannot see "driven and still", so the clear
-        # applies; driving again with the cause present relatches it within the bound.
-        assert all(r["faults"] == 0 and r["state"] == IDLE for r in after1)
-        again = first(rows, lambda r: int(r["faults"]) != 0, after=T_ENABLE2)
-        assert again is not None and again["t"] < T_GONE
-        redetect = again["t"] - T_ENABLE2
-        print(f"{kind}: relatched {redetect * 1e3:.0f} ms after re-enabling with the cause present")
-        assert int(again["faults"]) == bit
-        assert ENCODER_DEBOUNCE_S - 1e-9 <= redetect <= ENCODER_DETECT_MAX_S + 0.05
+        # CLEAR_FAULTS runs its pulse test (docs/protocol.md "Clearing a fault"): the cause
+        # is still there, so the fault stays latched, CLEAR_REFUSED says why, ENABLE is refused
+        assert all(int(r["faults"]) == bit and r["state"] == FAULT for r in between(rows, T_CLEAR1, T_GONE))
+        verdict = first(rows, lambda r: int(r["warnings"]) & CLEAR_REFUSED, after=T_CLEAR1)
+        assert verdict is not None and verdict["t"] - T_CLEAR1 <= PROOF_MAX_S, "no CLEAR_REFUSED"
+        print(f"{kind}: CLEAR_FAULTS refused {(verdict['t'] - T_CLEAR1) * 1e3:.0f} ms after it came")
+        assert all(int(r["warnings"]) & CLEAR_REFUSED for r in between(rows, verdict["t"], T_CLEAR2))
 
     # the cause gone, still latched until CLEAR_FAULTS
     assert all(int(r["faults"]) == bit and r["state"] == FAULT
                for r in between(rows, T_GONE, T_CLEAR2))
-    # cleared once the cause is gone; the robot obeys again and no fault comes back
-    tail = between(rows, T_CLEAR2 + 0.002, T_END)
+    # cleared once the cause is gone (an ENCODER_* fault after its pulse test passed); the
+    # robot obeys again and no fault comes back
+    cleared = first(rows, lambda r: r["faults"] == 0, after=T_CLEAR2)
+    assert cleared is not None and cleared["t"] - T_CLEAR2 <= (0.002 if bit == UNDERVOLTAGE else PROOF_MAX_S)
+    tail = between(rows, cleared["t"], T_END)
     assert all(r["faults"] == 0 for r in tail)
-    assert all(r["state"] == IDLE for r in between(rows, T_CLEAR2 + 0.002, T_ENABLE3))
+    assert all(not int(r["warnings"]) & CLEAR_REFUSED for r in tail)
+    assert all(r["state"] == IDLE for r in between(rows, cleared["t"], T_ENABLE3))
     end = rows[-1]
     assert end["state"] == ACTIVE
     # the last 0.3 s on average: one encoder count near standstill is a speed-estimate

@@ -23,7 +23,7 @@ from pathlib import Path
 import can
 import pytest
 from conftest import BUILD, CHANNEL, ROOT
-from simbus import DB, MSG, decode, drain, msg_id, param, send, wait_for
+from simbus import DB, MSG, decode, drain, msg_id, param, payload, send, wait_for
 from test_faults import (
     PARAM_INDEX,
     commands,
@@ -250,7 +250,7 @@ def test_flood_keeps_telemetry_rates_raises_rx_overrun_and_obeys_after(spawn, bu
         # as the socket takes it; niced: on a real robot the flood does not run on the
         # robot's CPU, here the flooders share one with the simulator
         flood = [subprocess.Popen(["nice", "-n", "19", "cangen", CHANNEL, "-g", "0", "-i", "-I", f"{msg_id('CMD_VELOCITY'):03X}",
-                                   "-L", "4", "-D", "00000000"]),
+                                   "-L", "6", "-D", "000000000000"]),
                  subprocess.Popen(["nice", "-n", "19", "cangen", CHANNEL, "-g", "0", "-i", "-I", "045",
                                    "-L", "8", "-D", "r"])]
         t_end = time.monotonic() + 10.0
@@ -316,7 +316,7 @@ def test_flood_keeps_telemetry_rates_raises_rx_overrun_and_obeys_after(spawn, bu
 def test_flood_replayed_telemetry_exact_rx_overrun_and_obeys_after(tmp_path):
     """The same flood, deterministic: 100 frames per ms for 2 s (CMD_VELOCITY 0 for this
     node, junk for node 2) between two stretches of driving at 0.3 m/s."""
-    cmd0 = MSG["CMD_VELOCITY"].encode({"linear": 0, "angular": 0}).hex().upper()
+    cmd0 = payload("CMD_VELOCITY", linear=0, angular=0).hex().upper()  # one counter: OFF does not check it
     lines = [frame_line(0.0, "SET_STATE", request=1)]
     lines += commands(0.01, 1.0, "CMD_VELOCITY", period=0.02, linear=0.3, angular=0.0)
     for k in range(1000, 3000):

@@ -11,7 +11,7 @@ import time
 
 import pytest
 from conftest import BUILD, CHANNEL, ROOT
-from simbus import DB, drain, msg_id, param, send, send_raw, wait_for
+from simbus import DB, drain, msg_id, param, payload, send, send_raw, wait_for
 
 SIM = BUILD / "ddrive-sim"
 
@@ -115,8 +115,8 @@ def test_broadcast_estop_zeroes_voltage_at_once(sim, bus):
 def test_wrong_dlc_and_unknown_frames_count_rx_errors_and_change_nothing(sim, bus):
     sim()
     before = wait_for(bus, "HEARTBEAT", fresh=True)["rx_errors"]
-    send_raw(bus, msg_id("SET_STATE"), b"\x01\x00")          # DLC 2, not 1
-    send_raw(bus, msg_id("CMD_VELOCITY"), b"\x2c\x01")        # DLC 2, not 4
+    send_raw(bus, msg_id("SET_STATE"), b"\x01\x00")          # DLC 2, not 3
+    send_raw(bus, msg_id("CMD_VELOCITY"), b"\x2c\x01")        # DLC 2, not 6
     send_raw(bus, (1 << 5) | 0x06, b"\x00")                   # msg 0x06: unknown
     send_raw(bus, (1 << 5) | 0x01, bytes(6))                  # HEARTBEAT is robot->host
     send_raw(bus, (2 << 5) | 0x02, b"\x01")                   # another node: ignored
@@ -208,11 +208,10 @@ def test_candump_log_of_a_session_decodes_completely(sim, bus, tmp_path, spawn):
 def test_replay_at_speed_0_is_deterministic(tmp_path):
     # a recorded session: enable, drive with changing commands, a parameter write
     t0 = 1700000000.0
-    lines = [f"({t0:.6f}) vcan0 {msg_id('SET_STATE'):03X}#01"]
-    m = DB.get_message_by_name("CMD_VELOCITY")
+    lines = [f"({t0:.6f}) vcan0 {msg_id('SET_STATE'):03X}#{payload('SET_STATE', request=1).hex().upper()}"]
     for k in range(150):
         t = t0 + 0.05 + k * 0.02
-        data = m.encode({"linear": 0.4 * math.sin(k / 30), "angular": 0.8 * math.cos(k / 20)})
+        data = payload("CMD_VELOCITY", linear=0.4 * math.sin(k / 30), angular=0.8 * math.cos(k / 20))
         lines.append(f"({t:.6f}) vcan0 {msg_id('CMD_VELOCITY'):03X}#{data.hex().upper()}")
     log = tmp_path / "session.log"
     log.write_text("\n".join(lines) + "\n")

@@ -25,10 +25,11 @@ def help_text() -> str:
 def replay_log(path, last_s: float) -> None:
     """ENABLE, then CMD_VELOCITY 0.3 m/s every 20 ms until last_s (log time starts at t0)."""
     t0 = 1700000000.0
-    lines = [f"({t0:.6f}) vcan0 {msg_id('SET_STATE'):03X}#01"]
+    # e2e_mode OFF (the default): the E2E counter and CRC bytes are not checked
+    lines = [f"({t0:.6f}) vcan0 {msg_id('SET_STATE'):03X}#010000"]
     k = 1
     while k * 0.02 <= last_s + 1e-9:
-        lines.append(f"({t0 + k * 0.02:.6f}) vcan0 {msg_id('CMD_VELOCITY'):03X}#2C010000")
+        lines.append(f"({t0 + k * 0.02:.6f}) vcan0 {msg_id('CMD_VELOCITY'):03X}#2C0100000000")
         k += 1
     path.write_text("\n".join(lines) + "\n")
 
@@ -86,8 +87,8 @@ def test_replay_of_an_empty_log_ends_after_the_tail(tmp_path):
 def test_bad_argument_or_file_exits_2_naming_it(tmp_path, args, names):
     (tmp_path / "in.csv").write_text("t,left_voltage,right_voltage\n0,1,1\n")
     (tmp_path / "bad.csv").write_text("t,left_voltage,right_voltage\n0,x,1\n")
-    (tmp_path / "in.log").write_text("(0.000000) vcan0 022#01\n")
-    (tmp_path / "bad.log").write_text("(0.000000) vcan0 022#01\nnot a frame\n")
+    (tmp_path / "in.log").write_text("(0.000000) vcan0 022#010000\n")
+    (tmp_path / "bad.log").write_text("(0.000000) vcan0 022#010000\nnot a frame\n")
     duration = ["--duration", "0.01"] if "--replay" in args else []
     r = run(*[a.format(d=tmp_path) for a in args], *duration)
     assert r.returncode == 2, r.stderr
@@ -113,7 +114,7 @@ def test_fault_shape_error_mentions_duration():
 
 def test_tx_log_without_a_bus_only_with_replay(tmp_path):
     log, tx = tmp_path / "in.log", tmp_path / "tx.log"
-    log.write_text("(0.000000) vcan0 022#01\n")
+    log.write_text("(0.000000) vcan0 022#010000\n")
     # with --replay and no --channel: no bus at all, the frames go to the file
     r = run("--replay", log, "--speed", "0", "--duration", "0.25", "--tx-log", tx)
     assert r.returncode == 0, r.stderr

@@ -6,6 +6,7 @@
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <math.h>
 #include <string.h>
 
 #include <cmocka.h>
@@ -22,7 +23,7 @@ typedef struct {
 
 typedef struct {
     bool passed, failed;
-    double rim_m;                /* how far the rim moved */
+    double rim_m;                /* how far the rim moved from its start, at most */
     uint32_t steps;
 } verdict_t;
 
@@ -48,6 +49,7 @@ static verdict_t run(const motor_t *m, int32_t current_limit_ma)
         if (!m->locked)
             w += m->ke * i / m->inertia * 1e-3;
         angle += w * 1e-3;
+        out.rim_m = fmax(out.rim_m, fabs(angle) * m->radius_m);
         out.steps++;
     }
     /* coast-down on 0 V (shorted winding brakes it) */
@@ -55,10 +57,10 @@ static verdict_t run(const motor_t *m, int32_t current_limit_ma)
         i = m->open ? 0 : -m->ke * w / m->r_ohm;
         w += m->ke * i / m->inertia * 1e-3;
         angle += w * 1e-3;
+        out.rim_m = fmax(out.rim_m, fabs(angle) * m->radius_m);
     }
     out.passed = p.passed & 1u;
     out.failed = p.failed & 1u;
-    out.rim_m = angle * m->radius_m;
     return out;
 }
 
@@ -73,8 +75,9 @@ static void check_all(const motor_t *base, int32_t limit_ma, bool bound_met)
     motor_t m = *base;
     verdict_t v = run(&m, limit_ma);
     assert_true(v.passed);
+    print_message("healthy: rim %.2f mm in %u steps\n", v.rim_m * 1e3, v.steps);
     if (bound_met)
-        assert_true(v.rim_m < 0.010); /* the axle midpoint: half of it */
+        assert_true(fabs(v.rim_m) < 0.010); /* the axle midpoint: half of it */
 
     m = *base;
     m.locked = true;
@@ -109,21 +112,26 @@ static void test_proof_heavy_robot_healthy_passes_faults_fail(void **state)
 static void test_proof_small_robot_healthy_passes_faults_fail(void **state)
 {
     (void)state;
-    check_all(&small, 500, false); /* see the KNOWN GAP below */
+    check_all(&small, 500, true);
 }
 
-/* KNOWN GAP (not yet met): with a dead encoder on a frictionless wheel the
- * pulse ends at the model angle, but the coast-down on 0 V (tau = J R / K_e^2)
- * carries the rim 20-30 mm; on the small robot (low inertia) even a healthy
- * wheel overshoots 10 mm of rim before 2 counts pass. Needs an active brake
- * phase after the verdict. */
+/* A dead encoder on a frictionless wheel: the pulse ends at the model angle,
+ * then the brake takes the speed back, so no long coast-down follows
+ * (tau = J R / K_e^2 would carry the rim 20-30 mm on 0 V). The rim moves
+ * under 10 mm, the axle midpoint under 5 mm, on every robot. */
 static void test_proof_dead_encoder_rim_moves_under_10mm(void **state)
 {
     (void)state;
-    skip();
-    motor_t m = deflt;
-    m.encoder_dead = true;
-    assert_true(run(&m, 4000).rim_m < 0.010);
+    const motor_t *robots[] = { &deflt, &heavy, &small };
+    const int32_t limits[] = { 4000, 20000, 500 };
+    for (unsigned k = 0; k < 3; k++) {
+        motor_t m = *robots[k];
+        m.encoder_dead = true;
+        verdict_t v = run(&m, limits[k]);
+        print_message("robot %u: dead encoder, rim %.2f mm in %u steps\n", k, v.rim_m * 1e3, v.steps);
+        assert_true(v.failed);
+        assert_true(fabs(v.rim_m) < 0.010);
+    }
 }
 
 static void test_proof_cfg_init_thresholds_from_parameters(void **state)

@@ -59,9 +59,23 @@ def msg_id(name: str, node: int = 1) -> int:
     return (node << 5) | (MSG[name].frame_id & 0x1F)
 
 
+_E2E_COUNTERS: dict[str, int] = {}
+
+
 def encode(name: str, **signals: Any) -> bytes:
+    """Node 1's payload of `name`; a protected message (docs/protocol.md, end-to-end
+    protection) with the next alive counter of its kind and its CRC, as the host tool."""
     m = MSG[name]
-    return m.encode(signals) if m.signals else b""
+    if not m.signals:
+        return b""
+    if not any(s.name == "e2e_crc" for s in m.signals):
+        return m.encode(signals)
+    from ddrive.dbc import e2e_crc  # the project venv's
+
+    counter = _E2E_COUNTERS.get(name, 0)
+    _E2E_COUNTERS[name] = (counter + 1) & 0x0F
+    data = m.encode({**signals, "e2e_counter": counter, "e2e_crc": 0})
+    return data[:-1] + bytes((e2e_crc(msg_id(name), data),))
 
 
 def index_choices() -> dict[int, str]:
