@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import can
 import pytest
 
 from ddrive import DbcError, OutOfRange, ParamError
@@ -116,3 +117,35 @@ def test_format_number_shows_one_step_of_the_scale() -> None:
     assert format_number(-0.0, 0.01) == "0"
     assert format_number(-0.001, 0.01, strip=False) == "0.00"
     assert format_number(1.5, 0.01, strip=False) == "1.50"
+
+
+def test_docs_worked_e2e_example_is_right() -> None:
+    """docs/protocol.md computes a CMD_VELOCITY's E2E CRC by hand: its cansend line and its
+    table of register values are what the CRC gives, and the frame decodes as it says."""
+    import re
+
+    from ddrive.dbc import crc8_j1850, e2e_crc
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "protocol.md").read_text()
+    section = doc[doc.index("## End-to-end protection"):doc.index("## Clearing a fault")]
+    frame_id, data = re.search(r"cansend vcan0 ([0-9A-F]{3})#([0-9A-F]+)", section).groups()
+    fid, raw = int(frame_id, 16), bytes.fromhex(data)
+    assert e2e_crc(fid, raw) == raw[-1] == 0xAA
+    assert crc8_j1850(b"123456789") == 0x4B
+    # the table: byte, register after the XOR, after the 8 shifts
+    rows = re.findall(r"^\| ([0-9A-F]{2}) \| ([0-9A-F]{2}) \| ([0-9A-F]{2}) \|$", section, re.M)
+    assert [int(b, 16) for b, _, _ in rows] == [fid & 0xFF, fid >> 8, *raw[:-1]]
+    reg = 0xFF
+    for b, xored, shifted in rows:
+        reg ^= int(b, 16)
+        assert reg == int(xored, 16)
+        for _ in range(8):
+            reg = ((reg << 1) ^ 0x1D) & 0xFF if reg & 0x80 else (reg << 1) & 0xFF
+        assert reg == int(shifted, 16)
+    assert reg ^ 0xFF == raw[-1]
+    p = Protocol.load()
+    f = p.decode(can.Message(arbitration_id=fid, data=raw, is_extended_id=False))
+    assert f is not None and f.name == "CMD_VELOCITY"
+    assert f.signals["linear"] == pytest.approx(0.5) and f.signals["angular"] == 0
+    assert f.signals["e2e_counter"] == 1
+    assert p.encode("CMD_VELOCITY", 1, {"linear": 0.5, "angular": 0.0, "e2e_counter": 1}).data == raw
