@@ -6,14 +6,16 @@
  * Per side under test, each control step: apply +V_test (the voltage that
  * drives I_test = current_limit / 4 through the resistance estimate R), count
  * the encoder, keep the largest current, and integrate the wheel angle the
- * electrical model implies, theta += max(0, V_test - |i| R) / K_e dt (K_e: the
- * back-EMF estimate, V per wheel rad/s). The side
+ * electrical model implies, theta' = (V_test - |i| R) / K_e = R (I_test - |i|)
+ * / K_e (K_e: the back-EMF estimate, V per wheel rad/s): as a charge,
+ * q += max(0, I_test - |i|) dt, which reaches q_max = theta_max K_e / R when
+ * the model angle reaches theta_max. The side
  *   - passes once |counts| >= counts_ok (0.3 mm of rim, at least
  *     PROOF_MIN_COUNTS) and the current reached I_test / 2;
- *   - fails once the model angle reaches theta_max (PROOF_ARC_UM of rim: the
- *     wheel turned, or no current flowed, yet the encoder says nothing: a
- *     dead encoder or an open circuit), or after PROOF_TIME_US (a locked
- *     wheel: the current flows, nothing turns).
+ *   - fails once q reaches q_max (PROOF_ARC_UM of rim: the wheel turned, or
+ *     no current flowed, yet the encoder says nothing: a dead encoder or an
+ *     open circuit), or after PROOF_TIME_US (a locked wheel: the current
+ *     flows, nothing turns).
  * The pulse ends on the verdict; then the side brakes with -V_test for as
  * long as the pulse lasted (not after a timeout: a locked wheel gained no
  * speed), which takes back the speed the pulse gave (the
@@ -43,10 +45,9 @@
 
 typedef struct {
     q16_t volt_v;                  /* V_test, V, Q15.16 */
+    int32_t i_test_ma;             /* I_test, mA */
     int32_t i_min_ma;              /* current that must be seen, mA */
-    q16_t r_ohm;                   /* resistance estimate, Q15.16 */
-    q16_t inv_ke_rad_s_per_v;      /* 1 / K_e, wheel rad/s per V, Q15.16 */
-    int64_t theta_max_q16;         /* model angle that ends the pulse, rad x 1e6 (rad/s x us), Q47.16 */
+    uint32_t q_max_ma_us;          /* model charge that ends the pulse, mA x us */
     int32_t counts_ok;             /* encoder counts that prove turning */
 } proof_cfg_t;
 
@@ -57,7 +58,7 @@ typedef struct {
     uint32_t elapsed_us;           /* since the pulse started */
     int32_t counts[2];             /* encoder counts since the start */
     int32_t i_max_ma[2];           /* largest |current| seen */
-    int64_t theta_q16[2];          /* model angle, rad x 1e6 (rad/s x us), Q47.16 */
+    uint32_t q_ma_us[2];           /* model charge, mA x us */
     uint32_t pulse_us[2];          /* how long +V_test was applied */
     uint32_t brake_us[2];          /* -V_test still to apply after the verdict */
 } proof_t;

@@ -353,15 +353,16 @@ static void fw_proof(fw_t *fw, uint32_t dt_us)
         fw_motors_off(fw);
         return;
     }
+    /* V_test / battery, Q16 -> Q15 (0 on a battery too low to judge, or below V_test) */
     q16_t battery_v = fx_q16_from_scaled((int32_t)fw->battery_mv, 1000);
+    int32_t duty = fw->battery_mv > WHEEL_CTL_MIN_BATTERY_MV && fw->proof_cfg.volt_v < battery_v
+                       ? fx_div_q16(fw->proof_cfg.volt_v, battery_v) >> 1
+                       : 0;
     for (unsigned s = 0; s < HAL_SIDE_COUNT; s++) {
         q16_t v = proof_step_side(&fw->proof, &fw->proof_cfg, s, fw->enc_delta[s],
                                   fw->current_ma[s], dt_us);
-        int32_t duty = 0; /* V / battery, Q16 -> Q15 */
-        if (fw->battery_mv > WHEEL_CTL_MIN_BATTERY_MV && v < battery_v)
-            duty = fx_div_q16(v, battery_v) >> 1;
         fw->wheel[s].voltage_v = v; /* what the fault checks see next step */
-        hal_pwm_set(fw->hal, (hal_side_t)s, (int16_t)duty);
+        hal_pwm_set(fw->hal, (hal_side_t)s, (int16_t)(v > 0 ? duty : v < 0 ? -duty : 0));
     }
     proof_advance(&fw->proof, dt_us);
     if (!proof_running(&fw->proof))

@@ -11,11 +11,15 @@ void proof_cfg_init(proof_cfg_t *cfg, int32_t current_limit_ma, q16_t r_ohm, q16
 {
     const int32_t i_test_ma = current_limit_ma > 0 ? current_limit_ma / 4 : PROOF_NO_LIMIT_MA;
     const int64_t radius_um = wheel_radius_um > 0 ? wheel_radius_um : 1;
-    cfg->r_ohm = r_ohm;
+    cfg->i_test_ma = i_test_ma;
     cfg->volt_v = fx_mul_q16(fx_q16_from_scaled(i_test_ma, 1000), r_ohm);
     cfg->i_min_ma = i_test_ma / 2;
-    cfg->inv_ke_rad_s_per_v = ke_v_per_rad_s > 0 ? fx_div_q16(FX_Q16_ONE, ke_v_per_rad_s) : 0;
-    cfg->theta_max_q16 = ((int64_t)PROOF_ARC_UM << 16) * 1000000 / radius_um; /* rad x 1e6 */
+    /* q_max = theta_max K_e / R, theta_max = arc / r: mA x us = rad x (V s/rad / ohm) x 1e9 */
+    int64_t theta_nrad = ((int64_t)PROOF_ARC_UM * 1000000000) / radius_um;
+    if (theta_nrad > INT32_MAX)
+        theta_nrad = INT32_MAX; /* a wheel under 1.4 um: keeps the product in range */
+    int64_t q = r_ohm > 0 && ke_v_per_rad_s > 0 ? theta_nrad * ke_v_per_rad_s / r_ohm : 0;
+    cfg->q_max_ma_us = q > (int64_t)UINT32_MAX ? UINT32_MAX : (uint32_t)q;
     /* counts of PROOF_OK_ARC_UM: arc / r x cpr / (2 pi) */
     int64_t ok = ((int64_t)PROOF_OK_ARC_UM * encoder_cpr << 16) / (radius_um * PROOF_TWO_PI_Q16);
     cfg->counts_ok = ok < PROOF_MIN_COUNTS ? PROOF_MIN_COUNTS : (int32_t)(ok > 65535 ? 65535 : ok);
@@ -56,14 +60,15 @@ q16_t proof_step_side(proof_t *p, const proof_cfg_t *cfg, unsigned s, int32_t de
     int32_t i = current_ma < 0 ? -current_ma : current_ma;
     if (i > p->i_max_ma[s])
         p->i_max_ma[s] = i;
-    /* the speed the back-EMF implies: (V - i R) / K_e, never negative */
-    q16_t emf = fx_sub_sat(cfg->volt_v, fx_mul_q16(fx_q16_from_scaled(i, 1000), cfg->r_ohm));
-    if (emf > 0) /* rad/s x us: theta_max is in the same unit */
-        p->theta_q16[s] += (int64_t)fx_mul_q16(emf, cfg->inv_ke_rad_s_per_v) * dt_us;
+    /* the speed the back-EMF implies, R (I_test - |i|) / K_e, as a charge */
+    if (i < cfg->i_test_ma) {
+        uint32_t dq = (uint32_t)(cfg->i_test_ma - i) * dt_us;
+        p->q_ma_us[s] = p->q_ma_us[s] > UINT32_MAX - dq ? UINT32_MAX : p->q_ma_us[s] + dq;
+    }
     int32_t moved = p->counts[s] < 0 ? -p->counts[s] : p->counts[s];
     if (moved >= cfg->counts_ok && p->i_max_ma[s] >= cfg->i_min_ma) {
         p->passed = (uint8_t)(p->passed | bit);
-    } else if (p->theta_q16[s] >= cfg->theta_max_q16) {
+    } else if (p->q_ma_us[s] >= cfg->q_max_ma_us) {
         p->failed = (uint8_t)(p->failed | bit);
     } else if (p->elapsed_us >= PROOF_TIME_US) {
         /* locked: the model saw the wheel gain next to no speed, so no brake
