@@ -4,7 +4,8 @@
     python examples/lockstep_recv.py -c vcan0 --lockstep   (ddrive-sim --lockstep)
 
 It uses python-can and cantools only, plus one clock: the wall clock, or a ``SimClock``
-of the lockstepped simulator (docs/lockstep.md). The loop is the same either way: it
+of the lockstepped simulator (docs/lockstep.md), and the E2E CRC its protected commands
+end in (``ddrive.dbc.e2e_crc``, docs/protocol.md "End-to-end protection"). The loop is the same either way: it
 sends, sleeps one period on the clock, and reads what came with ``bus.recv``. In lockstep
 the run is as fast as the machine allows and prints the same lines every time.
 
@@ -21,8 +22,16 @@ import can
 import cantools
 
 import ddrive
+from ddrive.dbc import e2e_crc
 
 PERIOD_S = 0.02
+
+
+def sealed(message: cantools.database.can.Message, signals: dict[str, float], counter: int) -> can.Message:
+    """A protected command with its alive counter and E2E CRC."""
+    data = message.encode({**signals, "e2e_counter": counter & 0x0F, "e2e_crc": 0})
+    data = data[:-1] + bytes((e2e_crc(message.frame_id, data),))
+    return can.Message(arbitration_id=message.frame_id, is_extended_id=False, data=data)
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -44,15 +53,12 @@ def main(argv: Sequence[str] | None = None) -> None:
         )
         clock = ddrive.SimClock(clock_bus) if clock_bus else ddrive.Clock()
         try:
-            bus.send(can.Message(arbitration_id=enable.frame_id, is_extended_id=False,
-                                 data=enable.encode({"request": 1})))
-            drive = can.Message(arbitration_id=cmd.frame_id, is_extended_id=False,
-                                data=cmd.encode({"linear": 0.2, "angular": 0.5}))
+            bus.send(sealed(enable, {"request": 1}, 0))
             t0 = clock.now()
             ticks = round(args.seconds / PERIOD_S)
             pose = None
             for k in range(1, ticks + 1):
-                bus.send(drive)
+                bus.send(sealed(cmd, {"linear": 0.2, "angular": 0.5}, k))
                 clock.sleep_until(t0 + k * PERIOD_S)
                 while (msg := bus.recv(timeout=0)) is not None:
                     if msg.arbitration_id == pose_msg.frame_id:
@@ -60,8 +66,7 @@ def main(argv: Sequence[str] | None = None) -> None:
                 if k % 25 == 0 and pose is not None:
                     print(f"t {k * PERIOD_S:5.2f} s  x {pose['x']:.4f} m  y {pose['y']:.4f} m  "
                           f"theta {pose['theta']:.4f} rad")
-            bus.send(can.Message(arbitration_id=cmd.frame_id, is_extended_id=False,
-                                 data=cmd.encode({"linear": 0.0, "angular": 0.0})))
+            bus.send(sealed(cmd, {"linear": 0.0, "angular": 0.0}, ticks + 1))
         finally:
             if isinstance(clock, ddrive.SimClock):
                 clock.close()

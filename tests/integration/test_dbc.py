@@ -46,6 +46,8 @@ POSE = {
     "theta": Sig("rad", 0.0001, -PI, PI),
 }
 
+E2E = {"e2e_counter": Sig("", 1, 0, 15), "e2e_crc": Sig("", 1, 0, 255)}
+
 # SPEC §2 table; rates: 10 Hz = 100 ms, odom_period default 20 ms (SPEC §3).
 SPEC: dict[str, Msg] = {
     "ESTOP_BROADCAST": Msg(0x00, "Host", None, {}, dlc=0, node=0),
@@ -53,16 +55,20 @@ SPEC: dict[str, Msg] = {
     "HEARTBEAT": Msg(0x01, "Robot", 100, {
         "state": Sig(), "faults": Sig(), "warnings": Sig(), "rx_errors": Sig(), "counter": Sig(),
     }),
-    "SET_STATE": Msg(0x02, "Host", None, {"request": Sig()}),
+    # E2E (docs/protocol.md "End-to-end protection"): an alive counter and a CRC-8 close
+    # SET_STATE, CMD_VELOCITY and CMD_WHEELS, whose DLCs grew for them
+    "SET_STATE": Msg(0x02, "Host", None, {"request": Sig(), **E2E}, dlc=3),
     "CLEAR_FAULTS": Msg(0x03, "Host", None, {}, dlc=0),
     "CMD_VELOCITY": Msg(0x04, "Host", None, {
         "linear": Sig("m/s", 0.001, -10, 10),
         "angular": Sig("rad/s", 0.001, -30, 30),
-    }),
+        **E2E,
+    }, dlc=6),
     "CMD_WHEELS": Msg(0x05, "Host", None, {
         "left": Sig("rad/s", 0.001, -100, 100),
         "right": Sig("rad/s", 0.001, -100, 100),
-    }),
+        **E2E,
+    }, dlc=8),
     "SET_POSE": Msg(0x07, "Host", None, POSE),
     "PARAM_REQUEST": Msg(0x08, "Host", None, {"op": Sig(), "index": Sig()}),
     "PARAM_RESPONSE": Msg(0x09, "Robot", None, {"op": Sig(), "index": Sig(), "status": Sig()}),
@@ -92,7 +98,8 @@ ENUMS: dict[tuple[str, str], dict[int, str]] = {
     ("HEARTBEAT", "state"): {0: "BOOT", 1: "IDLE", 2: "ACTIVE", 3: "FAULT", 4: "ESTOP"},
     ("HEARTBEAT", "faults"): {1: "OVERCURRENT_LEFT", 2: "OVERCURRENT_RIGHT", 4: "UNDERVOLTAGE",
                               8: "ENCODER_LEFT", 16: "ENCODER_RIGHT"},
-    ("HEARTBEAT", "warnings"): {1: "CMD_TIMEOUT", 2: "NVM_DEFAULTS", 4: "RX_OVERRUN"},
+    ("HEARTBEAT", "warnings"): {1: "CMD_TIMEOUT", 2: "NVM_DEFAULTS", 4: "RX_OVERRUN", 8: "E2E_ERROR",
+                                16: "CAN_ERROR", 64: "CLEAR_REFUSED"},
     ("SET_STATE", "request"): {0: "DISABLE", 1: "ENABLE"},
     ("PARAM_REQUEST", "op"): {0: "READ", 1: "WRITE", 2: "SAVE", 3: "LOAD_DEFAULTS"},
     ("PARAM_RESPONSE", "op"): {0: "READ", 1: "WRITE", 2: "SAVE", 3: "LOAD_DEFAULTS"},
