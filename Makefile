@@ -79,7 +79,7 @@ bench: bootstrap all
 	$(Q)$(PY) tools/bench/run.py
 
 soak: bootstrap all
-	$(Q)$(PY) tools/soak.py --hours $${SOAK_HOURS:-24}
+	$(Q)$(PY) tools/soak.py --hours $${SOAK_HOURS:-24} $${SOAK_CHAOS:+--chaos}
 
 fuzz: bootstrap $(GEN)/ddrive_can.h
 	$(Q)tools/fuzz --seconds $${FUZZ_SECONDS:-120}

@@ -30,6 +30,19 @@ checks, over the whole run:
   defaults to 60 s before the first one, so 24 h cross it 20 times) and the 16-bit
   encoder counters' wrap (every 65536 counts = 34 wheel turns, 10.7 m at r = 0.05 m).
 
+With --chaos the soak injects seeded random faults of every kind instead (docs/protocol.md
+"Clearing a fault", "Bus-off"), in runs of 16 (ddrive-sim's --fault limit), each in a
+slot of its own with e2e_mode CHECK and a --log row every control step (odom_period 1 ms):
+ENABLE, drive both wheels, the fault comes for 1-4 s, CLEAR_FAULTS 0.5 s after the cause
+went away, ENABLE again, drive 2 s, DISABLE. Per fault it checks that
+
+- it was latched while its cause lasted (ENCODER_* for encoder-dead/wheel-stall/motor-open,
+  UNDERVOLTAGE for battery-sag; bus-off: ACTIVE -> IDLE with CAN_ERROR; can-tx-fail:
+  CAN_ERROR; can-rx-drop: nothing to latch), and no other fault bit came;
+- the motors were at 0 V in the step the robot left ACTIVE;
+- a latched fault stayed until CLEAR_FAULTS and cleared then (after the pulse test);
+- the robot drove again: ACTIVE, no fault, both wheels within 20 % of the command.
+
 Prints progress (simulated hours done) and a summary; exit status 0 when every check
 holds, 1 when one fails, 2 on bad arguments.
 """
@@ -53,6 +66,7 @@ DEFAULT_SIM = ROOT / "build" / "rel" / "ddrive-sim"
 NODE = 1
 # message ids for node 1 (proto/ddrive.dbc: id = node << 5 | msg)
 ID_SET_STATE, ID_CMD_VELOCITY, ID_CMD_WHEELS, ID_SET_POSE = 0x22, 0x24, 0x25, 0x27
+ID_CLEAR_FAULTS, ID_PARAM_REQUEST = 0x23, 0x28
 NAMES = {0x21: "HEARTBEAT", 0x2D: "POWER_STATE", 0x2A: "ODOM_POSE", 0x2B: "ODOM_TWIST",
          0x2C: "WHEEL_STATE"}
 
@@ -329,6 +343,245 @@ class Tx:
                             self.first_bad = ln.strip()
 
 
+# ---------------------------------------------------------------- --chaos
+
+CHAOS_KINDS = ["encoder-dead-left", "encoder-dead-right", "wheel-stall-left", "wheel-stall-right",
+               "motor-open-left", "motor-open-right", "battery-sag", "can-bus-off", "can-tx-fail",
+               "can-rx-drop"]
+ENCODER_LEFT, ENCODER_RIGHT, UNDERVOLTAGE = 8, 16, 4
+STATE_IDLE, STATE_ACTIVE = 1, 2
+FAULTS_PER_RUN = 16  # ddrive-sim's --fault limit
+CHAOS_LEAD_S = 1.5   # driving before the fault
+CHAOS_CLEAR_S = 0.5  # CLEAR_FAULTS this long after the cause went away
+CHAOS_ENABLE_S = 0.5  # then ENABLE (the pulse test and its brake last at most 0.4 s)
+CHAOS_DRIVE_S = 2.0  # then drive
+
+
+def warn_bit(name: str) -> int:
+    sig = dbc().get_message_by_name("HEARTBEAT").get_signal_by_name("warnings")
+    return next(int(k) for k, v in sig.choices.items() if str(v) == name)
+
+
+def param_index(name: str) -> int:
+    sig = dbc().get_message_by_name("PARAM_REQUEST").get_signal_by_name("index")
+    return next(int(k) for k, v in sig.choices.items() if str(v) == name)
+
+
+def param_write(name: str, value: float) -> bytes:
+    return encode("PARAM_REQUEST", op=1, index=param_index(name), **{f"value_{name}": value})
+
+
+class Slot:
+    """One injected fault and the script around it (times in s of simulated time)."""
+
+    def __init__(self, t0: float, kind: str, arg: str, dur: float, wheel: float):
+        self.kind, self.arg, self.dur, self.wheel = kind, arg, dur, wheel
+        self.t0 = t0
+        self.t_fault = t0 + CHAOS_LEAD_S
+        self.t_gone = self.t_fault + dur
+        self.t_clear = self.t_gone + CHAOS_CLEAR_S
+        self.t_enable = self.t_clear + CHAOS_ENABLE_S
+        self.t_stop = self.t_enable + CHAOS_DRIVE_S
+        self.t_end = self.t_stop + 0.3
+        side = ENCODER_LEFT if kind.endswith("-left") else ENCODER_RIGHT
+        self.bit = side if kind.split("-")[0] in ("encoder", "wheel", "motor") else (
+            UNDERVOLTAGE if kind == "battery-sag" else 0)
+        # what the log showed
+        self.latched_at: float | None = None    # first row with the fault bit
+        self.left_active_at: float | None = None  # first row after the fault not ACTIVE
+        self.off_same_step: bool | None = None
+        self.can_error = False
+        self.other_bits = 0
+        self.dropped_early: float | None = None  # fault gone before CLEAR_FAULTS
+        self.cleared_at: float | None = None
+        self.refused_after_clear = False
+        self.drive_rows = 0
+        self.drive_ok_rows = 0
+        self.speed_sum = [0.0, 0.0]
+
+    def spec(self) -> str:
+        return f"{self.kind}@{self.t_fault:.3f}+{self.dur:.3f}{self.arg}"
+
+    def problems(self) -> list[str]:
+        p = []
+        if self.bit and (self.latched_at is None or self.latched_at > self.t_gone):
+            p.append("not latched while its cause lasted")
+        if self.kind == "can-bus-off" and not (self.left_active_at is not None and self.can_error):
+            p.append("bus-off: no IDLE with CAN_ERROR")
+        if self.kind == "can-tx-fail" and not self.can_error:
+            p.append("no CAN_ERROR")
+        if self.off_same_step is False:
+            p.append("motors not at 0 V in the step the robot left ACTIVE")
+        if self.other_bits:
+            p.append(f"unexpected fault bits {self.other_bits}")
+        if self.dropped_early is not None:
+            p.append(f"fault gone at {self.dropped_early:.3f} s before CLEAR_FAULTS")
+        if self.bit and self.cleared_at is None:
+            p.append("not cleared after the cause went away")
+        if self.refused_after_clear:
+            p.append("CLEAR_REFUSED after the cause went away")
+        n = max(self.drive_rows, 1)
+        mean = [abs(v) / n for v in self.speed_sum]
+        if self.drive_ok_rows != self.drive_rows or self.drive_rows == 0 or \
+                any(abs(m - abs(self.wheel)) > 0.2 * abs(self.wheel) for m in mean):
+            p.append(f"did not drive again ({self.drive_ok_rows}/{self.drive_rows} rows ACTIVE without "
+                     f"fault, mean wheel speeds {mean[0]:.2f} / {mean[1]:.2f} rad/s of {abs(self.wheel):.2f})")
+        return [f"{self.spec()}: {x}" for x in p]
+
+
+def chaos_plan(rng: random.Random, t_start: float, n: int) -> list[Slot]:
+    slots = []
+    t = t_start
+    for _ in range(n):
+        kind = rng.choice(CHAOS_KINDS)
+        arg = {"battery-sag": ":8.0", "can-tx-fail": f":{rng.choice((10, 50, 100))}",
+               "can-rx-drop": f":{rng.choice((30, 100))}"}.get(kind, "")
+        dur = round(rng.uniform(1.0, 4.0), 3)
+        wheel = round(rng.choice((-1, 1)) * rng.uniform(3.0, 8.0), 3)
+        slots.append(Slot(t, kind, arg, dur, wheel))
+        t = slots[-1].t_end
+    return slots
+
+
+def chaos_log(path: Path, slots: list[Slot]) -> None:
+    lines = [line(0, ID_PARAM_REQUEST, param_write("odom_period", 1)),
+             line(200, ID_PARAM_REQUEST, param_write("e2e_mode", 1))]
+    us = lambda t: int(round(t * 1e6))  # noqa: E731
+    for sl in slots:
+        lines.append(line(us(sl.t0), ID_SET_STATE, encode("SET_STATE", request=1)))
+        t = sl.t0 + 0.01
+        while t < sl.t_clear - 0.2:  # commands keep coming in FAULT (rejected there)
+            lines.append(line(us(t), ID_CMD_WHEELS, encode("CMD_WHEELS", left=sl.wheel, right=sl.wheel)))
+            t += 0.05
+        lines.append(line(us(sl.t_clear), ID_CLEAR_FAULTS, b""))
+        lines.append(line(us(sl.t_enable), ID_SET_STATE, encode("SET_STATE", request=1)))
+        t = sl.t_enable + 0.01
+        while t < sl.t_stop:
+            lines.append(line(us(t), ID_CMD_WHEELS, encode("CMD_WHEELS", left=sl.wheel, right=sl.wheel)))
+            t += 0.05
+        lines.append(line(us(sl.t_stop), ID_CMD_WHEELS, encode("CMD_WHEELS", left=0.0, right=0.0)))
+        lines.append(line(us(sl.t_stop + 0.2), ID_SET_STATE, encode("SET_STATE", request=0)))
+    path.write_text("".join(lines))
+
+
+def chaos_check(path: str, slots: list[Slot], err: list[str]) -> None:
+    try:
+        can_error, refused = warn_bit("CAN_ERROR"), warn_bit("CLEAR_REFUSED")
+        with open(path) as f:
+            head = f.readline().strip().split(",")
+            ix = {k: i for i, k in enumerate(head)}
+            it, ist, ifa, iwa = ix["t"], ix["state"], ix["faults"], ix["warnings"]
+            ilv, irv, ils, irs = ix["left_voltage"], ix["right_voltage"], ix["left_speed"], ix["right_speed"]
+            k = 0
+            prev_state = 0
+            for ln in f:
+                c = ln.split(",")
+                t = float(c[it])
+                while k < len(slots) and t >= slots[k].t_end - 1e-7:
+                    k += 1
+                if k == len(slots):
+                    continue  # read to the end: the simulator must not die of SIGPIPE
+                sl = slots[k]
+                state, faults, warns = int(c[ist]), int(c[ifa]), int(c[iwa])
+                if sl.t_fault - 1e-7 <= t < sl.t_clear - 1e-7:
+                    if faults & ~sl.bit:
+                        sl.other_bits |= faults & ~sl.bit
+                    if sl.bit and faults & sl.bit and sl.latched_at is None:
+                        sl.latched_at = t
+                    if sl.latched_at is not None and not faults & sl.bit and sl.dropped_early is None:
+                        sl.dropped_early = t
+                    if warns & can_error and t < sl.t_gone + 0.05:
+                        sl.can_error = True
+                    if prev_state == STATE_ACTIVE and state != STATE_ACTIVE and sl.left_active_at is None:
+                        sl.left_active_at = t
+                        sl.off_same_step = float(c[ilv]) == 0.0 and float(c[irv]) == 0.0
+                elif sl.t_clear - 1e-7 <= t < sl.t_enable - 1e-7:
+                    if faults & ~sl.bit:
+                        sl.other_bits |= faults & ~sl.bit
+                    if sl.bit and faults == 0 and sl.cleared_at is None:
+                        sl.cleared_at = t
+                    if warns & refused and t > sl.t_clear + 0.45:
+                        sl.refused_after_clear = True
+                elif sl.t_enable + 1.0 - 1e-7 <= t < sl.t_stop - 1e-7:
+                    sl.drive_rows += 1
+                    sl.drive_ok_rows += state == STATE_ACTIVE and faults == 0
+                    sl.speed_sum[0] += float(c[ils])
+                    sl.speed_sum[1] += float(c[irs])
+                prev_state = state
+    except Exception as e:  # noqa: BLE001 - reported in the summary
+        err.append(f"--log: {e!r}")
+
+
+def chaos_main(a: argparse.Namespace) -> int:
+    total_s = a.hours * 3600.0
+    rng = random.Random(a.seed)
+    wall0 = time.monotonic()
+    injected: dict[str, int] = {}
+    latched: dict[str, int] = {}
+    cleared: dict[str, int] = {}
+    drove: dict[str, int] = {}
+    problems: list[str] = []
+    left_active = off_same_step = 0
+    sim_s = 0.0
+    runs = 0
+    while sim_s < total_s:
+        slots = chaos_plan(rng, 0.5, FAULTS_PER_RUN)
+        run_s = slots[-1].t_end + 0.1
+        with tempfile.TemporaryDirectory(prefix="ddrive-chaos-") as tmp:
+            log = Path(tmp) / "chaos.log"
+            chaos_log(log, slots)
+            fifo = os.path.join(tmp, "log.csv")
+            os.mkfifo(fifo)
+            err: list[str] = []
+            th = threading.Thread(target=chaos_check, args=(fifo, slots, err))
+            th.start()
+            argv = [a.sim, "--replay", str(log), "--speed", "0", "--duration", f"{run_s:.6f}",
+                    "--seed", str(rng.randrange(1 << 32)), "--log", fifo]
+            for sl in slots:
+                argv += ["--fault", sl.spec()]
+            sim = subprocess.run(argv, capture_output=True, text=True, check=False)
+            if sim.returncode != 0:
+                try:
+                    os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+                except OSError:
+                    pass
+                problems.append(f"run {runs}: ddrive-sim exited {sim.returncode}: {sim.stderr.strip()}")
+            th.join()
+            problems += [f"run {runs}: {e}" for e in err]
+        for sl in slots:
+            injected[sl.kind] = injected.get(sl.kind, 0) + 1
+            if not sl.bit or (sl.latched_at is not None and sl.latched_at <= sl.t_gone):
+                latched[sl.kind] = latched.get(sl.kind, 0) + (1 if sl.bit or sl.can_error else 0)
+            if sl.bit and sl.cleared_at is not None:
+                cleared[sl.kind] = cleared.get(sl.kind, 0) + 1
+            left_active += sl.left_active_at is not None
+            off_same_step += bool(sl.off_same_step)
+            sp = sl.problems()
+            if not any("did not drive again" in x for x in sp):
+                drove[sl.kind] = drove.get(sl.kind, 0) + 1
+            problems += [f"run {runs}: {x}" for x in sp]
+        sim_s += run_s
+        runs += 1
+        if not a.quiet:
+            print(f"  chaos: {sim_s / 3600:6.3f} of {total_s / 3600:.2f} simulated hours, "
+                  f"{sum(injected.values())} faults, {len(problems)} problems", flush=True)
+    wall = time.monotonic() - wall0
+    print(f"chaos soak summary (seed {a.seed}): {sim_s / 3600:.3f} simulated hours in {runs} runs, "
+          f"wall time {wall:.1f} s")
+    print(f"  {'kind':<20} {'injected':>8} {'latched':>8} {'cleared':>8} {'drove':>8}")
+    for kind in CHAOS_KINDS:
+        print(f"  {kind:<20} {injected.get(kind, 0):>8} {latched.get(kind, 0):>8} "
+              f"{cleared.get(kind, 0):>8} {drove.get(kind, 0):>8}")
+    print("  (latched: the fault bit, or CAN_ERROR for the CAN kinds; cleared: latched faults only)")
+    print(f"  left ACTIVE {left_active} times, motors at 0 V in that same step {off_same_step} times")
+    for p in problems[:50]:
+        print(f"  FAIL: {p}")
+    if len(problems) > 50:
+        print(f"  ... and {len(problems) - 50} more")
+    print("chaos: " + ("FAILED" if problems else "ok"))
+    return 1 if problems else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--hours", type=float, required=True, help="simulated hours (> 0)")
@@ -338,12 +591,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sim", default=str(DEFAULT_SIM), help="ddrive-sim binary")
     ap.add_argument("--keep", metavar="DIR", help="write the replay log into DIR and keep it")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
+    ap.add_argument("--chaos", action="store_true", help="inject seeded random faults of every kind")
     a = ap.parse_args(argv)
     if not a.hours > 0 or not 0 <= a.epoch_us < WRAP_US:
         ap.error("--hours must be > 0 and --epoch-us in 0..2^32-1")
     if not os.access(a.sim, os.X_OK):
         print(f"soak: {a.sim} not built: run `make all`", file=sys.stderr)
         return 2
+    if a.chaos:
+        return chaos_main(a)
     total_s = a.hours * 3600.0
     wall0 = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="ddrive-soak-") as tmp:
