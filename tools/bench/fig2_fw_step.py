@@ -21,11 +21,11 @@ TARGET = 2000
 N = 10000
 
 
-def callgrind_ir(exe: str, steps: int, out: str, toggle: bool = True) -> int:
+def callgrind_ir(exe: str, steps: int, out: str, toggle: bool = True, check: bool = False) -> int:
     argv = ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}"]
     if toggle:
         argv += ["--toggle-collect=fw_step", "--toggle-collect=fw_can_rx_isr"]
-    r = run(argv + [exe, str(steps)], timeout=300)
+    r = run(argv + [exe, str(steps)] + (["check"] if check else []), timeout=300)
     m = re.search(r"Collected\s*:\s*([0-9]+)", r.stderr)
     if not m:
         raise RuntimeError(f"callgrind printed no total:\n{r.stderr}")
@@ -77,11 +77,22 @@ def measure(ctx: Ctx) -> list[Row]:
            f"Ir {a:,} and {b:,}, (2N-N)/N; CMD_VELOCITY every 20 ms, default telemetry "
            f"({check.stdout.split(' tx ')[-1].strip()} frames sent in N steps); whole process incl. "
            f"the harness's double plant model: {whole:,.0f}/step; heaviest (self Ir/step): {top_s}")
+    # e2e_mode CHECK (docs/protocol.md "End-to-end protection"): the same run, every
+    # CMD_VELOCITY checked (CRC-8 over 7 bytes, counter); the difference is its cost
+    ca = callgrind_ir(exe, N, str(ctx.path("cg.cn.out")), check=True)
+    cb = callgrind_ir(exe, 2 * N, str(ctx.path("cg.c2n.out")), check=True)
+    e2e = (cb - ca) / N - per
     steps = per_step(exe, 200, str(ctx.path("cg.step")))
     worst = max(steps)
     at = steps.index(worst) + 1
     return [Row("2 firmware control step, x86-64 -O2, telemetry included", f"{per:,.0f} instructions/step",
                 f"<= {TARGET:,} on average", per <= TARGET, how, {"per_step": per, "whole": whole}),
+            Row("2b added cost of E2E checking (e2e_mode CHECK)", f"{e2e:,.1f} instructions/step",
+                "none", None,
+                f"same harness with `check` (PARAM_REQUEST WRITE e2e_mode CHECK first), N and 2N steps: Ir "
+                f"{ca:,} and {cb:,}, (2N-N)/N minus figure 2; one checked CMD_VELOCITY per 20 steps, so "
+                f"{e2e * 20:,.0f} instructions per checked frame",
+                {"per_step": e2e, "per_frame": e2e * 20}),
             Row("2a heaviest single step (of the first 200)", f"{worst:,} instructions",
                 f"none (SPEC's {TARGET:,} is the average)", None,
                 f"same harness, `--toggle-collect=fw_step --dump-after=fw_step` for 200 steps, one profile per "

@@ -2,7 +2,7 @@
  * fw_step_bench.c - SPEC §6 figure 2 harness: the firmware's control step on
  * x86-64 at -O2, telemetry included, for counting instructions with callgrind.
  *
- *   fw_step_bench STEPS
+ *   fw_step_bench STEPS [check]
  *
  * Links build/rel/libfw.a with a HAL of its own (below) that stands for the
  * board: every hal.h function reads or writes a field of struct hal, as a
@@ -14,7 +14,8 @@
  * (1920 counts per wheel revolution), so the speed estimators, odometry and PI
  * loops all see plausible, changing input.
  *
- * Sequence: fw_init (NVM erased: defaults), SET_STATE ENABLE through
+ * Sequence: fw_init (NVM erased: defaults), with "check" a PARAM_REQUEST
+ * WRITE e2e_mode = CHECK (docs/protocol.md "End-to-end protection"), SET_STATE ENABLE through
  * fw_can_rx_isr, then one step per 1 ms with a CMD_VELOCITY frame every 20 ms
  * (a slowly varying arc, 0.3..0.5 m/s, +-1 rad/s), default telemetry rates
  * (odometry group every 20 ms, heartbeat group every 100 ms). Prints the final
@@ -25,6 +26,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "e2e.h"
 #include "fw.h"
 #include "hal.h"
 
@@ -53,6 +55,12 @@ hal_can_error_state_t hal_can_error_state(hal_t *h)
 {
     (void)h;
     return HAL_CAN_ERROR_ACTIVE;
+}
+void hal_can_estop_filter(hal_t *h, uint16_t estop_a, uint16_t estop_b)
+{
+    (void)h;
+    (void)estop_a;
+    (void)estop_b;
 }
 uint32_t hal_nvm_size(hal_t *h)
 {
@@ -100,9 +108,18 @@ static void put_i16(uint8_t *d, int v)
     d[1] = (uint8_t)(((unsigned)v >> 8) & 0xFFu);
 }
 
+/* A protected frame's E2E bytes: the counter before the CRC, the CRC last
+ * (computed here, outside the counted functions). */
+static void seal(hal_can_frame_t *f, unsigned counter)
+{
+    f->data[f->dlc - 2u] = (uint8_t)(counter & E2E_COUNTER_MASK);
+    f->data[f->dlc - 1u] = e2e_crc(f->id, f->data, f->dlc - 1u);
+}
+
 int main(int argc, char **argv)
 {
     long steps = argc > 1 ? strtol(argv[1], NULL, 10) : 10000;
+    bool check = argc > 2 && strcmp(argv[2], "check") == 0;
     static hal_t hal;
     static fw_t fw;
     bench_plant_t plant = { { 0.0, 0.0 }, { 0.0, 0.0 } };
@@ -110,18 +127,27 @@ int main(int argc, char **argv)
     hal.battery_mv = 12000u;
 
     fw_init(&fw, &hal, 0u, 0u);
-    /* SET_STATE ENABLE, node 1: id 1 << 5 | 0x02, DLC 1 */
-    hal_can_frame_t en = { .id = 0x022, .dlc = 1, .data = { 1 } };
+    if (check) {
+        /* PARAM_REQUEST WRITE e2e_mode = CHECK, node 1: id 0x028, op, index, value int32 LE */
+        hal_can_frame_t pw = { .id = 0x028, .dlc = 8, .data = { 1, PARAM_E2E_MODE, 0, 0, PARAM_E2E_MODE_CHECK, 0, 0, 0 } };
+        fw_can_rx_isr(&fw, &pw);
+        fw_step(&fw, 0u);
+    }
+    /* SET_STATE ENABLE, node 1: id 1 << 5 | 0x02, DLC 3 (request, E2E counter, CRC) */
+    hal_can_frame_t en = { .id = 0x022, .dlc = 3, .data = { 1 } };
+    seal(&en, 0u);
     fw_can_rx_isr(&fw, &en);
 
     for (long k = 0; k < steps; k++) {
         uint32_t now_us = (uint32_t)((uint64_t)(k + 1) * FW_STEP_PERIOD_US);
         if (k % 20 == 0) {
-            /* CMD_VELOCITY, node 1: id 0x024, DLC 4, linear mm/s, angular mrad/s (int16 LE) */
-            hal_can_frame_t cv = { .id = 0x024, .dlc = 4, .data = { 0 } };
+            /* CMD_VELOCITY, node 1: id 0x024, DLC 6, linear mm/s, angular mrad/s (int16 LE),
+             * E2E counter and CRC */
+            hal_can_frame_t cv = { .id = 0x024, .dlc = 6, .data = { 0 } };
             double ph = (double)k * 1e-3;
             put_i16(&cv.data[0], (int)lround(400.0 + 100.0 * sin(ph / 3.0)));
             put_i16(&cv.data[2], (int)lround(1000.0 * sin(ph / 2.0)));
+            seal(&cv, (unsigned)(k / 20));
             fw_can_rx_isr(&fw, &cv);
         }
         fw_step(&fw, now_us);
