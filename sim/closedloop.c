@@ -152,7 +152,7 @@ static const char log_header[] =
     "t,x,y,theta,v,omega,left_speed,right_speed,left_current,right_current,"
     "left_voltage,right_voltage,battery_voltage,"
     "odom_x,odom_y,odom_theta,odom_v,odom_omega,est_left_speed,est_right_speed,"
-    "cmd_left_voltage,cmd_right_voltage,state,faults,warnings\n";
+    "cmd_left_voltage,cmd_right_voltage,state,faults,warnings,tx_dropped\n";
 
 static void log_row(FILE *f, uint64_t t_us, const plant_state_t *s, const hal_t *h,
                     const fw_status_t *fs)
@@ -160,7 +160,7 @@ static void log_row(FILE *f, uint64_t t_us, const plant_state_t *s, const hal_t 
     /* %.9g keeps every figure reproducible bit for bit from the same run */
     fprintf(f,
             "%.6f,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,"
-            "%.6f,%.6f,%.6f,%.6f,%.6f,%.3f,%.3f,%.3f,%.3f,%u,%u,%u\n",
+            "%.6f,%.6f,%.6f,%.6f,%.6f,%.3f,%.3f,%.3f,%.3f,%u,%u,%u,%u\n",
             (double)t_us * 1e-6, s->x_m, s->y_m, s->theta_rad, s->v_m_s, s->omega_rad_s,
             s->speed_rad_s[0], s->speed_rad_s[1], s->current_a[0], s->current_a[1],
             hal_sim_motor_voltage(h, HAL_SIDE_LEFT), hal_sim_motor_voltage(h, HAL_SIDE_RIGHT),
@@ -168,7 +168,7 @@ static void log_row(FILE *f, uint64_t t_us, const plant_state_t *s, const hal_t 
             fs->x_um * 1e-6, fs->y_um * 1e-6, fs->theta_urad * 1e-6, fs->v_um_s * 1e-6,
             fs->omega_urad_s * 1e-6, fs->wheel_speed_mrad_s[0] * 1e-3,
             fs->wheel_speed_mrad_s[1] * 1e-3, fs->voltage_mv[0] * 1e-3, fs->voltage_mv[1] * 1e-3,
-            fs->state, fs->faults, fs->warnings);
+            fs->state, fs->faults, fs->warnings, (unsigned)fs->tx_dropped);
 }
 
 int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factory,

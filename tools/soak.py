@@ -464,7 +464,7 @@ def chaos_log(path: Path, slots: list[Slot]) -> None:
     path.write_text("".join(lines))
 
 
-def chaos_check(path: str, slots: list[Slot], err: list[str]) -> None:
+def chaos_check(path: str, slots: list[Slot], err: list[str], tx_dropped: list[int]) -> None:
     try:
         can_error, refused = warn_bit("CAN_ERROR"), warn_bit("CLEAR_REFUSED")
         with open(path) as f:
@@ -472,6 +472,7 @@ def chaos_check(path: str, slots: list[Slot], err: list[str]) -> None:
             ix = {k: i for i, k in enumerate(head)}
             it, ist, ifa, iwa = ix["t"], ix["state"], ix["faults"], ix["warnings"]
             ilv, irv, ils, irs = ix["left_voltage"], ix["right_voltage"], ix["left_speed"], ix["right_speed"]
+            itx = ix["tx_dropped"]
             k = 0
             prev_state = 0
             for ln in f:
@@ -479,6 +480,7 @@ def chaos_check(path: str, slots: list[Slot], err: list[str]) -> None:
                 t = float(c[it])
                 while k < len(slots) and t >= slots[k].t_end - 1e-7:
                     k += 1
+                tx_dropped[-1] = int(c[itx])
                 if k == len(slots):
                     continue  # read to the end: the simulator must not die of SIGPIPE
                 sl = slots[k]
@@ -522,6 +524,7 @@ def chaos_main(a: argparse.Namespace) -> int:
     drove: dict[str, int] = {}
     problems: list[str] = []
     left_active = off_same_step = 0
+    tx_dropped = [0]  # frames the firmware could not send, per run (the last --log row)
     sim_s = 0.0
     runs = 0
     while sim_s < total_s:
@@ -533,7 +536,8 @@ def chaos_main(a: argparse.Namespace) -> int:
             fifo = os.path.join(tmp, "log.csv")
             os.mkfifo(fifo)
             err: list[str] = []
-            th = threading.Thread(target=chaos_check, args=(fifo, slots, err))
+            tx_dropped.append(0)
+            th = threading.Thread(target=chaos_check, args=(fifo, slots, err, tx_dropped))
             th.start()
             argv = [a.sim, "--replay", str(log), "--speed", "0", "--duration", f"{run_s:.6f}",
                     "--seed", str(rng.randrange(1 << 32)), "--log", fifo]
@@ -574,6 +578,7 @@ def chaos_main(a: argparse.Namespace) -> int:
               f"{cleared.get(kind, 0):>8} {drove.get(kind, 0):>8}")
     print("  (latched: the fault bit, or CAN_ERROR for the CAN kinds; cleared: latched faults only)")
     print(f"  left ACTIVE {left_active} times, motors at 0 V in that same step {off_same_step} times")
+    print(f"  frames the firmware could not send (bus-off, failed transmissions): {sum(tx_dropped)}")
     for p in problems[:50]:
         print(f"  FAIL: {p}")
     if len(problems) > 50:

@@ -106,6 +106,7 @@ typedef struct {
     int32_t wheel_speed_mrad_s[HAL_SIDE_COUNT]; /* estimated wheel speeds [left, right] */
     int32_t voltage_mv[HAL_SIDE_COUNT];         /* commanded motor voltages [left, right] */
     uint32_t odom_period_ms;         /* parameter 13 in force */
+    uint32_t tx_dropped;             /* frames hal_can_send refused (mailboxes full, bus-off), total */
 } fw_status_t;
 
 /* Copy out the firmware's status. Thread context. */

@@ -498,4 +498,5 @@ void fw_get_status(const fw_t *fw, fw_status_t *st)
         st->voltage_mv[s] = fx_q16_to_scaled(fw->wheel[s].voltage_v, 1000);
     }
     st->odom_period_ms = (uint32_t)params_get(&fw->params, PARAM_ODOM_PERIOD);
+    st->tx_dropped = fw->tx_dropped;
 }

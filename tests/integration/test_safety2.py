@@ -247,3 +247,8 @@ def test_bus_off_stops_motors_in_the_same_step_then_recovers_and_drives(spawn, b
     assert at["state"] == IDLE and at["left_voltage"] == 0 and at["right_voltage"] == 0
     assert all(r["left_voltage"] == 0 and r["right_voltage"] == 0 and r["state"] == IDLE for r in off)
     assert all(int(r["warnings"]) & CAN_ERROR for r in off)
+    # every frame the bus-off controller refused is counted (telemetry: 1 ms odometry group)
+    after = next(r for r in rows if r["t"] >= t_off + dur + 0.1)
+    dropped = after["tx_dropped"] - before[-1]["tx_dropped"]
+    print(f"frames refused while bus-off: {dropped:.0f}")
+    assert dropped >= dur * 1000
