@@ -178,7 +178,6 @@ def test_plant_fault_detected_latched_and_cleared_once_cause_gone(tmp_path, kind
     for side in ("left", "right"):  # the wheels brake (zero volts: tau = 0.18 s) towards rest
         assert abs(latched[-1][f"{side}_speed"]) <= 0.5 * abs(hit[f"{side}_speed"]) + 0.05, side
 
-    after1 = between(rows, T_CLEAR1 + 0.002, T_ENABLE2)
     if bit == UNDERVOLTAGE:
         # CLEAR_FAULTS with the battery still low: stays latched, ENABLE refused
         assert all(int(r["faults"]) == bit and r["state"] == FAULT

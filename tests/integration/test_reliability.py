@@ -23,7 +23,7 @@ from pathlib import Path
 import can
 import pytest
 from conftest import BUILD, CHANNEL, ROOT
-from simbus import DB, MSG, decode, drain, msg_id, param, payload, send, wait_for
+from simbus import DB, decode, drain, msg_id, param, payload, send, wait_for
 from test_faults import (
     PARAM_INDEX,
     commands,
