@@ -365,8 +365,13 @@ static void fw_proof(fw_t *fw, uint32_t dt_us)
         hal_pwm_set(fw->hal, (hal_side_t)s, (int16_t)(v > 0 ? duty : v < 0 ? -duty : 0));
     }
     proof_advance(&fw->proof, dt_us);
-    if (!proof_running(&fw->proof))
-        safety_proof_done(&fw->safety, (uint8_t)(fw->proof.passed * SAFETY_FAULT_ENCODER_LEFT),
+    if (proof_running(&fw->proof))
+        return;
+    /* the verdict: whatever state it leads to, the motors are at 0 V from this step on */
+    fw_motors_off(fw);
+    for (unsigned s = 0; s < HAL_SIDE_COUNT; s++)
+        fw->wheel[s].voltage_v = 0;
+    safety_proof_done(&fw->safety, (uint8_t)(fw->proof.passed * SAFETY_FAULT_ENCODER_LEFT),
                           (uint8_t)(fw->proof.failed * SAFETY_FAULT_ENCODER_LEFT));
 }
 

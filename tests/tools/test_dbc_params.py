@@ -103,9 +103,10 @@ def test_changed_default_reaches_the_generated_firmware_table(changed):
 def test_changed_default_is_what_the_firmware_reports_and_obeys(changed, tmp_path):
     dbc, build, new = changed
     db = cantools.database.load_file(str(dbc), strict=True)
-    enable = line(0.0, 0x022, b"\x01")
+    # SET_STATE and CMD_VELOCITY end in an E2E counter and CRC, unchecked with e2e_mode OFF
+    enable = line(0.0, 0x022, b"\x01\x00\x00")
     read = line(0.001, 0x028, param_request(READ, index_of(NAME)))
-    move = line(0.01, 0x024, struct.pack("<hh", 100, 0))  # one CMD_VELOCITY, then silence
+    move = line(0.01, 0x024, struct.pack("<hhxx", 100, 0))  # one CMD_VELOCITY, then silence
     out, frames = replay(build / "rel" / "ddrive-sim", tmp_path, [enable, read, move], 1.0)
     replies = [db.decode_message(fid, data) for _, fid, data in frames if fid == 0x029]
     assert len(replies) == 1
