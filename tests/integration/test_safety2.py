@@ -211,8 +211,8 @@ def test_clear_faults_after_cause_gone_clears_and_drives(sim, bus, kind):
 
 def test_bus_off_stops_motors_in_the_same_step_then_recovers_and_drives(spawn, bus, tmp_path):
     t_off, dur = 4.0, 0.5  # simulated s
-    log = tmp_path / "run.csv"
-    pr = spawn([SIM, "--channel", CHANNEL, "--truth", "--nvm", tmp_path / "nvm.bin", "--log", log,
+    log, txlog = tmp_path / "run.csv", tmp_path / "tx.log"
+    pr = spawn([SIM, "--channel", CHANNEL, "--truth", "--nvm", tmp_path / "nvm.bin", "--log", log, "--tx-log", txlog,
                 "--fault", f"can-bus-off@{t_off}+{dur}"], "ddrive-sim")
     wait_for(bus, "HEARTBEAT", timeout=120)
     assert param(bus, "WRITE", "odom_period", 1)["status"] == "OK"  # a --log row per step
@@ -221,13 +221,11 @@ def test_bus_off_stops_motors_in_the_same_step_then_recovers_and_drives(spawn, b
     send(bus, "SET_STATE", request=1)
     assert w.pump(30, until=lambda h: h["state"] == ACTIVE, cmd=drive), "ACTIVE within 30 s"
     assert w.hb["counter"] * 0.1 < t_off - 1.0, "driving well before the bus-off (slow start?)"
-    # drive through the bus-off; the first heartbeat after it: IDLE with CAN_ERROR
+    # drive through the bus-off until a heartbeat after it (IDLE); which heartbeats went out
+    # and what they said is checked on the --tx-log below (this bus may drop frames under load)
     hb = w.pump(60, until=lambda h: h["counter"] * 0.1 > t_off, cmd=drive)
     assert hb is not None, "a heartbeat after the bus-off within 60 s"
-    assert hb["state"] == IDLE and hb["warnings"] & CAN_ERROR, hb
-    assert hb["counter"] * 0.1 > t_off + dur, "no heartbeat while bus-off"
-    hb = w.heartbeats(1)
-    assert not hb["warnings"] & CAN_ERROR, "CAN_ERROR drops once a heartbeat went out"
+    assert hb["state"] == IDLE, hb
     # driveable again
     send(bus, "SET_STATE", request=1)
     assert w.pump(30, until=lambda h: h["state"] == ACTIVE, cmd=drive), "ACTIVE again"
@@ -252,3 +250,17 @@ def test_bus_off_stops_motors_in_the_same_step_then_recovers_and_drives(spawn, b
     dropped = after["tx_dropped"] - before[-1]["tx_dropped"]
     print(f"frames refused while bus-off: {dropped:.0f}")
     assert dropped >= dur * 1000
+    # heartbeats (simulated time stamps): none while bus-off; the first after it IDLE with
+    # CAN_ERROR, the next without it
+    beats = []
+    for ln in txlog.read_text().splitlines():
+        ts, _, fr = ln.split()
+        fid, data = fr.split("#")
+        if int(fid, 16) == msg_id("HEARTBEAT"):
+            beats.append((float(ts[1:-1]), MSG["HEARTBEAT"].decode(bytes.fromhex(data), decode_choices=False)))
+    assert not [t for t, _ in beats if t_off - 1e-9 <= t <= t_off + dur]
+    after_off = [(t, b) for t, b in beats if t > t_off + dur]
+    (t1, b1), (t2, b2) = after_off[:2]
+    print(f"first heartbeat after the bus-off at {t1:.3f} s: state {b1['state']}, warnings {b1['warnings']}")
+    assert b1["state"] == IDLE and b1["warnings"] & CAN_ERROR
+    assert not b2["warnings"] & CAN_ERROR, "CAN_ERROR drops once a heartbeat went out"
