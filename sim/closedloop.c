@@ -152,7 +152,7 @@ static const char log_header[] =
     "t,x,y,theta,v,omega,left_speed,right_speed,left_current,right_current,"
     "left_voltage,right_voltage,battery_voltage,"
     "odom_x,odom_y,odom_theta,odom_v,odom_omega,est_left_speed,est_right_speed,"
-    "cmd_left_voltage,cmd_right_voltage,state,faults,warnings\n";
+    "cmd_left_voltage,cmd_right_voltage,state,faults,warnings,tx_dropped\n";
 
 static void log_row(FILE *f, uint64_t t_us, const plant_state_t *s, const hal_t *h,
                     const fw_status_t *fs)
@@ -160,7 +160,7 @@ static void log_row(FILE *f, uint64_t t_us, const plant_state_t *s, const hal_t 
     /* %.9g keeps every figure reproducible bit for bit from the same run */
     fprintf(f,
             "%.6f,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,"
-            "%.6f,%.6f,%.6f,%.6f,%.6f,%.3f,%.3f,%.3f,%.3f,%u,%u,%u\n",
+            "%.6f,%.6f,%.6f,%.6f,%.6f,%.3f,%.3f,%.3f,%.3f,%u,%u,%u,%u\n",
             (double)t_us * 1e-6, s->x_m, s->y_m, s->theta_rad, s->v_m_s, s->omega_rad_s,
             s->speed_rad_s[0], s->speed_rad_s[1], s->current_a[0], s->current_a[1],
             hal_sim_motor_voltage(h, HAL_SIDE_LEFT), hal_sim_motor_voltage(h, HAL_SIDE_RIGHT),
@@ -168,7 +168,7 @@ static void log_row(FILE *f, uint64_t t_us, const plant_state_t *s, const hal_t 
             fs->x_um * 1e-6, fs->y_um * 1e-6, fs->theta_urad * 1e-6, fs->v_um_s * 1e-6,
             fs->omega_urad_s * 1e-6, fs->wheel_speed_mrad_s[0] * 1e-3,
             fs->wheel_speed_mrad_s[1] * 1e-3, fs->voltage_mv[0] * 1e-3, fs->voltage_mv[1] * 1e-3,
-            fs->state, fs->faults, fs->warnings);
+            fs->state, fs->faults, fs->warnings, (unsigned)fs->tx_dropped);
 }
 
 int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factory,
@@ -284,6 +284,7 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
     const uint64_t wall0 = wall_ns();
     uint64_t next_report_us = 0;
     for (uint64_t t_us = 0; t_us < end_us && !*stop; t_us += STEP_US) {
+        hal_sim_set_time(&hal, t_us);
         faults_apply(&faults, t_us, &plant, &hal);
 
         hal_can_frame_t f;
@@ -297,18 +298,19 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
                 break;
             int e = 0;
             for (unsigned m = 0; m < ESTOP_PER_STEP_MAX && (e = canlink_recv_estop(&link, &f)) == 1; m++)
-                if (!faults_drop_rx(&faults))
+                if (!faults_drop_rx(&faults) && hal_sim_can_rx_ok(&hal))
                     rx_estop(&fw, estop_log, o->channel, t_us, &f);
             for (unsigned n = 0; n < CANQ_CAPACITY && lockstep_pop(&ls, &f); n++)
-                if (!faults_drop_rx(&faults))
+                if (!faults_drop_rx(&faults) && hal_sim_can_rx_ok(&hal))
                     fw_can_rx_isr(&fw, &f);
         } else if (have_link && !o->replay_path) {
             int k = 0;
             for (unsigned n = 0; n < ESTOP_PER_STEP_MAX && (k = canlink_recv_estop(&link, &f)) == 1; n++)
-                if (!faults_drop_rx(&faults))
+                if (!faults_drop_rx(&faults) && hal_sim_can_rx_ok(&hal))
                     rx_estop(&fw, estop_log, o->channel, t_us, &f);
             for (unsigned n = 0; n < RX_PER_STEP_MAX && k >= 0 && (k = canlink_recv(&link, &f)) == 1; n++)
-                if (!lockstep_take(&ls, &f, node_id) && !faults_drop_rx(&faults))
+                if (!lockstep_take(&ls, &f, node_id) && !faults_drop_rx(&faults) &&
+                    hal_sim_can_rx_ok(&hal))
                     fw_can_rx_isr(&fw, &f);
             if (k < 0) {
                 fprintf(stderr, "ddrive-sim: %s: receive: %s\n", link.ifname, strerror(errno));
@@ -318,7 +320,7 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
         }
         const hal_can_frame_t *rf;
         while (o->replay_path && (rf = replay_next_due(&replay, t_us)) != NULL) {
-            if (faults_drop_rx(&faults))
+            if (faults_drop_rx(&faults) || !hal_sim_can_rx_ok(&hal))
                 continue;
             if (hal_sim_is_estop(&hal, rf->id))
                 rx_estop(&fw, estop_log, o->channel, t_us, rf);

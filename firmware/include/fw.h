@@ -15,11 +15,13 @@
 #include "calib.h"
 #include "canq.h"
 #include "diffdrive.h"
+#include "e2e.h"
 #include "fx.h"
 #include "goto.h"
 #include "hal.h"
 #include "odom.h"
 #include "params.h"
+#include "proof.h"
 #include "proto.h"
 #include "safety.h"
 #include "speed_est.h"
@@ -42,7 +44,12 @@ typedef struct fw {
     telem_t telem;                       /* telemetry deadlines */
     uint16_t rx_errors;                  /* HEARTBEAT rx_errors, wraps */
     uint8_t hb_counter;                  /* HEARTBEAT counter, wraps */
-    uint32_t tx_dropped;                 /* frames the HAL could not queue */
+    uint32_t tx_dropped;                 /* frames the HAL could not send (mailboxes full, bus-off) */
+    bool tx_failed;                      /* a send failed since the last heartbeat that went out */
+    e2e_rx_t e2e[3];                     /* E2E state of SET_STATE, CMD_VELOCITY, CMD_WHEELS */
+    proof_t proof;                       /* CLEAR_FAULTS' test of an ENCODER_* fault */
+    proof_cfg_t proof_cfg;               /* its thresholds, from the parameters at its start */
+    int32_t enc_delta[HAL_SIDE_COUNT];   /* this step's encoder deltas */
     uint32_t last_step_us;               /* time of the previous step */
     uint16_t enc_prev[HAL_SIDE_COUNT];   /* last encoder register values */
     int32_t current_ma[HAL_SIDE_COUNT];  /* this step's current readings */
@@ -105,6 +112,7 @@ typedef struct {
     int32_t wheel_speed_mrad_s[HAL_SIDE_COUNT]; /* estimated wheel speeds [left, right] */
     int32_t voltage_mv[HAL_SIDE_COUNT];         /* commanded motor voltages [left, right] */
     uint32_t odom_period_ms;         /* parameter 13 in force */
+    uint32_t tx_dropped;             /* frames hal_can_send refused (mailboxes full, bus-off), total */
 } fw_status_t;
 
 /* Copy out the firmware's status. Thread context. */

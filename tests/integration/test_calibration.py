@@ -15,9 +15,9 @@ from conftest import CHANNEL, ROOT
 from simbus import wait_for
 
 sys.path.insert(0, str(ROOT / "tools" / "bench"))
-import fig11_robots as f11  # noqa: E402
-import fig12_calibration as f12  # noqa: E402
-from common import Ctx, param_write  # noqa: E402
+import fig11_robots as f11
+import fig12_calibration as f12
+from common import Ctx, param_write
 
 OK, ABORTED, NO_TURN, BATTERY = 1, 2, 4, 5
 CALIBRATION_FAILED = 32

@@ -15,8 +15,8 @@ import pytest
 from conftest import BUILD, ROOT
 
 sys.path.insert(0, str(ROOT / "tools" / "bench"))
-import fig11_robots as robots  # noqa: E402
-from common import Ctx  # noqa: E402
+import fig11_robots as robots
+from common import Ctx
 
 SIM = BUILD / "ddrive-sim"
 
@@ -68,6 +68,7 @@ def test_shipped_robots_differ_widely() -> None:
 def test_impossible_firmware_values_rejected_with_file_line_key(tmp_path: Path, text: str, where: str) -> None:
     bad = tmp_path / "bad.ini"
     bad.write_text(text)
-    r = subprocess.run([SIM, "--robot", bad, "--print-factory"], capture_output=True, text=True, timeout=60)
+    r = subprocess.run([SIM, "--robot", bad, "--print-factory"], capture_output=True, text=True, timeout=60,
+                       check=False)
     assert r.returncode == 2
     assert f"{bad}{where}" in r.stderr

@@ -40,7 +40,7 @@ class Writer:
     def close(self) -> None:
         self._w.stop()
 
-    def __enter__(self) -> Writer:
+    def __enter__(self) -> Writer:  # noqa: PYI034 (a final class)
         return self
 
     def __exit__(self, *exc: object) -> None:

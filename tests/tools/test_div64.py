@@ -107,9 +107,9 @@ def test_div64_matches_c_division(tmp_path: Path) -> None:
     uv, sv, wv = vectors()
     src = tmp_path / "div64_test.c"
     src.write_text(PROGRAM % {
-        "uv": ",\n".join("{%s, %s, %s, %s}" % tuple(map(c_u64, v)) for v in uv),
-        "sv": ",\n".join("{%s, %s, %s, %s}" % tuple(map(c_s64, v)) for v in sv),
-        "wv": ",\n".join("{%#xu, %#xu, %#xu, %#xu}" % v for v in wv),
+        "uv": ",\n".join("{" + ", ".join(map(c_u64, v)) + "}" for v in uv),
+        "sv": ",\n".join("{" + ", ".join(map(c_s64, v)) + "}" for v in sv),
+        "wv": ",\n".join("{" + ", ".join(f"{x:#x}u" for x in v) + "}" for v in wv),
     })
     elf = tmp_path / "div64_test.elf"
     subprocess.run(["arm-none-eabi-gcc", "-mcpu=cortex-m0plus", "-mthumb", "-Os", "-std=c99",
