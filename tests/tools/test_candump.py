@@ -37,8 +37,10 @@ def test_whole_microseconds_at_an_epoch_time_write_and_read_back_exactly(tmp_pat
 def test_ddrive_sim_replays_the_helpers_log_as_a_hand_written_candump_log(tmp_path):
     """The helper's lines (with python-can's ' R') and candump's own (without) drive the
     simulator identically: the same --log CSV and --tx-log, byte for byte."""
-    frames = [(1700000000.0, 0x22, b"\x01")]
-    frames += [(1700000000.05 + k * 0.02, 0x24, bytes([0xF4, 0x01, k % 256, 0x00])) for k in range(100)]
+    # SET_STATE ENABLE and CMD_VELOCITY with their E2E bytes zero (e2e_mode OFF, the default)
+    frames = [(1700000000.0, 0x22, b"\x01\x00\x00")]
+    frames += [(1700000000.05 + k * 0.02, 0x24, bytes([0xF4, 0x01, k % 256, 0x00, 0x00, 0x00]))
+               for k in range(100)]
     ours = candump.write(tmp_path / "ours.log", frames)
     plain = tmp_path / "plain.log"
     plain.write_text("".join(f"({t:.6f}) vcan0 {i:03X}#{d.hex().upper()}\n" for t, i, d in frames))
