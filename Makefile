@@ -48,7 +48,7 @@ obj = $(patsubst %.c,$(BUILD)/$(1)/%.o,$(2))
 need_py = @test -x $(PY) || { echo "make: $(PY) is missing: run tools/bootstrap first (it installs cantools, python-can, pytest)" >&2; exit 1; }
 
 # ---------------------------------------------------------------- phony targets
-.PHONY: all test unit-test integration-test host-test tools-test clean vcan firmware-arm bench demo run \
+.PHONY: all test unit-test replay-test integration-test host-test tools-test clean vcan firmware-arm bench demo run \
         bootstrap fuzz fuzz-smoke soak
 all: $(BUILD)/rel/ddrive-sim $(BUILD)/rel/canecho
 
@@ -61,6 +61,7 @@ test: bootstrap
 	$(Q)$(MAKE) --no-print-directory fuzz-smoke
 	$(Q)$(MAKE) --no-print-directory host-test
 	$(Q)$(MAKE) --no-print-directory tools-test
+	$(Q)$(MAKE) --no-print-directory replay-test
 	$(Q)$(MAKE) --no-print-directory integration-test
 
 unit-test: $(TEST_BIN)
@@ -73,6 +74,11 @@ host-test: all
 tools-test: all
 	$(need_py)
 	$(Q)$(PY) -m pytest -q -p no:cacheprovider tests/tools
+
+# system tests that need no bus (deterministic replays), natively
+replay-test: all
+	$(need_py)
+	$(Q)$(PY) -m pytest -q -p no:cacheprovider tests/replay
 
 integration-test: all
 	$(need_py)

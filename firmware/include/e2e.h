@@ -16,8 +16,8 @@
  * was; a jump (delta > e2e_max_delta) is rejected but becomes the reference,
  * so a sender that restarted its counter is back after one lost frame.
  *
- * CMD_GOTO has no room for either field. Its rule with CHECK (implemented by
- * the goto module, not here): a goal becomes active only when two identical
+ * CMD_GOTO has no room for either field. Its rule with CHECK (fw.c,
+ * fw_goto_confirmed): a goal becomes active only when two identical
  * CMD_GOTO frames (all 8 bytes, so the same goal_id and target) arrive within
  * E2E_GOTO_CONFIRM_US of each other; a lone frame changes nothing.
  *

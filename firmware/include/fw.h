@@ -68,6 +68,9 @@ typedef struct fw {
     uint32_t calib_status_us;            /* last CALIB_STATUS sent */
     goto_cfg_t goto_cfg;                 /* arrival tolerances, blend radius */
     goto_t go;                           /* goal queue (CMD_GOTO) */
+    goto_goal_t goto_pending;            /* with e2e_mode CHECK: a CMD_GOTO awaiting its twin */
+    uint32_t goto_pending_us;            /* when it came */
+    bool goto_pending_set;               /* goto_pending holds one */
 } fw_t;
 
 /* Initialise the firmware: load parameters from NVM (defaults and

@@ -104,6 +104,24 @@ static void fw_apply_params(fw_t *fw)
     telem_set_heartbeat_period(&fw->telem, (uint32_t)params_get(p, PARAM_HEARTBEAT_PERIOD));
 }
 
+/* CMD_GOTO has no room for E2E fields: with e2e_mode CHECK a goal counts only when
+ * two identical frames arrive within E2E_GOTO_CONFIRM_US (e2e.h, docs/protocol.md
+ * §9). True when g may be obeyed: always with OFF; with CHECK when it repeats the
+ * pending frame in time (which is then used up), else g becomes the pending one. */
+static bool fw_goto_confirmed(fw_t *fw, const goto_goal_t *g, uint32_t now_us)
+{
+    if (params_get(&fw->params, PARAM_E2E_MODE) != PARAM_E2E_MODE_CHECK)
+        return true;
+    const goto_goal_t *p = &fw->goto_pending;
+    bool twin = fw->goto_pending_set && (uint32_t)(now_us - fw->goto_pending_us) <= E2E_GOTO_CONFIRM_US &&
+                p->x_mm == g->x_mm && p->y_mm == g->y_mm && p->theta_100urad == g->theta_100urad &&
+                p->id == g->id && p->flags == g->flags;
+    fw->goto_pending_set = !twin;
+    fw->goto_pending = *g;
+    fw->goto_pending_us = now_us;
+    return twin;
+}
+
 static void fw_goto_abort(fw_t *fw, goto_reason_t why)
 {
     if (FW_WITH_GOTO)
@@ -299,6 +317,8 @@ static void fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
     case PROTO_CMD_GOTO: {
         const goto_goal_t g = { c->u.go.x_mm, c->u.go.y_mm, c->u.go.theta_100urad,
                                 c->u.go.goal_id, c->u.go.flags };
+        if (FW_WITH_GOTO && !fw_goto_confirmed(fw, &g, now_us))
+            break; /* a lone frame with CHECK: it waits for its twin, nothing changes */
         if (!FW_WITH_GOTO || !active || goto_command(&fw->go, &g) == GOTO_CMD_REJECTED)
             fw->rx_errors++; /* IDLE, bad goal or full queue: nothing changes */
         else

@@ -13,7 +13,8 @@ from common import Ctx, Row, main_for, run
 def measure(ctx: Ctx) -> list[Row]:
     exe = str(ctx.path("plant_bench"))
     run(["cc", "-std=c99", "-O2", "-D_DEFAULT_SOURCE", "-D_POSIX_C_SOURCE=200809L", "-Isim",
-         "-Ifirmware/include", "tools/bench/plant_bench.c", "sim/plant.c", "sim/robot.c",
+         "-Ifirmware/include", "-Ibuild/gen", "tools/bench/plant_bench.c", "sim/plant.c",
+         "sim/plant_rough.c", "sim/robot.c", "build/gen/default_robot.c",
          "-linih", "-lm", "-o", exe], timeout=120)
     rows = []
     for ind in ("0.001", "0"):

@@ -19,6 +19,7 @@
 #define ID(msg) ((uint16_t)((NODE << 5) | (msg)))
 #define MSG_SET_STATE 0x02u
 #define MSG_CMD_VELOCITY 0x04u
+#define MSG_CMD_GOTO 0x06u
 
 /* A CMD_VELOCITY frame, sealed: linear mm/s, angular 0, the counter, the CRC. */
 static hal_can_frame_t velocity(int16_t mm_s, uint8_t counter)
@@ -171,6 +172,36 @@ static void test_fw_step_e2e_off_unsealed_frames_obeyed(void **state)
     assert_int_equal(r->fw.rx_errors, 1); /* the second ENABLE: ACTIVE already */
 }
 
+/* With CHECK a CMD_GOTO counts only when its identical twin follows within 100 ms
+ * (docs/protocol.md §9): a lone frame, or a twin that is late or differs, changes
+ * nothing. */
+static void test_fw_step_e2e_check_goto_needs_two_identical_frames(void **state)
+{
+    rig_t *r = *state;
+    hal_can_frame_t en = set_state(1, 0);
+    rx(r, &en);
+    step(r, 1);
+    assert_int_equal(safety_state(&r->fw.safety), SAFETY_STATE_ACTIVE);
+    /* goal 7 to (1 m, 0), any heading */
+    hal_can_frame_t g = { .id = ID(MSG_CMD_GOTO), .dlc = 8, .data = { 0xE8, 0x03, 0, 0, 0, 0, 7, 2 } };
+    rx(r, &g);
+    step(r, 1);
+    assert_false(goto_engaged(&r->fw.go)); /* alone: not yet */
+    step(r, 150);                          /* the twin comes too late */
+    rx(r, &g);
+    step(r, 1);
+    assert_false(goto_engaged(&r->fw.go));
+    hal_can_frame_t other = g;
+    other.data[0] = 0xE9; /* 1.001 m: not the same frame */
+    rx(r, &other);
+    step(r, 1);
+    assert_false(goto_engaged(&r->fw.go));
+    rx(r, &other); /* its twin, 1 ms later */
+    step(r, 1);
+    assert_true(goto_engaged(&r->fw.go));
+    assert_int_equal(r->fw.rx_errors, 0);
+}
+
 /* ---------------------------------------------------------------- CAN error states */
 
 static void test_fw_step_bus_off_motors_off_same_step_then_recovers(void **state)
@@ -224,6 +255,7 @@ int main(void)
         cmocka_unit_test(test_e2e_check_repeated_and_jumps_rejected),
         cmocka_unit_test_setup(test_fw_step_e2e_check_bad_frames_change_nothing, setup),
         cmocka_unit_test_setup(test_fw_step_e2e_off_unsealed_frames_obeyed, setup),
+        cmocka_unit_test_setup(test_fw_step_e2e_check_goto_needs_two_identical_frames, setup),
         cmocka_unit_test_setup(test_fw_step_bus_off_motors_off_same_step_then_recovers, setup),
         cmocka_unit_test_setup(test_fw_step_error_passive_warns_keeps_driving, setup),
     };
