@@ -1,4 +1,5 @@
 /* canlink.c - raw AF_CAN socket (see canlink.h). */
+#define _GNU_SOURCE /* sendmmsg */
 #include "canlink.h"
 
 #include <errno.h>
@@ -87,13 +88,57 @@ bool canlink_set_estop_filter(canlink_t *l, uint16_t a, uint16_t b)
     return true;
 }
 
+static void to_can_frame(const hal_can_frame_t *f, struct can_frame *cf)
+{
+    memset(cf, 0, sizeof *cf);
+    cf->can_id = f->id & CAN_SFF_MASK;
+    cf->len = f->dlc > 8 ? 8 : f->dlc;
+    memcpy(cf->data, f->data, cf->len);
+}
+
+void canlink_hold(canlink_t *l, bool hold)
+{
+    if (!hold)
+        canlink_flush(l);
+    l->hold = hold;
+}
+
+void canlink_flush(canlink_t *l)
+{
+    struct can_frame cf[CANLINK_TX_BATCH]; /* 24 KiB of stack, at most */
+    struct iovec iov[CANLINK_TX_BATCH];
+    struct mmsghdr msg[CANLINK_TX_BATCH];
+    const unsigned count = l->tx_held_count;
+    l->tx_held_count = 0;
+    for (unsigned i = 0; i < count; i++) {
+        to_can_frame(&l->tx_held[i], &cf[i]);
+        iov[i] = (struct iovec){ .iov_base = &cf[i], .iov_len = sizeof cf[i] };
+        memset(&msg[i], 0, sizeof msg[i]);
+        msg[i].msg_hdr.msg_iov = &iov[i];
+        msg[i].msg_hdr.msg_iovlen = 1;
+    }
+    unsigned sent = 0;
+    while (sent < count) {
+        int n = sendmmsg(l->fd, &msg[sent], count - sent, 0);
+        if (n <= 0) { /* refused: drop this one, try the rest (as single writes would) */
+            l->tx_dropped++;
+            sent++;
+            continue;
+        }
+        sent += (unsigned)n;
+    }
+}
+
 bool canlink_send(canlink_t *l, const hal_can_frame_t *f)
 {
+    if (l->hold) {
+        l->tx_held[l->tx_held_count++] = *f;
+        if (l->tx_held_count == CANLINK_TX_BATCH)
+            canlink_flush(l);
+        return true;
+    }
     struct can_frame cf;
-    memset(&cf, 0, sizeof cf);
-    cf.can_id = f->id & CAN_SFF_MASK;
-    cf.len = f->dlc > 8 ? 8 : f->dlc;
-    memcpy(cf.data, f->data, cf.len);
+    to_can_frame(f, &cf);
     ssize_t n = write(l->fd, &cf, sizeof cf);
     if (n != (ssize_t)sizeof cf) {
         l->tx_dropped++;
@@ -146,6 +191,7 @@ int canlink_recv_estop(canlink_t *l, hal_can_frame_t *f)
 
 void canlink_close(canlink_t *l)
 {
+    canlink_flush(l);
     if (l->fd >= 0)
         close(l->fd);
     if (l->estop_fd >= 0)

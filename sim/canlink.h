@@ -13,6 +13,9 @@
 
 #include "hal.h"
 
+/* Frames canlink_send holds at most before it flushes them itself. */
+#define CANLINK_TX_BATCH 256u
+
 typedef struct {
     int fd;               /* raw CAN socket, -1 when closed */
     int estop_fd;         /* raw CAN socket filtered to estop_id, -1 when closed */
@@ -21,6 +24,9 @@ typedef struct {
     char ifname[32];      /* interface name, for messages */
     uint32_t tx_dropped;  /* frames not sent because the socket's queue was full */
     uint32_t rx_frames;   /* frames received */
+    bool hold;            /* canlink_hold: sends wait in tx_held until canlink_flush */
+    uint32_t tx_held_count;
+    hal_can_frame_t tx_held[CANLINK_TX_BATCH];
 } canlink_t;
 
 /* Open a raw CAN socket on ifname, bound, non-blocking. Returns true on success;
@@ -32,6 +38,15 @@ bool canlink_open(canlink_t *l, const char *ifname, char *err, size_t err_len);
 /* Send one frame without blocking. Returns false (and counts it in tx_dropped)
  * when the socket's transmit queue is full or the write fails. */
 bool canlink_send(canlink_t *l, const hal_can_frame_t *f);
+
+/* Hold sent frames (true) until canlink_flush, which writes them in order with one
+ * sendmmsg: with --lockstep nobody reads the bus while a grant runs, so a grant's
+ * frames can leave together at its end (a system call each is dear in a guest
+ * kernel). A full batch is flushed at once. false flushes and sends directly again. */
+void canlink_hold(canlink_t *l, bool hold);
+
+/* Write the held frames, in order; those the socket refuses count in tx_dropped. */
+void canlink_flush(canlink_t *l);
 
 /* Receive one frame without blocking: 1 = a frame in *f, 0 = none waiting,
  * -1 = error (errno set). Error frames, RTR and extended frames are skipped,

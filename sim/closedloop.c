@@ -271,6 +271,7 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
         goto out;
     }
     if (o->lockstep) {
+        canlink_hold(&link, true); /* nobody reads the bus while a grant runs */
         /* the socket is bound: a host that waits for this line loses no grant */
         printf("ddrive-sim: lockstep on %s, node %u: waiting for SIM_STEP\n", link.ifname,
                (unsigned)node_id);
@@ -289,15 +290,19 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
 
         hal_can_frame_t f;
         if (o->lockstep) {
-            int k = ls.remaining ? 1 : lockstep_wait_grant(&ls, &link, node_id, t_us, stop);
+            const bool grant_start = ls.remaining == 0;
+            int k = grant_start ? lockstep_wait_grant(&ls, &link, node_id, t_us, stop) : 1;
             if (k < 0) {
                 fprintf(stderr, "ddrive-sim: %s: receive: %s\n", link.ifname, strerror(errno));
                 rc = 1;
             }
             if (k <= 0)
                 break;
+            /* ESTOPs, like every frame between grants, at the grant's first step: the
+             * host sends only between grants (docs/lockstep.md, "The grant protocol") */
             int e = 0;
-            for (unsigned m = 0; m < ESTOP_PER_STEP_MAX && (e = canlink_recv_estop(&link, &f)) == 1; m++)
+            for (unsigned m = 0; grant_start && m < ESTOP_PER_STEP_MAX &&
+                                 (e = canlink_recv_estop(&link, &f)) == 1; m++)
                 if (!faults_drop_rx(&faults) && hal_sim_can_rx_ok(&hal))
                     rx_estop(&fw, estop_log, o->channel, t_us, &f);
             for (unsigned n = 0; n < CANQ_CAPACITY && lockstep_pop(&ls, &f); n++)
@@ -351,6 +356,7 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
             if (tl.f)
                 tx_log_tap(&tl, &f);
             (void)canlink_send(&link, &f);
+            canlink_flush(&link); /* the grant's frames, SIM_CLOCK last, in one go */
         }
 
         plant_step(&plant, hal_sim_motor_voltage(&hal, HAL_SIDE_LEFT),

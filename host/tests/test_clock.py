@@ -193,3 +193,56 @@ def test_wall_clock_interface() -> None:
     assert clock.expired(t)
     clock.sleep(-1)
     clock.sleep_until(t)
+
+
+def test_simclock_wait_doubles_its_grant_up_to_max_wait_step(fakebus: FakeLockstepBus) -> None:
+    """A reply that comes in the next step costs one 1 ms grant; a long wait doubles."""
+    clock = SimClock(fakebus, wait_step=0.001, max_wait_step=0.032)
+    with Robot(fakebus, node_id=1, clock=clock) as robot:
+        robot.wait_heartbeat(timeout=0.2)
+        fakebus.sent.clear()
+        with pytest.raises(NoResponse):
+            robot.wait_for(lambda r: False, 0.1, "nothing")
+    assert [s for _, s, _ in fakebus.grants()] == [1, 2, 4, 8, 16, 32, 32, 5]
+
+
+def test_repeat_period_wall_50_hz_simulated_half_the_watchdog(fakebus: FakeLockstepBus) -> None:
+    assert Clock().repeat_period(0.25) == pytest.approx(0.02)
+    clock = SimClock(fakebus, max_grant=0.5)
+    assert clock.repeat_period(0.25) == pytest.approx(0.125)
+    assert clock.repeat_period(0.0031) == pytest.approx(0.001)  # whole steps, rounded down
+    assert clock.repeat_period(0.0) == pytest.approx(0.5)  # watchdog off: one full grant
+    assert clock.repeat_period(60.0) == pytest.approx(0.5)
+
+
+def test_batch_receive_reads_every_queued_frame_in_order() -> None:
+    """recvmmsg through ctypes (used on SocketCAN) on a datagram socket pair: more frames
+    than one batch, each 16 bytes, in order, then nothing."""
+    import socket
+
+    from ddrive.clock import _Batch
+
+    try:
+        batch = _Batch(size=3)
+    except (OSError, AttributeError):
+        pytest.skip("libc has no recvmmsg")
+    a, b = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)
+    try:
+        # 8 frames: a unix datagram socket queues 10 at most (max_dgram_qlen)
+        frames = [struct.pack("=IB3x8s", i, 8, i.to_bytes(8, "little")) for i in range(8)]
+        for f in frames:
+            a.send(f)
+        assert batch.read(b.fileno()) == frames
+        assert batch.read(b.fileno()) == []
+    finally:
+        a.close()
+        b.close()
+
+
+def test_raw_frame_is_python_can_s_can_frame() -> None:
+    from can.interfaces.socketcan.socketcan import build_can_frame
+
+    from ddrive.clock import _raw_frame
+
+    msg = can.Message(arbitration_id=0x03D, data=b"\x14\x00\x07", is_extended_id=False)
+    assert _raw_frame(msg) == build_can_frame(msg)

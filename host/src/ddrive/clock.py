@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import threading
 import time
 from collections.abc import Callable, Iterable
@@ -33,6 +34,8 @@ __all__ = ["Clock", "SimClock"]
 STEP_US: Final = 1000
 #: Most steps one ``SIM_STEP`` grants (its ``steps`` signal is 16 bits).
 MAX_STEPS: Final = 65535
+#: How often a command that feeds the watchdog repeats on the wall clock, Hz.
+WALL_REPEAT_HZ: Final = 50.0
 #: How often a notifier thread wakes to look for a failed bus, s (wall clock).
 POLL_S: Final = 0.1
 
@@ -56,6 +59,15 @@ class Clock:
         """Let time pass until ``now() >= t``."""
         self.sleep(t - self.now())
 
+    def repeat_period(self, watchdog_s: float) -> float:
+        """How often to repeat a command that must reach a watchdog of ``watchdog_s``.
+
+        A sleep on the wall clock can come late on a loaded machine, and a loaded
+        simulator that catches up on its schedule sees the gap between two repeats as a
+        whole: 50 Hz, whatever the watchdog (the CLI's rate since the start).
+        """
+        return 1.0 / WALL_REPEAT_HZ
+
     def deadline(self, timeout: float) -> float:
         """The time ``timeout`` seconds from now."""
         return self.now() + timeout
@@ -64,8 +76,9 @@ class Clock:
         """True once ``deadline`` has passed."""
         return self.now() >= deadline
 
-    def wait(self, cond: threading.Condition, timeout: float) -> None:
-        """Wait on ``cond`` (held by the caller) for a notification, or ``timeout`` s."""
+    def wait(self, cond: threading.Condition, timeout: float, attempt: int = 0) -> None:
+        """Wait on ``cond`` (held by the caller) for a notification, or ``timeout`` s.
+        ``attempt`` counts the caller's earlier waits for the same thing (0 first)."""
         cond.wait(timeout)
 
     def feed(self, bus: can.BusABC, listener: can.Listener) -> can.Notifier | None:
@@ -101,8 +114,11 @@ class SimClock(Clock):
     (``close()`` it, or use ``with``); the simulator's frames wait in the bus's socket.
 
     ``reply_timeout`` is the wall time to wait for a ``SIM_CLOCK`` before ``NoResponse``;
-    ``wait_step`` is the simulated time granted at a time while ``wait()`` waits for a
-    reply (its granularity: a reply is seen at most that long after it was sent).
+    ``wait_step`` is the simulated time the first ``wait()`` for a reply grants; each
+    further wait for the same reply grants twice as much, up to ``max_wait_step``: a
+    reply to a request (the next step) is seen after one short grant, and a reply that
+    takes long (a heartbeat, a state change) after a few grants, at most about twice as
+    late as it came.
     ``max_grant`` bounds one grant (a long sleep is several): the frames of a grant wait
     in the socket's receive buffer until the clock reads them, and a frame the buffer
     has no room for is lost, the SIM_CLOCK included. The clock asks for a large buffer.
@@ -116,8 +132,9 @@ class SimClock(Clock):
         nodes: Iterable[int] = (1,),
         *,
         reply_timeout: float = 10.0,
-        wait_step: float = 0.005,
-        max_grant: float = 0.1,
+        wait_step: float = 0.001,
+        max_wait_step: float = 0.032,
+        max_grant: float = 0.5,
         protocol: Protocol | None = None,
     ) -> None:
         from .dbc import Protocol, check_node, frame_id_for
@@ -129,6 +146,7 @@ class SimClock(Clock):
         self.protocol = protocol if protocol is not None else Protocol.load()
         self.reply_timeout = reply_timeout
         self.wait_step = wait_step
+        self.max_wait_step = max(wait_step, max_wait_step)
         self.max_steps = max(1, min(MAX_STEPS, round(max_grant * 1e6) // STEP_US))
         _grow_receive_buffer(bus)
         #: SIM_STEP frames sent, and steps granted in all.
@@ -192,6 +210,11 @@ class SimClock(Clock):
         if seconds > 0:
             self.sleep_until(self.now() + seconds)
 
+    def deadline(self, timeout: float) -> float:
+        """The time ``timeout`` from now, in whole microseconds like ``now()``, so that
+        ``deadline - now()`` is exactly 0 when it comes."""
+        return (self.now_us() + round(timeout * 1e6)) * 1e-6
+
     def sleep_until(self, t: float) -> None:
         """Grant the steps up to ``t`` (rounded up to a whole step) and wait for them."""
         if not math.isfinite(t):
@@ -204,11 +227,21 @@ class SimClock(Clock):
             self._grant(steps)
             now = self._await(functools.partial(self._reached, goal), f"SIM_CLOCK {goal} us")
 
-    def wait(self, cond: threading.Condition, timeout: float) -> None:
-        """Release ``cond``, let up to ``wait_step`` of simulated time pass, take it back."""
+    def repeat_period(self, watchdog_s: float) -> float:
+        """Half of ``watchdog_s``, in whole steps (one grant at most when the watchdog is
+        off, 0): a sleep in simulated time is exact, so the repeats reach the firmware
+        exactly that far apart, whatever the machine does."""
+        half = round(watchdog_s * 1e6) // (2 * STEP_US)
+        return (min(half, self.max_steps) if half > 0 else self.max_steps) * STEP_US * 1e-6
+
+    def wait(self, cond: threading.Condition, timeout: float, attempt: int = 0) -> None:
+        """Release ``cond``, let ``wait_step`` x 2^attempt of simulated time pass (at most
+        ``max_wait_step`` and ``timeout``, at least one step so that time moves), take it
+        back."""
+        step = min(self.wait_step * 2.0 ** min(attempt, 30), self.max_wait_step, timeout)
         cond.release()
         try:
-            self.sleep(min(timeout, self.wait_step))
+            self.sleep_until(self.now() + max(step, STEP_US * 1e-6))
         finally:
             cond.acquire()
 
@@ -235,7 +268,12 @@ class SimClock(Clock):
                 "SIM_STEP", self._step_node, {"steps": steps, "seq": self._seq}
             )
         try:
-            self.bus.send(msg)
+            if self._wake is not None:
+                # SocketCAN: the frame straight to the bus's socket, one system call
+                # (python-can's send adds a clock read and a select)
+                self.bus.socket.send(_raw_frame(msg))  # type: ignore[attr-defined]
+            else:
+                self.bus.send(msg)
         except (can.CanError, OSError) as exc:
             raise NoResponse(f"cannot send SIM_STEP on {self.bus.channel_info}: {exc}") from exc
         self.grants += 1
@@ -366,6 +404,96 @@ def _open_wake_socket(bus: can.BusABC, clock_ids: list[int]) -> Any:
     return wake
 
 
+def _raw_frame(msg: can.Message) -> bytes:
+    """``struct can_frame`` of a classic data frame, built by python-can."""
+    from can.interfaces.socketcan.socketcan import build_can_frame
+
+    return build_can_frame(msg)
+
+
+class _Batch:
+    """``recvmmsg(2)`` through ctypes: every frame queued in a socket in one system call
+    per ``size`` frames, where python-can (and ``socket.recv``) spend one a frame: in a
+    guest kernel each costs tens of microseconds. ``None`` where libc has no recvmmsg."""
+
+    FRAME: Final = 16  # struct can_frame
+
+    def __init__(self, size: int = 256) -> None:
+        import ctypes
+
+        self.size = size
+
+        class _Iovec(ctypes.Structure):
+            _fields_ = [("base", ctypes.c_void_p), ("len", ctypes.c_size_t)]
+
+        class _Msghdr(ctypes.Structure):
+            _fields_ = [("name", ctypes.c_void_p), ("namelen", ctypes.c_uint32),
+                        ("iov", ctypes.POINTER(_Iovec)), ("iovlen", ctypes.c_size_t),
+                        ("control", ctypes.c_void_p), ("controllen", ctypes.c_size_t),
+                        ("flags", ctypes.c_int)]
+
+        class _Mmsghdr(ctypes.Structure):
+            _fields_ = [("hdr", _Msghdr), ("len", ctypes.c_uint)]
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        self._recvmmsg = libc.recvmmsg
+        self._recvmmsg.argtypes = [ctypes.c_int, ctypes.POINTER(_Mmsghdr), ctypes.c_uint,
+                                   ctypes.c_int, ctypes.c_void_p]
+        self._recvmmsg.restype = ctypes.c_int
+        self._buf = ctypes.create_string_buffer(size * self.FRAME)
+        self._iov = (_Iovec * size)()
+        self._msgs = (_Mmsghdr * size)()
+        base = ctypes.addressof(self._buf)
+        for i in range(size):
+            self._iov[i].base = base + i * self.FRAME
+            self._iov[i].len = self.FRAME
+            self._msgs[i].hdr.iov = ctypes.pointer(self._iov[i])
+            self._msgs[i].hdr.iovlen = 1
+        self._get_errno = ctypes.get_errno
+
+    def read(self, fd: int) -> list[bytes]:
+        """The raw frames queued in ``fd`` now, oldest first (none: empty)."""
+        import errno
+        import socket
+
+        out: list[bytes] = []
+        while True:
+            n = self._recvmmsg(fd, self._msgs, self.size, socket.MSG_DONTWAIT, None)
+            if n < 0:
+                err = self._get_errno()
+                if err in (errno.EAGAIN, errno.EWOULDBLOCK):
+                    return out
+                raise OSError(err, os.strerror(err))
+            raw = self._buf.raw
+            out.extend(raw[i * self.FRAME:(i + 1) * self.FRAME] for i in range(n)
+                       if self._msgs[i].len == self.FRAME)
+            if n < self.size:
+                return out
+
+    @staticmethod
+    @functools.cache
+    def get() -> _Batch | None:
+        try:
+            return _Batch()
+        except (OSError, AttributeError):
+            return None
+
+
+def _queued_raw(sock: Any) -> list[bytes]:
+    """The raw frames queued in a CAN socket now: in batches where libc allows."""
+    import socket
+
+    batch = _Batch.get()
+    if batch is not None:
+        return batch.read(sock.fileno())
+    out: list[bytes] = []
+    while True:
+        try:
+            out.append(sock.recv(16, socket.MSG_DONTWAIT))
+        except BlockingIOError:
+            return out
+
+
 def _drain_socketcan(bus: can.BusABC) -> list[can.Message]:
     """Every classic frame queued in a SocketCAN bus's socket, read without blocking, as
     python-can would build them (receive time from the wall clock, once for the batch)."""
@@ -378,11 +506,7 @@ def _drain_socketcan(bus: can.BusABC) -> list[can.Message]:
     out: list[can.Message] = []
     stamp = time.time()
     channel = getattr(bus, "channel", None)
-    while True:
-        try:
-            raw = sock.recv(16, socket.MSG_DONTWAIT)
-        except BlockingIOError:
-            return out
+    for raw in _queued_raw(sock):
         if len(raw) != 16:
             continue
         can_id, dlc = struct.unpack_from("=IB", raw)
@@ -391,3 +515,4 @@ def _drain_socketcan(bus: can.BusABC) -> list[can.Message]:
         out.append(can.Message(timestamp=stamp, arbitration_id=can_id & socket.CAN_SFF_MASK,
                                is_extended_id=False, dlc=dlc, data=raw[8:8 + min(dlc, 8)],
                                channel=channel, is_rx=True))
+    return out

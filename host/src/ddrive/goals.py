@@ -28,9 +28,6 @@ FLAG_APPEND = 1
 FLAG_ANY_HEADING = 2
 FLAG_REVERSE_OK = 4
 QUEUE_DEPTH = 16  # the firmware's queue, active goal included (docs/goto.md)
-# CMD_GOTO repeats, as often as square's CMD_VELOCITY were: a loaded simulator that
-# catches up on its real-time schedule sees the gap between two as a whole
-REPEAT_HZ = 50.0
 STALE_S = 1.0  # no fresh ODOM_POSE for this long: the robot has gone away
 
 
@@ -117,9 +114,10 @@ def follow(
         robot.send_goal(x, y, theta or 0.0, ids[i], flags(i))
 
     clock = robot.clock  # wall or simulated (docs/lockstep.md)
+    # the repeat that feeds the watchdog: 50 Hz on the wall clock, exact in simulated time
+    period = clock.repeat_period(robot.param_get("cmd_timeout"))
     t0 = clock.now()
     deadline = clock.deadline(timeout)
-    period = 1.0 / REPEAT_HZ
     sent, index = 0, 0
     status: GoalStatus | None = None
     pose, pose_t = robot.pose, t0

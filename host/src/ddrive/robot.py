@@ -277,6 +277,7 @@ class Robot(ParamsMixin):
         clock = self.clock
         deadline = clock.deadline(timeout)  # outside the lock: a SimClock may talk first
         with self._cond:
+            attempt = 0
             while True:
                 self._check_alive()
                 result = ready()
@@ -285,7 +286,8 @@ class Robot(ParamsMixin):
                 remaining = deadline - clock.now()
                 if remaining <= 0:
                     raise fail()
-                clock.wait(self._cond, min(remaining, _POLL_S))
+                clock.wait(self._cond, min(remaining, _POLL_S), attempt)
+                attempt += 1
 
     def _check_alive(self) -> None:
         if self._closed:

@@ -10,6 +10,8 @@ import argparse
 import errno
 import math
 import re
+import sys
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import TYPE_CHECKING
@@ -160,12 +162,28 @@ def connect(args: argparse.Namespace) -> Iterator[Robot]:
 
     with open_bus(args) as bus:
         clock = SimClock(bus, nodes=(args.node,)) if args.lockstep else Clock()
+        wall0 = time.perf_counter()
         try:
             with Robot(bus, node_id=args.node, clock=clock) as robot:
                 yield robot
         finally:
             if isinstance(clock, SimClock):
                 clock.close()
+        if isinstance(clock, SimClock) and clock.steps:
+            summary = lockstep_summary(clock.steps, time.perf_counter() - wall0, clock.grants)
+            print(summary, file=sys.stderr)
+
+
+def lockstep_summary(steps: int, wall_s: float, grants: int) -> str:
+    """The line a ``--lockstep`` command ends with on stderr: how fast simulated time ran
+    (the command's own work, from opening the bus; Python's start-up is not in it)."""
+    from ..clock import STEP_US
+
+    sim_s = steps * STEP_US * 1e-6
+    return (
+        f"lockstep: {sim_s:.3f} s of simulated time in {wall_s:.3f} s of wall time "
+        f"({sim_s / wall_s:.1f} x real time, {grants} grants)"
+    )
 
 
 def format_pose(pose: Pose | None) -> str:
