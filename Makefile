@@ -165,12 +165,13 @@ $(eval $(call archives,test))
 $(eval $(call archives,rel))
 
 # A unit test links its module (pulled from the archives by what it calls) and
-# the fakes; libfake.a comes before libsim.a so the fake HAL wins over hal_sim.
+# the fakes; libfake.a comes before libsim.a so the fake HAL wins over hal_sim,
+# and libfw.a again after libsim.a for the firmware a sim module calls.
 define unit_test
 $(BUILD)/test/bin/$(basename $(notdir $(1))): $(call obj,test,$(1)) $(BUILD)/test/libfw.a $(BUILD)/test/libfake.a $(BUILD)/test/libsim.a
 	@mkdir -p $$(@D)
 	@echo "  LD      $$@"
-	$$(Q)$$(CC) $$(SAN) $$< $(BUILD)/test/libfw.a $(BUILD)/test/libfake.a $(BUILD)/test/libsim.a -lcmocka $$(LDLIBS) -o $$@
+	$$(Q)$$(CC) $$(SAN) $$< $(BUILD)/test/libfw.a $(BUILD)/test/libfake.a $(BUILD)/test/libsim.a $(BUILD)/test/libfw.a -lcmocka $$(LDLIBS) -o $$@
 endef
 $(foreach t,$(TEST_SRC),$(eval $(call unit_test,$(t))))
 # the tests include the fake HAL's header from tests/unit/

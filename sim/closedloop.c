@@ -171,6 +171,20 @@ static void log_row(FILE *f, uint64_t t_us, const plant_state_t *s, const hal_t 
             fs->state, fs->faults, fs->warnings, (unsigned)fs->tx_dropped);
 }
 
+/* *f = path opened for writing (left NULL when path is NULL). Returns false,
+ * with "ddrive-sim: OPTION PATH: why" on stderr, when it cannot be opened. */
+static bool open_log(const char *path, const char *option, FILE **f)
+{
+    if (!path)
+        return true;
+    *f = fopen(path, "w");
+    if (!*f) {
+        fprintf(stderr, "ddrive-sim: %s %s: %s\n", option, path, strerror(errno));
+        return false;
+    }
+    return true;
+}
+
 int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factory,
                    volatile sig_atomic_t *stop)
 {
@@ -210,32 +224,13 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
         }
         have_link = true;
     }
-    if (o->log_path) {
-        log = fopen(o->log_path, "w");
-        if (!log) {
-            fprintf(stderr, "ddrive-sim: --log %s: %s\n", o->log_path, strerror(errno));
-            rc = 2;
-            goto out;
-        }
+    if (!open_log(o->log_path, "--log", &log) || !open_log(o->tx_log_path, "--tx-log", &tl.f) ||
+        !open_log(o->estop_log_path, "--estop-log", &estop_log)) {
+        rc = 2;
+        goto out;
+    }
+    if (log)
         fputs(log_header, log);
-    }
-    if (o->tx_log_path) {
-        tl.f = fopen(o->tx_log_path, "w");
-        if (!tl.f) {
-            fprintf(stderr, "ddrive-sim: --tx-log %s: %s\n", o->tx_log_path, strerror(errno));
-            rc = 2;
-            goto out;
-        }
-    }
-
-    if (o->estop_log_path) {
-        estop_log = fopen(o->estop_log_path, "w");
-        if (!estop_log) {
-            fprintf(stderr, "ddrive-sim: --estop-log %s: %s\n", o->estop_log_path, strerror(errno));
-            rc = 2;
-            goto out;
-        }
-    }
 
     plant_init(&plant, r);
     hal_sim_init(&hal, &plant, have_link ? &link : NULL);

@@ -7,6 +7,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "xorshift.h"
+
 const char faults_help[] =
     "  --fault KIND@T[+DURATION][:ARG]\n"
     "                     inject a fault at simulated time T s (repeatable, up to 16);\n"
@@ -125,6 +127,24 @@ bool faults_add(faults_t *f, const char *spec, char *err, size_t err_len)
     return true;
 }
 
+/* Puts fault x on (its start) or off (its end). */
+static void fault_set(faults_t *f, const fault_t *x, bool on, plant_t *p, hal_t *h)
+{
+    switch (x->kind) {
+    case FAULT_ENCODER_DEAD: hal_sim_set_encoder_dead(h, x->side, on); break;
+    case FAULT_WHEEL_STALL: plant_set_wheel_locked(p, (int)x->side, on); break;
+    case FAULT_MOTOR_OPEN: plant_set_motor_open(p, (int)x->side, on); break;
+    case FAULT_BATTERY_SAG: plant_set_battery_voltage(p, on ? x->arg : p->robot.battery_voltage_v); break;
+    case FAULT_CAN_RX_DROP: f->rx_drop_percent = on ? x->arg : 0.0; break;
+    case FAULT_CAN_BUS_OFF:
+        hal_sim_can_bus_off(h, on);
+        if (on && x->end_us == UINT64_MAX)
+            hal_sim_can_bus_off(h, false); /* a one-off burst: recovery from now */
+        break;
+    case FAULT_CAN_TX_FAIL: h->can_tx_fail_percent = on ? x->arg : 0.0; break;
+    }
+}
+
 /* Undo the applied faults whose end is due at or before t_us (each once). */
 static void faults_end_due(faults_t *f, uint64_t t_us, plant_t *p, hal_t *h)
 {
@@ -133,15 +153,7 @@ static void faults_end_due(faults_t *f, uint64_t t_us, plant_t *p, hal_t *h)
         if (!x->applied || x->ended || x->end_us > t_us)
             continue;
         x->ended = true;
-        switch (x->kind) {
-        case FAULT_ENCODER_DEAD: hal_sim_set_encoder_dead(h, x->side, false); break;
-        case FAULT_WHEEL_STALL: plant_set_wheel_locked(p, (int)x->side, false); break;
-        case FAULT_MOTOR_OPEN: plant_set_motor_open(p, (int)x->side, false); break;
-        case FAULT_BATTERY_SAG: plant_set_battery_voltage(p, p->robot.battery_voltage_v); break;
-        case FAULT_CAN_RX_DROP: f->rx_drop_percent = 0.0; break;
-        case FAULT_CAN_BUS_OFF: hal_sim_can_bus_off(h, false); break;
-        case FAULT_CAN_TX_FAIL: h->can_tx_fail_percent = 0.0; break;
-        }
+        fault_set(f, x, false, p, h);
     }
 }
 
@@ -154,19 +166,7 @@ void faults_apply(faults_t *f, uint64_t t_us, plant_t *p, hal_t *h)
         if (x->applied || x->at_us > t_us)
             continue;
         x->applied = true;
-        switch (x->kind) {
-        case FAULT_ENCODER_DEAD: hal_sim_set_encoder_dead(h, x->side, true); break;
-        case FAULT_WHEEL_STALL: plant_set_wheel_locked(p, (int)x->side, true); break;
-        case FAULT_MOTOR_OPEN: plant_set_motor_open(p, (int)x->side, true); break;
-        case FAULT_BATTERY_SAG: plant_set_battery_voltage(p, x->arg); break;
-        case FAULT_CAN_RX_DROP: f->rx_drop_percent = x->arg; break;
-        case FAULT_CAN_BUS_OFF:
-            hal_sim_can_bus_off(h, true);
-            if (x->end_us == UINT64_MAX)
-                hal_sim_can_bus_off(h, false); /* a one-off burst: recovery from now */
-            break;
-        case FAULT_CAN_TX_FAIL: h->can_tx_fail_percent = x->arg; break;
-        }
+        fault_set(f, x, true, p, h);
     }
     /* a fault whose start and end both fell due since the last call: undone now */
     faults_end_due(f, t_us, p, h);
@@ -176,8 +176,5 @@ bool faults_drop_rx(faults_t *f)
 {
     if (f->rx_drop_percent <= 0.0)
         return false;
-    f->rng ^= f->rng << 13;
-    f->rng ^= f->rng >> 7;
-    f->rng ^= f->rng << 17;
-    return (double)(f->rng % 1000000u) < f->rx_drop_percent * 10000.0;
+    return xorshift_percent_draw(&f->rng, f->rx_drop_percent);
 }

@@ -8,6 +8,8 @@
 #include <string.h>
 #include <unistd.h>
 
+#include "xorshift.h"
+
 void hal_sim_init(hal_t *h, plant_t *p, canlink_t *link)
 {
     memset(h, 0, sizeof *h);
@@ -54,10 +56,7 @@ static bool can_tx_fails(hal_t *h)
 {
     if (h->can_tx_fail_percent <= 0.0)
         return false;
-    h->can_rng ^= h->can_rng << 13;
-    h->can_rng ^= h->can_rng >> 7;
-    h->can_rng ^= h->can_rng << 17;
-    return (double)(h->can_rng % 1000000u) < h->can_tx_fail_percent * 10000.0;
+    return xorshift_percent_draw(&h->can_rng, h->can_tx_fail_percent);
 }
 
 bool hal_sim_open_nvm(hal_t *h, const char *path, char *err, size_t err_len)

@@ -111,35 +111,28 @@ static int64_t mul31(int64_t a, int64_t b) /* Q.31 x Q.31, both in [0, 2^31] */
     return (a * b + ((int64_t)1 << 30)) >> 31;
 }
 
-/* sin(x)/x as a polynomial in u = x^2 (Q0.31, u <= 1), Q.31 result. */
-static int64_t sinc_poly_q31(int64_t u)
+/* 1 - u (k[0] - u (k[1] - ... - u k[n-1])) by Horner's rule, Q.31. */
+static int64_t alt_poly_q31(int64_t u, const int32_t *k, uint32_t n)
 {
-    int64_t p = S5;
-    p = S4 - mul31(u, p);
-    p = S3 - mul31(u, p);
-    p = S2 - mul31(u, p);
-    p = S1 - mul31(u, p);
+    int64_t p = k[n - 1u];
+    while (--n > 0u) {
+        p = k[n - 1u] - mul31(u, p);
+    }
     return ONE_Q31 - mul31(u, p);
 }
 
-static int64_t cos_poly_q31(int64_t u)
-{
-    int64_t p = C6;
-    p = C5 - mul31(u, p);
-    p = C4 - mul31(u, p);
-    p = C3 - mul31(u, p);
-    p = C2 - mul31(u, p);
-    p = C1 - mul31(u, p);
-    return ONE_Q31 - mul31(u, p);
-}
+/* sin(x)/x and cos(x) as polynomials in u = x^2 (Q0.31, u <= 1). */
+static const int32_t SINC_K[] = { S1, S2, S3, S4, S5 };
+static const int32_t COS_K[] = { C1, C2, C3, C4, C5, C6 };
+#define N_OF(a) ((uint32_t)(sizeof(a) / sizeof((a)[0])))
 
 /* sin and cos of f/2^30 quarter turns, f in [0, 2^29] (0..pi/4), Q1.30. */
 static void sincos_octant(uint32_t f, q30_t *s, q30_t *c)
 {
     int64_t x = (int64_t)(((uint64_t)f * PI_Q32 + ((uint64_t)1 << 31)) >> 32); /* rad Q.31 */
     int64_t u = mul31(x, x);
-    *s = (q30_t)((x * sinc_poly_q31(u) + ((int64_t)1 << 31)) >> 32);
-    *c = (q30_t)((cos_poly_q31(u) + 1) >> 1);
+    *s = (q30_t)((x * alt_poly_q31(u, SINC_K, N_OF(SINC_K)) + ((int64_t)1 << 31)) >> 32);
+    *c = (q30_t)((alt_poly_q31(u, COS_K, N_OF(COS_K)) + 1) >> 1);
 }
 
 void fx_sincos_bam(fx_bam32_t a, q30_t *sin_q30, q30_t *cos_q30)
@@ -230,10 +223,9 @@ q30_t fx_sinc_small_q30(q30_t x_rad_q30)
     if (u <= ((int64_t)1 << 23)) {
         /* |x| <= 1/16 rad (every 1 ms odometry step of the default robot):
          * three terms, truncation u^3 / 5040 <= 1.4e-11 */
-        int64_t p = S1 - mul31(u, S2);
-        return (q30_t)((ONE_Q31 - mul31(u, p) + 1) >> 1);
+        return (q30_t)((alt_poly_q31(u, SINC_K, 2u) + 1) >> 1);
     }
-    return (q30_t)((sinc_poly_q31(u) + 1) >> 1);
+    return (q30_t)((alt_poly_q31(u, SINC_K, N_OF(SINC_K)) + 1) >> 1);
 }
 
 q30_t fx_sinc_q29(q29_t x_rad_q29)

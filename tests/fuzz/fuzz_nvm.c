@@ -50,6 +50,7 @@
 #include "fake_hal.h"
 #include "nvm.h"
 #include "params.h"
+#include "ref_crc32.h"
 
 #define IN_FLAGS 0u
 #define IN_TEAR 1u
@@ -75,18 +76,6 @@
     } while (0)
 
 /* ---------------------------------------------------------------- reference loader */
-
-static uint32_t ref_crc32(const uint8_t *p, size_t n)
-{
-    uint32_t c = 0xFFFFFFFFu;
-    for (size_t i = 0; i < n; i++) {
-        c ^= p[i];
-        for (int k = 0; k < 8; k++) {
-            c = (c & 1u) ? (c >> 1) ^ 0xEDB88320u : c >> 1;
-        }
-    }
-    return ~c;
-}
 
 static uint32_t rd16(const uint8_t *b)
 {

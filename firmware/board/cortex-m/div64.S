@@ -16,6 +16,17 @@
     .syntax unified
     .thumb
 
+/* The start of a global Thumb function in its own section (for --gc-sections)
+ * that saves r4-r7 for ddrive_udivmod64. */
+    .macro aeabi_begin name
+    .section .text.\name, "ax", %progbits
+    .global \name
+    .type \name, %function
+    .thumb_func
+\name:
+    push {r4, r5, r6, r7, lr}
+    .endm
+
 /* r1:r0 / r3:r2 (unsigned) -> quotient r1:r0, remainder r3:r2; uses r4-r7
  * (the callers below save them). */
     .section .text.ddrive_udivmod64, "ax", %progbits
@@ -52,12 +63,7 @@ ddrive_udivmod64:
     .size ddrive_udivmod64, . - ddrive_udivmod64
 
 /* unsigned long long division and remainder: r1:r0 / r3:r2 -> r1:r0, r3:r2 */
-    .section .text.__aeabi_uldivmod, "ax", %progbits
-    .global __aeabi_uldivmod
-    .type __aeabi_uldivmod, %function
-    .thumb_func
-__aeabi_uldivmod:
-    push {r4, r5, r6, r7, lr}
+    aeabi_begin __aeabi_uldivmod
     bl ddrive_udivmod64
     pop {r4, r5, r6, r7, pc}
     .size __aeabi_uldivmod, . - __aeabi_uldivmod
@@ -65,12 +71,7 @@ __aeabi_uldivmod:
 /* long long division and remainder: the magnitudes' division, then the
  * quotient negated when the signs differ, the remainder when the numerator
  * is negative */
-    .section .text.__aeabi_ldivmod, "ax", %progbits
-    .global __aeabi_ldivmod
-    .type __aeabi_ldivmod, %function
-    .thumb_func
-__aeabi_ldivmod:
-    push {r4, r5, r6, r7, lr}
+    aeabi_begin __aeabi_ldivmod
     movs r4, r1                 /* bit 31: the numerator is negative */
     movs r5, r1
     eors r5, r3                 /* bit 31: the quotient is negative */

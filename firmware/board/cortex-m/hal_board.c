@@ -95,6 +95,14 @@
 
 /* ---------------------------------------------------------------- init */
 
+/* A timer as a free-running 16-bit quadrature counter (both channels, x4). */
+static void encoder_timer_init(volatile uint32_t *tim)
+{
+    tim[TIM_ARR] = 0xFFFFu;
+    tim[TIM_SMCR] = TIM_SMCR_ENCODER_MODE3;
+    tim[TIM_CR1] = TIM_CR1_CEN;
+}
+
 void board_hal_init(hal_t *hal)
 {
     volatile uint32_t *tim1 = REG32(TIM1_BASE);
@@ -118,12 +126,8 @@ void board_hal_init(hal_t *hal)
     /* Encoders: free-running 16-bit quadrature counters. The right motor is
      * mounted mirrored; its channels are swapped on the board so that both
      * count up when their wheel rolls forward (hal.h). */
-    tim2[TIM_ARR] = 0xFFFFu;
-    tim3[TIM_ARR] = 0xFFFFu;
-    tim2[TIM_SMCR] = TIM_SMCR_ENCODER_MODE3;
-    tim3[TIM_SMCR] = TIM_SMCR_ENCODER_MODE3;
-    tim2[TIM_CR1] = TIM_CR1_CEN;
-    tim3[TIM_CR1] = TIM_CR1_CEN;
+    encoder_timer_init(tim2);
+    encoder_timer_init(tim3);
 
     /* PWM: 20 kHz, both channels at zero before the outputs are enabled. */
     tim1[TIM_ARR] = BOARD_PWM_PERIOD_COUNTS - 1u;

@@ -11,19 +11,7 @@
 #include <cmocka.h>
 
 #include "crc.h"
-
-/* Bitwise reflected CRC-32, straight from the definition (poly 0xEDB88320). */
-static uint32_t ref_crc32(const uint8_t *p, size_t n)
-{
-    uint32_t c = 0xFFFFFFFFu;
-    for (size_t i = 0; i < n; i++) {
-        c ^= p[i];
-        for (int k = 0; k < 8; k++) {
-            c = (c & 1u) ? (c >> 1) ^ 0xEDB88320u : c >> 1;
-        }
-    }
-    return ~c;
-}
+#include "ref_crc32.h"
 
 static void test_crc32_compute_check_string_cbf43926(void **state)
 {

@@ -15,6 +15,7 @@
 #include "fake_hal.h"
 #include "nvm.h"
 #include "params.h"
+#include "ref_crc32.h"
 
 static hal_t hal;
 
@@ -26,18 +27,6 @@ static int setup(void **state)
 }
 
 /* ---------------------------------------------------------------- helpers */
-
-static uint32_t ref_crc32(const uint8_t *p, size_t n)
-{
-    uint32_t c = 0xFFFFFFFFu;
-    for (size_t i = 0; i < n; i++) {
-        c ^= p[i];
-        for (int k = 0; k < 8; k++) {
-            c = (c & 1u) ? (c >> 1) ^ 0xEDB88320u : c >> 1;
-        }
-    }
-    return ~c;
-}
 
 static void le32(uint8_t *b, uint32_t v)
 {

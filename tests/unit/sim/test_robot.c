@@ -14,6 +14,7 @@
 #include <math.h>
 #include <unistd.h>
 
+#include "factory.h"
 #include "robot.h"
 
 static void assert_near(double got, double want, double tol)
@@ -273,7 +274,13 @@ static void test_robot_load_bad_imperfections_name_file_line_key(void **state)
     expect_error(t, "[imperfections]\nfriction = 1\n", "2: [imperfections] friction: unknown key");
 }
 
-static const robot_fw_limits_t fw_defaults = { 1.5, 6.0, 2.0, 10.0 };
+/* robot_fw_derive with the DBC's defaults for the limits a robot file may leave out */
+static void fw_derive(const robot_t *r, robot_fw_t *fw)
+{
+    robot_fw_limits_t defaults;
+    factory_fw_limit_defaults(&defaults);
+    robot_fw_derive(r, &defaults, fw);
+}
 
 static void test_robot_fw_derive_default_robot_follows_the_rules(void **state)
 {
@@ -281,7 +288,9 @@ static void test_robot_fw_derive_default_robot_follows_the_rules(void **state)
     robot_t r;
     robot_defaults(&r);
     robot_fw_t fw;
-    robot_fw_derive(&r, &fw_defaults, &fw);
+    fw_derive(&r, &fw);
+    robot_fw_limits_t dbc;
+    factory_fw_limit_defaults(&dbc);
     robot_figures_t f;
     robot_figures(&r, fw.current_limit_a, &f);
     assert_true(fw.encoder_cpr == 1920.0); /* 64 x 30 */
@@ -292,8 +301,10 @@ static void test_robot_fw_derive_default_robot_follows_the_rules(void **state)
     assert_near(fw.speed_ki_v_per_rad, w_c * f.volts_per_wheel_rad_s, 1e-9);
     assert_near(fw.speed_kp_v_per_rad_s, fw.speed_ki_v_per_rad * f.tau_v_s, 1e-9);
     /* the default robot's limits are the firmware defaults: its motors allow more */
-    assert_true(fw.max_linear_speed_m_s == 1.5 && fw.max_angular_speed_rad_s == 6.0);
-    assert_true(fw.max_linear_accel_m_s2 == 2.0 && fw.max_angular_accel_rad_s2 == 10.0);
+    assert_true(fw.max_linear_speed_m_s == dbc.max_linear_speed_m_s);
+    assert_true(fw.max_angular_speed_rad_s == dbc.max_angular_speed_rad_s);
+    assert_true(fw.max_linear_accel_m_s2 == dbc.max_linear_accel_m_s2);
+    assert_true(fw.max_angular_accel_rad_s2 == dbc.max_angular_accel_rad_s2);
 }
 
 static void test_robot_fw_derive_caps_limits_and_takes_keys(void **state)
@@ -307,7 +318,7 @@ static void test_robot_fw_derive_caps_limits_and_takes_keys(void **state)
     char err[256];
     assert_true(robot_load(&r, t->path, err, sizeof err));
     robot_fw_t fw;
-    robot_fw_derive(&r, &fw_defaults, &fw);
+    fw_derive(&r, &fw);
     robot_figures_t f;
     robot_figures(&r, fw.current_limit_a, &f);
     assert_near(fw.max_linear_speed_m_s, 0.9 * f.top_speed_m_s, 1e-12);
@@ -356,7 +367,7 @@ static void test_robot_shipped_robots_load_and_configure(void **state)
         if (!robot_load(&r, files[i], err, sizeof err))
             fail_msg("%s", err);
         robot_fw_t fw;
-        robot_fw_derive(&r, &fw_defaults, &fw);
+        fw_derive(&r, &fw);
         robot_figures_t f;
         robot_figures(&r, fw.current_limit_a, &f);
         assert_true(fw.current_limit_a <= f.stall_current_a);
