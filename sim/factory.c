@@ -47,19 +47,18 @@ static double phys(const seeded_t *s, double raw)
 #define DEFAULT_PHYS(NAME) \
     ((double)PARAM_##NAME##_DEFAULT_RAW * PARAM_##NAME##_SCALE_NUM / PARAM_##NAME##_SCALE_DEN)
 
-void factory_fw_limit_defaults(robot_fw_limits_t *out)
+robot_fw_limits_t factory_fw_limit_defaults(void)
 {
     const robot_fw_limits_t defaults = {
         DEFAULT_PHYS(MAX_LINEAR_SPEED), DEFAULT_PHYS(MAX_ANGULAR_SPEED),
         DEFAULT_PHYS(MAX_LINEAR_ACCEL), DEFAULT_PHYS(MAX_ANGULAR_ACCEL),
     };
-    *out = defaults;
+    return defaults;
 }
 
 bool factory_params(const robot_t *r, const char *path, params_t *out, char *err, size_t err_len)
 {
-    robot_fw_limits_t defaults;
-    factory_fw_limit_defaults(&defaults);
+    const robot_fw_limits_t defaults = factory_fw_limit_defaults();
     robot_fw_t fw;
     robot_fw_derive(r, &defaults, &fw);
     params_defaults(out);

@@ -13,10 +13,10 @@
 #include "params.h"
 #include "robot.h"
 
-/* *out = the DBC defaults of the firmware's speed and acceleration limits
+/* The DBC defaults of the firmware's speed and acceleration limits
  * (max_linear_speed .. max_angular_accel), in physical units: what
  * robot_fw_derive keeps where the robot file does not override them. */
-void factory_fw_limit_defaults(robot_fw_limits_t *out);
+robot_fw_limits_t factory_fw_limit_defaults(void);
 
 /* *out = the firmware defaults with every parameter the robot configures
  * (robot_fw_derive) in its place, each rounded to its DBC scale. Returns

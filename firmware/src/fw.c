@@ -253,6 +253,25 @@ static void fw_param_request(fw_t *fw, uint8_t op, uint8_t index, int32_t value)
     (void)fw_send(fw, &f);
 }
 
+/* The twist a CMD_VELOCITY or CMD_WHEELS asks for. One motion path: wheel
+ * targets become the twist they imply, so the same speed clamps and
+ * acceleration ramps shape both commands. */
+static diffdrive_twist_t fw_motion_target(const fw_t *fw, const proto_cmd_t *c)
+{
+    if (c->kind == PROTO_CMD_VELOCITY) {
+        diffdrive_twist_t t = {
+            .v_m_s = fx_q16_from_scaled(c->u.velocity.linear_mm_s, 1000),
+            .w_rad_s = fx_q16_from_scaled(c->u.velocity.angular_mrad_s, 1000),
+        };
+        return t;
+    }
+    diffdrive_wheels_t w = {
+        .left_rad_s = fx_q16_from_scaled(c->u.wheels.left_mrad_s, 1000),
+        .right_rad_s = fx_q16_from_scaled(c->u.wheels.right_mrad_s, 1000),
+    };
+    return diffdrive_from_wheels(&fw->dd_cfg, diffdrive_clamp_wheels(&fw->dd_cfg, w));
+}
+
 static void fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
 {
     bool active = safety_state(&fw->safety) == SAFETY_STATE_ACTIVE;
@@ -282,30 +301,13 @@ static void fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
         }
         break;
     case PROTO_CMD_VELOCITY:
-        if (!active) {
-            fw->rx_errors++;
-            break;
-        }
-        fw_goto_abort(fw, GOTO_REASON_MOTION);
-        fw->target.v_m_s = fx_q16_from_scaled(c->u.velocity.linear_mm_s, 1000);
-        fw->target.w_rad_s = fx_q16_from_scaled(c->u.velocity.angular_mrad_s, 1000);
-        safety_feed(&fw->safety, now_us);
-        break;
     case PROTO_CMD_WHEELS:
         if (!active) {
             fw->rx_errors++;
             break;
         }
-        {
-            /* one motion path: wheel targets become the twist they imply, so the
-             * same speed clamps and acceleration ramps shape both commands */
-            diffdrive_wheels_t w = {
-                .left_rad_s = fx_q16_from_scaled(c->u.wheels.left_mrad_s, 1000),
-                .right_rad_s = fx_q16_from_scaled(c->u.wheels.right_mrad_s, 1000),
-            };
-            fw_goto_abort(fw, GOTO_REASON_MOTION);
-            fw->target = diffdrive_from_wheels(&fw->dd_cfg, diffdrive_clamp_wheels(&fw->dd_cfg, w));
-        }
+        fw_goto_abort(fw, GOTO_REASON_MOTION);
+        fw->target = fw_motion_target(fw, c);
         safety_feed(&fw->safety, now_us);
         break;
     case PROTO_CMD_SET_POSE:

@@ -275,11 +275,12 @@ static void test_robot_load_bad_imperfections_name_file_line_key(void **state)
 }
 
 /* robot_fw_derive with the DBC's defaults for the limits a robot file may leave out */
-static void fw_derive(const robot_t *r, robot_fw_t *fw)
+static robot_fw_t fw_derive(const robot_t *r)
 {
-    robot_fw_limits_t defaults;
-    factory_fw_limit_defaults(&defaults);
-    robot_fw_derive(r, &defaults, fw);
+    const robot_fw_limits_t defaults = factory_fw_limit_defaults();
+    robot_fw_t fw;
+    robot_fw_derive(r, &defaults, &fw);
+    return fw;
 }
 
 static void test_robot_fw_derive_default_robot_follows_the_rules(void **state)
@@ -287,10 +288,8 @@ static void test_robot_fw_derive_default_robot_follows_the_rules(void **state)
     (void)state;
     robot_t r;
     robot_defaults(&r);
-    robot_fw_t fw;
-    fw_derive(&r, &fw);
-    robot_fw_limits_t dbc;
-    factory_fw_limit_defaults(&dbc);
+    const robot_fw_t fw = fw_derive(&r);
+    const robot_fw_limits_t dbc = factory_fw_limit_defaults();
     robot_figures_t f;
     robot_figures(&r, fw.current_limit_a, &f);
     assert_true(fw.encoder_cpr == 1920.0); /* 64 x 30 */
@@ -317,8 +316,7 @@ static void test_robot_fw_derive_caps_limits_and_takes_keys(void **state)
     robot_defaults(&r);
     char err[256];
     assert_true(robot_load(&r, t->path, err, sizeof err));
-    robot_fw_t fw;
-    fw_derive(&r, &fw);
+    const robot_fw_t fw = fw_derive(&r);
     robot_figures_t f;
     robot_figures(&r, fw.current_limit_a, &f);
     assert_near(fw.max_linear_speed_m_s, 0.9 * f.top_speed_m_s, 1e-12);
@@ -366,8 +364,7 @@ static void test_robot_shipped_robots_load_and_configure(void **state)
         char err[256];
         if (!robot_load(&r, files[i], err, sizeof err))
             fail_msg("%s", err);
-        robot_fw_t fw;
-        fw_derive(&r, &fw);
+        const robot_fw_t fw = fw_derive(&r);
         robot_figures_t f;
         robot_figures(&r, fw.current_limit_a, &f);
         assert_true(fw.current_limit_a <= f.stall_current_a);
