@@ -129,6 +129,15 @@ static void test_fw_init_empty_store_idle_with_nvm_defaults(void **state)
     assert_int_equal(last_heartbeat(r).state, 1);
 }
 
+/* ACTIVE and 50 ms into a 0.5 m/s CMD_VELOCITY: the wheels are driven. */
+static void drive_forward(rig_t *r)
+{
+    enable(r);
+    velocity(r, 500, 0);
+    step(r, 50);
+    assert_true(r->hal.pwm_duty_q15[0] != 0);
+}
+
 static void test_fw_step_motion_while_idle_not_obeyed_counts_rx_error(void **state)
 {
     rig_t *r = *state;
@@ -157,10 +166,7 @@ static void test_fw_step_velocity_drives_both_wheels_forward(void **state)
 static void test_fw_step_estop_zeroes_duty_in_the_same_step(void **state)
 {
     rig_t *r = *state;
-    enable(r);
-    velocity(r, 500, 0);
-    step(r, 50);
-    assert_true(r->hal.pwm_duty_q15[0] != 0);
+    drive_forward(r);
     rx(r, 0x000, 0, NULL); /* broadcast ESTOP, no data */
     step(r, 1);
     assert_int_equal(r->hal.pwm_duty_q15[0], 0);
@@ -193,10 +199,7 @@ static void test_fw_init_routes_broadcast_and_own_estop_to_their_fifo(void **sta
 static void test_fw_step_estop_under_overrun_obeyed_in_the_next_step(void **state)
 {
     rig_t *r = *state;
-    enable(r);
-    velocity(r, 500, 0);
-    step(r, 50);
-    assert_true(r->hal.pwm_duty_q15[0] != 0);
+    drive_forward(r);
     for (unsigned i = 0; i < 2u * CANQ_CAPACITY; i++)
         velocity(r, 500, 0);
     rx(r, 0x000, 0, NULL);

@@ -35,6 +35,17 @@ static void load(robot_t *r, const char *path)
         fail_msg("%s", err);
 }
 
+/* The factory configuration of the robot file at path (loaded into *r), which must be valid. */
+static params_t factory_of(robot_t *r, const char *path)
+{
+    params_t f;
+    char err[256];
+    load(r, path);
+    if (!factory_params(r, path, &f, err, sizeof err))
+        fail_msg("%s", err);
+    return f;
+}
+
 #define PHYS(NAME, raw) ((double)(raw) * PARAM_##NAME##_SCALE_NUM / PARAM_##NAME##_SCALE_DEN)
 
 /* The firmware's defaults are the default robot's factory configuration:
@@ -44,10 +55,8 @@ static void test_factory_params_default_robot_is_the_firmware_default(void **sta
 {
     (void)state;
     robot_t r;
-    load(&r, "robots/default.ini");
-    params_t f, d;
-    char err[256];
-    assert_true(factory_params(&r, "robots/default.ini", &f, err, sizeof err));
+    const params_t f = factory_of(&r, "robots/default.ini");
+    params_t d;
     params_defaults(&d);
     for (int i = 0; i < PARAM_COUNT; i++)
         if (f.raw[i] != d.raw[i])
@@ -58,10 +67,7 @@ static void test_factory_params_heavy_robot_geometry_motor_and_limits(void **sta
 {
     (void)state;
     robot_t r;
-    load(&r, "robots/heavy.ini");
-    params_t f;
-    char err[256];
-    assert_true(factory_params(&r, "robots/heavy.ini", &f, err, sizeof err));
+    const params_t f = factory_of(&r, "robots/heavy.ini");
     assert_true(fabs(PHYS(WHEEL_RADIUS, f.raw[PARAM_WHEEL_RADIUS]) - r.wheel_radius_m) < 1e-6);
     assert_true(fabs(PHYS(WHEEL_SEPARATION, f.raw[PARAM_WHEEL_SEPARATION]) - r.wheel_separation_m) < 1e-6);
     assert_int_equal(f.raw[PARAM_ENCODER_CPR], (int32_t)lround(r.counts_per_motor_rev * r.gear_ratio));
@@ -91,10 +97,9 @@ static void test_factory_seed_store_erased_store_gets_the_robot(void **state)
 {
     (void)state;
     robot_t r;
-    load(&r, "robots/small.ini");
-    params_t f, got;
+    const params_t f = factory_of(&r, "robots/small.ini");
+    params_t got;
     char err[256];
-    assert_true(factory_params(&r, "robots/small.ini", &f, err, sizeof err));
     FILE *warn = tmpfile();
     assert_true(factory_seed_store(&hal, &f, "robots/small.ini", "p.bin", warn, err, sizeof err));
     assert_int_equal(nvm_load(&hal, &got), NVM_OK); /* so the firmware boots without NVM_DEFAULTS */
@@ -107,10 +112,9 @@ static void test_factory_seed_store_store_that_differs_wins_with_one_warning(voi
 {
     (void)state;
     robot_t r;
-    load(&r, "robots/heavy.ini");
-    params_t heavy, stored, got;
+    const params_t heavy = factory_of(&r, "robots/heavy.ini");
+    params_t stored, got;
     char err[256];
-    assert_true(factory_params(&r, "robots/heavy.ini", &heavy, err, sizeof err));
     params_defaults(&stored); /* a robot that still has the default configuration */
     assert_int_equal(nvm_save(&hal, &stored), NVM_OK);
     FILE *warn = tmpfile();

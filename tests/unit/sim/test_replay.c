@@ -23,6 +23,15 @@ static void write_log(const char *text)
     fclose(f);
 }
 
+/* *r = the log text, which must load */
+static void load_log(replay_t *r, const char *text)
+{
+    char err[128];
+    write_log(text);
+    if (!replay_load(r, path, err, sizeof err))
+        fail_msg("%s", err);
+}
+
 static int teardown(void **state)
 {
     (void)state;
@@ -33,13 +42,11 @@ static int teardown(void **state)
 static void test_replay_load_candump_lines_times_relative_to_first(void **state)
 {
     (void)state;
-    write_log("(1700000000.500000) vcan0 024#E803F401\n"
-              "(1700000000.520250) vcan0 020#\n"
-              "\n"
-              "(1700000001.5) can1 7FF#0102030405060708\n");
     replay_t r;
-    char err[128];
-    assert_true(replay_load(&r, path, err, sizeof err));
+    load_log(&r, "(1700000000.500000) vcan0 024#E803F401\n"
+                "(1700000000.520250) vcan0 020#\n"
+                "\n"
+                "(1700000001.5) can1 7FF#0102030405060708\n");
     assert_int_equal(r.count, 3);
     assert_int_equal(r.frames[0].t_us, 0);
     assert_int_equal(r.frames[0].frame.id, 0x024);
@@ -57,10 +64,8 @@ static void test_replay_load_candump_lines_times_relative_to_first(void **state)
 static void test_replay_next_due_delivers_in_order_at_their_times(void **state)
 {
     (void)state;
-    write_log("(10.000000) vcan0 021#01\n(10.001000) vcan0 022#02\n(10.001000) vcan0 023#03\n");
     replay_t r;
-    char err[128];
-    assert_true(replay_load(&r, path, err, sizeof err));
+    load_log(&r, "(10.000000) vcan0 021#01\n(10.001000) vcan0 022#02\n(10.001000) vcan0 023#03\n");
     const hal_can_frame_t *f = replay_next_due(&r, 0);
     assert_non_null(f);
     assert_int_equal(f->id, 0x021);
@@ -78,10 +83,8 @@ static void test_replay_next_due_delivers_in_order_at_their_times(void **state)
 static void test_replay_load_skips_extended_remote_and_fd_frames(void **state)
 {
     (void)state;
-    write_log("(1.0) vcan0 12345678#00\n(1.1) vcan0 123#R\n(1.2) vcan0 123##1AA\n(1.3) vcan0 123#AA\n");
     replay_t r;
-    char err[128];
-    assert_true(replay_load(&r, path, err, sizeof err));
+    load_log(&r, "(1.0) vcan0 12345678#00\n(1.1) vcan0 123#R\n(1.2) vcan0 123##1AA\n(1.3) vcan0 123#AA\n");
     assert_int_equal(r.count, 1);
     assert_int_equal(r.skipped, 3);
     assert_int_equal(r.frames[0].t_us, 300000); /* relative to the log's first line */
