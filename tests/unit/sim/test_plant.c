@@ -52,6 +52,15 @@ static robot_t default_robot(void)
     return r;
 }
 
+/* The default robot; with L = 0 (the reduced model) when reduced. */
+static robot_t robot_of_model(int reduced)
+{
+    robot_t rb = default_robot();
+    if (reduced)
+        rb.inductance_h = 0.0;
+    return rb;
+}
+
 static robot_t random_robot(void)
 {
     robot_t r;
@@ -722,9 +731,7 @@ static void test_plant_set_wheel_locked_left_pivots_on_left_wheel(void **state)
 {
     (void)state;
     for (int red = 0; red < 2; red++) {
-        robot_t rb = default_robot();
-        if (red)
-            rb.inductance_h = 0.0;
+        robot_t rb = robot_of_model(red);
         consts_t c = consts_of(&rb);
         plant_t p;
         plant_init(&p, &rb);
@@ -805,9 +812,7 @@ static void test_plant_set_motor_open_no_current_no_torque(void **state)
 {
     (void)state;
     for (int red = 0; red < 2; red++) {
-        robot_t rb = default_robot();
-        if (red)
-            rb.inductance_h = 0.0;
+        robot_t rb = robot_of_model(red);
         consts_t c = consts_of(&rb);
         plant_t p;
         plant_init(&p, &rb);
