@@ -159,14 +159,20 @@ static void test_calib_step_small_robot_from_default_constants_within_3_percent(
     check_robot("robots/small.ini");
 }
 
+/* A calibration at 12 V fails NO_TURN, naming side (1 left, 2 right). */
+static void assert_no_turn_on(uint8_t side)
+{
+    calib_t c;
+    assert_int_equal(run(&c, 12000u, -1), CALIB_RESULT_NO_TURN);
+    assert_int_equal(c.side, side);
+}
+
 static void test_calib_step_stalled_wheel_fails_no_turn(void **state)
 {
     (void)state;
     load(NULL);
     M.stalled[0] = true;
-    calib_t c;
-    assert_int_equal(run(&c, 12000u, -1), CALIB_RESULT_NO_TURN);
-    assert_int_equal(c.side, 1);
+    assert_no_turn_on(1u);
 }
 
 static void test_calib_step_dead_encoder_fails_no_turn(void **state)
@@ -174,9 +180,7 @@ static void test_calib_step_dead_encoder_fails_no_turn(void **state)
     (void)state;
     load(NULL);
     M.enc_dead[1] = true;
-    calib_t c;
-    assert_int_equal(run(&c, 12000u, -1), CALIB_RESULT_NO_TURN);
-    assert_int_equal(c.side, 2);
+    assert_no_turn_on(2u);
 }
 
 static void test_calib_step_low_battery_fails_battery(void **state)
