@@ -116,6 +116,23 @@ def test_lockstep_frames_between_grants_reach_the_firmware_at_the_next_step(spaw
     assert stamps[:32] == ["(0.001000)"] * 32 and stamps[-4:] == ["(0.004000)"] * 4
 
 
+def test_lockstep_estop_between_grants_obeyed_at_the_next_grant_s_first_step(spawn, bus, tmp_path):
+    """An ESTOP sent between grants (its own FIFO, docs/lockstep.md) reaches the firmware
+    at the first step of the next grant, before motion, and no earlier or later: the
+    --estop-log stamp is that step, and the grant's heartbeat says ESTOP."""
+    elog = tmp_path / "estop.log"
+    start_lockstep(spawn, "--estop-log", elog)
+    grant(bus, 37)
+    wait_clock(bus)
+    send_raw(bus, msg_id("ESTOP"), b"")
+    grant(bus, 200)
+    t, frames = wait_clock(bus)
+    assert t == 237_000
+    states = [decode(m)[1]["state"] for m in frames if decode(m) and decode(m)[0] == "HEARTBEAT"]
+    assert states and all(st in (4, "ESTOP") for st in states), states
+    assert elog.read_text().split()[0] == "(0.037000)", "ESTOP not at the grant's first step"
+
+
 def test_lockstep_watchdog_fires_at_exactly_cmd_timeout(spawn, bus, tmp_path):
     """A host that keeps granting but stops commanding: with COAST the voltages go to
     zero at the step where cmd_timeout of simulated time has passed since the command."""
