@@ -20,13 +20,6 @@
 #define MSG_OF(frame_id) ((uint32_t)(frame_id) & PROTO_MSG_MASK)
 #define PENDING_CAP_MIN 64u
 
-static uint64_t wall_ms(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (uint64_t)ts.tv_sec * 1000u + (uint64_t)ts.tv_nsec / 1000000u;
-}
-
 void lockstep_init(lockstep_t *ls, bool enabled)
 {
     memset(ls, 0, sizeof *ls);
@@ -70,6 +63,9 @@ static void wake_drain(lockstep_t *ls)
 
 void lockstep_free(lockstep_t *ls)
 {
+    if (ls->signals_blocked)
+        sigprocmask(SIG_SETMASK, &ls->signals_old, NULL);
+    ls->signals_blocked = false;
     if (ls->wake_fd >= 0)
         close(ls->wake_fd);
     ls->wake_fd = -1;
@@ -145,7 +141,16 @@ bool lockstep_pop(lockstep_t *ls, hal_can_frame_t *f)
 int lockstep_wait_grant(lockstep_t *ls, canlink_t *link, uint8_t node_id, uint64_t t_us,
                         volatile sig_atomic_t *stop)
 {
-    const uint64_t since_ms = wall_ms();
+    if (!ls->signals_blocked) {
+        /* blocked from the check of *stop until ppoll unblocks them atomically: none
+         * is missed; blocked while grants run too, so this is done once */
+        sigset_t block;
+        sigemptyset(&block);
+        sigaddset(&block, SIGINT);
+        sigaddset(&block, SIGTERM);
+        sigprocmask(SIG_BLOCK, &block, &ls->signals_old);
+        ls->signals_blocked = true;
+    }
     bool told = false;
     while (ls->remaining == 0) {
         hal_can_frame_t f;
@@ -161,30 +166,17 @@ int lockstep_wait_grant(lockstep_t *ls, canlink_t *link, uint8_t node_id, uint64
             break;
         if (k < 0)
             return -1;
-
-        /* Sleep until a frame or a signal: the signals are blocked from the check of
-         * *stop until ppoll unblocks them atomically, so none is missed. */
-        sigset_t block, old;
-        sigemptyset(&block);
-        sigaddset(&block, SIGINT);
-        sigaddset(&block, SIGTERM);
-        sigprocmask(SIG_BLOCK, &block, &old);
-        if (*stop) {
-            sigprocmask(SIG_SETMASK, &old, NULL);
+        if (*stop)
             return 0;
-        }
-        struct timespec ts = { 0, 0 };
-        if (!told) {
-            uint64_t waited = wall_ms() - since_ms;
-            uint64_t left = waited < LOCKSTEP_IDLE_NOTICE_MS ? LOCKSTEP_IDLE_NOTICE_MS - waited : 0;
-            ts.tv_sec = (time_t)(left / 1000u);
-            ts.tv_nsec = (long)(left % 1000u) * 1000000L;
-        }
+
+        /* Sleep until a SIM_STEP or a signal. The notice's 10 s start again if ppoll
+         * returns for anything else (rare): it comes after 10 s at least, and no clock
+         * is read on the way of a grant. */
+        struct timespec ts = { LOCKSTEP_IDLE_NOTICE_MS / 1000, (LOCKSTEP_IDLE_NOTICE_MS % 1000) * 1000000L };
         struct pollfd pfd = { .fd = ls->wake_fd >= 0 ? ls->wake_fd : link->fd, .events = POLLIN,
                               .revents = 0 };
-        int r = ppoll(&pfd, 1, told ? NULL : &ts, &old);
+        int r = ppoll(&pfd, 1, told ? NULL : &ts, &ls->signals_old);
         int saved = errno;
-        sigprocmask(SIG_SETMASK, &old, NULL);
         if (*stop)
             return 0;
         if (r < 0 && saved != EINTR) {

@@ -40,6 +40,8 @@ typedef struct {
     uint32_t ignored_zero;     /* SIM_STEP with steps = 0 (or a DLC other than 3): ignored */
     uint32_t ignored_off;      /* SIM_STEP to a simulator without --lockstep: ignored */
     uint32_t pending_dropped;  /* frames dropped because the pending queue was full */
+    bool signals_blocked;      /* SIGINT/SIGTERM blocked outside ppoll since the first wait */
+    sigset_t signals_old;      /* the mask before: restored by lockstep_free */
 } lockstep_t;
 
 /* Start with no grant and nothing pending. */
@@ -63,8 +65,10 @@ bool lockstep_take(lockstep_t *ls, const hal_can_frame_t *f, uint8_t node_id);
 
 /* At a grant boundary (remaining == 0): read frames into the pending queue until
  * a grant is taken, blocking in ppoll (no CPU) on the wake socket while no
- * SIM_STEP has come. SIGINT
- * and SIGTERM (which set *stop) end the wait. Prints one line after
+ * SIM_STEP has come. SIGINT and SIGTERM (which set *stop) end the wait: from the
+ * first wait on they are blocked except inside ppoll, so one that comes while a
+ * grant runs ends the run at the next boundary, and a wait costs no sigprocmask
+ * calls (system calls are dear in a guest kernel). Prints one line after
  * LOCKSTEP_IDLE_NOTICE_MS of wall time with no grant. Returns 1 when a grant is
  * there, 0 when *stop was set, -1 on a socket error (errno set). */
 __attribute__((warn_unused_result))
