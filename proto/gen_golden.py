@@ -99,7 +99,8 @@ VALUES: dict[str, list[dict[str, Any]]] = {
         {"op": "WRITE", "index": "speed_ki", "value_speed_ki": "raw:2147483647"},
         {"op": "WRITE", "index": "wheel_radius", "value_wheel_radius": "raw:-5"},
         # indices without a parameter (value_unknown, SG_MUL_VAL_): value 0
-        {"op": "READ", "index": 26, "value_unknown": "raw:0"},
+        {"op": "READ", "index": 27, "value_unknown": "raw:0"},
+        {"op": "WRITE", "index": "wheel_diameter_ratio", "value_wheel_diameter_ratio": 1.0030045},
         {"op": "WRITE", "index": 255, "value_unknown": "raw:0"},
     ],
     "PARAM_RESPONSE": [
@@ -112,7 +113,7 @@ VALUES: dict[str, list[dict[str, Any]]] = {
         {"op": "READ", "index": "heartbeat_period", "status": "UNKNOWN_INDEX", "value_heartbeat_period": 10000},
         {"op": "READ", "index": "speed_kp", "status": "OK", "value_speed_kp": "raw:-2147483648"},
         {"op": "READ", "index": "max_angular_accel", "status": "OK", "value_max_angular_accel": "raw:2147483647"},
-        {"op": "READ", "index": 26, "status": "UNKNOWN_INDEX", "value_unknown": "raw:0"},
+        {"op": "READ", "index": 27, "status": "UNKNOWN_INDEX", "value_unknown": "raw:0"},
         {"op": "WRITE", "index": 200, "status": "UNKNOWN_INDEX", "value_unknown": "raw:0"},
     ],
     "ODOM_POSE": [

@@ -3,23 +3,51 @@
  */
 #include "diffdrive.h"
 
+#include "ddrive_params.h"
+
 /* round(num * 2^shift / den) for num >= 0, den > 0 with num * 2^shift < 2^63 */
 static int64_t ratio_q(int64_t num, int64_t den, unsigned shift)
 {
     return ((num << shift) + den / 2) / den;
 }
 
-bool diffdrive_cfg_set_geometry(diffdrive_cfg_t *cfg, int32_t wheel_radius_um,
-                                int32_t wheel_separation_um)
+/* The inverses below divide by the ratio: the DBC's range must stay positive. */
+typedef char diffdrive_ratio_range_positive[(PARAM_WHEEL_DIAMETER_RATIO_MIN_RAW > 0) ? 1 : -1];
+
+bool diffdrive_side_scale(int32_t diameter_ratio_ppm, q30_t k_q30[2])
 {
+    if (diameter_ratio_ppm < PARAM_WHEEL_DIAMETER_RATIO_MIN_RAW ||
+        diameter_ratio_ppm > PARAM_WHEEL_DIAMETER_RATIO_MAX_RAW)
+        return false;
+    /* 2 / (E_d + 1) = 2e6 / (ppm + 1e6): 2e6 2^30 < 2^51 */
+    const int64_t den = (int64_t)diameter_ratio_ppm + 1000000;
+    k_q30[DIFFDRIVE_LEFT] = (q30_t)ratio_q(2000000, den, 30u);
+    k_q30[DIFFDRIVE_RIGHT] = (q30_t)((int64_t)2 * FX_Q30_ONE - k_q30[DIFFDRIVE_LEFT]); /* sum 2 */
+    return true;
+}
+
+bool diffdrive_cfg_set_geometry(diffdrive_cfg_t *cfg, int32_t wheel_radius_um,
+                                int32_t wheel_separation_um, int32_t diameter_ratio_ppm)
+{
+    q30_t k[2];
     if (wheel_radius_um < 5000 || wheel_radius_um > 500000)
         return false;
     if (wheel_separation_um < 20000 || wheel_separation_um > 2000000)
         return false;
-    cfg->inv_r_q20 = ratio_q(1000000, wheel_radius_um, 20u);
-    cfg->b_over_r_q20 = ratio_q(wheel_separation_um, 2 * (int64_t)wheel_radius_um, 20u);
-    cfg->r_half_q32 = ratio_q(wheel_radius_um, 2000000, 32u);
-    cfg->r_over_2b_q24 = ratio_q(wheel_radius_um, wheel_separation_um, 24u);
+    if (!diffdrive_side_scale(diameter_ratio_ppm, k))
+        return false;
+    /* r_k = 2 r n_k / (ppm + 1e6), n_l = 1e6, n_r = ppm: the inverses as exact
+     * ratios (1e6 (ppm + 1e6) 2^20 < 2^62, sep (ppm + 1e6) 2^20 < 2^63) */
+    const int64_t r = wheel_radius_um, sep = wheel_separation_um;
+    const int64_t den = (int64_t)diameter_ratio_ppm + 1000000;
+    const int64_t n[2] = { 1000000, diameter_ratio_ppm };
+    const int64_t r_half = ratio_q(r, 2000000, 32u), r_over_2b = ratio_q(r, sep, 24u);
+    for (int s = 0; s < 2; s++) {
+        cfg->inv_r_q20[s] = ratio_q(1000000 * den, 2 * r * n[s], 20u);
+        cfg->b_over_r_q20[s] = ratio_q(sep * den, 4 * r * n[s], 20u);
+        cfg->r_half_q32[s] = fx_rshift_round64(r_half * k[s], 30u);       /* < 2^61 */
+        cfg->r_over_2b_q24[s] = fx_rshift_round64(r_over_2b * k[s], 30u); /* < 2^60 */
+    }
     return true;
 }
 
@@ -72,21 +100,23 @@ diffdrive_twist_t diffdrive_limit(const diffdrive_cfg_t *cfg, diffdrive_twist_t 
 diffdrive_wheels_t diffdrive_to_wheels(const diffdrive_cfg_t *cfg, diffdrive_twist_t twist)
 {
     /* |v|, |w| < 2^31 and factors < 2^28: products < 2^59 */
-    int64_t v = (int64_t)twist.v_m_s * cfg->inv_r_q20;
-    int64_t bw = (int64_t)twist.w_rad_s * cfg->b_over_r_q20;
+    const int64_t v = twist.v_m_s, w = twist.w_rad_s;
     diffdrive_wheels_t out;
-    out.left_rad_s = fx_sat32(fx_rshift_round64(v - bw, 20u));
-    out.right_rad_s = fx_sat32(fx_rshift_round64(v + bw, 20u));
+    out.left_rad_s = fx_sat32(fx_rshift_round64(
+        v * cfg->inv_r_q20[DIFFDRIVE_LEFT] - w * cfg->b_over_r_q20[DIFFDRIVE_LEFT], 20u));
+    out.right_rad_s = fx_sat32(fx_rshift_round64(
+        v * cfg->inv_r_q20[DIFFDRIVE_RIGHT] + w * cfg->b_over_r_q20[DIFFDRIVE_RIGHT], 20u));
     return out;
 }
 
 diffdrive_twist_t diffdrive_from_wheels(const diffdrive_cfg_t *cfg, diffdrive_wheels_t wheels)
 {
-    int64_t sum = (int64_t)wheels.right_rad_s + wheels.left_rad_s;  /* < 2^32 */
-    int64_t diff = (int64_t)wheels.right_rad_s - wheels.left_rad_s; /* < 2^32 */
-    diffdrive_twist_t out;
-    out.v_m_s = fx_sat32(fx_rshift_round64(sum * cfg->r_half_q32, 32u));     /* < 2^62 */
-    out.w_rad_s = fx_sat32(fx_rshift_round64(diff * cfg->r_over_2b_q24, 24u)); /* < 2^61 */
+    const int64_t l = wheels.left_rad_s, r = wheels.right_rad_s;
+    diffdrive_twist_t out; /* products < 2^61.1 and < 2^59.7: their sums fit */
+    out.v_m_s = fx_sat32(fx_rshift_round64(
+        r * cfg->r_half_q32[DIFFDRIVE_RIGHT] + l * cfg->r_half_q32[DIFFDRIVE_LEFT], 32u));
+    out.w_rad_s = fx_sat32(fx_rshift_round64(
+        r * cfg->r_over_2b_q24[DIFFDRIVE_RIGHT] - l * cfg->r_over_2b_q24[DIFFDRIVE_LEFT], 24u));
     return out;
 }
 
@@ -100,24 +130,34 @@ static q16_t scale(q16_t x, int64_t num, int64_t den)
 
 diffdrive_wheels_t diffdrive_clamp_wheels(const diffdrive_cfg_t *cfg, diffdrive_wheels_t wheels)
 {
-    /* wheel speed allowed by max_linear_speed: vmax / r, rad/s Q.16 (< 2^31 * 200) */
-    int64_t wmax = fx_rshift_round64((int64_t)cfg->max_v_m_s * cfg->inv_r_q20, 20u);
-    if (wmax > INT32_MAX)
-        wmax = INT32_MAX;
-    int64_t al = wheels.left_rad_s < 0 ? -(int64_t)wheels.left_rad_s : wheels.left_rad_s;
-    int64_t ar = wheels.right_rad_s < 0 ? -(int64_t)wheels.right_rad_s : wheels.right_rad_s;
-    int64_t m = al > ar ? al : ar;
-    if (m > wmax) {
-        wheels.left_rad_s = scale(wheels.left_rad_s, wmax, m);
-        wheels.right_rad_s = scale(wheels.right_rad_s, wmax, m);
+    /* each wheel's speed allowed by max_linear_speed, vmax / r_k (rad/s Q.16,
+     * < 2^31 * 220, capped); the common factor num / den is the smallest
+     * wmax_k / |w_k| below 1 (cross-multiplied: < 2^62) */
+    const int64_t a[2] = { wheels.left_rad_s < 0 ? -(int64_t)wheels.left_rad_s : wheels.left_rad_s,
+                           wheels.right_rad_s < 0 ? -(int64_t)wheels.right_rad_s : wheels.right_rad_s };
+    int64_t num = 1, den = 1;
+    for (int s = 0; s < 2; s++) {
+        int64_t wmax = fx_rshift_round64((int64_t)cfg->max_v_m_s * cfg->inv_r_q20[s], 20u);
+        if (wmax > INT32_MAX)
+            wmax = INT32_MAX;
+        if (a[s] > wmax && wmax * den < num * a[s]) {
+            num = wmax;
+            den = a[s];
+        }
+    }
+    if (num != den) {
+        wheels.left_rad_s = scale(wheels.left_rad_s, num, den);
+        wheels.right_rad_s = scale(wheels.right_rad_s, num, den);
     }
     /* then the implied yaw rate (scaling is linear, so the first clamp holds) */
-    int64_t diff = (int64_t)wheels.right_rad_s - wheels.left_rad_s;
-    int64_t w = (diff < 0 ? -diff : diff) * cfg->r_over_2b_q24; /* Q.40 */
+    int64_t diff = (int64_t)wheels.right_rad_s * cfg->r_over_2b_q24[DIFFDRIVE_RIGHT] -
+                   (int64_t)wheels.left_rad_s * cfg->r_over_2b_q24[DIFFDRIVE_LEFT]; /* Q.40 */
+    int64_t w = diff < 0 ? -diff : diff;
     int64_t wlim = (int64_t)cfg->max_w_rad_s << 24;             /* Q.40 */
     if (w > wlim) {
         /* s = wlim / w, with w rounded up so the result never exceeds the limit */
-        int64_t num = cfg->max_w_rad_s, den = (w + ((int64_t)1 << 24) - 1) >> 24;
+        num = cfg->max_w_rad_s;
+        den = (w + ((int64_t)1 << 24) - 1) >> 24;
         if (den > 0) {
             wheels.left_rad_s = scale(wheels.left_rad_s, num, den);
             wheels.right_rad_s = scale(wheels.right_rad_s, num, den);

@@ -30,6 +30,7 @@
  * the DBC unit); a DBC scale that does not give exactly them stops the build. */
 PARAMS_UNIT_IS(WHEEL_RADIUS, 1000000);      /* um */
 PARAMS_UNIT_IS(WHEEL_SEPARATION, 1000000);  /* um */
+PARAMS_UNIT_IS(WHEEL_DIAMETER_RATIO, 1000000); /* ppm (E_d) */
 PARAMS_UNIT_IS(ENCODER_CPR, 1);             /* counts per rev */
 PARAMS_UNIT_IS(MAX_LINEAR_SPEED, 1000);     /* mm/s */
 PARAMS_UNIT_IS(MAX_ANGULAR_SPEED, 1000);    /* mrad/s */
@@ -71,6 +72,15 @@ PARAMS_UNIT_IS(GOAL_BLEND, 1000000);        /* um */
 #define FW_BARRIER() ((void)0)
 #endif
 
+/* The body twist from the wheel speed estimates (smoother than counts over
+ * the odometry period): the forward kinematics with the per-side radii. */
+static diffdrive_twist_t fw_twist(const fw_t *fw)
+{
+    const diffdrive_wheels_t w = { fw->speed[HAL_SIDE_LEFT].speed_rad_s,
+                                   fw->speed[HAL_SIDE_RIGHT].speed_rad_s };
+    return diffdrive_from_wheels(&fw->dd_cfg, w);
+}
+
 static void fw_apply_params(fw_t *fw)
 {
     const params_t *p = &fw->params;
@@ -92,10 +102,11 @@ static void fw_apply_params(fw_t *fw)
                              params_get(p, PARAM_MAX_LINEAR_ACCEL),
                              params_get(p, PARAM_MAX_ANGULAR_ACCEL));
     /* geometry and resolution: the table's ranges are the modules' ranges */
+    const int32_t ratio = params_get(p, PARAM_WHEEL_DIAMETER_RATIO);
     ok = diffdrive_cfg_set_geometry(&fw->dd_cfg, params_get(p, PARAM_WHEEL_RADIUS),
-                                    params_get(p, PARAM_WHEEL_SEPARATION)) && ok;
+                                    params_get(p, PARAM_WHEEL_SEPARATION), ratio) && ok;
     ok = odom_cfg_init(&fw->odom_cfg, params_get(p, PARAM_WHEEL_RADIUS),
-                       params_get(p, PARAM_WHEEL_SEPARATION), params_get(p, PARAM_ENCODER_CPR)) && ok;
+                       params_get(p, PARAM_WHEEL_SEPARATION), params_get(p, PARAM_ENCODER_CPR), ratio) && ok;
     (void)ok;
     if (FW_WITH_GOTO)
         goto_cfg_set(&fw->goto_cfg, params_get(p, PARAM_GOAL_POS_TOL),
@@ -379,11 +390,9 @@ static void fw_telemetry(fw_t *fw, uint32_t now_us)
         (void)fw_send(fw, &f);
     }
     if (due & TELEM_DUE_ODOM_TWIST) {
-        q16_t v, w;
-        odom_get_twist(&fw->odom_cfg, fw->speed[HAL_SIDE_LEFT].speed_rad_s,
-                       fw->speed[HAL_SIDE_RIGHT].speed_rad_s, &v, &w);
-        proto_twist_t tw = { .linear_mm_s = fx_q16_to_scaled(v, 1000),
-                             .angular_mrad_s = fx_q16_to_scaled(w, 1000) };
+        const diffdrive_twist_t t = fw_twist(fw);
+        proto_twist_t tw = { .linear_mm_s = fx_q16_to_scaled(t.v_m_s, 1000),
+                             .angular_mrad_s = fx_q16_to_scaled(t.w_rad_s, 1000) };
         proto_encode_odom_twist(fw->node_id, &tw, &f);
         (void)fw_send(fw, &f);
     }
@@ -634,11 +643,9 @@ void fw_get_status(const fw_t *fw, fw_status_t *st)
     st->x_um = fx_sat32(fx_rshift_round64(fx_rshift_round64(fw->odom.x_q40, 20) * 1000000, 20));
     st->y_um = fx_sat32(fx_rshift_round64(fx_rshift_round64(fw->odom.y_q40, 20) * 1000000, 20));
     st->theta_urad = (int32_t)fx_rshift_round64((int64_t)odom_get_pose(&fw->odom).theta_rad * 1000000, 29);
-    q16_t v, w;
-    odom_get_twist(&fw->odom_cfg, fw->speed[HAL_SIDE_LEFT].speed_rad_s,
-                   fw->speed[HAL_SIDE_RIGHT].speed_rad_s, &v, &w);
-    st->v_um_s = (int32_t)(((int64_t)v * 1000000) >> 16);
-    st->omega_urad_s = (int32_t)(((int64_t)w * 1000000) >> 16);
+    const diffdrive_twist_t t = fw_twist(fw);
+    st->v_um_s = (int32_t)(((int64_t)t.v_m_s * 1000000) >> 16);
+    st->omega_urad_s = (int32_t)(((int64_t)t.w_rad_s * 1000000) >> 16);
     for (int s = 0; s < HAL_SIDE_COUNT; s++) {
         st->wheel_speed_mrad_s[s] = fx_q16_to_scaled(fw->speed[s].speed_rad_s, 1000);
         st->voltage_mv[s] = fx_q16_to_scaled(fw->wheel[s].voltage_v, 1000);

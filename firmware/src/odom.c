@@ -6,14 +6,18 @@
 #define PI_Q40 ((int64_t)3454217652358) /* round(pi * 2^40) */
 #define PI_Q38 ((int64_t)863554413089)   /* round(pi * 2^38) */
 
-/* floor(num * 2^64 / den) for 0 <= num < den < 2^47, rounded to nearest. */
+/* round(num * 2^64 / den) modulo 2^64 (the fraction of num / den in 2^-64
+ * units; whole turns vanish) for 0 <= num, 0 < den < 2^62: bit by bit. */
 static uint64_t frac64(uint64_t num, uint64_t den)
 {
-    uint64_t f = 0, x = num;
-    for (int k = 0; k < 4; k++) { /* 16 bits at a time: x << 16 < 2^63 */
-        x <<= 16;
-        f = (f << 16) | (x / den);
-        x %= den;
+    uint64_t f = 0, x = num % den;
+    for (int k = 0; k < 64; k++) { /* x < den: 2 x < 2^63 */
+        x <<= 1;
+        f <<= 1;
+        if (x >= den) {
+            x -= den;
+            f |= 1u;
+        }
     }
     return f + ((2u * x >= den) ? 1u : 0u);
 }
@@ -24,13 +28,16 @@ static int64_t round_div(int64_t num, int64_t den) /* num >= 0, den > 0 */
 }
 
 bool odom_cfg_init(odom_cfg_t *cfg, int32_t wheel_radius_um, int32_t wheel_separation_um,
-                   int32_t encoder_cpr)
+                   int32_t encoder_cpr, int32_t diameter_ratio_ppm)
 {
+    q30_t k[2];
     if (wheel_radius_um < 5000 || wheel_radius_um > 500000)
         return false;
     if (wheel_separation_um < 20000 || wheel_separation_um > 2000000)
         return false;
     if (encoder_cpr < 16 || encoder_cpr > 1000000)
+        return false;
+    if (!diffdrive_side_scale(diameter_ratio_ppm, k))
         return false;
     const int64_t r = wheel_radius_um, sep = wheel_separation_um, cpr = encoder_cpr;
     const int64_t q = cpr * sep; /* < 2^41 */
@@ -42,19 +49,19 @@ bool odom_cfg_init(odom_cfg_t *cfg, int32_t wheel_radius_um, int32_t wheel_separ
     int64_t ds = hi / den;
     int64_t rem = hi % den;            /* < 2^40: rem << 6 fits */
     ds = ds * 64 + round_div(rem * 64, den);
-    cfg->ds_per_count_q44 = ds;
+    const int64_t half_rad = round_div(PI_Q40 * r / 16, q); /* pi r / (cpr sep), Q.36 */
 
-    /* dtheta/2 per count of dd: r / (2 cpr sep) turns = 2^63 r / (cpr sep)
-     * in 2^-64 turns, modulo 2^64 (whole turns vanish) */
-    const uint64_t whole = (uint64_t)(r / q), part = (uint64_t)(r % q);
-    uint64_t f = frac64(part, (uint64_t)q); /* part / q in 2^-64 */
-    cfg->half_turn_per_count_q64 = ((whole & 1u) << 63) + (f >> 1) + (f & 1u);
-
-    /* pi r / (cpr sep) rad, Q.36: PI_Q40 r < 2^61 */
-    cfg->half_rad_per_count_q36 = round_div(PI_Q40 * r / 16, q);
-
-    cfg->r_half_q32 = round_div(r << 32, 2000000);     /* r_um 2^32 / 2e6 */
-    cfg->r_over_2b_q24 = round_div(r << 24, sep);
+    /* dtheta/2 per count of side k: r_k / (2 cpr sep) turns, r_k = 2 r n_k /
+     * (ppm + 1e6) (n_l = 1e6, n_r = ppm), as the exact fraction r n_k / ((ppm +
+     * 1e6) cpr sep) in 2^-64 turns (r n_k < 2^40, the denominator < 2^62) */
+    const uint64_t n[2] = { 1000000u, (uint64_t)diameter_ratio_ppm };
+    const uint64_t qd = (uint64_t)q * (uint64_t)((int64_t)diameter_ratio_ppm + 1000000);
+    for (int s = 0; s < 2; s++) {
+        cfg->half_turn_per_count_q64[s] = frac64((uint64_t)r * n[s], qd);
+        /* the rest scale with k_k: relative error 1e-9 (ds < 2^41 * 2^31) */
+        cfg->ds_per_count_q44[s] = fx_mul64_q(ds, k[s], 30u);
+        cfg->half_rad_per_count_q36[s] = fx_mul64_q(half_rad, k[s], 30u);
+    }
     return true;
 }
 
@@ -98,22 +105,23 @@ static fx_bam32_t bam32(uint64_t h) /* nearest 32-bit binary angle */
 
 void odom_update(odom_t *o, const odom_cfg_t *cfg, int32_t d_left, int32_t d_right)
 {
-    d_left = clamp_delta(d_left);
-    d_right = clamp_delta(d_right);
-    const int64_t dn = (int64_t)d_right + d_left; /* |.| <= 2^21 */
-    const int64_t dd = (int64_t)d_right - d_left;
+    const int64_t dl = clamp_delta(d_left), dr = clamp_delta(d_right); /* |.| <= 2^20 */
 
     /* heading: two half steps, so the midpoint heading is exact too */
-    const uint64_t half = (uint64_t)dd * cfg->half_turn_per_count_q64; /* modulo 2^64 */
+    const uint64_t half = (uint64_t)dr * cfg->half_turn_per_count_q64[DIFFDRIVE_RIGHT] -
+                          (uint64_t)dl * cfg->half_turn_per_count_q64[DIFFDRIVE_LEFT]; /* modulo 2^64 */
     const uint64_t h_mid = o->heading_bam64 + half;
     o->heading_bam64 = h_mid + half;
-    if (dn == 0)
-        return; /* pure spin (or no motion): A does not move */
+    /* products < 2^60.7 each */
+    const int64_t ds_q44 = dr * cfg->ds_per_count_q44[DIFFDRIVE_RIGHT] + dl * cfg->ds_per_count_q44[DIFFDRIVE_LEFT];
+    if (ds_q44 == 0)
+        return; /* pure spin on equal wheels (or no motion): A does not move */
 
     /* sinc(h), h = dtheta / 2 */
-    const int64_t h_q36 = dd * cfg->half_rad_per_count_q36; /* < 2^21 * 2^38.3 */
+    const int64_t h_q36 = dr * cfg->half_rad_per_count_q36[DIFFDRIVE_RIGHT] -
+                          dl * cfg->half_rad_per_count_q36[DIFFDRIVE_LEFT]; /* < 2^20 * 2^38.4 each */
     q30_t sinc;
-    if (dd == 0) {
+    if (h_q36 == 0) {
         sinc = FX_Q30_ONE; /* straight */
     } else if (h_q36 <= ((int64_t)1 << 36) && h_q36 >= -((int64_t)1 << 36)) {
         sinc = fx_sinc_small_q30((q30_t)fx_rshift_round64(h_q36, 6u));
@@ -129,7 +137,7 @@ void odom_update(odom_t *o, const odom_cfg_t *cfg, int32_t d_left, int32_t d_rig
     const q30_t kx = fx_mul_q(c_mid, sinc, 30u); /* cos(theta_mid) sinc(h) */
     const q30_t ky = fx_mul_q(s_mid, sinc, 30u);
 
-    const int64_t ds_q40 = fx_rshift_round64(dn * cfg->ds_per_count_q44, 4u); /* < 2^62 */
+    const int64_t ds_q40 = fx_rshift_round64(ds_q44, 4u); /* < 2^58 */
     int64_t dx, dy;
     if (ds_q40 < ((int64_t)1 << 32) && ds_q40 > -((int64_t)1 << 32)) {
         /* the usual case (< 3.9 mm per update): one int64 multiply each */
@@ -150,13 +158,4 @@ odom_pose_t odom_get_pose(const odom_t *o)
     p.y_m = fx_sat32(fx_rshift_round64(o->y_q40, 24u));
     p.theta_rad = fx_bam_to_q29(bam32(o->heading_bam64));
     return p;
-}
-
-void odom_get_twist(const odom_cfg_t *cfg, q16_t left_rad_s, q16_t right_rad_s, q16_t *v_m_s,
-                    q16_t *w_rad_s)
-{
-    const int64_t sum = (int64_t)right_rad_s + left_rad_s;  /* < 2^32 */
-    const int64_t diff = (int64_t)right_rad_s - left_rad_s;
-    *v_m_s = fx_sat32(fx_rshift_round64(sum * cfg->r_half_q32, 32u));     /* < 2^62 */
-    *w_rad_s = fx_sat32(fx_rshift_round64(diff * cfg->r_over_2b_q24, 24u)); /* < 2^61 */
 }

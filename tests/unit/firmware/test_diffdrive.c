@@ -14,6 +14,10 @@
 
 #include "diffdrive.h"
 
+#include "ddrive_params.h"
+
+#define RATIO_1 PARAM_WHEEL_DIAMETER_RATIO_DEFAULT_RAW /* E_d = 1 */
+
 #define Q16 65536.0
 
 static q16_t q(double x)
@@ -33,7 +37,7 @@ static diffdrive_twist_t tw(double v, double w)
 static diffdrive_cfg_t default_cfg(void)
 {
     diffdrive_cfg_t c;
-    assert_true(diffdrive_cfg_set_geometry(&c, 50000, 200000));
+    assert_true(diffdrive_cfg_set_geometry(&c, 50000, 200000, RATIO_1));
     diffdrive_cfg_set_limits(&c, 1500, 6000, 2000, 10000);
     return c;
 }
@@ -51,12 +55,88 @@ static void test_diffdrive_cfg_set_geometry_out_of_range_rejected(void **state)
 {
     (void)state;
     diffdrive_cfg_t c = default_cfg();
-    assert_false(diffdrive_cfg_set_geometry(&c, 4999, 200000));
-    assert_false(diffdrive_cfg_set_geometry(&c, 500001, 200000));
-    assert_false(diffdrive_cfg_set_geometry(&c, 50000, 19999));
-    assert_false(diffdrive_cfg_set_geometry(&c, 50000, 2000001));
-    assert_true(diffdrive_cfg_set_geometry(&c, 5000, 2000000));
-    assert_true(diffdrive_cfg_set_geometry(&c, 500000, 20000));
+    assert_false(diffdrive_cfg_set_geometry(&c, 4999, 200000, RATIO_1));
+    assert_false(diffdrive_cfg_set_geometry(&c, 500001, 200000, RATIO_1));
+    assert_false(diffdrive_cfg_set_geometry(&c, 50000, 19999, RATIO_1));
+    assert_false(diffdrive_cfg_set_geometry(&c, 50000, 2000001, RATIO_1));
+    assert_true(diffdrive_cfg_set_geometry(&c, 5000, 2000000, RATIO_1));
+    assert_true(diffdrive_cfg_set_geometry(&c, 500000, 20000, RATIO_1));
+}
+
+/* wheel_diameter_ratio: the default is E_d = 1 (k = 1 exactly, the old
+ * geometry), and the module takes exactly the DBC's range (the generated
+ * header's, not retyped). */
+static void test_diffdrive_side_scale_dbc_default_and_range(void **state)
+{
+    (void)state;
+    assert_int_equal(PARAM_WHEEL_DIAMETER_RATIO_SCALE_NUM, 1);
+    assert_int_equal(PARAM_WHEEL_DIAMETER_RATIO_SCALE_DEN, 1000000);
+    assert_int_equal(PARAM_WHEEL_DIAMETER_RATIO_DEFAULT_RAW, 1000000);
+    assert_int_equal(PARAM_WHEEL_DIAMETER_RATIO_ACCESS, PARAM_ACCESS_IDLE);
+    q30_t k[2] = {0, 0};
+    assert_true(diffdrive_side_scale(PARAM_WHEEL_DIAMETER_RATIO_DEFAULT_RAW, k));
+    assert_int_equal(k[DIFFDRIVE_LEFT], FX_Q30_ONE);
+    assert_int_equal(k[DIFFDRIVE_RIGHT], FX_Q30_ONE);
+    assert_true(diffdrive_side_scale(PARAM_WHEEL_DIAMETER_RATIO_MIN_RAW, k));
+    assert_true(diffdrive_side_scale(PARAM_WHEEL_DIAMETER_RATIO_MAX_RAW, k));
+    q30_t keep[2] = {k[0], k[1]};
+    assert_false(diffdrive_side_scale(PARAM_WHEEL_DIAMETER_RATIO_MIN_RAW - 1, k));
+    assert_false(diffdrive_side_scale(PARAM_WHEEL_DIAMETER_RATIO_MAX_RAW + 1, k));
+    assert_int_equal(k[0], keep[0]);
+    assert_int_equal(k[1], keep[1]);
+    diffdrive_cfg_t c;
+    assert_false(diffdrive_cfg_set_geometry(&c, 50000, 200000, PARAM_WHEEL_DIAMETER_RATIO_MAX_RAW + 1));
+    /* k_l = 2 / (E_d + 1), k_r = 2 E_d / (E_d + 1): the mean radius is kept */
+    const int32_t ppm[] = {PARAM_WHEEL_DIAMETER_RATIO_MIN_RAW, 997000, 1003000, 1000001,
+                           PARAM_WHEEL_DIAMETER_RATIO_MAX_RAW};
+    for (int i = 0; i < 5; i++) {
+        double e = ppm[i] * 1e-6;
+        assert_true(diffdrive_side_scale(ppm[i], k));
+        assert_true(fabs(k[DIFFDRIVE_LEFT] / 1073741824.0 - 2 / (e + 1)) <= 1e-9);
+        assert_true(fabs(k[DIFFDRIVE_RIGHT] / 1073741824.0 - 2 * e / (e + 1)) <= 1e-9);
+        assert_true((int64_t)k[0] + k[1] == 2 * (int64_t)FX_Q30_ONE);
+    }
+}
+
+/* Unequal radii: w_r = (v + b w) / r_r, w_l = (v - b w) / r_l and back,
+ * against double, over the ratio range and the geometry's extremes. */
+static void test_diffdrive_to_wheels_unequal_radii_matches_double(void **state)
+{
+    (void)state;
+    const int32_t rr[] = {5000, 50000, 500000};
+    const int32_t ss[] = {20000, 200000, 2000000};
+    const int32_t ppm[] = {PARAM_WHEEL_DIAMETER_RATIO_MIN_RAW, 996500, 1003000,
+                           PARAM_WHEEL_DIAMETER_RATIO_MAX_RAW};
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            for (int m = 0; m < 4; m++) {
+                diffdrive_cfg_t c;
+                assert_true(diffdrive_cfg_set_geometry(&c, rr[i], ss[j], ppm[m]));
+                double r = rr[i] * 1e-6, b = ss[j] * 1e-6 / 2, e = ppm[m] * 1e-6;
+                double rl = 2 * r / (e + 1), rrt = 2 * r / (1 / e + 1);
+                for (int k = 0; k < 5000; k++) {
+                    double v = d(q(urand(-10, 10))), w = d(q(urand(-30, 30)));
+                    double wr = (v + b * w) / rrt, wl = (v - b * w) / rl;
+                    diffdrive_wheels_t out = diffdrive_to_wheels(&c, tw(v, w));
+                    if (fabs(wr) < 32000 && fabs(wl) < 32000) {
+                        assert_true(fabs(d(out.right_rad_s) - wr) <= 3e-5);
+                        assert_true(fabs(d(out.left_rad_s) - wl) <= 3e-5);
+                    }
+                    double l = d(q(urand(-100, 100))), rt = d(q(urand(-100, 100)));
+                    diffdrive_twist_t t = diffdrive_from_wheels(&c, (diffdrive_wheels_t){q(l), q(rt)});
+                    assert_true(fabs(d(t.v_m_s) - (rrt * rt + rl * l) / 2) <= 2e-5);
+                    assert_true(fabs(d(t.w_rad_s) - (rrt * rt - rl * l) / (2 * b)) <= 2e-5 + 1e-6 * r / b * 200);
+                }
+            }
+    /* E_d = 1.003 on the default robot: a straight twist turns the smaller
+     * (left) wheel faster, by exactly the ratio; equal wheel speeds curve left */
+    diffdrive_cfg_t c;
+    assert_true(diffdrive_cfg_set_geometry(&c, 50000, 200000, 1003000));
+    diffdrive_wheels_t f = diffdrive_to_wheels(&c, tw(0.5, 0));
+    assert_true(fabs(d(f.left_rad_s) / d(f.right_rad_s) - 1.003) < 1e-5);
+    diffdrive_twist_t t = diffdrive_from_wheels(&c, (diffdrive_wheels_t){q(10.0), q(10.0)});
+    assert_true(fabs(d(t.w_rad_s) - 10.0 * (0.050075 - 0.049925) / 0.2) < 2e-5);
+    assert_true(t.w_rad_s > 0);
 }
 
 /* w_r = (v + b w) / r, w_l = (v - b w) / r within 3e-5 rad/s, over random
@@ -69,7 +149,7 @@ static void test_diffdrive_to_wheels_random_matches_double(void **state)
     for (int i = 0; i < 4; i++)
         for (int j = 0; j < 4; j++) {
             diffdrive_cfg_t c;
-            assert_true(diffdrive_cfg_set_geometry(&c, rr[i], ss[j]));
+            assert_true(diffdrive_cfg_set_geometry(&c, rr[i], ss[j], RATIO_1));
             double r = rr[i] * 1e-6, b = ss[j] * 1e-6 / 2;
             for (int k = 0; k < 20000; k++) {
                 double v = d(q(urand(-10, 10))), w = d(q(urand(-30, 30))); /* exact inputs */
@@ -99,7 +179,7 @@ static void test_diffdrive_to_wheels_random_matches_double(void **state)
     assert_int_equal(s.left_rad_s, q(-2.0));
     /* saturation instead of overflow */
     diffdrive_cfg_t big;
-    assert_true(diffdrive_cfg_set_geometry(&big, 5000, 2000000));
+    assert_true(diffdrive_cfg_set_geometry(&big, 5000, 2000000, RATIO_1));
     diffdrive_twist_t huge = {INT32_MAX, INT32_MAX};
     diffdrive_wheels_t h = diffdrive_to_wheels(&big, huge);
     assert_int_equal(h.right_rad_s, INT32_MAX);
@@ -273,11 +353,41 @@ static void test_diffdrive_clamp_wheels_scales_preserving_ratio(void **state)
     assert_true(fabs(d(o.left_rad_s)) <= 200.0 && fabs(d(o.right_rad_s)) <= 200.0);
 }
 
+/* Unequal radii: each wheel's rim speed r_k |w_k| within max_linear_speed,
+ * the yaw |r_r w_r - r_l w_l| / 2b within max_angular_speed, ratio kept. */
+static void test_diffdrive_clamp_wheels_unequal_radii_per_side_limits(void **state)
+{
+    (void)state;
+    diffdrive_cfg_t c;
+    assert_true(diffdrive_cfg_set_geometry(&c, 50000, 200000, PARAM_WHEEL_DIAMETER_RATIO_MAX_RAW));
+    diffdrive_cfg_set_limits(&c, 1500, 6000, 0, 0);
+    const double rl = 0.1 / 2.1, rr = 0.1 * 1.1 / 2.1;
+    for (int k = 0; k < 20000; k++) {
+        diffdrive_wheels_t w = {q(urand(-100, 100)), q(urand(-100, 100))};
+        double l = d(w.left_rad_s), r = d(w.right_rad_s);
+        diffdrive_wheels_t z = diffdrive_clamp_wheels(&c, w);
+        double zl = d(z.left_rad_s), zr = d(z.right_rad_s);
+        assert_true(rl * fabs(zl) <= 1.5 + 1e-6 && rr * fabs(zr) <= 1.5 + 1e-6);
+        /* the firmware's own kinematics (diffdrive_from_wheels) keep the limit
+         * exactly; the true radii within the Q.24 constants' 1e-7 */
+        assert_true(fabs(d(diffdrive_from_wheels(&c, z).w_rad_s)) <= 6.0 + 1.0 / Q16);
+        assert_true(fabs(rr * zr - rl * zl) / 0.2 <= 6.0 * (1 + 1e-6));
+        double s = fmin(1.0, fmin(1.5 / (rl * fabs(l)), 1.5 / (rr * fabs(r))));
+        s = fmin(s, 6.0 / (fabs(rr * r - rl * l) / 0.2));
+        assert_true(fabs(zl - s * l) <= 3e-4 && fabs(zr - s * r) <= 3e-4);
+    }
+    /* the right (larger) wheel alone is over its limit: only it decides */
+    diffdrive_wheels_t z = diffdrive_clamp_wheels(&c, (diffdrive_wheels_t){q(28.0), q(29.0)});
+    assert_true(fabs(d(z.right_rad_s) - 1.5 / rr) <= 1e-4);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_diffdrive_cfg_set_geometry_out_of_range_rejected),
+        cmocka_unit_test(test_diffdrive_side_scale_dbc_default_and_range),
         cmocka_unit_test(test_diffdrive_to_wheels_random_matches_double),
+        cmocka_unit_test(test_diffdrive_to_wheels_unequal_radii_matches_double),
         cmocka_unit_test(test_diffdrive_limit_velocity_clamped_both_signs),
         cmocka_unit_test(test_diffdrive_limit_zero_speed_limits_output_zero),
         cmocka_unit_test(test_diffdrive_limit_accel_ramps_at_limit),
@@ -285,6 +395,7 @@ int main(void)
         cmocka_unit_test(test_diffdrive_limit_lowered_speed_limit_decelerates_smoothly),
         cmocka_unit_test(test_diffdrive_limit_tiny_accel_still_ramps),
         cmocka_unit_test(test_diffdrive_clamp_wheels_scales_preserving_ratio),
+        cmocka_unit_test(test_diffdrive_clamp_wheels_unequal_radii_per_side_limits),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

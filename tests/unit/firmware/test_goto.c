@@ -15,6 +15,10 @@
 
 #include "goto.h"
 
+#include "ddrive_params.h"
+
+#define RATIO_1 PARAM_WHEEL_DIAMETER_RATIO_DEFAULT_RAW /* E_d = 1 */
+
 #define Q16 65536.0
 #define Q29 536870912.0
 #define DT_US 1000u
@@ -52,7 +56,7 @@ static int setup(void **state)
     s = (sim_t){ 0 };
     goto_init(&s.g);
     goto_cfg_set(&s.cfg, 5000, 8726, 50000);
-    assert_true(diffdrive_cfg_set_geometry(&s.dd, 50000, 200000));
+    assert_true(diffdrive_cfg_set_geometry(&s.dd, 50000, 200000, RATIO_1));
     diffdrive_cfg_set_limits(&s.dd, 1500, 6000, 2000, 10000);
     *state = &s;
     return 0;

@@ -15,6 +15,10 @@
 
 #include "odom.h"
 
+#include "ddrive_params.h"
+
+#define RATIO_1 PARAM_WHEEL_DIAMETER_RATIO_DEFAULT_RAW /* E_d = 1 */
+
 #define Q16 65536.0
 #define Q29 536870912.0
 #define R_UM 50000
@@ -48,27 +52,35 @@ static double ang_err(double a, double b)
     return fabs(wrap(a - b));
 }
 
-/* The same algorithm in double precision: heading from the cumulative count
- * difference, arc with the midpoint heading. */
+/* The same algorithm in double precision: heading from the cumulative counts
+ * of each side, arc with the midpoint heading; radii r_l = 2 r / (E_d + 1),
+ * r_r = 2 r / (1/E_d + 1) (docs/imperfections.md §10). */
 typedef struct {
-    double r, b, cpr, theta0, x, y;
-    int64_t D; /* cumulative n_r - n_l */
+    double rl, rr, b, cpr, theta0, x, y;
+    int64_t nl, nr; /* cumulative counts */
 } ref_odom_t;
-static void ref_update(ref_odom_t *f, int32_t dl, int32_t dr)
+static ref_odom_t ref_make(double r, double b, double cpr, double e_d)
 {
-    double k = f->r * 2 * M_PI / f->cpr / (2 * f->b); /* rad of heading per count of D */
-    double ds = f->r * M_PI / f->cpr * (double)(dr + dl);
-    int64_t D0 = f->D;
-    f->D += (int64_t)dr - dl;
-    double th_mid = f->theta0 + k * (double)(D0 + f->D) / 2.0;
-    double h = k * (double)(f->D - D0) / 2.0;
-    double sinc = (h == 0.0) ? 1.0 : sin(h) / h;
-    f->x += ds * cos(th_mid) * sinc;
-    f->y += ds * sin(th_mid) * sinc;
+    ref_odom_t f = {2 * r / (e_d + 1), 2 * r / (1 / e_d + 1), b, cpr, 0, 0, 0, 0, 0};
+    return f;
 }
 static double ref_theta(const ref_odom_t *f)
 {
-    return f->theta0 + f->r * 2 * M_PI / f->cpr / (2 * f->b) * (double)f->D;
+    double c = 2 * M_PI / f->cpr / (2 * f->b); /* rad of heading per m of rim-count */
+    return f->theta0 + c * (f->rr * (double)f->nr - f->rl * (double)f->nl);
+}
+static void ref_update(ref_odom_t *f, int32_t dl, int32_t dr)
+{
+    double ds = M_PI / f->cpr * (f->rr * dr + f->rl * dl);
+    double th0 = ref_theta(f);
+    f->nl += dl;
+    f->nr += dr;
+    double th1 = ref_theta(f);
+    double th_mid = (th0 + th1) / 2.0;
+    double h = (th1 - th0) / 2.0;
+    double sinc = (h == 0.0) ? 1.0 : sin(h) / h;
+    f->x += ds * cos(th_mid) * sinc;
+    f->y += ds * sin(th_mid) * sinc;
 }
 
 typedef struct {
@@ -79,7 +91,7 @@ typedef struct {
 static int setup(void **state)
 {
     static fix_t f;
-    assert_true(odom_cfg_init(&f.cfg, R_UM, SEP_UM, CPR));
+    assert_true(odom_cfg_init(&f.cfg, R_UM, SEP_UM, CPR, RATIO_1));
     odom_init(&f.o);
     *state = &f;
     return 0;
@@ -89,18 +101,33 @@ static void test_odom_cfg_init_out_of_range_rejected(void **state)
 {
     (void)state;
     odom_cfg_t c;
-    assert_false(odom_cfg_init(&c, 4999, SEP_UM, CPR));
-    assert_false(odom_cfg_init(&c, 500001, SEP_UM, CPR));
-    assert_false(odom_cfg_init(&c, R_UM, 19999, CPR));
-    assert_false(odom_cfg_init(&c, R_UM, 2000001, CPR));
-    assert_false(odom_cfg_init(&c, R_UM, SEP_UM, 15));
-    assert_false(odom_cfg_init(&c, R_UM, SEP_UM, 1000001));
-    assert_true(odom_cfg_init(&c, 5000, 2000000, 1000000));
-    assert_true(odom_cfg_init(&c, 500000, 20000, 16));
+    assert_false(odom_cfg_init(&c, 4999, SEP_UM, CPR, RATIO_1));
+    assert_false(odom_cfg_init(&c, 500001, SEP_UM, CPR, RATIO_1));
+    assert_false(odom_cfg_init(&c, R_UM, 19999, CPR, RATIO_1));
+    assert_false(odom_cfg_init(&c, R_UM, 2000001, CPR, RATIO_1));
+    assert_false(odom_cfg_init(&c, R_UM, SEP_UM, 15, RATIO_1));
+    assert_false(odom_cfg_init(&c, R_UM, SEP_UM, 1000001, RATIO_1));
+    assert_true(odom_cfg_init(&c, 5000, 2000000, 1000000, RATIO_1));
+    assert_true(odom_cfg_init(&c, 500000, 20000, 16, RATIO_1));
     /* the derived constants against double */
-    assert_true(odom_cfg_init(&c, R_UM, SEP_UM, CPR));
-    assert_true(fabs(c.ds_per_count_q44 / 17592186044416.0 - 0.05 * M_PI / 1920) < 3e-14); /* 0.5 LSB */
-    assert_true(fabs(c.half_rad_per_count_q36 / 68719476736.0 - M_PI * 0.05 / (1920 * 0.2)) < 1e-10);
+    assert_true(odom_cfg_init(&c, R_UM, SEP_UM, CPR, RATIO_1));
+    for (int s = 0; s < 2; s++) {
+        assert_true(fabs(c.ds_per_count_q44[s] / 17592186044416.0 - 0.05 * M_PI / 1920) < 3e-14); /* 0.5 LSB */
+        assert_true(fabs(c.half_rad_per_count_q36[s] / 68719476736.0 - M_PI * 0.05 / (1920 * 0.2)) < 1e-10);
+    }
+    /* wheel_diameter_ratio: the DBC's range (generated header), not retyped */
+    assert_true(odom_cfg_init(&c, R_UM, SEP_UM, CPR, PARAM_WHEEL_DIAMETER_RATIO_MIN_RAW));
+    assert_true(odom_cfg_init(&c, R_UM, SEP_UM, CPR, PARAM_WHEEL_DIAMETER_RATIO_MAX_RAW));
+    assert_false(odom_cfg_init(&c, R_UM, SEP_UM, CPR, PARAM_WHEEL_DIAMETER_RATIO_MIN_RAW - 1));
+    assert_false(odom_cfg_init(&c, R_UM, SEP_UM, CPR, PARAM_WHEEL_DIAMETER_RATIO_MAX_RAW + 1));
+    /* E_d = 1.003: the per-side constants r_k pi / cpr */
+    assert_true(odom_cfg_init(&c, R_UM, SEP_UM, CPR, 1003000));
+    const double rk[2] = {0.1 / 2.003, 0.1 / (1 / 1.003 + 1)};
+    for (int s = 0; s < 2; s++) {
+        assert_true(fabs(c.ds_per_count_q44[s] / 17592186044416.0 - rk[s] * M_PI / 1920) < 2e-13);
+        assert_true(fabs(c.half_turn_per_count_q64[s] / 18446744073709551616.0 - rk[s] / (2 * 1920 * 0.2)) <
+                    1e-18);
+    }
 }
 
 /* 20000 counts on both wheels (3 at a time): x = n 2 pi r / cpr, y = 0,
@@ -200,7 +227,7 @@ static void test_odom_update_counter_wrap_no_count_lost(void **state)
     fix_t *f = *state;
     uint16_t regl = 65000, regr = 65000;
     int64_t nl = 0, nr = 0;
-    ref_odom_t ref = {0.05, 0.1, CPR, 0, 0, 0, 0};
+    ref_odom_t ref = ref_make(0.05, 0.1, CPR, 1.0);
     for (int k = 0; k < 22222; k++) {
         int32_t sl = 9, sr = (k % 2) ? 9 : 8; /* a gentle arc */
         uint16_t nowl = (uint16_t)(regl + sl), nowr = (uint16_t)(regr + sr);
@@ -221,12 +248,12 @@ static void test_odom_update_counter_wrap_no_count_lost(void **state)
  * wheel angles exact in double, floor-quantized 16-bit registers, int16 deltas
  * every 1 ms) against the double-precision algorithm on the same counts:
  * <= 1 mm. The measured figure is printed. */
-static void test_odom_update_1km_mixed_driving_within_1mm_of_double(void **state)
+static void drive_1km(fix_t *f, int32_t ratio_ppm)
 {
-    fix_t *f = *state;
+    assert_true(odom_cfg_init(&f->cfg, R_UM, SEP_UM, CPR, ratio_ppm));
     uint64_t rs = 0x243F6A8885A308D3u;
 #define URAND() ((double)((rs = rs * 6364136223846793005u + 1442695040888963407u) >> 11) / 9007199254740992.0)
-    ref_odom_t ref = {0.05, 0.1, CPR, 0, 0, 0, 0};
+    ref_odom_t ref = ref_make(0.05, 0.1, CPR, ratio_ppm * 1e-6);
     double phl = 0.0, phr = 0.0, travelled = 0.0, worst = 0.0, worst_th = 0.0;
     int64_t cl = 0, cr = 0;
     uint16_t regl = 0, regr = 0;
@@ -238,7 +265,7 @@ static void test_odom_update_1km_mixed_driving_within_1mm_of_double(void **state
         if (URAND() < 0.1)
             v = 0.0; /* some spins */
         int n = 200 + (int)(URAND() * 2800);
-        double wl = (v - 0.1 * w) / 0.05, wr = (v + 0.1 * w) / 0.05;
+        double wl = (v - 0.1 * w) / ref.rl, wr = (v + 0.1 * w) / ref.rr;
         for (int k = 0; k < n && travelled < 1000.0; k++) {
             phl += wl * 0.001;
             phr += wr * 0.001;
@@ -263,9 +290,10 @@ static void test_odom_update_1km_mixed_driving_within_1mm_of_double(void **state
     double final_err = hypot(xm(&f->o) - ref.x, ym(&f->o) - ref.y);
     worst = fmax(worst, final_err);
     assert_true(cl == (int64_t)floor(phl * CPR / (2 * M_PI)));
-    printf("      1 km mixed driving (%ld steps, end at %.1f, %.1f m, |D| = %lld): position error "
-           "%.3g m (worst on the way %.3g m), heading error %.3g rad\n",
-           steps, ref.x, ref.y, (long long)llabs(ref.D), final_err, worst, worst_th);
+    printf("      1 km mixed driving, E_d %.6f (%ld steps, end at %.1f, %.1f m, |N_r - N_l| = %lld): "
+           "position error %.3g m (worst on the way %.3g m), heading error %.3g rad\n",
+           ratio_ppm * 1e-6, steps, ref.x, ref.y, (long long)llabs(ref.nr - ref.nl), final_err, worst,
+           worst_th);
     assert_true(worst <= 1e-3);
     assert_true(worst_th <= 1e-9);
     /* the Q15.16 pose output rounds the accumulators */
@@ -276,19 +304,73 @@ static void test_odom_update_1km_mixed_driving_within_1mm_of_double(void **state
     assert_true(p.theta_rad > -(q29_t)FX_PI_Q29 && p.theta_rad <= FX_PI_Q29);
 }
 
+static void test_odom_update_1km_mixed_driving_within_1mm_of_double(void **state)
+{
+    drive_1km(*state, RATIO_1);
+}
+
+/* The same with unequal radii: E_d 1.003 (the realistic robot's), and the
+ * parameter range's ends. */
+static void test_odom_update_1km_unequal_radii_within_1mm_of_double(void **state)
+{
+    fix_t *f = *state;
+    const int32_t ppm[] = {1003000, PARAM_WHEEL_DIAMETER_RATIO_MIN_RAW, PARAM_WHEEL_DIAMETER_RATIO_MAX_RAW};
+    for (int i = 0; i < 3; i++) {
+        odom_init(&f->o);
+        drive_1km(f, ppm[i]);
+    }
+}
+
+/* Straight open-loop driving with equal counts on unequal wheels: the arc of
+ * curvature kappa = (r_r - r_l) / (b (r_r + r_l)) (docs/imperfections.md eq.
+ * 1.1), x = sin(theta) / kappa, y = (1 - cos theta) / kappa, theta = kappa s. */
+static void test_odom_update_equal_counts_unequal_radii_curvature(void **state)
+{
+    fix_t *f = *state;
+    assert_true(odom_cfg_init(&f->cfg, R_UM, SEP_UM, CPR, 1003000));
+    const double rl = 0.1 / 2.003, rr = 0.1 / (1 / 1.003 + 1);
+    const double kappa = (rr - rl) / (0.1 * (rr + rl)); /* 0.01498 1/m */
+    double worst = 0.0;
+    for (int k = 1; k <= 100000; k++) { /* 5 counts a step: 81.8 m */
+        odom_update(&f->o, &f->cfg, 5, 5);
+        if (k % 1000 == 0) {
+            double s = k * 5 * M_PI * (rr + rl) / CPR, th = kappa * s;
+            worst = fmax(worst, hypot(xm(&f->o) - sin(th) / kappa, ym(&f->o) - (1 - cos(th)) / kappa));
+            assert_true(ang_err(heading(&f->o), th) < 1e-12);
+        }
+    }
+    printf("      equal counts, E_d 1.003: curvature %.6f 1/m, worst position error %.3g m over 82 m\n",
+           kappa, worst);
+    assert_true(worst < 1e-6);
+    /* the heading turns left (the right wheel is the larger) */
+    odom_pose_t p = odom_get_pose(&f->o);
+    assert_true(p.theta_rad > 0);
+    /* pure spin on unequal wheels: A moves by pi (r_r - r_l) n / cpr per step */
+    odom_init(&f->o);
+    for (int k = 0; k < 1000; k++)
+        odom_update(&f->o, &f->cfg, -2, 2);
+    double th = 2 * M_PI * 2000 * (rr + rl) / CPR / 0.2, ds = M_PI * 2000 * (rr - rl) / CPR;
+    assert_true(ang_err(heading(&f->o), th) < 1e-12);
+    assert_true(hypot(xm(&f->o), ym(&f->o)) <= ds + 1e-9 && hypot(xm(&f->o), ym(&f->o)) > 0.5 * ds);
+}
+
 /* Extreme parameters with full-scale random deltas: no UB (UBSan), heading
  * in range, and against the double algorithm (relative 1e-6 of the travel). */
 static void test_odom_update_extreme_parameters_no_overflow(void **state)
 {
     (void)state;
-    const int32_t cfgs[][3] = {{500000, 20000, 16}, {5000, 2000000, 1000000}, {500000, 2000000, 16},
-                               {5000, 20000, 1000000}, {123456, 654321, 4099}};
-    for (int i = 0; i < 5; i++) {
+    const int32_t lo = PARAM_WHEEL_DIAMETER_RATIO_MIN_RAW, hi = PARAM_WHEEL_DIAMETER_RATIO_MAX_RAW;
+    const int32_t cfgs[][4] = {{500000, 20000, 16, RATIO_1},       {5000, 2000000, 1000000, RATIO_1},
+                               {500000, 2000000, 16, RATIO_1},     {5000, 20000, 1000000, RATIO_1},
+                               {123456, 654321, 4099, RATIO_1},    {500000, 20000, 16, hi},
+                               {5000, 2000000, 1000000, lo},       {500000, 2000000, 16, lo},
+                               {5000, 20000, 1000000, hi},         {123456, 654321, 4099, 1003000}};
+    for (int i = 0; i < 10; i++) {
         odom_cfg_t c;
         odom_t o;
-        assert_true(odom_cfg_init(&c, cfgs[i][0], cfgs[i][1], cfgs[i][2]));
+        assert_true(odom_cfg_init(&c, cfgs[i][0], cfgs[i][1], cfgs[i][2], cfgs[i][3]));
         odom_init(&o);
-        ref_odom_t ref = {cfgs[i][0] * 1e-6, cfgs[i][1] * 0.5e-6, cfgs[i][2], 0, 0, 0, 0};
+        ref_odom_t ref = ref_make(cfgs[i][0] * 1e-6, cfgs[i][1] * 0.5e-6, cfgs[i][2], cfgs[i][3] * 1e-6);
         uint64_t x = 0x9E3779B97F4A7C15u + (uint64_t)i;
         double travel = 0.0;
         for (int k = 0; k < 20000; k++) {
@@ -300,7 +382,7 @@ static void test_odom_update_extreme_parameters_no_overflow(void **state)
                 dr = dl + (int32_t)((x >> 32) % 7u) - 3; /* near-straight arcs too */
             odom_update(&o, &c, dl, dr);
             ref_update(&ref, dl, dr);
-            travel += fabs(ref.r * M_PI / ref.cpr * (dl + dr));
+            travel += fabs(M_PI / ref.cpr * (ref.rr * dr + ref.rl * dl));
             odom_pose_t p = odom_get_pose(&o);
             assert_true(p.theta_rad > -(q29_t)FX_PI_Q29 && p.theta_rad <= FX_PI_Q29);
         }
@@ -312,28 +394,11 @@ static void test_odom_update_extreme_parameters_no_overflow(void **state)
     /* beyond ODOM_MAX_DELTA_COUNTS: clamped, still no UB */
     odom_cfg_t c;
     odom_t o;
-    assert_true(odom_cfg_init(&c, 500000, 20000, 16));
+    assert_true(odom_cfg_init(&c, 500000, 20000, 16, hi));
     odom_init(&o);
     odom_update(&o, &c, INT32_MAX, INT32_MIN);
     odom_update(&o, &c, INT32_MAX, INT32_MAX);
     (void)odom_get_pose(&o);
-}
-
-/* v = r (w_r + w_l) / 2, w = r (w_r - w_l) / 2b against double. */
-static void test_odom_get_twist_matches_double(void **state)
-{
-    fix_t *f = *state;
-    for (int k = -100; k <= 100; k++) {
-        double l = k * 0.731, r = -k * 0.377 + 5.0;
-        q16_t v, w;
-        odom_get_twist(&f->cfg, (q16_t)lround(l * Q16), (q16_t)lround(r * Q16), &v, &w);
-        double lq = lround(l * Q16) / Q16, rq = lround(r * Q16) / Q16;
-        assert_true(fabs(v / Q16 - 0.05 * (rq + lq) / 2) <= 1.0 / Q16);
-        assert_true(fabs(w / Q16 - 0.05 * (rq - lq) / 0.2) <= 1.0 / Q16);
-    }
-    q16_t v, w;
-    odom_get_twist(&f->cfg, INT32_MIN, INT32_MAX, &v, &w);
-    assert_true(w > 0);
 }
 
 int main(void)
@@ -346,8 +411,9 @@ int main(void)
         cmocka_unit_test_setup(test_odom_reset_pose_then_moves_along_heading, setup),
         cmocka_unit_test_setup(test_odom_update_counter_wrap_no_count_lost, setup),
         cmocka_unit_test_setup(test_odom_update_1km_mixed_driving_within_1mm_of_double, setup),
+        cmocka_unit_test_setup(test_odom_update_1km_unequal_radii_within_1mm_of_double, setup),
+        cmocka_unit_test_setup(test_odom_update_equal_counts_unequal_radii_curvature, setup),
         cmocka_unit_test(test_odom_update_extreme_parameters_no_overflow),
-        cmocka_unit_test_setup(test_odom_get_twist_matches_double, setup),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
