@@ -8,6 +8,7 @@ E_d and E_b the robot was built with.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -104,3 +105,39 @@ def test_umbmark_centre_of_gravity_is_the_mean() -> None:
 def test_umbmark_needs_runs_both_ways() -> None:
     with pytest.raises(ValueError, match="each direction"):
         UmbmarkResult(1.0, TRACK_NOM, (), (EndError(0, 0),))
+
+
+# ----------------------------------------------------------------- --apply on the fake robot
+def test_apply_corrections_writes_track_and_ratio_composed(robot, fake) -> None:
+    from fakebot import ACTIVE, IDLE
+
+    from ddrive.umbmark import RADIUS_RATIO_PARAM, TRACK_PARAM, apply_corrections
+
+    # a robot whose odometry already has a correction in force: ratio 1.001, track 0.203
+    fake.params[fake.index[RADIUS_RATIO_PARAM]] = round(1.001 / fake.scale(RADIUS_RATIO_PARAM))
+    fake.params[fake.index[TRACK_PARAM]] = round(0.203 / fake.scale(TRACK_PARAM))
+    robot.enable()
+    assert fake.state == ACTIVE
+    res = dataclasses.replace(result_for(4.0, 1.002, 1.01), track_m=0.203)
+    out = apply_corrections(robot, res, R_NOM)
+    assert fake.state == IDLE  # geometry is written only when not ACTIVE
+    # docs/imperfections.md §10: track x E_b, ratio x E_d (relative to those in force)
+    assert fake.value(TRACK_PARAM) == pytest.approx(0.203 * res.e_b, abs=1e-6)
+    assert fake.value(RADIUS_RATIO_PARAM) == pytest.approx(1.001 * res.e_d, abs=1e-6)
+    assert res.e_d == pytest.approx(1.002, abs=3e-4) and res.e_b == pytest.approx(1.01, abs=2e-3)
+    text = "\n".join(out)
+    assert f"set {TRACK_PARAM}" in text and f"set {RADIUS_RATIO_PARAM}" in text
+    assert "disabled the robot" in text
+    assert fake.saved is None  # not saved to NVM
+
+
+def test_apply_corrections_out_of_range_ratio_is_refused(robot, fake) -> None:
+    from ddrive.errors import DdriveError
+    from ddrive.umbmark import RADIUS_RATIO_PARAM, apply_corrections
+
+    # 1.09 x 1.02 = 1.112 is beyond the DBC's 0.9..1.1: the robot refuses, the host says so
+    fake.params[fake.index[RADIUS_RATIO_PARAM]] = round(1.09 / fake.scale(RADIUS_RATIO_PARAM))
+    res = result_for(1.0, 1.02, 1.0)
+    with pytest.raises(DdriveError):
+        apply_corrections(robot, res, R_NOM)
+    assert fake.value(RADIUS_RATIO_PARAM) == pytest.approx(1.09, abs=1e-6)

@@ -18,10 +18,10 @@ from .errors import DdriveError
 from .robot import Robot
 from .square import SquareResult, run_square
 
-#: The firmware parameter each correction writes; ``None``: not a parameter yet (the
-#: radius ratio comes with the parameter-table redesign; set its name here then).
-TRACK_PARAM: str | None = "wheel_separation"
-RADIUS_RATIO_PARAM: str | None = None
+#: The firmware parameters the corrections write (docs/imperfections.md §10): the track
+#: (2b, m) and the wheel-diameter ratio E_d = D_R / D_L (the mean radius stays wheel_radius).
+TRACK_PARAM = "wheel_separation"
+RADIUS_RATIO_PARAM = "wheel_diameter_ratio"
 
 
 class NoReferenceError(DdriveError):
@@ -194,28 +194,46 @@ def run_umbmark(
     return UmbmarkResult(side_m, track, tuple(errors[True]), tuple(errors[False]))
 
 
+@dataclass(frozen=True)
+class Corrections:
+    """What ``--apply`` writes: each new value composes with the one in force."""
+
+    track_m: float  # track_in_force x E_b (the result's track is the one in force)
+    diameter_ratio: float  # ratio_in_force x E_d
+
+
+def corrections(result: UmbmarkResult, ratio_in_force: float) -> Corrections:
+    """The paper's correction (docs/imperfections.md §10), composed with the parameters the
+    odometry already used: E_b and E_d are measured *relative to* them, so the new track is
+    ``track x E_b`` and the new ratio ``ratio x E_d`` (the mean radius is kept)."""
+    return Corrections(result.corrected_track(), ratio_in_force * result.e_d)
+
+
 def apply_corrections(robot: Robot, result: UmbmarkResult, radius_m: float) -> list[str]:
-    """Write what the firmware has parameters for; say what it does not (yet).
+    """Write the corrected track and wheel-diameter ratio (not saved to NVM).
 
     The firmware takes robot-geometry writes only when not ACTIVE, so an ACTIVE robot is
-    disabled first (it is at rest after the runs); it is left IDLE.
+    disabled first (it is at rest after the runs); it is left IDLE. ``result`` must have been
+    measured with the parameters now in force (``run_umbmark`` reads the track; the ratio is
+    read here).
     """
     out = []
     hb = robot.heartbeat
     if hb is not None and hb.state == "ACTIVE":
         robot.disable()
         out.append("disabled the robot to write its parameters (enable it again to drive)")
-    if TRACK_PARAM is not None:
-        now = robot.param_set(TRACK_PARAM, result.corrected_track())
-        out.append(f"set {TRACK_PARAM} = {now:.6f} m (not saved: `ddrive param save`)")
-    left, right = result.corrected_radii(radius_m)
-    if RADIUS_RATIO_PARAM is not None:
-        now = robot.param_set(RADIUS_RATIO_PARAM, result.e_d)
-        out.append(f"set {RADIUS_RATIO_PARAM} = {now:.6f} (not saved: `ddrive param save`)")
-    else:
-        out.append(
-            f"radius ratio E_d {result.e_d:.5f}: corrected radii left {left:.6f} m, right "
-            f"{right:.6f} m; the firmware has no per-side radius parameter yet "
-            "(a follow-up adds it)"
-        )
+    old_ratio = robot.param_get(RADIUS_RATIO_PARAM)
+    new = corrections(result, old_ratio)
+    now = robot.param_set(TRACK_PARAM, new.track_m)
+    out.append(
+        f"set {TRACK_PARAM} = {now:.6f} m (was {result.track_m:.6f} m, x E_b {result.e_b:.5f}; "
+        "not saved: `ddrive param save`)"
+    )
+    now = robot.param_set(RADIUS_RATIO_PARAM, new.diameter_ratio)
+    left = radius_m * 2.0 / (now + 1.0)
+    right = radius_m * 2.0 / (1.0 / now + 1.0)
+    out.append(
+        f"set {RADIUS_RATIO_PARAM} = {now:.6f} (was {old_ratio:.6f}, x E_d {result.e_d:.5f}: "
+        f"radii left {left:.6f} m, right {right:.6f} m; not saved: `ddrive param save`)"
+    )
     return out

@@ -50,8 +50,8 @@ def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser
     parser.add_argument(
         "--apply",
         action="store_true",
-        help="write the corrected track (wheel_separation x E_b) to the robot, and print "
-        "the corrected left/right radii",
+        help="write the corrections to the robot (not saved): wheel_separation x E_b and "
+        "wheel_diameter_ratio x E_d (the mean radius stays wheel_radius)",
     )
     parser.add_argument(
         "--json", type=Path, metavar="FILE", help="also write the result as JSON to FILE"
