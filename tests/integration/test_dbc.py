@@ -183,10 +183,12 @@ PARAMS = [
     Param(23, "goal_blend", "m"),
     Param(24, "e2e_mode", ""),
     Param(25, "e2e_max_delta", ""),
+    # UMBmark's per-side radius (docs/imperfections.md §10)
+    Param(26, "wheel_diameter_ratio", ""),
 ]
 ACCESS = {"node_id": "IDLE", "wheel_radius": "IDLE", "wheel_separation": "IDLE",
           "encoder_cpr": "IDLE", "firmware_version": "READ_ONLY", "gear_ratio": "IDLE",
-          "motor_resistance": "IDLE", "motor_back_emf": "IDLE"}  # docs/firmware.md; others ANY
+          "motor_resistance": "IDLE", "motor_back_emf": "IDLE", "wheel_diameter_ratio": "IDLE"}  # docs/firmware.md; others ANY
 
 EPS = 1e-9
 

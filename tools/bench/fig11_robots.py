@@ -125,35 +125,38 @@ def square(ctx: Ctx, robot: Path) -> dict[str, float]:
             "faults": faults_seen(c)}
 
 
-def measure(ctx: Ctx) -> list[Row]:
-    rows = []
-    for robot in IDEAL:
-        fac = factory(robot)
-        tr, st, sq = tracking(ctx, robot), step(ctx, robot, fac), square(ctx, robot)
-        name = robot.name
-        lin_err, ang_err = abs(tr["v"] / 0.4 - 1), abs(tr["omega"] / 1.0 - 1)
-        rows += [
-            Row(f"11 {name}: tracking 0.4 m/s / 1 rad/s", f"{lin_err * 100:.2f} % / {ang_err * 100:.2f} %",
-                "<= 2 %", lin_err <= 0.02 and ang_err <= 0.02 and tr["faults"] == 0,
-                f"`ddrive-sim --robot robots/{name} --replay track.log --speed 0`; true v over 2-3 s = "
-                f"{tr['v']:.4f} m/s, omega over 5-6 s = {tr['omega']:.4f} rad/s; faults {tr['faults']}"),
-            Row(f"11 {name}: step to 60 % of top wheel speed, rise", f"{st['rise_s'] * 1e3:.1f} ms",
-                f"<= 1.3 x {st['bound_s'] * 1e3:.1f} ms (current-limit bound)",
-                st["rise_s"] <= 1.3 * st["bound_s"] and st["faults"] == 0,
-                f"CMD_WHEELS 0 -> {st['target']:.2f} rad/s, accel limits off; the bound is bang-bang at the "
-                f"robot's current_limit {fac['params']['current_limit']:.3g} A and {robot.stem}'s battery "
-                f"(`ddrive-sim --print-factory`); worse wheel; x{st['rise_s'] / st['bound_s']:.2f} of the bound"),
-            Row(f"11 {name}: step overshoot / mean error 0.5-1.0 s", f"{st['overshoot'] * 100:.2f} % / "
-                f"{st['mean_err'] * 100:.3f} %", "<= 5 % / <= 1 %", st["overshoot"] <= 0.05 and st["mean_err"] <= 0.01,
-                f"same run; gains kp {fac['params']['speed_kp']:.4g}, ki {fac['params']['speed_ki']:.4g} from "
-                f"control_bandwidth {fac['params']['control_bandwidth']:.3g} Hz (docs/robots.md §2)"),
-            Row(f"11 {name}: 16 m square, odometry vs truth at the end",
-                f"{sq['pos_m'] * 1e3:.2f} mm, {math.degrees(sq['heading_rad']):.3f} deg", "<= 10 mm, <= 0.1 deg",
-                sq["pos_m"] <= 0.010 and math.degrees(sq["heading_rad"]) <= 0.1 and sq["faults"] == 0,
-                f"figure 7's replay on this robot; worst on the way {sq['worst_pos_m'] * 1e3:.2f} mm; "
-                f"faults {sq['faults']}; top speed {fac['figures']['top_speed_m_s']:.2f} m/s"),
-        ]
+def robot_rows(ctx: Ctx, robot: Path) -> list[Row]:
+    """Tracking, step and square rows of one robot file (figure 14 uses it on realistic.ini)."""
+    fac = factory(robot)
+    tr, st, sq = tracking(ctx, robot), step(ctx, robot, fac), square(ctx, robot)
+    name = robot.name
+    lin_err, ang_err = abs(tr["v"] / 0.4 - 1), abs(tr["omega"] / 1.0 - 1)
+    rows = [
+        Row(f"11 {name}: tracking 0.4 m/s / 1 rad/s", f"{lin_err * 100:.2f} % / {ang_err * 100:.2f} %",
+            "<= 2 %", lin_err <= 0.02 and ang_err <= 0.02 and tr["faults"] == 0,
+            f"`ddrive-sim --robot robots/{name} --replay track.log --speed 0`; true v over 2-3 s = "
+            f"{tr['v']:.4f} m/s, omega over 5-6 s = {tr['omega']:.4f} rad/s; faults {tr['faults']}"),
+        Row(f"11 {name}: step to 60 % of top wheel speed, rise", f"{st['rise_s'] * 1e3:.1f} ms",
+            f"<= 1.3 x {st['bound_s'] * 1e3:.1f} ms (current-limit bound)",
+            st["rise_s"] <= 1.3 * st["bound_s"] and st["faults"] == 0,
+            f"CMD_WHEELS 0 -> {st['target']:.2f} rad/s, accel limits off; the bound is bang-bang at the "
+            f"robot's current_limit {fac['params']['current_limit']:.3g} A and {robot.stem}'s battery "
+            f"(`ddrive-sim --print-factory`); worse wheel; x{st['rise_s'] / st['bound_s']:.2f} of the bound"),
+        Row(f"11 {name}: step overshoot / mean error 0.5-1.0 s", f"{st['overshoot'] * 100:.2f} % / "
+            f"{st['mean_err'] * 100:.3f} %", "<= 5 % / <= 1 %", st["overshoot"] <= 0.05 and st["mean_err"] <= 0.01,
+            f"same run; gains kp {fac['params']['speed_kp']:.4g}, ki {fac['params']['speed_ki']:.4g} from "
+            f"control_bandwidth {fac['params']['control_bandwidth']:.3g} Hz (docs/robots.md §2)"),
+        Row(f"11 {name}: 16 m square, odometry vs truth at the end",
+            f"{sq['pos_m'] * 1e3:.2f} mm, {math.degrees(sq['heading_rad']):.3f} deg", "<= 10 mm, <= 0.1 deg",
+            sq["pos_m"] <= 0.010 and math.degrees(sq["heading_rad"]) <= 0.1 and sq["faults"] == 0,
+            f"figure 7's replay on this robot; worst on the way {sq['worst_pos_m'] * 1e3:.2f} mm; "
+            f"faults {sq['faults']}; top speed {fac['figures']['top_speed_m_s']:.2f} m/s"),
+    ]
     return rows
+
+
+def measure(ctx: Ctx) -> list[Row]:
+    return [row for robot in IDEAL for row in robot_rows(ctx, robot)]
 
 
 if __name__ == "__main__":

@@ -54,6 +54,7 @@ FIGURES = [
     ("11", "fig11_robots", "measure", False),
     ("12", "fig12_calibration", "measure", False),
     ("13", "fig13_goto", "measure", False),
+    ("14", "fig14_umbmark", "measure", False),
 ]
 DOC = ROOT / "docs" / "benchmarks.md"
 

@@ -1,0 +1,170 @@
+"""Figure 14: the firmware on robots/realistic.ini (docs/imperfections.md), and UMBmark
+with its correction (docs/imperfections.md §10, Borenstein & Feng 1996).
+
+Rows 14a: the figures of the ideal robots (figure 11's tracking, step and 16 m square,
+figure 13's goto from random starts) on the realistic robot, same functions.
+
+Rows 14b: UMBmark. A square of side L = 4 m (as in the paper) driven on odometry by
+the firmware's own CMD_GOTO path (3 corners passed, the 4th reached with the start
+heading: `ddrive umbmark`'s square, at its defaults 0.3 m/s and 1 rad/s), RUNS times
+clockwise and RUNS times counter-clockwise, each run one deterministic `--replay` at
+`--speed 0 --truth` with its own noise seed (`--seed k`). eps = true - odometry at
+the end (start frame) from the --log; `ddrive.umbmark.UmbmarkResult` gives the centres
+of gravity, E_max,syst, E_b and E_d. The correction (`ddrive umbmark --apply`'s:
+wheel_separation x E_b, wheel_diameter_ratio x E_d, composed with the values in force)
+is written at the start of every run of the second round. Target: E_max,syst reduced
+>= 10 x (the paper's figure for its correction). The second UMBmark row repeats the
+whole with the robot file's *random* imperfections (encoder noise and missed counts,
+current noise) off, labelled so: it shows how much of the remaining error is the
+noise floor; the systematic imperfections are the file's, untouched. An informational
+row applies the correction a second time (from the corrected robot's measurement).
+"""
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+import fig11_robots as f11
+import fig13_goto as f13
+from common import MSG, ROOT, SIM, CandumpLog, Ctx, Row, main_for, param_write, read_csv, run
+
+from ddrive.umbmark import EndError, UmbmarkResult, corrections
+
+REALISTIC = ROOT / "robots" / "realistic.ini"
+SIDE_M = 4.0
+SPEED_M_S, TURN_RAD_S = 0.3, 1.0  # ddrive umbmark's defaults
+RUNS = 5
+TARGET = 10.0
+NOISE_KEYS = ("encoder_noise_counts", "encoder_miss_probability", "current_noise_a")
+
+
+def ratio_default() -> float:
+    """wheel_diameter_ratio as the firmware starts (the DBC's default: the factory
+    configuration leaves it, docs/robots.md §4)."""
+    sig = MSG["PARAM_RESPONSE"].get_signal_by_name("value_wheel_diameter_ratio")
+    return float(sig.raw_initial) * float(sig.scale)
+
+
+def quiet_robot(ctx: Ctx) -> Path:
+    """realistic.ini with its random imperfections set to 0 (the rest as in the file)."""
+    text = REALISTIC.read_text()
+    for key in NOISE_KEYS:
+        text, n = re.subn(rf"(?m)^{key}\s*=.*$", f"{key} = 0", text)
+        assert n == 1, f"{REALISTIC.name} has no single {key}"
+    path = ctx.path("realistic-quiet.ini")
+    path.write_text(text)
+    return path
+
+
+def one_square(ctx: Ctx, robot: Path, clockwise: bool, seed: int, params: dict[str, float],
+               name: str) -> EndError:
+    """One UMBmark square; eps = true - odometry at the end, in the start frame."""
+    log = CandumpLog()
+    pre = [("odom_period", 10), ("max_linear_speed", SPEED_M_S), ("max_angular_speed", TURN_RAD_S),
+           *params.items()]
+    for k, (p, v) in enumerate(pre):
+        log.add_raw(0.0005 * k, *param_write(p, v))
+    log.add(0.005, "SET_STATE", request=1)
+    s = -1.0 if clockwise else 1.0
+    corners = [(SIDE_M, 0.0, None), (SIDE_M, s * SIDE_M, None), (0.0, s * SIDE_M, None), (0.0, 0.0, 0.0)]
+    end = 0.010 + 4 * SIDE_M / SPEED_M_S + 4 * (math.pi / 2) / TURN_RAD_S + 8.0
+    f13.goal_frames(log, 0.010, end, corners)
+    path = log.write(ctx.path(f"{name}.log"))
+    csv = ctx.path(f"{name}.csv")
+    run([SIM, "--robot", robot, "--replay", path, "--speed", "0", "--truth", "--seed", str(seed),
+         "--duration", f"{end + 0.5:.3f}", "--log", csv], timeout=1200)
+    c = read_csv(csv)
+    if any(int(f) for f in c["faults"]):
+        raise RuntimeError(f"{name}: a fault was raised")
+    # start frame: truth's first pose (odometry starts at 0, 0, 0)
+    x0, y0, th0 = c["x"][0], c["y"][0], c["theta"][0]
+    dx, dy = c["x"][-1] - x0, c["y"][-1] - y0
+    tx, ty = math.cos(th0) * dx + math.sin(th0) * dy, -math.sin(th0) * dx + math.cos(th0) * dy
+    return EndError(tx - c["odom_x"][-1], ty - c["odom_y"][-1])
+
+
+def umbmark(ctx: Ctx, robot: Path, params: dict[str, float], runs: int, tag: str) -> UmbmarkResult:
+    track = params.get("wheel_separation", f11.factory(robot)["params"]["wheel_separation"])
+    cw = tuple(one_square(ctx, robot, True, 1 + k, params, f"{tag}-cw{k}") for k in range(runs))
+    ccw = tuple(one_square(ctx, robot, False, 101 + k, params, f"{tag}-ccw{k}") for k in range(runs))
+    return UmbmarkResult(SIDE_M, float(track), cw, ccw)
+
+
+def paper_form(r: UmbmarkResult) -> str:
+    return (f"x_cg,cw {r.cg_cw.x * 1e3:+.1f} y_cg,cw {r.cg_cw.y * 1e3:+.1f} / x_cg,ccw "
+            f"{r.cg_ccw.x * 1e3:+.1f} y_cg,ccw {r.cg_ccw.y * 1e3:+.1f} mm; E_max,syst "
+            f"{r.e_max_syst_m * 1e3:.1f} mm; E_b {r.e_b:.5f} E_d {r.e_d:.5f}")
+
+
+def before_after(ctx: Ctx, robot: Path, runs: int, tag: str) -> dict[str, Any]:
+    before = umbmark(ctx, robot, {}, runs, f"{tag}-before")
+    fix = corrections(before, ratio_default())
+    params = {"wheel_separation": fix.track_m, "wheel_diameter_ratio": fix.diameter_ratio}
+    after = umbmark(ctx, robot, params, runs, f"{tag}-after")
+    factor = before.e_max_syst_m / after.e_max_syst_m if after.e_max_syst_m > 0 else math.inf
+    return {"before": before, "after": after, "params": params, "factor": factor}
+
+
+def second_pass(ctx: Ctx, robot: Path, res: dict[str, Any], runs: int) -> Row:
+    """The same correction once more, from the corrected robot's own measurement."""
+    a = res["after"]
+    fix = corrections(a, res["params"]["wheel_diameter_ratio"])
+    params = {"wheel_separation": fix.track_m, "wheel_diameter_ratio": fix.diameter_ratio}
+    again = umbmark(ctx, robot, params, runs, "umb-again")
+    b = res["before"]
+    f = b.e_max_syst_m / again.e_max_syst_m if again.e_max_syst_m > 0 else math.inf
+    return Row("14b UMBmark realistic.ini, correction applied a second time: E_max,syst",
+               f"{again.e_max_syst_m * 1e3:.1f} mm (x{f:.1f} of the first 'before')", "info", None,
+               f"not the paper's procedure (one pass): the 'after' runs' E_b, E_d composed with the values "
+               f"in force (wheel_separation {params['wheel_separation']:.6f} m, wheel_diameter_ratio "
+               f"{params['wheel_diameter_ratio']:.6f}), {runs} runs each way again: {paper_form(again)}",
+               extra={"again": again.as_dict(), "applied": params})
+
+
+def umbmark_row(label: str, res: dict[str, Any], runs: int, note: str) -> Row:
+    b, a, f = res["before"], res["after"], res["factor"]
+    ok = f >= TARGET
+    why = "" if ok else (
+        f"; MISS, why: the corrected robot still measures E_b {a.e_b:.5f}, E_d {a.e_d:.5f}: the "
+        f"first-order estimate (eqs. 10.2-10.4) leaves that much of the error at L = {SIDE_M:g} m, "
+        f"while the runs' spread about their centres of gravity (the noise floor) is only "
+        f"{spread_mm(a):.1f} mm")
+    return Row(
+        f"14b UMBmark {label}: E_max,syst before / after the correction",
+        f"{b.e_max_syst_m * 1e3:.1f} mm / {a.e_max_syst_m * 1e3:.1f} mm (x{f:.1f})", f">= {TARGET:.0f} x",
+        ok,
+        f"{SIDE_M:g} m square, {runs} runs CW + {runs} CCW, CMD_GOTO corners at {SPEED_M_S} m/s, "
+        f"{TURN_RAD_S} rad/s, `ddrive-sim --robot robots/realistic.ini --replay sq.log --speed 0 --truth "
+        f"--seed k`{note}. Before: {paper_form(b)}. Applied: wheel_separation "
+        f"{res['params']['wheel_separation']:.6f} m, wheel_diameter_ratio "
+        f"{res['params']['wheel_diameter_ratio']:.6f}. After: {paper_form(a)}{why}",
+        extra={"before": b.as_dict(), "after": a.as_dict(), "factor": f, "applied": res["params"]})
+
+
+def spread_mm(r: UmbmarkResult) -> float:
+    """Largest distance of a run's end error from its direction's centre of gravity."""
+    out = 0.0
+    for runs, cg in ((r.cw, r.cg_cw), (r.ccw, r.cg_ccw)):
+        out = max(out, *(math.hypot(e.x - cg.x, e.y - cg.y) for e in runs))
+    return out * 1e3
+
+
+def measure(ctx: Ctx) -> list[Row]:
+    runs = 2 if ctx.quick else RUNS
+    rows = f11.robot_rows(ctx, REALISTIC)
+    rows = [Row("14a" + r.figure[2:], r.value, r.target, r.ok, r.how, r.extra) for r in rows]
+    g = f13.gotos(ctx, REALISTIC)
+    rows.append(Row(f"14a goto from random starts, {REALISTIC.name}", g.value, g.target, g.ok, g.how, g.extra))
+    res = before_after(ctx, REALISTIC, runs, "umb")
+    rows.append(umbmark_row("realistic.ini", res, runs, ""))
+    rows.append(umbmark_row("realistic.ini, random imperfections off (encoder noise, missed counts, "
+                            "current noise = 0)", before_after(ctx, quiet_robot(ctx), runs, "umbq"), runs,
+                            " on a copy of the file with " + ", ".join(NOISE_KEYS) + " = 0"))
+    rows.append(second_pass(ctx, REALISTIC, res, runs))
+    return rows
+
+
+if __name__ == "__main__":
+    main_for(measure)
