@@ -17,7 +17,8 @@ is written at the start of every run of the second round. Target: E_max,syst red
 whole with the robot file's *random* imperfections (encoder noise and missed counts,
 current noise) off, labelled so: it shows how much of the remaining error is the
 noise floor; the systematic imperfections are the file's, untouched. An informational
-row applies the correction a second time (from the corrected robot's measurement).
+row applies the correction a second time (from the corrected robot's measurement); the
+last row is the paper's procedure on a 1 m square (smaller angles: first order holds better).
 """
 from __future__ import annotations
 
@@ -28,8 +29,18 @@ from typing import Any
 
 import fig11_robots as f11
 import fig13_goto as f13
-from common import MSG, ROOT, SIM, CandumpLog, Ctx, Row, main_for, param_write, read_csv, run
-
+from common import (
+    MSG,
+    ROOT,
+    SIM,
+    CandumpLog,
+    Ctx,
+    Row,
+    main_for,
+    param_write,
+    read_csv,
+    run,
+)
 from ddrive.umbmark import EndError, UmbmarkResult, corrections
 
 REALISTIC = ROOT / "robots" / "realistic.ini"
@@ -59,7 +70,7 @@ def quiet_robot(ctx: Ctx) -> Path:
 
 
 def one_square(ctx: Ctx, robot: Path, clockwise: bool, seed: int, params: dict[str, float],
-               name: str) -> EndError:
+               name: str, side: float = SIDE_M) -> EndError:
     """One UMBmark square; eps = true - odometry at the end, in the start frame."""
     log = CandumpLog()
     pre = [("odom_period", 10), ("max_linear_speed", SPEED_M_S), ("max_angular_speed", TURN_RAD_S),
@@ -68,8 +79,8 @@ def one_square(ctx: Ctx, robot: Path, clockwise: bool, seed: int, params: dict[s
         log.add_raw(0.0005 * k, *param_write(p, v))
     log.add(0.005, "SET_STATE", request=1)
     s = -1.0 if clockwise else 1.0
-    corners = [(SIDE_M, 0.0, None), (SIDE_M, s * SIDE_M, None), (0.0, s * SIDE_M, None), (0.0, 0.0, 0.0)]
-    end = 0.010 + 4 * SIDE_M / SPEED_M_S + 4 * (math.pi / 2) / TURN_RAD_S + 8.0
+    corners = [(side, 0.0, None), (side, s * side, None), (0.0, s * side, None), (0.0, 0.0, 0.0)]
+    end = 0.010 + 4 * side / SPEED_M_S + 4 * (math.pi / 2) / TURN_RAD_S + 8.0
     f13.goal_frames(log, 0.010, end, corners)
     path = log.write(ctx.path(f"{name}.log"))
     csv = ctx.path(f"{name}.csv")
@@ -85,11 +96,12 @@ def one_square(ctx: Ctx, robot: Path, clockwise: bool, seed: int, params: dict[s
     return EndError(tx - c["odom_x"][-1], ty - c["odom_y"][-1])
 
 
-def umbmark(ctx: Ctx, robot: Path, params: dict[str, float], runs: int, tag: str) -> UmbmarkResult:
+def umbmark(ctx: Ctx, robot: Path, params: dict[str, float], runs: int, tag: str,
+            side: float = SIDE_M) -> UmbmarkResult:
     track = params.get("wheel_separation", f11.factory(robot)["params"]["wheel_separation"])
-    cw = tuple(one_square(ctx, robot, True, 1 + k, params, f"{tag}-cw{k}") for k in range(runs))
-    ccw = tuple(one_square(ctx, robot, False, 101 + k, params, f"{tag}-ccw{k}") for k in range(runs))
-    return UmbmarkResult(SIDE_M, float(track), cw, ccw)
+    cw = tuple(one_square(ctx, robot, True, 1 + k, params, f"{tag}-cw{k}", side) for k in range(runs))
+    ccw = tuple(one_square(ctx, robot, False, 101 + k, params, f"{tag}-ccw{k}", side) for k in range(runs))
+    return UmbmarkResult(side, float(track), cw, ccw)
 
 
 def paper_form(r: UmbmarkResult) -> str:
@@ -98,11 +110,11 @@ def paper_form(r: UmbmarkResult) -> str:
             f"{r.e_max_syst_m * 1e3:.1f} mm; E_b {r.e_b:.5f} E_d {r.e_d:.5f}")
 
 
-def before_after(ctx: Ctx, robot: Path, runs: int, tag: str) -> dict[str, Any]:
-    before = umbmark(ctx, robot, {}, runs, f"{tag}-before")
+def before_after(ctx: Ctx, robot: Path, runs: int, tag: str, side: float = SIDE_M) -> dict[str, Any]:
+    before = umbmark(ctx, robot, {}, runs, f"{tag}-before", side)
     fix = corrections(before, ratio_default())
     params = {"wheel_separation": fix.track_m, "wheel_diameter_ratio": fix.diameter_ratio}
-    after = umbmark(ctx, robot, params, runs, f"{tag}-after")
+    after = umbmark(ctx, robot, params, runs, f"{tag}-after", side)
     factor = before.e_max_syst_m / after.e_max_syst_m if after.e_max_syst_m > 0 else math.inf
     return {"before": before, "after": after, "params": params, "factor": factor}
 
@@ -128,14 +140,14 @@ def umbmark_row(label: str, res: dict[str, Any], runs: int, note: str) -> Row:
     ok = f >= TARGET
     why = "" if ok else (
         f"; MISS, why: the corrected robot still measures E_b {a.e_b:.5f}, E_d {a.e_d:.5f}: the "
-        f"first-order estimate (eqs. 10.2-10.4) leaves that much of the error at L = {SIDE_M:g} m, "
+        f"first-order estimate (eqs. 10.2-10.4) leaves that much of the error at L = {b.side_m:g} m, "
         f"while the runs' spread about their centres of gravity (the noise floor) is only "
         f"{spread_mm(a):.1f} mm")
     return Row(
         f"14b UMBmark {label}: E_max,syst before / after the correction",
         f"{b.e_max_syst_m * 1e3:.1f} mm / {a.e_max_syst_m * 1e3:.1f} mm (x{f:.1f})", f">= {TARGET:.0f} x",
         ok,
-        f"{SIDE_M:g} m square, {runs} runs CW + {runs} CCW, CMD_GOTO corners at {SPEED_M_S} m/s, "
+        f"{b.side_m:g} m square, {runs} runs CW + {runs} CCW, CMD_GOTO corners at {SPEED_M_S} m/s, "
         f"{TURN_RAD_S} rad/s, `ddrive-sim --robot robots/realistic.ini --replay sq.log --speed 0 --truth "
         f"--seed k`{note}. Before: {paper_form(b)}. Applied: wheel_separation "
         f"{res['params']['wheel_separation']:.6f} m, wheel_diameter_ratio "
@@ -163,6 +175,8 @@ def measure(ctx: Ctx) -> list[Row]:
                             "current noise = 0)", before_after(ctx, quiet_robot(ctx), runs, "umbq"), runs,
                             " on a copy of the file with " + ", ".join(NOISE_KEYS) + " = 0"))
     rows.append(second_pass(ctx, REALISTIC, res, runs))
+    rows.append(umbmark_row("realistic.ini, 1 m square", before_after(ctx, REALISTIC, runs, "umb1", 1.0),
+                            runs, " (the side `tests/integration/test_umbmark.py` uses)"))
     return rows
 
 

@@ -75,6 +75,24 @@ static void test_factory_params_heavy_robot_geometry_motor_and_limits(void **sta
     assert_int_equal(f.raw[PARAM_CMD_TIMEOUT], PARAM_CMD_TIMEOUT_DEFAULT_RAW);
 }
 
+/* The firmware is told the nominal robot: a file whose [imperfections] give the
+ * wheels different radii (robots/realistic.ini) still seeds wheel_diameter_ratio
+ * 1.0 and the nominal radius and track (docs/robots.md §2); UMBmark measures
+ * and corrects them (docs/imperfections.md §10). */
+static void test_factory_params_imperfections_seed_the_nominal_geometry(void **state)
+{
+    (void)state;
+    robot_t r;
+    load(&r, "robots/realistic.ini");
+    params_t f;
+    char err[256];
+    assert_true(factory_params(&r, "robots/realistic.ini", &f, err, sizeof err));
+    assert_int_equal(f.raw[PARAM_WHEEL_DIAMETER_RATIO], PARAM_WHEEL_DIAMETER_RATIO_DEFAULT_RAW);
+    assert_true(fabs(PHYS(WHEEL_DIAMETER_RATIO, f.raw[PARAM_WHEEL_DIAMETER_RATIO]) - 1.0) < 1e-12);
+    assert_true(fabs(PHYS(WHEEL_RADIUS, f.raw[PARAM_WHEEL_RADIUS]) - 0.05) < 1e-9);
+    assert_true(fabs(PHYS(WHEEL_SEPARATION, f.raw[PARAM_WHEEL_SEPARATION]) - 0.20) < 1e-9);
+}
+
 static void test_factory_params_out_of_range_named(void **state)
 {
     (void)state;
@@ -133,6 +151,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_factory_params_default_robot_is_the_firmware_default),
         cmocka_unit_test(test_factory_params_heavy_robot_geometry_motor_and_limits),
+        cmocka_unit_test(test_factory_params_imperfections_seed_the_nominal_geometry),
         cmocka_unit_test(test_factory_params_out_of_range_named),
         cmocka_unit_test_setup(test_factory_seed_store_erased_store_gets_the_robot, setup),
         cmocka_unit_test_setup(test_factory_seed_store_store_that_differs_wins_with_one_warning, setup),
