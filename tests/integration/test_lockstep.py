@@ -3,6 +3,7 @@ in simulated time, bad input, a host that goes away, several simulators on one b
 from __future__ import annotations
 
 import os
+import re
 import select
 import signal
 import socket
@@ -260,6 +261,9 @@ def run_square_once(spawn, bus, tmp_path: Path, tag: str,
             r = subprocess.run([DDRIVE, "--lockstep", "-c", CHANNEL, *args], cwd=ROOT,
                                capture_output=True, text=True, timeout=600, check=False)
             assert r.returncode == 0, r.stderr
+            # every --lockstep command ends with its speed (docs/lockstep.md "Speed")
+            assert re.search(r"^lockstep: [0-9.]+ s of simulated time in [0-9.]+ s of wall time "
+                             r"\([0-9.]+ x real time, [0-9]+ grants\)$", r.stderr, re.M), r.stderr
         out = r.stdout
         # every frame the simulator sent is on the bus before its last SIM_CLOCK
         grant(bus, 1)
