@@ -1,5 +1,10 @@
 """The ddrive subcommands, one module each, and what they share.
 
+Each module's ``add_subparser(subparsers)`` adds its command with ``_args.add_command``,
+which takes the command's texts from the docstring of the function that runs it; ``_args``
+also has the argparse types and the options several commands have. This module has what
+running them shares: the bus, the robot, the progress bar.
+
 Importing this package (and each module's ``add_subparser``) loads nothing heavier than
 argparse; ``open_bus``/``connect`` load python-can when a command runs.
 """
@@ -24,33 +29,6 @@ if TYPE_CHECKING:
 
 
 ProgressUpdate = Callable[..., None]
-
-
-def positive_float(text: str) -> float:
-    """argparse type: a finite number > 0."""
-    value = finite_float(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"{text} is not > 0")
-    return value
-
-
-def nonnegative_float(text: str) -> float:
-    """argparse type: a finite number >= 0."""
-    value = finite_float(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text} is negative")
-    return value
-
-
-def finite_float(text: str) -> float:
-    """argparse type: a finite number."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"{text} is not a finite number")
-    return value
 
 
 @contextmanager

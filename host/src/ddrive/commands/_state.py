@@ -6,7 +6,8 @@ import argparse
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from . import connect, positive_float
+from . import connect
+from ._args import Subparsers, add_command, add_timeout_option, capitalized, help_texts
 
 if TYPE_CHECKING:
     from ..robot import Robot
@@ -14,22 +15,12 @@ if TYPE_CHECKING:
 
 
 def add_state_subparser(
-    subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
+    subparsers: Subparsers,
     name: str,
-    summary: str,
     request: Callable[[Robot, argparse.Namespace], Heartbeat],
 ) -> argparse.ArgumentParser:
-    parser = subparsers.add_parser(
-        name,
-        help=summary,
-        description=f"{summary[0].upper()}{summary[1:]}; wait for a heartbeat to confirm it.",
-    )
-    parser.add_argument(
-        "--timeout",
-        type=positive_float,
-        default=1.0,
-        help="seconds to wait for the confirming heartbeat (default: %(default)s)",
-    )
+    """Add command ``name``: ``request(robot, args)``, whose docstring's one line is the
+    command's line in ``ddrive --help``, then report the heartbeat that confirms it."""
 
     def run(args: argparse.Namespace) -> int:
         with connect(args) as robot:
@@ -38,5 +29,15 @@ def add_state_subparser(
             print(f"node {robot.node_id}: {hb.state}{warnings}")
         return 0
 
-    parser.set_defaults(func=run)
+    summary, _ = help_texts(request)
+    parser = add_command(
+        subparsers,
+        name,
+        run,
+        help=summary,
+        description=f"{capitalized(summary)}; wait for a heartbeat to confirm it.",
+    )
+    add_timeout_option(
+        parser, 1.0, "seconds to wait for the confirming heartbeat (default: %(default)s)"
+    )
     return parser

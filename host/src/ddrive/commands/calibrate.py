@@ -5,24 +5,13 @@ from __future__ import annotations
 import argparse
 
 from . import connect, progress
+from ._args import Subparsers, add_command, add_timeout_option
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    parser = subparsers.add_parser(
-        "calibrate",
-        help="measure the motors and set motor_resistance, motor_back_emf and the speed gains",
-        description="SET_STATE CALIBRATE (the robot must be IDLE, with room to spin in "
-        "place): the firmware measures each motor's resistance and back-EMF constant and the "
-        "mechanical time constant, sets motor_resistance, motor_back_emf, speed_kp and "
-        "speed_ki for control_bandwidth, and returns to IDLE (docs/calibration.md). Prints "
-        "the values before and after; --save stores them in NVM. Exit 1 when the robot "
-        "reports a result it cannot trust (the old values stay).",
-    )
+def add_subparser(subparsers: Subparsers) -> None:
+    parser = add_command(subparsers, "calibrate", _do_calibrate)
     parser.add_argument("--save", action="store_true", help="SAVE the new values to NVM")
-    parser.add_argument(
-        "--timeout", type=float, default=60.0, help="seconds to wait (default: %(default)s)"
-    )
-    parser.set_defaults(func=_do_calibrate)
+    add_timeout_option(parser, 60.0, "seconds to wait (default: %(default)s)")
 
 
 def _table(before: dict[str, float], after: dict[str, float]) -> str:
@@ -35,6 +24,14 @@ def _table(before: dict[str, float], after: dict[str, float]) -> str:
 
 
 def _do_calibrate(args: argparse.Namespace) -> int:
+    """measure the motors and set motor_resistance, motor_back_emf and the speed gains
+
+    SET_STATE CALIBRATE (the robot must be IDLE, with room to spin in place): the firmware
+    measures each motor's resistance and back-EMF constant and the mechanical time constant,
+    sets motor_resistance, motor_back_emf, speed_kp and speed_ki for control_bandwidth, and
+    returns to IDLE (docs/calibration.md). Prints the values before and after; --save stores
+    them in NVM. Exit 1 when the robot reports a result it cannot trust (the old values stay).
+    """
     from ..errors import CalibrationError
     from ..telemetry import Calibration, CalibStatus
 

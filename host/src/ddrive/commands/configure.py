@@ -6,29 +6,26 @@ import argparse
 from pathlib import Path
 
 from . import connect
+from ._args import Subparsers, add_command, add_timeout_option
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    parser = subparsers.add_parser(
-        "configure",
-        help="write a robot file's factory configuration to the robot and save it",
-        description="Compute FILE's factory configuration of the firmware (geometry, encoder, "
-        "motor constants, current limit, undervoltage trip, speed gains and limits: "
-        "docs/robots.md; computed by `ddrive-sim --print-factory`), print what differs from "
-        "the robot's parameters, write those and SAVE. The robot must be IDLE; all or "
-        "nothing.",
-    )
+def add_subparser(subparsers: Subparsers) -> None:
+    parser = add_command(subparsers, "configure", _do_configure)
     parser.add_argument("file", type=Path, metavar="FILE", help="robot file (INI)")
     parser.add_argument(
         "--dry-run", action="store_true", help="only print the differences; write nothing"
     )
-    parser.add_argument(
-        "--timeout", type=float, default=1.0, help="seconds per PARAM_RESPONSE (default: 1)"
-    )
-    parser.set_defaults(func=_do_configure)
+    add_timeout_option(parser, 1.0, "seconds per PARAM_RESPONSE (default: 1)")
 
 
 def _do_configure(args: argparse.Namespace) -> int:
+    """write a robot file's factory configuration to the robot and save it
+
+    Compute FILE's factory configuration of the firmware (geometry, encoder, motor constants,
+    current limit, undervoltage trip, speed gains and limits: docs/robots.md; computed by
+    `ddrive-sim --print-factory`), print what differs from the robot's parameters, write
+    those and SAVE. The robot must be IDLE; all or nothing.
+    """
     from ..configure import differences, factory_config
 
     wanted = factory_config(args.file)

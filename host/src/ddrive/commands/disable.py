@@ -3,14 +3,20 @@
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
+from ._args import Subparsers
 from ._state import add_state_subparser
 
+if TYPE_CHECKING:
+    from ..robot import Robot
+    from ..telemetry import Heartbeat
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    add_state_subparser(
-        subparsers,
-        "disable",
-        "disable the motors (ACTIVE -> IDLE)",
-        lambda robot, args: robot.disable(args.timeout),
-    )
+
+def add_subparser(subparsers: Subparsers) -> None:
+    add_state_subparser(subparsers, "disable", _disable)
+
+
+def _disable(robot: Robot, args: argparse.Namespace) -> Heartbeat:
+    """disable the motors (ACTIVE -> IDLE)"""
+    return robot.disable(args.timeout)

@@ -4,28 +4,15 @@ from __future__ import annotations
 
 import argparse
 
-from . import (
-    connect,
-    finite_float,
-    format_pose,
-    nonnegative_float,
-    positive_float,
-    progress,
-    settle,
-)
+from . import connect, format_pose, progress, settle
+from ._args import Subparsers, add_command, finite_float, nonnegative_float, positive_float
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    parser = subparsers.add_parser(
-        "drive",
-        help="stream CMD_VELOCITY for a while, then stop and print the final pose",
-        description="Stream CMD_VELOCITY at --rate for --duration seconds (feeding the "
-        "watchdog), then send zero and print the final pose. The robot must be ACTIVE.",
-    )
+def add_subparser(subparsers: Subparsers) -> None:
+    parser = add_command(subparsers, "drive", _do_drive)
     parser.add_argument("linear", type=finite_float, metavar="LINEAR", help="m/s")
     parser.add_argument("angular", type=finite_float, metavar="ANGULAR", help="rad/s")
     add_stream_options(parser)
-    parser.set_defaults(func=_do_drive)
 
 
 def add_stream_options(parser: argparse.ArgumentParser) -> None:
@@ -61,4 +48,9 @@ def run_stream(args: argparse.Namespace, wheels: bool) -> int:
 
 
 def _do_drive(args: argparse.Namespace) -> int:
+    """stream CMD_VELOCITY for a while, then stop and print the final pose
+
+    Stream CMD_VELOCITY at --rate for --duration seconds (feeding the watchdog), then send
+    zero and print the final pose. The robot must be ACTIVE.
+    """
     return run_stream(args, wheels=False)

@@ -5,37 +5,31 @@ from __future__ import annotations
 import argparse
 import math
 
-from . import connect, finite_float, format_pose, positive_float, progress
+from . import connect, format_pose, progress
+from ._args import Subparsers, add_command, add_timeout_option, finite_float
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    parser = subparsers.add_parser(
-        "goto",
-        help="drive to a pose (CMD_GOTO) and print the final pose error",
-        description="Send CMD_GOTO for (X, Y, THETA) in the odometry frame and repeat it "
-        "(feeding the watchdog) until GOAL_STATUS says REACHED; show the distance left, "
-        "then print the final pose error against ODOM_POSE and SIM_TRUTH. Without THETA "
-        "any heading is accepted. The robot must be ACTIVE.",
-    )
+def add_subparser(subparsers: Subparsers) -> None:
+    parser = add_command(subparsers, "goto", _do_goto)
     parser.add_argument("x", type=finite_float, metavar="X", help="m")
     parser.add_argument("y", type=finite_float, metavar="Y", help="m")
     parser.add_argument("theta", type=finite_float, nargs="?", metavar="THETA", help="rad")
     add_goal_options(parser)
-    parser.set_defaults(func=_do_goto)
 
 
 def add_goal_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--reverse-ok", action="store_true", help="the robot may back up to a goal")
-    parser.add_argument(
-        "--timeout",
-        type=positive_float,
-        default=60.0,
-        metavar="S",
-        help="give up after S seconds (default: %(default)s)",
-    )
+    add_timeout_option(parser, 60.0, "give up after S seconds (default: %(default)s)", "S")
 
 
 def _do_goto(args: argparse.Namespace) -> int:
+    """drive to a pose (CMD_GOTO) and print the final pose error
+
+    Send CMD_GOTO for (X, Y, THETA) in the odometry frame and repeat it (feeding the
+    watchdog) until GOAL_STATUS says REACHED; show the distance left, then print the final
+    pose error against ODOM_POSE and SIM_TRUTH. Without THETA any heading is accepted. The
+    robot must be ACTIVE.
+    """
     with connect(args) as robot:
         robot.require_active()
         robot.wait_for(lambda r: r.pose is not None, robot.response_timeout, "ODOM_POSE")

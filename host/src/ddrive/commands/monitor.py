@@ -8,7 +8,8 @@ import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-from . import open_bus, positive_float
+from . import open_bus
+from ._args import Subparsers, add_command, positive_float
 
 if TYPE_CHECKING:
     import can
@@ -17,13 +18,8 @@ if TYPE_CHECKING:
     from ..dbc import Protocol
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    parser = subparsers.add_parser(
-        "monitor",
-        help="live view of every decoded message, until Ctrl-C",
-        description="Decode every frame on the bus with the DBC (all nodes; -n is "
-        "highlighted) and show the latest of each message, refreshed in place.",
-    )
+def add_subparser(subparsers: Subparsers) -> None:
+    parser = add_command(subparsers, "monitor", _do_monitor)
     parser.add_argument(
         "-d",
         "--duration",
@@ -38,7 +34,6 @@ def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser
         metavar="HZ",
         help="screen refreshes per second (default: %(default)s)",
     )
-    parser.set_defaults(func=_do_monitor)
 
 
 @dataclass
@@ -145,6 +140,11 @@ class _Table:
 
 
 def _do_monitor(args: argparse.Namespace) -> int:
+    """live view of every decoded message, until Ctrl-C
+
+    Decode every frame on the bus with the DBC (all nodes; -n is highlighted) and show the
+    latest of each message, refreshed in place.
+    """
     import can
     from rich.console import Console
     from rich.live import Live

@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
 
-from . import connect, positive_float
-
-ArgParser = argparse.ArgumentParser
+from . import connect
+from ._args import Handler, Subparsers, add_command, add_timeout_option
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def add_subparser(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         "param",
         help="read and write parameters by name, in physical units",
@@ -20,24 +18,20 @@ def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser
     ops = parser.add_subparsers(title="operations", dest="op", metavar="OP")
     ops.required = True
 
-    def op(name: str, summary: str, func: Callable[[argparse.Namespace], int]) -> ArgParser:
-        sub = ops.add_parser(name, help=summary, description=f"{summary[0].upper()}{summary[1:]}.")
-        sub.add_argument(
-            "--timeout",
-            type=positive_float,
-            default=1.0,
-            help="seconds to wait for each PARAM_RESPONSE (default: %(default)s)",
+    def op(name: str, func: Handler) -> argparse.ArgumentParser:
+        sub = add_command(ops, name, func)
+        add_timeout_option(
+            sub, 1.0, "seconds to wait for each PARAM_RESPONSE (default: %(default)s)"
         )
-        sub.set_defaults(func=func)
         return sub
 
-    op("list", "read every parameter", _do_list)
-    op("get", "read one parameter", _do_get).add_argument("name", metavar="NAME")
-    put = op("set", "write one parameter (in force at once; `param save` keeps it)", _do_set)
+    op("list", _do_list)
+    op("get", _do_get).add_argument("name", metavar="NAME")
+    put = op("set", _do_set)
     put.add_argument("name", metavar="NAME")
     put.add_argument("value", metavar="VALUE", help="a number in the unit, or a name (COAST)")
-    op("save", "store the parameters in NVM", _do_save)
-    op("defaults", "load the default parameters (not saved)", _do_defaults)
+    op("save", _do_save)
+    op("defaults", _do_defaults)
 
 
 def _format(name: str, value: float, fmt: str) -> str:
@@ -48,6 +42,7 @@ def _format(name: str, value: float, fmt: str) -> str:
 
 
 def _do_list(args: argparse.Namespace) -> int:
+    """read every parameter"""
     with connect(args) as robot:
         values = robot.param_list(args.timeout)
         infos = robot.params
@@ -59,6 +54,7 @@ def _do_list(args: argparse.Namespace) -> int:
 
 
 def _do_get(args: argparse.Namespace) -> int:
+    """read one parameter"""
     with connect(args) as robot:
         info = robot.protocol.param(args.name)
         value = robot.param_get(args.name, args.timeout)
@@ -67,6 +63,7 @@ def _do_get(args: argparse.Namespace) -> int:
 
 
 def _do_set(args: argparse.Namespace) -> int:
+    """write one parameter (in force at once; `param save` keeps it)"""
     with connect(args) as robot:
         info = robot.protocol.param(args.name)
         value = robot.param_set(args.name, info.parse(args.value), args.timeout)
@@ -75,6 +72,7 @@ def _do_set(args: argparse.Namespace) -> int:
 
 
 def _do_save(args: argparse.Namespace) -> int:
+    """store the parameters in NVM"""
     with connect(args) as robot:
         robot.param_save(args.timeout)
     print(f"node {args.node}: parameters saved to NVM")
@@ -82,6 +80,7 @@ def _do_save(args: argparse.Namespace) -> int:
 
 
 def _do_defaults(args: argparse.Namespace) -> int:
+    """load the default parameters (not saved)"""
     with connect(args) as robot:
         robot.param_defaults(args.timeout)
     print(f"node {args.node}: defaults loaded (`ddrive param save` to keep them)")

@@ -6,24 +6,25 @@ import argparse
 from pathlib import Path
 
 from . import connect, format_pose, progress
+from ._args import Subparsers, add_command
 from .goto import add_goal_options
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    parser = subparsers.add_parser(
-        "path",
-        help="drive through the poses of a CSV file and print the final pose error",
-        description="Queue the rows x,y[,theta] (m, m, rad; odometry frame) of FILE as "
-        "CMD_GOTO goals: the robot passes the intermediate ones without stopping and "
-        "stops at the last. Shows the goal index and distance left, then prints the "
-        "final pose error. The robot must be ACTIVE.",
-    )
+def add_subparser(subparsers: Subparsers) -> None:
+    parser = add_command(subparsers, "path", _do_path)
     parser.add_argument("file", type=Path, metavar="FILE.csv")
     add_goal_options(parser)
-    parser.set_defaults(func=_do_path, timeout=300.0)
+    parser.set_defaults(timeout=300.0)
 
 
 def _do_path(args: argparse.Namespace) -> int:
+    """drive through the poses of a CSV file and print the final pose error
+
+    Queue the rows x,y[,theta] (m, m, rad; odometry frame) of FILE as CMD_GOTO goals: the
+    robot passes the intermediate ones without stopping and stops at the last. Shows the
+    goal index and distance left, then prints the final pose error. The robot must be
+    ACTIVE.
+    """
     from ..errors import DdriveError
     from ..goals import read_path
 

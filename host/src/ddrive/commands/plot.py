@@ -7,6 +7,7 @@ from collections import Counter, defaultdict
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from ._args import Subparsers, add_command
 from .record import log_file
 
 if TYPE_CHECKING:
@@ -21,19 +22,12 @@ WANTED = {
 }
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    parser = subparsers.add_parser(
-        "plot",
-        help="plot a recording: path, wheel speeds, voltages, currents",
-        description="Read FILE (.log .asc .blf .csv) with can.LogReader, decode the frames "
-        "of node -n with the DBC, and draw the x-y path (odometry and SIM_TRUTH) and the "
-        "wheel speeds, voltages and currents against time.",
-    )
+def add_subparser(subparsers: Subparsers) -> None:
+    parser = add_command(subparsers, "plot", _do_plot)
     parser.add_argument("file", type=log_file, metavar="FILE")
     parser.add_argument(
         "-o", "--output", type=Path, required=True, metavar="OUT.png", help="image to write"
     )
-    parser.set_defaults(func=_do_plot)
 
 
 class Recording:
@@ -194,6 +188,12 @@ def _empty(ax: Axes, text: str) -> None:
 
 
 def _do_plot(args: argparse.Namespace) -> int:
+    """plot a recording: path, wheel speeds, voltages, currents
+
+    Read FILE (.log .asc .blf .csv) with can.LogReader, decode the frames of node -n with
+    the DBC, and draw the x-y path (odometry and SIM_TRUTH) and the wheel speeds, voltages
+    and currents against time.
+    """
     rec = Recording(args.file, args.node)
     out: Path = args.output
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -9,7 +9,8 @@ import time
 from pathlib import Path
 from types import FrameType
 
-from . import open_bus, positive_float, progress
+from . import open_bus, progress
+from ._args import Subparsers, add_command, positive_float
 
 #: python-can writers this command offers, by extension (docs/host.md §2).
 FORMATS = (".log", ".asc", ".blf", ".csv")
@@ -25,19 +26,12 @@ def log_file(text: str) -> Path:
     return path
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    parser = subparsers.add_parser(
-        "record",
-        help="log every frame on the bus to FILE (.log .asc .blf .csv)",
-        description="Record every frame on the bus with python-can's can.Logger; the "
-        "format follows the extension: .log (candump), .asc, .blf, .csv. Runs for "
-        "--duration seconds, or until Ctrl-C or SIGTERM (the file is closed properly).",
-    )
+def add_subparser(subparsers: Subparsers) -> None:
+    parser = add_command(subparsers, "record", _do_record)
     parser.add_argument("file", type=log_file, metavar="FILE")
     parser.add_argument(
         "-d", "--duration", type=positive_float, metavar="S", help="seconds (default: until Ctrl-C)"
     )
-    parser.set_defaults(func=_do_record)
 
 
 class _TerminatedError(Exception):
@@ -49,6 +43,12 @@ def _on_sigterm(_signum: int, _frame: FrameType | None) -> None:
 
 
 def _do_record(args: argparse.Namespace) -> int:
+    """log every frame on the bus to FILE (.log .asc .blf .csv)
+
+    Record every frame on the bus with python-can's can.Logger; the format follows the
+    extension: .log (candump), .asc, .blf, .csv. Runs for --duration seconds, or until
+    Ctrl-C or SIGTERM (the file is closed properly).
+    """
     import can
 
     from ..errors import BusError

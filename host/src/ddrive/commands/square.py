@@ -4,55 +4,35 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
-from . import connect, positive_float, progress
-
-
-def _laps(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError("give at least 1 lap")
-    return value
+from . import connect, progress
+from ._args import (
+    Subparsers,
+    add_command,
+    add_json_option,
+    add_speed_options,
+    count_of,
+    positive_float,
+)
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    parser = subparsers.add_parser(
-        "square",
-        help="drive a square on odometry and report the closing error",
-        description="Drive a counter-clockwise square of side SIDE metres as a path of "
-        "CMD_GOTO goals (corners passed without stopping) and report the closing "
-        "error in mm and degrees, also against SIM_TRUTH when the simulator sends it. "
-        "The robot must be ACTIVE.",
-    )
+def add_subparser(subparsers: Subparsers) -> None:
+    parser = add_command(subparsers, "square", _do_square)
     parser.add_argument("side", type=positive_float, metavar="SIDE", help="side length, m")
+    add_speed_options(parser, turn_speed=1.5)
     parser.add_argument(
-        "--speed",
-        type=positive_float,
-        default=0.3,
-        metavar="V",
-        help="top speed on the legs, m/s (default: %(default)s)",
+        "--laps", type=count_of("lap"), default=1, help="squares to drive (default: %(default)s)"
     )
-    parser.add_argument(
-        "--turn-speed",
-        type=positive_float,
-        default=1.5,
-        metavar="W",
-        help="top turn rate, rad/s (default: %(default)s)",
-    )
-    parser.add_argument(
-        "--laps", type=_laps, default=1, help="squares to drive (default: %(default)s)"
-    )
-    parser.add_argument(
-        "--json", type=Path, metavar="FILE", help="also write the result as JSON to FILE"
-    )
-    parser.set_defaults(func=_do_square)
+    add_json_option(parser)
 
 
 def _do_square(args: argparse.Namespace) -> int:
+    """drive a square on odometry and report the closing error
+
+    Drive a counter-clockwise square of side SIDE metres as a path of CMD_GOTO goals
+    (corners passed without stopping) and report the closing error in mm and degrees, also
+    against SIM_TRUTH when the simulator sends it. The robot must be ACTIVE.
+    """
     from ..square import run_square
 
     with connect(args) as robot:

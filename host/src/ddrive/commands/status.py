@@ -5,25 +5,24 @@ from __future__ import annotations
 import argparse
 import contextlib
 
-from . import connect, format_pose, positive_float
+from . import connect, format_pose
+from ._args import Subparsers, add_command, add_timeout_option
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    parser = subparsers.add_parser(
-        "status",
-        help="one snapshot: state, faults, warnings, pose, twist, battery",
-        description="Print one snapshot of the robot. Exits 1 if no heartbeat comes in time.",
+def add_subparser(subparsers: Subparsers) -> None:
+    parser = add_command(subparsers, "status", _do_status)
+    add_timeout_option(
+        parser,
+        1.0,
+        "seconds to wait for a heartbeat, and then for telemetry (default: %(default)s)",
     )
-    parser.add_argument(
-        "--timeout",
-        type=positive_float,
-        default=1.0,
-        help="seconds to wait for a heartbeat, and then for telemetry (default: %(default)s)",
-    )
-    parser.set_defaults(func=_do_status)
 
 
 def _do_status(args: argparse.Namespace) -> int:
+    """one snapshot: state, faults, warnings, pose, twist, battery
+
+    Print one snapshot of the robot. Exits 1 if no heartbeat comes in time.
+    """
     from ..errors import NoResponse
     from ..robot import Robot
 

@@ -4,24 +4,23 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
-from . import connect, positive_float, progress
-
-
-def _runs(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError("give at least 1 run")
-    return value
+from . import connect, progress
+from ._args import (
+    Subparsers,
+    add_command,
+    add_json_option,
+    add_speed_options,
+    count_of,
+    positive_float,
+)
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    parser = subparsers.add_parser(
+def add_subparser(subparsers: Subparsers) -> None:
+    parser = add_command(
+        subparsers,
         "umbmark",
+        _do_umbmark,
         help="UMBmark: measure the systematic odometry errors E_b and E_d",
         description="Borenstein and Feng's UMBmark (1996): drive RUNS clockwise and RUNS "
         "counter-clockwise squares of side SIDE metres on odometry, take each end-position "
@@ -31,32 +30,16 @@ def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser
     )
     parser.add_argument("side", type=positive_float, metavar="SIDE", help="side length, m")
     parser.add_argument(
-        "--runs", type=_runs, default=5, help="runs per direction (default: %(default)s)"
+        "--runs", type=count_of("run"), default=5, help="runs per direction (default: %(default)s)"
     )
-    parser.add_argument(
-        "--speed",
-        type=positive_float,
-        default=0.3,
-        metavar="V",
-        help="top speed on the legs, m/s (default: %(default)s)",
-    )
-    parser.add_argument(
-        "--turn-speed",
-        type=positive_float,
-        default=1.0,
-        metavar="W",
-        help="top turn rate, rad/s (default: %(default)s)",
-    )
+    add_speed_options(parser, turn_speed=1.0)
     parser.add_argument(
         "--apply",
         action="store_true",
         help="write the corrected track (wheel_separation x E_b) to the robot, and print "
         "the corrected left/right radii",
     )
-    parser.add_argument(
-        "--json", type=Path, metavar="FILE", help="also write the result as JSON to FILE"
-    )
-    parser.set_defaults(func=_do_umbmark)
+    add_json_option(parser)
 
 
 def _do_umbmark(args: argparse.Namespace) -> int:
