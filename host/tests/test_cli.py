@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import json
+import re
 import struct
 from pathlib import Path
 
 import can
 import pytest
 
-from ddrive.cli import main
+from ddrive.cli import SUBCOMMANDS, main
 from ddrive.commands.plot import Recording
 from fakebot import ACTIVE, CMD_VELOCITY, ESTOPPED, IDLE, FakeRobot
 
@@ -18,24 +19,11 @@ def run(channel: str, *argv: str) -> int:
     return main(["-i", "virtual", "-c", channel, *argv])
 
 
-def test_help_lists_every_command(capsys: pytest.CaptureFixture[str]) -> None:
+def test_help_lists_every_command_with_its_line(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["--help"]) == 0
-    out = capsys.readouterr().out
-    for command in (
-        "status",
-        "monitor",
-        "enable",
-        "disable",
-        "estop",
-        "clear",
-        "drive",
-        "wheels",
-        "square",
-        "param",
-        "record",
-        "plot",
-    ):
-        assert command in out
+    listing = capsys.readouterr().out.split("\ncommands:\n")[1]
+    rows = re.findall(r"^    (\S+) +(\S.*)$", listing, re.MULTILINE)
+    assert [name for name, _ in rows] == list(SUBCOMMANDS)
 
 
 @pytest.mark.parametrize(
@@ -55,6 +43,9 @@ def test_help_lists_every_command(capsys: pytest.CaptureFixture[str]) -> None:
         ["param"],
         ["square", "-1"],
         ["square", "1", "--laps", "0"],
+        ["umbmark", "1", "--runs", "0"],
+        ["calibrate", "--timeout", "-1"],
+        ["configure", "robot.ini", "--timeout", "nan"],
     ],
 )
 def test_argument_errors_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:

@@ -1,8 +1,8 @@
-"""Calibration (docs/calibration.md): from the default robot's motor constants on every
-robot of robots/ (the commissioning case), and the runs it must refuse.
+"""`ddrive calibrate` over vcan0 (docs/calibration.md): it prints the motor constants before
+and after, saves them with --save, and is refused outside IDLE.
 
-The commissioning runs are tools/bench/fig12_calibration.py's deterministic replays (the
-bench reports the same figures); the last test runs `ddrive calibrate` over vcan0.
+The commissioning runs on every robot, and the runs calibration must refuse, are bus-free
+replays: tests/replay/test_calibration.py.
 """
 from __future__ import annotations
 
@@ -17,10 +17,7 @@ from simbus import wait_for
 sys.path.insert(0, str(ROOT / "tools" / "bench"))
 import fig12_calibration as f12
 
-OK, ABORTED, NO_TURN, BATTERY = 1, 2, 4, 5
-CALIBRATION_FAILED = 32
 IDLE = 1
-DEFAULT = ROOT / "robots" / "default.ini"
 
 
 def test_ddrive_calibrate_over_vcan_prints_before_and_after_and_saves(sim, bus, tmp_path: Path) -> None:

@@ -2,7 +2,8 @@
 robot of robots/ (the commissioning case), and the runs it must refuse.
 
 The commissioning runs are tools/bench/fig12_calibration.py's deterministic replays (the
-bench reports the same figures); the last test runs `ddrive calibrate` over vcan0.
+bench reports the same figures); `ddrive calibrate` over vcan0 is tested in
+tests/integration/test_calibration.py.
 """
 from __future__ import annotations
 

@@ -118,6 +118,35 @@ class CandumpLog:
                                     for t, fid, data in rows])
 
 
+def wheel_step_log(target_rad_s: float, t_step: float, end: float,
+                   pre: list[tuple[int, bytes]] | None = None) -> CandumpLog:
+    """The wheel-speed step of figures 6 and 11: PARAM WRITE max_linear_accel 0,
+    max_angular_accel 0 (no limit) and odom_period 1 ms (a --log row every 1 ms), the frames
+    `pre` (id, data), ENABLE, then CMD_WHEELS every 20 ms: 0/0 until `t_step`, then
+    `target_rad_s` on both wheels until `end`."""
+    log = CandumpLog()
+    for i, (name, v) in enumerate((("max_linear_accel", 0.0), ("max_angular_accel", 0.0), ("odom_period", 1))):
+        log.add_raw(0.001 * i, *param_write(name, v))
+    for i, frame in enumerate(pre or []):
+        log.add_raw(0.004 + 0.001 * i, *frame)
+    log.add(0.010, "SET_STATE", request=1)
+    t = 0.02
+    while t < end:
+        w = target_rad_s if t >= t_step - 1e-9 else 0.0
+        log.add(t, "CMD_WHEELS", left=w, right=w)
+        t = round(t + 0.02, 6)
+    return log
+
+
+def crossing(t: list[float], y: list[float], level: float, start: int) -> float | None:
+    """When `y` (sampled at `t`) first rises through `level` at or after sample `start`,
+    interpolated linearly between the samples; None if it does not."""
+    for i in range(max(start, 1), len(y)):
+        if y[i - 1] < level <= y[i]:
+            return t[i - 1] + (level - y[i - 1]) * (t[i] - t[i - 1]) / (y[i] - y[i - 1])
+    return None
+
+
 def run(argv: list[Any], timeout: float = 120, check: bool = True, **kw: Any) -> subprocess.CompletedProcess:
     argv = [str(a) for a in argv]
     r = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=timeout, check=False, **kw)

@@ -23,7 +23,8 @@ import math
 from pathlib import Path
 from typing import Any
 
-from common import ROOT, SIM, CandumpLog, Ctx, Row, main_for, param_write, read_csv, run
+from common import (ROOT, SIM, CandumpLog, Ctx, Row, crossing, main_for, param_write, read_csv, run,
+                    wheel_step_log)
 from fig7_square import TURN_S, unwrapped, wrap
 from fig7_square import make_log as square_log
 
@@ -70,29 +71,12 @@ def tracking(ctx: Ctx, robot: Path, pre: list[tuple[int, bytes]] | None = None,
     return {"v": sum(v) / len(v), "omega": sum(w) / len(w), "faults": faults_seen(c)}
 
 
-def crossing(t: list[float], y: list[float], level: float, start: int) -> float | None:
-    for i in range(max(start, 1), len(y)):
-        if y[i - 1] < level <= y[i]:
-            return t[i - 1] + (level - y[i - 1]) * (t[i] - t[i - 1]) / (y[i] - y[i - 1])
-    return None
-
-
 def step(ctx: Ctx, robot: Path, fac: dict[str, Any], pre: list[tuple[int, bytes]] | None = None,
          name: str | None = None) -> dict[str, float]:
     """The 60 % wheel step; `pre`: frames (id, data) written first (figure 12's constants)."""
     target = 0.6 * fac["figures"]["top_wheel_speed_rad_s"]
     t_step, end = 0.5, 2.0
-    log = CandumpLog()
-    for i, (pname, v) in enumerate((("max_linear_accel", 0.0), ("max_angular_accel", 0.0), ("odom_period", 1))):
-        log.add_raw(0.001 * i, *param_write(pname, v))
-    for i, frame in enumerate(pre or []):
-        log.add_raw(0.004 + 0.001 * i, *frame)
-    log.add(0.010, "SET_STATE", request=1)
-    t = 0.02
-    while t < end:
-        w = target if t >= t_step - 1e-9 else 0.0
-        log.add(t, "CMD_WHEELS", left=w, right=w)
-        t = round(t + 0.02, 6)
+    log = wheel_step_log(target, t_step, end, pre)
     name = name or f"step-{robot.stem}"
     c = replay(ctx, robot, log.write(ctx.path(f"{name}.log")), end, name)
     i0 = next(i for i, x in enumerate(c["t"]) if x >= t_step - 1e-9)

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from common import ROOT, SIM, CandumpLog, Ctx, Row, param_write, read_csv, run
+from common import ROOT, SIM, Ctx, Row, crossing, read_csv, run, wheel_step_log
 
 STEP_T = 0.5
 END_T = 1.6
@@ -22,23 +22,7 @@ PNG = ROOT / "docs" / "step-response.png"
 
 
 def make_log(ctx: Ctx) -> Path:
-    log = CandumpLog()
-    for i, (name, v) in enumerate((("max_linear_accel", 0.0), ("max_angular_accel", 0.0), ("odom_period", 1))):
-        log.add_raw(0.001 * i, *param_write(name, v))
-    log.add(0.010, "SET_STATE", request=1)
-    t = 0.02
-    while t < END_T:
-        w = TARGET_RAD_S if t >= STEP_T - 1e-9 else 0.0
-        log.add(t, "CMD_WHEELS", left=w, right=w)
-        t = round(t + 0.02, 6)
-    return log.write(ctx.path("step.log"))
-
-
-def crossing(t: list[float], y: list[float], level: float, start: int) -> float | None:
-    for i in range(max(start, 1), len(y)):
-        if y[i - 1] < level <= y[i]:
-            return t[i - 1] + (level - y[i - 1]) * (t[i] - t[i - 1]) / (y[i] - y[i - 1])
-    return None
+    return wheel_step_log(TARGET_RAD_S, STEP_T, END_T).write(ctx.path("step.log"))
 
 
 def analyse(c: dict[str, list[float]]) -> dict[str, dict[str, float]]:

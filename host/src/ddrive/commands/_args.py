@@ -56,24 +56,6 @@ def add_timeout_option(
     )
 
 
-def add_speed_options(parser: argparse.ArgumentParser, turn_speed: float) -> None:
-    """``--speed V`` and ``--turn-speed W``: the top speeds of a drive on odometry."""
-    parser.add_argument(
-        "--speed",
-        type=positive_float,
-        default=0.3,
-        metavar="V",
-        help="top speed on the legs, m/s (default: %(default)s)",
-    )
-    parser.add_argument(
-        "--turn-speed",
-        type=positive_float,
-        default=turn_speed,
-        metavar="W",
-        help="top turn rate, rad/s (default: %(default)s)",
-    )
-
-
 def add_json_option(parser: argparse.ArgumentParser) -> None:
     """``--json FILE``: where to write the result as JSON too."""
     parser.add_argument(

@@ -5,17 +5,28 @@ from __future__ import annotations
 import argparse
 
 from . import connect, format_pose, progress, settle
-from ._args import Subparsers, add_command, finite_float, nonnegative_float, positive_float
+from ._args import (
+    Handler,
+    Subparsers,
+    add_command,
+    finite_float,
+    nonnegative_float,
+    positive_float,
+)
 
 
 def add_subparser(subparsers: Subparsers) -> None:
-    parser = add_command(subparsers, "drive", _do_drive)
-    parser.add_argument("linear", type=finite_float, metavar="LINEAR", help="m/s")
-    parser.add_argument("angular", type=finite_float, metavar="ANGULAR", help="rad/s")
-    add_stream_options(parser)
+    add_stream_command(subparsers, "drive", _do_drive, ("linear", "m/s"), ("angular", "rad/s"))
 
 
-def add_stream_options(parser: argparse.ArgumentParser) -> None:
+def add_stream_command(
+    subparsers: Subparsers, name: str, handler: Handler, *setpoints: tuple[str, str]
+) -> None:
+    """Add command ``name`` (``drive``, ``wheels``): the ``setpoints`` (name, help) it streams
+    for ``--duration`` at ``--rate``."""
+    parser = add_command(subparsers, name, handler)
+    for setpoint, unit in setpoints:
+        parser.add_argument(setpoint, type=finite_float, metavar=setpoint.upper(), help=unit)
     parser.add_argument(
         "-d", "--duration", type=nonnegative_float, required=True, metavar="S", help="seconds"
     )

@@ -22,6 +22,34 @@ WANTED = {
 }
 
 
+#: The panels below the path, top to bottom: (title, lines), each line
+#: (message, signal, label, color, style).
+SERIES: tuple[tuple[str, list[tuple[str, str, str, str, str]]], ...] = (
+    (
+        "wheel speed",
+        [
+            ("WHEEL_STATE", "left_speed", "left", "tab:blue", "-"),
+            ("WHEEL_STATE", "right_speed", "right", "tab:red", "-"),
+        ],
+    ),
+    (
+        "voltage",
+        [
+            ("WHEEL_STATE", "left_voltage", "left motor", "tab:blue", "-"),
+            ("WHEEL_STATE", "right_voltage", "right motor", "tab:red", "-"),
+            ("POWER_STATE", "battery_voltage", "battery", "tab:green", "--"),
+        ],
+    ),
+    (
+        "current",
+        [
+            ("POWER_STATE", "left_current", "left motor", "tab:blue", "-"),
+            ("POWER_STATE", "right_current", "right motor", "tab:red", "-"),
+        ],
+    ),
+)
+
+
 def add_subparser(subparsers: Subparsers) -> None:
     parser = add_command(subparsers, "plot", _do_plot)
     parser.add_argument("file", type=log_file, metavar="FILE")
@@ -132,34 +160,8 @@ def draw(rec: Recording, output: Path) -> None:
     path_ax.set_title("path of the axle midpoint")
     path_ax.grid(True, alpha=0.3)
 
-    _series(
-        speed_ax,
-        rec,
-        "wheel speed",
-        [
-            ("WHEEL_STATE", "left_speed", "left", "tab:blue", "-"),
-            ("WHEEL_STATE", "right_speed", "right", "tab:red", "-"),
-        ],
-    )
-    _series(
-        volt_ax,
-        rec,
-        "voltage",
-        [
-            ("WHEEL_STATE", "left_voltage", "left motor", "tab:blue", "-"),
-            ("WHEEL_STATE", "right_voltage", "right motor", "tab:red", "-"),
-            ("POWER_STATE", "battery_voltage", "battery", "tab:green", "--"),
-        ],
-    )
-    _series(
-        curr_ax,
-        rec,
-        "current",
-        [
-            ("POWER_STATE", "left_current", "left motor", "tab:blue", "-"),
-            ("POWER_STATE", "right_current", "right motor", "tab:red", "-"),
-        ],
-    )
+    for ax, (title, lines) in zip((speed_ax, volt_ax, curr_ax), SERIES, strict=True):
+        _series(ax, rec, title, lines)
     curr_ax.set_xlabel("time (s)")
     fig.savefig(output)
 

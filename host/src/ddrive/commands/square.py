@@ -6,14 +6,7 @@ import argparse
 import json
 
 from . import connect, progress
-from ._args import (
-    Subparsers,
-    add_command,
-    add_json_option,
-    add_speed_options,
-    count_of,
-    positive_float,
-)
+from ._args import Subparsers, add_command, add_json_option, count_of, positive_float
 
 
 def add_subparser(subparsers: Subparsers) -> None:
@@ -24,6 +17,24 @@ def add_subparser(subparsers: Subparsers) -> None:
         "--laps", type=count_of("lap"), default=1, help="squares to drive (default: %(default)s)"
     )
     add_json_option(parser)
+
+
+def add_speed_options(parser: argparse.ArgumentParser, turn_speed: float) -> None:
+    """``--speed V`` and ``--turn-speed W``: the top speeds on a square (also ``umbmark``)."""
+    parser.add_argument(
+        "--speed",
+        type=positive_float,
+        default=0.3,
+        metavar="V",
+        help="top speed on the legs, m/s (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--turn-speed",
+        type=positive_float,
+        default=turn_speed,
+        metavar="W",
+        help="top turn rate, rad/s (default: %(default)s)",
+    )
 
 
 def _do_square(args: argparse.Namespace) -> int:

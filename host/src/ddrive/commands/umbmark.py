@@ -6,14 +6,8 @@ import argparse
 import json
 
 from . import connect, progress
-from ._args import (
-    Subparsers,
-    add_command,
-    add_json_option,
-    add_speed_options,
-    count_of,
-    positive_float,
-)
+from ._args import Subparsers, add_command, add_json_option, count_of, positive_float
+from .square import add_speed_options
 
 
 def add_subparser(subparsers: Subparsers) -> None:

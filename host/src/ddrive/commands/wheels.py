@@ -4,15 +4,18 @@ from __future__ import annotations
 
 import argparse
 
-from ._args import Subparsers, add_command, finite_float
-from .drive import add_stream_options, run_stream
+from ._args import Subparsers
+from .drive import add_stream_command, run_stream
 
 
 def add_subparser(subparsers: Subparsers) -> None:
-    parser = add_command(subparsers, "wheels", _do_wheels)
-    parser.add_argument("left", type=finite_float, metavar="LEFT", help="left wheel rad/s")
-    parser.add_argument("right", type=finite_float, metavar="RIGHT", help="right wheel rad/s")
-    add_stream_options(parser)
+    add_stream_command(
+        subparsers,
+        "wheels",
+        _do_wheels,
+        ("left", "left wheel rad/s"),
+        ("right", "right wheel rad/s"),
+    )
 
 
 def _do_wheels(args: argparse.Namespace) -> int:
