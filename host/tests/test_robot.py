@@ -18,6 +18,7 @@ from ddrive import (
     Robot,
     StateError,
 )
+from ddrive.robot import TELEMETRY
 from fakebot import (
     ACTIVE,
     CMD_VELOCITY,
@@ -95,6 +96,13 @@ def test_every_telemetry_message_decodes(channel: str, bus: can.BusABC) -> None:
 def test_telemetry_is_none_until_seen(bus: can.BusABC) -> None:
     with Robot(bus) as robot:
         assert robot.heartbeat is None and robot.pose is None and robot.truth is None
+
+
+def test_telemetry_attributes_are_read_only(bus: can.BusABC) -> None:
+    with Robot(bus) as robot:
+        for name in TELEMETRY.values():
+            with pytest.raises(AttributeError, match="read-only"):
+                setattr(robot, name, None)
 
 
 def test_listener_callback_gets_decoded_values(robot: Robot) -> None:

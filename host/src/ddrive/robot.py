@@ -15,7 +15,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from types import TracebackType
-from typing import TYPE_CHECKING, Any, Final, TypeVar
+from typing import TYPE_CHECKING, Any, Final, Generic, NoReturn, TypeVar, overload
 
 import can
 from cantools.database.errors import DecodeError
@@ -106,6 +106,31 @@ class _Listener(ErrorTrap):
             self._robot._cond.notify_all()
 
 
+class _Latest(Generic[T]):
+    """A read-only attribute of ``Robot``: the latest value of one telemetry message
+    (``TELEMETRY`` says which message is which attribute), or None before the first."""
+
+    def __init__(self, kind: type[T], doc: str) -> None:
+        self.kind = kind
+        self.__doc__ = doc
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    @overload
+    def __get__(self, robot: None, owner: type) -> _Latest[T]: ...
+    @overload
+    def __get__(self, robot: Robot, owner: type) -> T | None: ...
+    def __get__(self, robot: Robot | None, owner: type) -> _Latest[T] | T | None:
+        if robot is None:
+            return self
+        value = robot._latest.get(self.name)
+        return value if isinstance(value, self.kind) else None
+
+    def __set__(self, robot: Robot, value: object) -> NoReturn:
+        raise AttributeError(f"Robot.{self.name} is read-only: the robot's telemetry sets it")
+
+
 def _wrap_angle(theta: float) -> float:
     """``theta`` wrapped to (-pi, pi]."""
     wrapped = math.atan2(math.sin(theta), math.cos(theta))
@@ -182,49 +207,18 @@ class Robot(ParamsMixin):
             ) from exc
 
     # ------------------------------------------------------------------ telemetry
-    @property
-    def heartbeat(self) -> Heartbeat | None:
-        """Latest ``HEARTBEAT``."""
-        return self._get("heartbeat", Heartbeat)
-
-    @property
-    def pose(self) -> Pose | None:
-        """Latest ``ODOM_POSE``."""
-        return self._get("pose", Pose)
-
-    @property
-    def twist(self) -> Twist | None:
-        """Latest ``ODOM_TWIST``."""
-        return self._get("twist", Twist)
-
-    @property
-    def wheels(self) -> Wheels | None:
-        """Latest ``WHEEL_STATE``."""
-        return self._get("wheels", Wheels)
-
-    @property
-    def power(self) -> Power | None:
-        """Latest ``POWER_STATE``."""
-        return self._get("power", Power)
-
-    @property
-    def truth(self) -> Pose | None:
-        """Latest ``SIM_TRUTH`` (the simulator's true pose), if the simulator sends it."""
-        return self._get("truth", Pose)
-
-    @property
-    def calib(self) -> CalibStatus | None:
-        """Latest ``CALIB_STATUS`` (sent while CALIBRATING and when a calibration ends)."""
-        return self._get("calib", CalibStatus)
-
-    @property
-    def goal_status(self) -> GoalStatus | None:
-        """Latest ``GOAL_STATUS``."""
-        return self._get("goal_status", GoalStatus)
-
-    def _get(self, key: str, kind: type[T]) -> T | None:
-        value = self._latest.get(key)
-        return value if isinstance(value, kind) else None
+    heartbeat = _Latest(Heartbeat, "Latest ``HEARTBEAT``.")
+    pose = _Latest(Pose, "Latest ``ODOM_POSE``.")
+    twist = _Latest(Twist, "Latest ``ODOM_TWIST``.")
+    wheels = _Latest(Wheels, "Latest ``WHEEL_STATE``.")
+    power = _Latest(Power, "Latest ``POWER_STATE``.")
+    truth = _Latest(
+        Pose, "Latest ``SIM_TRUTH`` (the simulator's true pose), if the simulator sends it."
+    )
+    calib = _Latest(
+        CalibStatus, "Latest ``CALIB_STATUS`` (sent while CALIBRATING and when a calibration ends)."
+    )
+    goal_status = _Latest(GoalStatus, "Latest ``GOAL_STATUS``.")
 
     def add_listener(self, callback: Callback) -> None:
         """Call ``callback(message_name, value)`` for each decoded frame of this node.
@@ -534,12 +528,7 @@ class Robot(ParamsMixin):
         ACTIVE, or leaves ACTIVE on the way. ``progress(seconds)`` is called per frame.
         """
         self._stream(
-            "CMD_VELOCITY",
-            {"linear": linear, "angular": angular},
-            {"linear": 0.0, "angular": 0.0},
-            duration,
-            rate_hz,
-            progress,
+            "CMD_VELOCITY", {"linear": linear, "angular": angular}, duration, rate_hz, progress
         )
 
     def drive_wheels(
@@ -551,14 +540,7 @@ class Robot(ParamsMixin):
         progress: Callable[[float], None] | None = None,
     ) -> None:
         """Like ``drive`` with ``CMD_WHEELS`` wheel speeds (rad/s); ends with zero wheels."""
-        self._stream(
-            "CMD_WHEELS",
-            {"left": left, "right": right},
-            {"left": 0.0, "right": 0.0},
-            duration,
-            rate_hz,
-            progress,
-        )
+        self._stream("CMD_WHEELS", {"left": left, "right": right}, duration, rate_hz, progress)
 
     def require_active(self) -> Heartbeat:
         """The latest heartbeat if it says ACTIVE, else ``StateError`` saying what to do."""
@@ -581,11 +563,12 @@ class Robot(ParamsMixin):
         self,
         name: str,
         signals: Mapping[str, SignalValue],
-        zeros: Mapping[str, SignalValue],
         duration: float,
         rate_hz: float,
         progress: Callable[[float], None] | None,
     ) -> None:
+        """Send ``name`` with ``signals`` at ``rate_hz`` for ``duration`` s, then once with
+        every one of them zero (also after an error)."""
         if not (duration >= 0 and math.isfinite(duration)):
             raise OutOfRange(f"duration {duration} s: give a finite duration >= 0")
         if not (rate_hz > 0 and math.isfinite(rate_hz)):
@@ -617,7 +600,7 @@ class Robot(ParamsMixin):
             finished = True
         finally:
             try:
-                self._send(name, zeros)
+                self._send(name, dict.fromkeys(signals, 0.0))
             except DdriveError:
                 if finished:
                     raise
@@ -718,4 +701,3 @@ class Robot(ParamsMixin):
 
     def __repr__(self) -> str:
         return f"Robot(node_id={self.node_id}, bus={self.bus.channel_info!r})"
-
