@@ -11,6 +11,7 @@ import can
 import pytest
 
 from ddrive.cli import SUBCOMMANDS, main
+from ddrive.commands._args import help_texts
 from ddrive.commands.plot import Recording
 from fakebot import ACTIVE, CMD_VELOCITY, ESTOPPED, IDLE, FakeRobot
 
@@ -24,6 +25,23 @@ def test_help_lists_every_command_with_its_line(capsys: pytest.CaptureFixture[st
     listing = capsys.readouterr().out.split("\ncommands:\n")[1]
     rows = re.findall(r"^    (\S+) +(\S.*)$", listing, re.MULTILINE)
     assert [name for name, _ in rows] == list(SUBCOMMANDS)
+
+
+def test_help_texts_come_from_the_handlers_docstring() -> None:
+    def two(_args: object) -> int:
+        """do a thing
+
+        Do the thing: at length,
+        over lines.
+        """
+        return 0
+
+    def one(_args: object) -> int:
+        """read one parameter"""
+        return 0
+
+    assert help_texts(two) == ("do a thing", "Do the thing: at length,\n        over lines.")
+    assert help_texts(one) == ("read one parameter", "Read one parameter.")
 
 
 @pytest.mark.parametrize(

@@ -20,11 +20,12 @@ def help_texts(func: Callable[..., object]) -> tuple[str, str]:
     The docstring's first line, in argparse's style (lower case, no full stop), is the
     command's line in ``ddrive --help``; the rest is its description in ``ddrive NAME
     --help`` (argparse refills it, so the docstring's line breaks do not show). A one-line
-    docstring is the description too, as a sentence.
+    docstring is the description too, as a sentence. (``python -OO`` drops docstrings, and
+    so these texts.)
     """
     summary, _, rest = (func.__doc__ or "").strip().partition("\n")
     summary = summary.strip()
-    return summary, rest.strip() or f"{capitalized(summary)}."
+    return summary, rest.strip() or (f"{capitalized(summary)}." if summary else "")
 
 
 def capitalized(text: str) -> str:
