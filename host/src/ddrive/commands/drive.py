@@ -4,31 +4,29 @@ from __future__ import annotations
 
 import argparse
 
-from . import (
-    connect,
+from . import connect, format_pose, progress, settle
+from ._args import (
+    Handler,
+    Subparsers,
+    add_command,
     finite_float,
-    format_pose,
     nonnegative_float,
     positive_float,
-    progress,
-    settle,
 )
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    parser = subparsers.add_parser(
-        "drive",
-        help="stream CMD_VELOCITY for a while, then stop and print the final pose",
-        description="Stream CMD_VELOCITY at --rate for --duration seconds (feeding the "
-        "watchdog), then send zero and print the final pose. The robot must be ACTIVE.",
-    )
-    parser.add_argument("linear", type=finite_float, metavar="LINEAR", help="m/s")
-    parser.add_argument("angular", type=finite_float, metavar="ANGULAR", help="rad/s")
-    add_stream_options(parser)
-    parser.set_defaults(func=_do_drive)
+def add_subparser(subparsers: Subparsers) -> None:
+    add_stream_command(subparsers, "drive", _do_drive, ("linear", "m/s"), ("angular", "rad/s"))
 
 
-def add_stream_options(parser: argparse.ArgumentParser) -> None:
+def add_stream_command(
+    subparsers: Subparsers, name: str, handler: Handler, *setpoints: tuple[str, str]
+) -> None:
+    """Add command ``name`` (``drive``, ``wheels``): the ``setpoints`` (name, help) it streams
+    for ``--duration`` at ``--rate``."""
+    parser = add_command(subparsers, name, handler)
+    for setpoint, unit in setpoints:
+        parser.add_argument(setpoint, type=finite_float, metavar=setpoint.upper(), help=unit)
     parser.add_argument(
         "-d", "--duration", type=nonnegative_float, required=True, metavar="S", help="seconds"
     )
@@ -61,4 +59,9 @@ def run_stream(args: argparse.Namespace, wheels: bool) -> int:
 
 
 def _do_drive(args: argparse.Namespace) -> int:
+    """stream CMD_VELOCITY for a while, then stop and print the final pose
+
+    Stream CMD_VELOCITY at --rate for --duration seconds (feeding the watchdog), then send
+    zero and print the final pose. The robot must be ACTIVE.
+    """
     return run_stream(args, wheels=False)

@@ -7,6 +7,7 @@ from collections import Counter, defaultdict
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from ._args import Subparsers, add_command
 from .record import log_file
 
 if TYPE_CHECKING:
@@ -21,19 +22,40 @@ WANTED = {
 }
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    parser = subparsers.add_parser(
-        "plot",
-        help="plot a recording: path, wheel speeds, voltages, currents",
-        description="Read FILE (.log .asc .blf .csv) with can.LogReader, decode the frames "
-        "of node -n with the DBC, and draw the x-y path (odometry and SIM_TRUTH) and the "
-        "wheel speeds, voltages and currents against time.",
-    )
+#: The panels below the path, top to bottom: (title, lines), each line
+#: (message, signal, label, color, style).
+SERIES: tuple[tuple[str, list[tuple[str, str, str, str, str]]], ...] = (
+    (
+        "wheel speed",
+        [
+            ("WHEEL_STATE", "left_speed", "left", "tab:blue", "-"),
+            ("WHEEL_STATE", "right_speed", "right", "tab:red", "-"),
+        ],
+    ),
+    (
+        "voltage",
+        [
+            ("WHEEL_STATE", "left_voltage", "left motor", "tab:blue", "-"),
+            ("WHEEL_STATE", "right_voltage", "right motor", "tab:red", "-"),
+            ("POWER_STATE", "battery_voltage", "battery", "tab:green", "--"),
+        ],
+    ),
+    (
+        "current",
+        [
+            ("POWER_STATE", "left_current", "left motor", "tab:blue", "-"),
+            ("POWER_STATE", "right_current", "right motor", "tab:red", "-"),
+        ],
+    ),
+)
+
+
+def add_subparser(subparsers: Subparsers) -> None:
+    parser = add_command(subparsers, "plot", _do_plot)
     parser.add_argument("file", type=log_file, metavar="FILE")
     parser.add_argument(
         "-o", "--output", type=Path, required=True, metavar="OUT.png", help="image to write"
     )
-    parser.set_defaults(func=_do_plot)
 
 
 class Recording:
@@ -138,34 +160,8 @@ def draw(rec: Recording, output: Path) -> None:
     path_ax.set_title("path of the axle midpoint")
     path_ax.grid(True, alpha=0.3)
 
-    _series(
-        speed_ax,
-        rec,
-        "wheel speed",
-        [
-            ("WHEEL_STATE", "left_speed", "left", "tab:blue", "-"),
-            ("WHEEL_STATE", "right_speed", "right", "tab:red", "-"),
-        ],
-    )
-    _series(
-        volt_ax,
-        rec,
-        "voltage",
-        [
-            ("WHEEL_STATE", "left_voltage", "left motor", "tab:blue", "-"),
-            ("WHEEL_STATE", "right_voltage", "right motor", "tab:red", "-"),
-            ("POWER_STATE", "battery_voltage", "battery", "tab:green", "--"),
-        ],
-    )
-    _series(
-        curr_ax,
-        rec,
-        "current",
-        [
-            ("POWER_STATE", "left_current", "left motor", "tab:blue", "-"),
-            ("POWER_STATE", "right_current", "right motor", "tab:red", "-"),
-        ],
-    )
+    for ax, (title, lines) in zip((speed_ax, volt_ax, curr_ax), SERIES, strict=True):
+        _series(ax, rec, title, lines)
     curr_ax.set_xlabel("time (s)")
     fig.savefig(output)
 
@@ -194,6 +190,12 @@ def _empty(ax: Axes, text: str) -> None:
 
 
 def _do_plot(args: argparse.Namespace) -> int:
+    """plot a recording: path, wheel speeds, voltages, currents
+
+    Read FILE (.log .asc .blf .csv) with can.LogReader, decode the frames of node -n with
+    the DBC, and draw the x-y path (odometry and SIM_TRUTH) and the wheel speeds, voltages
+    and currents against time.
+    """
     rec = Recording(args.file, args.node)
     out: Path = args.output
     out.parent.mkdir(parents=True, exist_ok=True)
