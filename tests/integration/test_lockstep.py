@@ -267,7 +267,9 @@ def run_square_once(spawn, bus, tmp_path: Path, tag: str,
         out = r.stdout
         # every frame the simulator sent is on the bus before its last SIM_CLOCK
         grant(bus, 1)
-        deadline = time.monotonic() + 10
+        # the recorder (a python-can Notifier thread) may lag far behind two processes
+        # that run flat out on a loaded machine: a generous bound, not a criterion
+        deadline = time.monotonic() + 120
         while not rec.lines or not rec.lines[-1].split()[2].startswith("03E#"):
             assert time.monotonic() < deadline, "no final SIM_CLOCK"
             time.sleep(0.05)

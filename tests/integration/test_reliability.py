@@ -258,7 +258,9 @@ def test_flood_keeps_telemetry_rates_raises_rx_overrun_and_obeys_after(spawn, bu
         while time.monotonic() < t_end:
             m = watch.recv(timeout=0.1)
             d = decode(m) if m is not None else None
-            if d:
+            # python-can sets the kernel filters just after it binds the socket: a frame
+            # or two of another kind may come in between
+            if d and d[0] in seen:
                 seen[d[0]].append((m.timestamp, d[1]))
         for p in flood:
             p.send_signal(signal.SIGINT)
