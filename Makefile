@@ -109,12 +109,14 @@ clean:
 	rm -rf $(BUILD) out
 
 # ---------------------------------------------------------------- generated codec (from the DBC)
-# the frame codec and the parameter table; proto/gen_codec.py says how to add a parameter
-$(GEN)/ddrive_can.c $(GEN)/ddrive_can.h $(GEN)/ddrive_params.c $(GEN)/ddrive_params.h &: \
+# the frame codec, its saturating packers and the parameter table; proto/gen_codec.py says how
+# to add a parameter
+$(GEN)/ddrive_can.c $(GEN)/ddrive_can.h $(GEN)/ddrive_can_sat.h $(GEN)/ddrive_params.c \
+        $(GEN)/ddrive_params.h &: \
         $(DBC) proto/gen_codec.py host/pyproject.toml
 	$(need_py)
 	@mkdir -p $(GEN)
-	@echo "  GEN     $(GEN)/ddrive_can.{c,h} $(GEN)/ddrive_params.{c,h}"
+	@echo "  GEN     $(GEN)/ddrive_can.{c,h} $(GEN)/ddrive_can_sat.h $(GEN)/ddrive_params.{c,h}"
 	$(Q)$(PY) proto/gen_codec.py $< $(GEN)
 
 # the default robot's constants: robots/default.ini, embedded as a C string (sim/robot.c)

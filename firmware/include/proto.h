@@ -88,61 +88,6 @@ typedef struct {
     } u;
 } proto_cmd_t;
 
-/* HEARTBEAT payload (field widths are the signals' widths: no saturation). */
-typedef struct {
-    uint8_t state;      /* DDRIVE_CAN_HEARTBEAT_STATE_*_CHOICE */
-    uint8_t faults;     /* latched fault bits */
-    uint8_t warnings;   /* live warning bits */
-    uint16_t rx_errors; /* bad frames for this node, wraps */
-    uint8_t counter;    /* +1 per heartbeat, wraps */
-} proto_heartbeat_t;
-
-/* PARAM_RESPONSE payload. */
-typedef struct {
-    uint8_t op;         /* echoes the request's op */
-    uint8_t index;      /* echoes the request's index */
-    uint8_t status;     /* DDRIVE_CAN_PARAM_RESPONSE_STATUS_*_CHOICE */
-    int32_t value;      /* raw value now in force (0 for an index the DBC lacks: not sent) */
-} proto_param_response_t;
-
-/* ODOM_TWIST payload. */
-typedef struct {
-    int32_t linear_mm_s;    /* v of A, mm/s (16-bit signal) */
-    int32_t angular_mrad_s; /* omega, mrad/s (16-bit signal) */
-} proto_twist_t;
-
-/* WHEEL_STATE payload. */
-typedef struct {
-    int32_t left_speed_crad_s;   /* 0.01 rad/s (16-bit signal) */
-    int32_t right_speed_crad_s;  /* 0.01 rad/s (16-bit signal) */
-    int32_t left_voltage_10mv;   /* applied motor voltage, 10 mV (16-bit signal) */
-    int32_t right_voltage_10mv;  /* 10 mV (16-bit signal) */
-} proto_wheel_state_t;
-
-/* POWER_STATE payload. */
-typedef struct {
-    int32_t left_current_ma;       /* mA (16-bit signed signal) */
-    int32_t right_current_ma;      /* mA (16-bit signed signal) */
-    uint32_t battery_voltage_10mv; /* 10 mV (16-bit unsigned signal) */
-} proto_power_state_t;
-
-/* CALIB_STATUS payload. */
-typedef struct {
-    uint8_t step;       /* DDRIVE_CAN_CALIB_STATUS_STEP_*_CHOICE */
-    uint8_t side;       /* 0 both or none, 1 left, 2 right */
-    uint8_t progress;   /* percent */
-    uint8_t result;     /* DDRIVE_CAN_CALIB_STATUS_RESULT_*_CHOICE */
-} proto_calib_status_t;
-/* GOAL_STATUS payload. */
-typedef struct {
-    uint8_t goal_id;               /* active (or last) goal */
-    uint8_t status;                /* DDRIVE_CAN_GOAL_STATUS_STATUS_*_CHOICE */
-    uint8_t reason;                /* DDRIVE_CAN_GOAL_STATUS_REASON_*_CHOICE */
-    uint8_t queued;                /* goals waiting after the active one */
-    uint32_t distance_mm;          /* to the active goal, mm (24-bit signal, saturates) */
-    int32_t heading_error_100urad; /* goal heading - heading, 0.1 mrad (16-bit signal) */
-} proto_goal_status_t;
-
 /* Decode one received frame for node node_id (1..62).
  * - id 0x000 (broadcast ESTOP) and this node's ESTOP: PROTO_OK, kind ESTOP,
  *   whatever the DLC. Any other broadcast id, or another node's id: PROTO_IGNORED.
@@ -164,26 +109,86 @@ proto_result_t proto_decode_frame(uint8_t node_id, const hal_can_frame_t *frame,
  * the DBC's DLC, data through ddrive_can_<msg>_pack; bytes past the DLC zero).
  * node_id is masked to 6 bits so the id is always an 11-bit id. Raw values
  * beyond a signal's bit width saturate to the nearest representable value
- * (e.g. x beyond +-838.8607 m sends +-838.8607 m), they never wrap. */
-void proto_encode_heartbeat(uint8_t node_id, const proto_heartbeat_t *hb,
-                            hal_can_frame_t *frame);
-void proto_encode_param_response(uint8_t node_id, const proto_param_response_t *resp,
-                                 hal_can_frame_t *frame);
+ * (e.g. x beyond +-838.8607 m sends +-838.8607 m), they never wrap: the generated
+ * ddrive_can_<msg>_pack_saturated (ddrive_can_sat.h) clamps them. Each payload type
+ * below comes with its encoder. */
+
+/* ODOM_POSE: the odometry pose (proto_pose_t above). */
 void proto_encode_odom_pose(uint8_t node_id, const proto_pose_t *pose,
                             hal_can_frame_t *frame);
-void proto_encode_odom_twist(uint8_t node_id, const proto_twist_t *twist,
-                             hal_can_frame_t *frame);
-void proto_encode_wheel_state(uint8_t node_id, const proto_wheel_state_t *ws,
-                              hal_can_frame_t *frame);
-void proto_encode_power_state(uint8_t node_id, const proto_power_state_t *ps,
-                              hal_can_frame_t *frame);
-void proto_encode_calib_status(uint8_t node_id, const proto_calib_status_t *cs,
-                               hal_can_frame_t *frame);
-void proto_encode_goal_status(uint8_t node_id, const proto_goal_status_t *gs,
-                              hal_can_frame_t *frame);
 /* SIM_TRUTH: the simulator's true pose, same units as ODOM_POSE. Sent by the
  * simulator, never by the firmware. */
 void proto_encode_sim_truth(uint8_t node_id, const proto_pose_t *truth,
                             hal_can_frame_t *frame);
+
+/* HEARTBEAT payload (field widths are the signals' widths: no saturation). */
+typedef struct {
+    uint8_t state;      /* DDRIVE_CAN_HEARTBEAT_STATE_*_CHOICE */
+    uint8_t faults;     /* latched fault bits */
+    uint8_t warnings;   /* live warning bits */
+    uint16_t rx_errors; /* bad frames for this node, wraps */
+    uint8_t counter;    /* +1 per heartbeat, wraps */
+} proto_heartbeat_t;
+void proto_encode_heartbeat(uint8_t node_id, const proto_heartbeat_t *hb,
+                            hal_can_frame_t *frame);
+
+/* PARAM_RESPONSE payload. */
+typedef struct {
+    uint8_t op;         /* echoes the request's op */
+    uint8_t index;      /* echoes the request's index */
+    uint8_t status;     /* DDRIVE_CAN_PARAM_RESPONSE_STATUS_*_CHOICE */
+    int32_t value;      /* raw value now in force (0 for an index the DBC lacks: not sent) */
+} proto_param_response_t;
+void proto_encode_param_response(uint8_t node_id, const proto_param_response_t *resp,
+                                 hal_can_frame_t *frame);
+
+/* ODOM_TWIST payload. */
+typedef struct {
+    int32_t linear_mm_s;    /* v of A, mm/s (16-bit signal) */
+    int32_t angular_mrad_s; /* omega, mrad/s (16-bit signal) */
+} proto_twist_t;
+void proto_encode_odom_twist(uint8_t node_id, const proto_twist_t *twist,
+                             hal_can_frame_t *frame);
+
+/* WHEEL_STATE payload. */
+typedef struct {
+    int32_t left_speed_crad_s;   /* 0.01 rad/s (16-bit signal) */
+    int32_t right_speed_crad_s;  /* 0.01 rad/s (16-bit signal) */
+    int32_t left_voltage_10mv;   /* applied motor voltage, 10 mV (16-bit signal) */
+    int32_t right_voltage_10mv;  /* 10 mV (16-bit signal) */
+} proto_wheel_state_t;
+void proto_encode_wheel_state(uint8_t node_id, const proto_wheel_state_t *ws,
+                              hal_can_frame_t *frame);
+
+/* POWER_STATE payload. */
+typedef struct {
+    int32_t left_current_ma;       /* mA (16-bit signed signal) */
+    int32_t right_current_ma;      /* mA (16-bit signed signal) */
+    uint32_t battery_voltage_10mv; /* 10 mV (16-bit unsigned signal) */
+} proto_power_state_t;
+void proto_encode_power_state(uint8_t node_id, const proto_power_state_t *ps,
+                              hal_can_frame_t *frame);
+
+/* CALIB_STATUS payload. */
+typedef struct {
+    uint8_t step;       /* DDRIVE_CAN_CALIB_STATUS_STEP_*_CHOICE */
+    uint8_t side;       /* 0 both or none, 1 left, 2 right */
+    uint8_t progress;   /* percent */
+    uint8_t result;     /* DDRIVE_CAN_CALIB_STATUS_RESULT_*_CHOICE */
+} proto_calib_status_t;
+void proto_encode_calib_status(uint8_t node_id, const proto_calib_status_t *cs,
+                               hal_can_frame_t *frame);
+
+/* GOAL_STATUS payload. */
+typedef struct {
+    uint8_t goal_id;               /* active (or last) goal */
+    uint8_t status;                /* DDRIVE_CAN_GOAL_STATUS_STATUS_*_CHOICE */
+    uint8_t reason;                /* DDRIVE_CAN_GOAL_STATUS_REASON_*_CHOICE */
+    uint8_t queued;                /* goals waiting after the active one */
+    uint32_t distance_mm;          /* to the active goal, mm (24-bit signal, saturates) */
+    int32_t heading_error_100urad; /* goal heading - heading, 0.1 mrad (16-bit signal) */
+} proto_goal_status_t;
+void proto_encode_goal_status(uint8_t node_id, const proto_goal_status_t *gs,
+                              hal_can_frame_t *frame);
 
 #endif /* DDRIVE_PROTO_H */

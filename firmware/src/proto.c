@@ -1,43 +1,18 @@
 /* proto.c - CAN frames <-> commands/telemetry; contract in proto.h.
  *
- * Layout, lengths and enum ranges come from the generated codec; the only
- * facts written here are the id rule (docs/protocol.md §2) and, for saturation, the
- * widths of the signals wider types carry (checked against cantools by
- * tests/unit/firmware/test_codec.c, so a DBC change that breaks them fails a test). */
+ * Layout, lengths, enum ranges and the saturation to each signal's width come from
+ * the generated codec (ddrive_can.h, ddrive_can_sat.h); the only fact written here
+ * is the id rule (docs/protocol.md §2). tests/unit/firmware/test_codec.c checks the
+ * bytes against cantools. */
 #include "proto.h"
 
 #include <string.h>
 
+#include "ddrive_can_sat.h"
 #include "ddrive_params.h"
 
 #define MSG_OF(frame_id) ((uint32_t)(frame_id) & PROTO_MSG_MASK)
 #define ID_MAX 0x7FFu /* 11-bit identifiers */
-
-/* Width of the 24-bit pose signals x, y (ODOM_POSE, SIM_TRUTH). */
-#define POSE_XY_BITS 24u
-
-static int32_t sat_signed_bits(int32_t v, uint32_t bits)
-{
-    const int32_t max = (int32_t)((1u << (bits - 1u)) - 1u);
-    const int32_t min = -max - 1;
-    if (v > max) {
-        return max;
-    }
-    if (v < min) {
-        return min;
-    }
-    return v;
-}
-
-static int16_t sat_i16(int32_t v)
-{
-    return (int16_t)sat_signed_bits(v, 16u);
-}
-
-static uint16_t sat_u16(uint32_t v)
-{
-    return v > 0xFFFFu ? (uint16_t)0xFFFFu : (uint16_t)v;
-}
 
 static void frame_begin(hal_can_frame_t *frame, uint8_t node_id, uint32_t frame_id,
                         uint32_t dlc)
@@ -185,109 +160,73 @@ proto_result_t proto_decode_frame(uint8_t node_id, const hal_can_frame_t *frame,
 void proto_encode_heartbeat(uint8_t node_id, const proto_heartbeat_t *hb,
                             hal_can_frame_t *frame)
 {
-    struct ddrive_can_heartbeat_t m;
-    m.state = hb->state;
-    m.faults = hb->faults;
-    m.warnings = hb->warnings;
-    m.rx_errors = hb->rx_errors;
-    m.counter = hb->counter;
     frame_begin(frame, node_id, DDRIVE_CAN_HEARTBEAT_FRAME_ID, DDRIVE_CAN_HEARTBEAT_LENGTH);
-    (void)ddrive_can_heartbeat_pack(frame->data, &m, sizeof frame->data);
+    ddrive_can_heartbeat_pack_saturated(frame->data, hb->state, hb->faults, hb->warnings,
+                                        hb->rx_errors, hb->counter);
 }
 
 void proto_encode_param_response(uint8_t node_id, const proto_param_response_t *resp,
                                  hal_can_frame_t *frame)
 {
-    struct ddrive_can_param_response_t m;
-    const int32_t v = resp->value;
-
-    (void)ddrive_can_param_response_init(&m);
-    m.op = resp->op;
-    m.index = resp->index;
-    m.status = resp->status;
-    m.value = ddrive_param_value_set(resp->index, v); /* 0 for an unknown index */
     frame_begin(frame, node_id, DDRIVE_CAN_PARAM_RESPONSE_FRAME_ID,
                 DDRIVE_CAN_PARAM_RESPONSE_LENGTH);
-    (void)ddrive_can_param_response_pack(frame->data, &m, sizeof frame->data);
+    /* 0 for an unknown index */
+    ddrive_can_param_response_pack_saturated(frame->data, resp->op, resp->index, resp->status,
+                                             ddrive_param_value_set(resp->index, resp->value));
 }
 
 void proto_encode_odom_pose(uint8_t node_id, const proto_pose_t *pose,
                             hal_can_frame_t *frame)
 {
-    struct ddrive_can_odom_pose_t m;
-    m.x = sat_signed_bits(pose->x_100um, POSE_XY_BITS);
-    m.y = sat_signed_bits(pose->y_100um, POSE_XY_BITS);
-    m.theta = sat_i16(pose->theta_100urad);
     frame_begin(frame, node_id, DDRIVE_CAN_ODOM_POSE_FRAME_ID, DDRIVE_CAN_ODOM_POSE_LENGTH);
-    (void)ddrive_can_odom_pose_pack(frame->data, &m, sizeof frame->data);
+    ddrive_can_odom_pose_pack_saturated(frame->data, pose->x_100um, pose->y_100um,
+                                        pose->theta_100urad);
 }
 
 void proto_encode_sim_truth(uint8_t node_id, const proto_pose_t *truth,
                             hal_can_frame_t *frame)
 {
-    struct ddrive_can_sim_truth_t m;
-    m.x = sat_signed_bits(truth->x_100um, POSE_XY_BITS);
-    m.y = sat_signed_bits(truth->y_100um, POSE_XY_BITS);
-    m.theta = sat_i16(truth->theta_100urad);
     frame_begin(frame, node_id, DDRIVE_CAN_SIM_TRUTH_FRAME_ID, DDRIVE_CAN_SIM_TRUTH_LENGTH);
-    (void)ddrive_can_sim_truth_pack(frame->data, &m, sizeof frame->data);
+    ddrive_can_sim_truth_pack_saturated(frame->data, truth->x_100um, truth->y_100um,
+                                        truth->theta_100urad);
 }
 
 void proto_encode_odom_twist(uint8_t node_id, const proto_twist_t *twist,
                              hal_can_frame_t *frame)
 {
-    struct ddrive_can_odom_twist_t m;
-    m.linear = sat_i16(twist->linear_mm_s);
-    m.angular = sat_i16(twist->angular_mrad_s);
     frame_begin(frame, node_id, DDRIVE_CAN_ODOM_TWIST_FRAME_ID, DDRIVE_CAN_ODOM_TWIST_LENGTH);
-    (void)ddrive_can_odom_twist_pack(frame->data, &m, sizeof frame->data);
+    ddrive_can_odom_twist_pack_saturated(frame->data, twist->linear_mm_s, twist->angular_mrad_s);
 }
 
 void proto_encode_wheel_state(uint8_t node_id, const proto_wheel_state_t *ws,
                               hal_can_frame_t *frame)
 {
-    struct ddrive_can_wheel_state_t m;
-    m.left_speed = sat_i16(ws->left_speed_crad_s);
-    m.right_speed = sat_i16(ws->right_speed_crad_s);
-    m.left_voltage = sat_i16(ws->left_voltage_10mv);
-    m.right_voltage = sat_i16(ws->right_voltage_10mv);
     frame_begin(frame, node_id, DDRIVE_CAN_WHEEL_STATE_FRAME_ID, DDRIVE_CAN_WHEEL_STATE_LENGTH);
-    (void)ddrive_can_wheel_state_pack(frame->data, &m, sizeof frame->data);
+    ddrive_can_wheel_state_pack_saturated(frame->data, ws->left_speed_crad_s,
+                                          ws->right_speed_crad_s, ws->left_voltage_10mv,
+                                          ws->right_voltage_10mv);
 }
 
 void proto_encode_power_state(uint8_t node_id, const proto_power_state_t *ps,
                               hal_can_frame_t *frame)
 {
-    struct ddrive_can_power_state_t m;
-    m.left_current = sat_i16(ps->left_current_ma);
-    m.right_current = sat_i16(ps->right_current_ma);
-    m.battery_voltage = sat_u16(ps->battery_voltage_10mv);
     frame_begin(frame, node_id, DDRIVE_CAN_POWER_STATE_FRAME_ID, DDRIVE_CAN_POWER_STATE_LENGTH);
-    (void)ddrive_can_power_state_pack(frame->data, &m, sizeof frame->data);
+    ddrive_can_power_state_pack_saturated(frame->data, ps->left_current_ma, ps->right_current_ma,
+                                          ps->battery_voltage_10mv);
 }
 
 void proto_encode_calib_status(uint8_t node_id, const proto_calib_status_t *cs,
                                hal_can_frame_t *frame)
 {
-    struct ddrive_can_calib_status_t m;
-    m.step = cs->step;
-    m.side = cs->side;
-    m.progress = cs->progress;
-    m.result = cs->result;
     frame_begin(frame, node_id, DDRIVE_CAN_CALIB_STATUS_FRAME_ID, DDRIVE_CAN_CALIB_STATUS_LENGTH);
-    (void)ddrive_can_calib_status_pack(frame->data, &m, sizeof frame->data);
+    ddrive_can_calib_status_pack_saturated(frame->data, cs->step, cs->side, cs->progress,
+                                           cs->result);
 }
 
 void proto_encode_goal_status(uint8_t node_id, const proto_goal_status_t *gs,
                               hal_can_frame_t *frame)
 {
-    struct ddrive_can_goal_status_t m;
-    m.goal_id = gs->goal_id;
-    m.status = gs->status;
-    m.reason = gs->reason;
-    m.queued = gs->queued;
-    m.distance = gs->distance_mm > 0xFFFFFFu ? 0xFFFFFFu : gs->distance_mm;
-    m.heading_error = sat_i16(gs->heading_error_100urad);
     frame_begin(frame, node_id, DDRIVE_CAN_GOAL_STATUS_FRAME_ID, DDRIVE_CAN_GOAL_STATUS_LENGTH);
-    (void)ddrive_can_goal_status_pack(frame->data, &m, sizeof frame->data);
+    ddrive_can_goal_status_pack_saturated(frame->data, gs->goal_id, gs->status, gs->reason,
+                                          gs->queued, gs->distance_mm, gs->heading_error_100urad);
 }
