@@ -35,7 +35,7 @@ def _do_calibrate(args: argparse.Namespace) -> int:
     from ..errors import CalibrationError
     from ..telemetry import Calibration, CalibStatus
 
-    with connect(args) as robot, progress("calibrating", 100.0, unit="%") as update:
+    with progress("calibrating", 100.0, unit="%") as update, connect(args) as robot:
 
         def show(st: CalibStatus) -> None:
             update(float(st.progress), f"calibrating: {st.step.lower()}")

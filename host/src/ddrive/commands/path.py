@@ -32,7 +32,7 @@ def _do_path(args: argparse.Namespace) -> int:
         goals = read_path(args.file.read_text())
     except (OSError, ValueError) as exc:
         raise DdriveError(f"{args.file}: {exc}") from exc
-    with connect(args) as robot, progress("path", float(len(goals)), unit="goals") as update:
+    with progress("path", float(len(goals)), unit="goals") as update, connect(args) as robot:
 
         def show(index: int, distance: float) -> None:
             update(index, f"goal {index + 1}/{len(goals)}: {distance * 1000:.0f} mm left")

@@ -46,9 +46,10 @@ def _do_square(args: argparse.Namespace) -> int:
     """
     from ..square import run_square
 
-    with connect(args) as robot:
-        robot.require_active()
-        with progress(f"square {args.side:g} m", 4.0 * args.laps, unit="corners") as update:
+    # the bar first: its import is start-up, not part of a --lockstep run's speed line
+    with progress(f"square {args.side:g} m", 4.0 * args.laps, unit="corners") as update:
+        with connect(args) as robot:
+            robot.require_active()
             result = run_square(
                 robot,
                 args.side,
