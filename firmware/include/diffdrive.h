@@ -64,6 +64,12 @@ typedef struct {
 __attribute__((warn_unused_result))
 bool diffdrive_side_scale(int32_t diameter_ratio_ppm, q30_t k_q30[2]);
 
+/* True when wheel_radius (um), wheel_separation (um) and wheel_diameter_ratio
+ * (ppm) are within the DBC's parameter ranges (ddrive_params.h), which the
+ * fixed-point bounds of diffdrive and odom assume (checked at build time). */
+bool diffdrive_geometry_ok(int32_t wheel_radius_um, int32_t wheel_separation_um,
+                           int32_t diameter_ratio_ppm);
+
 /* Geometry from the raw parameters: wheel_radius (the mean radius) and
  * wheel_separation in um (the DBC's parameter ranges 5000..500000 and
  * 20000..2000000), wheel_diameter_ratio in ppm (diffdrive_side_scale). Returns

@@ -13,6 +13,22 @@ static int64_t ratio_q(int64_t num, int64_t den, unsigned shift)
 
 /* The inverses below divide by the ratio: the DBC's range must stay positive. */
 typedef char diffdrive_ratio_range_positive[(PARAM_WHEEL_DIAMETER_RATIO_MIN_RAW > 0) ? 1 : -1];
+/* The overflow bounds in the comments here and in odom.c assume these ranges at most. */
+typedef char diffdrive_geometry_ranges[(PARAM_WHEEL_RADIUS_MIN_RAW > 0 &&
+                                        PARAM_WHEEL_RADIUS_MAX_RAW <= 500000 &&
+                                        PARAM_WHEEL_SEPARATION_MIN_RAW > 0 &&
+                                        PARAM_WHEEL_SEPARATION_MAX_RAW <= 2000000) ? 1 : -1];
+
+bool diffdrive_geometry_ok(int32_t wheel_radius_um, int32_t wheel_separation_um,
+                           int32_t diameter_ratio_ppm)
+{
+    return wheel_radius_um >= PARAM_WHEEL_RADIUS_MIN_RAW &&
+           wheel_radius_um <= PARAM_WHEEL_RADIUS_MAX_RAW &&
+           wheel_separation_um >= PARAM_WHEEL_SEPARATION_MIN_RAW &&
+           wheel_separation_um <= PARAM_WHEEL_SEPARATION_MAX_RAW &&
+           diameter_ratio_ppm >= PARAM_WHEEL_DIAMETER_RATIO_MIN_RAW &&
+           diameter_ratio_ppm <= PARAM_WHEEL_DIAMETER_RATIO_MAX_RAW;
+}
 
 bool diffdrive_side_scale(int32_t diameter_ratio_ppm, q30_t k_q30[2])
 {
@@ -30,11 +46,8 @@ bool diffdrive_cfg_set_geometry(diffdrive_cfg_t *cfg, int32_t wheel_radius_um,
                                 int32_t wheel_separation_um, int32_t diameter_ratio_ppm)
 {
     q30_t k[2];
-    if (wheel_radius_um < 5000 || wheel_radius_um > 500000)
-        return false;
-    if (wheel_separation_um < 20000 || wheel_separation_um > 2000000)
-        return false;
-    if (!diffdrive_side_scale(diameter_ratio_ppm, k))
+    if (!diffdrive_geometry_ok(wheel_radius_um, wheel_separation_um, diameter_ratio_ppm) ||
+        !diffdrive_side_scale(diameter_ratio_ppm, k))
         return false;
     /* r_k = 2 r n_k / (ppm + 1e6), n_l = 1e6, n_r = ppm: the inverses as exact
      * ratios (1e6 (ppm + 1e6) 2^20 < 2^62, sep (ppm + 1e6) 2^20 < 2^63) */

@@ -3,6 +3,11 @@
  */
 #include "odom.h"
 
+#include "ddrive_params.h"
+
+/* cpr sep < 2^41 below: the DBC's encoder_cpr range at most 1e6 */
+typedef char odom_cpr_range[(PARAM_ENCODER_CPR_MIN_RAW > 0 && PARAM_ENCODER_CPR_MAX_RAW <= 1000000) ? 1 : -1];
+
 #define PI_Q40 ((int64_t)3454217652358) /* round(pi * 2^40) */
 #define PI_Q38 ((int64_t)863554413089)   /* round(pi * 2^38) */
 
@@ -31,13 +36,9 @@ bool odom_cfg_init(odom_cfg_t *cfg, int32_t wheel_radius_um, int32_t wheel_separ
                    int32_t encoder_cpr, int32_t diameter_ratio_ppm)
 {
     q30_t k[2];
-    if (wheel_radius_um < 5000 || wheel_radius_um > 500000)
-        return false;
-    if (wheel_separation_um < 20000 || wheel_separation_um > 2000000)
-        return false;
-    if (encoder_cpr < 16 || encoder_cpr > 1000000)
-        return false;
-    if (!diffdrive_side_scale(diameter_ratio_ppm, k))
+    if (!diffdrive_geometry_ok(wheel_radius_um, wheel_separation_um, diameter_ratio_ppm) ||
+        encoder_cpr < PARAM_ENCODER_CPR_MIN_RAW || encoder_cpr > PARAM_ENCODER_CPR_MAX_RAW ||
+        !diffdrive_side_scale(diameter_ratio_ppm, k))
         return false;
     const int64_t r = wheel_radius_um, sep = wheel_separation_um, cpr = encoder_cpr;
     const int64_t q = cpr * sep; /* < 2^41 */
