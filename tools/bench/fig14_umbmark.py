@@ -41,12 +41,15 @@ from common import (
     read_csv,
     run,
 )
-from ddrive.umbmark import EndError, UmbmarkResult, corrections
+from ddrive.umbmark import EndError, UmbmarkResult, corrections, square_goals
 
 REALISTIC = ROOT / "robots" / "realistic.ini"
 SIDE_M = 4.0
 SPEED_M_S, TURN_RAD_S = 0.3, 1.0  # ddrive umbmark's defaults
 RUNS = 5
+# replay budget per goal beyond the nominal leg / turn time (the run fails if a goal is not
+# REACHED within it: check_reached)
+LEG_SLACK_S, TURN_SLACK_S = 4.0, 3.0
 TARGET = 10.0
 NOISE_KEYS = ("encoder_noise_counts", "encoder_miss_probability", "current_noise_a")
 
@@ -69,6 +72,37 @@ def quiet_robot(ctx: Ctx) -> Path:
     return path
 
 
+def square_frames(log: CandumpLog, t0: float, side: float, clockwise: bool) -> list[tuple[float, int]]:
+    """`ddrive umbmark`'s square (`ddrive.umbmark.square_goals`: the same goals, flags and
+    order; the odometry starts at the start frame's origin): each goal on its own (no APPEND),
+    repeated every REPEAT_S until the next one is sent after a budget for its leg or turn.
+    Returns (time sent, goal_id) of each goal, for `check_reached`."""
+    out = []
+    t = t0
+    for i, (x, y, th) in enumerate(square_goals(side, clockwise)):
+        budget = side / SPEED_M_S + LEG_SLACK_S if th is None else (math.pi / 2) / TURN_RAD_S + TURN_SLACK_S
+        out.append((t, i + 1))
+        end = t + budget
+        while t < end:
+            log.add(t, "CMD_GOTO", x=x, y=y, theta=th or 0.0, goal_id=i + 1,
+                    flags=f13.FLAG_ANY_HEADING if th is None else 0)
+            t = round(t + f13.REPEAT_S, 6)
+    out.append((t, 0))
+    return out
+
+
+def check_reached(name: str, tx: Path, sends: list[tuple[float, int]]) -> None:
+    """Each goal REACHED (GOAL_STATUS) before the next one was sent: the robot stopped at
+    every corner and after every turn, as in `ddrive umbmark` (which waits for it)."""
+    ev = f13.goal_events(tx)
+    for (t_sent, gid), (t_next, _) in zip(sends, sends[1:]):
+        reached = [t for t, d in ev if d["goal_id"] == gid and str(d["status"]) == "REACHED"
+                   and t_sent <= t]
+        if not reached or reached[0] > t_next:
+            raise RuntimeError(f"{name}: goal {gid} not REACHED within its budget "
+                               f"({t_next - t_sent:.2f} s): raise LEG_SLACK_S/TURN_SLACK_S")
+
+
 def one_square(ctx: Ctx, robot: Path, clockwise: bool, seed: int, params: dict[str, float],
                name: str, side: float = SIDE_M) -> EndError:
     """One UMBmark square; eps = true - odometry at the end, in the start frame."""
@@ -78,22 +112,21 @@ def one_square(ctx: Ctx, robot: Path, clockwise: bool, seed: int, params: dict[s
     for k, (p, v) in enumerate(pre):
         log.add_raw(0.0005 * k, *param_write(p, v))
     log.add(0.005, "SET_STATE", request=1)
-    s = -1.0 if clockwise else 1.0
-    corners = [(side, 0.0, None), (side, s * side, None), (0.0, s * side, None), (0.0, 0.0, 0.0)]
-    end = 0.010 + 4 * side / SPEED_M_S + 4 * (math.pi / 2) / TURN_RAD_S + 8.0
-    f13.goal_frames(log, 0.010, end, corners)
+    sends = square_frames(log, 0.010, side, clockwise)
+    end = sends[-1][0]
     path = log.write(ctx.path(f"{name}.log"))
-    csv = ctx.path(f"{name}.csv")
+    csv, tx = ctx.path(f"{name}.csv"), ctx.path(f"{name}.tx.log")
     run([SIM, "--robot", robot, "--replay", path, "--speed", "0", "--truth", "--seed", str(seed),
-         "--duration", f"{end + 0.5:.3f}", "--log", csv], timeout=1200)
+         "--duration", f"{end + 0.5:.3f}", "--log", csv, "--tx-log", tx], timeout=1200)
+    check_reached(name, tx, sends)
     c = read_csv(csv)
     if any(int(f) for f in c["faults"]):
         raise RuntimeError(f"{name}: a fault was raised")
     # start frame: truth's first pose (odometry starts at 0, 0, 0)
     x0, y0, th0 = c["x"][0], c["y"][0], c["theta"][0]
     dx, dy = c["x"][-1] - x0, c["y"][-1] - y0
-    tx, ty = math.cos(th0) * dx + math.sin(th0) * dy, -math.sin(th0) * dx + math.cos(th0) * dy
-    return EndError(tx - c["odom_x"][-1], ty - c["odom_y"][-1])
+    tx_, ty = math.cos(th0) * dx + math.sin(th0) * dy, -math.sin(th0) * dx + math.cos(th0) * dy
+    return EndError(tx_ - c["odom_x"][-1], ty - c["odom_y"][-1])
 
 
 def umbmark(ctx: Ctx, robot: Path, params: dict[str, float], runs: int, tag: str,

@@ -1,7 +1,9 @@
 """UMBmark (Borenstein & Feng 1996): systematic odometry errors from a bidirectional square.
 
 The robot drives a square of side ``L`` on odometry ``runs`` times clockwise and ``runs``
-times counter-clockwise; each end-position error ``eps = true - odometry`` (start frame:
+times counter-clockwise, as the paper does: straight legs, a stop at each corner and a
+90 degree turn in place there (``square_goals``: each leg and each turn one ``CMD_GOTO``
+that stops, on the firmware's own odometry); each end-position error ``eps = true - odometry`` (start frame:
 x ahead, y left) comes from ``SIM_TRUTH``, the simulator's stand-in for the paper's
 ground-truth measurement. From the centres of gravity of the two clusters, the track
 error ``E_b`` and the wheel-diameter ratio ``E_d = D_R / D_L`` follow (docs/imperfections.md
@@ -10,13 +12,16 @@ error ``E_b`` and the wheel-diameter ratio ``E_d = D_R / D_L`` follow (docs/impe
 
 from __future__ import annotations
 
+import contextlib
 import math
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from .errors import DdriveError
+from .errors import DdriveError, NoResponse
 from .robot import Robot
-from .square import SquareResult, run_square
+from .square import SquareResult, wrap
+from .telemetry import Pose
 
 #: The firmware parameters the corrections write (docs/imperfections.md §10): the track
 #: (2b, m) and the wheel-diameter ratio E_d = D_R / D_L (the mean radius stays wheel_radius).
@@ -157,6 +162,83 @@ class UmbmarkResult:
 
 Progress = Callable[[float, str], None]
 
+#: A goal of the square: (x m, y m, heading rad or ``None`` for any heading).
+SquareGoal = tuple[float, float, float | None]
+
+
+def square_goals(side_m: float, clockwise: bool) -> list[SquareGoal]:
+    """One UMBmark square in its start frame (origin, heading 0; docs/imperfections.md §10).
+
+    Eight goals, each its own ``CMD_GOTO`` that the robot reaches and stops at (never a
+    path: a path's corners are passed on a curve, docs/goto.md "Paths"): for each corner,
+    the leg (the corner point, any heading: the robot drives straight at it), then the turn
+    in place there (the same point with the next leg's heading: within ``goal_pos_tol``
+    the robot is captured and only turns); the last turn is back to the start heading.
+    The corners are the nominal square's, fixed at the start, so errors do not add up leg
+    to leg. ``ddrive umbmark`` and figure 14's replay both drive this list.
+    """
+    s = -1.0 if clockwise else 1.0
+    corners = [(side_m, 0.0), (side_m, s * side_m), (0.0, s * side_m), (0.0, 0.0)]
+    out: list[SquareGoal] = []
+    for j, (x, y) in enumerate(corners):
+        out.append((x, y, None))
+        out.append((x, y, wrap((j + 1) * s * math.pi / 2)))
+    return out
+
+
+def in_frame(goals: Sequence[SquareGoal], start: Pose) -> list[SquareGoal]:
+    """``goals`` of the start frame in the odometry frame of the pose ``start``."""
+    c, s = math.cos(start.theta), math.sin(start.theta)
+    return [
+        (
+            start.x + c * x - s * y,
+            start.y + s * x + c * y,
+            None if th is None else wrap(start.theta + th),
+        )
+        for x, y, th in goals
+    ]
+
+
+def run_square(
+    robot: Robot,
+    side_m: float,
+    clockwise: bool,
+    speed_m_s: float,
+    turn_rad_s: float,
+    progress: Progress | None = None,
+) -> SquareResult:
+    """Drive one UMBmark square (``square_goals``) from where the robot is; the robot must
+    be ACTIVE, with the speed limits of the run in force. ``progress(k, text)``: goals done."""
+    robot.require_active()
+    robot.wait_for(lambda r: r.pose is not None, robot.response_timeout, "ODOM_POSE")
+    if robot.truth is None:
+        with contextlib.suppress(NoResponse):
+            robot.wait_for(lambda r: r.truth is not None, 0.2, "SIM_TRUTH")
+    start, truth_start = robot.pose, robot.truth
+    assert start is not None
+    t0 = robot.clock.now()
+    leg_s = side_m / speed_m_s + (math.pi / 2) / turn_rad_s + 5.0
+    goals = in_frame(square_goals(side_m, clockwise), start)
+    result = None
+    for k, (x, y, th) in enumerate(goals):
+        what = f"corner {k // 2 + 1}/4 " + ("leg" if th is None else "turn")
+        if progress:
+            progress(k, what)
+        result = robot.goto(x, y, th, timeout=max(30.0, 3.0 * leg_s))
+    if progress:
+        progress(len(goals), "done")
+    assert result is not None
+    return SquareResult(
+        side_m=side_m,
+        laps=1,
+        speed_m_s=speed_m_s,
+        seconds=robot.clock.now() - t0,
+        odom_start=start,
+        odom_end=result.odom,
+        truth_start=truth_start,
+        truth_end=result.truth if truth_start is not None else None,
+    )
+
 
 def run_umbmark(
     robot: Robot,
@@ -166,31 +248,40 @@ def run_umbmark(
     turn_rad_s: float = 1.0,
     progress: Progress | None = None,
 ) -> UmbmarkResult:
-    """Drive ``runs`` CW then ``runs`` CCW squares and return the UMBmark result.
+    """Drive ``runs`` CW then ``runs`` CCW squares (``square_goals``) and return the
+    UMBmark result. The firmware's ``max_linear_speed``/``max_angular_speed`` are
+    ``speed_m_s``/``turn_rad_s`` for the runs, restored after. ``progress(done, text)``
+    counts goals, 8 a square.
 
     Needs ``SIM_TRUTH`` (``NoReferenceError`` otherwise, after the first run).
     """
+    robot.require_active()
     track = robot.param_get("wheel_separation")
     errors: dict[bool, list[EndError]] = {True: [], False: []}
+    limits = {"max_linear_speed": speed_m_s, "max_angular_speed": turn_rad_s}
+    saved = {name: robot.param_get(name) for name in limits}
     done = 0
-    for clockwise in (True, False):
-        for k in range(runs):
-            label = f"{'CW' if clockwise else 'CCW'} {k + 1}/{runs}"
+    try:
+        for name, value in limits.items():
+            robot.param_set(name, value)
+        for clockwise in (True, False):
+            for k in range(runs):
+                label = f"{'CW' if clockwise else 'CCW'} {k + 1}/{runs}"
 
-            def step(seg: float, text: str, base: int = done, label: str = label) -> None:
-                if progress:
-                    progress(base + seg, f"{label} {text}")
+                def step(seg: float, text: str, base: int = done, label: str = label) -> None:
+                    if progress:
+                        progress(base + seg, f"{label} {text}")
 
-            result = run_square(
-                robot,
-                side_m,
-                speed_m_s=speed_m_s,
-                turn_rad_s=turn_rad_s,
-                clockwise=clockwise,
-                progress=step,
-            )
-            errors[clockwise].append(end_error(result))
-            done += 8
+                result = run_square(robot, side_m, clockwise, speed_m_s, turn_rad_s, step)
+                errors[clockwise].append(end_error(result))
+                done += 8
+    finally:
+        try:
+            for name, value in saved.items():
+                robot.param_set(name, value)
+        except DdriveError:
+            if sys.exc_info()[0] is None:
+                raise
     return UmbmarkResult(side_m, track, tuple(errors[True]), tuple(errors[False]))
 
 
