@@ -141,3 +141,76 @@ def test_apply_corrections_out_of_range_ratio_is_refused(robot, fake) -> None:
     with pytest.raises(DdriveError):
         apply_corrections(robot, res, R_NOM)
     assert fake.value(RADIUS_RATIO_PARAM) == pytest.approx(1.09, abs=1e-6)
+
+
+# ------------------------------------------------- the square as the paper drives it
+def test_square_goals_are_legs_and_turns_in_place_at_fixed_corners() -> None:
+    from ddrive.umbmark import square_goals
+
+    for clockwise, s in ((True, -1.0), (False, 1.0)):
+        goals = square_goals(4.0, clockwise)
+        corners = [(4.0, 0.0), (4.0, s * 4.0), (0.0, s * 4.0), (0.0, 0.0)]
+        assert len(goals) == 8
+        for j, (cx, cy) in enumerate(corners):
+            leg, turn = goals[2 * j], goals[2 * j + 1]
+            assert leg == (cx, cy, None)  # straight at the corner, any heading
+            assert turn[:2] == (cx, cy)  # then in place, to the next leg's heading
+            assert turn[2] is not None
+            want = (j + 1) * s * math.pi / 2
+            assert math.cos(turn[2] - want) == pytest.approx(1.0)
+        assert goals[-1] == (0.0, 0.0, 0.0)  # back at the start, with its heading
+
+
+def test_square_goals_in_the_odometry_frame_of_the_start() -> None:
+    from ddrive.telemetry import Pose
+    from ddrive.umbmark import in_frame, square_goals
+
+    start = Pose(1.0, -2.0, math.pi / 2, 0.0)
+    got = in_frame(square_goals(1.0, False), start)
+    assert got[0][0] == pytest.approx(1.0) and got[0][1] == pytest.approx(-1.0)
+    assert got[0][2] is None
+    assert got[1][2] == pytest.approx(math.pi)  # heading pi/2 + the first left turn
+    assert got[-1][:2] == pytest.approx((1.0, -2.0)) and got[-1][2] == pytest.approx(math.pi / 2)
+
+
+def test_run_umbmark_stops_at_every_corner_and_turns_in_place(channel, bus) -> None:
+    """On the fake robot: each goal of ``square_goals`` is its own CMD_GOTO (never APPENDed
+    to a path), sent in order once the previous was reached, the corners are reached, and
+    the speed limits are restored."""
+    import struct
+
+    from fakebot import ACTIVE, ANY_HEADING, APPEND, CMD_GOTO, FakeRobot
+
+    from ddrive.robot import Robot
+    from ddrive.umbmark import run_umbmark, square_goals
+
+    side = 0.1
+    fake = FakeRobot(channel, truth=True, truth_offset=(1.0, -2.0, 0.7))
+    with fake, Robot(bus, node_id=1, response_timeout=10.0) as robot:
+        robot.wait_heartbeat()
+        before = {n: robot.param_get(n) for n in ("max_linear_speed", "max_angular_speed")}
+        robot.enable()
+        assert fake.state == ACTIVE
+        res = run_umbmark(robot, side, runs=1, speed_m_s=0.5, turn_rad_s=2.0)
+        after = {n: robot.param_get(n) for n in ("max_linear_speed", "max_angular_speed")}
+    assert after == before
+    # the fake's truth is its odometry (in another frame): no error
+    assert res.e_max_syst_m == pytest.approx(0.0, abs=3e-3)
+    sent = []
+    for m in fake.received:
+        if m.arbitration_id & 0x1F == CMD_GOTO:
+            x, y, th, gid, flags = struct.unpack("<hhhBB", bytes(m.data))
+            assert not flags & APPEND, "a goal appended to a path: its corner would be passed"
+            if not sent or sent[-1][3] != gid:
+                sent.append((x * 1e-3, y * 1e-3, th * 1e-4, gid, flags))
+    want = square_goals(side, True) + square_goals(side, False)
+    assert len(sent) == len(want)
+    for (x, y, th, _gid, flags), (wx, wy, wth) in zip(sent, want):
+        # the CCW square starts where the CW one ended (within the fake's 2 mm), CAN mm
+        assert (x, y) == pytest.approx((wx, wy), abs=4e-3)
+        assert bool(flags & ANY_HEADING) == (wth is None)
+        if wth is not None:
+            assert abs(math.remainder(th - wth, 2 * math.pi)) < 5e-3  # and the fake's 2 mrad
+    # each corner reached, not cut (the fake takes a goal's point within 2 mm)
+    lo_x, hi_x, lo_y, hi_y = fake.extent
+    assert hi_x >= side - 3e-3 and lo_y <= -side + 3e-3 and hi_y >= side - 3e-3

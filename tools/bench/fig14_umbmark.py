@@ -4,9 +4,12 @@ with its correction (docs/imperfections.md §10, Borenstein & Feng 1996).
 Rows 14a: the figures of the ideal robots (figure 11's tracking, step and 16 m square,
 figure 13's goto from random starts) on the realistic robot, same functions.
 
-Rows 14b: UMBmark. A square of side L = 4 m (as in the paper) driven on odometry by
-the firmware's own CMD_GOTO path (3 corners passed, the 4th reached with the start
-heading: `ddrive umbmark`'s square, at its defaults 0.3 m/s and 1 rad/s), RUNS times
+Rows 14b: UMBmark. A square of side L = 4 m (as in the paper) driven on odometry as
+the paper drives it, `ddrive umbmark`'s square (`ddrive.umbmark.square_goals`, at its
+defaults 0.3 m/s and 1 rad/s): for each corner, one CMD_GOTO straight to it (any
+heading) that stops there, then one that turns in place to the next leg's heading; each
+goal sent once the previous one is REACHED (in the replay: after a budget, and the run
+fails unless the tx log shows it REACHED within it), RUNS times
 clockwise and RUNS times counter-clockwise, each run one deterministic `--replay` at
 `--speed 0 --truth` with its own noise seed (`--seed k`). eps = true - odometry at
 the end (start frame) from the --log; `ddrive.umbmark.UmbmarkResult` gives the centres
@@ -180,8 +183,8 @@ def umbmark_row(label: str, res: dict[str, Any], runs: int, note: str) -> Row:
         f"14b UMBmark {label}: E_max,syst before / after the correction",
         f"{b.e_max_syst_m * 1e3:.1f} mm / {a.e_max_syst_m * 1e3:.1f} mm (x{f:.1f})", f">= {TARGET:.0f} x",
         ok,
-        f"{b.side_m:g} m square, {runs} runs CW + {runs} CCW, CMD_GOTO corners at {SPEED_M_S} m/s, "
-        f"{TURN_RAD_S} rad/s, `ddrive-sim --robot robots/realistic.ini --replay sq.log --speed 0 --truth "
+        f"{b.side_m:g} m square, {runs} runs CW + {runs} CCW, legs and turns in place (a CMD_GOTO each, "
+        f"stopping) at {SPEED_M_S} m/s, {TURN_RAD_S} rad/s, `ddrive-sim --robot robots/realistic.ini --replay sq.log --speed 0 --truth "
         f"--seed k`{note}. Before: {paper_form(b)}. Applied: wheel_separation "
         f"{res['params']['wheel_separation']:.6f} m, wheel_diameter_ratio "
         f"{res['params']['wheel_diameter_ratio']:.6f}. After: {paper_form(a)}{why}",

@@ -182,7 +182,7 @@ def square_goals(side_m: float, clockwise: bool) -> list[SquareGoal]:
     out: list[SquareGoal] = []
     for j, (x, y) in enumerate(corners):
         out.append((x, y, None))
-        out.append((x, y, wrap((j + 1) * s * math.pi / 2)))
+        out.append((x, y, wrap((j + 1) % 4 * s * math.pi / 2)))
     return out
 
 
