@@ -179,10 +179,9 @@ def test_run_umbmark_stops_at_every_corner_and_turns_in_place(channel, bus) -> N
     the speed limits are restored."""
     import struct
 
-    from fakebot import ACTIVE, ANY_HEADING, APPEND, CMD_GOTO, FakeRobot
-
     from ddrive.robot import Robot
     from ddrive.umbmark import run_umbmark, square_goals
+    from fakebot import ACTIVE, ANY_HEADING, APPEND, CMD_GOTO, FakeRobot
 
     side = 0.1
     fake = FakeRobot(channel, truth=True, truth_offset=(1.0, -2.0, 0.7))
@@ -205,12 +204,12 @@ def test_run_umbmark_stops_at_every_corner_and_turns_in_place(channel, bus) -> N
                 sent.append((x * 1e-3, y * 1e-3, th * 1e-4, gid, flags))
     want = square_goals(side, True) + square_goals(side, False)
     assert len(sent) == len(want)
-    for (x, y, th, _gid, flags), (wx, wy, wth) in zip(sent, want):
+    for (x, y, th, _gid, flags), (wx, wy, wth) in zip(sent, want, strict=True):
         # the CCW square starts where the CW one ended (within the fake's 2 mm), CAN mm
         assert (x, y) == pytest.approx((wx, wy), abs=4e-3)
         assert bool(flags & ANY_HEADING) == (wth is None)
         if wth is not None:
             assert abs(math.remainder(th - wth, 2 * math.pi)) < 5e-3  # and the fake's 2 mrad
     # each corner reached, not cut (the fake takes a goal's point within 2 mm)
-    lo_x, hi_x, lo_y, hi_y = fake.extent
+    _, hi_x, lo_y, hi_y = fake.extent
     assert hi_x >= side - 3e-3 and lo_y <= -side + 3e-3 and hi_y >= side - 3e-3

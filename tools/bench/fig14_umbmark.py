@@ -171,14 +171,58 @@ def second_pass(ctx: Ctx, robot: Path, res: dict[str, Any], runs: int) -> Row:
                extra={"again": again.as_dict(), "applied": params})
 
 
-def umbmark_row(label: str, res: dict[str, Any], runs: int, note: str) -> Row:
+def kinematic_end(side: float, clockwise: bool, radii: tuple[float, float], track: float,
+                  track_odo: float, ratio_odo: float, r_nom: float, n: int = 400) -> EndError:
+    """The paper's square on an ideal kinematic robot with true wheel radii `radii` (left,
+    right) and track `track`: on each leg both wheels turn as the odometry (track_odo,
+    ratio_odo, mean radius r_nom) says is straight, at each corner oppositely as it says is
+    90 degrees in place; the true end is the error (the odometry ends at the start)."""
+    rl_o, rr_o = r_nom * 2 / (ratio_odo + 1), r_nom * 2 / (1 / ratio_odo + 1)
+    s = -1.0 if clockwise else 1.0
+    x = y = th = 0.0
+    turn = s * track_odo * (math.pi / 2) / 2
+    for _ in range(4):
+        for phi_l, phi_r in ((side / rl_o, side / rr_o), (-turn / rl_o, turn / rr_o)):
+            dl, dr = radii[0] * phi_l / n, radii[1] * phi_r / n
+            for _ in range(n):
+                dth = (dr - dl) / track
+                x += (dl + dr) / 2 * math.cos(th + dth / 2)
+                y += (dl + dr) / 2 * math.sin(th + dth / 2)
+                th += dth
+    return EndError(x, y)
+
+
+def kinematic_factor(robot: Path, side: float) -> tuple[float, float]:
+    """(E_max,syst before, after) mm of one correction on the ideal kinematic robot with
+    the robot file's radii and effective track: what eqs. 10.2-10.4 can do at best."""
+    import configparser
+    ini = configparser.ConfigParser(inline_comment_prefixes=(";",))
+    ini.read(robot)
+    imp, r_nom = ini["imperfections"], float(ini["wheel"]["radius_m"])
+    radii = (float(imp["wheel_radius_left_m"]), float(imp["wheel_radius_right_m"]))
+    track, b_nom = float(imp["effective_track_m"]), float(ini["body"]["wheel_separation_m"])
+
+    def measure(b_odo: float, ratio: float) -> UmbmarkResult:
+        return UmbmarkResult(side, b_odo, (kinematic_end(side, True, radii, track, b_odo, ratio, r_nom),),
+                             (kinematic_end(side, False, radii, track, b_odo, ratio, r_nom),))
+
+    before = measure(b_nom, 1.0)
+    fix = corrections(before, 1.0)
+    after = measure(fix.track_m, fix.diameter_ratio)
+    return before.e_max_syst_m * 1e3, after.e_max_syst_m * 1e3
+
+
+def umbmark_row(label: str, res: dict[str, Any], runs: int, note: str, robot: Path = REALISTIC) -> Row:
     b, a, f = res["before"], res["after"], res["factor"]
     ok = f >= TARGET
+    kb, ka = kinematic_factor(robot, b.side_m)
     why = "" if ok else (
         f"; MISS, why: the corrected robot still measures E_b {a.e_b:.5f}, E_d {a.e_d:.5f}: the "
-        f"first-order estimate (eqs. 10.2-10.4) leaves that much of the error at L = {b.side_m:g} m, "
-        f"while the runs' spread about their centres of gravity (the noise floor) is only "
-        f"{spread_mm(a):.1f} mm")
+        f"first-order estimate (eqs. 10.2-10.4) leaves that much of the error at L = {b.side_m:g} m "
+        f"(alpha {math.degrees(b.alpha_rad):.2f}, beta {math.degrees(b.beta_rad):.2f} deg): an ideal "
+        f"kinematic robot with the file's radii and track, driven exactly so, goes {kb:.1f} -> "
+        f"{ka:.1f} mm (x{kb / ka:.1f}) with the same equations; the runs' spread about their "
+        f"centres of gravity (the noise floor) is only {spread_mm(a):.1f} mm")
     return Row(
         f"14b UMBmark {label}: E_max,syst before / after the correction",
         f"{b.e_max_syst_m * 1e3:.1f} mm / {a.e_max_syst_m * 1e3:.1f} mm (x{f:.1f})", f">= {TARGET:.0f} x",
@@ -207,9 +251,10 @@ def measure(ctx: Ctx) -> list[Row]:
     rows.append(Row(f"14a goto from random starts, {REALISTIC.name}", g.value, g.target, g.ok, g.how, g.extra))
     res = before_after(ctx, REALISTIC, runs, "umb")
     rows.append(umbmark_row("realistic.ini", res, runs, ""))
+    quiet = quiet_robot(ctx)
     rows.append(umbmark_row("realistic.ini, random imperfections off (encoder noise, missed counts, "
-                            "current noise = 0)", before_after(ctx, quiet_robot(ctx), runs, "umbq"), runs,
-                            " on a copy of the file with " + ", ".join(NOISE_KEYS) + " = 0"))
+                            "current noise = 0)", before_after(ctx, quiet, runs, "umbq"), runs,
+                            " on a copy of the file with " + ", ".join(NOISE_KEYS) + " = 0", quiet))
     rows.append(second_pass(ctx, REALISTIC, res, runs))
     rows.append(umbmark_row("realistic.ini, 1 m square", before_after(ctx, REALISTIC, runs, "umb1", 1.0),
                             runs, " (the side `tests/integration/test_umbmark.py` uses)"))

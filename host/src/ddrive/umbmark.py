@@ -3,11 +3,12 @@
 The robot drives a square of side ``L`` on odometry ``runs`` times clockwise and ``runs``
 times counter-clockwise, as the paper does: straight legs, a stop at each corner and a
 90 degree turn in place there (``square_goals``: each leg and each turn one ``CMD_GOTO``
-that stops, on the firmware's own odometry); each end-position error ``eps = true - odometry`` (start frame:
-x ahead, y left) comes from ``SIM_TRUTH``, the simulator's stand-in for the paper's
-ground-truth measurement. From the centres of gravity of the two clusters, the track
-error ``E_b`` and the wheel-diameter ratio ``E_d = D_R / D_L`` follow (docs/imperfections.md
-§10, eqs. 10.2-10.4). The computation is pure (``UmbmarkResult``); ``run_umbmark`` drives.
+that stops, on the firmware's own odometry). Each end-position error
+``eps = true - odometry`` (start frame: x ahead, y left) comes from ``SIM_TRUTH``, the
+simulator's stand-in for the paper's ground-truth measurement. From the centres of
+gravity of the two clusters, the track error ``E_b`` and the wheel-diameter ratio
+``E_d = D_R / D_L`` follow (docs/imperfections.md §10, eqs. 10.2-10.4). The computation
+is pure (``UmbmarkResult``); ``run_umbmark`` drives.
 """
 
 from __future__ import annotations

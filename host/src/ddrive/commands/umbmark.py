@@ -26,9 +26,9 @@ def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser
         description="Borenstein and Feng's UMBmark (1996): drive RUNS clockwise and RUNS "
         "counter-clockwise squares of side SIDE metres on odometry, as the paper does "
         "(straight legs to the corners, a stop and a 90 degree turn in place at each), take "
-        "each end-position error against SIM_TRUTH (start ddrive-sim with --truth), and report the centres of "
-        "gravity of the errors, the track error E_b and the wheel-diameter ratio E_d "
-        "(docs/imperfections.md section 10). The robot must be ACTIVE.",
+        "each end-position error against SIM_TRUTH (start ddrive-sim with --truth), and "
+        "report the centres of gravity of the errors, the track error E_b and the "
+        "wheel-diameter ratio E_d (docs/imperfections.md section 10). The robot must be ACTIVE.",
     )
     parser.add_argument("side", type=positive_float, metavar="SIDE", help="side length, m")
     parser.add_argument(
