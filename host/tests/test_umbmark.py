@@ -77,8 +77,10 @@ def test_umbmark_signs_follow_the_paper() -> None:
     res = result_for(4.0, 1.003, 1.02)
     assert res.alpha_rad > 0 and res.beta_rad > 0
     # first order: x_cg,ccw = 2L(beta - alpha), x_cg,cw = -2L(beta + alpha)
-    assert res.cg_ccw.x == pytest.approx(2 * 4.0 * (res.beta_rad - res.alpha_rad), rel=1e-9)
-    assert res.cg_cw.x == pytest.approx(-2 * 4.0 * (res.beta_rad + res.alpha_rad), rel=1e-9)
+    a, b = res.first_order_alpha_rad, res.first_order_beta_rad
+    assert a > 0 and b > 0
+    assert res.cg_ccw.x == pytest.approx(2 * 4.0 * (b - a), rel=1e-9)
+    assert res.cg_cw.x == pytest.approx(-2 * 4.0 * (b + a), rel=1e-9)
 
 
 def test_umbmark_corrections_remove_the_errors() -> None:
@@ -98,7 +100,7 @@ def test_umbmark_centre_of_gravity_is_the_mean() -> None:
     )
     assert res.cg_cw == EndError(0.02, 0.0)
     assert res.cg_ccw == EndError(-0.01, 0.0)
-    assert res.alpha_rad == pytest.approx(-(0.02 - 0.01) / 4.0)
+    assert res.first_order_alpha_rad == pytest.approx(-(0.02 - 0.01) / 4.0)
     assert res.as_dict(R_NOM)["runs"] == 2
 
 
@@ -213,3 +215,38 @@ def test_run_umbmark_stops_at_every_corner_and_turns_in_place(channel, bus) -> N
     # each corner reached, not cut (the fake takes a goal's point within 2 mm)
     _, hi_x, lo_y, hi_y = fake.extent
     assert hi_x >= side - 3e-3 and lo_y <= -side + 3e-3 and hi_y >= side - 3e-3
+
+
+def test_square_end_is_eq_10_1_to_first_order() -> None:
+    from ddrive.umbmark import square_end
+
+    side, a, b = 4.0, 1e-5, 2e-5
+    cw, ccw = square_end(a, b, side, True), square_end(a, b, side, False)
+    assert cw.x == pytest.approx(-2 * side * (b + a), rel=1e-3)
+    assert ccw.x == pytest.approx(2 * side * (b - a), rel=1e-3)
+
+
+def test_exact_model_recovers_the_robot_the_first_order_equations_miss() -> None:
+    """An ideal robot with E_b 1.02 and E_d 1.003 on a 0.2 m track, 4 m square: the exact
+    model gives both back; the paper's equations are biased (docs/imperfections.md §10)."""
+    import math
+
+    from ddrive.umbmark import UmbmarkResult, square_end
+
+    e_b, e_d, track, side = 1.02, 1.003, 0.2, 4.0
+    alpha = math.pi / 2 * (1 - 1 / e_b)
+    beta = side * 2 * (e_d - 1) / ((e_d + 1) * track * e_b)  # curvature on the actual track
+    cw, ccw = square_end(alpha, beta, side, True), square_end(alpha, beta, side, False)
+    exact = UmbmarkResult(side, track, (cw,), (ccw,))
+    assert exact.method == "exact"
+    assert exact.e_b == pytest.approx(e_b, abs=1e-9) and exact.e_d == pytest.approx(e_d, abs=1e-9)
+    paper = UmbmarkResult(side, track, (cw,), (ccw,), method="first-order")
+    assert abs(paper.e_b - e_b) > 0.004  # 1.0153: the bias the exact model removes
+    assert paper.alpha_rad == pytest.approx(paper.first_order_alpha_rad)
+
+
+def test_unknown_method_is_refused() -> None:
+    from ddrive.umbmark import EndError, UmbmarkResult
+
+    with pytest.raises(ValueError, match="exact, first-order"):
+        UmbmarkResult(1.0, 0.2, (EndError(0, 0),), (EndError(0, 0),), method="magic")

@@ -15,16 +15,18 @@ clockwise and RUNS times counter-clockwise, each run one deterministic `--replay
 the end (start frame) from the --log; `ddrive.umbmark.UmbmarkResult` gives the centres
 of gravity, E_max,syst, E_b and E_d. The correction (`ddrive umbmark --apply`'s:
 wheel_separation x E_b, wheel_diameter_ratio x E_d, composed with the values in force)
-is written at the start of every run of the second round. Target: E_max,syst reduced
->= 10 x (the paper's figure for its correction). The second UMBmark row repeats the
-whole with the robot file's *random* imperfections (encoder noise and missed counts,
-current noise) off, labelled so: it shows how much of the remaining error is the
-noise floor; the systematic imperfections are the file's, untouched. An informational
-row applies the correction a second time (from the corrected robot's measurement); the
-last row is the paper's procedure on a 1 m square (smaller angles: first order holds better).
+is written at the start of every run of the second round. E_b and E_d come from the
+exact square model (eqs. 10.5-10.7, `ddrive umbmark`'s default); target: E_max,syst
+reduced >= 10 x (the paper's figure for its correction). An informational row reads the
+same 'before' runs with the paper's first-order equations (10.2-10.4) and applies that
+correction instead. The next row repeats the whole with the robot file's *random*
+imperfections (encoder noise and missed counts, current noise) off, labelled so: it
+shows how much of the remaining error is the noise floor; the systematic imperfections
+are the file's, untouched. The last row is a 1 m square.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from pathlib import Path
@@ -133,11 +135,11 @@ def one_square(ctx: Ctx, robot: Path, clockwise: bool, seed: int, params: dict[s
 
 
 def umbmark(ctx: Ctx, robot: Path, params: dict[str, float], runs: int, tag: str,
-            side: float = SIDE_M) -> UmbmarkResult:
+            side: float = SIDE_M, method: str = "exact") -> UmbmarkResult:
     track = params.get("wheel_separation", f11.factory(robot)["params"]["wheel_separation"])
     cw = tuple(one_square(ctx, robot, True, 1 + k, params, f"{tag}-cw{k}", side) for k in range(runs))
     ccw = tuple(one_square(ctx, robot, False, 101 + k, params, f"{tag}-ccw{k}", side) for k in range(runs))
-    return UmbmarkResult(side, float(track), cw, ccw)
+    return UmbmarkResult(side, float(track), cw, ccw, method=method)
 
 
 def paper_form(r: UmbmarkResult) -> str:
@@ -146,29 +148,18 @@ def paper_form(r: UmbmarkResult) -> str:
             f"{r.e_max_syst_m * 1e3:.1f} mm; E_b {r.e_b:.5f} E_d {r.e_d:.5f}")
 
 
-def before_after(ctx: Ctx, robot: Path, runs: int, tag: str, side: float = SIDE_M) -> dict[str, Any]:
-    before = umbmark(ctx, robot, {}, runs, f"{tag}-before", side)
+def before_after(ctx: Ctx, robot: Path, runs: int, tag: str, side: float = SIDE_M,
+                 method: str = "exact", before: UmbmarkResult | None = None) -> dict[str, Any]:
+    """UMBmark, its correction by `method`, UMBmark again; `before` reuses earlier runs
+    (the same end errors read by another method)."""
+    if before is None:
+        before = umbmark(ctx, robot, {}, runs, f"{tag}-before", side, method)
+    before = dataclasses.replace(before, method=method)
     fix = corrections(before, ratio_default())
     params = {"wheel_separation": fix.track_m, "wheel_diameter_ratio": fix.diameter_ratio}
-    after = umbmark(ctx, robot, params, runs, f"{tag}-after", side)
+    after = umbmark(ctx, robot, params, runs, f"{tag}-after", side, method)
     factor = before.e_max_syst_m / after.e_max_syst_m if after.e_max_syst_m > 0 else math.inf
     return {"before": before, "after": after, "params": params, "factor": factor}
-
-
-def second_pass(ctx: Ctx, robot: Path, res: dict[str, Any], runs: int) -> Row:
-    """The same correction once more, from the corrected robot's own measurement."""
-    a = res["after"]
-    fix = corrections(a, res["params"]["wheel_diameter_ratio"])
-    params = {"wheel_separation": fix.track_m, "wheel_diameter_ratio": fix.diameter_ratio}
-    again = umbmark(ctx, robot, params, runs, "umb-again")
-    b = res["before"]
-    f = b.e_max_syst_m / again.e_max_syst_m if again.e_max_syst_m > 0 else math.inf
-    return Row("14b UMBmark realistic.ini, correction applied a second time: E_max,syst",
-               f"{again.e_max_syst_m * 1e3:.1f} mm (x{f:.1f} of the first 'before')", "info", None,
-               f"not the paper's procedure (one pass): the 'after' runs' E_b, E_d composed with the values "
-               f"in force (wheel_separation {params['wheel_separation']:.6f} m, wheel_diameter_ratio "
-               f"{params['wheel_diameter_ratio']:.6f}), {runs} runs each way again: {paper_form(again)}",
-               extra={"again": again.as_dict(), "applied": params})
 
 
 def kinematic_end(side: float, clockwise: bool, radii: tuple[float, float], track: float,
@@ -192,9 +183,9 @@ def kinematic_end(side: float, clockwise: bool, radii: tuple[float, float], trac
     return EndError(x, y)
 
 
-def kinematic_factor(robot: Path, side: float) -> tuple[float, float]:
-    """(E_max,syst before, after) mm of one correction on the ideal kinematic robot with
-    the robot file's radii and effective track: what eqs. 10.2-10.4 can do at best."""
+def kinematic_factor(robot: Path, side: float, method: str) -> tuple[float, float]:
+    """(E_max,syst before, after) mm of one correction by `method` on the ideal kinematic
+    robot with the robot file's radii and effective track: what the method can do at best."""
     import configparser
     ini = configparser.ConfigParser(inline_comment_prefixes=(";",))
     ini.read(robot)
@@ -204,7 +195,7 @@ def kinematic_factor(robot: Path, side: float) -> tuple[float, float]:
 
     def measure(b_odo: float, ratio: float) -> UmbmarkResult:
         return UmbmarkResult(side, b_odo, (kinematic_end(side, True, radii, track, b_odo, ratio, r_nom),),
-                             (kinematic_end(side, False, radii, track, b_odo, ratio, r_nom),))
+                             (kinematic_end(side, False, radii, track, b_odo, ratio, r_nom),), method)
 
     before = measure(b_nom, 1.0)
     fix = corrections(before, 1.0)
@@ -212,24 +203,29 @@ def kinematic_factor(robot: Path, side: float) -> tuple[float, float]:
     return before.e_max_syst_m * 1e3, after.e_max_syst_m * 1e3
 
 
-def umbmark_row(label: str, res: dict[str, Any], runs: int, note: str, robot: Path = REALISTIC) -> Row:
+METHOD_TEXT = {"exact": "the exact square model (eqs. 10.5-10.7, `ddrive umbmark`'s default)",
+               "first-order": "the paper's first-order equations (10.2-10.4, `ddrive umbmark --first-order`)"}
+
+
+def umbmark_row(label: str, res: dict[str, Any], runs: int, note: str, robot: Path = REALISTIC,
+                judged: bool = True) -> Row:
     b, a, f = res["before"], res["after"], res["factor"]
     ok = f >= TARGET
-    kb, ka = kinematic_factor(robot, b.side_m)
+    kb, ka = kinematic_factor(robot, b.side_m, b.method)
     why = "" if ok else (
-        f"; MISS, why: the corrected robot still measures E_b {a.e_b:.5f}, E_d {a.e_d:.5f}: the "
-        f"first-order estimate (eqs. 10.2-10.4) leaves that much of the error at L = {b.side_m:g} m "
+        f"; {'MISS' if judged else 'below 10 x'}, why: the corrected robot still measures E_b {a.e_b:.5f}, "
+        f"E_d {a.e_d:.5f}: the estimate leaves that much of the error at L = {b.side_m:g} m "
         f"(alpha {math.degrees(b.alpha_rad):.2f}, beta {math.degrees(b.beta_rad):.2f} deg): an ideal "
         f"kinematic robot with the file's radii and track, driven exactly so, goes {kb:.1f} -> "
-        f"{ka:.1f} mm (x{kb / ka:.1f}) with the same equations; the runs' spread about their "
-        f"centres of gravity (the noise floor) is only {spread_mm(a):.1f} mm")
+        f"{ka:.1f} mm (x{kb / ka if ka > 0 else math.inf:.1f}) with the same method; the runs' spread about their "
+        f"centres of gravity (the noise floor) is {spread_mm(a):.1f} mm")
     return Row(
-        f"14b UMBmark {label}: E_max,syst before / after the correction",
-        f"{b.e_max_syst_m * 1e3:.1f} mm / {a.e_max_syst_m * 1e3:.1f} mm (x{f:.1f})", f">= {TARGET:.0f} x",
-        ok,
+        f"14b UMBmark {label}, {b.method}: E_max,syst before / after the correction",
+        f"{b.e_max_syst_m * 1e3:.1f} mm / {a.e_max_syst_m * 1e3:.1f} mm (x{f:.1f})",
+        f">= {TARGET:.0f} x" if judged else "info", ok if judged else None,
         f"{b.side_m:g} m square, {runs} runs CW + {runs} CCW, legs and turns in place (a CMD_GOTO each, "
         f"stopping) at {SPEED_M_S} m/s, {TURN_RAD_S} rad/s, `ddrive-sim --robot robots/realistic.ini --replay sq.log --speed 0 --truth "
-        f"--seed k`{note}. Before: {paper_form(b)}. Applied: wheel_separation "
+        f"--seed k`{note}; E_b, E_d by {METHOD_TEXT[b.method]}. Before: {paper_form(b)}. Applied: wheel_separation "
         f"{res['params']['wheel_separation']:.6f} m, wheel_diameter_ratio "
         f"{res['params']['wheel_diameter_ratio']:.6f}. After: {paper_form(a)}{why}",
         extra={"before": b.as_dict(), "after": a.as_dict(), "factor": f, "applied": res["params"]})
@@ -251,11 +247,12 @@ def measure(ctx: Ctx) -> list[Row]:
     rows.append(Row(f"14a goto from random starts, {REALISTIC.name}", g.value, g.target, g.ok, g.how, g.extra))
     res = before_after(ctx, REALISTIC, runs, "umb")
     rows.append(umbmark_row("realistic.ini", res, runs, ""))
+    paper = before_after(ctx, REALISTIC, runs, "umbp", method="first-order", before=res["before"])
+    rows.append(umbmark_row("realistic.ini", paper, runs, " (the same 'before' runs)", judged=False))
     quiet = quiet_robot(ctx)
     rows.append(umbmark_row("realistic.ini, random imperfections off (encoder noise, missed counts, "
                             "current noise = 0)", before_after(ctx, quiet, runs, "umbq"), runs,
                             " on a copy of the file with " + ", ".join(NOISE_KEYS) + " = 0", quiet))
-    rows.append(second_pass(ctx, REALISTIC, res, runs))
     rows.append(umbmark_row("realistic.ini, 1 m square", before_after(ctx, REALISTIC, runs, "umb1", 1.0),
                             runs, " (the side `tests/integration/test_umbmark.py` uses)"))
     return rows

@@ -14,6 +14,7 @@ is pure (``UmbmarkResult``); ``run_umbmark`` drives.
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import sys
 from collections.abc import Callable, Sequence
@@ -58,6 +59,64 @@ def _cg(errors: Sequence[EndError]) -> EndError:
     return EndError(sum(e.x for e in errors) / n, sum(e.y for e in errors) / n)
 
 
+def square_end(alpha: float, beta: float, side_m: float, clockwise: bool) -> EndError:
+    """Where the square of ``run_umbmark`` really ends (start frame), for a robot whose
+    turns in place fall short by ``alpha`` and whose legs bend by ``beta`` (left
+    positive) while its odometry sees a perfect square: four legs, each an arc of length
+    ``side_m`` turning by ``beta``, each followed by a turn of pi/2 - alpha
+    (docs/imperfections.md §10, eq. 10.5). Its first-order terms are eq. 10.1."""
+    x = y = heading = 0.0
+    turn = (-1.0 if clockwise else 1.0) * (math.pi / 2 - alpha)
+    for _ in range(4):
+        if beta == 0.0:
+            x += side_m * math.cos(heading)
+            y += side_m * math.sin(heading)
+        else:
+            x += (math.sin(heading + beta) - math.sin(heading)) * side_m / beta
+            y += (math.cos(heading) - math.cos(heading + beta)) * side_m / beta
+        heading += beta + turn
+    return EndError(x, y)
+
+
+def fit_square_model(
+    cg_cw: EndError, cg_ccw: EndError, side_m: float, start: tuple[float, float]
+) -> tuple[float, float]:
+    """(alpha, beta) whose ``square_end`` best matches both centres of gravity (least
+    squares over their four coordinates, Gauss-Newton from ``start``, eq. 10.6)."""
+    a, b = start
+    measured = (cg_cw.x, cg_cw.y, cg_ccw.x, cg_ccw.y)
+
+    def residual(a: float, b: float) -> list[float]:
+        cw, ccw = square_end(a, b, side_m, True), square_end(a, b, side_m, False)
+        return [m - v for m, v in zip(measured, (cw.x, cw.y, ccw.x, ccw.y), strict=True)]
+
+    h = 1e-7
+    for _ in range(50):
+        r = residual(a, b)
+        ja = [(x - y) / h for x, y in zip(r, residual(a + h, b), strict=True)]  # -dr/da
+        jb = [(x - y) / h for x, y in zip(r, residual(a, b + h), strict=True)]
+        # normal equations of the 2 x 2 problem J d = r
+        saa = sum(v * v for v in ja)
+        sbb = sum(v * v for v in jb)
+        sab = sum(u * v for u, v in zip(ja, jb, strict=True))
+        ra = sum(u * v for u, v in zip(ja, r, strict=True))
+        rb = sum(u * v for u, v in zip(jb, r, strict=True))
+        det = saa * sbb - sab * sab
+        if det == 0.0:
+            break
+        da, db = (sbb * ra - sab * rb) / det, (saa * rb - sab * ra) / det
+        a, b = a + da, b + db
+        if abs(da) < 1e-12 and abs(db) < 1e-12:
+            break
+    return a, b
+
+
+#: How E_b and E_d come from the centres of gravity: the exact square model (eqs. 10.5-
+#: 10.7, the default) or the paper's first-order equations (10.2-10.4).
+METHOD_NAMES = {"exact": "exact square model", "first-order": "the paper's first-order equations"}
+METHODS = tuple(METHOD_NAMES)
+
+
 @dataclass(frozen=True)
 class UmbmarkResult:
     """End errors of the CW and CCW runs, and what follows from them."""
@@ -66,10 +125,20 @@ class UmbmarkResult:
     track_m: float  # nominal track the odometry uses (b in the paper)
     cw: tuple[EndError, ...]
     ccw: tuple[EndError, ...]
+    method: str = "exact"
 
     def __post_init__(self) -> None:
         if not self.cw or not self.ccw:
             raise ValueError("UMBmark needs at least one run in each direction")
+        if self.method not in METHODS:
+            raise ValueError(f"UMBmark method {self.method!r}: one of {', '.join(METHODS)}")
+
+    @functools.cached_property
+    def _alpha_beta(self) -> tuple[float, float]:
+        first = (self.first_order_alpha_rad, self.first_order_beta_rad)
+        if self.method == "first-order":
+            return first
+        return fit_square_model(self.cg_cw, self.cg_ccw, self.side_m, first)
 
     @property
     def cg_cw(self) -> EndError:
@@ -80,14 +149,24 @@ class UmbmarkResult:
         return _cg(self.ccw)
 
     @property
-    def alpha_rad(self) -> float:
-        """Turn deficit of each 90 degree turn (eq. 10.2)."""
+    def first_order_alpha_rad(self) -> float:
+        """The paper's turn deficit of each 90 degree turn (eq. 10.2)."""
         return -(self.cg_cw.x + self.cg_ccw.x) / (4.0 * self.side_m)
 
     @property
-    def beta_rad(self) -> float:
-        """Heading change along each leg, left positive (eq. 10.2)."""
+    def first_order_beta_rad(self) -> float:
+        """The paper's heading change along each leg, left positive (eq. 10.2)."""
         return -(self.cg_cw.x - self.cg_ccw.x) / (4.0 * self.side_m)
+
+    @property
+    def alpha_rad(self) -> float:
+        """Turn deficit of each 90 degree turn, by ``method``."""
+        return self._alpha_beta[0]
+
+    @property
+    def beta_rad(self) -> float:
+        """Heading change along each leg, left positive, by ``method``."""
+        return self._alpha_beta[1]
 
     @property
     def e_b(self) -> float:
@@ -96,17 +175,22 @@ class UmbmarkResult:
 
     @property
     def curvature_radius_m(self) -> float:
-        """Radius of a leg's arc (eq. 10.4); infinite when it is straight."""
-        half = math.sin(self.beta_rad / 2)
-        return math.inf if half == 0 else (self.side_m / 2) / half
+        """Radius of a leg's arc; infinite when it is straight. First order: the chord
+        form of eq. 10.4; exact: the arc of length L, L / beta (eq. 10.7)."""
+        if self.method == "first-order":
+            half = math.sin(self.beta_rad / 2)
+            return math.inf if half == 0 else (self.side_m / 2) / half
+        return math.inf if self.beta_rad == 0 else self.side_m / self.beta_rad
 
     @property
     def e_d(self) -> float:
-        """Wheel-diameter ratio D_R / D_L (eq. 10.4)."""
+        """Wheel-diameter ratio D_R / D_L (eq. 10.4; exact: with the actual track,
+        nominal x E_b, that the arc's curvature belongs to, eq. 10.7)."""
         r = self.curvature_radius_m
         if math.isinf(r):
             return 1.0
-        return (r + self.track_m / 2) / (r - self.track_m / 2)
+        b = self.track_m if self.method == "first-order" else self.track_m * self.e_b
+        return (r + b / 2) / (r - b / 2)
 
     @property
     def e_max_syst_m(self) -> float:
@@ -132,6 +216,7 @@ class UmbmarkResult:
             "cg_cw_mm": [round(self.cg_cw.x * 1e3, 3), round(self.cg_cw.y * 1e3, 3)],
             "cg_ccw_mm": [round(self.cg_ccw.x * 1e3, 3), round(self.cg_ccw.y * 1e3, 3)],
             "e_max_syst_mm": round(self.e_max_syst_m * 1e3, 3),
+            "method": self.method,
             "alpha_deg": math.degrees(self.alpha_rad),
             "beta_deg": math.degrees(self.beta_rad),
             "e_b": self.e_b,
@@ -151,7 +236,7 @@ class UmbmarkResult:
             f"  ({len(self.ccw)} runs)",
             f"E_max,syst {self.e_max_syst_m * 1e3:.1f} mm",
             f"alpha {math.degrees(self.alpha_rad):+.4f} deg  beta "
-            f"{math.degrees(self.beta_rad):+.4f} deg",
+            f"{math.degrees(self.beta_rad):+.4f} deg  ({METHOD_NAMES[self.method]})",
             f"E_b {self.e_b:.5f} (track {self.track_m:.5f} m -> {self.corrected_track():.5f} m)",
             f"E_d {self.e_d:.5f} (D_R / D_L)",
         ]
@@ -248,6 +333,7 @@ def run_umbmark(
     speed_m_s: float = 0.3,
     turn_rad_s: float = 1.0,
     progress: Progress | None = None,
+    method: str = "exact",
 ) -> UmbmarkResult:
     """Drive ``runs`` CW then ``runs`` CCW squares (``square_goals``) and return the
     UMBmark result. The firmware's ``max_linear_speed``/``max_angular_speed`` are
@@ -283,7 +369,7 @@ def run_umbmark(
         except DdriveError:
             if sys.exc_info()[0] is None:
                 raise
-    return UmbmarkResult(side_m, track, tuple(errors[True]), tuple(errors[False]))
+    return UmbmarkResult(side_m, track, tuple(errors[True]), tuple(errors[False]), method=method)
 
 
 @dataclass(frozen=True)

@@ -34,6 +34,15 @@ def add_subparser(subparsers: Subparsers) -> None:
         help="write the corrections to the robot (not saved): wheel_separation x E_b and "
         "wheel_diameter_ratio x E_d (the mean radius stays wheel_radius)",
     )
+    parser.add_argument(
+        "--first-order",
+        action="store_const",
+        dest="method",
+        const="first-order",
+        default="exact",
+        help="E_b and E_d from the paper's first-order equations (10.2-10.4) instead of the "
+        "exact square model (10.5-10.7), which also holds for large errors or long sides",
+    )
     add_json_option(parser)
 
 
@@ -52,6 +61,7 @@ def _do_umbmark(args: argparse.Namespace) -> int:
                 speed_m_s=args.speed,
                 turn_rad_s=args.turn_speed,
                 progress=update,
+                method=args.method,
             )
         print(f"umbmark {args.side:g} m, {args.runs} runs each way")
         print("\n".join(result.lines(radius)))
