@@ -39,17 +39,22 @@ def measure(ctx: Ctx) -> list[Row]:
         used = (f"`{BIN}` cannot run here (AddressSanitizer in the UML guest), so tests/unit/firmware/test_odom.c "
                 f"compiled without sanitizers (`cc -O1 -g` + build/rel/libfw.a -lcmocka)")
         out = run([plain_build(ctx)], timeout=300).stdout
-    m = re.search(r"1 km mixed driving \((\d+) steps.*?position error (\S+) m \(worst on the way (\S+) m\), "
-                  r"heading error (\S+) rad", out)
-    if not m:
+    runs = re.findall(r"1 km mixed driving(?:, E_d (\S+))? \((\d+) steps.*?position error (\S+) m "
+                      r"\(worst on the way (\S+) m\), heading error (\S+) rad", out)
+    if not runs:
         return [Row("8 fixed-point vs double odometry, 1 km", "no figure printed", "<= 1 mm", False,
                     f"`{BIN}` printed no '1 km mixed driving' line")]
-    steps, final, worst, head = int(m.group(1)), float(m.group(2)), float(m.group(3)), float(m.group(4))
+    steps = int(runs[0][1])
+    final = max(float(r[2]) for r in runs)
+    worst = max(float(r[3]) for r in runs)
+    head = max(float(r[4]) for r in runs)
+    ratios = ", ".join(r[0] or "1" for r in runs)
     return [Row("8 fixed-point vs double odometry, same counts, 1 km mixed driving",
                 f"{worst * 1e3:.2g} mm worst ({final * 1e3:.2g} mm at the end)", "<= 1 mm", worst <= 1e-3,
-                f"{used} (1 km test: {steps:,} steps of 1 ms, seeded random "
-                f"segments, 1920 CPR 16-bit registers), its printed line; worst of the position error sampled "
-                f"every 1024 steps and at the end; heading error {head:.2g} rad")]
+                f"{used} (1 km tests: {steps:,} steps of 1 ms, seeded random "
+                f"segments, 1920 CPR 16-bit registers, wheel_diameter_ratio E_d = {ratios}), their printed "
+                f"lines; worst over them of the position error sampled every 1024 steps and at the end; "
+                f"heading error {head:.2g} rad at most")]
 
 
 if __name__ == "__main__":
