@@ -18,7 +18,7 @@ import math
 import os
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from typing import TYPE_CHECKING, Any, Final
 
 from .errors import BusError, DdriveError, NoResponse
@@ -158,8 +158,12 @@ class SimClock(Clock):
         self._clocks_woken = 0  # SIM_CLOCKs the wake socket has seen
         self._clocks_read = 0  # ... and the bus
         self._step_node = self.nodes[0] if len(self.nodes) == 1 else 0
-        self._cond = threading.Condition()
+        # SIM_CLOCK times per node, written by the thread that sleeps under _lock; the
+        # slowest, _known, is read without it (one attribute: in a guest kernel every
+        # lock operation is a system call)
+        self._lock = threading.Lock()
         self._times: dict[int, int] = {}
+        self._known: int | None = None
         self._seq = 0
         self._listeners: list[Callable[[can.Message], None]] = []
         self._step_msgs: dict[tuple[int, int], can.Message] = {}
@@ -180,24 +184,38 @@ class SimClock(Clock):
 
     def __call__(self, msg: can.Message) -> None:
         """A received frame: to the listeners, then taken if it is a ``SIM_CLOCK``."""
+        self._take((msg,))
+
+    def _take(self, msgs: Sequence[can.Message]) -> None:
+        """Frames in arrival order: to the listeners (a batch to those that take one,
+        ``on_messages_received``), then the ``SIM_CLOCK`` among them."""
         for listener in self._listeners:
-            listener(msg)
-        node = self._ids.get(msg.arbitration_id)
-        if node is None or msg.is_extended_id or msg.is_error_frame:
-            return
-        self._clocks_read += 1
-        frame = self.protocol.decode(msg)
-        if frame is None:
-            return
-        with self._cond:
-            self._times[node] = max(self._times.get(node, 0), int(frame.signals["time_us"]))
-            self._cond.notify_all()
+            batch = getattr(listener, "on_messages_received", None)
+            if batch is not None:
+                batch(msgs)
+            else:
+                for msg in msgs:
+                    listener(msg)
+        times: list[tuple[int, int]] = []
+        for msg in msgs:
+            node = self._ids.get(msg.arbitration_id)
+            if node is None or msg.is_extended_id or msg.is_error_frame:
+                continue
+            self._clocks_read += 1
+            frame = self.protocol.decode(msg)
+            if frame is not None:
+                times.append((node, int(frame.signals["time_us"])))
+        if times:
+            with self._lock:
+                for node, t in times:
+                    self._times[node] = max(self._times.get(node, 0), t)
+                if len(self._times) == len(self.nodes):
+                    self._known = min(self._times.values())
 
     # ------------------------------------------------------------------ time
     def now_us(self) -> int:
         """Simulated time, us (of the slowest node)."""
-        with self._cond:
-            known = self._known_us()
+        known = self._known
         if known is None:
             self._grant(1)  # nothing heard yet: one step makes every node say its time
             known = self._await(self._known_us, "the first SIM_CLOCK")
@@ -247,9 +265,7 @@ class SimClock(Clock):
 
     # ------------------------------------------------------------------ protocol
     def _known_us(self) -> int | None:
-        if len(self._times) < len(self.nodes):
-            return None
-        return min(self._times.values())
+        return self._known
 
     def _reached(self, goal: int) -> int | None:
         known = self._known_us()
@@ -289,35 +305,36 @@ class SimClock(Clock):
         import can
 
         deadline = time.monotonic() + self.reply_timeout
-        frames = 0
+        quiet = True  # the last pass brought nothing: time to look at the wall clock
         while True:
-            with self._cond:
-                value = ready()
+            value = ready()
             if value is not None:
                 return value
-            # the wall clock is read only now and then: in a guest kernel each read is a
-            # system call, and a grant brings a handful of frames
-            if frames % 64 == 0 and time.monotonic() >= deadline:
+            # the wall clock is read only when nothing came: in a guest kernel each read
+            # is a system call
+            if quiet and time.monotonic() >= deadline:
                 raise NoResponse(
                     f"no {what} from node(s) {', '.join(map(str, self.nodes))} within "
                     f"{self.reply_timeout:g} s of wall time: is ddrive-sim running with "
                     "--lockstep on this bus, with this node id?"
                 )
             if self._wake is not None:
+                woken = 0
                 if self._clocks_read >= self._clocks_woken:
-                    self._clocks_woken += self._wake_wait(deadline)
+                    woken = self._wake_wait(deadline)
+                    self._clocks_woken += woken
                 # the grant's frames are queued: read them without python-can's select()
                 # and clock reads per frame (each a system call, dear in a guest kernel)
-                for queued in _drain_socketcan(self.bus):
-                    self(queued)
-                    frames += 1
+                queued = _drain_socketcan(self.bus)
+                self._take(queued)
+                quiet = not queued and not woken
                 if self._clocks_read >= self._clocks_woken:
                     continue
             try:
                 msg = self.bus.recv(timeout=self.reply_timeout)
             except (can.CanError, OSError) as exc:
                 raise BusError(f"receiving from {self.bus.channel_info} failed: {exc}") from exc
-            frames = frames + 1 if msg is not None else 0
+            quiet = msg is None
             if msg is not None:
                 self(msg)
 

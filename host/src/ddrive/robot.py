@@ -13,7 +13,7 @@ import math
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from types import TracebackType
 from typing import TYPE_CHECKING, Any, Final, Generic, NoReturn, TypeVar, overload
 
@@ -21,7 +21,7 @@ import can
 from cantools.database.errors import DecodeError
 
 from .clock import POLL_S, Clock
-from .dbc import BROADCAST_NODE, Protocol, SignalValue, check_node, split_id
+from .dbc import BROADCAST_NODE, Frame, Protocol, SignalValue, check_node, split_id
 from .errors import BusError, CalibrationError, DdriveError, NoResponse, OutOfRange, StateError
 from .params import ParamsMixin
 from .telemetry import (
@@ -99,6 +99,12 @@ class _Listener(ErrorTrap):
     def on_message_received(self, msg: can.Message) -> None:
         super().on_message_received(msg)
         self._robot._on_message(msg)
+
+    def on_messages_received(self, msgs: Sequence[can.Message]) -> None:
+        """A batch in arrival order (``SimClock``: a grant's frames)."""
+        if msgs:
+            super().on_message_received(msgs[-1])
+            self._robot._on_messages(msgs)
 
     def on_error(self, exc: Exception) -> None:
         super().on_error(exc)
@@ -633,38 +639,51 @@ class Robot(ParamsMixin):
         log.debug("sent %s %s", name, msg)
 
     def _on_message(self, msg: can.Message) -> None:
-        if split_id(msg.arbitration_id)[0] != self.node_id:
-            return  # another node's frame: not even decoded
-        try:
-            frame = self.protocol.decode(msg)
-        except (DecodeError, ValueError, KeyError):
-            with self._cond:
-                self.decode_errors += 1
-            log.debug("undecodable frame %s", msg)
-            return
-        if frame is None or frame.node != self.node_id or frame.name not in self._decoder.rx_names:
-            return
-        value = self._decoder.decode(frame)
-        if value is None:
+        self._on_messages((msg,))
+
+    def _on_messages(self, msgs: Iterable[can.Message]) -> None:
+        """Frames in arrival order: decoded outside the lock, taken in under it once. A
+        ``SimClock`` hands over a grant's frames together (in a guest kernel every lock
+        operation is a system call); a notifier thread, one at a time."""
+        taken: list[tuple[Frame, Telemetry]] = []
+        errors = 0
+        for msg in msgs:
+            if split_id(msg.arbitration_id)[0] != self.node_id:
+                continue  # another node's frame: not even decoded
+            try:
+                frame = self.protocol.decode(msg)
+            except (DecodeError, ValueError, KeyError):
+                errors += 1
+                log.debug("undecodable frame %s", msg)
+                continue
+            if frame is None or frame.node != self.node_id or frame.name not in self._decoder.rx_names:
+                continue
+            value = self._decoder.decode(frame)
+            if value is not None:
+                taken.append((frame, value))
+        if not taken and not errors:
             return
         with self._cond:
-            if frame.name == "HEARTBEAT":
-                self._heartbeats += 1
-                self._heartbeat_times.append(frame.timestamp)
-            if isinstance(value, CalibStatus):
-                self._calib_count += 1
-            if isinstance(value, ParamResponse):
-                self._param_count += 1
-                self._param_log.append((self._param_count, value))
-            else:
-                self._latest[TELEMETRY[frame.name]] = value
+            self.decode_errors += errors
+            for frame, value in taken:
+                if frame.name == "HEARTBEAT":
+                    self._heartbeats += 1
+                    self._heartbeat_times.append(frame.timestamp)
+                if isinstance(value, CalibStatus):
+                    self._calib_count += 1
+                if isinstance(value, ParamResponse):
+                    self._param_count += 1
+                    self._param_log.append((self._param_count, value))
+                else:
+                    self._latest[TELEMETRY[frame.name]] = value
             callbacks = list(self._callbacks)
             self._cond.notify_all()
-        for callback in callbacks:
-            try:
-                callback(frame.name, value)
-            except Exception:
-                log.exception("telemetry callback %r failed", callback)
+        for frame, value in taken:
+            for callback in callbacks:
+                try:
+                    callback(frame.name, value)
+                except Exception:
+                    log.exception("telemetry callback %r failed", callback)
 
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:
