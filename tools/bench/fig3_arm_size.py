@@ -5,8 +5,8 @@ Builds the two ELFs the Makefile's `firmware-arm` target builds (the same make r
 without its bootstrap step) and reads `arm-none-eabi-size -B` (Berkeley: text = every
 allocated read-only section, i.e. vectors + code + rodata; data; bss) and
 `arm-none-eabi-nm` for the run-time ABI's and libgcc's float helpers (the pattern of
-tools/check-firmware). docs/targets.md's 16 KiB / 2 KiB budget is for the M4; the M0+ sizes
-are reported against the same numbers for comparison. Deterministic: one build.
+tools/check-firmware). docs/targets.md's 16 KiB / 2 KiB budget holds for both images (the
+M0+ since issue 12; tools/check-firmware enforces both). Deterministic: one build.
 """
 from __future__ import annotations
 
@@ -47,15 +47,12 @@ def measure(ctx: Ctx) -> list[Row]:
     for core, elf in ELF.items():
         text, data, bss = sizes(elf)
         fl = float_helpers(elf)
-        enforced = core == "M4"
         how = (f"`make {elf}` (-mcpu=cortex-{'m4' if core == 'M4' else 'm0plus'} -mthumb -Os, --gc-sections), "
                f"`arm-none-eabi-size -B`: text {text} data {data} bss {bss}; largest in flash (B): {biggest(elf)}")
         rows.append(Row(f"3 Cortex-{core} text+rodata", f"{text:,} B ({text / 1024:.2f} KiB)",
-                        "<= 16 KiB" if enforced else "(16 KiB budget is the M4's; for comparison)",
-                        text <= TEXT_BUDGET if enforced else None, how))
+                        "<= 16 KiB", text <= TEXT_BUDGET, how))
         rows.append(Row(f"3 Cortex-{core} data+bss", f"{data + bss:,} B",
-                        "<= 2 KiB" if enforced else "(2 KiB budget is the M4's; for comparison)",
-                        data + bss <= RAM_BUDGET if enforced else None, how))
+                        "<= 2 KiB", data + bss <= RAM_BUDGET, how))
         rows.append(Row(f"3 Cortex-{core} floating-point helpers", ", ".join(fl) if fl else "none",
                         "none", not fl,
                         f"`arm-none-eabi-nm {elf}` against __aeabi_f*/d*/cf*/cd*/*2f/*2d and __*sf*/__*df*"))
