@@ -263,7 +263,7 @@ def run_square_once(spawn, bus, tmp_path: Path, tag: str,
             assert r.returncode == 0, r.stderr
             # every --lockstep command ends with its speed (docs/lockstep.md "Speed")
             assert re.search(r"^lockstep: [0-9.]+ s of simulated time in [0-9.]+ s of wall time "
-                             r"\([0-9.]+ x real time, [0-9]+ grants\)$", r.stderr, re.M), r.stderr
+                             r"\([0-9.]+ x real time, [0-9]+ grants\)$", r.stderr, re.MULTILINE), r.stderr
         out = r.stdout
         # every frame the simulator sent is on the bus before its last SIM_CLOCK
         grant(bus, 1)

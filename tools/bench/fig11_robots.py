@@ -23,8 +23,19 @@ import math
 from pathlib import Path
 from typing import Any
 
-from common import (ROOT, SIM, CandumpLog, Ctx, Row, crossing, main_for, param_write, read_csv, run,
-                    wheel_step_log)
+from common import (
+    ROOT,
+    SIM,
+    CandumpLog,
+    Ctx,
+    Row,
+    crossing,
+    main_for,
+    param_write,
+    read_csv,
+    run,
+    wheel_step_log,
+)
 from fig7_square import TURN_S, unwrapped, wrap
 from fig7_square import make_log as square_log
 

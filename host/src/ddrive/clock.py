@@ -59,7 +59,7 @@ class Clock:
         """Let time pass until ``now() >= t``."""
         self.sleep(t - self.now())
 
-    def repeat_period(self, watchdog_s: float) -> float:
+    def repeat_period(self, watchdog_s: float) -> float:  # noqa: ARG002
         """How often to repeat a command that must reach a watchdog of ``watchdog_s``.
 
         A sleep on the wall clock can come late on a loaded machine, and a loaded
@@ -76,7 +76,7 @@ class Clock:
         """True once ``deadline`` has passed."""
         return self.now() >= deadline
 
-    def wait(self, cond: threading.Condition, timeout: float, attempt: int = 0) -> None:
+    def wait(self, cond: threading.Condition, timeout: float, attempt: int = 0) -> None:  # noqa: ARG002
         """Wait on ``cond`` (held by the caller) for a notification, or ``timeout`` s.
         ``attempt`` counts the caller's earlier waits for the same thing (0 first)."""
         cond.wait(timeout)
@@ -444,18 +444,28 @@ class _Batch:
             _fields_ = [("base", ctypes.c_void_p), ("len", ctypes.c_size_t)]
 
         class _Msghdr(ctypes.Structure):
-            _fields_ = [("name", ctypes.c_void_p), ("namelen", ctypes.c_uint32),
-                        ("iov", ctypes.POINTER(_Iovec)), ("iovlen", ctypes.c_size_t),
-                        ("control", ctypes.c_void_p), ("controllen", ctypes.c_size_t),
-                        ("flags", ctypes.c_int)]
+            _fields_ = [
+                ("name", ctypes.c_void_p),
+                ("namelen", ctypes.c_uint32),
+                ("iov", ctypes.POINTER(_Iovec)),
+                ("iovlen", ctypes.c_size_t),
+                ("control", ctypes.c_void_p),
+                ("controllen", ctypes.c_size_t),
+                ("flags", ctypes.c_int),
+            ]
 
         class _Mmsghdr(ctypes.Structure):
             _fields_ = [("hdr", _Msghdr), ("len", ctypes.c_uint)]
 
         libc = ctypes.CDLL(None, use_errno=True)
         self._recvmmsg = libc.recvmmsg
-        self._recvmmsg.argtypes = [ctypes.c_int, ctypes.POINTER(_Mmsghdr), ctypes.c_uint,
-                                   ctypes.c_int, ctypes.c_void_p]
+        self._recvmmsg.argtypes = [
+            ctypes.c_int,
+            ctypes.POINTER(_Mmsghdr),
+            ctypes.c_uint,
+            ctypes.c_int,
+            ctypes.c_void_p,
+        ]
         self._recvmmsg.restype = ctypes.c_int
         self._buf = ctypes.create_string_buffer(size * self.FRAME)
         self._iov = (_Iovec * size)()
@@ -482,8 +492,11 @@ class _Batch:
                     return out
                 raise OSError(err, os.strerror(err))
             raw = self._buf.raw
-            out.extend(raw[i * self.FRAME:(i + 1) * self.FRAME] for i in range(n)
-                       if self._msgs[i].len == self.FRAME)
+            out.extend(
+                raw[i * self.FRAME : (i + 1) * self.FRAME]
+                for i in range(n)
+                if self._msgs[i].len == self.FRAME
+            )
             if n < self.size:
                 return out
 
@@ -529,7 +542,15 @@ def _drain_socketcan(bus: can.BusABC) -> list[can.Message]:
         can_id, dlc = struct.unpack_from("=IB", raw)
         if can_id & (socket.CAN_EFF_FLAG | socket.CAN_RTR_FLAG | socket.CAN_ERR_FLAG):
             continue
-        out.append(can.Message(timestamp=stamp, arbitration_id=can_id & socket.CAN_SFF_MASK,
-                               is_extended_id=False, dlc=dlc, data=raw[8:8 + min(dlc, 8)],
-                               channel=channel, is_rx=True))
+        out.append(
+            can.Message(
+                timestamp=stamp,
+                arbitration_id=can_id & socket.CAN_SFF_MASK,
+                is_extended_id=False,
+                dlc=dlc,
+                data=raw[8 : 8 + min(dlc, 8)],
+                channel=channel,
+                is_rx=True,
+            )
+        )
     return out

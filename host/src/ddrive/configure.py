@@ -69,4 +69,3 @@ def differences(
         for name, value in wanted.items()
         if round(current[name] / scales[name]) != round(value / scales[name])
     ]
-

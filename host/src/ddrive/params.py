@@ -8,8 +8,10 @@ range) come from the DBC through ``Protocol``.
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Callable, Mapping
+import sys
+from collections.abc import Callable, Iterator, Mapping
 from typing import TYPE_CHECKING, Final, TypeVar
 
 from .errors import DdriveError, NoResponse, OutOfRange, ParamError, StateError
@@ -66,6 +68,23 @@ class ParamsMixin:
         resp = self._param("READ", name, None, timeout)
         assert resp.value is not None
         return resp.value
+
+    @contextlib.contextmanager
+    def params_for(self, values: Mapping[str, float]) -> Iterator[None]:
+        """Parameters ``values`` in force for a block, their earlier values restored after
+        it (also when it fails; a failed restore is raised only if the block succeeded)."""
+        saved = {name: self.param_get(name) for name in values}
+        try:
+            for name, value in values.items():
+                self.param_set(name, value)
+            yield
+        finally:
+            try:
+                for name, value in saved.items():
+                    self.param_set(name, value)
+            except DdriveError:
+                if sys.exc_info()[0] is None:
+                    raise
 
     def param_set(self, name: str, value: float | str, timeout: float | None = None) -> float:
         """Write parameter ``name`` (physical units, or a value-table name such as ``COAST``).

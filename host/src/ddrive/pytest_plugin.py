@@ -41,12 +41,24 @@ STOP_TIMEOUT_S = 10.0
 
 def pytest_addoption(parser: pytest.Parser) -> None:
     group = parser.getgroup("ddrive", "ddrive lockstep simulator")
-    group.addoption("--ddrive-sim", default=None, metavar="PATH",
-                    help="ddrive-sim to start (env DDRIVE_SIM; default build/rel/ddrive-sim)")
-    group.addoption("--ddrive-channel", default=None, metavar="IF",
-                    help="CAN channel (env DDRIVE_CHANNEL; default vcan0)")
-    group.addoption("--ddrive-interface", default=None, metavar="NAME",
-                    help="python-can interface (env DDRIVE_INTERFACE; default socketcan)")
+    group.addoption(
+        "--ddrive-sim",
+        default=None,
+        metavar="PATH",
+        help="ddrive-sim to start (env DDRIVE_SIM; default build/rel/ddrive-sim)",
+    )
+    group.addoption(
+        "--ddrive-channel",
+        default=None,
+        metavar="IF",
+        help="CAN channel (env DDRIVE_CHANNEL; default vcan0)",
+    )
+    group.addoption(
+        "--ddrive-interface",
+        default=None,
+        metavar="NAME",
+        help="python-can interface (env DDRIVE_INTERFACE; default socketcan)",
+    )
 
 
 def _setting(config: pytest.Config, option: str, env: str, default: str) -> str:
@@ -85,13 +97,17 @@ def ddrive_lockstep(
     channel = _setting(config, "--ddrive-channel", "DDRIVE_CHANNEL", "vcan0")
     interface = _setting(config, "--ddrive-interface", "DDRIVE_INTERFACE", "socketcan")
     if not Path(sim_path).exists():
-        pytest.fail(f"ddrive_lockstep: no simulator at {sim_path}: build it (`make`) or give "
-                    "--ddrive-sim / DDRIVE_SIM")
+        pytest.fail(
+            f"ddrive_lockstep: no simulator at {sim_path}: build it (`make`) or give "
+            "--ddrive-sim / DDRIVE_SIM"
+        )
     bus = can.Bus(interface=interface, channel=channel)
     with tempfile.TemporaryFile("w+") as err_file:
         sim = subprocess.Popen(
             [sim_path, "--lockstep", "--channel", channel, *ddrive_sim_args],
-            stdout=subprocess.PIPE, stderr=err_file, text=True,
+            stdout=subprocess.PIPE,
+            stderr=err_file,
+            text=True,
         )
         robot = None
         clock = None

@@ -656,7 +656,9 @@ class Robot(ParamsMixin):
                 errors += 1
                 log.debug("undecodable frame %s", msg)
                 continue
-            if frame is None or frame.node != self.node_id or frame.name not in self._decoder.rx_names:
+            if frame is None or frame.node != self.node_id:
+                continue
+            if frame.name not in self._decoder.rx_names:
                 continue
             value = self._decoder.decode(frame)
             if value is not None:

@@ -12,11 +12,10 @@ from __future__ import annotations
 
 import contextlib
 import math
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from .errors import DdriveError, NoResponse
+from .errors import NoResponse
 from .robot import Robot
 from .telemetry import Pose
 
@@ -255,28 +254,17 @@ def run_square(
         if segment_timeout_s
         else max(30.0, 3.0 * leg_time * len(path))
     )
-    # the firmware's speed limits shape the run: set for it, restored after
-    limits = {"max_linear_speed": speed_m_s, "max_angular_speed": turn_rad_s}
-    saved = {name: robot.param_get(name) for name in limits}
 
     def show(index: int, distance: float) -> None:
         if progress:
             lap, leg = divmod(index, 4)
             progress(index, f"lap {lap + 1}/{laps} corner {leg + 1}/4: {distance * 1000:.0f} mm")
 
-    try:
-        for name, value in limits.items():
-            robot.param_set(name, value)
+    # the firmware's speed limits shape the run: set for it, restored after
+    with robot.params_for({"max_linear_speed": speed_m_s, "max_angular_speed": turn_rad_s}):
         robot.follow(path, timeout=timeout, progress=show)
         if progress:
             progress(len(path), "done")
-    finally:
-        try:
-            for name, value in saved.items():
-                robot.param_set(name, value)
-        except DdriveError:
-            if sys.exc_info()[0] is None:
-                raise
     # A fresh pose (and truth) of the robot at rest.
     drv.rest("the square")
     last = robot.pose

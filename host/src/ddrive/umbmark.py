@@ -16,7 +16,6 @@ from __future__ import annotations
 import contextlib
 import functools
 import math
-import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -345,12 +344,8 @@ def run_umbmark(
     robot.require_active()
     track = robot.param_get("wheel_separation")
     errors: dict[bool, list[EndError]] = {True: [], False: []}
-    limits = {"max_linear_speed": speed_m_s, "max_angular_speed": turn_rad_s}
-    saved = {name: robot.param_get(name) for name in limits}
     done = 0
-    try:
-        for name, value in limits.items():
-            robot.param_set(name, value)
+    with robot.params_for({"max_linear_speed": speed_m_s, "max_angular_speed": turn_rad_s}):
         for clockwise in (True, False):
             for k in range(runs):
                 label = f"{'CW' if clockwise else 'CCW'} {k + 1}/{runs}"
@@ -362,13 +357,6 @@ def run_umbmark(
                 result = run_square(robot, side_m, clockwise, speed_m_s, turn_rad_s, step)
                 errors[clockwise].append(end_error(result))
                 done += 8
-    finally:
-        try:
-            for name, value in saved.items():
-                robot.param_set(name, value)
-        except DdriveError:
-            if sys.exc_info()[0] is None:
-                raise
     return UmbmarkResult(side_m, track, tuple(errors[True]), tuple(errors[False]), method=method)
 
 

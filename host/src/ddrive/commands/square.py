@@ -47,17 +47,19 @@ def _do_square(args: argparse.Namespace) -> int:
     from ..square import run_square
 
     # the bar first: its import is start-up, not part of a --lockstep run's speed line
-    with progress(f"square {args.side:g} m", 4.0 * args.laps, unit="corners") as update:
-        with connect(args) as robot:
-            robot.require_active()
-            result = run_square(
-                robot,
-                args.side,
-                speed_m_s=args.speed,
-                turn_rad_s=args.turn_speed,
-                laps=args.laps,
-                progress=update,
-            )
+    with (
+        progress(f"square {args.side:g} m", 4.0 * args.laps, unit="corners") as update,
+        connect(args) as robot,
+    ):
+        robot.require_active()
+        result = run_square(
+            robot,
+            args.side,
+            speed_m_s=args.speed,
+            turn_rad_s=args.turn_speed,
+            laps=args.laps,
+            progress=update,
+        )
     laps = f"{args.laps} laps" if args.laps > 1 else "1 lap"
     print(f"square {args.side:g} m, {laps} at {args.speed:g} m/s in {result.seconds:.1f} s")
     print("\n".join(result.lines()))
