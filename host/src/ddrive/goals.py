@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from .errors import DdriveError, GoalAborted, NoResponse
-from .telemetry import GoalStatus, Pose
+from .telemetry import GoalStatus, Pose, wrap
 
 if TYPE_CHECKING:
     from .robot import Robot
@@ -31,11 +31,6 @@ QUEUE_DEPTH = 16  # the firmware's queue, active goal included (docs/goto.md)
 STALE_S = 1.0  # no fresh ODOM_POSE for this long: the robot has gone away
 
 
-def _wrap(theta: float) -> float:
-    wrapped = math.atan2(math.sin(theta), math.cos(theta))
-    return math.pi if wrapped == -math.pi else wrapped
-
-
 @dataclass(frozen=True)
 class GoalResult:
     """The last goal, the pose at rest after reaching it (odometry, and ``SIM_TRUTH``
@@ -49,7 +44,7 @@ class GoalResult:
     def _error(self, pose: Pose) -> tuple[float, float | None]:
         gx, gy, gth = self.goal
         dist = math.hypot(pose.x - gx, pose.y - gy)
-        return dist, None if gth is None else _wrap(pose.theta - gth)
+        return dist, None if gth is None else wrap(pose.theta - gth)
 
     @property
     def odom_error(self) -> tuple[float, float | None]:

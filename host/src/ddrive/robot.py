@@ -36,6 +36,7 @@ from .telemetry import (
     TelemetryDecoder,
     Twist,
     Wheels,
+    wrap,
 )
 
 if TYPE_CHECKING:
@@ -135,12 +136,6 @@ class _Latest(Generic[T]):
 
     def __set__(self, robot: Robot, value: object) -> NoReturn:
         raise AttributeError(f"Robot.{self.name} is read-only: the robot's telemetry sets it")
-
-
-def _wrap_angle(theta: float) -> float:
-    """``theta`` wrapped to (-pi, pi]."""
-    wrapped = math.atan2(math.sin(theta), math.cos(theta))
-    return math.pi if wrapped == -math.pi else wrapped
 
 
 class Robot(ParamsMixin):
@@ -477,7 +472,7 @@ class Robot(ParamsMixin):
         """One ``CMD_GOTO`` frame: pose (m, m, rad) in the odometry frame, ``goal_id``
         1..255, ``flags`` the DBC's bits (1 APPEND, 2 ANY_HEADING, 4 REVERSE_OK)."""
         self._moved = True
-        signals = {"x": x, "y": y, "theta": _wrap_angle(theta), "goal_id": goal_id, "flags": flags}
+        signals = {"x": x, "y": y, "theta": wrap(theta), "goal_id": goal_id, "flags": flags}
         self._send("CMD_GOTO", signals)
 
     def new_goal_id(self) -> int:
@@ -616,7 +611,7 @@ class Robot(ParamsMixin):
 
     def set_pose(self, x: float, y: float, theta: float) -> None:
         """``SET_POSE``: reset odometry to (x, y) m, heading theta rad (wrapped to (-pi, pi])."""
-        self._send("SET_POSE", {"x": x, "y": y, "theta": _wrap_angle(theta)})
+        self._send("SET_POSE", {"x": x, "y": y, "theta": wrap(theta)})
 
     # ------------------------------------------------------------------ frames
     def _send(self, name: str, signals: Mapping[str, SignalValue], node: int | None = None) -> None:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 from .errors import NoResponse
 from .robot import Robot
-from .telemetry import Pose
+from .telemetry import Pose, wrap
 
 # Profile and gains. Deceleration is half the firmware's default limits, so its
 # acceleration shaping never makes a stop overshoot.
@@ -35,12 +35,6 @@ REST_M_S = 0.002
 REST_RAD_S = 0.005
 
 Progress = Callable[[float, str], None]
-
-
-def wrap(theta: float) -> float:
-    """``theta`` wrapped to (-pi, pi]."""
-    wrapped = math.atan2(math.sin(theta), math.cos(theta))
-    return math.pi if wrapped == -math.pi else wrapped
 
 
 @dataclass(frozen=True)

@@ -7,11 +7,18 @@ is the bus timestamp of the frame, in seconds (python-can's ``Message.timestamp`
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from .dbc import Frame, Protocol
+
+
+def wrap(theta: float) -> float:
+    """``theta`` wrapped to (-pi, pi] (the firmware's convention for headings)."""
+    wrapped = math.atan2(math.sin(theta), math.cos(theta))
+    return math.pi if wrapped == -math.pi else wrapped
 
 
 @dataclass(frozen=True)

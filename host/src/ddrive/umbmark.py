@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 from .errors import DdriveError, NoResponse
 from .robot import Robot
-from .square import SquareResult, wrap
-from .telemetry import Pose
+from .square import SquareResult
+from .telemetry import Pose, wrap
 
 #: The firmware parameters the corrections write (docs/imperfections.md §10): the track
 #: (2b, m) and the wheel-diameter ratio E_d = D_R / D_L (the mean radius stays wheel_radius).

@@ -177,13 +177,17 @@ def format_pose(pose: Pose | None) -> str:
 def settle(robot: Robot, timeout: float = 2.0) -> bool:
     """Wait until a fresh ``ODOM_TWIST`` says the robot is at rest; ``False`` on timeout."""
     from ..errors import NoResponse
+    from ..square import REST_M_S, REST_RAD_S
 
     before = robot.twist
 
     def at_rest(r: Robot) -> bool:
         t = r.twist
         return (
-            t is not None and t is not before and abs(t.linear) < 0.002 and abs(t.angular) < 0.005
+            t is not None
+            and t is not before
+            and abs(t.linear) < REST_M_S
+            and abs(t.angular) < REST_RAD_S
         )
 
     try:
