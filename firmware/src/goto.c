@@ -84,6 +84,7 @@ static goto_goal_t *slot(goto_t *g, uint32_t i)
 static void start_goal(goto_t *g)
 {
     g->choose = 1;
+    g->reverse = 0; /* the direction is the new goal's own (goto_step chooses it) */
     g->captured = 0;
     g->changed = 1;
 }
@@ -130,8 +131,10 @@ goto_cmd_result_t goto_command(goto_t *g, const goto_goal_t *goal)
         g->newest = (uint8_t)((g->head + g->count++) % GOTO_QUEUE_LEN);
         g->q[g->newest] = *goal;
         g->changed = 1;
-        if (g->count == 2u)
-            g->choose = 2; /* the active goal is no longer the last: its corner speed */
+        /* the active goal is no longer the last: its corner speed again; a
+         * direction still to be chosen (choose 1, a goal of this step) stays so */
+        if (g->count == 2u && g->choose != 1u)
+            g->choose = 2;
     } else {
         g->head = g->newest = 0;
         g->q[0] = *goal;

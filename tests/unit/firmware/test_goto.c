@@ -222,6 +222,33 @@ static void test_goto_step_reverse_ok_backs_up_to_goal_behind(void **state)
     assert_true(s->min_v >= 0.0);
 }
 
+/* Defect 1 (issue 22): a path (a goal, then APPENDs in the same step) sent
+ * right after a REVERSE_OK goal that was backing up chooses its own direction:
+ * the APPEND must not overwrite the new goal's pending direction choice. */
+static void test_goto_command_path_after_reverse_goal_drives_forward(void **state)
+{
+    sim_t *s = *state;
+    place(s, 1.0, 0, 0);
+    send(s, goal(0, 0, 0, 9, GOTO_FLAG_REVERSE_OK), GOTO_CMD_ACCEPTED);
+    for (int i = 0; i < 300; i++)
+        step(s);
+    assert_true(s->g.reverse);
+    assert_true(s->cmd.v_m_s < 0);
+    /* the path ahead of the robot, no REVERSE_OK */
+    double x0 = s->x;
+    send(s, goal(x0 + 1.0, 0, 0, 20, 0), GOTO_CMD_ACCEPTED);
+    send(s, goal(x0 + 2.0, 0, 0, 21, GOTO_FLAG_APPEND), GOTO_CMD_ACCEPTED);
+    s->min_v = 0;
+    for (int i = 0; i < 4000 && s->g.status != GOTO_STATUS_REACHED; i++) {
+        step(s);
+        /* the limiter needs a few steps to ramp the old reverse speed out */
+        if (i > 1000)
+            assert_true(s->cmd.v_m_s >= 0);
+    }
+    assert_false(s->g.reverse);
+    assert_true(s->x > x0 + 1.5);
+}
+
 static void test_goto_step_any_heading_ignores_theta(void **state)
 {
     sim_t *s = *state;
@@ -414,6 +441,7 @@ int main(void)
         cmocka_unit_test_setup(test_goto_step_behind_and_beside_converges, setup),
         cmocka_unit_test_setup(test_goto_step_exactly_on_goal_reaches_without_moving, setup),
         cmocka_unit_test_setup(test_goto_step_reverse_ok_backs_up_to_goal_behind, setup),
+        cmocka_unit_test_setup(test_goto_command_path_after_reverse_goal_drives_forward, setup),
         cmocka_unit_test_setup(test_goto_step_any_heading_ignores_theta, setup),
         cmocka_unit_test_setup(test_goto_step_path_blends_without_stopping, setup),
         cmocka_unit_test_setup(test_goto_step_circle_of_16_goals_passes_each_once, setup),
