@@ -42,6 +42,12 @@
 #define PROOF_MIN_COUNTS 2         /* ... but at least this many counts */
 #define PROOF_TIME_US 200000u      /* a pulse lasts at most 200 ms */
 #define PROOF_NO_LIMIT_MA 2000     /* I_test with current_limit 0 (limiter off) */
+/* The proof budget: a side that failed this many tests since start-up (or
+ * since it last passed) is not pulsed again: CLEAR_FAULTS then refuses at
+ * once (CLEAR_REFUSED), and only a restart gives it new tests. So a storm of
+ * CLEAR_FAULTS with a dead encoder moves each rim at most PROOF_MAX_FAILS
+ * tests' worth (docs/protocol.md section 10). */
+#define PROOF_MAX_FAILS 2u
 
 typedef struct {
     q16_t volt_v;                  /* V_test, V, Q15.16 */
@@ -61,6 +67,7 @@ typedef struct {
     uint32_t q_ma_us[2];           /* model charge, mA x us */
     uint32_t pulse_us[2];          /* how long +V_test was applied */
     uint32_t brake_us[2];          /* -V_test still to apply after the verdict */
+    uint8_t fails[2];              /* failed tests since start-up or the last pass (the budget) */
 } proof_t;
 
 /* cfg from the parameters in force: current_limit_ma (0 = off), the wheel
@@ -69,10 +76,16 @@ typedef struct {
 void proof_cfg_init(proof_cfg_t *cfg, int32_t current_limit_ma, q16_t r_ohm, q16_t ke_v_per_rad_s,
                     int32_t wheel_radius_um, int32_t encoder_cpr);
 
-/* Start a test of the sides in mask (bit s = hal side s). */
-void proof_start(proof_t *p, uint8_t mask);
+/* Nothing under test, the whole budget left (start-up). */
+void proof_init(proof_t *p);
 
-/* Abort: nothing under test, no verdict. */
+/* Start a test of the sides in mask (bit s = hal side s) whose budget is not
+ * spent. A test already running is left as it is (never restarted: nothing
+ * starts). Returns the sides started. */
+__attribute__((warn_unused_result))
+uint8_t proof_start(proof_t *p, uint8_t mask);
+
+/* Abort: nothing under test, no verdict; the budget stays as it is. */
 void proof_abort(proof_t *p);
 
 /* True while a side is under test or braking. */

@@ -152,6 +152,7 @@ void fw_init(fw_t *fw, hal_t *hal, uint32_t now_us, uint8_t node_override)
     memset(fw, 0, sizeof *fw);
     fw->hal = hal;
     canq_init(&fw->rxq);
+    proof_init(&fw->proof);
     nvm_result_t r = nvm_load(hal, &fw->params);
     safety_init(&fw->safety, now_us);
     safety_set_nvm_defaults(&fw->safety, r != NVM_OK);
@@ -302,12 +303,16 @@ static void fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
             fw->rx_errors++;
         } else {
             uint8_t sides = (uint8_t)(safety_proof_wanted(&fw->safety) / SAFETY_FAULT_ENCODER_LEFT);
-            if (sides != 0u) {
+            /* a test under way runs on (a storm of CLEAR_FAULTS never restarts
+             * it); a side whose budget is spent is refused at once (proof.h) */
+            if (sides != 0u && !proof_running(&fw->proof)) {
                 proof_cfg_init(&fw->proof_cfg, params_get(&fw->params, PARAM_CURRENT_LIMIT),
                                fw->wheel_cfg.kcl_v_per_a, fw->wheel_cfg.kff_v_per_rad_s,
                                params_get(&fw->params, PARAM_WHEEL_RADIUS),
                                params_get(&fw->params, PARAM_ENCODER_CPR));
-                proof_start(&fw->proof, sides);
+                uint8_t spent = (uint8_t)(sides & (uint8_t)~proof_start(&fw->proof, sides));
+                if (spent != 0u)
+                    safety_proof_done(&fw->safety, 0u, (uint8_t)(spent * SAFETY_FAULT_ENCODER_LEFT));
             }
         }
         break;

@@ -25,15 +25,29 @@ void proof_cfg_init(proof_cfg_t *cfg, int32_t current_limit_ma, q16_t r_ohm, q16
     cfg->counts_ok = ok < PROOF_MIN_COUNTS ? PROOF_MIN_COUNTS : (int32_t)(ok > 65535 ? 65535 : ok);
 }
 
-void proof_start(proof_t *p, uint8_t mask)
+void proof_init(proof_t *p)
 {
     memset(p, 0, sizeof *p);
-    p->testing = (uint8_t)(mask & 3u);
 }
 
 void proof_abort(proof_t *p)
 {
+    const uint8_t fails[2] = { p->fails[0], p->fails[1] };
     memset(p, 0, sizeof *p);
+    p->fails[0] = fails[0];
+    p->fails[1] = fails[1];
+}
+
+uint8_t proof_start(proof_t *p, uint8_t mask)
+{
+    if (proof_running(p))
+        return 0u;
+    proof_abort(p); /* a fresh test, the budget kept */
+    for (unsigned s = 0; s < 2u; s++)
+        if (p->fails[s] >= PROOF_MAX_FAILS)
+            mask = (uint8_t)(mask & (uint8_t)~(1u << s));
+    p->testing = (uint8_t)(mask & 3u);
+    return p->testing;
 }
 
 bool proof_running(const proof_t *p)
@@ -68,9 +82,12 @@ q16_t proof_step_side(proof_t *p, const proof_cfg_t *cfg, unsigned s, int32_t de
     int32_t moved = p->counts[s] < 0 ? -p->counts[s] : p->counts[s];
     if (moved >= cfg->counts_ok && p->i_max_ma[s] >= cfg->i_min_ma) {
         p->passed = (uint8_t)(p->passed | bit);
+        p->fails[s] = 0u;
     } else if (p->q_ma_us[s] >= cfg->q_max_ma_us) {
         p->failed = (uint8_t)(p->failed | bit);
+        p->fails[s]++; /* at most PROOF_MAX_FAILS: no test starts beyond it */
     } else if (p->elapsed_us >= PROOF_TIME_US) {
+        p->fails[s]++;
         /* locked: the model saw the wheel gain next to no speed, so no brake
          * (which would drive a wheel that came free meanwhile backwards) */
         p->failed = (uint8_t)(p->failed | bit);

@@ -3,6 +3,7 @@
  * the order inside a step, dispatch of every command, rx_errors, telemetry,
  * the watchdog's STOP and COAST, standstill, parameters through NVM.
  */
+#include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -14,6 +15,7 @@
 #include "e2e.h"
 #include "fake_hal.h"
 #include "fw.h"
+#include "proof.h"
 #include "proto.h"
 
 #define NODE 1u
@@ -26,6 +28,9 @@ typedef struct {
     double pos_counts[HAL_SIDE_COUNT];   /* a crude wheel: first order from duty, */
     double speed_rad_s[HAL_SIDE_COUNT];  /* so the encoder-fault check sees motion */
     uint8_t e2e_counter[64];             /* the host's alive counter per msg */
+    bool dead_encoder[HAL_SIDE_COUNT];   /* the wheel turns, its counter register does not */
+    bool model_current;                  /* currents from the motor model, not left at 0 */
+    double travel_m[HAL_SIDE_COUNT];     /* rim travel, summed |ds|, m */
 } rig_t;
 
 static int setup(void **state)
@@ -47,7 +52,13 @@ static void wheels_advance(rig_t *r)
         double target = r->hal.pwm_duty_q15[s] / 32767.0 * 12.0 * 2.88;
         r->speed_rad_s[s] += (target - r->speed_rad_s[s]) * 0.001 / 0.18;
         r->pos_counts[s] += r->speed_rad_s[s] * 0.001 * 1920.0 / 6.283185307179586;
-        r->hal.encoder[s] = (uint16_t)(uint32_t)(int64_t)(r->pos_counts[s] + 1e6);
+        r->travel_m[s] += fabs(r->speed_rad_s[s]) * 0.001 * 0.05;
+        if (!r->dead_encoder[s])
+            r->hal.encoder[s] = (uint16_t)(uint32_t)(int64_t)(r->pos_counts[s] + 1e6);
+        /* i = (V - K_e w) / R: the default motor, 0.3346 V s/rad, 2.18 ohm */
+        if (r->model_current)
+            r->hal.current_ma[s] = (int32_t)((r->hal.pwm_duty_q15[s] / 32767.0 * 12.0 -
+                                              0.3346 * r->speed_rad_s[s]) / 2.1818 * 1000.0);
     }
 }
 
@@ -178,6 +189,45 @@ static void test_fw_step_estop_zeroes_duty_in_the_same_step(void **state)
     rx(r, ID(0x03), 0, NULL); /* CLEAR_FAULTS */
     step(r, 1);
     assert_int_equal(status(r).state, 1);
+}
+
+/* Drive with the left encoder dead until ENCODER_LEFT latches (FAULT). */
+static void latch_dead_left_encoder(rig_t *r)
+{
+    r->model_current = true;
+    r->dead_encoder[HAL_SIDE_LEFT] = true;
+    enable(r);
+    for (int i = 0; i < 100 && status(r).state != 3; i++) {
+        velocity(r, 300, 0);
+        step(r, 20);
+    }
+    assert_int_equal(status(r).state, 3);
+    assert_true(status(r).faults & 0x08);
+    step(r, 3000); /* the robot coasts to rest */
+}
+
+/* Defect 2 (issue 22): CLEAR_FAULTS every 20 ms for 5 s with a dead encoder.
+ * A running pulse test is not restarted, and each side has a budget of
+ * PROOF_MAX_FAILS failed tests (proof.h): the rims travel at most that many
+ * tests' worth (docs/protocol.md §10: each well under 10 mm of rim). */
+static void test_fw_clear_faults_storm_dead_encoder_stays_within_proof_budget(void **state)
+{
+    rig_t *r = *state;
+    latch_dead_left_encoder(r);
+    r->travel_m[0] = r->travel_m[1] = 0;
+    for (int i = 0; i < 250; i++) {
+        rx(r, ID(0x03), 0, NULL); /* CLEAR_FAULTS */
+        step(r, 20);
+    }
+    fake_hal_can_clear(&r->hal); /* the log holds the last 256 frames sent */
+    step(r, 1000);
+    print_message("storm: rim travel left %.2f mm, right %.2f mm\n", r->travel_m[0] * 1e3,
+                  r->travel_m[1] * 1e3);
+    assert_int_equal(status(r).state, 3);
+    assert_true(status(r).faults & 0x08);
+    assert_true(last_heartbeat(r).warnings & 0x40); /* CLEAR_REFUSED */
+    assert_true(r->travel_m[0] < PROOF_MAX_FAILS * 0.010);
+    assert_true(r->travel_m[1] < 1e-6);
 }
 
 static void test_fw_init_routes_broadcast_and_own_estop_to_their_fifo(void **state)
@@ -430,6 +480,7 @@ int main(void)
         cmocka_unit_test_setup(test_fw_step_velocity_drives_both_wheels_forward, setup),
         cmocka_unit_test_setup(test_fw_step_estop_zeroes_duty_in_the_same_step, setup),
         cmocka_unit_test_setup(test_fw_init_routes_broadcast_and_own_estop_to_their_fifo, setup),
+        cmocka_unit_test_setup(test_fw_clear_faults_storm_dead_encoder_stays_within_proof_budget, setup),
         cmocka_unit_test_setup(test_fw_step_estop_under_overrun_obeyed_in_the_next_step, setup),
         cmocka_unit_test_setup(test_fw_step_estop_keeps_arrival_order_with_queued_frames, setup),
         cmocka_unit_test_setup(test_fw_step_estop_through_the_queue_obeyed, setup),

@@ -34,7 +34,8 @@ static verdict_t run(const motor_t *m, int32_t current_limit_ma)
                    FX_Q16((int64_t)(m->ke * 100000), 100000), (int32_t)(m->radius_m * 1e6),
                    (int32_t)m->cpr);
     proof_t p;
-    proof_start(&p, 1u);
+    proof_init(&p);
+    assert_int_equal(proof_start(&p, 1u), 1u);
     double w = 0, angle = 0, counted = 0, v = 0, i = 0;
     verdict_t out = { 0 };
     while (proof_running(&p) && out.steps < 1000) {
@@ -134,6 +135,40 @@ static void test_proof_dead_encoder_rim_moves_under_10mm(void **state)
     }
 }
 
+/* Defect 2 (issue 22): a running test is never restarted, and a side that
+ * failed PROOF_MAX_FAILS tests is not pulsed again; a pass restores it. */
+static void test_proof_start_running_not_restarted_budget_spent_refused(void **state)
+{
+    (void)state;
+    proof_cfg_t cfg;
+    proof_cfg_init(&cfg, 4000, FX_Q16(2182, 1000), FX_Q16(3346, 10000), 50000, 1920);
+    proof_t p;
+    proof_init(&p);
+    for (unsigned n = 0; n < PROOF_MAX_FAILS; n++) {
+        assert_int_equal(proof_start(&p, 3u), 3u);
+        proof_advance(&p, DT_US);
+        assert_int_equal(proof_start(&p, 3u), 0u); /* running: left as it is */
+        assert_true(p.elapsed_us > 0u);
+        while (proof_running(&p)) { /* no current, no counts: both fail */
+            (void)proof_step_side(&p, &cfg, 0, 0, 0, DT_US);
+            (void)proof_step_side(&p, &cfg, 1, 0, 0, DT_US);
+            proof_advance(&p, DT_US);
+        }
+        assert_int_equal(p.failed, 3u);
+    }
+    assert_int_equal(proof_start(&p, 3u), 0u); /* spent */
+    assert_false(proof_running(&p));
+    proof_init(&p); /* a restart */
+    assert_int_equal(proof_start(&p, 1u), 1u);
+    int32_t i = cfg.i_test_ma;
+    while (proof_running(&p)) { /* current and counts: passes, budget back */
+        (void)proof_step_side(&p, &cfg, 0, 5, i, DT_US);
+        proof_advance(&p, DT_US);
+    }
+    assert_int_equal(p.passed, 1u);
+    assert_int_equal(p.fails[0], 0u);
+}
+
 static void test_proof_cfg_init_thresholds_from_parameters(void **state)
 {
     (void)state;
@@ -155,6 +190,7 @@ int main(void)
         cmocka_unit_test(test_proof_small_robot_healthy_passes_faults_fail),
         cmocka_unit_test(test_proof_cfg_init_thresholds_from_parameters),
         cmocka_unit_test(test_proof_dead_encoder_rim_moves_under_10mm),
+        cmocka_unit_test(test_proof_start_running_not_restarted_budget_spent_refused),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
