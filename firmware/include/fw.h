@@ -37,6 +37,8 @@ typedef struct fw {
     params_t params;                     /* values in force, raw */
     safety_t safety;                     /* state machine, watchdog, faults, warnings */
     safety_cfg_t safety_cfg;             /* from params */
+    safety_state_t state_seen;           /* the state fw_transition last ran for */
+    uint8_t faults_seen;                 /* ... and the latched faults then */
     canq_t rxq;                          /* filled by fw_can_rx_isr */
     volatile uint32_t estop_rx;          /* fw_can_estop_isr-owned: ESTOPs received, free-running */
     volatile uint32_t estop_mark;        /* fw_can_estop_isr-owned: rxq frames pushed before the last */

@@ -215,8 +215,9 @@ void safety_note_e2e(safety_t *s, bool rejected);
 
 /* The CAN controller this step: error (CAN_ERROR while true: not error-active,
  * or a transmit failed since the last heartbeat went out) and bus_off (ACTIVE
- * goes to IDLE at once: the caller zeroes the motors in this step; after the
- * controller's recovery the host enables again). */
+ * or CALIBRATING goes to IDLE at once: the caller zeroes the motors and ends a
+ * pulse test in this step; after the controller's recovery the host enables
+ * again). */
 void safety_can_status(safety_t *s, bool error, bool bus_off);
 
 /* A motion command (CMD_VELOCITY or CMD_WHEELS) was accepted at now_us: feed

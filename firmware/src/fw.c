@@ -147,6 +147,134 @@ static void fw_motion_stop(fw_t *fw)
     fw->command = fw->target;
 }
 
+/* Motors off: zero duty now; controllers, targets and ramps reset. */
+static void fw_motors_off(fw_t *fw)
+{
+    fw_motion_stop(fw);
+    for (int s = 0; s < HAL_SIDE_COUNT; s++) {
+        hal_pwm_set(fw->hal, (hal_side_t)s, 0);
+        fw->wheel[s].voltage_v = 0; /* what the fault checks see next step */
+    }
+}
+
+/* CALIB_STATUS period while calibrating (docs/calibration.md) */
+#define FW_CALIB_STATUS_US 100000u
+
+static void fw_calib_status(fw_t *fw, uint32_t now_us);
+
+/* ---- Transitions (docs/firmware.md section 2) ----------------------------
+ * safety.c alone decides the state. Whatever may have changed it (a command,
+ * the step's fault detection, bus-off, the end of a test or a calibration),
+ * fw_transition() runs right after, and it is the only place the side
+ * effects of a change run, from the table below: every row whose cause,
+ * from-state and to-state match adds its actions, which then run once, in the
+ * order of the FW_ACT_* bits. Nothing else drops goals, ends or starts a
+ * pulse test or a calibration (after ODrive's axis.cpp: requests go in, one
+ * place changes state, the motors are disarmed in one place). */
+enum {
+    FW_CAUSE_ESTOP = 0x01u,      /* ESTOP (either path) */
+    FW_CAUSE_REQUEST = 0x02u,    /* SET_STATE */
+    FW_CAUSE_CLEAR = 0x04u,      /* CLEAR_FAULTS */
+    FW_CAUSE_FAULT = 0x08u,      /* a fault bit latched that was not (derived here) */
+    FW_CAUSE_BUS_OFF = 0x10u,    /* the CAN controller is bus-off */
+    FW_CAUSE_PROOF_DONE = 0x20u, /* the pulse test's verdict */
+    FW_CAUSE_CALIB_DONE = 0x40u, /* the calibration ended */
+    FW_CAUSE_SENSE = 0x80u,      /* the step's fault detection ran */
+    FW_CAUSE_ANY = 0xFFu
+};
+
+/* Actions, run in this order. */
+#define FW_ACT_END_PROOF 0x01u   /* the pulse test ends without a verdict */
+#define FW_ACT_END_CALIB 0x02u   /* the calibration ends, ABORTED, old values kept */
+#define FW_ACT_DROP_GOALS 0x04u  /* every goal and path (ABORTED, STOPPED), the goal twin */
+#define FW_ACT_STOP_MOTION 0x08u /* targets, ramps and controllers to zero */
+#define FW_ACT_PWM_OFF 0x10u     /* 0 V on both motors in this step */
+#define FW_ACT_START_CALIB 0x20u /* a calibration run starts */
+#define FW_ACT_START_PROOF 0x40u /* the test of the ENCODER_* faults CLEAR_FAULTS left */
+#define FW_ACT_HALT \
+    (FW_ACT_END_PROOF | FW_ACT_END_CALIB | FW_ACT_DROP_GOALS | FW_ACT_STOP_MOTION | FW_ACT_PWM_OFF)
+
+#define FW_ST(x) (1u << SAFETY_STATE_##x)
+#define FW_ST_ANY ((1u << SAFETY_STATE_COUNT) - 1u)
+#define FW_ST_NOT(x) (FW_ST_ANY & ~FW_ST(x))
+
+typedef struct {
+    uint8_t causes; /* FW_CAUSE_* bits, any of which matches */
+    uint8_t from;   /* FW_ST bits: the state before */
+    uint8_t to;     /* ... and after */
+    uint8_t act;    /* FW_ACT_* bits */
+} fw_transition_t;
+
+static const fw_transition_t fw_transitions[] = {
+    /* ESTOP, bus-off and any new fault halt everything, in whatever state */
+    { FW_CAUSE_ESTOP | FW_CAUSE_BUS_OFF | FW_CAUSE_FAULT, FW_ST_ANY, FW_ST_ANY, FW_ACT_HALT },
+    /* leaving ACTIVE drops every goal, target and path */
+    { FW_CAUSE_ANY, FW_ST(ACTIVE), FW_ST_NOT(ACTIVE), FW_ACT_DROP_GOALS | FW_ACT_STOP_MOTION | FW_ACT_PWM_OFF },
+    /* ENABLE starts from zero targets, and nothing from before it drives */
+    { FW_CAUSE_ANY, FW_ST_NOT(ACTIVE), FW_ST(ACTIVE), FW_ACT_DROP_GOALS | FW_ACT_STOP_MOTION },
+    { FW_CAUSE_ANY, FW_ST_NOT(CALIBRATING), FW_ST(CALIBRATING), FW_ACT_STOP_MOTION | FW_ACT_START_CALIB },
+    { FW_CAUSE_ANY, FW_ST(CALIBRATING), FW_ST_NOT(CALIBRATING),
+      FW_ACT_END_CALIB | FW_ACT_STOP_MOTION | FW_ACT_PWM_OFF },
+    /* the pulse test lives in FAULT only */
+    { FW_CAUSE_ANY, FW_ST(FAULT), FW_ST_NOT(FAULT), FW_ACT_END_PROOF | FW_ACT_PWM_OFF },
+    /* a CLEAR_FAULTS that left an ENCODER_* fault latched: its test */
+    { FW_CAUSE_CLEAR, FW_ST(FAULT) | FW_ST(ESTOP), FW_ST(FAULT), FW_ACT_START_PROOF },
+};
+
+static void fw_goto_abort(fw_t *fw, goto_reason_t why);
+
+static void fw_start_proof(fw_t *fw)
+{
+    uint8_t sides = (uint8_t)(safety_proof_wanted(&fw->safety) / SAFETY_FAULT_ENCODER_LEFT);
+    /* a test under way runs on (a storm of CLEAR_FAULTS never restarts it); a
+     * side whose budget is spent is refused at once (proof.h) */
+    if (sides == 0u || proof_running(&fw->proof))
+        return;
+    proof_cfg_init(&fw->proof_cfg, params_get(&fw->params, PARAM_CURRENT_LIMIT),
+                   fw->wheel_cfg.kcl_v_per_a, fw->wheel_cfg.kff_v_per_rad_s,
+                   params_get(&fw->params, PARAM_WHEEL_RADIUS), params_get(&fw->params, PARAM_ENCODER_CPR));
+    uint8_t spent = (uint8_t)(sides & (uint8_t)~proof_start(&fw->proof, sides));
+    if (spent != 0u)
+        safety_proof_done(&fw->safety, 0u, (uint8_t)(spent * SAFETY_FAULT_ENCODER_LEFT));
+}
+
+static void fw_transition(fw_t *fw, uint8_t cause, uint32_t now_us)
+{
+    const safety_state_t to = safety_state(&fw->safety);
+    const uint8_t faults = safety_faults(&fw->safety);
+    if ((faults & (uint8_t)~fw->faults_seen) != 0u)
+        cause = (uint8_t)(cause | FW_CAUSE_FAULT);
+    const uint8_t from_bit = (uint8_t)(1u << fw->state_seen), to_bit = (uint8_t)(1u << to);
+    uint8_t act = 0u;
+    for (unsigned i = 0; i < sizeof fw_transitions / sizeof fw_transitions[0]; i++) {
+        const fw_transition_t *t = &fw_transitions[i];
+        if ((t->causes & cause) != 0u && (t->from & from_bit) != 0u && (t->to & to_bit) != 0u)
+            act = (uint8_t)(act | t->act);
+    }
+    fw->state_seen = to;
+    fw->faults_seen = faults;
+    if (act & FW_ACT_END_PROOF)
+        proof_abort(&fw->proof);
+    if (FW_WITH_CALIB && (act & FW_ACT_END_CALIB) && calib_running(&fw->calib)) {
+        calib_abort(&fw->calib);
+        fw_calib_status(fw, now_us);
+    }
+    if (act & FW_ACT_DROP_GOALS) {
+        fw_goto_abort(fw, GOTO_REASON_STOPPED);
+        fw->goto_pending_set = false;
+    }
+    if (act & FW_ACT_STOP_MOTION)
+        fw_motion_stop(fw);
+    if (act & FW_ACT_PWM_OFF)
+        fw_motors_off(fw);
+    if (FW_WITH_CALIB && (act & FW_ACT_START_CALIB)) {
+        calib_start(&fw->calib, &fw->params, now_us);
+        fw_calib_status(fw, now_us);
+    }
+    if (act & FW_ACT_START_PROOF)
+        fw_start_proof(fw);
+}
+
 void fw_init(fw_t *fw, hal_t *hal, uint32_t now_us, uint8_t node_override)
 {
     memset(fw, 0, sizeof *fw);
@@ -173,6 +301,8 @@ void fw_init(fw_t *fw, hal_t *hal, uint32_t now_us, uint8_t node_override)
     if (FW_WITH_GOTO)
         goto_init(&fw->go);
     fw_motion_stop(fw);
+    fw->state_seen = safety_state(&fw->safety);
+    fw->faults_seen = safety_faults(&fw->safety);
     fw->last_step_us = now_us - FW_STEP_PERIOD_US;
 }
 
@@ -188,11 +318,10 @@ void fw_can_estop_isr(fw_t *fw)
     fw->estop_rx = fw->estop_rx + 1u; /* ours alone, so this RMW is safe */
 }
 
-static void fw_estop(fw_t *fw)
+static void fw_estop(fw_t *fw, uint32_t now_us)
 {
     safety_estop(&fw->safety);
-    proof_abort(&fw->proof);
-    fw_motion_stop(fw);
+    fw_transition(fw, FW_CAUSE_ESTOP, now_us);
 }
 
 static bool fw_send(fw_t *fw, const hal_can_frame_t *f)
@@ -289,32 +418,20 @@ static void fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
     bool active = safety_state(&fw->safety) == SAFETY_STATE_ACTIVE;
     switch (c->kind) {
     case PROTO_CMD_ESTOP:
-        fw_estop(fw);
+        fw_estop(fw, now_us);
         break;
     case PROTO_CMD_SET_STATE:
         if ((!FW_WITH_CALIB && c->u.set_state.request == SAFETY_REQUEST_CALIBRATE) ||
             !safety_request_state(&fw->safety, c->u.set_state.request, now_us))
             fw->rx_errors++;
         else
-            fw_motion_stop(fw); /* ENABLE starts from zero targets; DISABLE stops */
+            fw_transition(fw, FW_CAUSE_REQUEST, now_us);
         break;
     case PROTO_CMD_CLEAR_FAULTS:
-        if (!safety_clear_faults(&fw->safety)) {
+        if (!safety_clear_faults(&fw->safety))
             fw->rx_errors++;
-        } else {
-            uint8_t sides = (uint8_t)(safety_proof_wanted(&fw->safety) / SAFETY_FAULT_ENCODER_LEFT);
-            /* a test under way runs on (a storm of CLEAR_FAULTS never restarts
-             * it); a side whose budget is spent is refused at once (proof.h) */
-            if (sides != 0u && !proof_running(&fw->proof)) {
-                proof_cfg_init(&fw->proof_cfg, params_get(&fw->params, PARAM_CURRENT_LIMIT),
-                               fw->wheel_cfg.kcl_v_per_a, fw->wheel_cfg.kff_v_per_rad_s,
-                               params_get(&fw->params, PARAM_WHEEL_RADIUS),
-                               params_get(&fw->params, PARAM_ENCODER_CPR));
-                uint8_t spent = (uint8_t)(sides & (uint8_t)~proof_start(&fw->proof, sides));
-                if (spent != 0u)
-                    safety_proof_done(&fw->safety, 0u, (uint8_t)(spent * SAFETY_FAULT_ENCODER_LEFT));
-            }
-        }
+        else
+            fw_transition(fw, FW_CAUSE_CLEAR, now_us);
         break;
     case PROTO_CMD_VELOCITY:
     case PROTO_CMD_WHEELS:
@@ -415,24 +532,11 @@ static void fw_telemetry(fw_t *fw, uint32_t now_us)
     }
 }
 
-/* Motors off: zero duty; controllers, targets and ramps reset. */
-static void fw_motors_off(fw_t *fw)
-{
-    fw_motion_stop(fw);
-    for (int s = 0; s < HAL_SIDE_COUNT; s++)
-        hal_pwm_set(fw->hal, (hal_side_t)s, 0);
-}
-
 /* CLEAR_FAULTS' pulse test (proof.h), in FAULT only: its voltage on the
  * sides under test, 0 V elsewhere; the verdict goes to safety. */
-static void fw_proof(fw_t *fw, uint32_t dt_us)
+static void fw_proof(fw_t *fw, uint32_t dt_us, uint32_t now_us)
 {
     fw_motion_stop(fw);
-    if (safety_state(&fw->safety) != SAFETY_STATE_FAULT) {
-        proof_abort(&fw->proof); /* e.g. a new fault's ESTOP: no verdict */
-        fw_motors_off(fw);
-        return;
-    }
     /* V_test / battery, Q16 -> Q15 (0 on a battery too low to judge, or below V_test) */
     q16_t battery_v = fx_q16_from_scaled((int32_t)fw->battery_mv, 1000);
     int32_t duty = fw->battery_mv > WHEEL_CTL_MIN_BATTERY_MV && fw->proof_cfg.volt_v < battery_v
@@ -449,28 +553,25 @@ static void fw_proof(fw_t *fw, uint32_t dt_us)
         return;
     /* the verdict: whatever state it leads to, the motors are at 0 V from this step on */
     fw_motors_off(fw);
-    for (unsigned s = 0; s < HAL_SIDE_COUNT; s++)
-        fw->wheel[s].voltage_v = 0;
     safety_proof_done(&fw->safety, (uint8_t)(fw->proof.passed * SAFETY_FAULT_ENCODER_LEFT),
-                          (uint8_t)(fw->proof.failed * SAFETY_FAULT_ENCODER_LEFT));
+                      (uint8_t)(fw->proof.failed * SAFETY_FAULT_ENCODER_LEFT));
+    fw_transition(fw, FW_CAUSE_PROOF_DONE, now_us);
 }
 
 /* Step 4: limits and ramps, wheel control, PWM duty. */
-static void fw_motion(fw_t *fw, uint32_t dt_us)
+static void fw_motion(fw_t *fw, uint32_t dt_us, uint32_t now_us)
 {
     if (proof_running(&fw->proof)) {
-        fw_proof(fw, dt_us);
+        fw_proof(fw, dt_us, now_us);
         return;
     }
     /* NONE outside ACTIVE, where the motors are off anyway */
     safety_watchdog_action_t wd = safety_watchdog_action(&fw->safety);
     bool enabled = safety_motors_enabled(&fw->safety);
-    /* goals: dropped on DISABLE, ESTOP or a fault, else they steer; the watchdog
-     * stops the robot below (as for CMD_VELOCITY) and the goals wait for the
-     * host's next CMD_GOTO (docs/goto.md) */
-    if (!enabled)
-        fw_goto_abort(fw, GOTO_REASON_STOPPED);
-    else if (FW_WITH_GOTO && goto_engaged(&fw->go))
+    /* goals steer in ACTIVE (leaving it dropped them: fw_transition); the
+     * watchdog stops the robot below (as for CMD_VELOCITY) and the goals wait
+     * for the host's next CMD_GOTO (docs/goto.md) */
+    if (enabled && FW_WITH_GOTO && goto_engaged(&fw->go))
         fw->target = goto_step(&fw->go, &fw->goto_cfg, &fw->dd_cfg, odom_get_pose(&fw->odom),
                                fw->command);
     if (!enabled || wd == SAFETY_WATCHDOG_COAST) {
@@ -502,9 +603,6 @@ static void fw_motion(fw_t *fw, uint32_t dt_us)
     }
 }
 
-/* CALIB_STATUS period while calibrating (docs/calibration.md) */
-#define FW_CALIB_STATUS_US 100000u
-
 static void fw_calib_status(fw_t *fw, uint32_t now_us)
 {
     const calib_t *c = &fw->calib;
@@ -525,17 +623,9 @@ static bool fw_calibrate(fw_t *fw, const int32_t delta[HAL_SIDE_COUNT], uint32_t
     if (!FW_WITH_CALIB)
         return false;
     calib_t *c = &fw->calib;
-    if (safety_state(&fw->safety) != SAFETY_STATE_CALIBRATING) {
-        if (calib_running(c)) {
-            calib_abort(c);
-            fw_calib_status(fw, now_us);
-        }
+    /* started and ended by fw_transition, on entering and leaving CALIBRATING */
+    if (safety_state(&fw->safety) != SAFETY_STATE_CALIBRATING || !calib_running(c))
         return false;
-    }
-    if (!calib_running(c)) {
-        calib_start(c, &fw->params, now_us);
-        fw_calib_status(fw, now_us);
-    }
     calib_inputs_t in = { .battery_mv = fw->battery_mv };
     for (int s = 0; s < HAL_SIDE_COUNT; s++) {
         in.delta_counts[s] = delta[s];
@@ -550,7 +640,6 @@ static bool fw_calibrate(fw_t *fw, const int32_t delta[HAL_SIDE_COUNT], uint32_t
         fw->wheel[s].voltage_v = fx_q16_from_scaled(((int32_t)duty[s] * (int32_t)fw->battery_mv) >> 15, 1000);
     }
     if (r != CALIB_RESULT_RUNNING) {
-        safety_calibration_done(&fw->safety, r != CALIB_RESULT_OK);
         if (r == CALIB_RESULT_OK) {
             /* calib checked each against its parameter's range */
             fw->params.raw[PARAM_MOTOR_RESISTANCE] = c->out.resistance_raw;
@@ -559,7 +648,8 @@ static bool fw_calibrate(fw_t *fw, const int32_t delta[HAL_SIDE_COUNT], uint32_t
             fw->params.raw[PARAM_SPEED_KI] = c->out.ki_raw;
             fw_apply_params(fw);
         }
-        fw_motors_off(fw);
+        safety_calibration_done(&fw->safety, r != CALIB_RESULT_OK);
+        fw_transition(fw, FW_CAUSE_CALIB_DONE, now_us);
         fw_calib_status(fw, now_us);
     } else if ((uint32_t)(now_us - fw->calib_status_us) >= FW_CALIB_STATUS_US) {
         fw_calib_status(fw, now_us);
@@ -595,7 +685,7 @@ void fw_step(fw_t *fw, uint32_t now_us)
     hal_can_frame_t frame;
     for (uint32_t n = 0; n < FW_RX_PER_STEP; n++) {
         if (estop && n == before) {
-            fw_estop(fw);
+            fw_estop(fw, now_us);
             estop = false;
         }
         if (!canq_pop(&fw->rxq, &frame))
@@ -608,7 +698,7 @@ void fw_step(fw_t *fw, uint32_t now_us)
             fw->rx_errors++;
     }
     if (estop)
-        fw_estop(fw);
+        fw_estop(fw, now_us);
 
     /* 3. safety, on what was applied since the last step */
     safety_inputs_t in;
@@ -629,10 +719,12 @@ void fw_step(fw_t *fw, uint32_t now_us)
     hal_can_error_state_t can = hal_can_error_state(fw->hal);
     safety_can_status(&fw->safety, can != HAL_CAN_ERROR_ACTIVE || fw->tx_failed,
                       can == HAL_CAN_BUS_OFF);
+    /* a new fault or bus-off ends a test or a calibration, and its PWM, now */
+    fw_transition(fw, can == HAL_CAN_BUS_OFF ? FW_CAUSE_BUS_OFF : FW_CAUSE_SENSE, now_us);
 
     /* 4. motion, or the calibration */
     if (!fw_calibrate(fw, delta, now_us))
-        fw_motion(fw, dt_us);
+        fw_motion(fw, dt_us, now_us);
 
     /* 5. telemetry */
     fw_telemetry(fw, now_us);

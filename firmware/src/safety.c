@@ -146,7 +146,7 @@ void safety_note_e2e(safety_t *s, bool rejected)
 void safety_can_status(safety_t *s, bool error, bool bus_off)
 {
     s->can_error = error || bus_off;
-    if (bus_off && s->state == SAFETY_STATE_ACTIVE) {
+    if (bus_off && (s->state == SAFETY_STATE_ACTIVE || s->state == SAFETY_STATE_CALIBRATING)) {
         s->state = SAFETY_STATE_IDLE;
     }
 }

@@ -230,6 +230,109 @@ static void test_fw_clear_faults_storm_dead_encoder_stays_within_proof_budget(vo
     assert_true(r->travel_m[1] < 1e-6);
 }
 
+static void rx_goto(rig_t *r, int16_t x_mm, int16_t y_mm, uint8_t id, uint8_t flags)
+{
+    uint8_t d[8] = { (uint8_t)x_mm, (uint8_t)((uint16_t)x_mm >> 8), (uint8_t)y_mm,
+                     (uint8_t)((uint16_t)y_mm >> 8), 0, 0, id, flags };
+    rx(r, ID(0x06), 8, d);
+}
+
+/* Defect 9 (issue 22): a goal accepted before DISABLE or ESTOP never drives
+ * after it, even when ENABLE lands in the same step. */
+static void test_fw_step_disable_enable_same_step_drops_goal(void **state)
+{
+    rig_t *r = *state;
+    uint8_t dis[3] = { 0 }, en[3] = { 1 };
+    enable(r);
+    rx_goto(r, 1000, 0, 7, 0);
+    step(r, 5);
+    assert_true(goto_engaged(&r->fw.go));
+    rx_e2e(r, 0x02, 3, dis);
+    rx_e2e(r, 0x02, 3, en);
+    step(r, 1);
+    assert_int_equal(status(r).state, 2);
+    assert_false(goto_engaged(&r->fw.go));
+    assert_int_equal(r->fw.go.status, GOTO_STATUS_ABORTED);
+    /* the host repeating the old goal does not restart it */
+    rx_goto(r, 1000, 0, 7, 0);
+    step(r, 1);
+    assert_false(goto_engaged(&r->fw.go));
+}
+
+static void test_fw_step_estop_clear_enable_same_step_drops_goal(void **state)
+{
+    rig_t *r = *state;
+    uint8_t en[3] = { 1 };
+    enable(r);
+    rx_goto(r, 1000, 0, 7, 0);
+    step(r, 5);
+    assert_true(goto_engaged(&r->fw.go));
+    rx(r, ID(0x00), 0, NULL); /* ESTOP, then CLEAR_FAULTS and ENABLE after it */
+    rx(r, ID(0x03), 0, NULL);
+    rx_e2e(r, 0x02, 3, en);
+    step(r, 1);
+    assert_int_equal(status(r).state, 2);
+    assert_false(goto_engaged(&r->fw.go));
+    step(r, 100);
+    assert_int_equal(r->hal.pwm_duty_q15[0], 0);
+    assert_int_equal(r->hal.pwm_duty_q15[1], 0);
+}
+
+/* Defect 8 (issue 22): a new fault during the pulse test ends it, and its
+ * PWM, in the step it latches. */
+static void test_fw_step_new_fault_during_proof_ends_pulse_in_that_step(void **state)
+{
+    rig_t *r = *state;
+    latch_dead_left_encoder(r);
+    rx(r, ID(0x03), 0, NULL);
+    step(r, 3);
+    assert_true(proof_running(&r->fw.proof));
+    assert_true(r->hal.pwm_duty_q15[0] != 0);
+    r->model_current = false;
+    r->hal.current_ma[0] = 20000; /* over-current */
+    int n = 0;
+    while (!(status(r).faults & 0x01) && n++ < 50) {
+        assert_true(r->hal.pwm_duty_q15[0] != 0 || !proof_running(&r->fw.proof));
+        step(r, 1);
+    }
+    assert_true(status(r).faults & 0x01);
+    assert_false(proof_running(&r->fw.proof));
+    assert_int_equal(r->hal.pwm_duty_q15[0], 0);
+    assert_int_equal(r->hal.pwm_duty_q15[1], 0);
+}
+
+/* Defect 17 (issue 22): bus-off stops the calibration and the pulse test too. */
+static void test_fw_step_bus_off_stops_calibration(void **state)
+{
+    rig_t *r = *state;
+    uint8_t cal[3] = { 2 };
+    r->model_current = true;
+    rx_e2e(r, 0x02, 3, cal);
+    step(r, 600);
+    assert_int_equal(status(r).state, 5);
+    assert_true(r->hal.pwm_duty_q15[0] != 0);
+    r->hal.can_error_state = HAL_CAN_BUS_OFF;
+    step(r, 1);
+    assert_int_equal(status(r).state, 1);
+    assert_int_equal(r->hal.pwm_duty_q15[0], 0);
+    assert_int_equal(r->hal.pwm_duty_q15[1], 0);
+    assert_false(calib_running(&r->fw.calib));
+}
+
+static void test_fw_step_bus_off_stops_proof(void **state)
+{
+    rig_t *r = *state;
+    latch_dead_left_encoder(r);
+    rx(r, ID(0x03), 0, NULL);
+    step(r, 3);
+    assert_true(proof_running(&r->fw.proof));
+    r->hal.can_error_state = HAL_CAN_BUS_OFF;
+    step(r, 1);
+    assert_false(proof_running(&r->fw.proof));
+    assert_int_equal(r->hal.pwm_duty_q15[0], 0);
+    assert_int_equal(status(r).state, 3);
+}
+
 static void test_fw_init_routes_broadcast_and_own_estop_to_their_fifo(void **state)
 {
     rig_t *r = *state;
@@ -481,6 +584,11 @@ int main(void)
         cmocka_unit_test_setup(test_fw_step_estop_zeroes_duty_in_the_same_step, setup),
         cmocka_unit_test_setup(test_fw_init_routes_broadcast_and_own_estop_to_their_fifo, setup),
         cmocka_unit_test_setup(test_fw_clear_faults_storm_dead_encoder_stays_within_proof_budget, setup),
+        cmocka_unit_test_setup(test_fw_step_disable_enable_same_step_drops_goal, setup),
+        cmocka_unit_test_setup(test_fw_step_estop_clear_enable_same_step_drops_goal, setup),
+        cmocka_unit_test_setup(test_fw_step_new_fault_during_proof_ends_pulse_in_that_step, setup),
+        cmocka_unit_test_setup(test_fw_step_bus_off_stops_calibration, setup),
+        cmocka_unit_test_setup(test_fw_step_bus_off_stops_proof, setup),
         cmocka_unit_test_setup(test_fw_step_estop_under_overrun_obeyed_in_the_next_step, setup),
         cmocka_unit_test_setup(test_fw_step_estop_keeps_arrival_order_with_queued_frames, setup),
         cmocka_unit_test_setup(test_fw_step_estop_through_the_queue_obeyed, setup),
