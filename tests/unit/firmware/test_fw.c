@@ -278,15 +278,21 @@ static void test_fw_step_estop_clear_enable_same_step_drops_goal(void **state)
     assert_int_equal(r->hal.pwm_duty_q15[1], 0);
 }
 
+/* ENCODER_LEFT latched by a dead encoder, then CLEAR_FAULTS: its pulse test runs. */
+static void start_dead_left_proof(rig_t *r)
+{
+    latch_dead_left_encoder(r);
+    rx(r, ID(0x03), 0, NULL);
+    step(r, 3);
+    assert_true(proof_running(&r->fw.proof));
+}
+
 /* Defect 8 (issue 22): a new fault during the pulse test ends it, and its
  * PWM, in the step it latches. */
 static void test_fw_step_new_fault_during_proof_ends_pulse_in_that_step(void **state)
 {
     rig_t *r = *state;
-    latch_dead_left_encoder(r);
-    rx(r, ID(0x03), 0, NULL);
-    step(r, 3);
-    assert_true(proof_running(&r->fw.proof));
+    start_dead_left_proof(r);
     assert_true(r->hal.pwm_duty_q15[0] != 0);
     r->model_current = false;
     r->hal.current_ma[0] = 20000; /* over-current */
@@ -322,10 +328,7 @@ static void test_fw_step_bus_off_stops_calibration(void **state)
 static void test_fw_step_bus_off_stops_proof(void **state)
 {
     rig_t *r = *state;
-    latch_dead_left_encoder(r);
-    rx(r, ID(0x03), 0, NULL);
-    step(r, 3);
-    assert_true(proof_running(&r->fw.proof));
+    start_dead_left_proof(r);
     r->hal.can_error_state = HAL_CAN_BUS_OFF;
     step(r, 1);
     assert_false(proof_running(&r->fw.proof));
