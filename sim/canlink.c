@@ -169,13 +169,7 @@ static int recv_from(int fd, hal_can_frame_t *f)
 
 int canlink_recv(canlink_t *l, hal_can_frame_t *f)
 {
-    int k;
-    /* An ESTOP id is the ESTOP socket's: skipped here, so it arrives once. (A
-     * kernel filter could not say "all but these two" without
-     * CAN_RAW_JOIN_FILTERS; this works on every kernel.) */
-    while ((k = recv_from(l->fd, f)) == 1 && l->estop_set &&
-           (f->id == l->estop_id[0] || f->id == l->estop_id[1])) {
-    }
+    int k = recv_from(l->fd, f);
     if (k == 1)
         l->rx_frames++;
     return k;
@@ -183,10 +177,7 @@ int canlink_recv(canlink_t *l, hal_can_frame_t *f)
 
 int canlink_recv_estop(canlink_t *l, hal_can_frame_t *f)
 {
-    int k = recv_from(l->estop_fd, f);
-    if (k == 1)
-        l->rx_frames++;
-    return k;
+    return recv_from(l->estop_fd, f); /* copies: the ordinary socket counts each frame */
 }
 
 void canlink_close(canlink_t *l)

@@ -2,7 +2,7 @@
  * canlink.h - the simulator's SocketCAN link: raw AF_CAN sockets bound to an
  * interface (vcan0), non-blocking, classic frames only. One socket takes the
  * ESTOP ids alone (a CAN_RAW_FILTER: the controller's ESTOP FIFO), the other
- * every other frame (the ordinary FIFO); both also send.
+ * every frame in bus order (the ordinary FIFO); both also send.
  */
 #ifndef DDRIVE_SIM_CANLINK_H
 #define DDRIVE_SIM_CANLINK_H
@@ -49,8 +49,9 @@ void canlink_hold(canlink_t *l, bool hold);
 void canlink_flush(canlink_t *l);
 
 /* Receive one frame without blocking: 1 = a frame in *f, 0 = none waiting,
- * -1 = error (errno set). Error frames, RTR and extended frames are skipped,
- * and so are the ESTOP ids once set (the ESTOP socket has them). */
+ * -1 = error (errno set). Error frames, RTR and extended frames are skipped.
+ * The ESTOP ids come here too, in their places: the ESTOP socket has a copy
+ * of each (sim/rxorder.h delivers each once, in bus order). */
 int canlink_recv(canlink_t *l, hal_can_frame_t *f);
 
 /* Route classic data frames with id a or b to the ESTOP socket from now on
@@ -58,7 +59,8 @@ int canlink_recv(canlink_t *l, hal_can_frame_t *f);
 __attribute__((warn_unused_result))
 bool canlink_set_estop_filter(canlink_t *l, uint16_t a, uint16_t b);
 
-/* Receive one frame of the ESTOP socket without blocking, as canlink_recv. */
+/* Receive one frame of the ESTOP socket without blocking, as canlink_recv
+ * (not counted in rx_frames: the ordinary socket has the same frame). */
 int canlink_recv_estop(canlink_t *l, hal_can_frame_t *f);
 
 void canlink_close(canlink_t *l);

@@ -3,11 +3,12 @@
  *
  * One control period (1 ms of simulated time) is, in this order:
  *   1. faults due now take effect;
- *   2. received frames reach the firmware's receive "interrupts": from the bus,
- *      first every frame of the ESTOP socket (the controller's ESTOP FIFO:
- *      fw_can_estop_isr), then at most RX_PER_STEP_MAX of the ordinary one
- *      (fw_can_rx_isr); or from the --replay log at their timestamps, each
- *      to the interrupt its id is routed to;
+ *   2. received frames reach the firmware's receive "interrupts" in bus order,
+ *      each to the one its id is routed to (fw_can_estop_isr for the ESTOP ids,
+ *      fw_can_rx_isr for the others): from the bus, at most RX_PER_STEP_MAX
+ *      ordinary frames, and on up to every ESTOP the ESTOP socket (the
+ *      controller's ESTOP FIFO) holds (sim/rxorder.h); or from the --replay log
+ *      at their timestamps;
  *   3. one firmware step at the simulated time; it reads the sensors (the
  *      plant's state now), sets the PWM duty and sends the telemetry that is due;
  *   4. SIM_TRUTH (with --truth) and the --log row, every odometry period;
@@ -44,6 +45,7 @@
 #include "plant.h"
 #include "proto.h"
 #include "replay.h"
+#include "rxorder.h"
 #include "factory.h"
 
 #define STEP_US FW_STEP_PERIOD_US
@@ -58,10 +60,6 @@
  * controller's FIFO would. */
 #define RX_PER_STEP_MAX (2u * CANQ_CAPACITY)
 
-/* ESTOP frames taken per step at most: not a cap on what matters (ESTOPs
- * between two steps fold into one), only a bound that keeps an ESTOP flood
- * from holding the step for ever; the rest is read in the next step. */
-#define ESTOP_PER_STEP_MAX 1024u
 
 static uint64_t wall_ns(void)
 {
@@ -146,6 +144,52 @@ static void rx_estop(fw_t *fw, FILE *log, const char *ifname, uint64_t t_us, con
         tx_log_frame(log, ifname, t_us, f);
         fflush(log); /* rare, and readable while the run goes on */
     }
+}
+
+/* What a received frame meets on its way to the firmware (rxorder_io_t's ctx). */
+typedef struct {
+    fw_t *fw;
+    hal_t *hal;
+    faults_t *faults;
+    lockstep_t *ls;       /* a SIM_STEP without --lockstep is taken (ignored) here */
+    uint8_t node_id;
+    FILE *estop_log;      /* --estop-log, or NULL */
+    const char *ifname;
+    uint64_t t_us;        /* the step being run */
+    canlink_t *link;
+} rx_ctx_t;
+
+static void rx_deliver(void *ctx, const hal_can_frame_t *f, bool estop)
+{
+    rx_ctx_t *c = ctx;
+    if (!estop && !c->ls->enabled && lockstep_take(c->ls, f, c->node_id))
+        return;
+    if (faults_drop_rx(c->faults) || !hal_sim_can_rx_ok(c->hal))
+        return;
+    if (estop)
+        rx_estop(c->fw, c->estop_log, c->ifname, c->t_us, f);
+    else
+        fw_can_rx_isr(c->fw, f);
+}
+
+static bool rx_is_estop(void *ctx, uint16_t id)
+{
+    return hal_sim_is_estop(((rx_ctx_t *)ctx)->hal, id);
+}
+
+static int rx_link(void *ctx, hal_can_frame_t *f)
+{
+    return canlink_recv(((rx_ctx_t *)ctx)->link, f);
+}
+
+static int rx_link_estop(void *ctx, hal_can_frame_t *f)
+{
+    return canlink_recv_estop(((rx_ctx_t *)ctx)->link, f);
+}
+
+static int rx_pending(void *ctx, hal_can_frame_t *f)
+{
+    return lockstep_pop(((rx_ctx_t *)ctx)->ls, f) ? 1 : 0;
 }
 
 static const char log_header[] =
@@ -277,6 +321,10 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
         end_us = (uint64_t)llround(o->duration_s * 1e6);
     else if (o->replay_path) /* the tail: long enough for the robot to come to rest */
         end_us = (replay.count ? replay.frames[replay.count - 1].t_us : 0u) + SIM_REPLAY_TAIL_US;
+    rxorder_t rxo;
+    rxorder_init(&rxo);
+    rx_ctx_t rx = { .fw = &fw, .hal = &hal, .faults = &faults, .ls = &ls, .node_id = node_id,
+                    .estop_log = estop_log, .ifname = o->channel, .t_us = 0, .link = &link };
     const uint64_t wall0 = wall_ns();
     uint64_t next_report_us = 0;
     for (uint64_t t_us = 0; t_us < end_us && !*stop; t_us += STEP_US) {
@@ -284,6 +332,7 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
         faults_apply(&faults, t_us, &plant, &hal);
 
         hal_can_frame_t f;
+        rx.t_us = t_us;
         if (o->lockstep) {
             const bool grant_start = ls.remaining == 0;
             int k = grant_start ? lockstep_wait_grant(&ls, &link, node_id, t_us, stop) : 1;
@@ -293,26 +342,23 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
             }
             if (k <= 0)
                 break;
-            /* ESTOPs, like every frame between grants, at the grant's first step: the
-             * host sends only between grants (docs/lockstep.md, "The grant protocol") */
-            int e = 0;
-            for (unsigned m = 0; grant_start && m < ESTOP_PER_STEP_MAX &&
-                                 (e = canlink_recv_estop(&link, &f)) == 1; m++)
-                if (!faults_drop_rx(&faults) && hal_sim_can_rx_ok(&hal))
-                    rx_estop(&fw, estop_log, o->channel, t_us, &f);
-            for (unsigned n = 0; n < CANQ_CAPACITY && lockstep_pop(&ls, &f); n++)
-                if (!faults_drop_rx(&faults) && hal_sim_can_rx_ok(&hal))
-                    fw_can_rx_isr(&fw, &f);
-        } else if (have_link && !o->replay_path) {
-            int k = 0;
-            for (unsigned n = 0; n < ESTOP_PER_STEP_MAX && (k = canlink_recv_estop(&link, &f)) == 1; n++)
-                if (!faults_drop_rx(&faults) && hal_sim_can_rx_ok(&hal))
-                    rx_estop(&fw, estop_log, o->channel, t_us, &f);
-            for (unsigned n = 0; n < RX_PER_STEP_MAX && k >= 0 && (k = canlink_recv(&link, &f)) == 1; n++)
-                if (!lockstep_take(&ls, &f, node_id) && !faults_drop_rx(&faults) &&
-                    hal_sim_can_rx_ok(&hal))
-                    fw_can_rx_isr(&fw, &f);
+            /* the ESTOP socket, like every frame between grants, at the grant's first
+             * step: the host sends only between grants (docs/lockstep.md, "The grant
+             * protocol"); the pending queue holds the ESTOPs in their places */
+            const rxorder_io_t io = { .recv = rx_pending, .recv_estop = grant_start ? rx_link_estop : NULL,
+                                      .is_estop = rx_is_estop, .deliver = rx_deliver, .ctx = &rx,
+                                      .empty_is_drained = false };
+            k = rxorder_step(&rxo, &io, CANQ_CAPACITY);
             if (k < 0) {
+                fprintf(stderr, "ddrive-sim: %s: receive: %s\n", link.ifname, strerror(errno));
+                rc = 1;
+                break;
+            }
+        } else if (have_link && !o->replay_path) {
+            const rxorder_io_t io = { .recv = rx_link, .recv_estop = rx_link_estop,
+                                      .is_estop = rx_is_estop, .deliver = rx_deliver, .ctx = &rx,
+                                      .empty_is_drained = true };
+            if (rxorder_step(&rxo, &io, RX_PER_STEP_MAX) < 0) {
                 fprintf(stderr, "ddrive-sim: %s: receive: %s\n", link.ifname, strerror(errno));
                 rc = 1;
                 break;

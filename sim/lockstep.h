@@ -8,7 +8,9 @@
  * boundary. While a grant runs the socket is not read at all. So every frame the
  * host sends before a SIM_STEP reaches the firmware at the first step of that
  * grant (at most CANQ_CAPACITY a step, the firmware's queue; the rest the next
- * steps, never dropped), whatever the wall clock did.
+ * steps, never dropped), whatever the wall clock did. ESTOPs keep their places
+ * among them: the frames before one all reach the firmware in the step that
+ * obeys it (sim/rxorder.h).
  */
 #ifndef DDRIVE_SIM_LOCKSTEP_H
 #define DDRIVE_SIM_LOCKSTEP_H

@@ -12,6 +12,7 @@ import csv
 import random
 import shutil
 import signal
+import struct
 import subprocess
 import time
 from pathlib import Path
@@ -140,5 +141,67 @@ def test_estop_on_the_new_node_id_after_save_and_restart(spawn, bus, tmp_path):
         deadline = time.monotonic() + 10
         while (hb := heartbeat(watch, 1.0, node=3)) is None or hb["state"] != ESTOP:
             assert time.monotonic() < deadline, "node 3's ESTOP (0x060) not obeyed within 10 s"
+    finally:
+        watch.shutdown()
+
+
+def _lockstep_state_after(spawn, bus, frames: list[str]) -> int:
+    """Under --lockstep, ESTOP the robot, then send frames (by name) between two grants,
+    so they all reach one step; the state of the heartbeat after it."""
+    pr = spawn([SIM, "--lockstep", "--channel", CHANNEL], "ddrive-sim")
+    pr.wait_line("waiting for SIM_STEP", timeout=10)
+
+    def run(steps: int) -> dict:
+        send_raw(bus, 1 << 5 | 0x1D, struct.pack("<HB", steps, 0))
+        hb = None
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            m = bus.recv(timeout=0.2)
+            d = decode(m) if m is not None else None
+            if d and d[0] == "HEARTBEAT":
+                hb = d[1]
+            if m is not None and m.arbitration_id == (1 << 5 | 0x1E):  # SIM_CLOCK: grant done
+                assert hb is not None, "no heartbeat in the grant"
+                return hb
+        pytest.fail("no SIM_CLOCK within 10 s")
+
+    run(10)
+    send_raw(bus, msg_id("ESTOP"), b"")
+    assert run(200)["state"] == ESTOP
+    for name in frames:
+        if name == "ESTOP":
+            send_raw(bus, msg_id("ESTOP"), b"")
+        else:
+            send(bus, name)
+    return run(200)["state"]
+
+
+def test_lockstep_clear_faults_then_estop_in_one_step_stays_estopped(spawn, bus):
+    """Issue 22 defect 10: frames reach the firmware in bus order; the ESTOP FIFO's
+    priority covers only what arrived after the ESTOP."""
+    assert _lockstep_state_after(spawn, bus, ["CLEAR_FAULTS", "ESTOP"]) == ESTOP
+
+
+def test_lockstep_estop_then_clear_faults_in_one_step_ends_idle(spawn, bus):
+    assert _lockstep_state_after(spawn, bus, ["ESTOP", "CLEAR_FAULTS"]) == IDLE
+
+
+def test_live_clear_faults_then_estop_back_to_back_stays_estopped(spawn, bus, tmp_path):
+    """The same live: CLEAR_FAULTS and ESTOP sent back to back (mostly in one step),
+    10 times; the robot ends in ESTOP each time."""
+    spawn([SIM, "--channel", CHANNEL, "--nvm", tmp_path / "nvm.bin"], "ddrive-sim")
+    wait_for(bus, "HEARTBEAT", timeout=10)
+    watch = heartbeat_watch()
+    try:
+        for k in range(10):
+            send_raw(bus, msg_id("ESTOP"), b"")
+            deadline = time.monotonic() + 10
+            while (hb := heartbeat(watch, 1.0)) is None or hb["state"] != ESTOP:
+                assert time.monotonic() < deadline, "ESTOP not obeyed within 10 s"
+            send(bus, "CLEAR_FAULTS")
+            send_raw(bus, msg_id("ESTOP"), b"")
+            heartbeat(watch, 5.0)  # the first may have left before the pair was received
+            hb = heartbeat(watch, 5.0)
+            assert hb is not None and hb["state"] == ESTOP, f"round {k + 1}: {hb}"
     finally:
         watch.shutdown()
