@@ -11,9 +11,11 @@
  * augmented states int v dt, int omega dt (rows 4-5) give the heading and
  * wheel-angle increments from the same scheme. Internally arrays are indexed
  * by side (0 left, 1 right) like the API.
+ *
+ * The ideal model only: it knows nothing of the imperfections, whose layer
+ * (plant_rough.c, the entry points of plant.h that it changes) wraps it.
  */
-#include "plant.h"
-#include "plant_rough.h"
+#include "plant_ideal.h"
 
 #include <math.h>
 #include <string.h>
@@ -222,7 +224,7 @@ static void etd_compute(const plant_t *p, double h, struct plant_etd *c)
     c->h_s = h;
 }
 
-void plant_init(plant_t *p, const robot_t *r)
+void plant_ideal_init(plant_t *p, const robot_t *r)
 {
     memset(p, 0, sizeof *p);
     p->robot = *r;
@@ -248,9 +250,6 @@ void plant_init(plant_t *p, const robot_t *r)
     p->h_max_s = PLANT_H_MAX_S;
     p->battery_v = r->battery_voltage_v;
     plant_build_linear(p);
-    plant_rough_init(p); /* docs/imperfections.md; all off for an ideal robot */
-    if (p->sense.on)
-        plant_sense_update(p);
 }
 
 int plant_substeps(const plant_t *p, double dt_s)
@@ -336,23 +335,10 @@ void plant_arc_advance(plant_t *p, double ds, double dth)
     p->theta_rad += dth;
 }
 
-void plant_step(plant_t *p, double e_left_v, double e_right_v, double dt_s)
+void plant_ideal_step(plant_t *p, double e_left_v, double e_right_v, double dt_s)
 {
     if (!(dt_s > 0.0))
         return; /* contract: dt_s > 0; never integrate backwards */
-    if (p->sense.on) { /* docs/imperfections.md §7: PWM dead time */
-        e_left_v = plant_sense_drive_v(p, e_left_v);
-        e_right_v = plant_sense_drive_v(p, e_right_v);
-    }
-    if (p->rough.on) { /* docs/imperfections.md §9 */
-        const double er[2] = { e_left_v, e_right_v };
-        p->e_v[0] = e_left_v;
-        p->e_v[1] = e_right_v;
-        plant_rough_step(p, er, dt_s);
-        if (p->sense.on)
-            plant_sense_update(p);
-        return;
-    }
     const double e[2] = { e_left_v, e_right_v };
     p->e_v[0] = e_left_v;
     p->e_v[1] = e_right_v;
@@ -395,21 +381,12 @@ void plant_step(plant_t *p, double e_left_v, double e_right_v, double dt_s)
             p->i_a[k] = u[SIL + k];
         }
     }
-    if (p->sense.on)
-        plant_sense_update(p);
 }
 
 /* ---------------------------------------------------------------- access */
 
 static void wheel_speeds(const plant_t *p, double w[2])
 {
-    if (p->rough.on) {
-        const plant_rough_t *q = &p->rough;
-        for (int k = 0; k < 2; k++)
-            w[k] = q->slip ? q->w_rad_s[k]
-                           : (p->v_m_s + (k == 1 ? q->b_m : -q->b_m) * p->omega_rad_s) / q->r_m[k];
-        return;
-    }
     w[0] = (p->v_m_s - p->b_m * p->omega_rad_s) / p->robot.wheel_radius_m;
     w[1] = (p->v_m_s + p->b_m * p->omega_rad_s) / p->robot.wheel_radius_m;
     for (int k = 0; k < 2; k++)
@@ -417,7 +394,7 @@ static void wheel_speeds(const plant_t *p, double w[2])
             w[k] = 0.0;
 }
 
-void plant_get_state(const plant_t *p, plant_state_t *s)
+void plant_ideal_get_state(const plant_t *p, plant_state_t *s)
 {
     s->x_m = p->x_m;
     s->y_m = p->y_m;
@@ -431,26 +408,8 @@ void plant_get_state(const plant_t *p, plant_state_t *s)
     }
 }
 
-void plant_set_state(plant_t *p, const plant_state_t *s)
+void plant_ideal_set_state(plant_t *p, const plant_state_t *s)
 {
-    if (p->rough.on) {
-        plant_rough_t *q = &p->rough;
-        p->x_m = s->x_m;
-        p->y_m = s->y_m;
-        p->theta_rad = s->theta_rad;
-        const double sl = q->r_m[0] * s->speed_rad_s[0], sr = q->r_m[1] * s->speed_rad_s[1];
-        p->v_m_s = 0.5 * (sl + sr);
-        p->omega_rad_s = (sr - sl) / (2.0 * q->b_m);
-        for (int k = 0; k < 2; k++) {
-            p->phi_rad[k] = s->angle_rad[k];
-            q->w_rad_s[k] = q->u_rad_s[k] = s->speed_rad_s[k];
-            q->gap_rad[k] = 0.0;
-            p->i_a[k] = p->open[k] ? 0.0 : s->current_a[k];
-        }
-        if (p->sense.on)
-            plant_sense_update(p);
-        return;
-    }
     const double rad = p->robot.wheel_radius_m;
     p->x_m = s->x_m;
     p->y_m = s->y_m;
@@ -489,23 +448,11 @@ void plant_derivatives(const plant_t *p, double e_left_v, double e_right_v, plan
     }
 }
 
-int64_t plant_encoder_count(const plant_t *p, int side)
+int64_t plant_ideal_encoder_count(const plant_t *p, int side)
 {
-    if (p->sense.on || p->rough.on) { /* docs/imperfections.md §3, §5 */
-        const double motor = p->phi_rad[side] + p->rough.gap_rad[side];
-        const double c = motor * p->robot.gear_ratio * (double)p->robot.counts_per_motor_rev / PLANT_TWO_PI;
-        return (int64_t)floor(c + p->sense.jitter_counts[side]) - p->sense.lost[side];
-    }
     const double counts = p->phi_rad[side] * p->robot.gear_ratio *
                           (double)p->robot.counts_per_motor_rev / PLANT_TWO_PI;
     return (int64_t)floor(counts);
-}
-
-double plant_current_a(const plant_t *p, int side)
-{
-    if (p->sense.on) /* docs/imperfections.md §6 */
-        return p->i_a[side] + p->robot.imp.current_offset_a[side] + p->sense.i_noise_a[side];
-    return p->i_a[side];
 }
 
 double plant_battery_voltage_v(const plant_t *p)
@@ -515,15 +462,10 @@ double plant_battery_voltage_v(const plant_t *p)
 
 /* ---------------------------------------------------------------- faults */
 
-void plant_set_wheel_locked(plant_t *p, int side, bool locked)
+void plant_ideal_set_wheel_locked(plant_t *p, int side, bool locked)
 {
     if (locked == p->locked[side])
         return;
-    if (p->rough.on) {
-        /* docs/imperfections.md §9: a jammed gearbox, stopped by the friction step */
-        p->locked[side] = locked;
-        return;
-    }
     if (locked) {
         double w[2];
         wheel_speeds(p, w);

@@ -1,11 +1,14 @@
 /*
  * plant_rough.c - docs/imperfections.md: the rough plant (per-side constants,
  * Karnopp friction, gear backlash, tyre slip) and the sensor and driver
- * imperfections. The ideal model (plant.c) stays the validated reference; this
- * one runs only when a robot file asks for it, with explicit substeps short
- * enough for its stiffest coupling (§9).
+ * imperfections, as a layer over the ideal model (plant.c, plant_ideal.h).
+ * It implements the entry points of plant.h that the imperfections change
+ * (init, step, state, sensors, wheel lock): with none set each one is the ideal
+ * model's. The ideal model stays the validated reference; the rough one runs
+ * only when a robot file asks for it, with explicit substeps short enough for
+ * its stiffest coupling (§9).
  */
-#include "plant_rough.h"
+#include "plant_ideal.h"
 
 #include <math.h>
 #include <string.h>
@@ -41,7 +44,7 @@ static double rng_gauss(uint64_t *s)
 
 /* ---------------------------------------------------------------- setup */
 
-void plant_rough_init(plant_t *p)
+static void rough_init(plant_t *p)
 {
     const robot_t *r = &p->robot;
     const robot_imp_t *m = &r->imp;
@@ -174,7 +177,7 @@ static void friction(const plant_t *p, const double x[2], const double a_free[2]
     }
 }
 
-void plant_rough_step(plant_t *p, const double e[2], double dt_s)
+static void rough_step(plant_t *p, const double e[2], double dt_s)
 {
     plant_rough_t *q = &p->rough;
     const robot_t *r = &p->robot;
@@ -300,7 +303,7 @@ void plant_rough_step(plant_t *p, const double e[2], double dt_s)
 
 /* ---------------------------------------------------------------- sensors */
 
-double plant_sense_drive_v(const plant_t *p, double e_v)
+static double sense_drive_v(const plant_t *p, double e_v)
 {
     /* §7: each PWM period loses t_d of drive: |E| - V_bat t_d f_pwm, not below 0 */
     const double loss = p->sense.dead_v;
@@ -311,7 +314,7 @@ double plant_sense_drive_v(const plant_t *p, double e_v)
     return 0.0;
 }
 
-void plant_sense_update(plant_t *p)
+static void sense_update(plant_t *p)
 {
     plant_sense_t *sn = &p->sense;
     const robot_imp_t *m = &p->robot.imp;
@@ -333,4 +336,94 @@ void plant_sense_update(plant_t *p)
         if (m->current_noise_a > 0.0)
             sn->i_noise_a[k] = m->current_noise_a * rng_gauss(&sn->rng);
     }
+}
+
+/* ---------------------------------------------------------------- plant.h */
+
+void plant_init(plant_t *p, const robot_t *r)
+{
+    plant_ideal_init(p, r);
+    rough_init(p); /* all off for an ideal robot */
+    if (p->sense.on)
+        sense_update(p);
+}
+
+void plant_step(plant_t *p, double e_left_v, double e_right_v, double dt_s)
+{
+    if (!(dt_s > 0.0))
+        return; /* contract: dt_s > 0; never integrate backwards */
+    if (p->sense.on) { /* §7: PWM dead time */
+        e_left_v = sense_drive_v(p, e_left_v);
+        e_right_v = sense_drive_v(p, e_right_v);
+    }
+    if (p->rough.on) { /* §9 */
+        const double er[2] = { e_left_v, e_right_v };
+        p->e_v[0] = e_left_v;
+        p->e_v[1] = e_right_v;
+        rough_step(p, er, dt_s);
+    } else {
+        plant_ideal_step(p, e_left_v, e_right_v, dt_s);
+    }
+    if (p->sense.on)
+        sense_update(p);
+}
+
+void plant_get_state(const plant_t *p, plant_state_t *s)
+{
+    plant_ideal_get_state(p, s);
+    if (!p->rough.on)
+        return;
+    const plant_rough_t *q = &p->rough;
+    for (int k = 0; k < 2; k++)
+        s->speed_rad_s[k] = q->slip ? q->w_rad_s[k]
+                                    : (p->v_m_s + (k == 1 ? q->b_m : -q->b_m) * p->omega_rad_s) / q->r_m[k];
+}
+
+void plant_set_state(plant_t *p, const plant_state_t *s)
+{
+    if (!p->rough.on) {
+        plant_ideal_set_state(p, s);
+        return;
+    }
+    plant_rough_t *q = &p->rough;
+    p->x_m = s->x_m;
+    p->y_m = s->y_m;
+    p->theta_rad = s->theta_rad;
+    const double sl = q->r_m[0] * s->speed_rad_s[0], sr = q->r_m[1] * s->speed_rad_s[1];
+    p->v_m_s = 0.5 * (sl + sr);
+    p->omega_rad_s = (sr - sl) / (2.0 * q->b_m);
+    for (int k = 0; k < 2; k++) {
+        p->phi_rad[k] = s->angle_rad[k];
+        q->w_rad_s[k] = q->u_rad_s[k] = s->speed_rad_s[k];
+        q->gap_rad[k] = 0.0;
+        p->i_a[k] = p->open[k] ? 0.0 : s->current_a[k];
+    }
+    if (p->sense.on)
+        sense_update(p);
+}
+
+int64_t plant_encoder_count(const plant_t *p, int side)
+{
+    if (!p->sense.on && !p->rough.on)
+        return plant_ideal_encoder_count(p, side);
+    /* §3, §5: the motor angle (wheel + backlash gap), edge jitter, missed counts */
+    const double motor = p->phi_rad[side] + p->rough.gap_rad[side];
+    const double c = motor * p->robot.gear_ratio * (double)p->robot.counts_per_motor_rev / ROUGH_TWO_PI;
+    return (int64_t)floor(c + p->sense.jitter_counts[side]) - p->sense.lost[side];
+}
+
+double plant_current_a(const plant_t *p, int side)
+{
+    if (p->sense.on) /* §6 */
+        return p->i_a[side] + p->robot.imp.current_offset_a[side] + p->sense.i_noise_a[side];
+    return p->i_a[side];
+}
+
+void plant_set_wheel_locked(plant_t *p, int side, bool locked)
+{
+    if (!p->rough.on) {
+        plant_ideal_set_wheel_locked(p, side, locked);
+        return;
+    }
+    p->locked[side] = locked; /* §9: a jammed gearbox, stopped by the friction step */
 }
