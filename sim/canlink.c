@@ -7,7 +7,9 @@
 #include <linux/can.h>
 #include <linux/can/raw.h>
 #include <net/if.h>
+#include <poll.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 #include <sys/ioctl.h>
 #include <sys/socket.h>
@@ -76,6 +78,13 @@ bool canlink_open(canlink_t *l, const char *ifname, char *err, size_t err_len)
 
 bool canlink_set_estop_filter(canlink_t *l, uint16_t a, uint16_t b)
 {
+    if (l->sc) {
+        sockcand_set_estop(l->sc, a, b);
+        l->estop_id[0] = a;
+        l->estop_id[1] = b;
+        l->estop_set = true;
+        return true;
+    }
     /* the whole id, and no extended or remote frame: classic data frames only */
     const canid_t mask = CAN_SFF_MASK | CAN_EFF_FLAG | CAN_RTR_FLAG;
     const struct can_filter flt[2] = { { .can_id = a & CAN_SFF_MASK, .can_mask = mask },
@@ -105,6 +114,10 @@ void canlink_hold(canlink_t *l, bool hold)
 
 void canlink_flush(canlink_t *l)
 {
+    if (l->sc) {
+        sockcand_flush(l->sc);
+        return;
+    }
     struct can_frame cf[CANLINK_TX_BATCH]; /* 24 KiB of stack, at most */
     struct iovec iov[CANLINK_TX_BATCH];
     struct mmsghdr msg[CANLINK_TX_BATCH];
@@ -131,6 +144,12 @@ void canlink_flush(canlink_t *l)
 
 bool canlink_send(canlink_t *l, const hal_can_frame_t *f)
 {
+    if (l->sc) { /* buffered until canlink_flush, hold or not */
+        if (sockcand_send(l->sc, f))
+            return true;
+        l->tx_dropped++;
+        return false;
+    }
     if (l->hold) {
         l->tx_held[l->tx_held_count++] = *f;
         if (l->tx_held_count == CANLINK_TX_BATCH)
@@ -170,6 +189,11 @@ static int recv_from(int fd, hal_can_frame_t *f)
 int canlink_recv(canlink_t *l, hal_can_frame_t *f)
 {
     int k;
+    if (l->sc) {
+        k = sockcand_recv(l->sc, f, false);
+        l->rx_frames += k == 1;
+        return k;
+    }
     /* An ESTOP id is the ESTOP socket's: skipped here, so it arrives once. (A
      * kernel filter could not say "all but these two" without
      * CAN_RAW_JOIN_FILTERS; this works on every kernel.) */
@@ -183,7 +207,7 @@ int canlink_recv(canlink_t *l, hal_can_frame_t *f)
 
 int canlink_recv_estop(canlink_t *l, hal_can_frame_t *f)
 {
-    int k = recv_from(l->estop_fd, f);
+    int k = l->sc ? sockcand_recv(l->sc, f, true) : recv_from(l->estop_fd, f);
     if (k == 1)
         l->rx_frames++;
     return k;
@@ -191,10 +215,47 @@ int canlink_recv_estop(canlink_t *l, hal_can_frame_t *f)
 
 void canlink_close(canlink_t *l)
 {
+    if (l->sc) {
+        sockcand_flush(l->sc);
+        sockcand_close(l->sc);
+        l->sc = NULL;
+        return;
+    }
     canlink_flush(l);
     if (l->fd >= 0)
         close(l->fd);
     if (l->estop_fd >= 0)
         close(l->estop_fd);
     l->fd = l->estop_fd = -1;
+}
+
+bool canlink_open_socketcand(canlink_t *l, const char *bus, const char *addr, uint16_t port,
+                             bool join, bool remote, uint16_t *bound_port, char *err,
+                             size_t err_len)
+{
+    memset(l, 0, sizeof *l);
+    l->fd = l->estop_fd = -1;
+    snprintf(l->ifname, sizeof l->ifname, "%s", bus);
+    *bound_port = port;
+    return join ? sockcand_join(&l->sc, bus, addr, port, err, err_len)
+                : sockcand_serve(&l->sc, bus, addr, port, remote, bound_port, err, err_len);
+}
+
+bool canlink_is_socketcan(const canlink_t *l)
+{
+    return l->sc == NULL;
+}
+
+void canlink_set_time(canlink_t *l, uint64_t t_us)
+{
+    if (l->sc)
+        sockcand_set_time(l->sc, t_us);
+}
+
+int canlink_wait(canlink_t *l, int fd, const struct timespec *ts, const sigset_t *mask)
+{
+    if (l->sc)
+        return sockcand_wait(l->sc, ts, mask);
+    struct pollfd pfd = { .fd = fd, .events = POLLIN, .revents = 0 };
+    return ppoll(&pfd, 1, ts, mask);
 }

@@ -3,6 +3,8 @@
  * interface (vcan0), non-blocking, classic frames only. One socket takes the
  * ESTOP ids alone (a CAN_RAW_FILTER: the controller's ESTOP FIFO), the other
  * every other frame (the ordinary FIFO); both also send.
+ * The second transport, socketcand over TCP (sim/socketcand.h), sits behind the
+ * same functions: canlink_open_socketcand instead of canlink_open.
  */
 #ifndef DDRIVE_SIM_CANLINK_H
 #define DDRIVE_SIM_CANLINK_H
@@ -10,8 +12,11 @@
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <signal.h>
+#include <time.h>
 
 #include "hal.h"
+#include "socketcand.h"
 
 /* Frames canlink_send holds at most before it flushes them itself. */
 #define CANLINK_TX_BATCH 256u
@@ -27,6 +32,7 @@ typedef struct {
     bool hold;            /* canlink_hold: sends wait in tx_held until canlink_flush */
     uint32_t tx_held_count;
     hal_can_frame_t tx_held[CANLINK_TX_BATCH];
+    sockcand_t *sc;       /* the socketcand transport, or NULL for SocketCAN */
 } canlink_t;
 
 /* Open a raw CAN socket on ifname, bound, non-blocking. Returns true on success;
@@ -62,5 +68,22 @@ bool canlink_set_estop_filter(canlink_t *l, uint16_t a, uint16_t b);
 int canlink_recv_estop(canlink_t *l, hal_can_frame_t *f);
 
 void canlink_close(canlink_t *l);
+
+/* The bus as a socketcand server on addr:port (join: as a client of the server at
+ * addr:port) named bus (docs/simulator.md §8). *bound_port is the port served. */
+__attribute__((warn_unused_result))
+bool canlink_open_socketcand(canlink_t *l, const char *bus, const char *addr, uint16_t port,
+                             bool join, bool remote, uint16_t *bound_port, char *err,
+                             size_t err_len);
+
+/* True on SocketCAN (the kernel filters and sockets of lockstep.h exist there only). */
+bool canlink_is_socketcan(const canlink_t *l);
+
+/* The simulated time of the step now running: socketcand stamps frames with it. */
+void canlink_set_time(canlink_t *l, uint64_t t_us);
+
+/* Block as ppoll on fd (SocketCAN), or on the socketcand sockets: >0 something
+ * to read, 0 ts passed, <0 error or signal (errno). */
+int canlink_wait(canlink_t *l, int fd, const struct timespec *ts, const sigset_t *mask);
 
 #endif /* DDRIVE_SIM_CANLINK_H */

@@ -216,13 +216,22 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
         return 2;
     }
     /* A replay is a bus of its own: the live bus is used only when asked for. */
-    if (!o->replay_path || o->channel_given) {
-        if (!canlink_open(&link, o->channel, err, sizeof err)) {
+    if (!o->replay_path || o->channel_given || o->socketcand) {
+        uint16_t port = 0;
+        bool ok = o->socketcand ? canlink_open_socketcand(&link, o->channel, o->socketcand_addr,
+                                                          o->socketcand_port, o->socketcand_join,
+                                                          o->socketcand_remote, &port, err, sizeof err)
+                                : canlink_open(&link, o->channel, err, sizeof err);
+        if (!ok) {
             fprintf(stderr, "ddrive-sim: %s\n", err);
             rc = 1;
             goto out;
         }
         have_link = true;
+        if (o->socketcand && !o->socketcand_join) { /* for scripts: where to connect */
+            printf("socketcand %s:%u\n", o->socketcand_addr, (unsigned)port);
+            fflush(stdout);
+        }
     }
     if (!open_log(o->log_path, "--log", &log) || !open_log(o->tx_log_path, "--tx-log", &tl.f) ||
         !open_log(o->estop_log_path, "--estop-log", &estop_log)) {
@@ -260,7 +269,8 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
     fw_get_status(&fw, &fs0);
     const uint8_t node_id = fs0.node_id; /* fixed for the run: the parameter acts at restart */
 
-    if (o->lockstep && !lockstep_open(&ls, o->channel, node_id, err, sizeof err)) {
+    if (o->lockstep && canlink_is_socketcan(&link) &&
+        !lockstep_open(&ls, o->channel, node_id, err, sizeof err)) {
         fprintf(stderr, "ddrive-sim: %s\n", err);
         rc = 1;
         goto out;
@@ -281,6 +291,7 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
     uint64_t next_report_us = 0;
     for (uint64_t t_us = 0; t_us < end_us && !*stop; t_us += STEP_US) {
         hal_sim_set_time(&hal, t_us);
+        canlink_set_time(&link, t_us); /* socketcand stamps frames with simulated time */
         faults_apply(&faults, t_us, &plant, &hal);
 
         hal_can_frame_t f;
@@ -356,6 +367,9 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
 
         plant_step(&plant, hal_sim_motor_voltage(&hal, HAL_SIDE_LEFT),
                    hal_sim_motor_voltage(&hal, HAL_SIDE_RIGHT), STEP_S);
+
+        if (have_link && !o->lockstep)
+            canlink_flush(&link); /* socketcand: the step's frames leave now (SocketCAN: none held) */
 
         if (o->speed > 0.0 && !o->lockstep) {
             /* absolute deadlines: a late wake-up is caught up, not accumulated */

@@ -173,9 +173,8 @@ int lockstep_wait_grant(lockstep_t *ls, canlink_t *link, uint8_t node_id, uint64
          * returns for anything else (rare): it comes after 10 s at least, and no clock
          * is read on the way of a grant. */
         struct timespec ts = { LOCKSTEP_IDLE_NOTICE_MS / 1000, (LOCKSTEP_IDLE_NOTICE_MS % 1000) * 1000000L };
-        struct pollfd pfd = { .fd = ls->wake_fd >= 0 ? ls->wake_fd : link->fd, .events = POLLIN,
-                              .revents = 0 };
-        int r = ppoll(&pfd, 1, told ? NULL : &ts, &ls->signals_old);
+        int r = canlink_wait(link, ls->wake_fd >= 0 ? ls->wake_fd : link->fd, told ? NULL : &ts,
+                             &ls->signals_old);
         int saved = errno;
         if (*stop)
             return 0;

@@ -33,6 +33,9 @@ enum {
     OPT_ESTOP_LOG,
     OPT_LOCKSTEP,
     OPT_PRINT_FACTORY,
+    OPT_SOCKETCAND,
+    OPT_SOCKETCAND_JOIN,
+    OPT_SOCKETCAND_REMOTE,
 };
 
 static const struct option long_opts[] = {
@@ -55,6 +58,9 @@ static const struct option long_opts[] = {
     { "estop-log", required_argument, NULL, OPT_ESTOP_LOG },
     { "lockstep", no_argument, NULL, OPT_LOCKSTEP },
     { "print-factory", no_argument, NULL, OPT_PRINT_FACTORY },
+    { "socketcand", required_argument, NULL, OPT_SOCKETCAND },
+    { "socketcand-join", required_argument, NULL, OPT_SOCKETCAND_JOIN },
+    { "socketcand-remote", no_argument, NULL, OPT_SOCKETCAND_REMOTE },
     { "help", no_argument, NULL, OPT_HELP },
     { NULL, 0, NULL, 0 },
 };
@@ -66,7 +72,8 @@ void sim_opts_usage(FILE *f)
           "             [--speed 1.0] [--duration SECONDS] [--truth] [--log FILE.csv]\n"
           "             [--replay FILE.log] [--fault KIND@T[+DURATION][:ARG]]...\n"
           "             [--epoch-us N] [--tx-log FILE.log] [--estop-log FILE.log] [--seed N]\n"
-          "             [--lockstep]\n"
+          "             [--lockstep] [--socketcand [ADDR:]PORT [--socketcand-remote]]\n"
+          "             [--socketcand-join HOST:PORT]\n"
           "  ddrive-sim --open-loop VOLTAGES.csv --out STATE.csv [--robot FILE] [--sample-period 0.001]\n"
           "  ddrive-sim --print-factory [--robot FILE]\n"
           "\n"
@@ -102,7 +109,15 @@ void sim_opts_usage(FILE *f)
           "                     (overrides its [imperfections] seed)\n"
           "  --lockstep         simulated time advances only when the host grants it:\n"
           "                     SIM_STEP runs N control periods, then the simulator sends\n"
-          "                     SIM_CLOCK (docs/lockstep.md); not with --speed or --replay\n",
+          "                     SIM_CLOCK (docs/lockstep.md); not with --speed or --replay\n"
+          "  --socketcand [ADDR:]PORT  no SocketCAN: serve the bus over TCP as a socketcand\n"
+          "                     server (rawmode; python-can's interface=\"socketcand\"),\n"
+          "                     bus name --channel; ADDR default 127.0.0.1, PORT 0 = a free\n"
+          "                     one; prints \"socketcand ADDR:PORT\" once it listens\n"
+          "  --socketcand-remote  a non-loopback ADDR is meant (the protocol has no\n"
+          "                     authentication: anyone who reaches the port drives the robot)\n"
+          "  --socketcand-join HOST:PORT  be a client of another ddrive-sim --socketcand:\n"
+          "                     several robots on one bus (docs/simulator.md §8)\n",
           f);
     fputs(faults_help, f);
     fputs("open loop: the plant alone, from rest at the origin\n"
@@ -129,6 +144,30 @@ static bool fail(char *err, size_t err_len, const char *opt, const char *why, co
             snprintf(err, err_len, "--%s: %s", opt, why);
     }
     return false;
+}
+
+/* [ADDR:]PORT into addr (default def) and *port; false if malformed. */
+static bool parse_hostport(const char *s, const char *def, bool need_addr, char *addr, size_t addr_len,
+                           uint16_t *port)
+{
+    const char *colon = strrchr(s, ':');
+    const char *p = colon ? colon + 1 : s;
+    size_t alen = colon ? (size_t)(colon - s) : 0;
+    if ((colon == NULL && need_addr) || (colon != NULL && (alen == 0 || alen >= addr_len)))
+        return false;
+    char *end = NULL;
+    errno = 0;
+    unsigned long n = strtoul(p, &end, 10);
+    if (!isdigit((unsigned char)p[0]) || *end != '\0' || errno != 0 || n > 65535u)
+        return false;
+    if (colon) {
+        memcpy(addr, s, alen);
+        addr[alen] = '\0';
+    } else {
+        snprintf(addr, addr_len, "%s", def);
+    }
+    *port = (uint16_t)n;
+    return true;
 }
 
 static bool parse_double(const char *s, double *out)
@@ -294,6 +333,24 @@ bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_
             o->lockstep = true;
             closed_only = closed_only ? closed_only : "lockstep";
             break;
+        case OPT_SOCKETCAND:
+        case OPT_SOCKETCAND_JOIN: {
+            const bool join = c == OPT_SOCKETCAND_JOIN;
+            const char *name = join ? "socketcand-join" : "socketcand";
+            if (o->socketcand)
+                return fail(err, err_len, name, "--socketcand and --socketcand-join: one, once", arg);
+            if (!parse_hostport(arg, "127.0.0.1", join, o->socketcand_addr, sizeof o->socketcand_addr,
+                                &o->socketcand_port) || (join && o->socketcand_port == 0))
+                return fail(err, err_len, name, join ? "expected HOST:PORT" : "expected [ADDR:]PORT", arg);
+            o->socketcand = true;
+            o->socketcand_join = join;
+            closed_only = closed_only ? closed_only : name;
+            break;
+        }
+        case OPT_SOCKETCAND_REMOTE:
+            o->socketcand_remote = true;
+            closed_only = closed_only ? closed_only : "socketcand-remote";
+            break;
         case OPT_OPEN_LOOP:
             o->open_loop_in = arg;
             break;
@@ -345,6 +402,8 @@ bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_
             return fail(err, err_len, "replay", "not used with --lockstep", NULL);
         if (o->open_loop_out != NULL)
             return fail(err, err_len, "out", "only with --open-loop", NULL);
+        if (o->socketcand_remote && (!o->socketcand || o->socketcand_join))
+            return fail(err, err_len, "socketcand-remote", "only with --socketcand", NULL);
         if (period_given)
             return fail(err, err_len, "sample-period", "only with --open-loop", NULL);
     }

@@ -34,6 +34,11 @@ typedef struct {
     const char *estop_log_path;  /* --estop-log FILE: every ESTOP that reached the
                                     firmware, candump -L format, simulated timestamps */
     bool lockstep;               /* --lockstep: run only the steps SIM_STEP grants */
+    bool socketcand;             /* --socketcand or --socketcand-join: the bus over TCP */
+    bool socketcand_join;        /* --socketcand-join HOST:PORT: a client of that server */
+    bool socketcand_remote;      /* --socketcand-remote: a non-loopback address is meant */
+    char socketcand_addr[64];    /* the address served (default 127.0.0.1) or joined */
+    uint16_t socketcand_port;    /* the port (0 = a free one, served only) */
     const char *open_loop_in;    /* --open-loop VOLTAGES.csv; NULL = closed loop */
     const char *open_loop_out;   /* --out STATE.csv (open loop only) */
     double sample_period_s;      /* --sample-period > 0 s, default 0.001 (open loop only) */

@@ -71,6 +71,12 @@ def _add_global_options(parser: argparse.ArgumentParser, top: bool) -> None:
         "-c", "--channel", default=default("vcan0"), help="CAN channel (default: vcan0)"
     )
     group.add_argument(
+        "--host", default=default(None), help="-i socketcand: the server (default 127.0.0.1)"
+    )
+    group.add_argument(
+        "--port", type=int, default=default(None), help="-i socketcand: the server's port"
+    )
+    group.add_argument(
         "-n", "--node", type=node_id, default=default(1), help="robot node id 1..62 (default: 1)"
     )
     group.add_argument(

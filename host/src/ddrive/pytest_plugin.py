@@ -12,7 +12,8 @@ stops the simulator with SIGTERM and fails the test if it did not exit cleanly.
 
 Options (or environment variables): ``--ddrive-sim PATH`` (``DDRIVE_SIM``, default
 ``build/rel/ddrive-sim``), ``--ddrive-channel IF`` (``DDRIVE_CHANNEL``, default ``vcan0``),
-``--ddrive-interface NAME`` (``DDRIVE_INTERFACE``, default ``socketcan``). Extra simulator
+``--ddrive-interface NAME`` (``DDRIVE_INTERFACE``, default ``socketcan``; ``socketcand``
+starts the simulator with ``--socketcand 0`` and needs no vcan). Extra simulator
 arguments come from the ``ddrive_sim_args`` fixture (override it; default ``--truth``).
 """
 
@@ -91,6 +92,7 @@ def ddrive_lockstep(
 
     from .clock import SimClock
     from .robot import Robot
+    from .transport import SOCKETCAND, open_bus, parse_socketcand
 
     config = request.config
     sim_path = _setting(config, "--ddrive-sim", "DDRIVE_SIM", "build/rel/ddrive-sim")
@@ -101,10 +103,13 @@ def ddrive_lockstep(
             f"ddrive_lockstep: no simulator at {sim_path}: build it (`make`) or give "
             "--ddrive-sim / DDRIVE_SIM"
         )
-    bus = can.Bus(interface=interface, channel=channel)
+    # socketcand: the simulator is the server, so the bus opens once it listens
+    served = interface == SOCKETCAND
+    bus = None if served else can.Bus(interface=interface, channel=channel)
     with tempfile.TemporaryFile("w+") as err_file:
         sim = subprocess.Popen(
-            [sim_path, "--lockstep", "--channel", channel, *ddrive_sim_args],
+            [sim_path, "--lockstep", "--channel", channel, *(["--socketcand", "0"] if served else []),
+             *ddrive_sim_args],
             stdout=subprocess.PIPE,
             stderr=err_file,
             text=True,
@@ -112,10 +117,14 @@ def ddrive_lockstep(
         robot = None
         clock = None
         try:
-            # its first line says the socket is bound: no grant sent from now on is lost
+            # its lockstep line says the socket is bound: no grant sent from now on is lost
             assert sim.stdout is not None
             ready = sim.stdout.readline()
-            if "waiting for SIM_STEP" not in ready:
+            if served and ready.startswith(SOCKETCAND):
+                host, port = parse_socketcand(ready)
+                ready = sim.stdout.readline()
+                bus = open_bus(interface, channel, host, port)
+            if "waiting for SIM_STEP" not in ready or bus is None:
                 sim.wait(STOP_TIMEOUT_S)
                 err_file.seek(0)
                 pytest.fail(f"ddrive-sim --lockstep did not start: {err_file.read().strip()}")
@@ -127,7 +136,8 @@ def ddrive_lockstep(
                 robot._close(suppress=True)
             if clock is not None:
                 clock.close()
-            bus.shutdown()
+            if bus is not None:
+                bus.shutdown()
             if sim.poll() is None:
                 sim.send_signal(signal.SIGTERM)
             rc: int | None

@@ -22,6 +22,7 @@ from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
 from ..errors import BusError
+from ..transport import bus_kwargs
 
 if TYPE_CHECKING:
     import can
@@ -35,11 +36,12 @@ ProgressUpdate = Callable[..., None]
 
 @contextmanager
 def open_bus(args: argparse.Namespace) -> Iterator[can.BusABC]:
-    """The bus named by ``-i/-c``, as python-can's own tools build it; shut down on exit."""
+    """The bus named by ``-i/-c`` (and ``--host/--port`` for socketcand), as python-can's
+    own tools build it; shut down on exit."""
     import can
 
     try:
-        bus = can.Bus(interface=args.interface, channel=args.channel)
+        bus = can.Bus(**bus_kwargs(args.interface, args.channel, args.host, args.port))
     except can.CanInterfaceNotImplementedError as exc:
         raise BusError(
             f"CAN interface type {args.interface!r} is not available ({exc}): "

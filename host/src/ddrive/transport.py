@@ -1,0 +1,54 @@
+"""Building the python-can bus: SocketCAN (vcan0), socketcand (``ddrive-sim --socketcand``)
+or any other python-can interface, in one place.
+
+``bus_kwargs`` says what ``can.Bus`` gets; ``parse_socketcand`` reads the
+``socketcand HOST:PORT`` line the simulator prints once it listens. The socketcand client
+is python-can's own, unmodified (docs/simulator.md §8).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .errors import DdriveError
+
+SOCKETCAND = "socketcand"
+#: Where ``ddrive-sim --socketcand PORT`` listens unless told otherwise.
+DEFAULT_HOST = "127.0.0.1"
+
+
+def bus_kwargs(
+    interface: str, channel: str, host: str | None = None, port: int | None = None
+) -> dict[str, Any]:
+    """The keyword arguments of ``can.Bus`` for ``interface``/``channel``; ``host`` and
+    ``port`` are socketcand's (the port is required there, the host defaults to loopback)
+    and refused with any other interface."""
+    kwargs: dict[str, Any] = {"interface": interface, "channel": channel}
+    if interface == SOCKETCAND:
+        if port is None:
+            raise DdriveError(
+                "-i socketcand needs --port PORT: the one `ddrive-sim --socketcand PORT` "
+                "printed as `socketcand HOST:PORT`"
+            )
+        kwargs.update(host=host or DEFAULT_HOST, port=port)
+    elif host is not None or port is not None:
+        raise DdriveError(f"--host/--port are for -i socketcand, not -i {interface}")
+    return kwargs
+
+
+def parse_socketcand(line: str) -> tuple[str, int]:
+    """``(host, port)`` from the simulator's ``socketcand HOST:PORT`` line."""
+    words = line.split()
+    if len(words) != 2 or words[0] != SOCKETCAND or ":" not in words[1]:
+        raise DdriveError(f"not a `socketcand HOST:PORT` line: {line.strip()!r}")
+    host, _, port = words[1].rpartition(":")
+    return host, int(port)
+
+
+def open_bus(
+    interface: str, channel: str, host: str | None = None, port: int | None = None
+) -> Any:
+    """``can.Bus`` for the arguments of ``bus_kwargs``."""
+    import can
+
+    return can.Bus(**bus_kwargs(interface, channel, host, port))
