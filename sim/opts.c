@@ -5,6 +5,7 @@
 
 #include "faults.h"
 
+#include <arpa/inet.h>
 #include <ctype.h>
 #include <errno.h>
 #include <getopt.h>
@@ -404,6 +405,15 @@ bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_
             return fail(err, err_len, "out", "only with --open-loop", NULL);
         if (o->socketcand_remote && (!o->socketcand || o->socketcand_join))
             return fail(err, err_len, "socketcand-remote", "only with --socketcand", NULL);
+        struct in_addr a;
+        if (o->socketcand && inet_pton(AF_INET, o->socketcand_addr, &a) != 1)
+            return fail(err, err_len, o->socketcand_join ? "socketcand-join" : "socketcand",
+                        "not an IPv4 address", o->socketcand_addr);
+        if (o->socketcand && !o->socketcand_join && (ntohl(a.s_addr) >> 24) != 127u &&
+            !o->socketcand_remote)
+            return fail(err, err_len, "socketcand",
+                        "not a loopback address: anyone who reaches it drives the robot "
+                        "(add --socketcand-remote to mean it)", o->socketcand_addr);
         if (period_given)
             return fail(err, err_len, "sample-period", "only with --open-loop", NULL);
     }

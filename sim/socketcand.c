@@ -720,9 +720,8 @@ bool sockcand_serve(sockcand_t **out, const char *bus, const char *addr, uint16_
         return false;
     }
     if (!is_loopback(&a.sin_addr)) {
-        if (!remote) {
-            snprintf(err, err_len, "--socketcand: %s is not a loopback address: anyone who can "
-                                   "reach it drives the robot; add --socketcand-remote to mean it", addr);
+        if (!remote) { /* sim_opts_parse says so first; a caller of this alone is held to it too */
+            snprintf(err, err_len, "--socketcand: %s is not a loopback address (--socketcand-remote)", addr);
             return false;
         }
         fprintf(stderr, "ddrive-sim: warning: socketcand on %s: the protocol has no "

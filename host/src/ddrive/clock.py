@@ -331,12 +331,12 @@ class SimClock(Clock):
                 if self._clocks_read >= self._clocks_woken:
                     continue
             try:
-                msg = self.bus.recv(timeout=self.reply_timeout)
+                batch = _recv_batch(self.bus, self.reply_timeout)
             except (can.CanError, OSError) as exc:
                 raise BusError(f"receiving from {self.bus.channel_info} failed: {exc}") from exc
-            quiet = msg is None
-            if msg is not None:
-                self(msg)
+            quiet = not batch
+            if batch:
+                self._take(batch)
 
     def _wake_wait(self, deadline: float) -> int:
         """Block on the wake socket until SIM_CLOCKs come (or ``deadline``); how many."""
@@ -522,6 +522,20 @@ def _queued_raw(sock: Any) -> list[bytes]:
             out.append(sock.recv(16, socket.MSG_DONTWAIT))
         except BlockingIOError:
             return out
+
+
+def _recv_batch(bus: can.BusABC, timeout: float, most: int = 4096) -> list[can.Message]:
+    """The next frame (waiting up to ``timeout``) and every one already queued behind it,
+    as one batch: a Robot takes a batch under one lock (a socketcand bus queues what one
+    TCP read brings)."""
+    msg = bus.recv(timeout=timeout)
+    batch: list[can.Message] = []
+    while msg is not None:
+        batch.append(msg)
+        if len(batch) >= most:
+            break
+        msg = bus.recv(timeout=0)
+    return batch
 
 
 def _drain_socketcan(bus: can.BusABC) -> list[can.Message]:
