@@ -1,7 +1,8 @@
 # ddrive - software-in-the-loop rig for a differential-drive robot base.
 #
 #   make demo    install what is missing, build, bring up vcan0, drive a square, plot it
-#   make test    install what is missing, run every test (CMocka, firmware-arm, pytest over vcan0)
+#   make test    install what is missing, run every test (CMocka, firmware-arm, pytest over
+#                socketcand natively and over vcan0)
 #
 # Quiet unless V=1. Header dependencies through -MMD.
 
@@ -48,7 +49,7 @@ obj = $(patsubst %.c,$(BUILD)/$(1)/%.o,$(2))
 need_py = @test -x $(PY) || { echo "make: $(PY) is missing: run tools/bootstrap first (it installs cantools, python-can, pytest)" >&2; exit 1; }
 
 # ---------------------------------------------------------------- phony targets
-.PHONY: all test unit-test replay-test integration-test host-test tools-test clean vcan firmware-arm bench demo run \
+.PHONY: all test unit-test replay-test socketcand-test integration-test host-test tools-test clean vcan firmware-arm bench demo run \
         bootstrap fuzz fuzz-smoke soak
 all: $(BUILD)/rel/ddrive-sim $(BUILD)/rel/canecho
 
@@ -62,6 +63,7 @@ test: bootstrap
 	$(Q)$(MAKE) --no-print-directory host-test
 	$(Q)$(MAKE) --no-print-directory tools-test
 	$(Q)$(MAKE) --no-print-directory replay-test
+	$(Q)$(MAKE) --no-print-directory socketcand-test
 	$(Q)$(MAKE) --no-print-directory integration-test
 
 unit-test: $(TEST_BIN)
@@ -79,6 +81,11 @@ tools-test: all
 replay-test: all
 	$(need_py)
 	$(Q)$(PY) -m pytest -q -p no:cacheprovider tests/replay
+
+# system tests over socketcand (ddrive-sim --socketcand: TCP on loopback), natively: no vcan, no guest
+socketcand-test: all
+	$(need_py)
+	$(Q)$(PY) -m pytest -q -p no:cacheprovider tests/socketcand
 
 integration-test: all
 	$(need_py)
