@@ -56,14 +56,14 @@ def test_two_simulators_on_one_bus_and_a_broadcast_estop_stops_both(sims):
     def bus() -> can.BusABC:
         return can.Bus(interface="socketcand", channel="vcan0", host="127.0.0.1", port=first.port)
 
-    with bus() as b1, bus() as b2:
-        with ddrive.Robot(b1, node_id=1) as r1, ddrive.Robot(b2, node_id=2) as r2:
-            assert r1.enable().state == "ACTIVE"  # each node answers on the one bus
-            assert r2.enable().state == "ACTIVE"
-            hb = r1.estop(broadcast=True)
-            assert hb.state == "ESTOP"
-            r2.wait_for(lambda r: r.heartbeat is not None and r.heartbeat.state == "ESTOP",
-                        timeout=10, what="node 2 in ESTOP")
+    with bus() as b1, bus() as b2, ddrive.Robot(b1, node_id=1) as r1, \
+            ddrive.Robot(b2, node_id=2) as r2:
+        assert r1.enable().state == "ACTIVE"  # each node answers on the one bus
+        assert r2.enable().state == "ACTIVE"
+        hb = r1.estop(broadcast=True)
+        assert hb.state == "ESTOP"
+        r2.wait_for(lambda r: r.heartbeat is not None and r.heartbeat.state == "ESTOP",
+                    timeout=10, what="node 2 in ESTOP")
     assert second.stop() == 0
     assert first.stop() == 0
 

@@ -100,8 +100,8 @@ def test_bad_host_options_one_error_line():
                        text=True, timeout=60, check=False)
     assert r.returncode != 0
     assert r.stderr.strip().splitlines() == [
-        "error: -i socketcand needs --port PORT: the one `ddrive-sim --socketcand PORT` printed as "
-        "`socketcand HOST:PORT`"]
+        ("error: -i socketcand needs --port PORT: the one `ddrive-sim --socketcand PORT` printed "
+         "as `socketcand HOST:PORT`")]
     r = subprocess.run([str(DDRIVE), "--port", "5", "status"], cwd=ROOT, capture_output=True, text=True,
                        timeout=60, check=False)
     assert r.returncode != 0

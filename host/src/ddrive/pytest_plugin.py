@@ -108,8 +108,14 @@ def ddrive_lockstep(
     bus = None if served else can.Bus(interface=interface, channel=channel)
     with tempfile.TemporaryFile("w+") as err_file:
         sim = subprocess.Popen(
-            [sim_path, "--lockstep", "--channel", channel, *(["--socketcand", "0"] if served else []),
-             *ddrive_sim_args],
+            [
+                sim_path,
+                "--lockstep",
+                "--channel",
+                channel,
+                *(["--socketcand", "0"] if served else []),
+                *ddrive_sim_args,
+            ],
             stdout=subprocess.PIPE,
             stderr=err_file,
             text=True,

@@ -45,9 +45,7 @@ def parse_socketcand(line: str) -> tuple[str, int]:
     return host, int(port)
 
 
-def open_bus(
-    interface: str, channel: str, host: str | None = None, port: int | None = None
-) -> Any:
+def open_bus(interface: str, channel: str, host: str | None = None, port: int | None = None) -> Any:
     """``can.Bus`` for the arguments of ``bus_kwargs``."""
     import can
 

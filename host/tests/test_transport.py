@@ -1,0 +1,33 @@
+"""ddrive.transport: what can.Bus gets for each interface, and the simulator's
+``socketcand HOST:PORT`` line (no bus is opened here)."""
+
+from __future__ import annotations
+
+import pytest
+
+from ddrive.errors import DdriveError
+from ddrive.transport import bus_kwargs, parse_socketcand
+
+
+def test_socketcand_gets_host_and_port_loopback_by_default() -> None:
+    assert bus_kwargs("socketcand", "vcan0", None, 29536) == {
+        "interface": "socketcand",
+        "channel": "vcan0",
+        "host": "127.0.0.1",
+        "port": 29536,
+    }
+    assert bus_kwargs("socketcand", "vcan0", "10.0.0.2", 1)["host"] == "10.0.0.2"
+
+
+def test_socketcand_without_port_and_host_options_elsewhere_are_refused() -> None:
+    with pytest.raises(DdriveError, match="needs --port"):
+        bus_kwargs("socketcand", "vcan0")
+    with pytest.raises(DdriveError, match="are for -i socketcand"):
+        bus_kwargs("socketcan", "vcan0", port=5)
+    assert bus_kwargs("virtual", "x") == {"interface": "virtual", "channel": "x"}
+
+
+def test_the_simulators_line() -> None:
+    assert parse_socketcand("socketcand 127.0.0.1:40001\n") == ("127.0.0.1", 40001)
+    with pytest.raises(DdriveError):
+        parse_socketcand("ddrive-sim: lockstep on vcan0, node 1: waiting for SIM_STEP")
