@@ -408,11 +408,14 @@ static void bus_put(sockcand_t *sc, const peer_t *from, const sockcand_cmd_t *c)
 {
     if (!sc->join) {
         char text[FRAME_TEXT_MAX];
-        size_t n = sockcand_format_frame(text, c->id, c->extended, c->dlc, c->data, sc->t_us);
+        size_t n = 0; /* formatted for the first reader: none, no cost */
         for (unsigned k = 0; k < SOCKCAND_MAX_PEERS; k++) {
             peer_t *p = &sc->peer[k];
-            if (p->fd >= 0 && p != from && p->state == PEER_RAW)
-                peer_put(sc, p, text, n);
+            if (p->fd < 0 || p == from || p->state != PEER_RAW)
+                continue;
+            if (n == 0)
+                n = sockcand_format_frame(text, c->id, c->extended, c->dlc, c->data, sc->t_us);
+            peer_put(sc, p, text, n);
         }
     }
     if (from == NULL || c->extended)

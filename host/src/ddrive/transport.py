@@ -49,4 +49,14 @@ def open_bus(interface: str, channel: str, host: str | None = None, port: int | 
     """``can.Bus`` for the arguments of ``bus_kwargs``."""
     import can
 
+    quiet_socketcand_client()
     return can.Bus(**bus_kwargs(interface, channel, host, port))
+
+
+def quiet_socketcand_client() -> None:
+    """python-can's socketcand client logs a WARNING each time one TCP read ends inside a
+    frame's text ("Got incomplete message"), which a stream does all the time; errors
+    still show."""
+    import logging
+
+    logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)

@@ -22,7 +22,7 @@ from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
 from ..errors import BusError
-from ..transport import bus_kwargs
+from ..transport import bus_kwargs, quiet_socketcand_client
 
 if TYPE_CHECKING:
     import can
@@ -40,6 +40,7 @@ def open_bus(args: argparse.Namespace) -> Iterator[can.BusABC]:
     own tools build it; shut down on exit."""
     import can
 
+    quiet_socketcand_client()
     try:
         bus = can.Bus(**bus_kwargs(args.interface, args.channel, args.host, args.port))
     except can.CanInterfaceNotImplementedError as exc:
