@@ -147,7 +147,7 @@ def free(ctx: Ctx) -> list[Row]:
         bus = client(sim.port)
         got = [0]
 
-        def drain(b: can.BusABC = bus) -> None:
+        def drain(b: can.BusABC = bus, got: list[int] = got) -> None:
             try:
                 while b.recv(timeout=5.0) is not None:
                     got[0] += 1
