@@ -273,17 +273,20 @@ class Spec:
 
     def plan(self, run_id: int) -> RunPlan:
         """Run ``run_id``'s plan: the same for the same spec, on any machine."""
-        rng = random.Random(f"{self.seed}/{run_id}")
         nr, ns, nf = len(self.robots), len(self.scenarios), len(self.faults)
         if self.mode == "sample":
+            rng = random.Random(f"{self.seed}/{run_id}")
             ri, si, fi = rng.randrange(nr), rng.randrange(ns), rng.randrange(nf)
         else:
+            # one draw per repetition and robot: the same dispersed robot (and goal) meets
+            # every scenario and fault of the matrix, so they compare pairwise
             k = run_id
             fi = k % nf
             k //= nf
             si = k % ns
             k //= ns
             ri = k % nr
+            rng = random.Random(f"{self.seed}/{k // nr}/{ri}")
         drawn = {d.name: d.draw(rng) for d in self.dispersions}
         seed = int(drawn.pop("seed")) if "seed" in drawn else rng.getrandbits(32)
         robot = self.robots[ri]
@@ -498,6 +501,15 @@ def load(path: Path, check_with_sim: bool = True) -> Spec:
             raise loc.error((*where, "kind"), f"{kind!r}: use 'scripted' (or 'host-script')")
         dur = float(_get(loc, s, (*where, "duration_s"), (int, float), None))
         frames = _frames(loc, proto, s.get("frames", []), (*where, "frames"), drawn_names, dur)
+        mid = {d.name: (d.lo + d.hi) / 2 for d in dispersions}
+        for j, (_t, _m, sig) in enumerate(frames):
+            for k, v in sig.items():
+                if isinstance(v, str) and v.startswith("="):
+                    try:
+                        resolve(v, mid)
+                    except Exception as exc:
+                        raise loc.error((*where, "frames"), f"{k} = {v!r}: {exc}") from None
+            del j
         scenarios.append({"name": sname, "duration_s": dur, "frames": frames})
     names = [s["name"] for s in scenarios]
     if len(set(names)) != len(names):
