@@ -82,10 +82,15 @@ def write_report(out: Path, worst: int = 15) -> Path:
     figs.mkdir(exist_ok=True)
     n, ok, bad, err = con.execute(
         "SELECT count(*), sum((verdict='pass')::int), sum((verdict='fail')::int), "
-        "sum((verdict='error')::int) FROM runs").fetchone()
-    md = [f"# Campaign {meta.get('name')}: {n} of {meta.get('total')} runs",
-          "", f"{ok} pass, {bad} fail, {err} error. Spec `{meta.get('spec')}` (digest "
-          f"{meta.get('digest')}); queries: docs/campaigns.md §9.", ""]
+        "sum((verdict='error')::int) FROM runs"
+    ).fetchone()
+    md = [
+        f"# Campaign {meta.get('name')}: {n} of {meta.get('total')} runs",
+        "",
+        f"{ok} pass, {bad} fail, {err} error. Spec `{meta.get('spec')}` (digest "
+        f"{meta.get('digest')}); queries: docs/campaigns.md §9.",
+        "",
+    ]
 
     md += ["## Pass rate per scenario and robot", "", table(con.execute(PASS_RATE)), ""]
     rates = con.execute(PASS_RATE).fetchall()
@@ -109,8 +114,12 @@ def write_report(out: Path, worst: int = 15) -> Path:
 
     checks = [c[0][2:] for c in con.execute("DESCRIBE runs").fetchall() if c[0].startswith("e.")]
     lim = bounds(out)
-    md += ["## Measured values", "", "| check | runs | misses | min | median | p95 | max | bounds |",
-           "|---|---|---|---|---|---|---|---|"]
+    md += [
+        "## Measured values",
+        "",
+        "| check | runs | misses | min | median | p95 | max | bounds |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     shown = []
     for c in checks:
         r = con.execute(CHECK_SUMMARY.format(n=c)).fetchone()
@@ -127,8 +136,12 @@ def write_report(out: Path, worst: int = 15) -> Path:
         fig = Figure(figsize=(4.2 * cols, 2.8 * rows_n), layout="constrained")
         for k, c in enumerate(shown):
             ax = fig.add_subplot(rows_n, cols, k + 1)
-            vals = [v for (v,) in con.execute(
-                f'SELECT "e.{c}" FROM runs WHERE "e.{c}" IS NOT NULL AND isfinite("e.{c}")').fetchall()]
+            vals = [
+                v
+                for (v,) in con.execute(
+                    f'SELECT "e.{c}" FROM runs WHERE "e.{c}" IS NOT NULL AND isfinite("e.{c}")'
+                ).fetchall()
+            ]
             ax.hist(vals, bins=min(40, max(5, len(vals) // 3)), color="tab:blue")
             lo, hi = lim.get(c, (None, 0.0 if c.startswith("inv_") else None))
             for bound in (lo, hi):
@@ -140,10 +153,16 @@ def write_report(out: Path, worst: int = 15) -> Path:
 
     has_faults = con.execute("SELECT count(*) FROM runs WHERE fault_kind <> 'none'").fetchone()[0]
     if has_faults:
-        md += ["## Fault injection: fault kind x state at onset", "",
-               "latched: the faults that latched after the onset; reaction: onset to latch "
-               "(one --log period of resolution); stopped: the plant at rest for good before "
-               "the run's end.", "", table(con.execute(FAULT_MATRIX)), ""]
+        md += [
+            "## Fault injection: fault kind x state at onset",
+            "",
+            "latched: the faults that latched after the onset; reaction: onset to latch "
+            "(one --log period of resolution); stopped: the plant at rest for good before "
+            "the run's end.",
+            "",
+            table(con.execute(FAULT_MATRIX)),
+            "",
+        ]
         fm = con.execute(FAULT_MATRIX).fetchall()
         kinds = sorted({r[0] for r in fm})
         states = sorted({r[1] for r in fm})
@@ -159,8 +178,12 @@ def write_report(out: Path, worst: int = 15) -> Path:
         fig.savefig(figs / "fault_matrix.png", dpi=90)
         md += ["![fault matrix: share of runs that latched a fault](report/fault_matrix.png)", ""]
 
-    md += [f"## Worst runs (errors, then the most failed checks; first {worst})", "",
-           table(con.execute(WORST.format(n=worst))), ""]
+    md += [
+        f"## Worst runs (errors, then the most failed checks; first {worst})",
+        "",
+        table(con.execute(WORST.format(n=worst))),
+        "",
+    ]
     path = out / "report.md"
     path.write_text("\n".join(md))
     return path

@@ -109,11 +109,9 @@ class Locator:
         lines = self.lines
         headers = []  # (index, name, is_array)
         for i, raw in enumerate(lines):
-            m = re.match(r'^\s*(\[\[?)\s*([A-Za-z0-9_."\- ]+?)\s*\]\]?\s*(#.*)?$', raw)
+            m = re.match(r"""^\s*(\[\[?)\s*([A-Za-z0-9_."'\- ]+?)\s*\]\]?\s*(#.*)?$""", raw)
             if m:
-                headers.append(
-                    (i, m.group(2).replace('"', "").replace(" ", ""), m.group(1) == "[[")
-                )
+                headers.append((i, re.sub(r"[\"' ]", "", m.group(2)), m.group(1) == "[["))
         w = list(where)
         start, end, best = 0, len(lines), 1
         if w:
@@ -737,6 +735,7 @@ def _check_with_sim(loc: Locator, spec: Spec, proto: Any) -> None:
                     if r.stderr.strip()
                     else f"exit {r.returncode}"
                 )
+                msg = msg.replace(f"{robot}:", f"{name}:").removeprefix("ddrive-sim: ")
                 m = re.search(r"\[(\w+)\] (\w+):", msg)
                 if m and f"{m.group(1)}.{m.group(2)}" in keys:
                     raise loc.error(("dispersion", f"{m.group(1)}.{m.group(2)}"), msg)
