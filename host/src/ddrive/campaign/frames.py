@@ -24,13 +24,30 @@ def _number(proto: Any, msg: str, signal: str, value: Any) -> Any:
     return sum(by_name[p.strip()] for p in value.split("|"))
 
 
-def encode(proto: Any, msg: str, signals: dict[str, Any], counters: dict[str, int]) -> Any:
-    """One ``can.Message``: ``msg`` a DBC message or ``param:NAME`` (a PARAM_REQUEST WRITE)."""
+#: (message, signals, E2E counter) -> (id, data): a scenario repeats its frames, and a
+#: campaign its scenarios, so each distinct frame is encoded once per process
+_CACHE: dict[tuple[Any, ...], tuple[int, bytes]] = {}
+_CACHE_MAX = 100_000
+
+
+def encode(
+    proto: Any, msg: str, signals: dict[str, Any], counters: dict[str, int]
+) -> tuple[int, bytes]:
+    """``(id, data)`` of one frame: ``msg`` a DBC message or ``param:NAME`` (a PARAM_REQUEST
+    WRITE); a protected message gets its next E2E counter (per log) and CRC."""
+    counter = None
+    if not msg.startswith("param:") and proto.is_protected(msg):
+        counter = counters.get(msg, 0)
+        counters[msg] = (counter + 1) & 0x0F
+    key = (msg, tuple(sorted(signals.items())), counter)
+    hit = _CACHE.get(key)
+    if hit is not None:
+        return hit
     if msg.startswith("param:"):
         info = proto.param(msg[6:])
         value = signals["value"]
         value = info.parse(value) if isinstance(value, str) else value
-        return proto.encode(
+        m = proto.encode(
             "PARAM_REQUEST",
             NODE,
             {
@@ -39,12 +56,15 @@ def encode(proto: Any, msg: str, signals: dict[str, Any], counters: dict[str, in
                 info.signal: value,
             },
         )
-    sig = {k: _number(proto, msg, k, v) for k, v in signals.items()}
-    if proto.is_protected(msg):
-        n = counters.get(msg, 0)
-        counters[msg] = (n + 1) & 0x0F
-        sig["e2e_counter"] = n
-    return proto.encode(msg, NODE, sig)
+    else:
+        sig = {k: _number(proto, msg, k, v) for k, v in signals.items()}
+        if counter is not None:
+            sig["e2e_counter"] = counter
+        m = proto.encode(msg, NODE, sig)
+    if len(_CACHE) >= _CACHE_MAX:
+        _CACHE.clear()
+    _CACHE[key] = (m.arbitration_id, bytes(m.data))
+    return _CACHE[key]
 
 
 def write_log(
@@ -69,15 +89,21 @@ def write_log(
             "value_firmware_version": 0,
         },
     )
+    rows = [(0.0, anchor.arbitration_id, bytes(anchor.data))]
+    for t, msg, signals in sorted(frames, key=lambda f: f[0]):
+        rows.append((t, *encode(proto, msg, signals, counters)))
     writer = can.CanutilsLogWriter(path, channel="vcan0")
     try:
-        anchor.timestamp, anchor.channel = T0_US / 1e6, "vcan0"
-        writer.on_message_received(anchor)
-        for t, msg, signals in sorted(frames, key=lambda f: f[0]):
-            m = encode(proto, msg, signals, counters)
-            m.timestamp = (T0_US + round(t * 1e6)) / 1e6
-            m.channel = "vcan0"
-            writer.on_message_received(m)
+        for t, fid, data in rows:
+            writer.on_message_received(
+                can.Message(
+                    timestamp=(T0_US + round(t * 1e6)) / 1e6,
+                    arbitration_id=fid,
+                    data=data,
+                    is_extended_id=False,
+                    channel="vcan0",
+                )
+            )
     finally:
         writer.stop()
     return path
