@@ -49,7 +49,7 @@ need_py = @test -x $(PY) || { echo "make: $(PY) is missing: run tools/bootstrap 
 
 # ---------------------------------------------------------------- phony targets
 .PHONY: all test unit-test replay-test integration-test host-test tools-test clean vcan firmware-arm bench demo run \
-        bootstrap fuzz fuzz-smoke soak
+        bootstrap fuzz fuzz-smoke soak firmware-pil
 all: $(BUILD)/rel/ddrive-sim $(BUILD)/rel/canecho
 
 bootstrap:
@@ -189,16 +189,18 @@ $(BUILD)/rel/canecho: $(BUILD)/rel/tests/support/canecho.o
 
 # ---------------------------------------------------------------- firmware for Cortex-M
 ARM_DIR   := firmware/board/cortex-m
-ARM_SRC   := $(FW_SRC) $(sort $(wildcard $(ARM_DIR)/*.c))
 # assembly: div64.S, the 64-bit divisions in place of libgcc's (about 0.9 KiB less on the M0+)
 ARM_ASM   := $(sort $(wildcard $(ARM_DIR)/*.S))
 # -flto: the modules' small accessors inline across files (about 1.6 KiB less on the M0+)
 ARM_FLAGS := $(WARN) -Os -flto -mthumb -mfloat-abi=soft -ffreestanding -fno-common \
              -ffunction-sections -fdata-sections -Ifirmware/include -I$(GEN) -MMD -MP
-ARM_LD     = -Os -flto -nostartfiles -Wl,--gc-sections -T$(ARM_DIR)/link.ld -Wl,-Map=$(BUILD)/$(1)/ddrive-fw.map
+ARM_LD     = -Os -flto -nostartfiles -Wl,--gc-sections -T$(2)/link.ld -Wl,-Map=$(BUILD)/$(1)/ddrive-fw.map
+# an image's sources: the firmware and its board's C files (board $(1), default ARM_DIR)
+arm_src    = $(FW_SRC) $(sort $(wildcard $(or $(1),$(ARM_DIR))/*.c))
 
-# The images: one per part. The 16 KiB parts (the size budget of docs/targets.md, enforced) build the
-# product without the two application features that need more flash (goto and
+# The images: one per part (arm_image NAME,CPU,FLAGS[,BOARD_DIR]: that board's C files and
+# link.ld; every board links $(ARM_DIR)/div64.S). The 16 KiB parts (the size budget of
+# docs/targets.md, enforced) build the product without the two application features that need more flash (goto and
 # calibration: fw.c's FW_WITH_*); arm-m4-full is everything, for a 32 KiB part
 # (size reported, float helpers checked). docs/firmware.md says which is which.
 ARM_BASE  := -DFW_WITH_GOTO=0 -DFW_WITH_CALIB=0
@@ -211,9 +213,9 @@ $(BUILD)/$(1)/%.o: %.S
 	@mkdir -p $$(@D)
 	@echo "  ARMAS   $$< ($(1))"
 	$$(Q)$$(ARM_CC) -mcpu=$(2) -mthumb -c $$< -o $$@
-$(call obj,$(1),$(ARM_SRC)): | $(GEN)/ddrive_can.h
-$(BUILD)/$(1)/ddrive-fw.elf: $(call obj,$(1),$(ARM_SRC)) $(patsubst %.S,$(BUILD)/$(1)/%.o,$(ARM_ASM)) $(ARM_DIR)/link.ld
-	$$(Q)$$(ARM_CC) -mcpu=$(2) -mthumb -mfloat-abi=soft $$(call ARM_LD,$(1)) $$(filter %.o,$$^) -lc -lgcc -o $$@
+$(call obj,$(1),$(call arm_src,$(4))): | $(GEN)/ddrive_can.h
+$(BUILD)/$(1)/ddrive-fw.elf: $(call obj,$(1),$(call arm_src,$(4))) $(patsubst %.S,$(BUILD)/$(1)/%.o,$(ARM_ASM)) $(or $(4),$(ARM_DIR))/link.ld
+	$$(Q)$$(ARM_CC) -mcpu=$(2) -mthumb -mfloat-abi=soft $$(call ARM_LD,$(1),$(or $(4),$(ARM_DIR))) $$(filter %.o,$$^) -lc -lgcc -o $$@
 endef
 $(eval $(call arm_image,arm-m4,cortex-m4,$(ARM_BASE)))
 $(eval $(call arm_image,arm-m0p,cortex-m0plus,$(ARM_BASE)))
@@ -224,5 +226,18 @@ firmware-arm: bootstrap
 	    $(BUILD)/arm-m4-full/ddrive-fw.elf
 	$(Q)tools/check-firmware --budget $(BUILD)/arm-m4/ddrive-fw.elf --budget $(BUILD)/arm-m0p/ddrive-fw.elf \
 	    $(BUILD)/arm-m4-full/ddrive-fw.elf
+
+# ---------------------------------------------------------------- PIL images (docs/pil.md)
+# The full firmware (goto and calibration in) on the PIL board, whose HAL is the
+# semihosting channel to ddrive-sim --pil: pil-m0 for QEMU's microbit (Cortex-M0,
+# compiled for the M0+ as the product is: the same ARMv6-M code), pil-m4 for mps2-an386.
+PIL_DIR   := firmware/board/pil
+$(eval $(call arm_image,pil-m0,cortex-m0plus,,$(PIL_DIR)))
+$(eval $(call arm_image,pil-m4,cortex-m4,,$(PIL_DIR)))
+PIL_ELFS  := $(BUILD)/pil-m0/ddrive-fw.elf $(BUILD)/pil-m4/ddrive-fw.elf
+
+firmware-pil: bootstrap
+	$(Q)$(MAKE) --no-print-directory $(PIL_ELFS)
+	$(Q)tools/check-firmware $(PIL_ELFS)
 
 -include $(shell find $(BUILD) -name '*.d' 2>/dev/null)

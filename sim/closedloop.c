@@ -41,6 +41,7 @@
 #include "fw.h"
 #include "hal_sim.h"
 #include "lockstep.h"
+#include "pil.h"
 #include "plant.h"
 #include "proto.h"
 #include "replay.h"
@@ -139,9 +140,9 @@ static void send_truth(canlink_t *link, tx_log_t *tl, uint8_t node, const plant_
 
 /* A frame of the ESTOP FIFO reaches the firmware's ESTOP interrupt; --estop-log
  * records it with the step that obeys it. */
-static void rx_estop(fw_t *fw, FILE *log, const char *ifname, uint64_t t_us, const hal_can_frame_t *f)
+static void rx_estop(fwrun_t *fw, FILE *log, const char *ifname, uint64_t t_us, const hal_can_frame_t *f)
 {
-    fw_can_estop_isr(fw);
+    fwrun_estop(fw);
     if (log) {
         tx_log_frame(log, ifname, t_us, f);
         fflush(log); /* rare, and readable while the run goes on */
@@ -192,7 +193,7 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
     int rc = 0;
     plant_t plant;
     hal_t hal = { .nvm_fd = -1 }; /* hal_sim_close() is safe before hal_sim_init() */
-    fw_t fw;
+    fwrun_t fw = { .pil = NULL }; /* the firmware: built in, or the --pil image in QEMU */
     faults_t faults;
     canlink_t link = { .fd = -1, .estop_fd = -1 };
     replay_t replay = { 0 };
@@ -249,7 +250,10 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
         rc = 1;
         goto out;
     }
-    fw_init(&fw, &hal, o->epoch_us, o->node_given ? (uint8_t)o->node : 0);
+    if (!fwrun_init(&fw, &hal, o, o->epoch_us, o->node_given ? (uint8_t)o->node : 0)) {
+        rc = 1;
+        goto out;
+    }
     if (hal.estop_errno) {
         fprintf(stderr, "ddrive-sim: %s: ESTOP socket filter: %s\n", link.ifname, strerror(hal.estop_errno));
         rc = 1;
@@ -257,7 +261,7 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
     }
 
     fw_status_t fs0;
-    fw_get_status(&fw, &fs0);
+    fwrun_status(&fw, &fs0);
     const uint8_t node_id = fs0.node_id; /* fixed for the run: the parameter acts at restart */
 
     if (o->lockstep && !lockstep_open(&ls, o->channel, node_id, err, sizeof err)) {
@@ -302,7 +306,7 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
                     rx_estop(&fw, estop_log, o->channel, t_us, &f);
             for (unsigned n = 0; n < CANQ_CAPACITY && lockstep_pop(&ls, &f); n++)
                 if (!faults_drop_rx(&faults) && hal_sim_can_rx_ok(&hal))
-                    fw_can_rx_isr(&fw, &f);
+                    fwrun_rx(&fw, &f);
         } else if (have_link && !o->replay_path) {
             int k = 0;
             for (unsigned n = 0; n < ESTOP_PER_STEP_MAX && (k = canlink_recv_estop(&link, &f)) == 1; n++)
@@ -311,7 +315,7 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
             for (unsigned n = 0; n < RX_PER_STEP_MAX && k >= 0 && (k = canlink_recv(&link, &f)) == 1; n++)
                 if (!lockstep_take(&ls, &f, node_id) && !faults_drop_rx(&faults) &&
                     hal_sim_can_rx_ok(&hal))
-                    fw_can_rx_isr(&fw, &f);
+                    fwrun_rx(&fw, &f);
             if (k < 0) {
                 fprintf(stderr, "ddrive-sim: %s: receive: %s\n", link.ifname, strerror(errno));
                 rc = 1;
@@ -325,16 +329,19 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
             if (hal_sim_is_estop(&hal, rf->id))
                 rx_estop(&fw, estop_log, o->channel, t_us, rf);
             else
-                fw_can_rx_isr(&fw, rf);
+                fwrun_rx(&fw, rf);
         }
 
         /* the firmware's counter: epoch + simulated time, modulo 2^32 */
         tl.t_us = t_us;
-        fw_step(&fw, (uint32_t)((uint64_t)o->epoch_us + t_us));
+        if (!fwrun_step(&fw, (uint32_t)((uint64_t)o->epoch_us + t_us))) {
+            rc = 1;
+            break;
+        }
 
         if (t_us >= next_report_us) {
             fw_status_t fs;
-            fw_get_status(&fw, &fs);
+            fwrun_status(&fw, &fs);
             uint64_t period_us = (uint64_t)fs.odom_period_ms * 1000u;
             plant_state_t s;
             plant_get_state(&plant, &s);
@@ -378,6 +385,7 @@ out:
         fprintf(stderr, "ddrive-sim: --tx-log %s: %s\n", o->tx_log_path, strerror(errno));
         rc = 1;
     }
+    fwrun_close(&fw);
     hal_sim_close(&hal);
     if (have_link) {
         if (link.tx_dropped)

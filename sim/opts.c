@@ -33,6 +33,10 @@ enum {
     OPT_ESTOP_LOG,
     OPT_LOCKSTEP,
     OPT_PRINT_FACTORY,
+    OPT_PIL,
+    OPT_PIL_MACHINE,
+    OPT_PIL_STATS,
+    OPT_PIL_TRIGGER,
 };
 
 static const struct option long_opts[] = {
@@ -55,6 +59,10 @@ static const struct option long_opts[] = {
     { "estop-log", required_argument, NULL, OPT_ESTOP_LOG },
     { "lockstep", no_argument, NULL, OPT_LOCKSTEP },
     { "print-factory", no_argument, NULL, OPT_PRINT_FACTORY },
+    { "pil", required_argument, NULL, OPT_PIL },
+    { "pil-machine", required_argument, NULL, OPT_PIL_MACHINE },
+    { "pil-stats", required_argument, NULL, OPT_PIL_STATS },
+    { "pil-trigger", required_argument, NULL, OPT_PIL_TRIGGER },
     { "help", no_argument, NULL, OPT_HELP },
     { NULL, 0, NULL, 0 },
 };
@@ -66,7 +74,7 @@ void sim_opts_usage(FILE *f)
           "             [--speed 1.0] [--duration SECONDS] [--truth] [--log FILE.csv]\n"
           "             [--replay FILE.log] [--fault KIND@T[+DURATION][:ARG]]...\n"
           "             [--epoch-us N] [--tx-log FILE.log] [--estop-log FILE.log] [--seed N]\n"
-          "             [--lockstep]\n"
+          "             [--lockstep] [--pil ELF [--pil-stats FILE.csv]]\n"
           "  ddrive-sim --open-loop VOLTAGES.csv --out STATE.csv [--robot FILE] [--sample-period 0.001]\n"
           "  ddrive-sim --print-factory [--robot FILE]\n"
           "\n"
@@ -102,7 +110,13 @@ void sim_opts_usage(FILE *f)
           "                     (overrides its [imperfections] seed)\n"
           "  --lockstep         simulated time advances only when the host grants it:\n"
           "                     SIM_STEP runs N control periods, then the simulator sends\n"
-          "                     SIM_CLOCK (docs/lockstep.md); not with --speed or --replay\n",
+          "                     SIM_CLOCK (docs/lockstep.md); not with --speed or --replay\n"
+          "  --pil ELF          run the firmware image ELF (make firmware-pil) in QEMU,\n"
+          "                     processor in the loop, instead of the built-in firmware\n"
+          "                     (docs/pil.md); --pil-machine NAME overrides the QEMU machine\n"
+          "                     its build attributes choose, --pil-stats FILE.csv writes the\n"
+          "                     instructions of each step, --pil-trigger KIND@US (hardfault,\n"
+          "                     lockup, stack-overflow, hang) faults the guest: test support\n",
           f);
     fputs(faults_help, f);
     fputs("open loop: the plant alone, from rest at the origin\n"
@@ -290,6 +304,22 @@ bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_
         case OPT_PRINT_FACTORY:
             o->print_factory = true;
             break;
+        case OPT_PIL:
+            o->pil_path = arg;
+            closed_only = closed_only ? closed_only : "pil";
+            break;
+        case OPT_PIL_MACHINE:
+            o->pil_machine = arg;
+            closed_only = closed_only ? closed_only : "pil-machine";
+            break;
+        case OPT_PIL_STATS:
+            o->pil_stats_path = arg;
+            closed_only = closed_only ? closed_only : "pil-stats";
+            break;
+        case OPT_PIL_TRIGGER:
+            o->pil_trigger = arg;
+            closed_only = closed_only ? closed_only : "pil-trigger";
+            break;
         case OPT_LOCKSTEP:
             o->lockstep = true;
             closed_only = closed_only ? closed_only : "lockstep";
@@ -345,6 +375,9 @@ bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_
             return fail(err, err_len, "replay", "not used with --lockstep", NULL);
         if (o->open_loop_out != NULL)
             return fail(err, err_len, "out", "only with --open-loop", NULL);
+        if (!o->pil_path && (o->pil_machine || o->pil_stats_path || o->pil_trigger))
+            return fail(err, err_len, o->pil_machine ? "pil-machine" : o->pil_stats_path ? "pil-stats" : "pil-trigger",
+                        "only with --pil", NULL);
         if (period_given)
             return fail(err, err_len, "sample-period", "only with --open-loop", NULL);
     }

@@ -40,6 +40,10 @@ typedef struct {
     uint64_t seed;               /* --seed N: overrides the robot file's [imperfections] seed */
     bool seed_given;             /* --seed was on the command line */
     bool print_factory;          /* --print-factory: the robot's factory configuration, JSON */
+    const char *pil_path;        /* --pil ELF: the firmware image in QEMU (docs/pil.md); NULL = built in */
+    const char *pil_machine;     /* --pil-machine NAME: QEMU machine; NULL = from the ELF */
+    const char *pil_stats_path;  /* --pil-stats FILE.csv: instructions of each step (--pil) */
+    const char *pil_trigger;     /* --pil-trigger KIND@US: a test-only guest fault (--pil) */
     bool help;                   /* --help */
 } sim_opts_t;
 

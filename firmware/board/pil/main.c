@@ -1,0 +1,145 @@
+/*
+ * main.c - the PIL board's main() (docs/pil.md): owns the one firmware and
+ * HAL instance, says HELLO, then obeys the simulator's messages: EVENTS
+ * (the CAN receive interrupts), INIT (fw_init), STEP (fw_step), QUIT. The
+ * simulator is the clock: the guest never waits on a timer of its own, so
+ * under QEMU's -icount every run executes the same instructions.
+ *
+ * SysTick counts the step: QEMU clocks it from the instruction counter, so
+ * its ticks are instructions times a constant the HELLO's calibration loop
+ * measures. It also bounds a step: one that runs to its reload (2^24 ticks)
+ * has hung, and the SysTick handler reports where (startup.c).
+ */
+#include <stdint.h>
+
+#include "board.h"
+#include "fw.h"
+
+#define SYST_CSR (*(volatile uint32_t *)(uintptr_t)0xE000E010u)
+#define SYST_RVR (*(volatile uint32_t *)(uintptr_t)0xE000E014u)
+#define SYST_CVR (*(volatile uint32_t *)(uintptr_t)0xE000E018u)
+#define SYST_CSR_ENABLE_TICKINT_CPUCLK 0x7u
+#define SYST_RELOAD 0x00FFFFFFu
+#define SCB_CPUID (*(volatile uint32_t *)(uintptr_t)0xE000ED00u)
+
+static fw_t fw;
+static hal_t hal;
+static uint8_t msg[PIL_PAYLOAD_MAX] __attribute__((aligned(4)));
+
+void board_ticks_start(void)
+{
+    SYST_CSR = 0u;
+    SYST_RVR = SYST_RELOAD;
+    SYST_CVR = 0u;
+    SYST_CSR = SYST_CSR_ENABLE_TICKINT_CPUCLK;
+}
+
+uint32_t board_ticks_stop(void)
+{
+    uint32_t left = SYST_CVR;
+    SYST_CSR = 0u;
+    return SYST_RELOAD - left;
+}
+
+/* PIL_CAL_LOOP_INSNS instructions with its call: two per turn, then bx. */
+__attribute__((naked, noinline)) static void spin(uint32_t turns)
+{
+    (void)turns;
+    __asm volatile(".syntax unified\n"
+                   "1: subs r0, r0, #1\n"
+                   "   bne 1b\n"
+                   "   bx lr\n");
+}
+
+static void hello(void)
+{
+    pil_hello_t h = { .magic = PIL_MAGIC, .cpuid = SCB_CPUID, .stack_size = board_stack_size() };
+    board_ticks_start();
+    h.cal_base_ticks = board_ticks_stop();
+    board_ticks_start();
+    spin(PIL_CAL_LOOP_TURNS);
+    h.cal_loop_ticks = board_ticks_stop();
+    chan_put(PIL_MSG_HELLO, &h, sizeof h, NULL, 0);
+}
+
+static __attribute__((noreturn)) void protocol_error(const pil_hdr_t *h)
+{
+    pil_fault_t f = { .kind = PIL_FAULT_PROTOCOL, .pc = h->type, .lr = h->len };
+    board_fatal(&f);
+}
+
+static void events(const pil_hdr_t *h)
+{
+    uint32_t n;
+    __builtin_memcpy(&n, msg, sizeof n);
+    if (n > PIL_EVENTS_MAX || h->len != sizeof n + n * sizeof(pil_event_t)) {
+        protocol_error(h);
+    }
+    for (uint32_t i = 0; i < n; i++) {
+        pil_event_t e;
+        __builtin_memcpy(&e, msg + sizeof n + i * sizeof e, sizeof e);
+        if (e.kind == PIL_EVENT_ESTOP) {
+            fw_can_estop_isr(&fw);
+        } else {
+            fw_can_rx_isr(&fw, &e.frame);
+        }
+    }
+}
+
+static void step(const pil_hdr_t *h)
+{
+    pil_done_t d;
+    if (h->len != sizeof hal.in) {
+        protocol_error(h);
+    }
+    __builtin_memcpy(&hal.in, msg, sizeof hal.in);
+    hal.can_state = hal.in.can_state;
+    board_ticks_start();
+    board_trigger(hal.in.trigger);
+    if (h->type == PIL_MSG_INIT) {
+        fw_init(&fw, &hal, hal.in.now_us, hal.in.node_override);
+    } else {
+        fw_step(&fw, hal.in.now_us);
+    }
+    d.ticks = board_ticks_stop();
+    if (!board_stack_guard_ok()) {
+        pil_fault_t f = { .kind = PIL_FAULT_STACK };
+        board_fatal(&f);
+    }
+    board_hal_flush_tx(&hal);
+    d.duty_q15[HAL_SIDE_LEFT] = hal.duty_q15[HAL_SIDE_LEFT];
+    d.duty_q15[HAL_SIDE_RIGHT] = hal.duty_q15[HAL_SIDE_RIGHT];
+    fw_get_status(&fw, &d.status);
+    chan_put(PIL_MSG_DONE, &d, sizeof d, NULL, 0);
+}
+
+int main(void)
+{
+    board_hal_init(&hal);
+    board_stack_guard_arm();
+    if (!chan_open()) {
+        chan_exit(false); /* no semihosting, or QEMU was not started by ddrive-sim */
+    }
+    hello();
+    for (;;) {
+        pil_hdr_t h;
+        chan_get(&h, msg);
+        switch (h.type) {
+        case PIL_MSG_EVENTS:
+            events(&h);
+            break;
+        case PIL_MSG_INIT:
+        case PIL_MSG_STEP:
+            step(&h);
+            break;
+        case PIL_MSG_QUIT: {
+            pil_bye_t b = { .stack_used = board_stack_used(), .stack_size = board_stack_size() };
+            chan_put(PIL_MSG_BYE, &b, sizeof b, NULL, 0);
+            chan_flush();
+            chan_exit(true);
+        }
+        default:
+            protocol_error(&h);
+        }
+    }
+}

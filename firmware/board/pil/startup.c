@@ -1,0 +1,164 @@
+/*
+ * startup.c - reset, vector table, stack paint and guard, and the fault
+ * handlers of the PIL board (M0 and M4; docs/pil.md).
+ *
+ * Every fault ends the run with a FAULT message naming the stacked PC, LR and
+ * xPSR (and on the M4 the fault status registers CFSR, HFSR, MMFAR, BFAR),
+ * then a semihosting exit: never a parked core the simulator would wait on.
+ * A fault while handling one is a lockup; QEMU reports that itself and stops
+ * (docs/pil.md).
+ */
+#include <stdint.h>
+
+#include "board.h"
+
+extern uint32_t _sidata, _sdata, _edata, _sbss, _ebss, _estack, _sguard, _eguard;
+
+#define STACK_PAINT 0xA5A5A5A5u    /* an unused stack word */
+#define STACK_GUARD 0x5AFE57ACu    /* a guard word */
+#define STACK_PAINT_MARGIN 64u     /* bytes above SP left unpainted at reset */
+
+int main(void);
+void Reset_Handler(void);
+void HardFault_Handler(void);
+void MemManage_Handler(void);
+void BusFault_Handler(void);
+void UsageFault_Handler(void);
+void SysTick_Handler(void);
+void Default_Handler(void);
+__attribute__((used)) void board_exception(const uint32_t *frame, uint32_t kind);
+
+typedef void (*vector_t)(void);
+
+__attribute__((section(".isr_vector"), used))
+const vector_t vector_table[16 + 32] = {
+    (vector_t)(uintptr_t)&_estack,
+    Reset_Handler,
+    Default_Handler,    /* NMI */
+    HardFault_Handler,
+    MemManage_Handler,  /* M4 only */
+    BusFault_Handler,   /* M4 only */
+    UsageFault_Handler, /* M4 only */
+    0, 0, 0, 0,
+    Default_Handler,    /* SVC */
+    Default_Handler,    /* DebugMon */
+    0,
+    Default_Handler,    /* PendSV */
+    SysTick_Handler,
+    [16 ... 47] = Default_Handler,
+};
+
+static uint32_t current_sp(void)
+{
+    uint32_t sp;
+    __asm volatile("mov %0, sp" : "=r"(sp));
+    return sp;
+}
+
+void Reset_Handler(void)
+{
+    const uint32_t *src = &_sidata;
+    for (uint32_t *dst = &_sdata; dst < &_edata;) {
+        *dst++ = *src++;
+    }
+    for (uint32_t *dst = &_sbss; dst < &_ebss;) {
+        *dst++ = 0u;
+    }
+    for (uint32_t *w = &_sguard; w < &_eguard; w++) {
+        *w = STACK_GUARD;
+    }
+    uint32_t *top = (uint32_t *)(uintptr_t)(current_sp() - STACK_PAINT_MARGIN);
+    for (uint32_t *w = &_eguard; w < top; w++) {
+        *w = STACK_PAINT;
+    }
+    (void)main();
+    chan_exit(false);
+}
+
+uint32_t board_stack_size(void)
+{
+    return (uint32_t)((uintptr_t)&_estack - (uintptr_t)&_eguard);
+}
+
+uint32_t board_stack_used(void)
+{
+    const uint32_t *w = &_eguard;
+    while (w < &_estack && *w == STACK_PAINT) {
+        w++;
+    }
+    return (uint32_t)((uintptr_t)&_estack - (uintptr_t)w);
+}
+
+bool board_stack_guard_ok(void)
+{
+    for (const uint32_t *w = &_sguard; w < &_eguard; w++) {
+        if (*w != STACK_GUARD) {
+            return false;
+        }
+    }
+    return true;
+}
+
+#if defined(__ARM_ARCH_7M__) || defined(__ARM_ARCH_7EM__)
+#define SCB_SHCSR (*(volatile uint32_t *)(uintptr_t)0xE000ED24u)
+#define SCB_CFSR (*(volatile uint32_t *)(uintptr_t)0xE000ED28u)
+#define SCB_HFSR (*(volatile uint32_t *)(uintptr_t)0xE000ED2Cu)
+#define SCB_MMFAR (*(volatile uint32_t *)(uintptr_t)0xE000ED34u)
+#define SCB_BFAR (*(volatile uint32_t *)(uintptr_t)0xE000ED38u)
+#define SCB_SHCSR_FAULTS_ENA (7u << 16) /* MemManage, BusFault, UsageFault enabled */
+#endif
+
+void board_stack_guard_arm(void)
+{
+#if defined(__ARM_ARCH_7M__) || defined(__ARM_ARCH_7EM__)
+    /* the configurable faults report as themselves, not escalated */
+    SCB_SHCSR |= SCB_SHCSR_FAULTS_ENA;
+#endif
+}
+
+void board_exception(const uint32_t *frame, uint32_t kind)
+{
+    if (board_fault_again != 0u && kind == PIL_FAULT_HARDFAULT) {
+        __asm volatile("udf #1"); /* PIL_TRIGGER_LOCKUP: a fault in the HardFault handler */
+    }
+    pil_fault_t f = {
+        .kind = kind,
+        .lr = frame[5],
+        .pc = frame[6],
+        .xpsr = frame[7],
+        .sp = (uint32_t)(uintptr_t)frame,
+    };
+#if defined(__ARM_ARCH_7M__) || defined(__ARM_ARCH_7EM__)
+    f.cfsr = SCB_CFSR;
+    f.hfsr = SCB_HFSR;
+    f.mmfar = SCB_MMFAR;
+    f.bfar = SCB_BFAR;
+#endif
+    board_fatal(&f);
+}
+
+/* The handlers: the frame is on the stack EXC_RETURN names (bit 2: PSP), then
+ * board_exception(frame, kind). Thumb-1 only, so the M0 runs the same code. */
+#define FAULT_ENTRY(name, kind)                                  \
+    __attribute__((naked)) void name(void)                       \
+    {                                                            \
+        __asm volatile(".syntax unified\n"                       \
+                       "movs r0, #4\n"                           \
+                       "mov r1, lr\n"                            \
+                       "tst r0, r1\n"                            \
+                       "beq 1f\n"                                \
+                       "mrs r0, psp\n"                           \
+                       "b 2f\n"                                  \
+                       "1: mrs r0, msp\n"                        \
+                       "2: movs r1, #" #kind "\n"                \
+                       "ldr r2, =board_exception\n"              \
+                       "bx r2\n"                                 \
+                       ".ltorg\n");                              \
+    }
+
+FAULT_ENTRY(HardFault_Handler, 1)  /* PIL_FAULT_HARDFAULT */
+FAULT_ENTRY(MemManage_Handler, 2)  /* PIL_FAULT_MEMMANAGE */
+FAULT_ENTRY(BusFault_Handler, 3)   /* PIL_FAULT_BUSFAULT */
+FAULT_ENTRY(UsageFault_Handler, 4) /* PIL_FAULT_USAGEFAULT */
+FAULT_ENTRY(SysTick_Handler, 6)    /* PIL_FAULT_OVERRUN: the step's budget ran out */
+FAULT_ENTRY(Default_Handler, 1)    /* an exception nobody expects: as a HardFault */
