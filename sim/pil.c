@@ -26,7 +26,6 @@
 extern char **environ;
 
 #define PIL_BUF 8192u
-#define PIL_ERRBUF 512u
 
 struct pil {
     pid_t pid;                      /* QEMU */
@@ -169,28 +168,49 @@ out:
 
 /* ---------------------------------------------------------------- the channel */
 
-/* The first line QEMU wrote on its stderr, if any (after it exited). */
+/* What QEMU wrote on its stderr (after it exited), NUL-terminated. */
 static void qemu_said(pil_t *p, char *buf, size_t len)
 {
-    buf[0] = '\0';
-    ssize_t n = read(p->err_fd, buf, len - 1);
-    if (n <= 0)
-        return;
-    buf[n] = '\0';
-    buf[strcspn(buf, "\n")] = '\0';
+    size_t got = 0;
+    ssize_t n;
+    while (got + 1 < len && (n = read(p->err_fd, buf + got, len - 1 - got)) > 0)
+        got += (size_t)n;
+    buf[got] = '\0';
 }
 
-/* The guest is gone: say so once, with what QEMU said and how it ended. */
+/* The value after "KEY=" in QEMU's register dump, or 0. */
+static unsigned long reg(const char *dump, const char *key)
+{
+    const char *at = strstr(dump, key);
+    return at ? strtoul(at + strlen(key), NULL, 16) : 0ul;
+}
+
+/* The guest is gone: say so once, with what QEMU said and how it ended. A
+ * lockup (a fault while handling one) is QEMU's "fatal: Lockup", with the
+ * core's registers dumped after it. */
 static void guest_died(pil_t *p, const char *how)
 {
     if (p->failed)
         return;
     p->failed = true;
-    char said[PIL_ERRBUF];
+    char said[4096];
     int st = 0;
     if (p->pid > 0 && waitpid(p->pid, &st, 0) == p->pid)
         p->pid = -1;
     qemu_said(p, said, sizeof said);
+    const char *fatal = strstr(said, "qemu: fatal: ");
+    if (fatal) {
+        fatal += strlen("qemu: fatal: ");
+        int flen = (int)strcspn(fatal, "\n");
+        fprintf(stderr,
+                "ddrive-sim: --pil %s: guest %s at t=%u us: PC 0x%08lx LR 0x%08lx xPSR 0x%08lx SP 0x%08lx "
+                "(QEMU: %.*s)\n",
+                p->elf, strncmp(fatal, "Lockup", 6) == 0 ? "lockup (a fault while handling a fault)" : "stopped",
+                p->now_us, reg(said, "R15="), reg(said, "R14="), reg(said, "XPSR="), reg(said, "R13="), flen,
+                fatal);
+        return;
+    }
+    said[strcspn(said, "\n")] = '\0';
     fprintf(stderr, "ddrive-sim: --pil %s: %s at t=%u us (QEMU %s %d)%s%s\n", p->elf, how, p->now_us,
             WIFSIGNALED(st) ? "killed by signal" : "exit status",
             WIFSIGNALED(st) ? WTERMSIG(st) : WEXITSTATUS(st), said[0] ? ": " : "", said);
@@ -280,6 +300,13 @@ static const char *fault_name(uint32_t kind)
 static void report_fault(pil_t *p, const pil_fault_t *f)
 {
     p->failed = true;
+    if (f->kind == PIL_FAULT_STACK) { /* found when the step returned: no PC of its own */
+        fprintf(stderr,
+                "ddrive-sim: --pil %s: guest stack overflow at t=%u us: the step overwrote the guard words "
+                "below the stack (found when it returned, so no faulting PC or LR), stack %u of %u bytes used\n",
+                p->elf, p->now_us, f->stack_used, p->hello.stack_size);
+        return;
+    }
     fprintf(stderr,
             "ddrive-sim: --pil %s: guest %s at t=%u us: PC 0x%08x LR 0x%08x xPSR 0x%08x SP 0x%08x "
             "CFSR 0x%08x HFSR 0x%08x MMFAR 0x%08x BFAR 0x%08x, stack %u of %u bytes used\n",
@@ -526,7 +553,7 @@ static bool pil_start(pil_t *p, const sim_opts_t *o, hal_t *hal, char *err, size
     const char *qemu = getenv("DDRIVE_QEMU") ? getenv("DDRIVE_QEMU") : PIL_QEMU_DEFAULT;
     char icount[64];
     snprintf(icount, sizeof icount, "shift=%d,align=off,sleep=off", PIL_ICOUNT_SHIFT);
-    char *argv[] = { (char *)qemu, "-M", (char *)p->machine, "-kernel", (char *)o->pil_path, "-nodefaults",
+    char *argv[] = { (char *)qemu, "-M", (char *)p->machine, "-kernel", (char *)o->pil_path, "-nodefaults", "-nic", "none",
                      "-display", "none", "-monitor", "none", "-serial", "none", "-no-reboot",
                      "-icount", icount, "-semihosting-config", "enable=on,target=native", NULL };
     posix_spawn_file_actions_t fa;

@@ -58,6 +58,8 @@ void board_stack_guard_arm(void);
 /* ---- the cycle counter (main.c): SysTick on the instruction-counted clock */
 void board_ticks_start(void);
 uint32_t board_ticks_stop(void);
+/* From the SysTick interrupt: true when the running step has overrun. */
+__attribute__((used)) bool board_tick_overrun(void);
 
 /* ---- test-only fault triggers (trigger.c), PIL_TRIGGER_* */
 void board_trigger(uint8_t trigger);

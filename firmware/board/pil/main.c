@@ -26,19 +26,44 @@ static fw_t fw;
 static hal_t hal;
 static uint8_t msg[PIL_PAYLOAD_MAX] __attribute__((aligned(4)));
 
-void board_ticks_start(void)
+/* SysTick runs free (reprogramming it each step would cost QEMU a timer
+ * update, and a wake-up of its main loop, per step); a step is the
+ * difference of two readings plus the reloads between them. */
+static volatile uint32_t systick_wraps; /* reloads so far (SysTick_Handler) */
+static uint32_t step_wraps;             /* systick_wraps at the step's start */
+static uint32_t step_cvr;               /* SYST_CVR at the step's start */
+static volatile bool step_active;       /* a step is being measured */
+
+static void ticks_init(void)
 {
-    SYST_CSR = 0u;
     SYST_RVR = SYST_RELOAD;
     SYST_CVR = 0u;
     SYST_CSR = SYST_CSR_ENABLE_TICKINT_CPUCLK;
 }
 
+void board_ticks_start(void)
+{
+    step_wraps = systick_wraps;
+    step_cvr = SYST_CVR;
+    step_active = true;
+}
+
 uint32_t board_ticks_stop(void)
 {
-    uint32_t left = SYST_CVR;
-    SYST_CSR = 0u;
-    return SYST_RELOAD - left;
+    uint32_t cvr = SYST_CVR;
+    uint32_t wraps = systick_wraps - step_wraps;
+    step_active = false;
+    /* counting down, modulo the 2^24 period; steps are far shorter, but a
+     * long one adds the periods past its first reload */
+    return ((step_cvr - cvr) & SYST_RELOAD) + (wraps > 1u ? (wraps - 1u) << 24 : 0u);
+}
+
+/* The SysTick reload: a step that sees two has run at least 2^24 ticks
+ * (about 8 million instructions, docs/pil.md): it is reported as hung. */
+__attribute__((used)) bool board_tick_overrun(void)
+{
+    systick_wraps++;
+    return step_active && systick_wraps - step_wraps >= 2u;
 }
 
 /* PIL_CAL_LOOP_INSNS instructions with its call: two per turn, then bx. */
@@ -116,6 +141,7 @@ static void step(const pil_hdr_t *h)
 int main(void)
 {
     board_hal_init(&hal);
+    ticks_init();
     board_stack_guard_arm();
     if (!chan_open()) {
         chan_exit(false); /* no semihosting, or QEMU was not started by ddrive-sim */

@@ -118,7 +118,7 @@ void board_stack_guard_arm(void)
 
 void board_exception(const uint32_t *frame, uint32_t kind)
 {
-    if (board_fault_again != 0u && kind == PIL_FAULT_HARDFAULT) {
+    if (board_fault_again != 0u && kind != PIL_FAULT_OVERRUN) {
         __asm volatile("udf #1"); /* PIL_TRIGGER_LOCKUP: a fault in the HardFault handler */
     }
     pil_fault_t f = {
@@ -160,5 +160,29 @@ FAULT_ENTRY(HardFault_Handler, 1)  /* PIL_FAULT_HARDFAULT */
 FAULT_ENTRY(MemManage_Handler, 2)  /* PIL_FAULT_MEMMANAGE */
 FAULT_ENTRY(BusFault_Handler, 3)   /* PIL_FAULT_BUSFAULT */
 FAULT_ENTRY(UsageFault_Handler, 4) /* PIL_FAULT_USAGEFAULT */
-FAULT_ENTRY(SysTick_Handler, 6)    /* PIL_FAULT_OVERRUN: the step's budget ran out */
 FAULT_ENTRY(Default_Handler, 1)    /* an exception nobody expects: as a HardFault */
+/* SysTick: count the reload; when the step has overrun (board_tick_overrun),
+ * report it as a fault at the interrupted PC (PIL_FAULT_OVERRUN). */
+__attribute__((naked)) void SysTick_Handler(void)
+{
+    __asm volatile(".syntax unified\n"
+                   "push {r4, lr}\n"
+                   "ldr r2, =board_tick_overrun\n"
+                   "blx r2\n"
+                   "pop {r4}\n"
+                   "pop {r1}\n"
+                   "mov lr, r1\n"
+                   "cmp r0, #0\n"
+                   "bne 1f\n"
+                   "bx lr\n"
+                   "1: movs r0, #4\n"
+                   "tst r0, r1\n"
+                   "beq 2f\n"
+                   "mrs r0, psp\n"
+                   "b 3f\n"
+                   "2: mrs r0, msp\n"
+                   "3: movs r1, #6\n"
+                   "ldr r2, =board_exception\n"
+                   "bx r2\n"
+                   ".ltorg\n");
+}

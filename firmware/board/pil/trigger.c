@@ -12,9 +12,10 @@ extern uint32_t _sguard;
 
 volatile uint32_t board_fault_again;
 
-/* Bytes above the guard's base where the dive stops: its last frame lies in
- * the guard and no lower, so the overflow hits the guard and nothing below. */
-#define DIVE_FLOOR 16u
+/* The dive recurses while SP is this far above the guard's base: its last
+ * frames reach into the guard, and at most a frame below it (into the unused
+ * RAM between .bss and the stack, link.ld). */
+#define DIVE_FLOOR 0u
 
 static uint32_t current_sp(void)
 {
