@@ -48,7 +48,7 @@ obj = $(patsubst %.c,$(BUILD)/$(1)/%.o,$(2))
 need_py = @test -x $(PY) || { echo "make: $(PY) is missing: run tools/bootstrap first (it installs cantools, python-can, pytest)" >&2; exit 1; }
 
 # ---------------------------------------------------------------- phony targets
-.PHONY: all test unit-test replay-test integration-test host-test tools-test clean vcan firmware-arm bench demo run \
+.PHONY: all test unit-test replay-test pil-test integration-test host-test tools-test clean vcan firmware-arm bench demo run \
         bootstrap fuzz fuzz-smoke soak firmware-pil
 all: $(BUILD)/rel/ddrive-sim $(BUILD)/rel/canecho
 
@@ -62,6 +62,7 @@ test: bootstrap
 	$(Q)$(MAKE) --no-print-directory host-test
 	$(Q)$(MAKE) --no-print-directory tools-test
 	$(Q)$(MAKE) --no-print-directory replay-test
+	$(Q)$(MAKE) --no-print-directory pil-test
 	$(Q)$(MAKE) --no-print-directory integration-test
 
 unit-test: $(TEST_BIN)
@@ -79,6 +80,12 @@ tools-test: all
 replay-test: all
 	$(need_py)
 	$(Q)$(PY) -m pytest -q -p no:cacheprovider tests/replay
+
+# processor in the loop (docs/pil.md): the corpus byte-identical on the PIL images, and
+# their fault reports; DDRIVE_PIL_ELFS (space-separated) chooses the images, default both
+pil-test: all firmware-pil
+	$(need_py)
+	$(Q)$(PY) -m pytest -q -p no:cacheprovider tests/pil
 
 integration-test: all
 	$(need_py)

@@ -250,10 +250,9 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
         rc = 1;
         goto out;
     }
-    if (!fwrun_init(&fw, &hal, o, o->epoch_us, o->node_given ? (uint8_t)o->node : 0)) {
-        rc = 1;
+    rc = fwrun_init(&fw, &hal, o, o->epoch_us, o->node_given ? (uint8_t)o->node : 0);
+    if (rc != 0)
         goto out;
-    }
     if (hal.estop_errno) {
         fprintf(stderr, "ddrive-sim: %s: ESTOP socket filter: %s\n", link.ifname, strerror(hal.estop_errno));
         rc = 1;

@@ -2,6 +2,7 @@
  * opts.c - ddrive-sim's command line.
  */
 #include "opts.h"
+#include "pil.h"
 
 #include "faults.h"
 
@@ -378,6 +379,9 @@ bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_
         if (!o->pil_path && (o->pil_machine || o->pil_stats_path || o->pil_trigger))
             return fail(err, err_len, o->pil_machine ? "pil-machine" : o->pil_stats_path ? "pil-stats" : "pil-trigger",
                         "only with --pil", NULL);
+        if (o->pil_trigger && !pil_trigger_valid(o->pil_trigger))
+            return fail(err, err_len, "pil-trigger", "want hardfault|lockup|stack-overflow|hang@MICROSECONDS",
+                        o->pil_trigger);
         if (period_given)
             return fail(err, err_len, "sample-period", "only with --open-loop", NULL);
     }

@@ -489,7 +489,7 @@ static bool run(pil_t *p, uint16_t type, uint32_t now_us, uint8_t node_override)
 static const char *const trigger_names[] = { [PIL_TRIGGER_HARDFAULT] = "hardfault", [PIL_TRIGGER_LOCKUP] = "lockup",
                                              [PIL_TRIGGER_STACK] = "stack-overflow", [PIL_TRIGGER_HANG] = "hang" };
 
-static bool parse_trigger(pil_t *p, const char *s)
+static bool trigger_parse(const char *s, unsigned *kind, uint32_t *t_us)
 {
     const char *at = strchr(s, '@');
     if (!at)
@@ -501,12 +501,30 @@ static bool parse_trigger(pil_t *p, const char *s)
             unsigned long us = strtoul(at + 1, &end, 10);
             if (errno || *end || end == at + 1 || us > UINT32_MAX)
                 return false;
-            p->trigger = k;
-            p->trigger_us = (uint32_t)us;
+            *kind = k;
+            *t_us = (uint32_t)us;
             return true;
         }
     }
     return false;
+}
+
+static bool parse_trigger(pil_t *p, const char *s)
+{
+    unsigned kind = 0;
+    uint32_t t_us = 0;
+    if (!trigger_parse(s, &kind, &t_us))
+        return false;
+    p->trigger = kind;
+    p->trigger_us = t_us;
+    return true;
+}
+
+bool pil_trigger_valid(const char *s)
+{
+    unsigned kind;
+    uint32_t t_us;
+    return trigger_parse(s, &kind, &t_us);
 }
 
 /* fd moved above the standard and channel numbers, close-on-exec. */
@@ -517,7 +535,8 @@ static int high_fd(int fd)
     return h;
 }
 
-static bool pil_start(pil_t *p, const sim_opts_t *o, hal_t *hal, char *err, size_t err_len)
+/* 0, or the exit code (2 bad input, 1 failure): the reason in err, or already on stderr */
+static int pil_start(pil_t *p, const sim_opts_t *o, hal_t *hal, char *err, size_t err_len)
 {
     p->pid = -1;
     p->to_fd = p->from_fd = p->err_fd = -1;
@@ -526,23 +545,23 @@ static bool pil_start(pil_t *p, const sim_opts_t *o, hal_t *hal, char *err, size
     if (o->pil_trigger && !parse_trigger(p, o->pil_trigger)) {
         snprintf(err, err_len, "--pil-trigger: want hardfault|lockup|stack-overflow|hang@MICROSECONDS, got '%s'",
                  o->pil_trigger);
-        return false;
+        return 2;
     }
     p->machine = o->pil_machine ? o->pil_machine : pil_machine_for(o->pil_path, err, err_len);
     if (!p->machine)
-        return false;
+        return 2;
     if (o->pil_stats_path) {
         p->stats = fopen(o->pil_stats_path, "w");
         if (!p->stats) {
             snprintf(err, err_len, "--pil-stats %s: %s", o->pil_stats_path, strerror(errno));
-            return false;
+            return 2;
         }
         fputs("t_us,instructions\n", p->stats);
     }
     int down[2], up[2], errp[2];
     if (pipe(down) != 0 || pipe(up) != 0 || pipe(errp) != 0) {
         snprintf(err, err_len, "--pil: pipe: %s", strerror(errno));
-        return false;
+        return 1;
     }
     down[0] = high_fd(down[0]);
     down[1] = high_fd(down[1]);
@@ -575,24 +594,24 @@ static bool pil_start(pil_t *p, const sim_opts_t *o, hal_t *hal, char *err, size
         p->pid = -1;
         snprintf(err, err_len, "--pil: cannot start %s: %s (install qemu-system-arm: tools/bootstrap)", qemu,
                  strerror(rc));
-        return false;
+        return 1;
     }
     signal(SIGPIPE, SIG_IGN); /* a dead guest is an error line, not a silent exit */
     pil_hdr_t h;
     if (!get(p, &h))
-        return false; /* reported */
+        return 1; /* reported */
     if (h.type != PIL_MSG_HELLO || h.len != sizeof p->hello) {
         protocol(p, &h);
-        return false;
+        return 1;
     }
     memcpy(&p->hello, p->msg, sizeof p->hello);
     if (p->hello.magic != PIL_MAGIC || p->hello.cal_loop_ticks <= p->hello.cal_base_ticks) {
         p->failed = true;
         fprintf(stderr, "ddrive-sim: --pil %s: not a PIL image of this channel version\n", p->elf);
-        return false;
+        return 1;
     }
     p->insn_per_tick = (double)PIL_CAL_LOOP_INSNS / (p->hello.cal_loop_ticks - p->hello.cal_base_ticks);
-    return true;
+    return 0;
 }
 
 static int cmp_u32(const void *a, const void *b)
@@ -641,25 +660,26 @@ static void pil_stop(pil_t *p)
 
 /* ---------------------------------------------------------------- fwrun */
 
-bool fwrun_init(fwrun_t *r, hal_t *hal, const sim_opts_t *o, uint32_t now_us, uint8_t node_override)
+int fwrun_init(fwrun_t *r, hal_t *hal, const sim_opts_t *o, uint32_t now_us, uint8_t node_override)
 {
     r->pil = NULL;
     if (!o->pil_path) {
         fw_init(&r->fw, hal, now_us, node_override);
-        return true;
+        return 0;
     }
     r->pil = calloc(1, sizeof *r->pil);
     if (!r->pil) {
         fprintf(stderr, "ddrive-sim: --pil: out of memory\n");
-        return false;
+        return 1;
     }
     char err[512];
-    if (!pil_start(r->pil, o, hal, err, sizeof err)) {
+    int rc = pil_start(r->pil, o, hal, err, sizeof err);
+    if (rc != 0) {
         if (!r->pil->failed)
             fprintf(stderr, "ddrive-sim: %s\n", err);
-        return false;
+        return rc;
     }
-    return run(r->pil, PIL_MSG_INIT, now_us, node_override);
+    return run(r->pil, PIL_MSG_INIT, now_us, node_override) ? 0 : 1;
 }
 
 void fwrun_rx(fwrun_t *r, const hal_can_frame_t *f)

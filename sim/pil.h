@@ -31,10 +31,11 @@ typedef struct {
 } fwrun_t;
 
 /* Start the firmware: in this process, or with o->pil_path QEMU on that ELF.
- * Returns false when QEMU cannot start or the guest fails (the reason on
- * stderr, one line). */
+ * Returns 0, or the exit code with the reason on stderr (one line): 2 for bad
+ * input (no such ELF, not a PIL image's core, a bad --pil-stats path), 1 when
+ * QEMU cannot start or the guest fails. */
 __attribute__((warn_unused_result))
-bool fwrun_init(fwrun_t *r, hal_t *hal, const sim_opts_t *o, uint32_t now_us, uint8_t node_override);
+int fwrun_init(fwrun_t *r, hal_t *hal, const sim_opts_t *o, uint32_t now_us, uint8_t node_override);
 
 void fwrun_rx(fwrun_t *r, const hal_can_frame_t *f);
 void fwrun_estop(fwrun_t *r);
@@ -47,6 +48,9 @@ void fwrun_status(const fwrun_t *r, fw_status_t *st);
 
 /* Stop QEMU (the stack high-water mark and instruction counts on stderr). */
 void fwrun_close(fwrun_t *r);
+
+/* True when s is a --pil-trigger KIND@MICROSECONDS. */
+bool pil_trigger_valid(const char *s);
 
 /* The QEMU machine an ELF's build attributes name (Tag_CPU_arch): "microbit"
  * for ARMv6-M, "mps2-an386" for ARMv7E-M; NULL with a reason in err. */
