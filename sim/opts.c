@@ -2,6 +2,7 @@
  * opts.c - ddrive-sim's command line.
  */
 #include "opts.h"
+#include "pil.h"
 
 #include "faults.h"
 
@@ -37,6 +38,10 @@ enum {
     OPT_SOCKETCAND,
     OPT_SOCKETCAND_JOIN,
     OPT_SOCKETCAND_REMOTE,
+    OPT_PIL,
+    OPT_PIL_MACHINE,
+    OPT_PIL_STATS,
+    OPT_PIL_TRIGGER,
 };
 
 static const struct option long_opts[] = {
@@ -62,6 +67,10 @@ static const struct option long_opts[] = {
     { "socketcand", required_argument, NULL, OPT_SOCKETCAND },
     { "socketcand-join", required_argument, NULL, OPT_SOCKETCAND_JOIN },
     { "socketcand-remote", no_argument, NULL, OPT_SOCKETCAND_REMOTE },
+    { "pil", required_argument, NULL, OPT_PIL },
+    { "pil-machine", required_argument, NULL, OPT_PIL_MACHINE },
+    { "pil-stats", required_argument, NULL, OPT_PIL_STATS },
+    { "pil-trigger", required_argument, NULL, OPT_PIL_TRIGGER },
     { "help", no_argument, NULL, OPT_HELP },
     { NULL, 0, NULL, 0 },
 };
@@ -75,6 +84,7 @@ void sim_opts_usage(FILE *f)
           "             [--epoch-us N] [--tx-log FILE.log] [--estop-log FILE.log] [--seed N]\n"
           "             [--lockstep] [--socketcand [ADDR:]PORT [--socketcand-remote]]\n"
           "             [--socketcand-join HOST:PORT]\n"
+          "             [--lockstep] [--pil ELF [--pil-stats FILE.csv]]\n"
           "  ddrive-sim --open-loop VOLTAGES.csv --out STATE.csv [--robot FILE] [--sample-period 0.001]\n"
           "  ddrive-sim --print-factory [--robot FILE]\n"
           "\n"
@@ -118,7 +128,13 @@ void sim_opts_usage(FILE *f)
           "  --socketcand-remote  a non-loopback ADDR is meant (the protocol has no\n"
           "                     authentication: anyone who reaches the port drives the robot)\n"
           "  --socketcand-join HOST:PORT  be a client of another ddrive-sim --socketcand:\n"
-          "                     several robots on one bus (docs/simulator.md §8)\n",
+          "                     several robots on one bus (docs/simulator.md §8)\n"
+          "  --pil ELF          run the firmware image ELF (make firmware-pil) in QEMU,\n"
+          "                     processor in the loop, instead of the built-in firmware\n"
+          "                     (docs/pil.md); --pil-machine NAME overrides the QEMU machine\n"
+          "                     its build attributes choose, --pil-stats FILE.csv writes the\n"
+          "                     instructions of each step, --pil-trigger KIND@US (hardfault,\n"
+          "                     lockup, stack-overflow, hang) faults the guest: test support\n",
           f);
     fputs(faults_help, f);
     fputs("open loop: the plant alone, from rest at the origin\n"
@@ -330,6 +346,22 @@ bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_
         case OPT_PRINT_FACTORY:
             o->print_factory = true;
             break;
+        case OPT_PIL:
+            o->pil_path = arg;
+            closed_only = closed_only ? closed_only : "pil";
+            break;
+        case OPT_PIL_MACHINE:
+            o->pil_machine = arg;
+            closed_only = closed_only ? closed_only : "pil-machine";
+            break;
+        case OPT_PIL_STATS:
+            o->pil_stats_path = arg;
+            closed_only = closed_only ? closed_only : "pil-stats";
+            break;
+        case OPT_PIL_TRIGGER:
+            o->pil_trigger = arg;
+            closed_only = closed_only ? closed_only : "pil-trigger";
+            break;
         case OPT_LOCKSTEP:
             o->lockstep = true;
             closed_only = closed_only ? closed_only : "lockstep";
@@ -414,6 +446,12 @@ bool sim_opts_parse(sim_opts_t *o, int argc, char **argv, char *err, size_t err_
             return fail(err, err_len, "socketcand",
                         "not a loopback address: anyone who reaches it drives the robot "
                         "(add --socketcand-remote to mean it)", o->socketcand_addr);
+        if (!o->pil_path && (o->pil_machine || o->pil_stats_path || o->pil_trigger))
+            return fail(err, err_len, o->pil_machine ? "pil-machine" : o->pil_stats_path ? "pil-stats" : "pil-trigger",
+                        "only with --pil", NULL);
+        if (o->pil_trigger && !pil_trigger_valid(o->pil_trigger))
+            return fail(err, err_len, "pil-trigger", "want hardfault|lockup|stack-overflow|hang@MICROSECONDS",
+                        o->pil_trigger);
         if (period_given)
             return fail(err, err_len, "sample-period", "only with --open-loop", NULL);
     }
