@@ -49,7 +49,7 @@ need_py = @test -x $(PY) || { echo "make: $(PY) is missing: run tools/bootstrap 
 
 # ---------------------------------------------------------------- phony targets
 .PHONY: all test unit-test replay-test integration-test host-test tools-test clean vcan firmware-arm bench demo run \
-        bootstrap fuzz fuzz-smoke soak
+        bootstrap fuzz fuzz-smoke soak sequence-test sequence-fuzz
 all: $(BUILD)/rel/ddrive-sim $(BUILD)/rel/canecho
 
 bootstrap:
@@ -59,6 +59,7 @@ test: bootstrap
 	$(Q)$(MAKE) --no-print-directory unit-test
 	$(Q)$(MAKE) --no-print-directory firmware-arm
 	$(Q)$(MAKE) --no-print-directory fuzz-smoke
+	$(Q)$(MAKE) --no-print-directory sequence-test
 	$(Q)$(MAKE) --no-print-directory host-test
 	$(Q)$(MAKE) --no-print-directory tools-test
 	$(Q)$(MAKE) --no-print-directory replay-test
@@ -101,12 +102,37 @@ soak: bootstrap all
 
 fuzz: bootstrap $(GEN)/ddrive_can.h
 	$(Q)tools/fuzz --seconds $${FUZZ_SECONDS:-120}
+	$(Q)$(MAKE) --no-print-directory sequence-fuzz
 
 fuzz-smoke: $(GEN)/ddrive_can.h
 	$(Q)tools/fuzz --seconds 10
 
 clean:
 	rm -rf $(BUILD) out
+
+# ---------------------------------------------------------------- sequence tests (tests/sequence)
+# The firmware on the simulator's HAL and plant as one shared library for ctypes. The fixed
+# budget (seeded, derandomized, about a minute of CPU) is part of `make test`; the cases of the
+# defects of issue 22 not yet fixed xfail (strict) unless SEQ_STRICT=1. The long run, in `make
+# fuzz`, draws new sequences for SEQ_FUZZ_EXAMPLES examples (random seed, printed).
+SEQ_SIM_SRC := sim/hal_sim.c sim/canlink.c sim/plant.c sim/plant_rough.c sim/robot.c $(GEN)/default_robot.c
+SEQ_OBJ   := $(patsubst %.c,$(BUILD)/seq/%.o,$(FW_SRC) $(SEQ_SIM_SRC) tests/sequence/seqsim.c)
+$(BUILD)/seq/%.o: %.c | $(GEN)/ddrive_can.h
+	@mkdir -p $(@D)
+	@echo "  CC      $< (seq)"
+	$(Q)$(CC) $(CPPFLAGS) $(WARN) -Wno-conversion -O2 -g -fPIC $(HOSTDEFS) -c $< -o $@
+$(BUILD)/seq/libseqsim.so: $(SEQ_OBJ)
+	@echo "  LD      $@"
+	$(Q)$(CC) -shared -Wl,--no-undefined $^ $(LDLIBS) -o $@
+
+sequence-test: $(BUILD)/seq/libseqsim.so
+	$(need_py)
+	$(Q)SEQ_STRICT=$(SEQ_STRICT) $(PY) -m pytest -q -p no:cacheprovider tests/sequence
+
+sequence-fuzz: $(BUILD)/seq/libseqsim.so
+	$(need_py)
+	$(Q)SEQ_STRICT=$(SEQ_STRICT) SEQ_FUZZ_EXAMPLES=$${SEQ_FUZZ_EXAMPLES:-2000} $(PY) -m pytest -q \
+	    -p no:cacheprovider tests/sequence -k fuzz
 
 # ---------------------------------------------------------------- generated codec (from the DBC)
 # the frame codec, its saturating packers and the parameter table; proto/gen_codec.py says how
