@@ -44,6 +44,7 @@ void robot_defaults(robot_t *r)
         fprintf(stderr, "ddrive-sim: %s\n", f == NULL ? "fmemopen failed" : err);
         abort();
     }
+    memset(r->key_line, 0, sizeof r->key_line); /* the defaults come from no file */
 }
 
 bool robot_imp_dynamic(const robot_t *r)
@@ -128,6 +129,7 @@ static const key_desc_t keys[] = {
     KEY("imperfections", "pwm_frequency_hz", imp.pwm_frequency_hz, RANGE_POSITIVE),
 };
 #define N_KEYS (sizeof keys / sizeof keys[0])
+_Static_assert(N_KEYS <= ROBOT_KEYS_MAX, "robot_t.key_line is too short for the key table");
 
 static const char *const sections[] = { "body", "wheel", "motor", "encoder", "battery", "firmware", "imperfections" };
 
@@ -189,6 +191,14 @@ static void field_set(robot_t *r, const key_desc_t *k, double v)
     } else {
         memcpy(base, &v, sizeof v);
     }
+}
+
+/* Put key k of r back to its value in from. */
+static void field_copy(robot_t *r, const robot_t *from, const key_desc_t *k)
+{
+    const size_t size = k->range == RANGE_COUNT ? sizeof(uint32_t) : k->range == RANGE_SEED ? sizeof(uint64_t)
+                                                                                           : sizeof(double);
+    memcpy((char *)r + k->offset, (const char *)from + k->offset, size);
 }
 
 static size_t key_index_in(const char *section, const char *name)
@@ -301,6 +311,40 @@ bool robot_validate(const robot_t *r, char *err, size_t err_len)
     return true;
 }
 
+uint32_t robot_key_line(const robot_t *r, const char *section, const char *key)
+{
+    for (size_t i = 0; i < N_KEYS; i++)
+        if (strcmp(keys[i].section, section) == 0 && strcmp(keys[i].key, key) == 0)
+            return r->key_line[i];
+    return 0;
+}
+
+uint32_t robot_blame(const robot_t *r, bool (*ok)(const robot_t *r, void *ctx), void *ctx,
+                     const char **section, const char **key, double *value)
+{
+    static robot_t base, trial; /* large: off the stack; the simulator is single-threaded */
+    robot_defaults(&base);
+    base.fw = fw_keys_unset; /* a [firmware] key not given is derived */
+    uint32_t best = 0;
+    size_t blame = 0;
+    for (size_t i = 0; i < N_KEYS; i++) {
+        if (r->key_line[i] == 0 || (best != 0 && r->key_line[i] >= best))
+            continue; /* not given, or later in the file than one found */
+        trial = *r;
+        field_copy(&trial, &base, &keys[i]);
+        if (ok(&trial, ctx)) {
+            best = r->key_line[i];
+            blame = i;
+        }
+    }
+    if (best != 0) {
+        *section = keys[blame].section;
+        *key = keys[blame].key;
+        *value = field_get(r, &keys[blame]);
+    }
+    return best;
+}
+
 /* Parser context. inih's handler gets no line number, so the reader below
  * (which inih calls once per line) counts lines itself. */
 typedef struct {
@@ -308,8 +352,8 @@ typedef struct {
     const char *path;
     robot_t work;
     bool seen[N_KEYS];
-    int line_of[N_KEYS];      /* line each key was read from (for the cross-key checks) */
     int lineno;
+    bool binary;              /* a NUL or another control byte: not a text file */
     bool failed;
     char *err;
     size_t err_len;
@@ -356,6 +400,8 @@ static char *ctx_read_line(char *str, int num, void *stream)
 
     while ((ch = fgetc(c->f)) != EOF) {
         any = true;
+        if ((ch < 0x20 && ch != '\t' && ch != '\n' && ch != '\r') || ch == 0x7F)
+            c->binary = true; /* a NUL would end the line early for inih: caught below */
         if (leading && (ch == ' ' || ch == '\t'))
             continue;
         leading = false;
@@ -370,6 +416,11 @@ static char *ctx_read_line(char *str, int num, void *stream)
         return NULL;
     str[n] = '\0';
     c->lineno++;
+    if (c->binary) {
+        ctx_fail(c, NULL, NULL, "not a text file (a control byte such as NUL): not a robot file", NULL);
+        str[0] = '\0';
+        return str;
+    }
     if (too_long) {
         ctx_fail(c, NULL, NULL, "line too long", NULL);
         str[0] = '\0';
@@ -417,7 +468,7 @@ static int ctx_handler(void *user, const char *section, const char *name, const 
             return 0;
         }
         c->seen[i] = true;
-        c->line_of[i] = c->lineno;
+        c->work.key_line[i] = (uint32_t)c->lineno;
         char *end = NULL;
         errno = 0;
         if (keys[i].range == RANGE_SEED) {
@@ -474,15 +525,16 @@ static bool robot_load_stream(robot_t *r, FILE *f, const char *path, char *err, 
     /* [firmware] keys are not inherited from the default robot: a missing one is
      * derived from this robot's physics (docs/robots.md §2) */
     c.work.fw = fw_keys_unset;
+    memset(c.work.key_line, 0, sizeof c.work.key_line); /* the lines of this file only */
     c.err = err;
     c.err_len = err_len;
     c.f = f;
     int rc = ini_parse_stream(ctx_read_line, &c, ctx_handler, &c);
-    bool read_error = ferror(c.f) != 0;
+    const int read_errno = ferror(c.f) ? errno : 0;
     fclose(c.f);
-    if (read_error) {
+    if (read_errno != 0) {
         if (err_len > 0)
-            snprintf(err, err_len, "%s: read error", path);
+            snprintf(err, err_len, "%s: cannot read: %s", path, strerror(read_errno));
         return false;
     }
     if (c.failed)
@@ -497,7 +549,7 @@ static bool robot_load_stream(robot_t *r, FILE *f, const char *path, char *err, 
     char buf[200];
     const char *why = cross_check(&c.work, &k, buf, sizeof buf);
     if (why != NULL) {
-        c.lineno = c.line_of[k];
+        c.lineno = (int)c.work.key_line[k];
         if (c.lineno > 0)
             ctx_fail(&c, keys[k].section, keys[k].key, why, NULL);
         else if (err_len > 0)

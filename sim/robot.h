@@ -14,6 +14,9 @@
 
 /* [imperfections] (docs/imperfections.md): every item off by default (zero,
  * or 1 for a scale), and with all of them off the plant is the ideal model. */
+/* Keys a robot file can hold, at most (robot.c checks its table fits). */
+#define ROBOT_KEYS_MAX 64
+
 typedef struct {
     uint64_t seed;                         /* PRNG seed of the noise items (§8); any integer >= 0 */
     double wheel_radius_m[2];              /* actual r per side [left, right]; 0 = nominal (§1) */
@@ -103,6 +106,9 @@ typedef struct {
     robot_imp_t imp;
     /* [firmware] (what the physics does not say; NaN = derive it, docs/robots.md §2) */
     robot_fw_keys_t fw;
+    /* the line each key was read from in the last robot_load (robot.c's key table
+     * order; 0 = not in the file); for messages that name a key and its line */
+    uint32_t key_line[ROBOT_KEYS_MAX];
 } robot_t;
 
 /* Fill *r with the default robot of docs/simulator.md §4 (the values of robots/default.ini). */
@@ -124,6 +130,17 @@ bool robot_load(robot_t *r, const char *path, char *err, size_t err_len);
  * valid; otherwise false with "key: what is wrong" in err. */
 __attribute__((warn_unused_result))
 bool robot_validate(const robot_t *r, char *err, size_t err_len);
+
+/* The line [section] key was read from by robot_load, 0 when the file does not
+ * give it. */
+uint32_t robot_key_line(const robot_t *r, const char *section, const char *key);
+
+/* The key of the file to blame when ok(r, ctx) is false: the first key the file
+ * gives (in file order) that, alone put back to the default robot's value (a
+ * [firmware] key: derived), makes ok true. Returns its line, with *section, *key
+ * and *value (its value in r) set; 0 when no one key does. */
+uint32_t robot_blame(const robot_t *r, bool (*ok)(const robot_t *r, void *ctx), void *ctx,
+                     const char **section, const char **key, double *value);
 
 /* True if any [imperfections] item that changes the dynamics is on (per-side
  * constants, track, friction, backlash, slip): the plant then integrates the

@@ -73,9 +73,10 @@ typedef enum {
  * limit, is still below the 6 A trip). */
 #define SAFETY_OVERCURRENT_TRIP_NUM 3
 #define SAFETY_OVERCURRENT_TRIP_DEN 2
-/* Absolute trip, also used with current_limit 0 (limiter off): the current
- * sense range and the DBC's +-30 A; an H-bridge reading beyond it is a short. */
-#define SAFETY_OVERCURRENT_TRIP_MAX_MA 30000
+/* Absolute trip, also used with current_limit 0 (limiter off): 1.5 x the DBC's
+ * largest current_limit (100 A) and POWER_STATE's +-150 A; an H-bridge reading
+ * beyond it is a short (params.c checks it against the DBC). */
+#define SAFETY_OVERCURRENT_TRIP_MAX_MA 150000
 /* 10 ms: 20 times the default motor's electrical pole L/R = 0.46 ms and ten
  * control steps, so PWM and ADC spikes and the limiter's settling never trip
  * it, while a winding survives 10 ms of a few times its rated current

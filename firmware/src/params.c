@@ -9,6 +9,10 @@
 /* The safety module takes current_limit in mA and cmd_timeout in ms. */
 PARAMS_UNIT_CHECK(CURRENT_LIMIT, 1000);
 PARAMS_UNIT_CHECK(CMD_TIMEOUT, 1000);
+/* The absolute over-current trip never cuts the trip of a current_limit the DBC allows. */
+typedef char params_check_overcurrent_cap[((int64_t)PARAM_CURRENT_LIMIT_MAX_RAW * SAFETY_OVERCURRENT_TRIP_NUM /
+                                               SAFETY_OVERCURRENT_TRIP_DEN <= SAFETY_OVERCURRENT_TRIP_MAX_MA)
+                                              ? 1 : -1];
 /* ... undervoltage_trip in mV, motor_resistance in units of 0.1 mOhm. */
 PARAMS_UNIT_CHECK(UNDERVOLTAGE_TRIP, 1000);
 PARAMS_UNIT_IS(MOTOR_RESISTANCE, 10000);

@@ -252,7 +252,7 @@ class FakeRobot:
         cur = t["power"] if t else (0.1 * self.v, -0.1 * self.v, 12.0)
         self._send(
             POWER_STATE,
-            struct.pack("<hhH", round(cur[0] / 1e-3), round(cur[1] / 1e-3), round(cur[2] / 1e-2)),
+            i24(cur[0], 1e-3) + i24(cur[1], 1e-3) + struct.pack("<H", round(cur[2] / 1e-2)),
         )
 
     def _send_odometry(self) -> None:

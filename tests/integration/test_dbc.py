@@ -86,9 +86,9 @@ MESSAGES: dict[str, Msg] = {
         "left_voltage": Sig("V", 0.01, -30, 30),
         "right_voltage": Sig("V", 0.01, -30, 30),
     }),
-    "POWER_STATE": Msg(0x0D, "Robot", 100, {
-        "left_current": Sig("A", 0.001, -30, 30),
-        "right_current": Sig("A", 0.001, -30, 30),
+    "POWER_STATE": Msg(0x0D, "Robot", 100, {  # 24-bit currents: 100 A drives (issue 28)
+        "left_current": Sig("A", 0.001, -150, 150),
+        "right_current": Sig("A", 0.001, -150, 150),
         "battery_voltage": Sig("V", 0.01, 0, 60),
     }),
     # calibration progress (docs/calibration.md): event, 100 ms while CALIBRATING

@@ -182,7 +182,7 @@ static void test_proto_decode_frame_robot_to_host_id_rejected(void **state)
     (void)state;
     const struct { uint32_t msg; uint8_t dlc; } r2h[] = {
         {MSG_HEARTBEAT, 6}, {MSG_PARAM_RESPONSE, 8}, {MSG_ODOM_POSE, 8}, {MSG_ODOM_TWIST, 4},
-        {MSG_WHEEL_STATE, 8}, {MSG_POWER_STATE, 6}, {MSG_GOAL_STATUS, 8}, {MSG_SIM_TRUTH, 8},
+        {MSG_WHEEL_STATE, 8}, {MSG_POWER_STATE, 8}, {MSG_GOAL_STATUS, 8}, {MSG_SIM_TRUTH, 8},
     };
     for (size_t i = 0; i < sizeof r2h / sizeof r2h[0]; i++) {
         proto_cmd_t c;
@@ -345,7 +345,7 @@ static void test_proto_encode_all_ids_follow_node_rule(void **state)
         assert_int_equal(f.dlc, 8);
         proto_encode_power_state(n, &ps, &f);
         assert_int_equal(f.id, node << 5 | MSG_POWER_STATE);
-        assert_int_equal(f.dlc, 6);
+        assert_int_equal(f.dlc, 8);
         proto_encode_sim_truth(n, &p, &f);
         assert_int_equal(f.id, node << 5 | MSG_SIM_TRUTH);
         assert_int_equal(f.dlc, 8);
@@ -390,13 +390,14 @@ static void test_proto_encode_odom_pose_just_inside_24_bits_exact(void **state)
 static void test_proto_encode_power_state_saturates_and_pads(void **state)
 {
     (void)state;
-    const proto_power_state_t ps = {.left_current_ma = 40000, .right_current_ma = -40000,
+    const proto_power_state_t ps = {.left_current_ma = 9000000, .right_current_ma = -9000000,
                                     .battery_voltage_10mv = 70000u};
     hal_can_frame_t f;
     memset(&f, 0xEE, sizeof f);
     proto_encode_power_state(NODE, &ps, &f);
-    const uint8_t want[8] = {0xFF, 0x7F, 0x00, 0x80, 0xFF, 0xFF, 0x00, 0x00};
-    assert_int_equal(f.dlc, 6);
+    /* 24-bit currents: 0x7FFFFF and -0x800000, then the 16-bit battery at 0xFFFF */
+    const uint8_t want[8] = {0xFF, 0xFF, 0x7F, 0x00, 0x00, 0x80, 0xFF, 0xFF};
+    assert_int_equal(f.dlc, 8);
     assert_memory_equal(f.data, want, 8);
 }
 

@@ -341,8 +341,8 @@ static void test_safety_step_overcurrent_limit_scales_trip(void **state)
 static void test_safety_step_overcurrent_limit_off_fixed_trip(void **state)
 {
     (void)state;
-    cfg.current_limit_ma = 0; /* limiter off: the 30 A absolute trip */
-    in.current_ma[0] = 30000;
+    cfg.current_limit_ma = 0; /* limiter off: the absolute trip */
+    in.current_ma[0] = SAFETY_OVERCURRENT_TRIP_MAX_MA;
     run(0, 100000);
     assert_int_equal(safety_faults(&s), 0);
     in.current_ma[0] = INT32_MIN; /* no overflow taking |i| */
@@ -352,8 +352,8 @@ static void test_safety_step_overcurrent_limit_off_fixed_trip(void **state)
 static void test_safety_step_overcurrent_high_limit_capped_trip(void **state)
 {
     (void)state;
-    cfg.current_limit_ma = 30000; /* 1.5 x = 45 A, capped at 30 A */
-    in.current_ma[0] = 30001;
+    cfg.current_limit_ma = 150000; /* 1.5 x = 225 A, capped at the absolute trip */
+    in.current_ma[0] = SAFETY_OVERCURRENT_TRIP_MAX_MA + 1;
     latch_at_debounce(0, SAFETY_OVERCURRENT_DEBOUNCE_US, SAFETY_FAULT_OVERCURRENT_LEFT);
 }
 

@@ -13,6 +13,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "factory.h"
 #include "fake_hal.h"
@@ -108,7 +109,79 @@ static void test_factory_params_out_of_range_named(void **state)
     params_t f;
     char err[256];
     assert_false(factory_params(&r, "x.ini", &f, err, sizeof err));
-    assert_string_equal(err, "x.ini: the firmware cannot take wheel_radius = 0.6: its range is 0.005..0.5");
+    assert_string_equal(err, "x.ini: [wheel] radius_m = 0.6 is outside the firmware's range of wheel_radius, 0.005..0.5");
+}
+
+/* A robot file at a fresh temporary path: its text, the path in path. */
+static void robot_file(char path[64], const char *text)
+{
+    strcpy(path, "/tmp/test_factory.XXXXXX");
+    int fd = mkstemp(path);
+    assert_true(fd >= 0);
+    FILE *f = fdopen(fd, "w");
+    assert_non_null(f);
+    fputs(text, f);
+    fclose(f);
+}
+
+/* factory_params of the robot file text: true, or false with the message in err. */
+static bool factory_of_text(const char *text, char path[64], params_t *f, char *err, size_t err_len)
+{
+    robot_t r;
+    robot_file(path, text);
+    robot_defaults(&r);
+    bool ok = robot_load(&r, path, err, err_len) && factory_params(&r, path, f, err, err_len);
+    unlink(path);
+    return ok;
+}
+
+/* The message after "PATH" for the robot file text, which must be refused. */
+static void expect_refused(const char *text, const char *suffix)
+{
+    char path[64], err[512], want[512];
+    params_t f;
+    assert_false(factory_of_text(text, path, &f, err, sizeof err));
+    snprintf(want, sizeof want, "%s%s", path, suffix);
+    assert_string_equal(err, want);
+}
+
+/* A value the file gives, out of the firmware's range: its key and line. */
+static void test_factory_params_given_key_out_of_range_names_line_and_key(void **state)
+{
+    (void)state;
+    expect_refused("[body]\nmass_kg = 4\n[wheel]\nradius_m = 0.6\n",
+                   ":4: [wheel] radius_m: 0.6 is outside the firmware's range of wheel_radius, 0.005..0.5");
+    expect_refused("[motor]\nresistance_ohm = 0.1\n[firmware]\ncurrent_limit_a = 101\n",
+                   ":4: [firmware] current_limit_a: 101 is outside the firmware's range of current_limit, 0..100");
+}
+
+/* Issue 28: a 24 V motor of 0.3 ohm (80 A stall) without [firmware] derives a
+ * 56 A current limit, which the firmware takes (0..30 A before). */
+static void test_factory_params_80_a_stall_motor_configures(void **state)
+{
+    (void)state;
+    char path[64], err[512];
+    params_t f;
+    if (!factory_of_text("[motor]\nresistance_ohm = 0.3\n[battery]\nvoltage_v = 24\n", path, &f, err, sizeof err))
+        fail_msg("%s", err);
+    assert_int_equal(f.raw[PARAM_CURRENT_LIMIT], 56000);
+}
+
+/* A derived value out of range names the key to set, and the line of the key
+ * that makes it so (issue 28 defect 14, issue 23 defect 15). */
+static void test_factory_params_derived_out_of_range_names_key_to_set_and_line(void **state)
+{
+    (void)state;
+    /* 24 V / 0.1 ohm = 240 A stall: 168 A derived */
+    expect_refused("[motor]\nresistance_ohm = 0.1\n[battery]\nvoltage_v = 24\n",
+                   ":2: [motor] resistance_ohm = 0.1 makes the derived current_limit 168, outside the firmware's "
+                   "range of current_limit, 0..100: set [firmware] current_limit_a (docs/robots.md §2), or change "
+                   "resistance_ohm");
+    char path[64], err[512];
+    params_t f;
+    assert_false(factory_of_text("[wheel]\nradius_m = 0.05\n[body]\nmass_kg = 1e30\n", path, &f, err, sizeof err));
+    assert_non_null(strstr(err, ":4: [body] mass_kg = 1e+30 makes the derived speed_kp "));
+    assert_non_null(strstr(err, "set [firmware] speed_kp_v_per_rad_s and speed_ki_v_per_rad (docs"));
 }
 
 static void test_factory_seed_store_erased_store_gets_the_robot(void **state)
@@ -157,6 +230,9 @@ int main(void)
         cmocka_unit_test(test_factory_params_heavy_robot_geometry_motor_and_limits),
         cmocka_unit_test(test_factory_params_imperfections_seed_the_nominal_geometry),
         cmocka_unit_test(test_factory_params_out_of_range_named),
+        cmocka_unit_test(test_factory_params_given_key_out_of_range_names_line_and_key),
+        cmocka_unit_test(test_factory_params_80_a_stall_motor_configures),
+        cmocka_unit_test(test_factory_params_derived_out_of_range_names_key_to_set_and_line),
         cmocka_unit_test_setup(test_factory_seed_store_erased_store_gets_the_robot, setup),
         cmocka_unit_test_setup(test_factory_seed_store_store_that_differs_wins_with_one_warning, setup),
     };

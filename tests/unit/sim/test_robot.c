@@ -11,6 +11,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <errno.h>
 #include <math.h>
 #include <unistd.h>
 
@@ -142,6 +143,35 @@ static void test_robot_load_partial_file_overrides_given_keys_only(void **state)
     assert_int_equal(r.counts_per_motor_rev, 48);
     assert_true(r.resistance_ohm == d.resistance_ohm);
     assert_true(r.yaw_inertia_kg_m2 == d.yaw_inertia_kg_m2);
+}
+
+/* Issue 23 defect 15: a binary file is no robot (it was read as the default
+ * robot: inih stops a line at its NUL), and a directory says so. */
+static void test_robot_load_binary_file_rejected(void **state)
+{
+    tmp_t *t = *state;
+    FILE *f = fopen(t->path, "wb");
+    assert_non_null(f);
+    const char bytes[] = { 0, 0, 0, '\n', 0x7F, 'E', 'L', 'F', '\n' };
+    fwrite(bytes, 1, sizeof bytes, f);
+    fclose(f);
+    robot_t r;
+    robot_defaults(&r);
+    char err[256], want[384];
+    assert_false(robot_load(&r, t->path, err, sizeof err));
+    snprintf(want, sizeof want, "%s:1: not a text file (a control byte such as NUL): not a robot file", t->path);
+    assert_string_equal(err, want);
+}
+
+static void test_robot_load_directory_rejected(void **state)
+{
+    tmp_t *t = *state;
+    robot_t r;
+    robot_defaults(&r);
+    char err[256], want[384];
+    assert_false(robot_load(&r, t->dir, err, sizeof err));
+    snprintf(want, sizeof want, "%s: cannot read: %s", t->dir, strerror(EISDIR));
+    assert_string_equal(err, want);
 }
 
 static void test_robot_load_missing_file_fails(void **state)
@@ -384,6 +414,8 @@ int main(void)
         cmocka_unit_test(test_robot_load_default_ini_equals_defaults),
         cmocka_unit_test_setup_teardown(test_robot_load_partial_file_overrides_given_keys_only, setup, teardown),
         cmocka_unit_test_setup_teardown(test_robot_load_missing_file_fails, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_robot_load_binary_file_rejected, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_robot_load_directory_rejected, setup, teardown),
         cmocka_unit_test_setup_teardown(test_robot_load_nonpositive_resistance_names_file_line_key, setup, teardown),
         cmocka_unit_test_setup_teardown(test_robot_load_bad_values_each_rejected, setup, teardown),
         cmocka_unit_test_setup_teardown(test_robot_load_non_number_rejected, setup, teardown),
