@@ -29,13 +29,15 @@ int rxorder_step(rxorder_t *ro, const rxorder_io_t *io, uint32_t max_ordinary)
     int rc = k < 0 ? -1 : 0;
 
     /* 2. the ordinary stream in order, on past the bound while an ESTOP lies ahead */
-    uint32_t ordinary = 0, extra = 0;
+    uint32_t ordinary = 0, extra = 0, estops = 0;
     hal_can_frame_t f;
     bool drained = false;
     for (;;) {
         const bool wanted = after(ro->seen_fifo, ro->delivered);
         if (ordinary >= max_ordinary && !(wanted && extra < RXORDER_CATCH_UP_MAX))
             break;
+        if (estops >= RXORDER_ESTOP_PER_STEP_MAX)
+            break; /* an ESTOP flood: the rest next step */
         k = io->recv(io->ctx, &f);
         if (k <= 0) {
             drained = k == 0 && io->empty_is_drained;
@@ -44,6 +46,7 @@ int rxorder_step(rxorder_t *ro, const rxorder_io_t *io, uint32_t max_ordinary)
             break;
         }
         if (io->is_estop(io->ctx, f.id)) {
+            estops++;
             ro->seen_ordinary++;
             if (after(ro->seen_ordinary, ro->delivered)) {
                 ro->delivered = ro->seen_ordinary;

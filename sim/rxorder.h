@@ -30,9 +30,10 @@
 
 #include "hal.h"
 
-/* ESTOP FIFO frames read per step at most: not a cap on what matters (ESTOPs
- * between two steps fold into one in the firmware), only a bound that keeps an
- * ESTOP flood from holding the step for ever; the rest is read in the next step. */
+/* ESTOP frames read per step at most, from each stream: not a cap on what
+ * matters (ESTOPs between two steps fold into one in the firmware), only a bound
+ * that keeps an ESTOP flood from holding the step for ever; the rest is read in
+ * the next step. */
 #define RXORDER_ESTOP_PER_STEP_MAX 1024u
 /* Ordinary frames read past the step's bound at most while looking for an
  * ESTOP's copy: more than a socket buffer holds. */

@@ -205,6 +205,37 @@ static void test_rxorder_lockstep_copy_behind_the_grant_delivered_once(void **st
     assert_int_equal(r.ngot, 0);
 }
 
+/* An ESTOP flood in the ordinary stream ends the step's reading at the bound. */
+static unsigned flood_reads;
+static int flood_recv(void *ctx, hal_can_frame_t *f)
+{
+    (void)ctx;
+    flood_reads++;
+    *f = (hal_can_frame_t){ .id = ESTOP_ID };
+    return 1;
+}
+
+static void count_deliver(void *ctx, const hal_can_frame_t *f, bool estop)
+{
+    (void)f;
+    (void)estop;
+    (*(unsigned *)ctx)++;
+}
+
+static void test_rxorder_estop_flood_bounded_per_step(void **state)
+{
+    (void)state;
+    rxorder_t ro;
+    rxorder_init(&ro);
+    unsigned delivered = 0;
+    flood_reads = 0;
+    const rxorder_io_t io = { .recv = flood_recv, .recv_estop = NULL, .is_estop = rig_is_estop,
+                              .deliver = count_deliver, .ctx = &delivered, .empty_is_drained = true };
+    assert_int_equal(rxorder_step(&ro, &io, 32), 0);
+    assert_int_equal(flood_reads, RXORDER_ESTOP_PER_STEP_MAX);
+    assert_int_equal(delivered, RXORDER_ESTOP_PER_STEP_MAX);
+}
+
 /* Through the firmware: CLEAR_FAULTS then ESTOP in one step ends in ESTOP;
  * ESTOP then CLEAR_FAULTS ends IDLE (each in bus order). */
 static void test_rxorder_firmware_clear_faults_then_estop_stays_estopped(void **state)
@@ -251,6 +282,7 @@ int main(void)
         cmocka_unit_test(test_rxorder_each_estop_once_whichever_stream_first),
         cmocka_unit_test(test_rxorder_copy_lost_delivered_from_the_fifo_then_in_order_again),
         cmocka_unit_test(test_rxorder_lockstep_copy_behind_the_grant_delivered_once),
+        cmocka_unit_test(test_rxorder_estop_flood_bounded_per_step),
         cmocka_unit_test(test_rxorder_firmware_clear_faults_then_estop_stays_estopped),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
