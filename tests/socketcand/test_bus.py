@@ -86,3 +86,14 @@ def test_two_lockstepped_simulators_one_grant_each_answers(sims, raws):
     assert clocks == {1: 40_000, 2: 40_000}
     assert second.stop() == 0
     assert first.stop() == 0
+
+
+def test_a_joined_simulator_exits_when_its_server_goes(sims):
+    first = start(sims, "--lockstep")
+    second = start(sims, "--node", "2", "--lockstep", "--socketcand-join",
+                   f"127.0.0.1:{first.port}", serve=False)
+    second.line("waiting for SIM_STEP")  # joined: the handshake is done before this line
+    assert first.stop() == 0
+    assert second.p.wait(60) == 1
+    assert second.stop() == 1
+    assert "closed the connection" in second.err

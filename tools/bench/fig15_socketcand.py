@@ -23,9 +23,10 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import can
-from common import ROOT, SIM, Ctx, Row, main_for, median, percentile
+from common import ROOT, SIM, Ctx, Row, main_for, median, msg_id, percentile
 from fig4_param_rtt import BATCHES, COUNT, batch, ms
 
 DDRIVE = Path(sys.executable).parent / "ddrive"
@@ -59,18 +60,20 @@ class Served:
         return err
 
 
-def client(port: int) -> can.BusABC:
+def client(port: int, **kw: Any) -> can.BusABC:
     from ddrive.transport import quiet_socketcand_client
 
     quiet_socketcand_client()  # its WARNING per TCP read that ends inside a frame's text
-    return can.Bus(interface="socketcand", channel="vcan0", host="127.0.0.1", port=port)
+    return can.Bus(interface="socketcand", channel="vcan0", host="127.0.0.1", port=port, **kw)
 
 
 def rtt(ctx: Ctx) -> list[Row]:
     n = 200 if ctx.quick else COUNT
     sim = Served("--speed", "1")
     try:
-        bus = client(sim.port)
+        # python-can's own (software) filters: figure 4's client sees the same two ids
+        bus = client(sim.port, can_filters=[{"can_id": msg_id(n), "can_mask": 0x7FF, "extended": False}
+                                            for n in ("PARAM_REQUEST", "PARAM_RESPONSE")])
         try:
             results = [batch(bus, n) for _ in range(BATCHES)]
         finally:
