@@ -69,6 +69,7 @@ class Cluster:
         with Client(scheduler_file=str(self.file), timeout=GENEROUS_S) as c:
             c.wait_for_workers(workers, timeout=GENEROUS_S)
             self.address = c.scheduler.address
+            self.listening = [self.address, *c.scheduler_info()["workers"]]
 
     def _worker(self, env: dict[str, str]) -> subprocess.Popen[bytes]:
         p = subprocess.Popen(

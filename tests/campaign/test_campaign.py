@@ -85,6 +85,7 @@ def test_quick_campaign_gives_the_same_rows_on_every_engine(tmp_path: Path, clus
     run_cli("campaign", "run", QUICK, "-o", local, "--workers", "2")
     run_cli("campaign", "run", QUICK, "-o", lc, "--engine", "dask", "--workers", "2")
     cluster: Cluster = cluster_factory(2)
+    assert all(a.startswith("tcp://127.0.0.1:") for a in cluster.listening), cluster.listening
     run_cli("campaign", "run", QUICK, "-o", real, "--engine", "dask", "--scheduler", cluster.address)
     a, b, c = (read_rows(d) for d in (local, lc, real))
     assert [r["run_id"] for r in a] == list(range(36))
@@ -236,6 +237,6 @@ def test_report_has_its_sections_and_figures(tmp_path: Path) -> None:
     for section in ("Pass rate per scenario and robot", "Measured values", "Fault injection",
                     "Worst runs"):
         assert section in md
-    assert "| battery-sag | ACTIVE |" in md and "UNDERVOLTAGE" in md
+    assert "| battery-sag | drive | ACTIVE |" in md and "UNDERVOLTAGE" in md
     for png in ("pass_rate.png", "distributions.png", "fault_matrix.png"):
         assert (out / "report" / png).stat().st_size > 1000

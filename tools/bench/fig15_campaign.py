@@ -98,7 +98,7 @@ def overhead(ctx: Ctx, cores: int) -> tuple[float, float, float]:
     run_campaign(spec(ctx, "ovl", n, batch=1), ctx.path("ovl"), workers=cores)
     t_local = time.perf_counter() - t
     with LocalCluster(n_workers=cores, threads_per_worker=1, host="127.0.0.1",
-                      dashboard_address=None, silence_logs=40) as cluster:
+                      dashboard_address=None, silence_logs=50) as cluster:
         t = time.perf_counter()
         run_campaign(spec(ctx, "ovd", n, batch=1), ctx.path("ovd"), engine="dask",
                      scheduler=cluster.scheduler_address)

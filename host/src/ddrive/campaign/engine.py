@@ -10,6 +10,7 @@ written once. ``run`` again skips the run ids already in the files.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 import signal
@@ -37,7 +38,7 @@ class CampaignError(DdriveError):
 # --------------------------------------------------------------------------- schema
 def schema(spec: Spec) -> Any:
     """The Parquet schema of this campaign's rows: the same for every batch and engine."""
-    import pyarrow as pa
+    import pyarrow as pa  # type: ignore[import-untyped]
 
     fields = [
         ("run_id", pa.int64()),
@@ -72,7 +73,7 @@ def schema(spec: Spec) -> Any:
 
 def write_part(folder: Path, rows: list[dict[str, Any]], sch: Any) -> Path:
     import pyarrow as pa
-    import pyarrow.parquet as pq
+    import pyarrow.parquet as pq  # type: ignore[import-untyped]
 
     rows = sorted(rows, key=lambda r: r["run_id"])
     table = pa.Table.from_pylist([{f.name: r.get(f.name) for f in sch} for r in rows], schema=sch)
@@ -140,7 +141,7 @@ def local_engine(spec: Spec, tasks: list[list[int]], workers: int) -> Results:
     try:
         futures = {pool.submit(run_batch, spec, ids): ids for ids in tasks}
         for fut in as_completed(futures):
-            ids = futures[fut]
+            ids = futures.pop(fut)  # its rows are freed once written: memory stays flat
             try:
                 yield ids, fut.result(), ""
             except Exception as exc:  # the pool broke (a worker died)
@@ -156,18 +157,18 @@ def dask_engine(spec: Spec, tasks: list[list[int]], workers: int, scheduler: str
 
     cluster = None
     if scheduler is None:
-        cluster = LocalCluster(
+        cluster = LocalCluster(  # type: ignore[no-untyped-call]
             n_workers=workers,
             threads_per_worker=1,
             processes=True,
             host="127.0.0.1",
             dashboard_address=None,
-            silence_logs=40,
+            silence_logs=logging.CRITICAL,
         )
-        client = Client(cluster)
+        client = Client(cluster)  # type: ignore[no-untyped-call]
     else:
         try:
-            client = Client(scheduler, timeout=30)
+            client = Client(scheduler, timeout=30)  # type: ignore[no-untyped-call]
         except OSError as exc:
             raise CampaignError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
     try:
@@ -182,14 +183,14 @@ def dask_engine(spec: Spec, tasks: list[list[int]], workers: int, scheduler: str
                 retries=3,
             )
             futures[f] = ids
-        for fut in as_completed(futures):
-            ids = futures[fut]
+        for fut in as_completed(futures):  # type: ignore[no-untyped-call]
+            ids = futures.pop(fut)  # its rows are freed once written: memory stays flat
             try:
                 yield ids, fut.result(), ""
             except Exception as exc:
                 yield ids, None, f"{type(exc).__name__}: {exc}"
     finally:
-        client.close()
+        client.close()  # type: ignore[no-untyped-call]
         if cluster is not None:
             cluster.close()
 

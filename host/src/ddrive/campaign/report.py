@@ -18,14 +18,14 @@ SELECT scenario, robot, count(*) AS runs,
 FROM runs GROUP BY scenario, robot ORDER BY scenario, robot"""
 
 FAULT_MATRIX = """
-SELECT fault_kind, fault_state, count(*) AS runs,
+SELECT fault_kind, scenario, fault_state, count(*) AS runs,
        string_agg(DISTINCT nullif(fault_latched, ''), ' / ') AS latched,
        round(100 * avg(CASE WHEN fault_latched <> '' THEN 1 ELSE 0 END), 1) AS latched_pct,
        round(median(nullif(fault_reaction_ms, 'NaN')), 1) AS reaction_ms_median,
        round(max(nullif(fault_reaction_ms, 'NaN')), 1) AS reaction_ms_max,
        round(100 * avg(CASE WHEN isnan(fault_stop_ms) THEN 0 ELSE 1 END), 1) AS stopped_pct
 FROM runs WHERE fault_kind <> 'none' AND verdict <> 'error'
-GROUP BY fault_kind, fault_state ORDER BY fault_kind, fault_state"""
+GROUP BY fault_kind, scenario, fault_state ORDER BY fault_kind, scenario, fault_state"""
 
 WORST = """
 SELECT run_id, scenario, robot, fault, verdict, failed, error, command
@@ -80,7 +80,7 @@ def write_report(out: Path, worst: int = 15) -> Path:
     meta = json.loads((out / META).read_text())
     figs = out / "report"
     figs.mkdir(exist_ok=True)
-    n, ok, bad, err = con.execute(
+    n, ok, bad, err = con.execute(  # type: ignore[misc]
         "SELECT count(*), sum((verdict='pass')::int), sum((verdict='fail')::int), "
         "sum((verdict='error')::int) FROM runs"
     ).fetchone()
@@ -151,10 +151,10 @@ def write_report(out: Path, worst: int = 15) -> Path:
         fig.savefig(figs / "distributions.png", dpi=80)
         md += ["![distributions, with the bounds dashed](report/distributions.png)", ""]
 
-    has_faults = con.execute("SELECT count(*) FROM runs WHERE fault_kind <> 'none'").fetchone()[0]
+    has_faults = con.execute("SELECT count(*) FROM runs WHERE fault_kind <> 'none'").fetchone()[0]  # type: ignore[index]
     if has_faults:
         md += [
-            "## Fault injection: fault kind x state at onset",
+            "## Fault injection: fault kind x scenario and state at onset",
             "",
             "latched: the faults that latched after the onset; reaction: onset to latch "
             "(one --log period of resolution); stopped: the plant at rest for good before "
@@ -165,12 +165,12 @@ def write_report(out: Path, worst: int = 15) -> Path:
         ]
         fm = con.execute(FAULT_MATRIX).fetchall()
         kinds = sorted({r[0] for r in fm})
-        states = sorted({r[1] for r in fm})
+        states = sorted({f"{r[1]}\n{r[2]}" for r in fm})
         fig = Figure(figsize=(2 + 1.3 * len(states), 1.2 + 0.45 * len(kinds)), layout="constrained")
         ax = fig.add_subplot()
         grid = [[math.nan] * len(states) for _ in kinds]
         for r in fm:
-            grid[kinds.index(r[0])][states.index(r[1])] = r[4]
+            grid[kinds.index(r[0])][states.index(f"{r[1]}\n{r[2]}")] = r[5]
         im = ax.imshow(grid, vmin=0, vmax=100, cmap="viridis", aspect="auto")
         ax.set_xticks(range(len(states)), states)
         ax.set_yticks(range(len(kinds)), kinds)

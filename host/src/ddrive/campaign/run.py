@@ -238,7 +238,7 @@ class Logs:
                 if msg is None:
                     continue
                 t = float(parts[0].strip("()"))
-                dec = msg.decode(bytes.fromhex(data), decode_choices=False)
+                dec: Any = msg.decode(bytes.fromhex(data), decode_choices=False)
                 for k, v in dec.items():
                     ts, vs = rows.setdefault(f"{msg.name}.{k}", ([], []))
                     ts.append(t)
@@ -402,7 +402,8 @@ class Logs:
         """State at onset, what latched and when, when motion stopped (docs/campaigns.md §6)."""
         np = self.np
         ft = self.plan.fault_t
-        i0 = max(0, int(np.searchsorted(self.t, ft, side="right")) - 1)
+        # the last row before the onset: the step at the onset already sees the fault
+        i0 = max(0, int(np.searchsorted(self.t, ft, side="left")) - 1)
         state = self.state_name.get(int(self.col["state"][i0]), "?") if len(self.t) else "?"
         faults = self.col["faults"].astype(np.int64)
         warns = self.col["warnings"].astype(np.int64)

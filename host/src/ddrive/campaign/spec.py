@@ -18,14 +18,18 @@ import json
 import math
 import random
 import re
+import sys
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import tomllib
-
 from ..errors import DdriveError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10: the same parser, from PyPI
+    import tomli as tomllib  # type: ignore[import-not-found,unused-ignore]
 
 
 class SpecError(DdriveError):
@@ -414,7 +418,7 @@ def load(path: Path, check_with_sim: bool = True) -> Spec:
     travel = float(_get(loc, camp, ("campaign", "travel_bound_m"), (int, float), 0.25))
     inv = camp.get("invariants", True)
     if inv is True:
-        invariants = INVARIANTS
+        invariants: tuple[str, ...] = INVARIANTS
     elif inv is False:
         invariants = ()
     elif isinstance(inv, list) and all(isinstance(x, str) for x in inv):
@@ -523,8 +527,8 @@ def load(path: Path, check_with_sim: bool = True) -> Spec:
             continue
         at = f.get("at", 0.0)
         ats = at if isinstance(at, list) else [at]
-        dur = f.get("duration")
-        if dur is not None and not (isinstance(dur, int | float) and dur > 0):
+        fdur: Any = f.get("duration")
+        if fdur is not None and not (isinstance(fdur, int | float) and fdur > 0):
             raise loc.error((*where, "duration"), "a number of seconds > 0")
         arg = f.get("arg")
         arg = None if arg is None else str(arg)
@@ -537,7 +541,7 @@ def load(path: Path, check_with_sim: bool = True) -> Spec:
                     (*where, "at") if len(ats) == 1 else (*where, "at", j),
                     "seconds >= 0 or $variable",
                 )
-            faults.append(FaultChoice(kind, a, None if dur is None else float(dur), arg))
+            faults.append(FaultChoice(kind, a, None if fdur is None else float(fdur), arg))
     if not faults:
         faults = [FaultChoice("none", 0.0, None, None)]
 
@@ -549,9 +553,9 @@ def load(path: Path, check_with_sim: bool = True) -> Spec:
         if not ename.isidentifier() or ename in INVARIANTS or ename in FAULT_MEASURES:
             raise loc.error((*where, "name"), f"{ename!r}: a new identifier")
         value = _get(loc, e, (*where, "value"), str, None)
-        lo = e.get("min")
-        hi = e.get("max")
-        for b, v in (("min", lo), ("max", hi)):
+        elo: Any = e.get("min")
+        ehi: Any = e.get("max")
+        for b, v in (("min", elo), ("max", ehi)):
             if v is not None and not isinstance(v, int | float):
                 raise loc.error((*where, b), "a number")
         scs = e.get("scenarios")
@@ -564,8 +568,8 @@ def load(path: Path, check_with_sim: bool = True) -> Spec:
             Expectation(
                 ename,
                 value,
-                None if lo is None else float(lo),
-                None if hi is None else float(hi),
+                None if elo is None else float(elo),
+                None if ehi is None else float(ehi),
                 None if scs is None else tuple(scs),
                 None if fks is None else tuple(fks),
                 bool(e.get("required", True)),
@@ -690,7 +694,7 @@ def _frames(
             raise loc.error(w, "needs msg = MESSAGE or param = NAME")
         every, until = fr.get("every"), fr.get("until", duration)
         if every is None:
-            out.append((t, msg, sigs))
+            out.append((t, msg, sigs))  # type: ignore[arg-type]  # $variable resolved by plan()
             continue
         if not (isinstance(every, int | float) and every > 0) or isinstance(t, str):
             raise loc.error((*w, "every"), "seconds > 0, with a numeric t")
@@ -771,7 +775,9 @@ def _check_with_sim(loc: Locator, spec: Spec, proto: Any) -> None:
             ]
             if fc.kind != "none":
                 argv += ["--fault", f"{fc.kind}@0" + (f":{fc.arg}" if fc.arg is not None else "")]
-            r = subprocess.run(argv, capture_output=True, text=True, timeout=60, check=False)
+            r = subprocess.run(
+                [str(a) for a in argv], capture_output=True, text=True, timeout=60, check=False
+            )
             if r.returncode != 0:
                 msg = (
                     r.stderr.strip().splitlines()[-1]

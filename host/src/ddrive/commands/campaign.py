@@ -66,7 +66,7 @@ def _do_run(args: argparse.Namespace) -> int:
         print("error: --scheduler needs --engine dask", file=sys.stderr)
         return 2
     try:
-        with _bar() as update:
+        with _bar() as update:  # type: ignore[no-untyped-call]
             summary = run_campaign(
                 args.spec,
                 args.output,
