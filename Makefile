@@ -100,7 +100,7 @@ run: bootstrap all
 demo: bootstrap
 	$(Q)tools/demo
 
-bench: bootstrap all
+bench: bootstrap all firmware-pil
 	$(Q)$(PY) tools/bench/run.py
 
 soak: bootstrap all

@@ -19,6 +19,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/wait.h>
+#include <time.h>
 #include <unistd.h>
 
 #include "../firmware/board/pil/pil_proto.h"
@@ -26,6 +27,7 @@
 extern char **environ;
 
 #define PIL_BUF 8192u
+#define PIL_PINGS 2000u /* round trips timed for --pil-stats: the channel's cost alone */
 
 struct pil {
     pid_t pid;                      /* QEMU */
@@ -49,6 +51,7 @@ struct pil {
     size_t steps, steps_cap;
     FILE *stats;                    /* --pil-stats, or NULL */
     uint32_t now_us;                /* the step being run, for error lines */
+    double ping_us;                 /* mean PING round trip, us (--pil-stats), or 0 */
     unsigned trigger;               /* --pil-trigger kind, 0 = none */
     uint32_t trigger_us;            /* ... at the first step at or after this time */
     bool failed;
@@ -611,6 +614,21 @@ static int pil_start(pil_t *p, const sim_opts_t *o, hal_t *hal, char *err, size_
         return 1;
     }
     p->insn_per_tick = (double)PIL_CAL_LOOP_INSNS / (p->hello.cal_loop_ticks - p->hello.cal_base_ticks);
+    if (p->stats) {
+        /* the exchange alone, before the firmware starts (a PING changes nothing in it) */
+        struct timespec t0, t1;
+        clock_gettime(CLOCK_MONOTONIC, &t0);
+        for (unsigned i = 0; i < PIL_PINGS; i++) {
+            if (!put(p, PIL_MSG_PING, NULL, 0, NULL, 0) || !get(p, &h))
+                return 1;
+            if (h.type != PIL_MSG_PONG) {
+                protocol(p, &h);
+                return 1;
+            }
+        }
+        clock_gettime(CLOCK_MONOTONIC, &t1);
+        p->ping_us = ((double)(t1.tv_sec - t0.tv_sec) * 1e6 + (double)(t1.tv_nsec - t0.tv_nsec) * 1e-3) / PIL_PINGS;
+    }
     return 0;
 }
 
@@ -635,10 +653,13 @@ static void pil_stop(pil_t *p)
                 qsort(p->insns, n, sizeof *p->insns, cmp_u32);
             fprintf(stderr,
                     "ddrive-sim: --pil %s (%s, CPUID 0x%08x): stack high-water mark %u of %u bytes; "
-                    "instructions per step over %zu steps: mean %.0f, p99 %u, worst %u\n",
+                    "instructions per step over %zu steps: mean %.0f, p99 %u, worst %u",
                     p->elf, p->machine, p->hello.cpuid, b.stack_used, b.stack_size, n,
                     n ? (double)sum / (double)n : 0.0, n ? p->insns[(n * 99 + 99) / 100 - 1] : 0u,
                     n ? p->insns[n - 1] : 0u);
+            if (p->ping_us > 0.0)
+                fprintf(stderr, "; exchange round trip %.1f us (mean of %u)", p->ping_us, PIL_PINGS);
+            fputc('\n', stderr);
         }
     }
     if (p->to_fd >= 0)

@@ -55,6 +55,7 @@ FIGURES = [
     ("12", "fig12_calibration", "measure", False),
     ("13", "fig13_goto", "measure", False),
     ("14", "fig14_umbmark", "measure", False),
+    ("15", "fig15_pil", "measure", False),
 ]
 DOC = ROOT / "docs" / "benchmarks.md"
 

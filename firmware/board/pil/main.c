@@ -158,6 +158,9 @@ int main(void)
         case PIL_MSG_STEP:
             step(&h);
             break;
+        case PIL_MSG_PING:
+            chan_put(PIL_MSG_PONG, NULL, 0, NULL, 0);
+            break;
         case PIL_MSG_QUIT: {
             pil_bye_t b = { .stack_used = board_stack_used(), .stack_size = board_stack_size() };
             chan_put(PIL_MSG_BYE, &b, sizeof b, NULL, 0);

@@ -40,6 +40,7 @@
 #define PIL_MSG_EVENTS 3u         /* u32 count, then count pil_event_t */
 #define PIL_MSG_REPLY 4u          /* pil_reply_t (+ data for NVM_READ) */
 #define PIL_MSG_QUIT 5u           /* no payload: answer BYE and exit */
+#define PIL_MSG_PING 6u           /* no payload: answer PONG (the channel's own cost, --pil-stats) */
 /* Message types, guest -> simulator. */
 #define PIL_MSG_HELLO 16u         /* pil_hello_t, once at boot */
 #define PIL_MSG_DONE 17u          /* pil_done_t: the step (or init) returned */
@@ -50,6 +51,7 @@
 #define PIL_MSG_ESTOP_FILTER 22u  /* u16 estop_a, u16 estop_b: hal_can_estop_filter */
 #define PIL_MSG_FAULT 23u         /* pil_fault_t: the guest stopped (then it exits) */
 #define PIL_MSG_BYE 24u           /* pil_bye_t: answer to QUIT */
+#define PIL_MSG_PONG 25u          /* no payload: answer to PING */
 
 /* How hal_can_send answers during a step (pil_step_t.tx_mode). */
 #define PIL_TX_BATCH 0u           /* every send succeeds (no bus, TEC 0, no can-tx-fail):
