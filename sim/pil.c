@@ -585,7 +585,15 @@ static int pil_start(pil_t *p, const sim_opts_t *o, hal_t *hal, char *err, size_
     posix_spawn_file_actions_adddup2(&fa, errp[1], STDERR_FILENO);
     posix_spawn_file_actions_addopen(&fa, STDIN_FILENO, "/dev/null", O_RDONLY, 0);
     posix_spawn_file_actions_addopen(&fa, STDOUT_FILENO, "/dev/null", O_WRONLY, 0);
-    int rc = posix_spawnp(&p->pid, qemu, &fa, NULL, argv, environ);
+    /* its own process group: a terminal's Ctrl-C reaches ddrive-sim alone, which then
+     * ends the run and QEMU in order (QUIT); if ddrive-sim dies, the guest reads the end
+     * of its input and QEMU exits */
+    posix_spawnattr_t attr;
+    posix_spawnattr_init(&attr);
+    posix_spawnattr_setpgroup(&attr, 0);
+    posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETPGROUP);
+    int rc = posix_spawnp(&p->pid, qemu, &fa, &attr, argv, environ);
+    posix_spawnattr_destroy(&attr);
     posix_spawn_file_actions_destroy(&fa);
     close(down[0]);
     close(up[1]);

@@ -22,6 +22,18 @@ ROOT = Path(__file__).resolve().parents[2]
 BUILD = ROOT / "build" / "rel"
 sys.path.insert(0, str(ROOT / "tests" / "support"))  # `import candump` (candump -L logs)
 CHANNEL = os.environ.get("DDRIVE_CHANNEL", "vcan0")
+# DDRIVE_PIL_ELF=build/pil-m0/ddrive-fw.elf: every closed-loop ddrive-sim a test spawns runs
+# that image in QEMU (--pil, docs/pil.md) instead of the built-in firmware
+PIL_ELF = os.environ.get("DDRIVE_PIL_ELF")
+
+
+def pil_argv(argv: list[str]) -> list[str]:
+    """argv with --pil PIL_ELF when it starts a closed-loop ddrive-sim and the switch is on."""
+    if not PIL_ELF or Path(argv[0]).name != "ddrive-sim" or "--pil" in argv:
+        return argv
+    if any(a in ("--open-loop", "--print-factory", "--help") for a in argv):
+        return argv
+    return [*argv, "--pil", str(ROOT / PIL_ELF)]
 
 
 def _children() -> set[int]:
@@ -86,7 +98,7 @@ def spawn() -> Iterator[Callable[..., Proc]]:
     procs: list[Proc] = []
 
     def start(argv: list[str], name: str | None = None) -> Proc:
-        pr = Proc([str(a) for a in argv], name or Path(str(argv[0])).name)
+        pr = Proc(pil_argv([str(a) for a in argv]), name or Path(str(argv[0])).name)
         procs.append(pr)
         return pr
 

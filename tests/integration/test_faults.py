@@ -25,7 +25,7 @@ from typing import Any
 
 import candump
 import pytest
-from conftest import BUILD, CHANNEL
+from conftest import BUILD, CHANNEL, pil_argv
 from simbus import (
     MSG,
     PARAM_OPS,
@@ -92,8 +92,8 @@ def run_replay(tmp_path: Path, lines: list[str], duration: float,
     assert float(ordered[0][1:ordered[0].index(")")]) == 0.0
     log.write_text("\n".join(ordered) + "\n")
     out, tx = tmp_path / f"{name}.csv", tmp_path / f"{name}.tx.log"
-    subprocess.run([SIM, "--replay", log, "--speed", "0", "--duration", str(duration),
-                    "--log", out, "--tx-log", tx, *extra], check=True, timeout=120)
+    subprocess.run(pil_argv([str(a) for a in (SIM, "--replay", log, "--speed", "0", "--duration", str(duration),
+                                              "--log", out, "--tx-log", tx, *extra)]), check=True, timeout=120)
     with open(out) as f:
         rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
     return rows, read_tx_log(tx)

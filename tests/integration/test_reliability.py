@@ -22,7 +22,7 @@ from pathlib import Path
 
 import can
 import pytest
-from conftest import BUILD, CHANNEL, ROOT
+from conftest import BUILD, CHANNEL, ROOT, pil_argv
 from simbus import DB, decode, drain, msg_id, param, payload, send, wait_for
 from test_faults import (
     PARAM_INDEX,
@@ -133,7 +133,8 @@ def test_sigkill_during_save_50_times_loads_old_or_new_set(tmp_path):
     for i in range(50):
         before = newest(nvm_slots(nvm))
         image = nvm.read_bytes()
-        p = subprocess.Popen([SIM, "--replay", log, "--speed", "0", "--duration", "30", "--nvm", nvm],
+        p = subprocess.Popen(pil_argv([str(a) for a in (SIM, "--replay", log, "--speed", "0", "--duration", "30",
+                                                          "--nvm", nvm)]),
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         # once it has started writing the store (the replay takes a machine-dependent
         # while to load), kill it at a random moment within the next few hundred saves
