@@ -82,10 +82,15 @@ replay-test: all
 	$(Q)$(PY) -m pytest -q -p no:cacheprovider tests/replay
 
 # processor in the loop (docs/pil.md): the corpus byte-identical on the PIL images, and
-# their fault reports; DDRIVE_PIL_ELFS (space-separated) chooses the images, default both
+# their fault reports; DDRIVE_PIL_ELFS (space-separated) chooses the images, default both.
+# Then the integration suite's bus-free replays of the watchdog, a flood and the time wrap
+# against the M0 image (DDRIVE_PIL_ELF, the suite's --pil switch), natively.
+PIL_SUBSET := cmd_timeout or flood_replayed or time_wrap
 pil-test: all firmware-pil
 	$(need_py)
 	$(Q)$(PY) -m pytest -q -p no:cacheprovider tests/pil
+	$(Q)DDRIVE_PIL_ELF=$(BUILD)/pil-m0/ddrive-fw.elf $(PY) -m pytest -q -p no:cacheprovider \
+	    tests/integration/test_reliability.py -k '$(PIL_SUBSET)'
 
 integration-test: all
 	$(need_py)

@@ -27,6 +27,8 @@
 extern char **environ;
 
 #define PIL_BUF 8192u
+#define PIL_CFSR_MSTKERR (1u << 4)  /* M4 CFSR: MemManage while stacking */
+#define PIL_CFSR_STKERR (1u << 12)  /* M4 CFSR: BusFault while stacking */
 #define PIL_PINGS 2000u /* round trips timed for --pil-stats: the channel's cost alone */
 
 struct pil {
@@ -259,7 +261,9 @@ static bool take(pil_t *p, void *dst, size_t len)
             if (n < 0 && errno == EINTR)
                 continue;
             if (n <= 0) {
-                guest_died(p, "the guest stopped");
+                guest_died(p, p->hello.magic ? "the guest stopped"
+                                             : "the guest stopped before its HELLO (not a PIL image, or it could "
+                                               "not open /proc/self/fd/3 and 4 by semihosting)");
                 return false;
             }
             p->in_len = (size_t)n;
@@ -308,6 +312,15 @@ static void report_fault(pil_t *p, const pil_fault_t *f)
                 "ddrive-sim: --pil %s: guest stack overflow at t=%u us: the step overwrote the guard words "
                 "below the stack (found when it returned, so no faulting PC or LR), stack %u of %u bytes used\n",
                 p->elf, p->now_us, f->stack_used, p->hello.stack_size);
+        return;
+    }
+    if (f->cfsr & (PIL_CFSR_MSTKERR | PIL_CFSR_STKERR)) { /* M4: the frame could not be stacked */
+        fprintf(stderr,
+                "ddrive-sim: --pil %s: guest stack overflow at t=%u us: %s while stacking (the stack ran into "
+                "its MPU guard at MMFAR 0x%08x, so no frame: no PC or LR) SP 0x%08x CFSR 0x%08x HFSR 0x%08x, "
+                "stack %u of %u bytes used\n",
+                p->elf, p->now_us, fault_name(f->kind), f->mmfar, f->sp, f->cfsr, f->hfsr, f->stack_used,
+                p->hello.stack_size);
         return;
     }
     fprintf(stderr,
@@ -608,9 +621,10 @@ static int pil_start(pil_t *p, const sim_opts_t *o, hal_t *hal, char *err, size_
         return 1;
     }
     signal(SIGPIPE, SIG_IGN); /* a dead guest is an error line, not a silent exit */
+    p->now_us = 0;
     pil_hdr_t h;
-    if (!get(p, &h))
-        return 1; /* reported */
+    if (!get(p, &h)) /* reported; before HELLO, most likely the guest could not open its pipes */
+        return 1;
     if (h.type != PIL_MSG_HELLO || h.len != sizeof p->hello) {
         protocol(p, &h);
         return 1;

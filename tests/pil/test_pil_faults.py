@@ -18,8 +18,10 @@ EXPECT = {
     "hardfault": rf"(HardFault|UsageFault) at t=500000 us: PC {HEX} LR {HEX} xPSR {HEX} SP {HEX} CFSR {HEX} HFSR {HEX}",
     "lockup": rf"lockup \(a fault while handling a fault\) at t=500000 us: PC {HEX} LR {HEX} xPSR {HEX} SP {HEX} "
               r"\(QEMU: Lockup",
-    "stack-overflow": r"stack overflow at t=500000 us: the step overwrote the guard words below the stack .*"
-                      r"stack (\d+) of (\d+) bytes used",
+    # M0: the guard words, checked when the step returns; M4: its MPU guard, at the write
+    "stack-overflow": r"stack overflow at t=500000 us: (the step overwrote the guard words below the stack .*|"
+                      rf"MemManage fault while stacking \(the stack ran into its MPU guard at MMFAR {HEX}, .* "
+                      rf"CFSR 0x000000[9b][0-9a-f] .*)stack (\d+) of (\d+) bytes used",
     "hang": rf"step never returned \(2\^24 SysTick ticks\) at t=500000 us: PC {HEX} LR {HEX} xPSR {HEX}",
 }
 
@@ -45,7 +47,7 @@ def test_a_guest_fault_ends_the_run_with_one_line(elf: Path, replay: Path, kind:
     m = re.fullmatch(rf"ddrive-sim: --pil {re.escape(str(elf))}: guest {EXPECT[kind]}.*", lines[0])
     assert m, lines[0]
     if kind == "stack-overflow":
-        assert int(m.group(1)) == int(m.group(2)) > 0  # the paint is gone to the guard
+        assert int(m.group(2)) == int(m.group(3)) > 0  # the paint is gone to the guard
     if kind == "hardfault":
         assert " PC 0x00000000 " not in lines[0]
 

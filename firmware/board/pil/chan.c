@@ -43,8 +43,8 @@ static int32_t open_path(const char *path, uint32_t len, uint32_t mode)
 
 bool chan_open(void)
 {
-    static const char path_in[] = "/dev/fd/3";  /* PIL_FD_IN */
-    static const char path_out[] = "/dev/fd/4"; /* PIL_FD_OUT */
+    static const char path_in[] = "/proc/self/fd/3";  /* PIL_FD_IN (/dev/fd may be missing) */
+    static const char path_out[] = "/proc/self/fd/4"; /* PIL_FD_OUT */
     fd_in = open_path(path_in, sizeof path_in - 1u, SYS_OPEN_MODE_RB);
     fd_out = open_path(path_out, sizeof path_out - 1u, SYS_OPEN_MODE_WB);
     return fd_in >= 0 && fd_out >= 0;

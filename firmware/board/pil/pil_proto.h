@@ -6,7 +6,7 @@
  * payload. Both ends are little-endian and lay these structs out alike (only
  * naturally aligned fixed-width fields; sim/pil.c checks the sizes). The guest
  * reads the pipe ddrive-sim gives QEMU as fd PIL_FD_IN and writes the one at
- * PIL_FD_OUT, opened through semihosting (SYS_OPEN "/dev/fd/N").
+ * PIL_FD_OUT, opened through semihosting (SYS_OPEN "/proc/self/fd/N").
  *
  * One control step: the simulator sends any EVENTS (received frames and ESTOPs,
  * in arrival order), then STEP with the sensor readings; the guest runs fw_step,

@@ -106,6 +106,16 @@ bool board_stack_guard_ok(void)
 #define SCB_MMFAR (*(volatile uint32_t *)(uintptr_t)0xE000ED34u)
 #define SCB_BFAR (*(volatile uint32_t *)(uintptr_t)0xE000ED38u)
 #define SCB_SHCSR_FAULTS_ENA (7u << 16) /* MemManage, BusFault, UsageFault enabled */
+#define SCB_CFSR_MSTKERR (1u << 4)       /* MemManage on exception entry: no frame stacked */
+#define SCB_CFSR_STKERR (1u << 12)       /* BusFault on exception entry: no frame stacked */
+#define MPU_CTRL (*(volatile uint32_t *)(uintptr_t)0xE000ED94u)
+#define MPU_RNR (*(volatile uint32_t *)(uintptr_t)0xE000ED98u)
+#define MPU_RBAR (*(volatile uint32_t *)(uintptr_t)0xE000ED9Cu)
+#define MPU_RASR (*(volatile uint32_t *)(uintptr_t)0xE000EDA0u)
+#define MPU_CTRL_ENABLE_PRIVDEFENA 0x5u  /* on, the default map for everything else */
+/* region 0: XN, AP 110 (read-only: a write faults, the guard check can still read),
+ * size 2^(4+1) = 32 bytes (PIL_GUARD), enabled */
+#define MPU_RASR_GUARD ((1u << 28) | (6u << 24) | (4u << 1) | 1u)
 #endif
 
 void board_stack_guard_arm(void)
@@ -113,6 +123,13 @@ void board_stack_guard_arm(void)
 #if defined(__ARM_ARCH_7M__) || defined(__ARM_ARCH_7EM__)
     /* the configurable faults report as themselves, not escalated */
     SCB_SHCSR |= SCB_SHCSR_FAULTS_ENA;
+    /* the guard as a read-only MPU region: an overflow faults at the instruction
+     * that writes into it (MemManage), not only at the step's end */
+    MPU_RNR = 0u;
+    MPU_RBAR = (uint32_t)(uintptr_t)&_sguard;
+    MPU_RASR = MPU_RASR_GUARD;
+    MPU_CTRL = MPU_CTRL_ENABLE_PRIVDEFENA;
+    __asm volatile("dsb\n isb" ::: "memory");
 #endif
 }
 
@@ -121,13 +138,17 @@ void board_exception(const uint32_t *frame, uint32_t kind)
     if (board_fault_again != 0u && kind != PIL_FAULT_OVERRUN) {
         __asm volatile("udf #1"); /* PIL_TRIGGER_LOCKUP: a fault in the HardFault handler */
     }
-    pil_fault_t f = {
-        .kind = kind,
-        .lr = frame[5],
-        .pc = frame[6],
-        .xpsr = frame[7],
-        .sp = (uint32_t)(uintptr_t)frame,
-    };
+    pil_fault_t f = { .kind = kind, .sp = (uint32_t)(uintptr_t)frame };
+    bool stacked = true;
+#if defined(__ARM_ARCH_7M__) || defined(__ARM_ARCH_7EM__)
+    /* a fault while stacking (the stack ran into the guard) leaves no frame to read */
+    stacked = (SCB_CFSR & (SCB_CFSR_MSTKERR | SCB_CFSR_STKERR)) == 0u;
+#endif
+    if (stacked) {
+        f.lr = frame[5];
+        f.pc = frame[6];
+        f.xpsr = frame[7];
+    }
 #if defined(__ARM_ARCH_7M__) || defined(__ARM_ARCH_7EM__)
     f.cfsr = SCB_CFSR;
     f.hfsr = SCB_HFSR;
@@ -137,8 +158,15 @@ void board_exception(const uint32_t *frame, uint32_t kind)
     board_fatal(&f);
 }
 
-/* The handlers: the frame is on the stack EXC_RETURN names (bit 2: PSP), then
- * board_exception(frame, kind). Thumb-1 only, so the M0 runs the same code. */
+/* The handlers' own stack: a fault may come from a stack that has run into
+ * the guard, where the handler could not push a word. */
+#define FAULT_STACK_BYTES 512 /* the asm below adds it as a literal */
+extern uint32_t board_fault_stack[FAULT_STACK_BYTES / 4];
+__attribute__((used, aligned(8))) uint32_t board_fault_stack[FAULT_STACK_BYTES / 4];
+
+/* The handlers: the frame is on the stack EXC_RETURN names (bit 2: PSP); then
+ * SP moves to fault_stack and board_exception(frame, kind) never returns.
+ * Thumb-1 only, so the M0 runs the same code. */
 #define FAULT_ENTRY(name, kind)                                  \
     __attribute__((naked)) void name(void)                       \
     {                                                            \
@@ -151,6 +179,8 @@ void board_exception(const uint32_t *frame, uint32_t kind)
                        "b 2f\n"                                  \
                        "1: mrs r0, msp\n"                        \
                        "2: movs r1, #" #kind "\n"                \
+                       "ldr r2, =board_fault_stack + 512\n"      \
+                       "mov sp, r2\n"                            \
                        "ldr r2, =board_exception\n"              \
                        "bx r2\n"                                 \
                        ".ltorg\n");                              \
@@ -182,6 +212,8 @@ __attribute__((naked)) void SysTick_Handler(void)
                    "b 3f\n"
                    "2: mrs r0, msp\n"
                    "3: movs r1, #6\n"
+                   "ldr r2, =board_fault_stack + 512\n"
+                   "mov sp, r2\n"
                    "ldr r2, =board_exception\n"
                    "bx r2\n"
                    ".ltorg\n");
