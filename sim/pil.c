@@ -19,6 +19,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/wait.h>
+#include <time.h>
 #include <unistd.h>
 
 #include "../firmware/board/pil/pil_proto.h"
@@ -26,6 +27,9 @@
 extern char **environ;
 
 #define PIL_BUF 8192u
+#define PIL_CFSR_MSTKERR (1u << 4)  /* M4 CFSR: MemManage while stacking */
+#define PIL_CFSR_STKERR (1u << 12)  /* M4 CFSR: BusFault while stacking */
+#define PIL_PINGS 2000u /* round trips timed for --pil-stats: the channel's cost alone */
 
 struct pil {
     pid_t pid;                      /* QEMU */
@@ -49,6 +53,7 @@ struct pil {
     size_t steps, steps_cap;
     FILE *stats;                    /* --pil-stats, or NULL */
     uint32_t now_us;                /* the step being run, for error lines */
+    double ping_us;                 /* mean PING round trip, us (--pil-stats), or 0 */
     unsigned trigger;               /* --pil-trigger kind, 0 = none */
     uint32_t trigger_us;            /* ... at the first step at or after this time */
     bool failed;
@@ -256,7 +261,9 @@ static bool take(pil_t *p, void *dst, size_t len)
             if (n < 0 && errno == EINTR)
                 continue;
             if (n <= 0) {
-                guest_died(p, "the guest stopped");
+                guest_died(p, p->hello.magic ? "the guest stopped"
+                                             : "the guest stopped before its HELLO (not a PIL image, or it could "
+                                               "not open /proc/self/fd/3 and 4 by semihosting)");
                 return false;
             }
             p->in_len = (size_t)n;
@@ -305,6 +312,15 @@ static void report_fault(pil_t *p, const pil_fault_t *f)
                 "ddrive-sim: --pil %s: guest stack overflow at t=%u us: the step overwrote the guard words "
                 "below the stack (found when it returned, so no faulting PC or LR), stack %u of %u bytes used\n",
                 p->elf, p->now_us, f->stack_used, p->hello.stack_size);
+        return;
+    }
+    if (f->cfsr & (PIL_CFSR_MSTKERR | PIL_CFSR_STKERR)) { /* M4: the frame could not be stacked */
+        fprintf(stderr,
+                "ddrive-sim: --pil %s: guest stack overflow at t=%u us: %s while stacking (the stack ran into "
+                "its MPU guard at MMFAR 0x%08x, so no frame: no PC or LR) SP 0x%08x CFSR 0x%08x HFSR 0x%08x, "
+                "stack %u of %u bytes used\n",
+                p->elf, p->now_us, fault_name(f->kind), f->mmfar, f->sp, f->cfsr, f->hfsr, f->stack_used,
+                p->hello.stack_size);
         return;
     }
     fprintf(stderr,
@@ -582,7 +598,15 @@ static int pil_start(pil_t *p, const sim_opts_t *o, hal_t *hal, char *err, size_
     posix_spawn_file_actions_adddup2(&fa, errp[1], STDERR_FILENO);
     posix_spawn_file_actions_addopen(&fa, STDIN_FILENO, "/dev/null", O_RDONLY, 0);
     posix_spawn_file_actions_addopen(&fa, STDOUT_FILENO, "/dev/null", O_WRONLY, 0);
-    int rc = posix_spawnp(&p->pid, qemu, &fa, NULL, argv, environ);
+    /* its own process group: a terminal's Ctrl-C reaches ddrive-sim alone, which then
+     * ends the run and QEMU in order (QUIT); if ddrive-sim dies, the guest reads the end
+     * of its input and QEMU exits */
+    posix_spawnattr_t attr;
+    posix_spawnattr_init(&attr);
+    posix_spawnattr_setpgroup(&attr, 0);
+    posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETPGROUP);
+    int rc = posix_spawnp(&p->pid, qemu, &fa, &attr, argv, environ);
+    posix_spawnattr_destroy(&attr);
     posix_spawn_file_actions_destroy(&fa);
     close(down[0]);
     close(up[1]);
@@ -597,9 +621,10 @@ static int pil_start(pil_t *p, const sim_opts_t *o, hal_t *hal, char *err, size_
         return 1;
     }
     signal(SIGPIPE, SIG_IGN); /* a dead guest is an error line, not a silent exit */
+    p->now_us = 0;
     pil_hdr_t h;
-    if (!get(p, &h))
-        return 1; /* reported */
+    if (!get(p, &h)) /* reported; before HELLO, most likely the guest could not open its pipes */
+        return 1;
     if (h.type != PIL_MSG_HELLO || h.len != sizeof p->hello) {
         protocol(p, &h);
         return 1;
@@ -611,6 +636,21 @@ static int pil_start(pil_t *p, const sim_opts_t *o, hal_t *hal, char *err, size_
         return 1;
     }
     p->insn_per_tick = (double)PIL_CAL_LOOP_INSNS / (p->hello.cal_loop_ticks - p->hello.cal_base_ticks);
+    if (p->stats) {
+        /* the exchange alone, before the firmware starts (a PING changes nothing in it) */
+        struct timespec t0, t1;
+        clock_gettime(CLOCK_MONOTONIC, &t0);
+        for (unsigned i = 0; i < PIL_PINGS; i++) {
+            if (!put(p, PIL_MSG_PING, NULL, 0, NULL, 0) || !get(p, &h))
+                return 1;
+            if (h.type != PIL_MSG_PONG) {
+                protocol(p, &h);
+                return 1;
+            }
+        }
+        clock_gettime(CLOCK_MONOTONIC, &t1);
+        p->ping_us = ((double)(t1.tv_sec - t0.tv_sec) * 1e6 + (double)(t1.tv_nsec - t0.tv_nsec) * 1e-3) / PIL_PINGS;
+    }
     return 0;
 }
 
@@ -635,10 +675,13 @@ static void pil_stop(pil_t *p)
                 qsort(p->insns, n, sizeof *p->insns, cmp_u32);
             fprintf(stderr,
                     "ddrive-sim: --pil %s (%s, CPUID 0x%08x): stack high-water mark %u of %u bytes; "
-                    "instructions per step over %zu steps: mean %.0f, p99 %u, worst %u\n",
+                    "instructions per step over %zu steps: mean %.0f, p99 %u, worst %u",
                     p->elf, p->machine, p->hello.cpuid, b.stack_used, b.stack_size, n,
                     n ? (double)sum / (double)n : 0.0, n ? p->insns[(n * 99 + 99) / 100 - 1] : 0u,
                     n ? p->insns[n - 1] : 0u);
+            if (p->ping_us > 0.0)
+                fprintf(stderr, "; exchange round trip %.1f us (mean of %u)", p->ping_us, PIL_PINGS);
+            fputc('\n', stderr);
         }
     }
     if (p->to_fd >= 0)

@@ -57,6 +57,7 @@ FIGURES = [
     ("14", "fig14_umbmark", "measure", False),
     ("15", "fig15_campaign", "measure", False),
     ("15", "fig15_socketcand", "measure", False),  # TCP on loopback: natively, always
+    ("15", "fig15_pil", "measure", False),
 ]
 DOC = ROOT / "docs" / "benchmarks.md"
 
