@@ -18,7 +18,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from rig import Violation  # noqa: E402
+from rig import Violation
 
 # Defects of issue 22 present in the firmware this branch tests. When a fix merges, remove
 # its number here: its cases then run as plain tests and must pass.

@@ -26,10 +26,10 @@ import re
 from dataclasses import dataclass, field
 from typing import Any
 
-import can
-
 import binding
+import can
 from binding import ROOT, World
+from cantools.database.errors import DecodeError
 
 PROTO = binding.protocol()
 NODE = 1
@@ -52,8 +52,16 @@ DRIVEN = (STATE["ACTIVE"], STATE["CALIBRATING"])
 PROTECTED = ("SET_STATE", "CMD_VELOCITY", "CMD_WHEELS")  # the commands with E2E fields
 MOTION = ("CMD_VELOCITY", "CMD_WHEELS", "CMD_GOTO")
 STEP_S = 1e-3
-# docs/protocol.md §9: with CHECK a goal counts when its twin arrives within 100 ms
-GOTO_CONFIRM_S = 0.1
+def _doc_figure(path: str, pattern: str) -> float:
+    """A figure the contract states (the tests read it, never retype it)."""
+    m = re.search(pattern, (ROOT / path).read_text())
+    if not m:
+        raise RuntimeError(f"{path} no longer says {pattern!r}: update tests/sequence/rig.py")
+    return float(m.group(1))
+
+
+# with CHECK a goal counts when its twin arrives within E2E_GOTO_CONFIRM_US (docs/protocol.md §9)
+GOTO_CONFIRM_S = _doc_figure("firmware/include/e2e.h", r"#define E2E_GOTO_CONFIRM_US (\d+)u") * 1e-6
 
 # I7: the protection settings (issue 22: "e2e_mode, cmd_timeout, limits").
 PROTECTION_PARAMS = (
@@ -80,14 +88,17 @@ def _proof_budget_m() -> float:
 
 
 PROOF_BUDGET_RIM_M = _proof_budget_m()
-# docs/protocol.md §10: "the verdict stands when every wheel has braked (at most 400 ms)"
-PROOF_MAX_S = 0.4
+# docs/protocol.md §10: the verdict stands when every wheel has braked ("at most 400 ms")
+PROOF_MAX_S = _doc_figure("docs/protocol.md", r"has braked \(at most (\d+) ms\)") * 1e-3
 
 # Tolerances of the motion checks (not results: bounds that only a defect exceeds).
 REST_RAD_S = 0.1  # a wheel slower than this is at rest (5 mm/s of rim)
-SPEED_TOL_RAD_S = 0.5  # a stopping wheel may still gain this much (the plant lags the command)
+GRACE_S = 0.1  # a stopped robot may still gain speed this long (the PI lags its command: 23 ms)
+V_TOL_M_S = 0.025  # ... and after it no more than this above its peak (v and omega ramp down
+W_TOL_RAD_S = 0.25  # each on its own, so one wheel may speed up: the body's speeds are judged)
 SETTLE_S = 2.0  # a braked wheel (0 V, or the PI to zero) is at rest within this (tau 0.18 s from 30 rad/s: 1.1 s)
-REVERSE_TOL_M_S = 0.02  # backing up faster than this is reverse motion (I6)
+REVERSE_TOL_M_S = 0.05  # backing up faster than this is reverse motion (I6; while turning in
+# place the wheels' tracking errors move the axle midpoint by about 0.02 m/s)
 
 
 class Violation(AssertionError):
@@ -125,6 +136,21 @@ class Pending:
     counter: int | None = None
 
 
+def _in_range(name: str, signals: dict[str, Any], dlc: int) -> bool:
+    """The frame is what the DBC allows: its length, every signal within its range (else the
+    firmware refuses it before any E2E check: the model neither judges nor learns from it)."""
+    msg = PROTO.message(name)
+    if dlc != msg.length:
+        return False
+    for sig in msg.signals:
+        v = signals.get(sig.name)
+        if not isinstance(v, int | float):
+            continue
+        if (sig.minimum is not None and v < sig.minimum) or (sig.maximum is not None and v > sig.maximum):
+            return False
+    return True
+
+
 def _wrap16(x: int) -> int:
     return x & 0x0F
 
@@ -156,6 +182,7 @@ class Rig:
         self.proof_until = -1.0
         # I2/I5: the stop in force (time, wheel speeds then, how long the wheels may take)
         self.stop: tuple[float, list[float], float, str] | None = None
+        self.stop_peak = [0.0, 0.0]  # the body's peak |v|, |omega| in the stop's first GRACE_S
         self.last_fresh = 0.0  # I5: last fresh motion command (or entry to ACTIVE)
         self.source = ""  # last motion command obeyed: CMD_VELOCITY / CMD_WHEELS / CMD_GOTO
         # I3: rim travel per wheel since its encoder fault latched with the cause present
@@ -224,9 +251,9 @@ class Rig:
             return Pending(fid, data, "ESTOP", {}, e2e)
         try:
             fr = PROTO.decode(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
-        except Exception:  # malformed: the firmware must count it and change nothing
+        except (DecodeError, KeyError, ValueError):  # malformed: counted, changes nothing
             fr = None
-        if fr is not None and fr.node == NODE and len(data) == PROTO.message(fr.name).length:
+        if fr is not None and fr.node == NODE and _in_range(fr.name, fr.signals, len(data)):
             name, signals = fr.name, dict(fr.signals)
         p = Pending(fid, data, name, signals, e2e)
         if name in PROTECTED:
@@ -293,6 +320,11 @@ class Rig:
         self.goto_run = self.goto_run + 1 if same else 1
         self.goto_last, self.goto_last_t = p.data, t
 
+    def _set_stop(self, t: float, speeds: list[float], settle: float, why: str) -> None:
+        """A stop from t on (I2, or I5 for the watchdog): the wheels slow to rest within settle."""
+        self.stop = (t, speeds, settle, why)
+        self.stop_peak = [abs(self.obs.v_m_s), abs(self.obs.omega_rad_s)] if self.obs else [0.0, 0.0]
+
     @staticmethod
     def _goal_key(p: Pending) -> tuple[Any, ...]:
         g = p.signals
@@ -342,7 +374,7 @@ class Rig:
             if self._well_formed_safe(p):
                 self.stale_goals |= self.goals_seen
                 if self.stop is None or self.stop[3] == "watchdog":
-                    self.stop = (t, speeds, SETTLE_S, p.name if p.name == "ESTOP" else "DISABLE")
+                    self._set_stop(t, speeds, SETTLE_S, p.name if p.name == "ESTOP" else "DISABLE")
                 enabled = False
                 if p.name == "ESTOP":
                     self.proof_until = -1.0
@@ -371,17 +403,17 @@ class Rig:
         if obs.state != STATE["ACTIVE"] and self.state == STATE["ACTIVE"]:
             self.stale_goals |= self.goals_seen
             if self.stop is None:
-                self.stop = (t, speeds, SETTLE_S, "left ACTIVE")
+                self._set_stop(t, speeds, SETTLE_S, "left ACTIVE")
         if obs.state == STATE["ACTIVE"] and self.state != STATE["ACTIVE"]:
             self.last_fresh = t
         # the calibration drives the wheels itself; leaving it is a stop
         if obs.state == STATE["CALIBRATING"]:
             self.stop = None
         elif self.state == STATE["CALIBRATING"] and self.stop is None:
-            self.stop = (t, speeds, SETTLE_S, "left CALIBRATING")
+            self._set_stop(t, speeds, SETTLE_S, "left CALIBRATING")
         # a proof pulse moves the wheels (I3 bounds it): a stop counts from its end
         if self.stop is not None and t <= self.proof_until:
-            self.stop = (t, speeds, SETTLE_S, self.stop[3])
+            self._set_stop(t, speeds, SETTLE_S, self.stop[3])
 
     def _learn_e2e(self, delivered: list[Pending], obs: binding.Obs) -> None:
         """The firmware's E2E reference, learned: E2E_ERROR after a step with one protected
@@ -414,10 +446,7 @@ class Rig:
                    delivered: list[Pending]) -> None:
         state_frames = any(p.name in ("SET_STATE", "ESTOP", "CLEAR_FAULTS") for p in delivered)
         for f in tx:
-            try:
-                fr = PROTO.decode(can.Message(arbitration_id=f.id, data=f.data, is_extended_id=False))
-            except Exception:
-                continue
+            fr = PROTO.decode(can.Message(arbitration_id=f.id, data=f.data, is_extended_id=False))
             if fr is None:
                 continue
             if fr.name == "GOAL_STATUS":
@@ -428,6 +457,11 @@ class Rig:
                 self.goal_status = int(fr.signals["status"])
             elif fr.name == "PARAM_RESPONSE":
                 idx = int(fr.signals["index"])
+                if (int(fr.signals["op"]) == PARAM_OP["LOAD_DEFAULTS"]
+                        and int(fr.signals["status"]) == PARAM_STATUS["OK"]):
+                    self.params = {n: PROTO.param(n).default for n in PROTECTION_PARAMS}
+                    for ref in self.e2e.values():
+                        ref.last, ref.lost = None, None
                 info = PROTO.param_by_index(idx)
                 if info is None or info.name not in self.params:
                     continue
@@ -524,17 +558,23 @@ class Rig:
                 a = self.params["max_linear_accel"]
                 al = self.params["max_angular_accel"]
                 ramp = max(v / a if a > 0 else 0.0, w / al if al > 0 else 0.0)
-            self.stop = (t, list(o.speed_rad_s), SETTLE_S + ramp, "watchdog")
+            self._set_stop(t, list(o.speed_rad_s), SETTLE_S + ramp, "watchdog")
         if self.stop is not None:
-            t0, w0, settle, why = self.stop
+            t0, _, settle, why = self.stop
             name = "I5" if why == "watchdog" else "I2"
+            body = (abs(o.v_m_s), abs(o.omega_rad_s))
+            if t < t0 + GRACE_S:  # the plant lags its command: the peak of the first moments
+                self.stop_peak = [max(x, y) for x, y in zip(self.stop_peak, body)]
+            for k, unit, tol in ((0, "m/s", V_TOL_M_S), (1, "rad/s", W_TOL_RAD_S)):
+                if t >= t0 + GRACE_S and body[k] > self.stop_peak[k] + tol:
+                    raise Violation(
+                        f"{name}: the robot speeds up to {('v', 'omega')[k]} {body[k]:.3f} {unit} "
+                        f"after the stop ({why} at t={t0:.3f} s, at most {self.stop_peak[k]:.3f} "
+                        f"in its first {GRACE_S:.1f} s), t={t:.3f} s")
+            coasting = any(self.causes["open"])  # an open motor does not brake its wheel
             for s in (0, 1):
                 w = abs(o.speed_rad_s[s])
-                if w > abs(w0[s]) + SPEED_TOL_RAD_S:
-                    raise Violation(
-                        f"{name}: wheel {s} speeds up to {w:.2f} rad/s after the stop ({why} at "
-                        f"t={t0:.3f} s, {abs(w0[s]):.2f} rad/s then), t={t:.3f} s")
-                if t > t0 + settle and w > REST_RAD_S:
+                if t > t0 + settle and w > REST_RAD_S and not coasting:
                     raise Violation(
                         f"{name}: wheel {s} still turns at {w:.2f} rad/s {t - t0:.3f} s after the "
                         f"stop ({why} at t={t0:.3f} s; allowed {settle:.2f} s)")

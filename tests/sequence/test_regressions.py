@@ -10,7 +10,6 @@ import json
 from pathlib import Path
 
 import pytest
-
 from rig import Rig, Violation
 
 CASES = sorted((Path(__file__).parent / "regressions").glob("*.json"))
