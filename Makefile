@@ -141,7 +141,7 @@ clean:
 # budget (seeded, derandomized, about a minute of CPU) is part of `make test`; the cases of the
 # defects of issue 22 not yet fixed xfail (strict) unless SEQ_STRICT=1. The long run, in `make
 # fuzz`, draws new sequences for SEQ_FUZZ_EXAMPLES examples (random seed, printed).
-SEQ_SIM_SRC := sim/hal_sim.c sim/canlink.c sim/plant.c sim/plant_rough.c sim/robot.c $(GEN)/default_robot.c
+SEQ_SIM_SRC := $(SIM_SRC)
 SEQ_OBJ   := $(patsubst %.c,$(BUILD)/seq/%.o,$(FW_SRC) $(SEQ_SIM_SRC) tests/sequence/seqsim.c)
 $(BUILD)/seq/%.o: %.c | $(GEN)/ddrive_can.h
 	@mkdir -p $(@D)
