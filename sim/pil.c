@@ -684,16 +684,17 @@ static void pil_stop(pil_t *p)
             fputc('\n', stderr);
         }
     }
+    /* both pipes first: the guest exits on QUIT or on the end of its input, and a
+     * guest blocked writing to us gets EPIPE rather than waiting for ever */
     if (p->to_fd >= 0)
         close(p->to_fd);
+    if (p->from_fd >= 0)
+        close(p->from_fd);
     if (p->pid > 0) {
         int st;
-        /* the guest exits on QUIT or on the end of its input */
         while (waitpid(p->pid, &st, 0) < 0 && errno == EINTR) {
         }
     }
-    if (p->from_fd >= 0)
-        close(p->from_fd);
     if (p->err_fd >= 0)
         close(p->err_fd);
     if (p->stats)
