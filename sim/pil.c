@@ -210,7 +210,9 @@ static void guest_died(pil_t *p, const char *how)
         fprintf(stderr,
                 "ddrive-sim: --pil %s: guest %s at t=%u us: PC 0x%08lx LR 0x%08lx xPSR 0x%08lx SP 0x%08lx "
                 "(QEMU: %.*s)\n",
-                p->elf, strncmp(fatal, "Lockup", 6) == 0 ? "lockup (a fault while handling a fault)" : "stopped",
+                p->elf,
+                !p->hello.magic ? "stopped before its HELLO (not a PIL image? make firmware-pil)"
+                : strncmp(fatal, "Lockup", 6) == 0 ? "lockup (a fault while handling a fault)" : "stopped",
                 p->now_us, reg(said, "R15="), reg(said, "R14="), reg(said, "XPSR="), reg(said, "R13="), flen,
                 fatal);
         return;

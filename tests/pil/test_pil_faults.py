@@ -9,7 +9,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from conftest import ELFS, SIM
+from conftest import ELFS, ROOT, SIM
 from corpus import BY_NAME
 
 HEX = r"0x[0-9a-f]{8}"
@@ -82,3 +82,15 @@ def test_pil_options_need_pil(replay: Path) -> None:
     r = subprocess.run([str(SIM), "--replay", str(replay), "--speed", "0", "--pil-stats", "x.csv"],
                        capture_output=True, text=True, timeout=60, check=False)
     assert r.returncode == 2 and "--pil-stats: only with --pil" in r.stderr
+
+
+def test_a_product_image_is_no_pil_image_and_says_so(replay: Path) -> None:
+    # the 16 KiB product image links its flash at 0x08000000: QEMU's core finds no vector table
+    elf = ROOT / "build" / "arm-m0p" / "ddrive-fw.elf"
+    if not elf.is_file():
+        subprocess.run(["make", "--no-print-directory", "build/arm-m0p/ddrive-fw.elf"], cwd=ROOT, check=True,
+                       capture_output=True, timeout=600)
+    r = _run(elf, replay)
+    assert r.returncode == 1, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "stopped before its HELLO (not a PIL image?" in lines[0], r.stderr
