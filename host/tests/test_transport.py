@@ -3,10 +3,12 @@
 
 from __future__ import annotations
 
+import socket
+
 import pytest
 
-from ddrive.errors import DdriveError
-from ddrive.transport import bus_kwargs, parse_socketcand
+from ddrive.errors import BusError, DdriveError
+from ddrive.transport import bus_kwargs, parse_socketcand, probe
 
 
 def test_socketcand_gets_host_and_port_loopback_by_default() -> None:
@@ -31,3 +33,11 @@ def test_the_simulators_line() -> None:
     assert parse_socketcand("socketcand 127.0.0.1:40001\n") == ("127.0.0.1", 40001)
     with pytest.raises(DdriveError):
         parse_socketcand("ddrive-sim: lockstep on vcan0, node 1: waiting for SIM_STEP")
+
+
+def test_probe_refused_port_is_one_line_at_once() -> None:
+    with socket.socket() as s:  # a port of ours that listens on nothing
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+        with pytest.raises(BusError, match=f"no socketcand server at 127.0.0.1:{port}"):
+            probe("127.0.0.1", port)

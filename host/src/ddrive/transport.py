@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .errors import DdriveError
+from .errors import BusError, DdriveError
 
 SOCKETCAND = "socketcand"
 #: Where ``ddrive-sim --socketcand PORT`` listens unless told otherwise.
@@ -45,12 +45,30 @@ def parse_socketcand(line: str) -> tuple[str, int]:
     return host, int(port)
 
 
+def probe(host: str, port: int, timeout: float = 5.0) -> None:
+    """Fail at once, with one line, when nothing listens at host:port: python-can's client
+    retries a refused connect for 10 s in a busy loop. The server sees one connection come
+    and go."""
+    import socket
+
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except OSError as exc:
+        raise BusError(
+            f"no socketcand server at {host}:{port} ({exc.strerror or exc}): is "
+            "`ddrive-sim --socketcand PORT` running, and is this the port it printed?"
+        ) from exc
+
+
 def open_bus(interface: str, channel: str, host: str | None = None, port: int | None = None) -> Any:
     """``can.Bus`` for the arguments of ``bus_kwargs``."""
     import can
 
-    quiet_socketcand_client()
-    return can.Bus(**bus_kwargs(interface, channel, host, port))
+    kwargs = bus_kwargs(interface, channel, host, port)
+    if interface == SOCKETCAND:
+        quiet_socketcand_client()
+        probe(kwargs["host"], kwargs["port"])
+    return can.Bus(**kwargs)
 
 
 def quiet_socketcand_client() -> None:

@@ -22,7 +22,7 @@ from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
 from ..errors import BusError
-from ..transport import bus_kwargs, quiet_socketcand_client
+from ..transport import SOCKETCAND, bus_kwargs, probe, quiet_socketcand_client
 
 if TYPE_CHECKING:
     import can
@@ -40,9 +40,12 @@ def open_bus(args: argparse.Namespace) -> Iterator[can.BusABC]:
     own tools build it; shut down on exit."""
     import can
 
-    quiet_socketcand_client()
+    kwargs = bus_kwargs(args.interface, args.channel, args.host, args.port)
+    if args.interface == SOCKETCAND:
+        quiet_socketcand_client()
+        probe(kwargs["host"], kwargs["port"])
     try:
-        bus = can.Bus(**bus_kwargs(args.interface, args.channel, args.host, args.port))
+        bus = can.Bus(**kwargs)
     except can.CanInterfaceNotImplementedError as exc:
         raise BusError(
             f"CAN interface type {args.interface!r} is not available ({exc}): "
