@@ -41,3 +41,10 @@ def test_probe_refused_port_is_one_line_at_once() -> None:
         port = s.getsockname()[1]
         with pytest.raises(BusError, match=f"no socketcand server at 127.0.0.1:{port}"):
             probe("127.0.0.1", port)
+
+
+def test_cli_port_out_of_range_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
+    from ddrive.cli import main
+
+    assert main(["-i", "socketcand", "--port", "70000", "status"]) == 2
+    assert "is not a TCP port (1..65535)" in capsys.readouterr().err

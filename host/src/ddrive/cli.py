@@ -53,9 +53,17 @@ def node_id(text: str) -> int:
     return value
 
 
+def port_number(text: str) -> int:
+    """A TCP port 1..65535 (``--port``)."""
+    if not text.isdigit() or not 1 <= int(text) <= 65535:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a TCP port (1..65535)")
+    return int(text)
+
+
 def _add_global_options(parser: argparse.ArgumentParser, top: bool) -> None:
-    """``-i -c -n --lockstep --debug``. Below the top level they default to "not given", so
-    that they may also follow the command (``ddrive plot run.blf -o run.png -n 2``)."""
+    """``-i -c --host --port -n --lockstep --debug``. Below the top level they default to
+    "not given", so that they may also follow the command (``ddrive plot run.blf -o run.png
+    -n 2``)."""
 
     def default(value: object) -> object:
         return value if top else argparse.SUPPRESS
@@ -74,7 +82,7 @@ def _add_global_options(parser: argparse.ArgumentParser, top: bool) -> None:
         "--host", default=default(None), help="-i socketcand: the server (default 127.0.0.1)"
     )
     group.add_argument(
-        "--port", type=int, default=default(None), help="-i socketcand: the server's port"
+        "--port", type=port_number, default=default(None), help="-i socketcand: the server's port"
     )
     group.add_argument(
         "-n", "--node", type=node_id, default=default(1), help="robot node id 1..62 (default: 1)"
