@@ -4,7 +4,6 @@ natively (make socketcand-test).
 """
 from __future__ import annotations
 
-import os
 import select
 import signal
 import socket
@@ -20,11 +19,16 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 SIM = ROOT / "build" / "rel" / "ddrive-sim"
 DDRIVE = Path(sys.executable).parent / "ddrive"
-# the ddrive_lockstep fixture (ddrive.pytest_plugin) starts its simulator with --socketcand
-os.environ.setdefault("DDRIVE_INTERFACE", "socketcand")
-os.environ.setdefault("DDRIVE_SIM", str(SIM))
 
 SIM_STEP, SIM_CLOCK = 0x1D, 0x1E
+
+
+@pytest.fixture(autouse=True)
+def _socketcand_fixture_env(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The ddrive_lockstep fixture (ddrive.pytest_plugin) of these tests starts its
+    simulator with --socketcand (only here: autouse in this directory)."""
+    monkeypatch.setenv("DDRIVE_INTERFACE", "socketcand")
+    monkeypatch.setenv("DDRIVE_SIM", str(SIM))
 
 
 class Sim:
