@@ -210,11 +210,14 @@ BAD = [
      8, "scenario[0].frames[1].msg: no message 'CMD_WARP'"),
     ("[campaign]\nrobots = ['R']\n[dispersion.'body.mass_kgs']\ndist = 'uniform'\nmin = 1\nmax = 2\n"
      "[[scenario]]\nname='a'\nduration_s=1\n", 3, "body.mass_kgs"),
+    ("[campaign]\nrobots = ['R']\n[[scenario]]\nname='a'\nduration_s=1\numbmark = { side_m = 1 }\n", 6,
+     "scenario[0].umbmark: leg_slack_s: a number > 0"),
 ]
 
 
 @pytest.mark.parametrize("text, line, what", BAD, ids=["unknown-key", "no-bounds", "fault-kind",
-                                                        "no-signal", "no-message", "robot-key"])
+                                                        "no-signal", "no-message", "robot-key",
+                                                        "umbmark-keys"])
 def test_a_bad_spec_is_one_error_line_with_file_line_and_key_before_any_run(
         tmp_path: Path, text: str, line: int, what: str) -> None:
     spec = tmp_path / "bad.toml"
@@ -240,3 +243,38 @@ def test_report_has_its_sections_and_figures(tmp_path: Path) -> None:
     assert "| battery-sag | drive | ACTIVE |" in md and "UNDERVOLTAGE" in md
     for png in ("pass_rate.png", "distributions.png", "fault_matrix.png"):
         assert (out / "report" / png).stat().st_size > 1000
+
+
+def test_umbmark_stage_measures_the_robots_errors_and_applies_the_correction(tmp_path: Path) -> None:
+    """realistic.ini's true E_b is 0.204 / 0.2 = 1.02, its E_d 0.050075 / 0.049925; figure 14
+    reads 1.0198 and 1.00298 on 1 m squares with the exact model."""
+    spec = tmp_path / "umb.toml"
+    spec.write_text(f"""
+[campaign]
+robots = ["{ROOT / 'robots' / 'realistic.ini'}"]
+timeout_s = 300
+[[scenario]]
+name = "drive"
+duration_s = 1.0
+umbmark = {{ side_m = 1.0, runs = 1, speed_m_s = 0.3, turn_rad_s = 1.0, leg_slack_s = 4.0, turn_slack_s = 3.0 }}
+frames = [{{ t = 0.002, msg = "SET_STATE", request = "ENABLE" }}]
+[[expect]]
+name = "ratio_in_force"
+value = "final('t')"
+""")
+    out = tmp_path / "out"
+    run_cli("campaign", "run", spec, "-o", out, "--workers", "1")
+    (row,) = read_rows(out)
+    assert row["verdict"] == "pass", row["error"]
+    assert abs(row["umb.e_b"] - 0.204 / 0.2) < 0.002, row["umb.e_b"]
+    assert abs(row["umb.e_d"] - 0.050075 / 0.049925) < 0.0005, row["umb.e_d"]
+    r = run_cli("campaign", "rerun", out, 0)
+    assert "identical to the stored row" in r.stdout
+    log = (out / "rerun" / "0" / "scenario.log").read_text().splitlines()
+    from ddrive.dbc import Protocol
+
+    proto = Protocol.load()
+    writes = [bytes.fromhex(line.split()[2].split("#")[1]) for line in log[1:3]]
+    got = {proto.param_by_index(d[1]).name: proto.message("PARAM_REQUEST").decode(d) for d in writes}
+    assert got["wheel_separation"]["value_wheel_separation"] == pytest.approx(0.2 * row["umb.e_b"], abs=2e-6)
+    assert got["wheel_diameter_ratio"]["value_wheel_diameter_ratio"] == pytest.approx(row["umb.e_d"], abs=2e-6)

@@ -59,6 +59,8 @@ def schema(spec: Spec) -> Any:
         ("fault_reaction_ms", pa.float64()),
         ("fault_stop_ms", pa.float64()),
     ]
+    if any(sc.get("umbmark") for sc in spec.scenarios):
+        fields += [(k, pa.float64()) for k in ("umb.e_b", "umb.e_d", "umb.e_max_mm")]
     fields += [
         ("verdict", pa.string()),
         ("failed", pa.string()),

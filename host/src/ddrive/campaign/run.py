@@ -107,7 +107,29 @@ def _execute(plan: RunPlan, work: Path) -> dict[str, Any]:
     from .frames import write_log
 
     (work / "robot.ini").write_text(plan.robot_text)
-    write_log(work / "scenario.log", plan.frames)
+    frames = plan.frames
+    stage: dict[str, float] = {}
+    if plan.umbmark is not None:
+        from .umbmark_stage import run_stage
+
+        try:
+            pre, stage = run_stage(
+                plan.umbmark,
+                work / "robot.ini",
+                plan.seed,
+                work / "umbmark",
+                sim_path(),
+                plan.timeout_s,
+            )
+        except subprocess.TimeoutExpired:
+            return {
+                "verdict": "error",
+                "error": f"timeout: an UMBmark square ran past {plan.timeout_s:g} s",
+            }
+        except (subprocess.CalledProcessError, RuntimeError) as exc:
+            return {"verdict": "error", "error": f"umbmark stage: {exc}"}
+        frames = pre + frames
+    write_log(work / "scenario.log", frames)
     argv = sim_argv(plan, str(sim_path()))
     try:
         # a session of its own: a Ctrl-C at the terminal ends the campaign, not its runs
@@ -134,7 +156,7 @@ def _execute(plan: RunPlan, work: Path) -> dict[str, Any]:
         return {"verdict": "error", "error": why}
     raw = (work / "run.csv").read_bytes()
     logs = Logs(raw, work / "tx.log", plan)
-    out: dict[str, Any] = {"csv_sha256": hashlib.sha256(raw).hexdigest()}
+    out: dict[str, Any] = {"csv_sha256": hashlib.sha256(raw).hexdigest(), **stage}
     failed: list[str] = []
     for e in plan.expectations:
         try:

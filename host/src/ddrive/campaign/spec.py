@@ -52,7 +52,7 @@ CAMPAIGN_KEYS = {
     "host_scripts",
 }
 DISPERSION_KEYS = {"dist", "min", "max", "mean", "sd"}
-SCENARIO_KEYS = {"name", "kind", "duration_s", "frames", "function", "module"}
+SCENARIO_KEYS = {"name", "kind", "duration_s", "frames", "function", "module", "umbmark"}
 FRAME_KEYS_FIXED = {"t", "every", "until", "msg", "param", "value"}
 FAULT_KEYS = {"kind", "at", "duration", "arg"}
 EXPECT_KEYS = {"name", "value", "min", "max", "scenarios", "faults", "required"}
@@ -237,6 +237,7 @@ class RunPlan:
     invariants: tuple[str, ...]
     travel_bound_m: float
     timeout_s: float
+    umbmark: dict[str, Any] | None = None  # the scenario's UMBmark stage (umbmark_stage.py)
 
 
 @dataclass
@@ -325,6 +326,7 @@ class Spec:
             invariants=self.invariants,
             travel_bound_m=self.travel_bound_m,
             timeout_s=self.timeout_s,
+            umbmark=sc.get("umbmark"),
         )
 
     def plans(self, run_ids: Sequence[int]) -> Iterator[RunPlan]:
@@ -512,7 +514,21 @@ def load(path: Path, check_with_sim: bool = True) -> Spec:
                     except Exception as exc:
                         raise loc.error((*where, "frames"), f"{k} = {v!r}: {exc}") from None
             del j
-        scenarios.append({"name": sname, "duration_s": dur, "frames": frames})
+        umb = s.get("umbmark")
+        if umb is not None:
+            from .umbmark_stage import KEYS as UMB_KEYS
+
+            umb = _table(loc, umb, (*where, "umbmark"), UMB_KEYS)
+            for k in sorted(UMB_KEYS):
+                v = umb.get(k)
+                if isinstance(v, bool) or not isinstance(v, int | float) or v <= 0:
+                    raise loc.error(
+                        (*where, "umbmark", k) if k in umb else (*where, "umbmark"),
+                        f"{k}: a number > 0 (give {', '.join(sorted(UMB_KEYS))})",
+                    )
+            if not isinstance(umb["runs"], int):
+                raise loc.error((*where, "umbmark", "runs"), "a whole number of runs per direction")
+        scenarios.append({"name": sname, "duration_s": dur, "frames": frames, "umbmark": umb})
     names = [s["name"] for s in scenarios]
     if len(set(names)) != len(names):
         raise loc.error(("scenario",), f"two scenarios share a name: {names}")
