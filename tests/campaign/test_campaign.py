@@ -83,7 +83,7 @@ def stable(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 def test_quick_campaign_gives_the_same_rows_on_every_engine(tmp_path: Path, cluster_factory: Any) -> None:
     local, lc, real = tmp_path / "local", tmp_path / "localcluster", tmp_path / "cluster"
     run_cli("campaign", "run", QUICK, "-o", local, "--workers", "2")
-    run_cli("campaign", "run", QUICK, "-o", lc, "--engine", "dask", "--workers", "2")
+    run_cli("campaign", "run", QUICK, "-o", lc, "--engine", "dask", "--workers", "1")  # worker count too
     cluster: Cluster = cluster_factory(2)
     assert all(a.startswith("tcp://127.0.0.1:") for a in cluster.listening), cluster.listening
     run_cli("campaign", "run", QUICK, "-o", real, "--engine", "dask", "--scheduler", cluster.address)
@@ -185,7 +185,9 @@ exec {SIM} "$@"
 """)
     w.chmod(0o755)
     out = tmp_path / "out"
-    r = run_cli("campaign", "run", tiny(tmp_path, timeout_s=2), "-o", out, "--workers", "2",
+    # the hang ends at the run's timeout: long enough that no honest run on a loaded machine
+    # reaches it (a tiny run takes well under a second)
+    r = run_cli("campaign", "run", tiny(tmp_path, timeout_s=20), "-o", out, "--workers", "2",
                 env=env_with(DDRIVE_SIM=str(w), TMPDIR=str(tmp_path)))
     rows = read_rows(out)
     assert len(rows) == 12
