@@ -147,6 +147,25 @@ def test_sigint_then_run_again_resumes_without_duplicates_or_losses(tmp_path: Pa
     assert stable(read_rows(out)) == stable(read_rows(ref))
 
 
+def test_a_campaign_killed_outright_loses_no_finished_run_and_resumes(tmp_path: Path) -> None:
+    spec = tiny(tmp_path, batch=1)
+    ref = tmp_path / "ref"
+    run_cli("campaign", "run", spec, "-o", ref, "--workers", "2")
+    wrapper, gate = gate_sim(tmp_path, gated_from=6)
+    env = env_with(DDRIVE_SIM=str(wrapper), TMPDIR=str(tmp_path))
+    out = tmp_path / "out"
+    p = subprocess.Popen([DDRIVE, "campaign", "run", spec, "-o", out, "--workers", "2"], env=env,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wait_for("runs 0..5 in the results",
+             lambda: (out / "results").is_dir() and len(list((out / "results").glob("part-*"))) >= 6)
+    p.kill()
+    p.wait(timeout=GENEROUS_S)
+    gate.touch()  # its pool's workers, blocked at the gate, finish and find no parent
+    assert [r["run_id"] for r in read_rows(out)] == list(range(6))
+    run_cli("campaign", "run", spec, "-o", out, "--workers", "2")
+    assert stable(read_rows(out)) == stable(read_rows(ref))
+
+
 def test_a_killed_worker_costs_nothing(tmp_path: Path, cluster_factory: Any) -> None:
     spec = tiny(tmp_path, batch=1)
     ref = tmp_path / "ref"

@@ -115,8 +115,22 @@ def run_batch(spec: Spec, run_ids: list[int]) -> list[dict[str, Any]]:
     return [execute(spec.plan(i)) for i in run_ids]
 
 
-def _ignore_sigint() -> None:
+def _worker_init(campaign_pid: int) -> None:
+    """A local engine worker: Ctrl-C is for the campaign process (it stops the campaign and
+    shuts the pool down), and the worker exits by itself if that process dies (kill -9)."""
+    import threading
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch() -> None:
+        while True:
+            time.sleep(1.0)
+            try:
+                os.kill(campaign_pid, 0)
+            except ProcessLookupError:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="campaign-watch", daemon=True).start()
 
 
 def batches(todo: list[int], size: int) -> list[list[int]]:
@@ -139,7 +153,9 @@ def local_engine(spec: Spec, tasks: list[list[int]], workers: int) -> Results:
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = multiprocessing.get_context("forkserver")
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint)
+    pool = ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
+    )
     try:
         futures = {pool.submit(run_batch, spec, ids): ids for ids in tasks}
         for fut in as_completed(futures):
