@@ -47,6 +47,20 @@ def add_subparser(subparsers: Subparsers) -> None:
     report.add_argument("dir", type=Path, metavar="DIR")
 
 
+def _needs(*modules: str) -> None:
+    """One error line, not a traceback, where the campaign extra is not installed."""
+    import importlib.util
+
+    from ..errors import DdriveError
+
+    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        raise DdriveError(
+            f"ddrive campaign needs {', '.join(missing)}: pip install 'ddrive[campaign]' "
+            "(tools/bootstrap installs it)"
+        )
+
+
 def _usage(_args: argparse.Namespace) -> int:
     """run, rerun and report seeded simulator campaigns"""
     return 2
@@ -59,6 +73,7 @@ def _do_run(args: argparse.Namespace) -> int:
     row per run, written as batches finish. Running again with the same DIR resumes.
     A bad spec is one error line, before any run.
     """
+    _needs("pyarrow", *(("dask", "distributed") if args.engine == "dask" else ()))
     from ..campaign.engine import run_campaign
     from ..campaign.spec import SpecError
 
@@ -90,6 +105,7 @@ def _do_run(args: argparse.Namespace) -> int:
 
 def _do_rerun(args: argparse.Namespace) -> int:
     """run one run of a campaign again, bit for bit, keeping its files"""
+    _needs("pyarrow")
     from ..campaign.engine import differences, rerun
 
     row, stored, folder = rerun(args.dir, args.run_id)
@@ -112,6 +128,7 @@ def _do_rerun(args: argparse.Namespace) -> int:
 
 def _do_report(args: argparse.Namespace) -> int:
     """write DIR/report.md with its figures, from the results (DuckDB)"""
+    _needs("pyarrow", "duckdb")
     from ..campaign.report import write_report
 
     path = write_report(args.dir)
