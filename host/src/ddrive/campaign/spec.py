@@ -445,6 +445,8 @@ def load(path: Path, check_with_sim: bool = True) -> Spec:
         p = (path.parent / r).resolve()
         if not p.is_file():
             raise loc.error(("campaign", "robots", i), f"no robot file {r} ({p})")
+        if p.name in robot_texts:
+            raise loc.error(("campaign", "robots", i), f"two robot files are called {p.name}")
         robots.append(p)
         robot_texts[p.name] = p.read_text()
 
