@@ -65,11 +65,17 @@ def bounds(out: Path) -> dict[str, tuple[float | None, float | None]]:
         spec = load(Path(json.loads((out / META).read_text())["spec"]), check_with_sim=False)
     except Exception:
         return {}
-    return {e.name: (e.lo, e.hi) for e in spec.expectations}
+    out_: dict[str, tuple[float | None, float | None]] = {
+        e.name: (e.lo, e.hi) for e in spec.expectations
+    }
+    for inv in spec.invariants:  # run.py's Logs.inv_*: a count of 0, or the travel bound
+        out_[inv] = (None, spec.travel_bound_m if inv == "inv_fault_travel" else 0.0)
+    return out_
 
 
 def write_report(out: Path, worst: int = 15) -> Path:
     import duckdb
+    import numpy as np
     from matplotlib.figure import Figure
 
     parts = sorted((out / RESULTS).glob("part-*.parquet"))
@@ -126,7 +132,7 @@ def write_report(out: Path, worst: int = 15) -> Path:
         if not r or not r[0]:
             continue
         lo, hi = lim.get(c, (None, None))
-        b = f"{'' if lo is None else lo} .. {'' if hi is None else hi}" if c in lim else "invariant"
+        b = f"{'' if lo is None else lo} .. {'' if hi is None else hi}" if c in lim else ""
         md.append(f"| {c} | " + " | ".join(_cell(v) for v in r) + f" | {b} |")
         shown.append(c)
     md.append("")
@@ -136,17 +142,20 @@ def write_report(out: Path, worst: int = 15) -> Path:
         fig = Figure(figsize=(4.2 * cols, 2.8 * rows_n), layout="constrained")
         for k, c in enumerate(shown):
             ax = fig.add_subplot(rows_n, cols, k + 1)
-            vals = [
-                v
-                for (v,) in con.execute(
-                    f'SELECT "e.{c}" FROM runs WHERE "e.{c}" IS NOT NULL AND isfinite("e.{c}")'
-                ).fetchall()
-            ]
-            ax.hist(vals, bins=min(40, max(5, len(vals) // 3)), color="tab:blue")
-            lo, hi = lim.get(c, (None, 0.0 if c.startswith("inv_") else None))
+            by_scenario = con.execute(
+                f'SELECT scenario, list("e.{c}") FROM runs WHERE "e.{c}" IS NOT NULL '
+                f'AND isfinite("e.{c}") GROUP BY scenario ORDER BY scenario'
+            ).fetchall()
+            every = [v for _, vs in by_scenario for v in vs]
+            edges = np.histogram_bin_edges(every, bins=min(40, max(5, len(every) // 3)))
+            for name, vs in by_scenario:
+                ax.hist(vs, bins=edges, histtype="step", linewidth=1.4, label=name)
+            if len(by_scenario) > 1:
+                ax.legend(fontsize=7)
+            lo, hi = lim.get(c, (None, None))
             for bound in (lo, hi):
                 if bound is not None:
-                    ax.axvline(bound, color="tab:red", linestyle="--", label="bound")
+                    ax.axvline(bound, color="tab:red", linestyle="--")
             ax.set_title(c, fontsize=9)
         fig.savefig(figs / "distributions.png", dpi=80)
         md += ["![distributions, with the bounds dashed](report/distributions.png)", ""]
