@@ -149,7 +149,7 @@ def write_report(out: Path, worst: int = 15) -> Path:
             every = [v for _, vs in by_scenario for v in vs]
             edges = np.histogram_bin_edges(every, bins=min(40, max(5, len(every) // 3)))
             for name, vs in by_scenario:
-                ax.hist(vs, bins=edges, histtype="step", linewidth=1.4, label=name)
+                ax.hist(vs, bins=list(edges), histtype="step", linewidth=1.4, label=name)
             if len(by_scenario) > 1:
                 ax.legend(fontsize=7)
             lo, hi = lim.get(c, (None, None))
