@@ -11,7 +11,6 @@ from typing import Any
 
 import pytest
 from conftest import DDRIVE, GENEROUS_S, ROOT, Cluster, env_with, gate_sim, wait_for
-
 from ddrive.campaign.engine import VOLATILE, read_rows
 
 QUICK = ROOT / "campaigns" / "quick.toml"
@@ -220,17 +219,17 @@ exec {SIM} "$@"
 
 BAD = [
     ("[campaign]\nrobots = ['R']\nfoo = 1\n[[scenario]]\nname='a'\nduration_s=1\n", 3, "campaign.foo: unknown key"),
-    ("[campaign]\nrobots = ['R']\n[dispersion.x]\ndist = 'normal'\nmean = 1\nsd = 1\n"
-     "[[scenario]]\nname='a'\nduration_s=1\n", 3, "dispersion.x: a normal distribution needs bounds"),
-    ("[campaign]\nrobots = ['R']\n[[scenario]]\nname='a'\nduration_s=1\n[[fault]]\nkind = 'wheel-melt'\n"
-     "at = 1\n", 7, "fault[0].kind: "),
-    ("[campaign]\nrobots = ['R']\n[[scenario]]\nname='a'\nduration_s=1\n[[expect]]\nname = 'e'\n"
-     "value = \"final('no_such_signal')\"\n", 8, "expect[0].value: no signal 'no_such_signal'"),
-    ("[campaign]\nrobots = ['R']\n[[scenario]]\nname='a'\nduration_s=1\n"
-     "frames = [\n  { t = 0, msg = 'SET_STATE', request = 'ENABLE' },\n  { t = 0, msg = 'CMD_WARP' },\n]\n",
+    (("[campaign]\nrobots = ['R']\n[dispersion.x]\ndist = 'normal'\nmean = 1\nsd = 1\n"
+     "[[scenario]]\nname='a'\nduration_s=1\n"), 3, "dispersion.x: a normal distribution needs bounds"),
+    (("[campaign]\nrobots = ['R']\n[[scenario]]\nname='a'\nduration_s=1\n[[fault]]\nkind = 'wheel-melt'\n"
+     "at = 1\n"), 7, "fault[0].kind: "),
+    (("[campaign]\nrobots = ['R']\n[[scenario]]\nname='a'\nduration_s=1\n[[expect]]\nname = 'e'\n"
+     "value = \"final('no_such_signal')\"\n"), 8, "expect[0].value: no signal 'no_such_signal'"),
+    (("[campaign]\nrobots = ['R']\n[[scenario]]\nname='a'\nduration_s=1\n"
+     "frames = [\n  { t = 0, msg = 'SET_STATE', request = 'ENABLE' },\n  { t = 0, msg = 'CMD_WARP' },\n]\n"),
      8, "scenario[0].frames[1].msg: no message 'CMD_WARP'"),
-    ("[campaign]\nrobots = ['R']\n[dispersion.'body.mass_kgs']\ndist = 'uniform'\nmin = 1\nmax = 2\n"
-     "[[scenario]]\nname='a'\nduration_s=1\n", 3, "body.mass_kgs"),
+    (("[campaign]\nrobots = ['R']\n[dispersion.'body.mass_kgs']\ndist = 'uniform'\nmin = 1\nmax = 2\n"
+     "[[scenario]]\nname='a'\nduration_s=1\n"), 3, "body.mass_kgs"),
     ("[campaign]\nrobots = ['R']\n[[scenario]]\nname='a'\nduration_s=1\numbmark = { side_m = 1 }\n", 6,
      "scenario[0].umbmark: leg_slack_s: a number > 0"),
 ]

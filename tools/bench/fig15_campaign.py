@@ -90,7 +90,6 @@ def cli_run(ctx: Ctx, name: str, runs: int, workers: int) -> tuple[float, float,
 def overhead(ctx: Ctx, cores: int) -> tuple[float, float, float]:
     """(T_local, T_dask, per-task overhead ms) for 400 one-run tasks."""
     from dask.distributed import LocalCluster
-
     from ddrive.campaign.engine import run_campaign
 
     n = 400
