@@ -11,7 +11,6 @@ from typing import Any
 
 import pytest
 from conftest import DDRIVE, GENEROUS_S, ROOT, Cluster, env_with, gate_sim, wait_for
-
 from ddrive.campaign.engine import VOLATILE, read_rows
 
 QUICK = ROOT / "campaigns" / "quick.toml"
@@ -83,7 +82,7 @@ def stable(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 def test_quick_campaign_gives_the_same_rows_on_every_engine(tmp_path: Path, cluster_factory: Any) -> None:
     local, lc, real = tmp_path / "local", tmp_path / "localcluster", tmp_path / "cluster"
     run_cli("campaign", "run", QUICK, "-o", local, "--workers", "2")
-    run_cli("campaign", "run", QUICK, "-o", lc, "--engine", "dask", "--workers", "2")
+    run_cli("campaign", "run", QUICK, "-o", lc, "--engine", "dask", "--workers", "1")  # worker count too
     cluster: Cluster = cluster_factory(2)
     assert all(a.startswith("tcp://127.0.0.1:") for a in cluster.listening), cluster.listening
     run_cli("campaign", "run", QUICK, "-o", real, "--engine", "dask", "--scheduler", cluster.address)
@@ -147,6 +146,25 @@ def test_sigint_then_run_again_resumes_without_duplicates_or_losses(tmp_path: Pa
     assert stable(read_rows(out)) == stable(read_rows(ref))
 
 
+def test_a_campaign_killed_outright_loses_no_finished_run_and_resumes(tmp_path: Path) -> None:
+    spec = tiny(tmp_path, batch=1)
+    ref = tmp_path / "ref"
+    run_cli("campaign", "run", spec, "-o", ref, "--workers", "2")
+    wrapper, gate = gate_sim(tmp_path, gated_from=6)
+    env = env_with(DDRIVE_SIM=str(wrapper), TMPDIR=str(tmp_path))
+    out = tmp_path / "out"
+    p = subprocess.Popen([DDRIVE, "campaign", "run", spec, "-o", out, "--workers", "2"], env=env,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wait_for("runs 0..5 in the results",
+             lambda: (out / "results").is_dir() and len(list((out / "results").glob("part-*"))) >= 6)
+    p.kill()
+    p.wait(timeout=GENEROUS_S)
+    gate.touch()  # its pool's workers, blocked at the gate, finish and find no parent
+    assert [r["run_id"] for r in read_rows(out)] == list(range(6))
+    run_cli("campaign", "run", spec, "-o", out, "--workers", "2")
+    assert stable(read_rows(out)) == stable(read_rows(ref))
+
+
 def test_a_killed_worker_costs_nothing(tmp_path: Path, cluster_factory: Any) -> None:
     spec = tiny(tmp_path, batch=1)
     ref = tmp_path / "ref"
@@ -185,7 +203,9 @@ exec {SIM} "$@"
 """)
     w.chmod(0o755)
     out = tmp_path / "out"
-    r = run_cli("campaign", "run", tiny(tmp_path, timeout_s=2), "-o", out, "--workers", "2",
+    # the hang ends at the run's timeout: long enough that no honest run on a loaded machine
+    # reaches it (a tiny run takes well under a second)
+    r = run_cli("campaign", "run", tiny(tmp_path, timeout_s=20), "-o", out, "--workers", "2",
                 env=env_with(DDRIVE_SIM=str(w), TMPDIR=str(tmp_path)))
     rows = read_rows(out)
     assert len(rows) == 12
@@ -199,22 +219,25 @@ exec {SIM} "$@"
 
 BAD = [
     ("[campaign]\nrobots = ['R']\nfoo = 1\n[[scenario]]\nname='a'\nduration_s=1\n", 3, "campaign.foo: unknown key"),
-    ("[campaign]\nrobots = ['R']\n[dispersion.x]\ndist = 'normal'\nmean = 1\nsd = 1\n"
-     "[[scenario]]\nname='a'\nduration_s=1\n", 3, "dispersion.x: a normal distribution needs bounds"),
-    ("[campaign]\nrobots = ['R']\n[[scenario]]\nname='a'\nduration_s=1\n[[fault]]\nkind = 'wheel-melt'\n"
-     "at = 1\n", 7, "fault[0].kind: "),
-    ("[campaign]\nrobots = ['R']\n[[scenario]]\nname='a'\nduration_s=1\n[[expect]]\nname = 'e'\n"
-     "value = \"final('no_such_signal')\"\n", 8, "expect[0].value: no signal 'no_such_signal'"),
-    ("[campaign]\nrobots = ['R']\n[[scenario]]\nname='a'\nduration_s=1\n"
-     "frames = [\n  { t = 0, msg = 'SET_STATE', request = 'ENABLE' },\n  { t = 0, msg = 'CMD_WARP' },\n]\n",
+    (("[campaign]\nrobots = ['R']\n[dispersion.x]\ndist = 'normal'\nmean = 1\nsd = 1\n"
+     "[[scenario]]\nname='a'\nduration_s=1\n"), 3, "dispersion.x: a normal distribution needs bounds"),
+    (("[campaign]\nrobots = ['R']\n[[scenario]]\nname='a'\nduration_s=1\n[[fault]]\nkind = 'wheel-melt'\n"
+     "at = 1\n"), 7, "fault[0].kind: "),
+    (("[campaign]\nrobots = ['R']\n[[scenario]]\nname='a'\nduration_s=1\n[[expect]]\nname = 'e'\n"
+     "value = \"final('no_such_signal')\"\n"), 8, "expect[0].value: no signal 'no_such_signal'"),
+    (("[campaign]\nrobots = ['R']\n[[scenario]]\nname='a'\nduration_s=1\n"
+     "frames = [\n  { t = 0, msg = 'SET_STATE', request = 'ENABLE' },\n  { t = 0, msg = 'CMD_WARP' },\n]\n"),
      8, "scenario[0].frames[1].msg: no message 'CMD_WARP'"),
-    ("[campaign]\nrobots = ['R']\n[dispersion.'body.mass_kgs']\ndist = 'uniform'\nmin = 1\nmax = 2\n"
-     "[[scenario]]\nname='a'\nduration_s=1\n", 3, "body.mass_kgs"),
+    (("[campaign]\nrobots = ['R']\n[dispersion.'body.mass_kgs']\ndist = 'uniform'\nmin = 1\nmax = 2\n"
+     "[[scenario]]\nname='a'\nduration_s=1\n"), 3, "body.mass_kgs"),
+    ("[campaign]\nrobots = ['R']\n[[scenario]]\nname='a'\nduration_s=1\numbmark = { side_m = 1 }\n", 6,
+     "scenario[0].umbmark: leg_slack_s: a number > 0"),
 ]
 
 
 @pytest.mark.parametrize("text, line, what", BAD, ids=["unknown-key", "no-bounds", "fault-kind",
-                                                        "no-signal", "no-message", "robot-key"])
+                                                        "no-signal", "no-message", "robot-key",
+                                                        "umbmark-keys"])
 def test_a_bad_spec_is_one_error_line_with_file_line_and_key_before_any_run(
         tmp_path: Path, text: str, line: int, what: str) -> None:
     spec = tmp_path / "bad.toml"
@@ -240,3 +263,38 @@ def test_report_has_its_sections_and_figures(tmp_path: Path) -> None:
     assert "| battery-sag | drive | ACTIVE |" in md and "UNDERVOLTAGE" in md
     for png in ("pass_rate.png", "distributions.png", "fault_matrix.png"):
         assert (out / "report" / png).stat().st_size > 1000
+
+
+def test_umbmark_stage_measures_the_robots_errors_and_applies_the_correction(tmp_path: Path) -> None:
+    """realistic.ini's true E_b is 0.204 / 0.2 = 1.02, its E_d 0.050075 / 0.049925; figure 14
+    reads 1.0198 and 1.00298 on 1 m squares with the exact model."""
+    spec = tmp_path / "umb.toml"
+    spec.write_text(f"""
+[campaign]
+robots = ["{ROOT / 'robots' / 'realistic.ini'}"]
+timeout_s = 300
+[[scenario]]
+name = "drive"
+duration_s = 1.0
+umbmark = {{ side_m = 1.0, runs = 1, speed_m_s = 0.3, turn_rad_s = 1.0, leg_slack_s = 4.0, turn_slack_s = 3.0 }}
+frames = [{{ t = 0.002, msg = "SET_STATE", request = "ENABLE" }}]
+[[expect]]
+name = "ratio_in_force"
+value = "final('t')"
+""")
+    out = tmp_path / "out"
+    run_cli("campaign", "run", spec, "-o", out, "--workers", "1")
+    (row,) = read_rows(out)
+    assert row["verdict"] == "pass", row["error"]
+    assert abs(row["umb.e_b"] - 0.204 / 0.2) < 0.002, row["umb.e_b"]
+    assert abs(row["umb.e_d"] - 0.050075 / 0.049925) < 0.0005, row["umb.e_d"]
+    r = run_cli("campaign", "rerun", out, 0)
+    assert "identical to the stored row" in r.stdout
+    log = (out / "rerun" / "0" / "scenario.log").read_text().splitlines()
+    from ddrive.dbc import Protocol
+
+    proto = Protocol.load()
+    writes = [bytes.fromhex(line.split()[2].split("#")[1]) for line in log[1:3]]
+    got = {proto.param_by_index(d[1]).name: proto.message("PARAM_REQUEST").decode(d) for d in writes}
+    assert got["wheel_separation"]["value_wheel_separation"] == pytest.approx(0.2 * row["umb.e_b"], abs=2e-6)
+    assert got["wheel_diameter_ratio"]["value_wheel_diameter_ratio"] == pytest.approx(row["umb.e_d"], abs=2e-6)
