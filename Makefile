@@ -30,7 +30,8 @@ Q := @
 endif
 
 # ---------------------------------------------------------------- sources
-FW_SRC    := $(sort $(wildcard firmware/src/*.c)) $(GEN)/ddrive_can.c $(GEN)/ddrive_params.c
+FW_SRC    := $(sort $(wildcard firmware/src/*.c)) $(GEN)/ddrive_can.c $(GEN)/ddrive_params.c \
+             $(GEN)/ddrive_rules.c
 SIM_SRC   := $(filter-out sim/main.c,$(sort $(wildcard sim/*.c))) $(GEN)/default_robot.c
 # tests/unit/firmware/ tests a firmware module, tests/unit/sim/ a simulator module; both
 # link the fake HAL in tests/unit/. A test_*.c straight in tests/unit/ (a branch that has not
@@ -112,11 +113,11 @@ clean:
 # the frame codec, its saturating packers and the parameter table; proto/gen_codec.py says how
 # to add a parameter
 $(GEN)/ddrive_can.c $(GEN)/ddrive_can.h $(GEN)/ddrive_can_sat.h $(GEN)/ddrive_params.c \
-        $(GEN)/ddrive_params.h &: \
+        $(GEN)/ddrive_params.h $(GEN)/ddrive_rules.c $(GEN)/ddrive_rules.h &: \
         $(DBC) proto/gen_codec.py host/pyproject.toml
 	$(need_py)
 	@mkdir -p $(GEN)
-	@echo "  GEN     $(GEN)/ddrive_can.{c,h} $(GEN)/ddrive_can_sat.h $(GEN)/ddrive_params.{c,h}"
+	@echo "  GEN     $(GEN)/ddrive_can.{c,h} $(GEN)/ddrive_can_sat.h $(GEN)/ddrive_params.{c,h} $(GEN)/ddrive_rules.{c,h}"
 	$(Q)$(PY) proto/gen_codec.py $< $(GEN)
 
 # the default robot's constants: robots/default.ini, embedded as a C string (sim/robot.c)

@@ -39,6 +39,20 @@ ddrive_can_sat.h has `ddrive_can_<msg>_pack_saturated(dst, <one int32/uint32 per
 each raw value saturates to its signal's width (it never wraps) and the codec packs it, so
 the firmware's encoders (firmware/src/proto.c) restate no signal width.
 
+Each command's rules are message attributes of the DBC (BA_DEF_ BO_), read by read_rules():
+CmdStates (the HEARTBEAT state names it is accepted in, or ANY), CmdE2E (NONE, COUNTER_CRC:
+e2e_counter and e2e_crc signals, COUNTER: e2e_counter only), CmdFeedsWatchdog, CmdSafe ("" never,
+ALL, or <signal>=<VALUE> for a byte-0 selector: obeyed whenever well-formed, never refused for
+freshness) and CmdRepeatFresh (with e2e_mode CHECK a repeated counter counts as fresh). Every
+message the Host sends to the Robot must declare CmdStates. OUTDIR/ddrive_rules.{c,h} is the
+firmware's dispatch table (indexed by msg, the id's low five bits); ALIVE_COUNTERS must carry one
+e2e_<message> signal per protected message, in message order (the E2E slots). The host reads
+the same attributes (host/src/ddrive/rules.py), and
+
+    gen_codec.py --rules-table DBC
+
+prints docs/protocol.md's table of command rules (tests/tools/test_command_rules.py checks it).
+
 The generator refuses to run with another cantools than the one pinned in
 host/pyproject.toml (the single pin: this code goes into flash).
 """
@@ -47,7 +61,7 @@ from __future__ import annotations
 import copy
 import re
 import sys
-from dataclasses import dataclass
+from dataclasses import astuple, dataclass
 from fractions import Fraction
 from pathlib import Path
 
@@ -162,6 +176,174 @@ def read_params(db: Database) -> list[Param]:
         params.append(Param(index, name, default, lo, hi, Fraction(str(sig.scale)),
                             str(access_def.choices[int(attr.value)]), choices))
     return params
+
+
+RULES = "ddrive_rules"
+RULE_ATTRS = ("CmdStates", "CmdE2E", "CmdFeedsWatchdog", "CmdSafe", "CmdRepeatFresh")
+STATE = ("HEARTBEAT", "state")   # the value table that names the states
+ALIVE_COUNTERS = "ALIVE_COUNTERS"
+MSG_MASK = 0x1F
+E2E_SIGNALS = {"NONE": set(), "COUNTER": {"e2e_counter"}, "COUNTER_CRC": {"e2e_counter", "e2e_crc"}}
+
+
+@dataclass(frozen=True)
+class Rule:
+    msg: int                     # the id's low five bits
+    name: str
+    states: tuple[str, ...]      # HEARTBEAT state names it is accepted in
+    e2e: str                     # NONE, COUNTER_CRC, COUNTER
+    e2e_slot: int                # index among the protected messages (-1: none)
+    feeds: bool
+    safe: str                    # "", "ALL" or "<signal>=<VALUE>"
+    safe_byte0: int              # the raw selector value that is safe (safe with "=")
+    repeat_fresh: bool
+
+
+def _attr(msg: Message, name: str, db: Database) -> object:
+    """Message attribute ``name`` (its BA_DEF_DEF_ when unset); an ENUM as its choice's name."""
+    assert db.dbc is not None and msg.dbc is not None
+    d = db.dbc.attribute_definitions[name]
+    a = msg.dbc.attributes.get(name)
+    value = a.value if a is not None else d.default_value
+    if d.choices and not isinstance(value, str):
+        value = d.choices[int(value)]
+    return value
+
+
+def state_names(db: Database) -> dict[str, int]:
+    """HEARTBEAT state name -> value."""
+    sig = db.get_message_by_name(STATE[0]).get_signal_by_name(STATE[1])
+    return {str(v): int(k) for k, v in sorted((sig.choices or {}).items())}
+
+
+def read_rules(db: Database) -> list[Rule]:
+    """Every command's rules, by msg, checked against what the firmware's table needs."""
+    if db.dbc is None or any(a not in db.dbc.attribute_definitions for a in RULE_ATTRS):
+        raise DbcError(f"the DBC lacks a BA_DEF_ BO_ of {', '.join(RULE_ATTRS)}")
+    states = state_names(db)
+    rules: dict[int, Rule] = {}
+    slot = 0
+    for msg in sorted(db.messages, key=lambda m: m.frame_id):
+        st = str(_attr(msg, "CmdStates", db)).split()
+        to_robot = "Host" in msg.senders and all("Robot" in s.receivers for s in msg.signals)
+        if not st:
+            if to_robot:
+                raise DbcError(f'{msg.name}: a Host->Robot message needs BA_ "CmdStates" BO_')
+            continue
+        names = tuple(states) if st == ["ANY"] else tuple(st)
+        bad = [n for n in names if n not in states]
+        if bad:
+            raise DbcError(f"{msg.name}: CmdStates names no state {bad} (HEARTBEAT state: {list(states)})")
+        e2e = str(_attr(msg, "CmdE2E", db))
+        have = {sg.name for sg in msg.signals} & E2E_SIGNALS["COUNTER_CRC"]
+        if have != E2E_SIGNALS[e2e]:
+            raise DbcError(f"{msg.name}: CmdE2E {e2e} but E2E signals {sorted(have)}")
+        safe, byte0 = str(_attr(msg, "CmdSafe", db)), 0
+        if "=" in safe:
+            sig_name, value = safe.split("=", 1)
+            sig = msg.get_signal_by_name(sig_name)
+            inv = {str(v): int(k) for k, v in (sig.choices or {}).items()}
+            if (sig.start, sig.length) != (0, 8) or value not in inv:
+                raise DbcError(f"{msg.name}: CmdSafe {safe}: needs a byte-0 signal and one of its values")
+            byte0 = inv[value]
+        elif safe not in ("", "ALL"):
+            raise DbcError(f'{msg.name}: CmdSafe must be "", "ALL" or <signal>=<VALUE>, not {safe!r}')
+        m = msg.frame_id & MSG_MASK
+        rule = Rule(m, msg.name, names, e2e, slot if e2e != "NONE" else -1,
+                    _attr(msg, "CmdFeedsWatchdog", db) == "YES", safe, byte0,
+                    _attr(msg, "CmdRepeatFresh", db) == "YES")
+        if e2e != "NONE":
+            slot += 1
+        if m in rules:
+            first = rules[m]
+            if astuple(first)[2:] != astuple(rule)[2:]:
+                raise DbcError(f"{msg.name}: msg {m} has other rules than {first.name}")
+            rules[m] = Rule(m, rule.name, *astuple(first)[2:])  # ESTOP (and its broadcast)
+            continue
+        rules[m] = rule
+    status = db.get_message_by_name(ALIVE_COUNTERS)
+    protected = [r for r in sorted(rules.values(), key=lambda r: r.e2e_slot) if r.e2e != "NONE"]
+    if [s.name for s in status.signals] != [f"e2e_{r.name.lower()}" for r in protected]:
+        raise DbcError(f"{ALIVE_COUNTERS} must carry e2e_<message> for "
+                       f"{[r.name for r in protected]}, in that order")
+    return sorted(rules.values(), key=lambda r: r.msg)
+
+
+def rules_table(rules: list[Rule], db: Database) -> str:
+    """docs/protocol.md's table of command rules (markdown)."""
+    states = list(state_names(db))
+    out = ["| msg | message | accepted in | E2E | feeds watchdog | safe-direction | repeat fresh |",
+           "|---|---|---|---|---|---|---|"]
+    for r in rules:
+        st = "any" if list(r.states) == states else ", ".join(f"`{n}`" for n in r.states)
+        safe = {"": "no", "ALL": "always"}.get(r.safe, f"`{r.safe.replace('=', ' ')}`")
+        out.append(f"| 0x{r.msg:02X} | `{r.name}` | {st} | {r.e2e.lower().replace('_', ' + ')} | "
+                   f"{'yes' if r.feeds else 'no'} | {safe} | {'yes' if r.repeat_fresh else 'no'} |")
+    return "\n".join(out) + "\n"
+
+
+def rules_files(rules: list[Rule], db: Database, dbc: Path) -> dict[str, str]:
+    """ddrive_rules.{h,c}: the firmware's table of command rules, by msg."""
+    states = state_names(db)
+    n = max(r.msg for r in rules) + 1
+    slots = sum(r.e2e != "NONE" for r in rules)
+    head = [
+        f"/* {RULES}.h - generated by proto/gen_codec.py from {dbc.name}: each command's rules",
+        " * (the DBC's Cmd* message attributes). Do not edit, do not commit. */",
+        "#ifndef DDRIVE_RULES_GEN_H",
+        "#define DDRIVE_RULES_GEN_H",
+        "",
+        "#include <stdint.h>",
+        "",
+        f"#define DDRIVE_CMD_MSG_COUNT {n}u /* rows: msg 0 .. {n - 1} */",
+        f"#define DDRIVE_E2E_SLOTS {slots}u  /* protected messages, each its own counter */",
+        "",
+        "#define DDRIVE_CMD_E2E_NONE 0u",
+        "#define DDRIVE_CMD_E2E_COUNTER_CRC 1u",
+        "#define DDRIVE_CMD_E2E_COUNTER 2u",
+        "#define DDRIVE_CMD_SAFE_NEVER 0u",
+        "#define DDRIVE_CMD_SAFE_ALWAYS 1u",
+        "#define DDRIVE_CMD_SAFE_BYTE0 2u /* when data[0] == safe_byte0 */",
+        "",
+        "typedef struct {",
+        "    uint8_t states;         /* bit s: accepted in HEARTBEAT state s; 0: not a command */",
+        "    uint8_t e2e;            /* DDRIVE_CMD_E2E_* */",
+        "    uint8_t e2e_slot;       /* its counter, 0 .. DDRIVE_E2E_SLOTS - 1 (e2e != NONE) */",
+        "    uint8_t feeds_watchdog; /* 1: an obeyed fresh frame feeds the watchdog */",
+        "    uint8_t safe;           /* DDRIVE_CMD_SAFE_*: obeyed when well-formed, never refused for freshness */",
+        "    uint8_t safe_byte0;     /* ... the selector value that is (SAFE_BYTE0) */",
+        "    uint8_t repeat_fresh;   /* 1: with e2e_mode CHECK a repeated counter counts as fresh */",
+        "} ddrive_cmd_rule_t;",
+        "",
+        "/* By msg (the id's low five bits). */",
+        "extern const ddrive_cmd_rule_t ddrive_cmd_rules[DDRIVE_CMD_MSG_COUNT];",
+        "",
+        *[f"#define DDRIVE_E2E_SLOT_{r.name} {r.e2e_slot}u" for r in rules if r.e2e != "NONE"],
+        "",
+        "#endif /* DDRIVE_RULES_GEN_H */",
+        "",
+    ]
+    by = {r.msg: r for r in rules}
+    rows = []
+    for m in range(n):
+        r = by.get(m)
+        if r is None:
+            rows.append("    {0, 0, 0, 0, 0, 0, 0},")
+            continue
+        bits = sum(1 << states[s] for s in r.states)
+        safe = "DDRIVE_CMD_SAFE_" + {"": "NEVER", "ALL": "ALWAYS"}.get(r.safe, "BYTE0")
+        rows.append(f"    {{0x{bits:02X}u, DDRIVE_CMD_E2E_{r.e2e}, {max(r.e2e_slot, 0)}u, "
+                    f"{int(r.feeds)}u, {safe}, {r.safe_byte0}u, {int(r.repeat_fresh)}u}}, /* {r.name} */")
+    src = "\n".join([
+        f"/* {RULES}.c - generated by proto/gen_codec.py from {dbc.name}. Do not edit. */",
+        f'#include "{RULES}.h"',
+        "",
+        "const ddrive_cmd_rule_t ddrive_cmd_rules[DDRIVE_CMD_MSG_COUNT] = {",
+        *rows,
+        "};",
+        "",
+    ])
+    return {f"{RULES}.h": "\n".join(head), f"{RULES}.c": src}
 
 
 def collapsed(db: Database) -> Database:
@@ -329,6 +511,15 @@ def sat_header(view: Database, dbc: Path) -> str:
 
 
 def main() -> int:
+    if len(sys.argv) == 3 and sys.argv[1] == "--rules-table":
+        db = cantools.database.load_file(sys.argv[2], strict=True)
+        assert isinstance(db, Database)
+        try:
+            sys.stdout.write(rules_table(read_rules(db), db))
+        except DbcError as exc:
+            print(f"gen_codec: {sys.argv[2]}: {exc}", file=sys.stderr)
+            return 1
+        return 0
     if len(sys.argv) != 3:
         print(__doc__.strip().splitlines()[2].strip(), file=sys.stderr)
         return 2
@@ -342,6 +533,7 @@ def main() -> int:
     assert isinstance(db, Database)
     try:
         params = read_params(db)
+        rules = read_rules(db)
     except DbcError as exc:
         print(f"gen_codec: {dbc}: {exc}", file=sys.stderr)
         return 1
@@ -354,7 +546,7 @@ def main() -> int:
     files = {f"{NAME}.h": DECL.sub("", header), f"{NAME}.c": DEFN.sub("", source),
              f"{SAT}.h": sat_header(view, dbc),
              f"{PARAMS}.h": params_header(params, access, dbc),
-             f"{PARAMS}.c": params_source(params, dbc)}
+             f"{PARAMS}.c": params_source(params, dbc), **rules_files(rules, db, dbc)}
     out.mkdir(parents=True, exist_ok=True)
     for name, text in files.items():
         if re.search(r"\b(double|float)\b", text):

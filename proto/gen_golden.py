@@ -143,9 +143,14 @@ VALUES: dict[str, list[dict[str, Any]]] = {
         {"left_current": "raw:32767", "right_current": "raw:-32768", "battery_voltage": "raw:65535"},
     ],
     "CMD_GOTO": [
-        {"x": 1.0, "y": 0.5, "theta": 1.5708, "goal_id": 1, "flags": 0},
-        {"x": -32.768, "y": 32.767, "theta": -3.1416, "goal_id": 255, "flags": 7},
-        {"x": "raw:-1", "y": "raw:1", "theta": "raw:32767", "goal_id": "raw:0", "flags": "raw:255"},
+        {"x": 1.0, "y": 0.5, "theta": 1.5708, "goal_id": 1, "flags": 0, "e2e_counter": 0},
+        {"x": -32.768, "y": 32.767, "theta": -3.1416, "goal_id": 255, "flags": 7, "e2e_counter": 15},
+        {"x": "raw:-1", "y": "raw:1", "theta": "raw:32767", "goal_id": "raw:0", "flags": "raw:15",
+         "e2e_counter": "raw:9"},
+    ],
+    "ALIVE_COUNTERS": [
+        {"e2e_set_state": 0, "e2e_cmd_velocity": 0, "e2e_cmd_wheels": 0, "e2e_cmd_goto": 0},
+        {"e2e_set_state": 1, "e2e_cmd_velocity": 9, "e2e_cmd_wheels": 14, "e2e_cmd_goto": 15},
     ],
     "GOAL_STATUS": [
         {"goal_id": 0, "status": "NONE", "reason": "NONE", "queued": 0, "distance": 0.0,

@@ -48,7 +48,7 @@ typedef struct fw {
     uint8_t hb_counter;                  /* HEARTBEAT counter, wraps */
     uint32_t tx_dropped;                 /* frames the HAL could not send (mailboxes full, bus-off) */
     bool tx_failed;                      /* a send failed since the last heartbeat that went out */
-    e2e_rx_t e2e[3];                     /* E2E state of SET_STATE, CMD_VELOCITY, CMD_WHEELS */
+    e2e_rx_t e2e[DDRIVE_E2E_SLOTS];      /* E2E state per protected message (ddrive_rules.h slot) */
     proof_t proof;                       /* CLEAR_FAULTS' test of an ENCODER_* fault */
     proof_cfg_t proof_cfg;               /* its thresholds, from the parameters at its start */
     int32_t enc_delta[HAL_SIDE_COUNT];   /* this step's encoder deltas */
@@ -70,9 +70,6 @@ typedef struct fw {
     uint32_t calib_status_us;            /* last CALIB_STATUS sent */
     goto_cfg_t goto_cfg;                 /* arrival tolerances, blend radius */
     goto_t go;                           /* goal queue (CMD_GOTO) */
-    goto_goal_t goto_pending;            /* with e2e_mode CHECK: a CMD_GOTO awaiting its twin */
-    uint32_t goto_pending_us;            /* when it came */
-    bool goto_pending_set;               /* goto_pending holds one */
 } fw_t;
 
 /* Initialise the firmware: load parameters from NVM (defaults and

@@ -67,7 +67,8 @@ typedef struct {
     uint32_t q_ma_us[2];           /* model charge, mA x us */
     uint32_t pulse_us[2];          /* how long +V_test was applied */
     uint32_t brake_us[2];          /* -V_test still to apply after the verdict */
-    uint8_t fails[2];              /* failed tests since start-up or the last pass (the budget) */
+    uint8_t fails[2];              /* failed tests since start-up or the last pass (the budget);
+                                      the last field: proof_abort keeps it */
 } proof_t;
 
 /* cfg from the parameters in force: current_limit_ma (0 = off), the wheel

@@ -21,6 +21,8 @@
 #include <stdint.h>
 
 #include "ddrive_can.h"
+#include "ddrive_rules.h"
+#include "e2e.h"
 #include "hal.h"
 
 #define PROTO_NODE_BROADCAST 0u /* id 0x000: ESTOP to every node */
@@ -58,8 +60,8 @@ typedef struct {
 
 typedef struct {
     proto_cmd_kind_t kind; /* which member of u is valid */
-    uint8_t e2e_counter;   /* SET_STATE, CMD_VELOCITY, CMD_WHEELS: the E2E alive counter (e2e.h);
-                              the CRC is the frame's last byte, checked by the caller */
+    uint8_t e2e_counter;   /* a protected message's (CmdE2E, ddrive_rules.h) E2E alive counter
+                              (e2e.h); a CRC is the frame's last byte, checked by the caller */
     union {
         struct {
             uint8_t request;        /* DDRIVE_CAN_SET_STATE_REQUEST_{DISABLE,ENABLE,CALIBRATE}_CHOICE */
@@ -190,5 +192,10 @@ typedef struct {
 } proto_goal_status_t;
 void proto_encode_goal_status(uint8_t node_id, const proto_goal_status_t *gs,
                               hal_can_frame_t *frame);
+
+/* ALIVE_COUNTERS: per protected message (its slot, ddrive_rules.h), the counter
+ * of the last frame the firmware accepted or took as its reference (rx[].last). */
+void proto_encode_alive_counters(uint8_t node_id, const e2e_rx_t rx[DDRIVE_E2E_SLOTS],
+                                 hal_can_frame_t *frame);
 
 #endif /* DDRIVE_PROTO_H */

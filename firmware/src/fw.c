@@ -115,24 +115,6 @@ static void fw_apply_params(fw_t *fw)
     telem_set_heartbeat_period(&fw->telem, (uint32_t)params_get(p, PARAM_HEARTBEAT_PERIOD));
 }
 
-/* CMD_GOTO has no room for E2E fields: with e2e_mode CHECK a goal counts only when
- * two identical frames arrive within E2E_GOTO_CONFIRM_US (e2e.h, docs/protocol.md
- * §9). True when g may be obeyed: always with OFF; with CHECK when it repeats the
- * pending frame in time (which is then used up), else g becomes the pending one. */
-static bool fw_goto_confirmed(fw_t *fw, const goto_goal_t *g, uint32_t now_us)
-{
-    if (params_get(&fw->params, PARAM_E2E_MODE) != PARAM_E2E_MODE_CHECK)
-        return true;
-    const goto_goal_t *p = &fw->goto_pending;
-    bool twin = fw->goto_pending_set && (uint32_t)(now_us - fw->goto_pending_us) <= E2E_GOTO_CONFIRM_US &&
-                p->x_mm == g->x_mm && p->y_mm == g->y_mm && p->theta_100urad == g->theta_100urad &&
-                p->id == g->id && p->flags == g->flags;
-    fw->goto_pending_set = !twin;
-    fw->goto_pending = *g;
-    fw->goto_pending_us = now_us;
-    return twin;
-}
-
 static void fw_goto_abort(fw_t *fw, goto_reason_t why)
 {
     if (FW_WITH_GOTO)
@@ -186,7 +168,7 @@ enum {
 /* Actions, run in this order. */
 #define FW_ACT_END_PROOF 0x01u   /* the pulse test ends without a verdict */
 #define FW_ACT_END_CALIB 0x02u   /* the calibration ends, ABORTED, old values kept */
-#define FW_ACT_DROP_GOALS 0x04u  /* every goal and path (ABORTED, STOPPED), the goal twin */
+#define FW_ACT_DROP_GOALS 0x04u  /* every goal and path (ABORTED, STOPPED) */
 #define FW_ACT_STOP_MOTION 0x08u /* targets, ramps and controllers to zero */
 #define FW_ACT_PWM_OFF 0x10u     /* 0 V on both motors in this step */
 #define FW_ACT_START_CALIB 0x20u /* a calibration run starts */
@@ -259,10 +241,8 @@ static void fw_transition(fw_t *fw, uint8_t cause, uint32_t now_us)
         calib_abort(&fw->calib);
         fw_calib_status(fw, now_us);
     }
-    if (act & FW_ACT_DROP_GOALS) {
+    if (act & FW_ACT_DROP_GOALS)
         fw_goto_abort(fw, GOTO_REASON_STOPPED);
-        fw->goto_pending_set = false;
-    }
     if (act & FW_ACT_STOP_MOTION)
         fw_motion_stop(fw);
     if (act & FW_ACT_PWM_OFF)
@@ -333,30 +313,30 @@ static bool fw_send(fw_t *fw, const hal_can_frame_t *f)
     return false;
 }
 
-/* E2E check of a protected command (e2e.h) with e2e_mode CHECK; true when
- * it may be obeyed. A rejected frame changes nothing and feeds nothing.
- * CMD_GOTO (no room for the fields) is confirmed by repetition in its own
- * handler: see E2E_GOTO_CONFIRM_US. */
-static bool fw_e2e_pass(fw_t *fw, const proto_cmd_t *c, const hal_can_frame_t *frame)
+/* The E2E verdict on a frame of a protected message (e2e.h, docs/protocol.md
+ * section 9): E2E_OK when it is fresh (always with e2e_mode OFF, which also
+ * forgets the reference, so CHECK starts afresh). */
+static e2e_result_t fw_e2e(fw_t *fw, const ddrive_cmd_rule_t *rule, const proto_cmd_t *c,
+                           const hal_can_frame_t *frame)
 {
-    unsigned k;
-    switch (c->kind) {
-    case PROTO_CMD_SET_STATE: k = 0; break;
-    case PROTO_CMD_VELOCITY: k = 1; break;
-    case PROTO_CMD_WHEELS: k = 2; break;
-    default: return true; /* not protected */
-    }
+    if (rule->e2e == DDRIVE_CMD_E2E_NONE)
+        return E2E_OK;
+    e2e_rx_t *rx = &fw->e2e[rule->e2e_slot];
     if (params_get(&fw->params, PARAM_E2E_MODE) != PARAM_E2E_MODE_CHECK) {
-        fw->e2e[k].seen = false; /* CHECK starts afresh */
-        return true;
+        e2e_reset(rx);
+        return E2E_OK;
     }
-    bool ok = e2e_check(&fw->e2e[k], frame, c->e2e_counter,
-                        (uint32_t)params_get(&fw->params, PARAM_E2E_MAX_DELTA)) == E2E_OK;
-    safety_note_e2e(&fw->safety, !ok);
-    return ok;
+    e2e_result_t r = e2e_check(rx, frame, c->e2e_counter,
+                               (uint32_t)params_get(&fw->params, PARAM_E2E_MAX_DELTA),
+                               rule->e2e == DDRIVE_CMD_E2E_COUNTER_CRC);
+    if (r == E2E_ERR_REPEATED && rule->repeat_fresh)
+        r = E2E_OK;
+    safety_note_e2e(&fw->safety, r != E2E_OK);
+    return r;
 }
 
-static void fw_param_request(fw_t *fw, uint8_t op, uint8_t index, int32_t value)
+/* PARAM_REQUEST: answered in every case; true when it applied. */
+static bool fw_param_request(fw_t *fw, uint8_t op, uint8_t index, int32_t value)
 {
     proto_param_response_t resp = { .op = op, .index = index, .status = PARAM_STATUS_OK, .value = 0 };
     param_status_t st = PARAM_STATUS_OK;
@@ -386,12 +366,11 @@ static void fw_param_request(fw_t *fw, uint8_t op, uint8_t index, int32_t value)
     }
     if (op != DDRIVE_CAN_PARAM_REQUEST_OP_READ_CHOICE && index < PARAM_COUNT)
         resp.value = params_get(&fw->params, (param_index_t)index); /* the value now in force */
-    if (st != PARAM_STATUS_OK && st != PARAM_STATUS_NVM_ERROR)
-        fw->rx_errors++; /* a request that does not apply */
     resp.status = (uint8_t)st;
     hal_can_frame_t f;
     proto_encode_param_response(fw->node_id, &resp, &f);
     (void)fw_send(fw, &f);
+    return st == PARAM_STATUS_OK || st == PARAM_STATUS_NVM_ERROR;
 }
 
 /* The twist a CMD_VELOCITY or CMD_WHEELS asks for. One motion path: wheel
@@ -413,57 +392,69 @@ static diffdrive_twist_t fw_motion_target(const fw_t *fw, const proto_cmd_t *c)
     return diffdrive_from_wheels(&fw->dd_cfg, diffdrive_clamp_wheels(&fw->dd_cfg, w));
 }
 
-static void fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
+/* One command its rules admitted (fw_dispatch): true when it applied. */
+static bool fw_handle(fw_t *fw, const proto_cmd_t *c, uint32_t now_us)
 {
-    bool active = safety_state(&fw->safety) == SAFETY_STATE_ACTIVE;
     switch (c->kind) {
     case PROTO_CMD_ESTOP:
         fw_estop(fw, now_us);
-        break;
+        return true;
     case PROTO_CMD_SET_STATE:
         if ((!FW_WITH_CALIB && c->u.set_state.request == SAFETY_REQUEST_CALIBRATE) ||
             !safety_request_state(&fw->safety, c->u.set_state.request, now_us))
-            fw->rx_errors++;
-        else
-            fw_transition(fw, FW_CAUSE_REQUEST, now_us);
-        break;
+            return false;
+        fw_transition(fw, FW_CAUSE_REQUEST, now_us);
+        return true;
     case PROTO_CMD_CLEAR_FAULTS:
         if (!safety_clear_faults(&fw->safety))
-            fw->rx_errors++;
-        else
-            fw_transition(fw, FW_CAUSE_CLEAR, now_us);
-        break;
+            return false;
+        fw_transition(fw, FW_CAUSE_CLEAR, now_us);
+        return true;
     case PROTO_CMD_VELOCITY:
     case PROTO_CMD_WHEELS:
-        if (!active) {
-            fw->rx_errors++;
-            break;
-        }
         fw_goto_abort(fw, GOTO_REASON_MOTION);
         fw->target = fw_motion_target(fw, c);
-        safety_feed(&fw->safety, now_us);
-        break;
+        return true;
     case PROTO_CMD_SET_POSE:
         /* 0.1 mrad -> Q2.29 rad (|theta| <= 3.2767 rad: the 16-bit signal) */
         odom_reset(&fw->odom, fx_q16_from_scaled(c->u.pose.x_100um, 10000),
                    fx_q16_from_scaled(c->u.pose.y_100um, 10000),
                    fx_div_q(c->u.pose.theta_100urad, 10000, 29));
-        break;
+        return true;
     case PROTO_CMD_GOTO: {
         const goto_goal_t g = { c->u.go.x_mm, c->u.go.y_mm, c->u.go.theta_100urad,
                                 c->u.go.goal_id, c->u.go.flags };
-        if (FW_WITH_GOTO && !fw_goto_confirmed(fw, &g, now_us))
-            break; /* a lone frame with CHECK: it waits for its twin, nothing changes */
-        if (!FW_WITH_GOTO || !active || goto_command(&fw->go, &g) == GOTO_CMD_REJECTED)
-            fw->rx_errors++; /* IDLE, bad goal or full queue: nothing changes */
-        else
-            safety_feed(&fw->safety, now_us);
-        break;
+        /* a bad goal or a full queue changes nothing; a repeat only feeds */
+        return FW_WITH_GOTO && goto_command(&fw->go, &g) != GOTO_CMD_REJECTED;
     }
     case PROTO_CMD_PARAM_REQUEST:
-        fw_param_request(fw, c->u.param.op, c->u.param.index, c->u.param.value);
-        break;
+        return fw_param_request(fw, c->u.param.op, c->u.param.index, c->u.param.value);
     }
+    return false;
+}
+
+/* A decoded command through its rules (the DBC's Cmd* attributes, generated
+ * into ddrive_cmd_rules; docs/protocol.md "Command rules"): a safe-direction
+ * command is obeyed whenever it is well-formed; any other must be fresh (E2E)
+ * and in one of its states; an obeyed fresh command that feeds the watchdog
+ * feeds it. Whatever is refused or does not apply changes nothing and counts
+ * in rx_errors. */
+static void fw_dispatch(fw_t *fw, const proto_cmd_t *c, const hal_can_frame_t *frame, uint32_t now_us)
+{
+    const uint32_t msg = (uint32_t)frame->id & PROTO_MSG_MASK; /* decoded: a command's msg */
+    const ddrive_cmd_rule_t *rule = &ddrive_cmd_rules[msg];
+    const bool safe = rule->safe == DDRIVE_CMD_SAFE_ALWAYS ||
+                      (rule->safe == DDRIVE_CMD_SAFE_BYTE0 && frame->data[0] == rule->safe_byte0);
+    const bool fresh = fw_e2e(fw, rule, c, frame) == E2E_OK;
+    const bool in_state = (rule->states >> safety_state(&fw->safety)) & 1u;
+    if (!safe && (!fresh || !in_state)) {
+        fw->rx_errors++;
+        return;
+    }
+    if (!fw_handle(fw, c, now_us))
+        fw->rx_errors++;
+    else if (rule->feeds_watchdog && fresh)
+        safety_feed(&fw->safety, now_us);
 }
 
 static void fw_telemetry(fw_t *fw, uint32_t now_us)
@@ -493,6 +484,9 @@ static void fw_telemetry(fw_t *fw, uint32_t now_us)
         if (fw_send(fw, &f))
             fw->tx_failed = false; /* the CAN_ERROR of earlier failures is out */
         safety_heartbeat_sent(&fw->safety);
+        /* where each protected message's sequence stands, for a sender that joins */
+        proto_encode_alive_counters(fw->node_id, fw->e2e, &f);
+        (void)fw_send(fw, &f);
     }
     if (due & TELEM_DUE_POWER_STATE) {
         proto_power_state_t ps = {
@@ -692,8 +686,8 @@ void fw_step(fw_t *fw, uint32_t now_us)
             break;
         proto_cmd_t cmd;
         proto_result_t r = proto_decode_frame(fw->node_id, &frame, &cmd);
-        if (r == PROTO_OK && fw_e2e_pass(fw, &cmd, &frame))
-            fw_handle(fw, &cmd, now_us);
+        if (r == PROTO_OK)
+            fw_dispatch(fw, &cmd, &frame, now_us);
         else if (r != PROTO_IGNORED)
             fw->rx_errors++;
     }

@@ -1,6 +1,7 @@
 /* proof.c - CLEAR_FAULTS' pulse test of an ENCODER_* fault; contract in proof.h. */
 #include "proof.h"
 
+#include <stddef.h>
 #include <string.h>
 
 /* 2 pi in Q15.16, for the counts of an arc. */
@@ -32,10 +33,7 @@ void proof_init(proof_t *p)
 
 void proof_abort(proof_t *p)
 {
-    const uint8_t fails[2] = { p->fails[0], p->fails[1] };
-    memset(p, 0, sizeof *p);
-    p->fails[0] = fails[0];
-    p->fails[1] = fails[1];
+    memset(p, 0, offsetof(proof_t, fails)); /* the budget (the last field) stays */
 }
 
 uint8_t proof_start(proof_t *p, uint8_t mask)

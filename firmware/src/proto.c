@@ -10,6 +10,11 @@
 
 #include "ddrive_can_sat.h"
 #include "ddrive_params.h"
+#include "ddrive_rules.h"
+
+#ifndef FW_WITH_GOTO
+#define FW_WITH_GOTO 1 /* docs/firmware.md section 10 */
+#endif
 
 #define MSG_OF(frame_id) ((uint32_t)(frame_id) & PROTO_MSG_MASK)
 #define ID_MAX 0x7FFu /* 11-bit identifiers */
@@ -131,6 +136,7 @@ proto_result_t proto_decode_frame(uint8_t node_id, const hal_can_frame_t *frame,
         return PROTO_OK;
     }
 
+#if FW_WITH_GOTO /* a board without goto: CMD_GOTO is a msg it does not know (rx_errors) */
     case MSG_OF(DDRIVE_CAN_CMD_GOTO_FRAME_ID): {
         struct ddrive_can_cmd_goto_t m;
         if (dlc != DDRIVE_CAN_CMD_GOTO_LENGTH) {
@@ -143,8 +149,10 @@ proto_result_t proto_decode_frame(uint8_t node_id, const hal_can_frame_t *frame,
         cmd->u.go.theta_100urad = m.theta;
         cmd->u.go.goal_id = m.goal_id;
         cmd->u.go.flags = m.flags;
+        cmd->e2e_counter = m.e2e_counter;
         return PROTO_OK;
     }
+#endif
 
     case MSG_OF(DDRIVE_CAN_PARAM_REQUEST_FRAME_ID):
         if (dlc != DDRIVE_CAN_PARAM_REQUEST_LENGTH) {
@@ -229,4 +237,18 @@ void proto_encode_goal_status(uint8_t node_id, const proto_goal_status_t *gs,
     frame_begin(frame, node_id, DDRIVE_CAN_GOAL_STATUS_FRAME_ID, DDRIVE_CAN_GOAL_STATUS_LENGTH);
     ddrive_can_goal_status_pack_saturated(frame->data, gs->goal_id, gs->status, gs->reason,
                                           gs->queued, gs->distance_mm, gs->heading_error_100urad);
+}
+
+void proto_encode_alive_counters(uint8_t node_id, const e2e_rx_t rx[DDRIVE_E2E_SLOTS],
+                                 hal_can_frame_t *frame)
+{
+    frame_begin(frame, node_id, DDRIVE_CAN_ALIVE_COUNTERS_FRAME_ID, DDRIVE_CAN_ALIVE_COUNTERS_LENGTH);
+    /* each counter is 4 bits already (e2e.h): the codec packs it as is */
+    const struct ddrive_can_alive_counters_t m = {
+        .e2e_set_state = rx[DDRIVE_E2E_SLOT_SET_STATE].last,
+        .e2e_cmd_velocity = rx[DDRIVE_E2E_SLOT_CMD_VELOCITY].last,
+        .e2e_cmd_wheels = rx[DDRIVE_E2E_SLOT_CMD_WHEELS].last,
+        .e2e_cmd_goto = rx[DDRIVE_E2E_SLOT_CMD_GOTO].last,
+    };
+    (void)ddrive_can_alive_counters_pack(frame->data, &m, DDRIVE_CAN_ALIVE_COUNTERS_LENGTH);
 }

@@ -315,6 +315,7 @@ class FakeRobot:
 
     def _goto(self, data: bytes) -> None:
         x, y, theta, goal_id, flags = struct.unpack("<hhhBB", data)
+        flags &= 0x0F  # byte 7's upper nibble is the E2E alive counter (docs/protocol.md §9)
         goal = (x * 1e-3, y * 1e-3, theta * 1e-4, goal_id, flags)
         if self.state != ACTIVE or goal_id == 0 or flags & ~7:
             self.rx_errors += 1

@@ -274,9 +274,11 @@ class Protocol:
                 )
         from cantools.database.errors import EncodeError
 
-        protected = any(sig.name == E2E_CRC for sig in message.signals)
-        if protected:  # filled below, or by the caller's counter (Robot)
+        names = {sig.name for sig in message.signals}
+        protected = E2E_CRC in names
+        if E2E_COUNTER in names:  # the caller's counter (Robot), else 0
             data_in.setdefault(E2E_COUNTER, 0)
+        if protected:  # filled below
             data_in[E2E_CRC] = 0
         try:
             data = message.encode(data_in, strict=False)
@@ -293,8 +295,9 @@ class Protocol:
         )
 
     def is_protected(self, name: str) -> bool:
-        """True when DBC message ``name`` carries the E2E counter and CRC."""
-        return any(sig.name == E2E_CRC for sig in self.message(name).signals)
+        """True when DBC message ``name`` carries an E2E alive counter (and maybe a CRC:
+        CMD_GOTO has the counter only; docs/protocol.md section 9)."""
+        return any(sig.name == E2E_COUNTER for sig in self.message(name).signals)
 
     def decode(self, msg: can.Message, decode_choices: bool = False) -> Frame | None:
         """Decode a received frame, or ``None`` if it is not a ddrive frame.

@@ -183,6 +183,9 @@ class Robot(ParamsMixin):
         self._cond = threading.Condition()
         #: The E2E alive counter of the next frame, per protected message (docs/protocol.md).
         self._e2e_counters: dict[str, int] = {}
+        #: Protected messages this Robot has sent; until then, each one's counter joins the
+        #: robot's sequence from ALIVE_COUNTERS (docs/protocol.md section 9).
+        self._e2e_sent: set[str] = set()
         self._latest: dict[str, Any] = {}
         self._heartbeats = 0
         #: Bus timestamps of the latest heartbeats (to tell those sent after a request).
@@ -620,6 +623,7 @@ class Robot(ParamsMixin):
             with self._cond:
                 counter = self._e2e_counters.get(name, 0)
                 self._e2e_counters[name] = (counter + 1) & 0x0F
+                self._e2e_sent.add(name)
             signals = {**signals, "e2e_counter": counter}
         msg = self.protocol.encode(name, self.node_id if node is None else node, signals)
         self._send_message(name, msg)
@@ -652,6 +656,13 @@ class Robot(ParamsMixin):
                 log.debug("undecodable frame %s", msg)
                 continue
             if frame is None or frame.node != self.node_id:
+                continue
+            if frame.name == "ALIVE_COUNTERS":  # a new sender joins one above the robot's last
+                with self._cond:
+                    for sig, last in frame.signals.items():
+                        name = sig.removeprefix("e2e_").upper()
+                        if name not in self._e2e_sent:
+                            self._e2e_counters[name] = (int(last) + 1) & 0x0F
                 continue
             if frame.name not in self._decoder.rx_names:
                 continue

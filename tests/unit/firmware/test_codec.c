@@ -363,6 +363,25 @@ static void test_proto_encode_calib_status_golden_matches_cantools(void **state)
     }
 }
 
+static void test_proto_encode_alive_counters_golden_matches_cantools(void **state)
+{
+    (void)state;
+    for (size_t i = 0; i < GOLDEN_ALIVE_COUNTERS_N; i++) {
+        const golden_alive_counters_t *g = &golden_alive_counters[i];
+        e2e_rx_t last[DDRIVE_E2E_SLOTS];
+        memset(last, 0, sizeof last);
+        last[DDRIVE_E2E_SLOT_SET_STATE].last = (uint8_t)g->e2e_set_state;
+        last[DDRIVE_E2E_SLOT_CMD_VELOCITY].last = (uint8_t)g->e2e_cmd_velocity;
+        last[DDRIVE_E2E_SLOT_CMD_WHEELS].last = (uint8_t)g->e2e_cmd_wheels;
+        last[DDRIVE_E2E_SLOT_CMD_GOTO].last = (uint8_t)g->e2e_cmd_goto;
+        hal_can_frame_t f;
+        memset(&f, 0xEE, sizeof f);
+        proto_encode_alive_counters(g->node_id, last, &f);
+        assert_frame(&f, g->id, g->dlc, g->data, g->what);
+        assert_rejected_as_unknown(g->node_id, g->id, g->dlc, g->data);
+    }
+}
+
 /* ---------------------------------------------------------------- saturation */
 
 static void test_proto_encode_odom_pose_beyond_width_saturates_like_cantools(void **state)
@@ -452,6 +471,7 @@ int main(void)
         cmocka_unit_test(test_proto_encode_wheel_state_golden_matches_cantools),
         cmocka_unit_test(test_proto_encode_power_state_golden_matches_cantools),
         cmocka_unit_test(test_proto_encode_calib_status_golden_matches_cantools),
+        cmocka_unit_test(test_proto_encode_alive_counters_golden_matches_cantools),
         cmocka_unit_test(test_proto_encode_odom_pose_beyond_width_saturates_like_cantools),
         cmocka_unit_test(test_proto_encode_sim_truth_beyond_width_saturates_like_cantools),
         cmocka_unit_test(test_proto_encode_odom_twist_beyond_width_saturates_like_cantools),

@@ -235,10 +235,12 @@ static void test_params_safety_cfg_units_from_dbc_scale(void **state)
     assert_int_equal(cfg.cmd_timeout_ms,
                      (uint32_t)(PHYS(CMD_TIMEOUT, PARAM_CMD_TIMEOUT_DEFAULT_RAW) * 1000.0 + 0.5));
     assert_int_equal(cfg.timeout_action, SAFETY_TIMEOUT_ACTION_STOP);
-    assert_int_equal(params_set(&p, PARAM_CMD_TIMEOUT, 0, SAFETY_STATE_ACTIVE), PARAM_STATUS_OK);
-    assert_int_equal(params_set(&p, PARAM_TIMEOUT_ACTION, 1, SAFETY_STATE_ACTIVE), PARAM_STATUS_OK);
+    /* protection parameters: IDLE only (the DBC's ParamAccess) */
+    assert_int_equal(params_set(&p, PARAM_CMD_TIMEOUT, 0, SAFETY_STATE_ACTIVE), PARAM_STATUS_NOT_IN_THIS_STATE);
+    assert_int_equal(params_set(&p, PARAM_CMD_TIMEOUT, 0, SAFETY_STATE_IDLE), PARAM_STATUS_OK);
+    assert_int_equal(params_set(&p, PARAM_TIMEOUT_ACTION, 1, SAFETY_STATE_IDLE), PARAM_STATUS_OK);
     assert_int_equal(params_set(&p, PARAM_CURRENT_LIMIT, PARAM_CURRENT_LIMIT_MAX_RAW,
-                                SAFETY_STATE_ACTIVE), PARAM_STATUS_OK);
+                                SAFETY_STATE_IDLE), PARAM_STATUS_OK);
     params_safety_cfg(&p, &cfg);
     assert_int_equal(cfg.current_limit_ma,
                      (int32_t)(PHYS(CURRENT_LIMIT, PARAM_CURRENT_LIMIT_MAX_RAW) * 1000.0 + 0.5));
