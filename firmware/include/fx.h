@@ -60,6 +60,22 @@ static inline int32_t fx_sat32(int64_t x)
 }
 
 /* Saturating int32 add / subtract (any Q format, both operands the same). */
+/* |x| as unsigned: no signed overflow at INT32_MIN (2^31). */
+static inline uint32_t fx_abs_u32(int32_t x)
+{
+    return x < 0 ? 0u - (uint32_t)x : (uint32_t)x;
+}
+
+/* x clamped to [lo, hi] (lo <= hi). */
+static inline int64_t fx_clamp64(int64_t x, int64_t lo, int64_t hi)
+{
+    if (x < lo)
+        return lo;
+    if (x > hi)
+        return hi;
+    return x;
+}
+
 static inline int32_t fx_add_sat(int32_t a, int32_t b)
 {
     return fx_sat32((int64_t)a + b);

@@ -54,16 +54,20 @@ static int64_t muldiv(int64_t a, int64_t b, int64_t c)
 {
     uint32_t need = bits_u64(mag64(a)) + bits_u64(mag64(b));
     if (need > 62u) {
-        a /= (INT64_C(1) << (need - 62u));
-        c /= (INT64_C(1) << (need - 62u));
+        /* a shift of 63 or more would be undefined (defect 18): at most 62 */
+        const uint32_t sh = need - 62u > 62u ? 62u : need - 62u;
+        a /= (INT64_C(1) << sh);
+        c /= (INT64_C(1) << sh);
     }
     return c != 0 ? a * b / c : 0;
 }
 
+/* |a - b| > (a + b) / 20, in 64 bits: the int32 difference, its x20 and the
+ * sum could overflow (defect 18). */
 static bool apart_10_percent(int32_t a, int32_t b)
 {
-    int32_t d = a - b;
-    return (d < 0 ? -d : d) * 20 > a + b;
+    int64_t d = (int64_t)a - b;
+    return (d < 0 ? -d : d) * 20 > (int64_t)a + b;
 }
 
 void calib_start(calib_t *c, const params_t *p, uint32_t now_us)

@@ -27,14 +27,9 @@ static const q30_t atan_poly_q30[5] = {
     FX_Q30(-3302995, 10000000), FX_Q30(9998660, 10000000),
 };
 
-static uint32_t abs_u32(int32_t v)
-{
-    return v < 0 ? (uint32_t)0 - (uint32_t)v : (uint32_t)v;
-}
-
 q29_t goto_atan2_q29(int32_t y, int32_t x)
 {
-    uint32_t ax = abs_u32(x), ay = abs_u32(y);
+    uint32_t ax = fx_abs_u32(x), ay = fx_abs_u32(y);
     if (ax == 0u && ay == 0u)
         return 0;
     bool swap = ay > ax;
@@ -130,6 +125,7 @@ goto_cmd_result_t goto_command(goto_t *g, const goto_goal_t *goal)
         }
         g->newest = (uint8_t)((g->head + g->count++) % GOTO_QUEUE_LEN);
         g->q[g->newest] = *goal;
+        g->reason = GOTO_REASON_NONE; /* a QUEUE_FULL of an earlier APPEND is over (defect 19) */
         g->changed = 1;
         /* the active goal is no longer the last: its corner speed again; a
          * direction still to be chosen (choose 1, a goal of this step) stays so */
@@ -319,7 +315,9 @@ diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cf
                 fx_rshift_round64((int64_t)t * sum, 16u);
     /* into the speed limits by one common factor: the path's curvature stays */
     q16_t w32 = fx_sat32(w), v32 = fx_sat32(v);
-    q16_t aw = w32 < 0 ? -w32 : w32; /* (|w| of INT32_MIN: saturated, a huge turn all the same) */
+    /* |w| unsigned: -INT32_MIN would overflow (defect 18); 2^31 saturates to INT32_MAX */
+    uint32_t aw_u = fx_abs_u32(w32);
+    q16_t aw = aw_u > (uint32_t)INT32_MAX ? INT32_MAX : (q16_t)aw_u;
     if (aw > dd->max_w_rad_s) {
         v32 = fx_mul_q16(v32, fx_div_q16(dd->max_w_rad_s, aw)); /* factor < 1: no 64-bit divide */
         w32 = clamp_w(w32, dd);

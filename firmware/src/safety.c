@@ -5,6 +5,8 @@
 
 #include <string.h>
 
+#include "fx.h"
+
 /* Bit numbers of the faults: index into safety_t.deb. */
 enum {
     FAULT_BIT_OVERCURRENT_LEFT = 0,
@@ -14,12 +16,6 @@ enum {
     FAULT_BIT_ENCODER_RIGHT = 4,
     FAULT_BIT_COUNT = SAFETY_FAULT_COUNT
 };
-
-/* |x| without the signed overflow of -INT32_MIN. */
-static uint32_t magnitude_u32(int32_t x)
-{
-    return x < 0 ? 0u - (uint32_t)x : (uint32_t)x;
-}
 
 /* Over-current trip level in mA for a current_limit in mA (0 or less = off). */
 static uint32_t overcurrent_trip_ma(int32_t current_limit_ma)
@@ -166,9 +162,9 @@ static void safety_detect_faults(safety_t *s, const safety_cfg_t *cfg,
     uint8_t latch = 0u;
 
     for (unsigned side = 0; side < 2u; side++) {
-        bool oc = magnitude_u32(in->current_ma[side]) > trip_ma;
-        bool still = magnitude_u32(in->voltage_mv[side]) > cfg->drive_check_mv &&
-                     magnitude_u32(in->speed_mrad_s[side]) < (uint32_t)SAFETY_ENCODER_STILL_MRAD_S;
+        bool oc = fx_abs_u32(in->current_ma[side]) > trip_ma;
+        bool still = fx_abs_u32(in->voltage_mv[side]) > cfg->drive_check_mv &&
+                     fx_abs_u32(in->speed_mrad_s[side]) < (uint32_t)SAFETY_ENCODER_STILL_MRAD_S;
         unsigned oc_bit = FAULT_BIT_OVERCURRENT_LEFT + side;
         unsigned enc_bit = FAULT_BIT_ENCODER_LEFT + side;
 
@@ -178,9 +174,9 @@ static void safety_detect_faults(safety_t *s, const safety_cfg_t *cfg,
         if (debounce_update(&s->deb[oc_bit], oc, SAFETY_OVERCURRENT_DEBOUNCE_US, now_us)) {
             latch = (uint8_t)(latch | (1u << oc_bit));
         }
-        uint32_t expect = magnitude_u32(in->expected_ma[side]);
+        uint32_t expect = fx_abs_u32(in->expected_ma[side]);
         bool open = expect > cfg->drive_check_ma &&
-                    magnitude_u32(in->current_ma[side]) < expect / SAFETY_OPEN_FRACTION_DEN;
+                    fx_abs_u32(in->current_ma[side]) < expect / SAFETY_OPEN_FRACTION_DEN;
         bool drive_fault = still || open;
         if (drive_fault) {
             causes = (uint8_t)(causes | (1u << enc_bit));

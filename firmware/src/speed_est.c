@@ -5,13 +5,10 @@
 
 #define ERR_LIMIT_Q24 ((int64_t)SPEED_EST_MAX_ERROR_COUNTS << 24)
 
-static int64_t clamp64(int64_t x, int64_t lim)
+/* x within +-lim */
+static int64_t clamp_sym64(int64_t x, int64_t lim)
 {
-    if (x > lim)
-        return lim;
-    if (x < -lim)
-        return -lim;
-    return x;
+    return fx_clamp64(x, -lim, lim);
 }
 
 bool speed_est_cfg_init(speed_est_cfg_t *cfg, int32_t encoder_cpr, int32_t bandwidth_rad_s)
@@ -60,7 +57,7 @@ q16_t speed_est_update(speed_est_t *se, const speed_est_cfg_t *cfg, int32_t delt
     se->pos_counts += delta_counts;
     if (dt_us == 0u) {
         /* no time passed: the measurement moved, the estimate did not */
-        se->err_q24 = clamp64(se->err_q24 - (int64_t)delta_counts * (1 << 24), ERR_LIMIT_Q24);
+        se->err_q24 = clamp_sym64(se->err_q24 - (int64_t)delta_counts * (1 << 24), ERR_LIMIT_Q24);
         return se->speed_rad_s;
     }
     if (dt_us > SPEED_EST_MAX_DT_US)
@@ -80,10 +77,10 @@ q16_t speed_est_update(speed_est_t *se, const speed_est_cfg_t *cfg, int32_t delt
     /* predict, then take the measurement (error relative to it) */
     int64_t e = se->err_q24 + fx_rshift_round64(se->vel_q16 * dt_q24, 16u);
     e -= (int64_t)delta_counts * (1 << 24);
-    e = clamp64(e, ERR_LIMIT_Q24);
+    e = clamp_sym64(e, ERR_LIMIT_Q24);
     /* correct with the same residual d = -e for position and velocity */
     se->err_q24 = e - fx_rshift_round64(e * kp_dt_q16, 16u);
-    se->vel_q16 = clamp64(se->vel_q16 - fx_rshift_round64(e * ki_dt_q16, 24u), cfg->vel_limit_q16);
+    se->vel_q16 = clamp_sym64(se->vel_q16 - fx_rshift_round64(e * ki_dt_q16, 24u), cfg->vel_limit_q16);
     se->speed_rad_s = (q16_t)fx_rshift_round64(se->vel_q16 * cfg->rad_per_count_q32, 32u);
     return se->speed_rad_s;
 }

@@ -3,15 +3,6 @@
  */
 #include "wheel_ctl.h"
 
-static int64_t clamp64(int64_t x, int64_t lo, int64_t hi)
-{
-    if (x < lo)
-        return lo;
-    if (x > hi)
-        return hi;
-    return x;
-}
-
 static int32_t nonneg(int32_t x)
 {
     return x > 0 ? x : 0;
@@ -76,15 +67,15 @@ int16_t wheel_ctl_step(wheel_ctl_t *w, const wheel_ctl_cfg_t *cfg, q16_t target_
         int64_t up = fx_rshift_round64((int64_t)cfg->kcl_v_per_a * (lim_q16 - i_q16), 16u);
         int64_t dn = fx_rshift_round64((int64_t)cfg->kcl_v_per_a * (lim_q16 + i_q16), 16u);
         /* lo <= hi: up + dn = 2 kcl I_lim >= 0, and clamping keeps the order */
-        hi = clamp64((int64_t)w->voltage_v + up, -vbat, vbat);
-        lo = clamp64((int64_t)w->voltage_v - dn, -vbat, vbat);
+        hi = fx_clamp64((int64_t)w->voltage_v + up, -vbat, vbat);
+        lo = fx_clamp64((int64_t)w->voltage_v - dn, -vbat, vbat);
     }
 
     /* integral candidate I + ki e dt, dt in s Q.32 (2^50 / 1e6 = 1125899906.8):
      * with |e| clamped to 256 rad/s for the integral only, ki e < 2^50 (Q.32
      * V/s), so ki e 2^-16 dt_q32 < 2^34 2^28.7 fits one int64 multiply */
     const int64_t dt_q32 = ((int64_t)dt_us * 1125899907 + (1 << 17)) >> 18;
-    const int64_t e_i = clamp64(e, -((int64_t)1 << 24), (int64_t)1 << 24);
+    const int64_t e_i = fx_clamp64(e, -((int64_t)1 << 24), (int64_t)1 << 24);
     const int64_t rate_q16 = fx_rshift_round64((int64_t)cfg->ki_v_per_rad * e_i, 16u); /* V/s */
     const int64_t i_new = w->integral_q32 + fx_rshift_round64(rate_q16 * dt_q32, 16u);
     const int64_t u_new = ff + p + fx_rshift_round64(i_new, 16u);
@@ -103,9 +94,9 @@ int16_t wheel_ctl_step(wheel_ctl_t *w, const wheel_ctl_cfg_t *cfg, q16_t target_
         if (i_next > w->integral_q32)
             i_next = w->integral_q32;
     }
-    w->integral_q32 = clamp64(i_next, -(vbat * 65536), vbat * 65536);
+    w->integral_q32 = fx_clamp64(i_next, -(vbat * 65536), vbat * 65536);
     const int64_t u = ff + p + fx_rshift_round64(w->integral_q32, 16u);
-    const int64_t v = clamp64(u, lo, hi);
+    const int64_t v = fx_clamp64(u, lo, hi);
     w->saturated = (u != v);
     w->current_limited = (u > hi && hi < vbat) || (u < lo && lo > -vbat);
 

@@ -42,7 +42,8 @@ def e2e_crc(frame_id: int, data: bytes) -> int:
 
 
 def is_protected(name: str) -> bool:
-    return any(s.name == "e2e_crc" for s in MSG[name].signals)
+    """An E2E alive counter (CMD_GOTO: no CRC; docs/protocol.md section 9)."""
+    return any(s.name == "e2e_counter" for s in MSG[name].signals)
 
 
 E2E_COUNTERS: dict[int, int] = {}  # next alive counter per frame id (the sender's, as the host tool's)
@@ -61,6 +62,8 @@ def payload(name: str, node: int = 1, strict: bool = True, **signals: Any) -> by
         counter = E2E_COUNTERS.get(fid, 0)
         E2E_COUNTERS[fid] = (counter + 1) & 0x0F
         signals = {**signals, "e2e_counter": counter}
+    if not any(s.name == "e2e_crc" for s in m.signals):
+        return m.encode(signals, strict=strict)
     crc = signals.pop("e2e_crc", None)
     data = m.encode({**signals, "e2e_crc": 0}, strict=strict)
     return data[:-1] + bytes((e2e_crc(fid, data) if crc is None else crc,))

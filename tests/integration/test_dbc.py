@@ -72,6 +72,7 @@ MESSAGES: dict[str, Msg] = {
     "CMD_GOTO": Msg(0x06, "Host", None, {  # docs/goto.md
         "x": Sig("m", 0.001, -32.768, 32.767), "y": Sig("m", 0.001, -32.768, 32.767),
         "theta": Sig("rad", 0.0001, -PI, PI), "goal_id": Sig("", 1, 1, 255), "flags": Sig(),
+        "e2e_counter": Sig("", 1, 0, 15),  # E2E counter only: no room for a CRC
     }, dlc=8),
     "SET_POSE": Msg(0x07, "Host", None, POSE),
     "PARAM_REQUEST": Msg(0x08, "Host", None, {"op": Sig(), "index": Sig()}),
@@ -99,6 +100,11 @@ MESSAGES: dict[str, Msg] = {
         "goal_id": Sig(), "status": Sig(), "reason": Sig(), "queued": Sig("", 1, 0, 15),
         "distance": Sig("m", 0.001, 0, 16000), "heading_error": Sig("rad", 0.0001, -PI, PI),
     }, dlc=8),
+    # E2E (docs/protocol.md section 9): where each protected message's sequence stands
+    "ALIVE_COUNTERS": Msg(0x10, "Robot", None, {
+        "e2e_set_state": Sig("", 1, 0, 15), "e2e_cmd_velocity": Sig("", 1, 0, 15),
+        "e2e_cmd_wheels": Sig("", 1, 0, 15), "e2e_cmd_goto": Sig("", 1, 0, 15),
+    }, dlc=2),
     "SIM_TRUTH": Msg(0x1F, "Sim", 20, POSE),
     # --lockstep (docs/lockstep.md): simulator-only, like SIM_TRUTH
     "SIM_STEP": Msg(0x1D, "Host", None, {"steps": Sig("", 1, 1, 65535), "seq": Sig("", 1, 0, 255)},
@@ -188,7 +194,10 @@ PARAMS = [
 ]
 ACCESS = {"node_id": "IDLE", "wheel_radius": "IDLE", "wheel_separation": "IDLE",
           "encoder_cpr": "IDLE", "firmware_version": "READ_ONLY", "gear_ratio": "IDLE",
-          "motor_resistance": "IDLE", "motor_back_emf": "IDLE", "wheel_diameter_ratio": "IDLE"}  # docs/firmware.md; others ANY
+          "motor_resistance": "IDLE", "motor_back_emf": "IDLE", "wheel_diameter_ratio": "IDLE",
+          # the protection parameters (issue 22, docs/firmware.md section 7)
+          "current_limit": "IDLE", "cmd_timeout": "IDLE", "timeout_action": "IDLE",
+          "undervoltage_trip": "IDLE", "e2e_mode": "IDLE", "e2e_max_delta": "IDLE"}  # others ANY
 
 EPS = 1e-9
 

@@ -138,16 +138,24 @@ def test_e2e_check_rejects_repeated_counters_and_jumps(sim, bus):
     send(bus, "CMD_VELOCITY", e2e_counter=9, **cmd)      # +3 > e2e_max_delta 2: rejected
     hb = rx_errors_reach(w, n + 1, "a jump of 3")
     assert hb["warnings"] & E2E_ERROR
-    send(bus, "CMD_VELOCITY", e2e_counter=10, **cmd)     # the jump is the new reference: +1 passes
-    send(bus, "CMD_VELOCITY", e2e_counter=12, **cmd)     # +2 passes
+    # the jump is the new reference; 2 in-window frames resynchronise (AUTOSAR SyncCounter):
+    send(bus, "CMD_VELOCITY", e2e_counter=10, **cmd)     # +1: in window, not yet obeyed
+    send(bus, "CMD_VELOCITY", e2e_counter=12, **cmd)     # +2: the sequence stands, passes
     send(bus, "CMD_VELOCITY", e2e_counter=12, **cmd)     # repeated: rejected
-    rx_errors_reach(w, n + 2, "counters 10, 12 pass, 12 again rejected")
+    rx_errors_reach(w, n + 3, "10 resynchronises, 12 passes, 12 again rejected")
+    # protection parameters are IDLE-only; DISABLE is safe-direction (any counter)
+    assert param(bus, "WRITE", "e2e_mode", 0)["status"] == "NOT_IN_THIS_STATE"
+    send(bus, "SET_STATE", request=0, e2e_counter=12)
+    assert w.pump(30, until=lambda h: h["state"] == IDLE), "IDLE within 30 s"
+    n = w.heartbeats(1)["rx_errors"]
     # OFF (the default, cansend's way): the same repeated frame is obeyed every time
     assert param(bus, "WRITE", "e2e_mode", 0)["status"] == "OK"
+    send(bus, "SET_STATE", request=1)
+    assert w.pump(30, until=lambda h: h["state"] == ACTIVE), "ACTIVE within 30 s"
     for _ in range(5):
         send(bus, "CMD_VELOCITY", e2e_counter=12, e2e_crc=0, **cmd)
     param(bus, "READ", "firmware_version")  # answered after the frames before it were handled
-    assert w.heartbeats(2)["rx_errors"] == n + 2
+    assert w.heartbeats(2)["rx_errors"] == n
 
 
 # ---------------------------------------------------------------- clearing with proof

@@ -358,6 +358,12 @@ static void test_goto_command_full_queue_rejected_and_reported(void **state)
     assert_int_equal(r.reason, GOTO_REASON_QUEUE_FULL);
     assert_int_equal(r.status, GOTO_STATUS_ACTIVE);
     assert_int_equal(r.goal_id, 1);
+    /* defect 19 (issue 22): the reason resets with the next goal accepted */
+    while (s->g.count == GOTO_QUEUE_LEN)
+        step(s);
+    send(s, goal(5, 0, 0, 99, GOTO_FLAG_APPEND), GOTO_CMD_ACCEPTED);
+    assert_true(goto_take_report(&s->g, 2000, &r));
+    assert_int_equal(r.reason, GOTO_REASON_NONE);
 }
 
 static void test_goto_command_repeat_only_feeds(void **state)
