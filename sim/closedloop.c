@@ -331,6 +331,7 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
         /* the firmware's counter: epoch + simulated time, modulo 2^32 */
         tl.t_us = t_us;
         fw_step(&fw, (uint32_t)((uint64_t)o->epoch_us + t_us));
+        fw_background(&fw); /* between steps: a pending SAVE (docs/firmware.md section 8) */
 
         if (t_us >= next_report_us) {
             fw_status_t fs;

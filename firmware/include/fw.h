@@ -70,6 +70,8 @@ typedef struct fw {
     uint32_t calib_status_us;            /* last CALIB_STATUS sent */
     goto_cfg_t goto_cfg;                 /* arrival tolerances, blend radius */
     goto_t go;                           /* goal queue (CMD_GOTO) */
+    bool save_pending;                   /* a SAVE awaits fw_background */
+    uint8_t save_index;                  /* the SAVE request's index, for its answer */
 } fw_t;
 
 /* Initialise the firmware: load parameters from NVM (defaults and
@@ -85,6 +87,15 @@ void fw_init(fw_t *fw, hal_t *hal, uint32_t now_us, uint8_t node_override);
  * watchdog, fault checks, wheel control and odometry; set the PWM duty; send
  * the telemetry that is due. Never reads a clock: now_us is all it knows. */
 void fw_step(fw_t *fw, uint32_t now_us);
+
+/* The background job, outside the control step: call it from the main loop
+ * between steps (never from an interrupt, never inside fw_step), before the
+ * next fw_step. It runs a pending SAVE (a parameter store write takes long on
+ * an EEPROM: up to about 0.3 s) on the values in force, those of the step that
+ * received SAVE, then answers it with PARAM_RESPONSE OK or NVM_ERROR. SAVE is
+ * accepted only in IDLE or FAULT without a pulse test, so no motor is driven
+ * meanwhile. Does nothing when no SAVE is pending. */
+void fw_background(fw_t *fw);
 
 /* Called by the HAL's CAN receive interrupt for each received frame: queue it
  * for the next step. Safe in interrupt context against a concurrent fw_step

@@ -81,6 +81,10 @@ int32_t params_get(const params_t *p, param_index_t idx);
 __attribute__((warn_unused_result))
 param_status_t params_read(const params_t *p, uint32_t index, int32_t *value_raw);
 
+/* When parameter index may be written (the DBC's ParamAccess); READ_ONLY for
+ * an unknown index. */
+param_access_t params_access(uint32_t index);
+
 /* True when parameter index is known and never writable (fixed at its default
  * by the build: firmware_version). */
 bool params_read_only(uint32_t index);

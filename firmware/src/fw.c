@@ -259,8 +259,7 @@ void fw_init(fw_t *fw, hal_t *hal, uint32_t now_us, uint8_t node_override)
 {
     memset(fw, 0, sizeof *fw);
     fw->hal = hal;
-    canq_init(&fw->rxq);
-    proof_init(&fw->proof);
+    canq_init(&fw->rxq); /* proof: the memset is proof_init, the whole budget */
     nvm_result_t r = nvm_load(hal, &fw->params);
     safety_init(&fw->safety, now_us);
     safety_set_nvm_defaults(&fw->safety, r != NVM_OK);
@@ -280,9 +279,8 @@ void fw_init(fw_t *fw, hal_t *hal, uint32_t now_us, uint8_t node_override)
     odom_init(&fw->odom);
     if (FW_WITH_GOTO)
         goto_init(&fw->go);
-    fw_motion_stop(fw);
-    fw->state_seen = safety_state(&fw->safety);
-    fw->faults_seen = safety_faults(&fw->safety);
+    /* targets zero and state_seen BOOT (the memset): BOOT -> IDLE matches no
+     * transition row */
     fw->last_step_us = now_us - FW_STEP_PERIOD_US;
 }
 
@@ -335,15 +333,26 @@ static e2e_result_t fw_e2e(fw_t *fw, const ddrive_cmd_rule_t *rule, const proto_
     return r;
 }
 
-/* PARAM_REQUEST: answered in every case; true when it applied. */
+/* PARAM_RESPONSE to op on index: status st, the value now in force (READ: value). */
+static void fw_param_answer(fw_t *fw, uint8_t op, uint8_t index, param_status_t st, int32_t value)
+{
+    proto_param_response_t resp = { .op = op, .index = index, .status = (uint8_t)st, .value = value };
+    if (op != DDRIVE_CAN_PARAM_REQUEST_OP_READ_CHOICE) /* 0 for an unknown index */
+        resp.value = params_get(&fw->params, (param_index_t)index);
+    hal_can_frame_t f;
+    proto_encode_param_response(fw->node_id, &resp, &f);
+    (void)fw_send(fw, &f);
+}
+
+/* PARAM_REQUEST: answered (a SAVE once its job ran); true when it applied. */
 static bool fw_param_request(fw_t *fw, uint8_t op, uint8_t index, int32_t value)
 {
-    proto_param_response_t resp = { .op = op, .index = index, .status = PARAM_STATUS_OK, .value = 0 };
+    int32_t read = 0;
     param_status_t st = PARAM_STATUS_OK;
     safety_state_t state = safety_state(&fw->safety);
     switch (op) {
     case DDRIVE_CAN_PARAM_REQUEST_OP_READ_CHOICE:
-        st = params_read(&fw->params, index, &resp.value);
+        st = params_read(&fw->params, index, &read);
         break;
     case DDRIVE_CAN_PARAM_REQUEST_OP_WRITE_CHOICE:
         st = params_set(&fw->params, index, value, state);
@@ -351,10 +360,16 @@ static bool fw_param_request(fw_t *fw, uint8_t op, uint8_t index, int32_t value)
             fw_apply_params(fw);
         break;
     case DDRIVE_CAN_PARAM_REQUEST_OP_SAVE_CHOICE:
-        st = nvm_save(fw->hal, &fw->params) == NVM_OK ? PARAM_STATUS_OK : PARAM_STATUS_NVM_ERROR;
-        if (st == PARAM_STATUS_OK)
-            safety_set_nvm_defaults(&fw->safety, false);
-        break;
+        /* a background job (fw_background, before the next step): IDLE or FAULT, no
+         * pulse test, one at a time; the job answers once the store is written */
+        if ((state != SAFETY_STATE_IDLE && state != SAFETY_STATE_FAULT) ||
+            proof_running(&fw->proof) || fw->save_pending) {
+            st = PARAM_STATUS_NOT_IN_THIS_STATE;
+            break;
+        }
+        fw->save_index = index;
+        fw->save_pending = true;
+        return true;
     default: /* LOAD_DEFAULTS: IDLE only, since it resets the IDLE-only geometry too */
         if (state != SAFETY_STATE_IDLE) {
             st = PARAM_STATUS_NOT_IN_THIS_STATE;
@@ -364,13 +379,21 @@ static bool fw_param_request(fw_t *fw, uint8_t op, uint8_t index, int32_t value)
         }
         break;
     }
-    if (op != DDRIVE_CAN_PARAM_REQUEST_OP_READ_CHOICE && index < PARAM_COUNT)
-        resp.value = params_get(&fw->params, (param_index_t)index); /* the value now in force */
-    resp.status = (uint8_t)st;
-    hal_can_frame_t f;
-    proto_encode_param_response(fw->node_id, &resp, &f);
-    (void)fw_send(fw, &f);
-    return st == PARAM_STATUS_OK || st == PARAM_STATUS_NVM_ERROR;
+    fw_param_answer(fw, op, index, st, read);
+    return st == PARAM_STATUS_OK;
+}
+
+void fw_background(fw_t *fw)
+{
+    if (!fw->save_pending)
+        return;
+    fw->save_pending = false;
+    /* on the values in force: no step (no frame) since SAVE; the answer once written */
+    const bool ok = nvm_save(fw->hal, &fw->params) == NVM_OK;
+    if (ok)
+        safety_set_nvm_defaults(&fw->safety, false);
+    fw_param_answer(fw, DDRIVE_CAN_PARAM_REQUEST_OP_SAVE_CHOICE, fw->save_index,
+                    ok ? PARAM_STATUS_OK : PARAM_STATUS_NVM_ERROR, 0);
 }
 
 /* The twist a CMD_VELOCITY or CMD_WHEELS asks for. One motion path: wheel

@@ -80,7 +80,7 @@ static void slot_read(hal_t *hal, unsigned slot, nvm_slot_t *out)
     for (uint32_t i = 0; i < (uint32_t)PARAM_COUNT; i++) {
         int32_t v = i32_from_u32(get_u32(&img[NVM_SLOT_HEADER_SIZE + 4u * i]));
         const param_desc_t *d = params_desc(i);
-        if (d->access == PARAM_ACCESS_READ_ONLY) {
+        if (params_read_only(i)) {
             /* Not the store's to say: this build's value wins. */
             v = d->default_raw;
         } else if (!params_value_in_range(i, v)) {

@@ -49,10 +49,14 @@ param_status_t params_read(const params_t *p, uint32_t index, int32_t *value_raw
     return PARAM_STATUS_OK;
 }
 
+param_access_t params_access(uint32_t index)
+{
+    return index < (uint32_t)PARAM_COUNT ? (param_access_t)ddrive_params_access[index] : PARAM_ACCESS_READ_ONLY;
+}
+
 bool params_read_only(uint32_t index)
 {
-    const param_desc_t *d = params_desc(index);
-    return d != NULL && d->access == (uint8_t)PARAM_ACCESS_READ_ONLY;
+    return index < (uint32_t)PARAM_COUNT && params_access(index) == PARAM_ACCESS_READ_ONLY;
 }
 
 bool params_value_in_range(uint32_t index, int32_t value_raw)
@@ -68,7 +72,7 @@ param_status_t params_set(params_t *p, uint32_t index, int32_t value_raw, safety
     if (d == NULL) {
         return PARAM_STATUS_UNKNOWN_INDEX;
     }
-    switch (d->access) {
+    switch (params_access(index)) {
     case PARAM_ACCESS_ANY:
         if ((uint32_t)state >= (uint32_t)SAFETY_STATE_COUNT) {
             return PARAM_STATUS_NOT_IN_THIS_STATE;

@@ -214,6 +214,7 @@ static void step(void)
     fw_step(&fz.fw, fz.now_us);
     fz.steps++;
     check_status();
+    fw_background(&fz.fw); /* between steps, as the board's main loop (a pending SAVE) */
     fz.pushed = 0;
     fz.estop_pending = false;
 }

@@ -113,7 +113,7 @@ static void ref_slot(const hal_t *hal, uint32_t addr, ref_slot_t *s)
     for (uint32_t i = 0; i < (uint32_t)PARAM_COUNT; i++) {
         const param_desc_t *d = params_desc(i);
         int32_t v = i32_of(rd32(&img[NVM_SLOT_HEADER_SIZE + 4u * i]));
-        if (d->access == PARAM_ACCESS_READ_ONLY) {
+        if (params_access(i) == PARAM_ACCESS_READ_ONLY) {
             v = d->default_raw; /* "whatever the slot says" (nvm.h) */
         } else if (v < d->min_raw || v > d->max_raw) {
             return;
@@ -182,7 +182,7 @@ static nvm_result_t checked_load(hal_t *hal, params_t *p)
         CHECK(p->raw[i] >= d->min_raw && p->raw[i] <= d->max_raw,
               "index %u value %ld outside the table's %ld..%ld", (unsigned)i, (long)p->raw[i],
               (long)d->min_raw, (long)d->max_raw);
-        if (d->access == PARAM_ACCESS_READ_ONLY) {
+        if (params_access(i) == PARAM_ACCESS_READ_ONLY) {
             CHECK(p->raw[i] == d->default_raw, "read-only index %u loaded as %ld", (unsigned)i,
                   (long)p->raw[i]);
         }

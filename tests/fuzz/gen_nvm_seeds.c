@@ -50,7 +50,7 @@ static void make_set(set_kind_t kind, params_t *p)
         case SET_MIXED: p->raw[i] = (i & 1u) ? d->max_raw : d->min_raw + 1; break;
         default: break;
         }
-        if (d->access == PARAM_ACCESS_READ_ONLY) {
+        if (params_access(i) == PARAM_ACCESS_READ_ONLY) {
             p->raw[i] = d->default_raw;
         }
     }

@@ -99,5 +99,7 @@ int main(void)
             step_us += FW_STEP_PERIOD_US;
         }
         fw_step(&fw, step_us);
+        /* a pending SAVE, between this step and the next (fw.h): the motors are off */
+        fw_background(&fw);
     }
 }

@@ -483,6 +483,42 @@ static void test_fw_step_watchdog_coast_zeroes_voltage_at_expiry(void **state)
     assert_int_equal(r->hal.pwm_duty_q15[1], 0);
 }
 
+/* PARAM_RESPONSEs in the send log, each checked to be status OK. */
+static int param_responses(const rig_t *r)
+{
+    int n = 0;
+    for (uint32_t i = 0; i < r->hal.can_log_count; i++) {
+        const hal_can_frame_t *f = &r->hal.can_log[i];
+        if (f->id != ID(0x09))
+            continue;
+        struct ddrive_can_param_response_t pr;
+        assert_int_equal(ddrive_can_param_response_unpack(&pr, f->data, f->dlc), 0);
+        assert_int_equal(pr.status, 0);
+        n++;
+    }
+    return n;
+}
+
+/* Defect 12 (issue 22): SAVE only in IDLE or FAULT (not while driving). */
+static void test_fw_param_save_while_active_refused(void **state)
+{
+    rig_t *r = *state;
+    enable(r);
+    const uint8_t s[8] = { 2, 0, 0, 0, 0, 0, 0, 0 };
+    rx(r, ID(0x08), 8, s);
+    const uint32_t written = r->hal.nvm_write_calls;
+    fake_hal_can_clear(&r->hal);
+    step(r, 1);
+    fw_background(&r->fw);
+    assert_int_equal(r->hal.nvm_write_calls, written);
+    const hal_can_frame_t *f = fake_hal_can_last(&r->hal);
+    for (uint32_t i = 0; i < r->hal.can_log_count; i++)
+        if (r->hal.can_log[i].id == ID(0x09))
+            f = &r->hal.can_log[i];
+    assert_int_equal(f->id, ID(0x09));
+    assert_int_equal(f->data[2], 4); /* NOT_IN_THIS_STATE */
+}
+
 static void test_fw_param_write_save_survives_restart(void **state)
 {
     rig_t *r = *state;
@@ -492,18 +528,15 @@ static void test_fw_param_write_save_survives_restart(void **state)
     const uint8_t s[8] = { 2, 0, 0, 0, 0, 0, 0, 0 };
     rx(r, ID(0x08), 8, s);
     fake_hal_can_clear(&r->hal);
+    const uint32_t written = r->hal.nvm_write_calls;
     step(r, 1);
-    int responses = 0;
-    for (uint32_t i = 0; i < r->hal.can_log_count; i++) {
-        const hal_can_frame_t *f = &r->hal.can_log[i];
-        if (f->id != ID(0x09))
-            continue;
-        struct ddrive_can_param_response_t pr;
-        assert_int_equal(ddrive_can_param_response_unpack(&pr, f->data, f->dlc), 0);
-        assert_int_equal(pr.status, 0);
-        responses++;
-    }
-    assert_int_equal(responses, 2);
+    /* defect 12 (issue 22): the step does not write the store; the background job does */
+    assert_int_equal(r->hal.nvm_write_calls, written);
+    assert_int_equal(param_responses(r), 1); /* the WRITE's */
+    fw_background(&r->fw);
+    assert_true(r->hal.nvm_write_calls > written);
+    step(r, 1);
+    assert_int_equal(param_responses(r), 2); /* the SAVE's, OK, after the job ran */
     /* restart on the same NVM */
     fw_init(&r->fw, &r->hal, r->now_us, 0);
     step(r, 1);
@@ -600,6 +633,7 @@ int main(void)
         cmocka_unit_test_setup(test_fw_step_watchdog_stop_ramps_then_standstill_releases, setup),
         cmocka_unit_test_setup(test_fw_step_watchdog_coast_zeroes_voltage_at_expiry, setup),
         cmocka_unit_test_setup(test_fw_param_write_save_survives_restart, setup),
+        cmocka_unit_test_setup(test_fw_param_save_while_active_refused, setup),
         cmocka_unit_test_setup(test_fw_param_write_in_wrong_state_refused, setup),
         cmocka_unit_test_setup(test_fw_set_pose_resets_odometry, setup),
         cmocka_unit_test_setup(test_fw_step_encoder_counts_move_odometry_across_register_wrap, setup),

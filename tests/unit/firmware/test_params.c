@@ -39,13 +39,13 @@ static void test_params_desc_table_consistent(void **state)
     for (uint32_t i = 0; i < N; i++) {
         const param_desc_t *d = desc(i);
         assert_true(d->min_raw <= d->default_raw && d->default_raw <= d->max_raw);
-        assert_true(d->access <= PARAM_ACCESS_READ_ONLY);
-        assert_int_equal(params_read_only(i), d->access == PARAM_ACCESS_READ_ONLY);
+        assert_true(params_access(i) <= PARAM_ACCESS_READ_ONLY);
+        assert_int_equal(params_read_only(i), params_access(i) == PARAM_ACCESS_READ_ONLY);
     }
     /* the rules docs/firmware.md sets, read from the DBC's ParamAccess */
-    assert_int_equal(desc(PARAM_NODE_ID)->access, PARAM_ACCESS_IDLE);
-    assert_int_equal(desc(PARAM_WHEEL_RADIUS)->access, PARAM_ACCESS_IDLE);
-    assert_int_equal(desc(PARAM_FIRMWARE_VERSION)->access, PARAM_ACCESS_READ_ONLY);
+    assert_int_equal(params_access(PARAM_NODE_ID), PARAM_ACCESS_IDLE);
+    assert_int_equal(params_access(PARAM_WHEEL_RADIUS), PARAM_ACCESS_IDLE);
+    assert_int_equal(params_access(PARAM_FIRMWARE_VERSION), PARAM_ACCESS_READ_ONLY);
     assert_false(params_read_only(N));
 }
 
@@ -105,7 +105,7 @@ static void test_params_set_bounds_inclusive_ok(void **state)
     params_defaults(&p);
     for (uint32_t i = 0; i < N; i++) {
         const param_desc_t *d = desc(i);
-        if (d->access == PARAM_ACCESS_READ_ONLY) {
+        if (params_access(i) == PARAM_ACCESS_READ_ONLY) {
             continue;
         }
         assert_int_equal(params_set(&p, i, d->min_raw, SAFETY_STATE_IDLE), PARAM_STATUS_OK);
@@ -122,7 +122,7 @@ static void test_params_set_out_of_range_keeps_old(void **state)
     params_defaults(&p);
     for (uint32_t i = 0; i < N; i++) {
         const param_desc_t *d = desc(i);
-        if (d->access == PARAM_ACCESS_READ_ONLY) {
+        if (params_access(i) == PARAM_ACCESS_READ_ONLY) {
             continue;
         }
         const int32_t bad[] = {d->min_raw - 1, d->max_raw + 1, INT32_MIN, INT32_MAX};
@@ -174,7 +174,7 @@ static void test_params_set_idle_only_other_states_rejected(void **state)
     uint32_t seen = 0;
     for (uint32_t i = 0; i < N; i++) {
         const param_desc_t *d = desc(i);
-        if (d->access != PARAM_ACCESS_IDLE) {
+        if (params_access(i) != PARAM_ACCESS_IDLE) {
             continue;
         }
         seen++;
@@ -198,7 +198,7 @@ static void test_params_set_any_state_params_every_state_ok(void **state)
     params_defaults(&p);
     for (uint32_t i = 0; i < N; i++) {
         const param_desc_t *d = desc(i);
-        if (d->access != PARAM_ACCESS_ANY) {
+        if (params_access(i) != PARAM_ACCESS_ANY) {
             continue;
         }
         for (int st = 0; st < SAFETY_STATE_COUNT; st++) {
