@@ -224,6 +224,8 @@ static void fw_transition(fw_t *fw, uint8_t cause, uint32_t now_us)
 {
     const safety_state_t to = safety_state(&fw->safety);
     const uint8_t faults = safety_faults(&fw->safety);
+    if (cause == FW_CAUSE_SENSE && to == fw->state_seen && faults == fw->faults_seen)
+        return; /* the step's usual case: nothing changed, no row can match */
     if ((faults & (uint8_t)~fw->faults_seen) != 0u)
         cause = (uint8_t)(cause | FW_CAUSE_FAULT);
     const uint8_t from_bit = (uint8_t)(1u << fw->state_seen), to_bit = (uint8_t)(1u << to);
@@ -333,12 +335,12 @@ static e2e_result_t fw_e2e(fw_t *fw, const ddrive_cmd_rule_t *rule, const proto_
     return r;
 }
 
-/* PARAM_RESPONSE to op on index: status st, the value now in force (READ: value). */
-static void fw_param_answer(fw_t *fw, uint8_t op, uint8_t index, param_status_t st, int32_t value)
+/* PARAM_RESPONSE to op on index: status st and the value now in force (what a
+ * READ reads; 0 for an unknown index). */
+static void fw_param_answer(fw_t *fw, uint8_t op, uint8_t index, param_status_t st)
 {
-    proto_param_response_t resp = { .op = op, .index = index, .status = (uint8_t)st, .value = value };
-    if (op != DDRIVE_CAN_PARAM_REQUEST_OP_READ_CHOICE) /* 0 for an unknown index */
-        resp.value = params_get(&fw->params, (param_index_t)index);
+    proto_param_response_t resp = { .op = op, .index = index, .status = (uint8_t)st,
+                                    .value = params_get(&fw->params, (param_index_t)index) };
     hal_can_frame_t f;
     proto_encode_param_response(fw->node_id, &resp, &f);
     (void)fw_send(fw, &f);
@@ -347,7 +349,7 @@ static void fw_param_answer(fw_t *fw, uint8_t op, uint8_t index, param_status_t 
 /* PARAM_REQUEST: answered (a SAVE once its job ran); true when it applied. */
 static bool fw_param_request(fw_t *fw, uint8_t op, uint8_t index, int32_t value)
 {
-    int32_t read = 0;
+    int32_t read; /* params_read's value is the answer's: params_get */
     param_status_t st = PARAM_STATUS_OK;
     safety_state_t state = safety_state(&fw->safety);
     switch (op) {
@@ -379,7 +381,7 @@ static bool fw_param_request(fw_t *fw, uint8_t op, uint8_t index, int32_t value)
         }
         break;
     }
-    fw_param_answer(fw, op, index, st, read);
+    fw_param_answer(fw, op, index, st);
     return st == PARAM_STATUS_OK;
 }
 
@@ -393,7 +395,7 @@ void fw_background(fw_t *fw)
     if (ok)
         safety_set_nvm_defaults(&fw->safety, false);
     fw_param_answer(fw, DDRIVE_CAN_PARAM_REQUEST_OP_SAVE_CHOICE, fw->save_index,
-                    ok ? PARAM_STATUS_OK : PARAM_STATUS_NVM_ERROR, 0);
+                    ok ? PARAM_STATUS_OK : PARAM_STATUS_NVM_ERROR);
 }
 
 /* The twist a CMD_VELOCITY or CMD_WHEELS asks for. One motion path: wheel
