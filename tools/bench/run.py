@@ -164,6 +164,9 @@ def write_doc(rows: list[Row], info: dict[str, str], times: dict[str, float], to
     lines += ["", "## How each was measured", ""]
     for r in rows:
         lines.append(f"- **{md_escape(r.figure)}**: {r.how}")
+    notes = Path(__file__).resolve().parent / "before_after.md"  # hand-measured, kept verbatim
+    if notes.is_file():
+        lines += ["", *notes.read_text().rstrip("\n").splitlines()]
     lines += ["", "## Step response", "",
               "![wheel-speed step 0 → 10 rad/s](step-response.png)", "",
               "`docs/step-response.png`: the figure 6 run (truth and firmware estimate of both wheel speeds,",
