@@ -748,6 +748,7 @@ bool fwrun_step(fwrun_t *r, uint32_t now_us)
 {
     if (!r->pil) {
         fw_step(&r->fw, now_us);
+        fw_background(&r->fw); /* between steps: a pending SAVE (docs/firmware.md section 8) */
         return true;
     }
     return run(r->pil, PIL_MSG_STEP, now_us, 0);

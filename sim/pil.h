@@ -2,7 +2,7 @@
  * pil.h - the firmware the closed loop runs: compiled into ddrive-sim, or the
  * Cortex-M image itself in QEMU (--pil ELF, processor in the loop: docs/pil.md).
  *
- * fwrun_* stand for fw.h's fw_init, fw_can_rx_isr, fw_can_estop_isr, fw_step
+ * fwrun_* stand for fw.h's fw_init, fw_can_rx_isr, fw_can_estop_isr, fw_step (+ fw_background)
  * and fw_get_status. With --pil each goes to the guest over the channel of
  * firmware/board/pil/pil_proto.h, and the guest's HAL calls are answered by
  * this process's hal_sim, so the plant, faults, CAN link, NVM file and logs

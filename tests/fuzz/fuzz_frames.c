@@ -104,6 +104,7 @@ static const struct {
     {MSG(POWER_STATE), DDRIVE_CAN_POWER_STATE_LENGTH},
     {MSG(CALIB_STATUS), DDRIVE_CAN_CALIB_STATUS_LENGTH},
     {MSG(GOAL_STATUS), DDRIVE_CAN_GOAL_STATUS_LENGTH},
+    {MSG(ALIVE_COUNTERS), DDRIVE_CAN_ALIVE_COUNTERS_LENGTH},
 };
 
 static struct {
@@ -213,6 +214,7 @@ static void step(void)
     fw_step(&fz.fw, fz.now_us);
     fz.steps++;
     check_status();
+    fw_background(&fz.fw); /* between steps, as the board's main loop (a pending SAVE) */
     fz.pushed = 0;
     fz.estop_pending = false;
 }

@@ -127,6 +127,8 @@ static void step(const pil_hdr_t *h)
         fw_step(&fw, hal.in.now_us);
     }
     d.ticks = board_ticks_stop();
+    if (h->type != PIL_MSG_INIT)
+        fw_background(&fw); /* between steps, as the product's main loop: a pending SAVE */
     if (!board_stack_guard_ok()) {
         pil_fault_t f = { .kind = PIL_FAULT_STACK };
         board_fatal(&f);
