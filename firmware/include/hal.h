@@ -44,8 +44,14 @@ uint16_t hal_encoder_read(hal_t *hal, hal_side_t side);
  * when the step returns (the simulator samples it once per control period). */
 void hal_pwm_set(hal_t *hal, hal_side_t side, int16_t duty_q15);
 
+/* A current reading beyond the sense range: the sense saturated (a short, or a
+ * current the board cannot measure), so at least the range's end flows. Above
+ * every over-current trip (safety.h: at most 30 A), so it always trips. */
+#define HAL_CURRENT_OVER_RANGE_MA 1000000
+
 /* Motor current of one side in mA (signed: positive when driving forward),
- * as the current-sense ADC reads it, already scaled by the board's calibration. */
+ * as the current-sense ADC reads it, already scaled by the board's calibration;
+ * +-HAL_CURRENT_OVER_RANGE_MA when the sense is at the end of its range. */
 int32_t hal_current_read_ma(hal_t *hal, hal_side_t side);
 
 /* Battery voltage in mV as the divider ADC reads it. */

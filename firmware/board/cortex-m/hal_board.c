@@ -171,6 +171,10 @@ void hal_pwm_set(hal_t *hal, hal_side_t side, int16_t duty_q15)
 int32_t hal_current_read_ma(hal_t *hal, hal_side_t side)
 {
     int32_t code = (int32_t)(*hal->adc_current[side] & ADC_CODE_MASK);
+    /* the sense spans +-16.4 A, the trip may be set up to 30 A: a code at either
+     * end of the ADC means at least that much, so it reads as over-range (hal.h) */
+    if (code == 0 || code == (int32_t)ADC_CODE_MASK)
+        return code == 0 ? -HAL_CURRENT_OVER_RANGE_MA : HAL_CURRENT_OVER_RANGE_MA;
     return (code - BOARD_CURRENT_ZERO_LSB) * BOARD_CURRENT_UA_PER_LSB / 1000;
 }
 
