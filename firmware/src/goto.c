@@ -267,8 +267,11 @@ diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cf
             g->changed = 1;
             return out;
         }
-        out.w_rad_s = clamp_w(sgn_profile((q16_t)fx_rshift_round64(e, 13u), GOTO_K2,
-                                          dd->max_alpha_rad_s2), dd);
+        /* any heading: no target heading to turn to, only the turn under way to
+         * stop (defect 11: at low angular accelerations it had turned to theta) */
+        if (!any)
+            out.w_rad_s = clamp_w(sgn_profile((q16_t)fx_rshift_round64(e, 13u), GOTO_K2,
+                                              dd->max_alpha_rad_s2), dd);
         return out;
     }
     q29_t gam = wrap((int64_t)los - pose.theta_rad);

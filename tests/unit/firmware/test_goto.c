@@ -258,6 +258,22 @@ static void test_goto_step_any_heading_ignores_theta(void **state)
     assert_true(fabs(wrap(s->th - 3.0)) > 0.5);
 }
 
+/* Defect 11 (issue 22): an ANY_HEADING goal captured (within the position
+ * tolerance) while a turn is still under way, as at low angular acceleration
+ * limits, only stops that turn: it never turns toward the theta it ignores. */
+static void test_goto_step_any_heading_captured_mid_turn_never_turns_to_theta(void **state)
+{
+    sim_t *s = *state;
+    diffdrive_cfg_set_limits(&s->dd, 1500, 6000, 200, 500); /* 0.2 m/s^2, 0.5 rad/s^2 */
+    place(s, 0.5, 0.0, 0.0);
+    s->cmd.w_rad_s = -FX_Q16(1, 2); /* turning away from theta at 0.5 rad/s */
+    send(s, goal(0.5, 0.0, 3.0, 1, GOTO_FLAG_ANY_HEADING), GOTO_CMD_ACCEPTED);
+    assert_true(run(s, 20));
+    /* the turn under way stops within 0.5^2 / (2 x 0.5) = 0.25 rad; toward theta would be ~3 rad */
+    print_message("ANY_HEADING captured mid-turn: ended at %.3f rad\n", s->th);
+    assert_true(s->th < 0.0 && s->th > -0.3);
+}
+
 static void test_goto_step_path_blends_without_stopping(void **state)
 {
     sim_t *s = *state;
@@ -449,6 +465,7 @@ int main(void)
         cmocka_unit_test_setup(test_goto_step_reverse_ok_backs_up_to_goal_behind, setup),
         cmocka_unit_test_setup(test_goto_command_path_after_reverse_goal_drives_forward, setup),
         cmocka_unit_test_setup(test_goto_step_any_heading_ignores_theta, setup),
+        cmocka_unit_test_setup(test_goto_step_any_heading_captured_mid_turn_never_turns_to_theta, setup),
         cmocka_unit_test_setup(test_goto_step_path_blends_without_stopping, setup),
         cmocka_unit_test_setup(test_goto_step_circle_of_16_goals_passes_each_once, setup),
         cmocka_unit_test_setup(test_goto_step_fast_turn_through_tolerance_not_reached_until_rest, setup),
