@@ -101,6 +101,7 @@ typedef struct {
     uint8_t captured;       /* within the position tolerance: turning in place */
     uint8_t choose;         /* 1: the active goal's direction and corner speed are to be chosen; 2: its corner speed */
     uint8_t changed;        /* a GOAL_STATUS is due now */
+    uint8_t held;           /* the last goal is REACHED and held (q[head]): motors stopped */
     q16_t corner_m_s;       /* speed the active goal is passed at (not the last), m/s, Q15.16 */
     q16_t rho_m;            /* last distance to the active goal, Q15.16 */
     q29_t heading_err_rad;  /* last goal heading - heading, Q2.29 */
@@ -131,11 +132,17 @@ bool goto_engaged(const goto_t *g);
 
 /* One control step at the odometry pose: the twist target (before the
  * acceleration limits, which the caller applies with diffdrive_limit();
- * speeds already within dd's limits). Zero when holding. prev is the
- * caller's last limited command: the last goal is REACHED only within the
- * tolerances and with prev at rest (|v| < 0.01 m/s, |w| < k2 tol + 0.01). */
+ * speeds already within dd's limits). prev is the caller's last limited
+ * command, meas the measured twist: the last goal is REACHED (reported once)
+ * only within the tolerances and with both at rest (|v| < 0.01 m/s, |w| < k2
+ * tol + 0.01), and is then held: zero, goto_holding() true, until the pose
+ * leaves a tolerance, which re-engages it (ACTIVE again). */
 diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cfg_t *dd,
-                            odom_pose_t pose, diffdrive_twist_t prev);
+                            odom_pose_t pose, diffdrive_twist_t prev, diffdrive_twist_t meas);
+
+/* True while a reached goal is held: the caller keeps the motors stopped (0 V),
+ * whatever the wheel speed estimates say. */
+bool goto_holding(const goto_t *g);
 
 /* GOAL_STATUS due at now_us (on every change; every GOTO_REPORT_PERIOD_US
  * while a goal is active): fill *r and return true. */

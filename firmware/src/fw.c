@@ -592,7 +592,7 @@ static void fw_motion(fw_t *fw, uint32_t dt_us, uint32_t now_us)
      * for the host's next CMD_GOTO (docs/goto.md) */
     if (enabled && FW_WITH_GOTO && goto_engaged(&fw->go))
         fw->target = goto_step(&fw->go, &fw->goto_cfg, &fw->dd_cfg, odom_get_pose(&fw->odom),
-                               fw->command);
+                               fw->command, fw_twist(fw));
     if (!enabled || wd == SAFETY_WATCHDOG_COAST) {
         fw_motors_off(fw);
         return;
@@ -604,10 +604,12 @@ static void fw_motion(fw_t *fw, uint32_t dt_us, uint32_t now_us)
     const q16_t target[HAL_SIDE_COUNT] = { wt.left_rad_s, wt.right_rad_s };
     bool at_rest = fw->target.v_m_s == 0 && fw->target.w_rad_s == 0 &&
                    fw->command.v_m_s == 0 && fw->command.w_rad_s == 0;
+    /* a reached goal is held with the motors stopped, whatever the estimates */
+    const bool hold = FW_WITH_GOTO && goto_holding(&fw->go) && at_rest;
     for (int s = 0; s < HAL_SIDE_COUNT; s++) {
         q16_t speed = fw->speed[s].speed_rad_s;
         int16_t duty = 0;
-        if (at_rest && speed < FW_STANDSTILL_RAD_S && speed > -FW_STANDSTILL_RAD_S) {
+        if (hold || (at_rest && speed < FW_STANDSTILL_RAD_S && speed > -FW_STANDSTILL_RAD_S)) {
             /* Standstill: the robot is commanded to rest and this wheel has
              * (nearly) stopped. Hand it to 0 V, which brakes it through its
              * back-EMF, instead of letting the PI hunt on single encoder

@@ -135,6 +135,7 @@ goto_cmd_result_t goto_command(goto_t *g, const goto_goal_t *goal)
         g->head = g->newest = 0;
         g->q[0] = *goal;
         g->count = 1;
+        g->held = 0;
         g->status = GOTO_STATUS_ACTIVE;
         g->reason = GOTO_REASON_NONE;
         start_goal(g);
@@ -144,6 +145,7 @@ goto_cmd_result_t goto_command(goto_t *g, const goto_goal_t *goal)
 
 bool goto_abort(goto_t *g, goto_reason_t reason)
 {
+    g->held = 0; /* a held goal is let go (nothing to report: it was REACHED) */
     if (!g->count)
         return false;
     g->count = 0;
@@ -155,7 +157,12 @@ bool goto_abort(goto_t *g, goto_reason_t reason)
 
 bool goto_engaged(const goto_t *g)
 {
-    return g->count != 0u;
+    return g->count != 0u || g->held != 0u;
+}
+
+bool goto_holding(const goto_t *g)
+{
+    return g->held != 0u;
 }
 
 static q29_t wrap(int64_t a)
@@ -217,8 +224,15 @@ static q16_t clamp_w(q16_t w, const diffdrive_cfg_t *dd)
     return w > dd->max_w_rad_s ? dd->max_w_rad_s : w < -dd->max_w_rad_s ? -dd->max_w_rad_s : w;
 }
 
+/* |v| and |w| of t within the REACHED rest thresholds. */
+static bool at_rest(diffdrive_twist_t t, q16_t rest_w)
+{
+    return t.w_rad_s <= rest_w && t.w_rad_s >= -rest_w && t.v_m_s <= GOTO_REST_M_S &&
+           t.v_m_s >= -GOTO_REST_M_S;
+}
+
 diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cfg_t *dd,
-                            odom_pose_t pose, diffdrive_twist_t prev)
+                            odom_pose_t pose, diffdrive_twist_t prev, diffdrive_twist_t meas)
 {
     diffdrive_twist_t out = { 0, 0 };
     const goto_goal_t *goal;
@@ -226,10 +240,10 @@ diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cf
     q29_t los, theta_g;
     bool last;
     for (;;) {
-        if (!g->count)
+        if (!g->count && !g->held)
             return out;
         goal = slot(g, 0);
-        last = g->count == 1u;
+        last = g->count <= 1u;
         int64_t dx = (int64_t)mm_q16(goal->x_mm) - pose.x_m;
         int64_t dy = (int64_t)mm_q16(goal->y_mm) - pose.y_m;
         /* |dx|, |dy| < 2^31 + 2^21: the squares' sum < 2^63 */
@@ -238,6 +252,18 @@ diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cf
         theta_g = fx_div_q(goal->theta_100urad, 10000, 29u);
         g->rho_m = rho;
         g->heading_err_rad = wrap((int64_t)theta_g - pose.theta_rad);
+        if (g->held) {
+            /* the reached goal is held with the motors stopped (goto_holding), and
+             * re-engaged only once the pose is beyond a tolerance (defect 21) */
+            if (rho <= cfg->pos_tol_m && ((goal->flags & GOTO_FLAG_ANY_HEADING) ||
+                                          abs_q29(g->heading_err_rad) <= cfg->heading_tol_rad))
+                return out;
+            g->held = 0;
+            g->count = 1;
+            g->status = GOTO_STATUS_ACTIVE;
+            g->changed = 1;
+            start_goal(g);
+        }
         q16_t reach = cfg->pos_tol_m;
         if (!last && cfg->blend_m > reach)
             reach = cfg->blend_m;
@@ -260,10 +286,10 @@ diffdrive_twist_t goto_step(goto_t *g, const goto_cfg_t *cfg, const diffdrive_cf
         /* reached only at rest: a turn still running when the heading passes
          * through the tolerance would carry it on (the limiter's ramp) */
         q16_t rest_w = fx_mul_q16(GOTO_K2, (q16_t)(cfg->heading_tol_rad >> 13)) + GOTO_REST_M_S;
-        if ((any || abs_q29(e) <= cfg->heading_tol_rad) && prev.w_rad_s <= rest_w &&
-            prev.w_rad_s >= -rest_w && prev.v_m_s <= GOTO_REST_M_S && prev.v_m_s >= -GOTO_REST_M_S) {
+        if ((any || abs_q29(e) <= cfg->heading_tol_rad) && at_rest(prev, rest_w) && at_rest(meas, rest_w)) {
             g->count = 0;
-            g->status = GOTO_STATUS_REACHED;
+            g->held = 1;
+            g->status = GOTO_STATUS_REACHED; /* once, at rest: the pose reported is where it stays */
             g->changed = 1;
             return out;
         }

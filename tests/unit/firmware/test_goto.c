@@ -79,7 +79,7 @@ static odom_pose_t pose_of(const sim_t *s)
 static void step(sim_t *s)
 {
     diffdrive_twist_t t = goto_engaged(&s->g)
-                              ? goto_step(&s->g, &s->cfg, &s->dd, pose_of(s), s->cmd)
+                              ? goto_step(&s->g, &s->cfg, &s->dd, pose_of(s), s->cmd, s->cmd)
                               : (diffdrive_twist_t){ 0, 0 };
     diffdrive_twist_t prev = s->cmd;
     s->cmd = diffdrive_limit(&s->dd, t, prev, DT_US);
@@ -274,6 +274,45 @@ static void test_goto_step_any_heading_captured_mid_turn_never_turns_to_theta(vo
     assert_true(s->th < 0.0 && s->th > -0.3);
 }
 
+/* Defect 21 (issue 22): a reached goal holds still (zero, goto_holding) while
+ * the pose stays within the tolerances, is reported REACHED once, and is
+ * re-engaged only when the pose leaves a tolerance. REACHED needs the measured
+ * twist at rest too, so the pose it reports is where the robot stays. */
+static void test_goto_step_reached_goal_held_still_reengaged_beyond_tolerance(void **state)
+{
+    sim_t *s = *state;
+    send(s, goal(0.5, 0.0, 0.0, 1, 0), GOTO_CMD_ACCEPTED);
+    /* at the goal, commanded at rest, but still rolling: not yet REACHED */
+    place(s, 0.5, 0.0, 0.0);
+    const diffdrive_twist_t rest = { 0, 0 }, rolling = { FX_Q16(5, 100), 0 };
+    (void)goto_step(&s->g, &s->cfg, &s->dd, pose_of(s), rest, rolling);
+    assert_int_equal(s->g.status, GOTO_STATUS_ACTIVE);
+    (void)goto_step(&s->g, &s->cfg, &s->dd, pose_of(s), rest, rest);
+    assert_int_equal(s->g.status, GOTO_STATUS_REACHED);
+    assert_true(goto_holding(&s->g) && goto_engaged(&s->g));
+    goto_report_t r;
+    assert_true(goto_take_report(&s->g, 0, &r));
+    /* a drift within the tolerance: held, zero, no new report */
+    place(s, 0.5 + 0.6 * POS_TOL_M, 0.0, 0.0);
+    for (int i = 0; i < 100; i++) {
+        diffdrive_twist_t t = goto_step(&s->g, &s->cfg, &s->dd, pose_of(s), rest, rest);
+        assert_true(t.v_m_s == 0 && t.w_rad_s == 0);
+    }
+    assert_true(goto_holding(&s->g));
+    assert_false(goto_take_report(&s->g, 1000, &r));
+    /* pushed beyond it: re-engaged, and back to the goal */
+    place(s, 0.5 + 4 * POS_TOL_M, 0.0, 0.0);
+    s->cmd = rest;
+    step(s);
+    assert_false(goto_holding(&s->g));
+    assert_int_equal(s->g.status, GOTO_STATUS_ACTIVE);
+    assert_true(run(s, 20));
+    assert_at(s, 0.5, 0.0, 0.0, true);
+    assert_true(goto_holding(&s->g));
+    /* another goal, or an abort, lets the held one go */
+    assert_true(!goto_abort(&s->g, GOTO_REASON_MOTION) && !goto_engaged(&s->g));
+}
+
 static void test_goto_step_path_blends_without_stopping(void **state)
 {
     sim_t *s = *state;
@@ -338,11 +377,11 @@ static void test_goto_step_fast_turn_through_tolerance_not_reached_until_rest(vo
     place(s, 0.5, 0.5, 1.0 - HEAD_TOL_RAD / 2);
     send(s, goal(0.5, 0.5, 1.0, 1, 0), GOTO_CMD_ACCEPTED);
     const diffdrive_twist_t turning = { 0, (q16_t)lround(2.8 * Q16) };
-    diffdrive_twist_t t = goto_step(&s->g, &s->cfg, &s->dd, pose_of(s), turning);
+    diffdrive_twist_t t = goto_step(&s->g, &s->cfg, &s->dd, pose_of(s), turning, turning);
     assert_int_equal(s->g.status, GOTO_STATUS_ACTIVE);
     assert_true(t.w_rad_s < turning.w_rad_s); /* the in-place law brakes it */
     const diffdrive_twist_t rest = { 0, 0 };
-    (void)goto_step(&s->g, &s->cfg, &s->dd, pose_of(s), rest);
+    (void)goto_step(&s->g, &s->cfg, &s->dd, pose_of(s), rest, rest);
     assert_int_equal(s->g.status, GOTO_STATUS_REACHED);
 }
 
@@ -419,7 +458,7 @@ static void test_goto_abort_reports_aborted_and_stops(void **state)
     assert_int_equal(r.reason, GOTO_REASON_MOTION);
     assert_int_equal(r.queued, 0);
     assert_false(goto_take_report(&s->g, 500000, &r)); /* no periodic report when not active */
-    diffdrive_twist_t t = goto_step(&s->g, &s->cfg, &s->dd, pose_of(s), s->cmd);
+    diffdrive_twist_t t = goto_step(&s->g, &s->cfg, &s->dd, pose_of(s), s->cmd, s->cmd);
     assert_int_equal(t.v_m_s, 0);
     assert_int_equal(t.w_rad_s, 0);
 }
@@ -466,6 +505,7 @@ int main(void)
         cmocka_unit_test_setup(test_goto_command_path_after_reverse_goal_drives_forward, setup),
         cmocka_unit_test_setup(test_goto_step_any_heading_ignores_theta, setup),
         cmocka_unit_test_setup(test_goto_step_any_heading_captured_mid_turn_never_turns_to_theta, setup),
+        cmocka_unit_test_setup(test_goto_step_reached_goal_held_still_reengaged_beyond_tolerance, setup),
         cmocka_unit_test_setup(test_goto_step_path_blends_without_stopping, setup),
         cmocka_unit_test_setup(test_goto_step_circle_of_16_goals_passes_each_once, setup),
         cmocka_unit_test_setup(test_goto_step_fast_turn_through_tolerance_not_reached_until_rest, setup),
