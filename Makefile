@@ -244,8 +244,10 @@ $(BUILD)/rel/canecho: $(BUILD)/rel/tests/support/canecho.o
 ARM_DIR   := firmware/board/cortex-m
 # assembly: div64.S, the 64-bit divisions in place of libgcc's (about 0.9 KiB less on the M0+)
 ARM_ASM   := $(sort $(wildcard $(ARM_DIR)/*.S))
-# -flto: the modules' small accessors inline across files (about 1.6 KiB less on the M0+)
-ARM_FLAGS := $(WARN) -Os -flto -mthumb -mfloat-abi=soft -ffreestanding -fno-common \
+# -flto: the modules' small accessors inline across files (about 1.6 KiB less on the M0+);
+# -fno-inline-functions-called-once: a big handler called once stays a call (about 0.2 KiB
+# less on the M0+, whose 16 KiB the product fills)
+ARM_FLAGS := $(WARN) -Os -flto -fno-inline-functions-called-once -mthumb -mfloat-abi=soft -ffreestanding -fno-common \
              -ffunction-sections -fdata-sections -Ifirmware/include -I$(GEN) -MMD -MP
 ARM_LD     = -Os -flto -nostartfiles -Wl,--gc-sections -T$(2)/link.ld -Wl,-Map=$(BUILD)/$(1)/ddrive-fw.map
 # an image's sources: the firmware and its board's C files (board $(1), default ARM_DIR)
