@@ -8,6 +8,7 @@ with struct from the protocol's tables, independently of cantools.
 
 from __future__ import annotations
 
+import math
 import struct
 import threading
 from collections import deque
@@ -16,16 +17,31 @@ from typing import Any
 import can
 import pytest
 
-from ddrive import Clock, DdriveError, NoResponse, Robot, SimClock
+from ddrive import BusError, Clock, DdriveError, NoResponse, OutOfRange, Robot, SimClock
 
 SIM_STEP, SIM_CLOCK, HEARTBEAT = 0x1D, 0x1E, 0x01
 
 
-class FakeLockstepBus(can.BusABC):
+class QueueBus(can.BusABC):
+    """A bus whose received frames wait in ``rx`` (no thread, no socket)."""
+
+    rx: deque[can.Message]
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        if self.rx:
+            return self.rx.popleft(), False
+        if timeout:
+            threading.Event().wait(min(timeout, 0.01))
+        return None, False
+
+
+class FakeLockstepBus(QueueBus):
     """Lockstepped simulators on one bus, answering in the sender's thread."""
 
-    def __init__(self, nodes: tuple[int, ...] = (1,), hb_period_ms: int = 100, mute: bool = False):
+    def __init__(self, nodes: tuple[int, ...] = (1,), hb_period_ms: int = 100, mute: bool = False,
+                 wake: FakeWakeBus | None = None):
         self.nodes = nodes
+        self.wake = wake
         self.hb_period_ms = hb_period_ms
         self.mute = mute
         self.time_us = dict.fromkeys(nodes, 0)
@@ -51,16 +67,11 @@ class FakeLockstepBus(can.BusABC):
                     self.rx.append(can.Message(arbitration_id=n << 5 | HEARTBEAT, data=data,
                                                is_extended_id=False))
                 self.time_us[n] = t + 1000
-            self.rx.append(can.Message(arbitration_id=n << 5 | SIM_CLOCK,
-                                       data=struct.pack("<Q", self.time_us[n]),
-                                       is_extended_id=False))
-
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        if self.rx:
-            return self.rx.popleft(), False
-        if timeout:
-            threading.Event().wait(min(timeout, 0.01))
-        return None, False
+            clock = can.Message(arbitration_id=n << 5 | SIM_CLOCK,
+                                data=struct.pack("<Q", self.time_us[n]), is_extended_id=False)
+            self.rx.append(clock)
+            if self.wake is not None:
+                self.wake.rx.append(clock)
 
     def grants(self) -> list[tuple[int, int, int]]:
         """(id, steps, seq) of every SIM_STEP sent."""
@@ -70,6 +81,18 @@ class FakeLockstepBus(can.BusABC):
                 steps, seq = struct.unpack("<HB", bytes(m.data))
                 out.append((m.arbitration_id, steps, seq))
         return out
+
+
+class FakeWakeBus(QueueBus):
+    """The SIM_CLOCK-only bus a SimClock sleeps on (SocketCAN: a filtered socket)."""
+
+    def __init__(self) -> None:
+        self.rx: deque[can.Message] = deque()
+        self.channel_info = "fake wake bus"
+        super().__init__(channel="wake")
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:  # noqa: ARG002
+        raise AssertionError("nothing is sent on the wake bus")
 
 
 @pytest.fixture
@@ -137,7 +160,11 @@ def test_simclock_several_nodes_grant_at_node_0_and_wait_for_each() -> None:
 
 
 def test_simclock_silent_simulator_is_no_response() -> None:
-    bus = FakeLockstepBus(mute=True)
+    assert_no_response(FakeLockstepBus(mute=True))
+
+
+def assert_no_response(bus: FakeLockstepBus) -> None:
+    """A SimClock on ``bus`` times out with NoResponse naming --lockstep."""
     try:
         clock = SimClock(bus, reply_timeout=0.05)
         with pytest.raises(NoResponse, match="--lockstep"):
@@ -239,10 +266,214 @@ def test_batch_receive_reads_every_queued_frame_in_order() -> None:
         b.close()
 
 
-def test_raw_frame_is_python_can_s_can_frame() -> None:
+def test_raw_frames_parse_as_python_can_builds_them() -> None:
+    """The batch reader's can_frame parsing (Linux ABI) against python-can's own packing:
+    classic data frames kept, RTR, error and extended frames skipped."""
     from can.interfaces.socketcan.socketcan import build_can_frame
 
-    from ddrive.clock import _raw_frame
+    from ddrive.clock import _frames
 
-    msg = can.Message(arbitration_id=0x03D, data=b"\x14\x00\x07", is_extended_id=False)
-    assert _raw_frame(msg) == build_can_frame(msg)
+    data = can.Message(arbitration_id=0x03D, data=b"\x14\x00\x07", is_extended_id=False)
+    ext = can.Message(arbitration_id=0x1234567, data=b"\x01", is_extended_id=True)
+    rtr = can.Message(arbitration_id=0x021, is_remote_frame=True, is_extended_id=False)
+    out = _frames([build_can_frame(m) for m in (data, ext, rtr)], FakeLockstepBus())
+    assert [(m.arbitration_id, bytes(m.data), m.dlc) for m in out] == [(0x03D, b"\x14\x00\x07", 3)]
+
+
+# ---------------------------------------------------------------- interruptions (issue 28.1)
+@pytest.fixture
+def wakebus() -> Any:
+    wake = FakeWakeBus()
+    b = FakeLockstepBus(hb_period_ms=10, wake=wake)
+    yield b
+    b.shutdown()
+    wake.shutdown()
+
+
+def test_callback_interrupt_leaves_the_clock_granting_and_loses_no_frame(
+    wakebus: FakeLockstepBus,
+) -> None:
+    """KeyboardInterrupt from a telemetry callback in the middle of a grant's frames: it
+    reaches the caller, the Robot has taken every frame of the grant, the clock's time is
+    the grant's end, and the next sleeps grant and return as before."""
+    assert wakebus.wake is not None
+    clock = SimClock(wakebus, wake=wakebus.wake, reply_timeout=5.0)
+    with Robot(wakebus, node_id=1, clock=clock) as robot:
+        clock.now()
+        calls = []
+
+        def boom(name: str, value: object) -> None:
+            calls.append(name)
+            if len(calls) == 2:
+                raise KeyboardInterrupt
+
+        robot.add_listener(boom)
+        with pytest.raises(KeyboardInterrupt):
+            clock.sleep(0.1)
+        robot.remove_listener(boom)
+        assert clock.now_us() == 101_000  # the grant's SIM_CLOCK was counted
+        assert robot._heartbeats == 11  # every heartbeat of 0..100 ms reached the Robot
+        assert len(calls) == 10  # ... and the callback saw each (10..100 ms), after raising too
+        for _ in range(3):
+            clock.sleep(0.25)
+        assert clock.now_us() == 851_000
+        assert robot.heartbeat is not None and robot.heartbeat.counter == 85
+
+
+def test_every_listener_gets_every_frame_when_one_raises(wakebus: FakeLockstepBus) -> None:
+    assert wakebus.wake is not None
+    clock = SimClock(wakebus, wake=wakebus.wake)
+    clock.now()  # 1 ms
+    got: list[int] = []
+
+    class Raises(can.Listener):
+        def on_message_received(self, msg: can.Message) -> None:  # noqa: ARG002
+            raise RuntimeError("a broken listener")
+
+    class Counts(can.Listener):
+        def on_message_received(self, msg: can.Message) -> None:
+            got.append(msg.arbitration_id)
+
+    clock.feed(wakebus, Raises())
+    clock.feed(wakebus, Counts())
+    with pytest.raises(RuntimeError, match="broken"):
+        clock.sleep(0.05)
+    assert got.count(0x021) == 5 and got[-1] == 0x03E  # heartbeats 10..50 ms, SIM_CLOCK last
+    assert clock.now_us() == 51_000
+
+
+def test_an_exception_in_the_wait_before_reading_loses_nothing(wakebus: FakeLockstepBus) -> None:
+    """An interrupt while the clock blocks (here: the wake bus's recv raises once) leaves
+    the grant's frames where they are: the next sleep reads them and goes on."""
+    wake = wakebus.wake
+    assert wake is not None
+    clock = SimClock(wakebus, wake=wake)
+    with Robot(wakebus, node_id=1, clock=clock) as robot:
+        clock.now()
+        real = wake._recv_internal
+        state = {"raised": False}
+
+        def once(timeout: float | None) -> tuple[can.Message | None, bool]:
+            if not state["raised"]:
+                state["raised"] = True
+                raise KeyboardInterrupt
+            return real(timeout)
+
+        wake._recv_internal = once  # type: ignore[method-assign]
+        with pytest.raises(KeyboardInterrupt):
+            clock.sleep(0.05)
+        clock.sleep(0.05)
+        assert clock.now_us() == 101_000
+        assert robot._heartbeats == 11
+
+
+def test_wake_before_bus_waits_for_the_bus(wakebus: FakeLockstepBus) -> None:
+    """The SIM_CLOCK on the wake bus before the grant's frames reach the bus's socket:
+    the clock waits for them on the bus, and the sleep returns with all of them seen."""
+    wake = wakebus.wake
+    assert wake is not None
+    held: deque[can.Message] = deque()
+    real_send = wakebus.send
+
+    def send(msg: can.Message, timeout: float | None = None) -> None:
+        real_send(msg, timeout)
+        held.extend(wakebus.rx)  # the bus's copies come only when the clock looks there
+        wakebus.rx.clear()
+
+    real_recv = wakebus._recv_internal
+
+    def recv(timeout: float | None) -> tuple[can.Message | None, bool]:
+        if timeout and held:
+            wakebus.rx.extend(held)
+            held.clear()
+        return real_recv(timeout)
+
+    wakebus.send = send  # type: ignore[method-assign]
+    wakebus._recv_internal = recv  # type: ignore[method-assign]
+    clock = SimClock(wakebus, wake=wake)
+    with Robot(wakebus, node_id=1, clock=clock) as robot:
+        clock.sleep(0.05)
+        assert clock.now_us() == 51_000
+        assert robot._heartbeats == 6
+
+
+class ChattyBus(FakeLockstepBus):
+    """A busy bus (not SocketCAN) with no lockstepped simulator: a frame at every read.
+    It counts reads and gives up (AssertionError) long after any timeout should have hit."""
+
+    def __init__(self) -> None:
+        super().__init__(mute=True)
+        self.reads = 0
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:  # noqa: ARG002
+        self.reads += 1
+        assert self.reads < 3_000_000, "SimClock never looked at its deadline on a busy bus"
+        return can.Message(arbitration_id=0x7FF, data=b"\x00", is_extended_id=False), False
+
+
+def test_busy_bus_without_simulator_is_no_response() -> None:
+    """Issue 22.13: frames that keep coming do not keep the clock from timing out."""
+    assert_no_response(ChattyBus())
+
+
+class SocketBus(FakeLockstepBus):
+    """A lockstep fake with a real socket behind ``fileno()`` (a unix datagram pair)."""
+
+    def __init__(self) -> None:
+        import socket
+
+        super().__init__()
+        self.pair = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)
+
+    def fileno(self) -> int:
+        return self.pair[0].fileno()
+
+    def shutdown(self) -> None:
+        super().shutdown()
+        for s in self.pair:
+            s.close()
+
+
+def test_receive_buffer_too_small_for_any_grant_is_a_bus_error(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Issue 22.14: a receive buffer the kernel keeps small is not accepted silently."""
+    import ddrive.clock
+
+    monkeypatch.setattr(ddrive.clock, "RECEIVE_BUFFER_BYTES", 4096)
+    bus = SocketBus()
+    try:
+        with pytest.raises(BusError, match="receive buffer"):
+            SimClock(bus)
+    finally:
+        bus.shutdown()
+
+
+def test_receive_buffer_smaller_than_a_grant_shortens_grants(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import ddrive.clock
+
+    monkeypatch.setattr(ddrive.clock, "RECEIVE_BUFFER_BYTES", 256 * 1024)
+    bus = SocketBus()
+    try:
+        import socket
+
+        got = bus.pair[0].getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+        clock = SimClock(bus, max_grant=0.5)
+        fits = max(got, 512 * 1024) // 1024 // 8  # the kernel may double what it is asked
+        assert 20 <= clock.max_steps < 500
+        assert clock.max_steps <= fits
+    finally:
+        bus.shutdown()
+
+
+def test_nan_times_are_refused(fakebus: FakeLockstepBus) -> None:
+    clock = SimClock(fakebus)
+    for bad in (math.nan, math.inf):
+        with pytest.raises(OutOfRange):
+            clock.sleep_until(bad)
+        with pytest.raises(OutOfRange):
+            clock.deadline(bad)
+    with pytest.raises(OutOfRange):
+        SimClock(fakebus, reply_timeout=math.nan)

@@ -128,7 +128,9 @@ def test_docs_worked_e2e_example_is_right() -> None:
 
     doc = (Path(__file__).resolve().parents[2] / "docs" / "protocol.md").read_text()
     section = doc[doc.index("## 9 End-to-end protection"):doc.index("## 10 Clearing a fault")]
-    frame_id, data = re.search(r"cansend vcan0 ([0-9A-F]{3})#([0-9A-F]+)", section).groups()
+    found = re.search(r"cansend vcan0 ([0-9A-F]{3})#([0-9A-F]+)", section)
+    assert found is not None
+    frame_id, data = found.groups()
     fid, raw = int(frame_id, 16), bytes.fromhex(data)
     assert e2e_crc(fid, raw) == raw[-1] == 0xAA
     assert crc8_j1850(b"123456789") == 0x4B

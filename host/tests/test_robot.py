@@ -90,7 +90,8 @@ def test_every_telemetry_message_decodes(channel: str, bus: can.BusABC) -> None:
     assert (power.left_current, power.right_current) == pytest.approx((1.234, -0.5), abs=1e-9)
     assert power.battery_voltage == pytest.approx(12.34, abs=1e-9)
     assert (truth.x, truth.y, truth.theta) == pytest.approx((1.2, -0.51, 0.78), abs=1e-9)
-    assert abs(pose.timestamp - time.time()) < 60  # bus timestamps, seconds
+    # stamped on the Robot's clock (the wall clock's time.monotonic here), never ahead
+    assert 0 <= time.monotonic() - pose.timestamp < 60
 
 
 def test_telemetry_is_none_until_seen(bus: can.BusABC) -> None:
@@ -423,7 +424,7 @@ def test_context_exit_without_motion_sends_no_command(bus: can.BusABC, fake: Fak
 
 
 def test_set_pose_resets_odometry(robot: Robot, fake: FakeRobot) -> None:
-    robot.set_pose(1.5, -2.25, 3 * math.pi / 2)  # wrapped to -pi/2
+    robot.set_pose(1.5, -2.25, -math.pi / 2)
     robot.wait_for(lambda r: r.pose is not None and r.pose.x == pytest.approx(1.5), PATIENCE)
     assert robot.pose is not None
     assert robot.pose.y == pytest.approx(-2.25)

@@ -13,22 +13,28 @@ The grant protocol is described in docs/lockstep.md.
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import logging
 import math
 import os
+import select
+import signal
 import threading
 import time
-from collections.abc import Callable, Iterable, Sequence
-from typing import TYPE_CHECKING, Any, Final
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from typing import TYPE_CHECKING, Final
 
-from .errors import BusError, DdriveError, NoResponse
+from .errors import BusError, DdriveError, NoResponse, OutOfRange
 
 if TYPE_CHECKING:
     import can
 
     from .dbc import Protocol
 
-__all__ = ["Clock", "SimClock"]
+__all__ = ["Clock", "SimClock", "held_signals"]
+
+log = logging.getLogger(__name__)
 
 #: The simulator's control period (the firmware's 1 kHz step), us.
 STEP_US: Final = 1000
@@ -70,7 +76,14 @@ class Clock:
 
     def deadline(self, timeout: float) -> float:
         """The time ``timeout`` seconds from now."""
+        if not math.isfinite(timeout):
+            raise OutOfRange(f"timeout {timeout} s: give a finite number of seconds")
         return self.now() + timeout
+
+    def received(self, bus_timestamp: float) -> float:
+        """When a frame with python-can's ``bus_timestamp`` (``time.time()`` seconds) was
+        received, in this clock's time."""
+        return min(self.now(), bus_timestamp + (time.monotonic() - time.time()))
 
     def expired(self, deadline: float) -> bool:
         """True once ``deadline`` has passed."""
@@ -110,8 +123,18 @@ class SimClock(Clock):
     the Robot, so when a sleep returns the Robot has seen all the telemetry of the grant.
     A plain python-can script that reads frames with ``recv`` gives the clock a bus of its
     own on the same channel (two sockets on one interface each see every frame).
-    On a SocketCAN bus the clock sleeps on a socket of its own that passes only SIM_CLOCK
-    (``close()`` it, or use ``with``); the simulator's frames wait in the bus's socket.
+
+    ``wake`` is a bus that passes only ``SIM_CLOCK`` (python-can ``can_filters``): the
+    clock sleeps on it, so the simulator's frames wake nobody while a grant runs. On a
+    SocketCAN bus the clock opens one itself (``close()`` it, or use ``with``); on any
+    other bus, without ``wake``, it reads the bus.
+
+    Interruptions: an exception raised while the clock waits (Ctrl-C, a signal handler's,
+    a listener's) leaves it usable. It holds asynchronous signals while it reads and hands
+    frames over (a signal raises before or after a batch, never within it), every
+    listener gets every frame once even when another raises (the first exception is
+    re-raised after), and no count links the two sockets: the next wait goes on from
+    what has arrived. Every wait ends within ``reply_timeout`` of wall time.
 
     ``reply_timeout`` is the wall time to wait for a ``SIM_CLOCK`` before ``NoResponse``;
     ``wait_step`` is the simulated time the first ``wait()`` for a reply grants; each
@@ -121,7 +144,9 @@ class SimClock(Clock):
     late as it came.
     ``max_grant`` bounds one grant (a long sleep is several): the frames of a grant wait
     in the socket's receive buffer until the clock reads them, and a frame the buffer
-    has no room for is lost, the SIM_CLOCK included. The clock asks for a large buffer.
+    has no room for is lost, the SIM_CLOCK included. The clock asks for a buffer of
+    ``RECEIVE_BUFFER_BYTES`` and, when the kernel gives less, shortens its grants to what
+    fits (``BusError`` when not even ``MIN_GRANT_STEPS`` fit).
     """
 
     simulated = True
@@ -136,6 +161,7 @@ class SimClock(Clock):
         max_wait_step: float = 0.032,
         max_grant: float = 0.5,
         protocol: Protocol | None = None,
+        wake: can.BusABC | None = None,
     ) -> None:
         from .dbc import Protocol, check_node, frame_id_for
 
@@ -143,27 +169,38 @@ class SimClock(Clock):
         self.nodes = tuple(check_node(n) for n in nodes)
         if not self.nodes:
             raise DdriveError("SimClock needs at least one simulator node id")
+        for name, value in (("reply_timeout", reply_timeout), ("wait_step", wait_step),
+                            ("max_wait_step", max_wait_step), ("max_grant", max_grant)):
+            if not (math.isfinite(value) and value > 0):
+                raise OutOfRange(f"SimClock {name} = {value}: give a finite number > 0")
         self.protocol = protocol if protocol is not None else Protocol.load()
         self.reply_timeout = reply_timeout
         self.wait_step = wait_step
         self.max_wait_step = max(wait_step, max_wait_step)
         self.max_steps = max(1, min(MAX_STEPS, round(max_grant * 1e6) // STEP_US))
-        _grow_receive_buffer(bus)
+        self._fd = _fileno(bus)
+        if self._fd is not None:
+            self.max_steps = _fit_receive_buffer(self._fd, self.max_steps)
         #: SIM_STEP frames sent, and steps granted in all.
         self.grants = 0
         self.steps = 0
         clock_id = self.protocol.message("SIM_CLOCK").frame_id
         self._ids = {frame_id_for(clock_id, n): n for n in self.nodes}
-        self._wake = _open_wake_socket(bus, list(self._ids))
-        self._clocks_woken = 0  # SIM_CLOCKs the wake socket has seen
-        self._clocks_read = 0  # ... and the bus
+        self._own_wake = wake is None
+        self._wake = wake if wake is not None else _open_wake_bus(bus, list(self._ids))
+        self._wake_fd = None if self._wake is None else _fileno(self._wake)
+        self._batch = _Batch.get() if self._fd is not None and _is_socketcan(bus) else None
         self._step_node = self.nodes[0] if len(self.nodes) == 1 else 0
-        # SIM_CLOCK times per node, written by the thread that sleeps under _lock; the
-        # slowest, _known, is read without it (one attribute: in a guest kernel every
-        # lock operation is a system call)
-        self._lock = threading.Lock()
+        # SIM_CLOCK times per node seen on the bus (the frames before them have been
+        # read) and on the wake bus (they are on their way); the slowest node's, _known
+        # and _wake_known, are read without a lock (in a guest kernel every lock
+        # operation is a system call); only the thread that sleeps writes them
         self._times: dict[int, int] = {}
         self._known: int | None = None
+        self._wake_times: dict[int, int] = {}
+        self._wake_known: int | None = None
+        #: Frames read from the bus and not yet handed to every listener.
+        self._pending: list[can.Message] = []
         self._seq = 0
         self._listeners: list[Callable[[can.Message], None]] = []
         self._step_msgs: dict[tuple[int, int], can.Message] = {}
@@ -183,34 +220,60 @@ class SimClock(Clock):
             self._listeners.remove(listener)
 
     def __call__(self, msg: can.Message) -> None:
-        """A received frame: to the listeners, then taken if it is a ``SIM_CLOCK``."""
-        self._take((msg,))
+        """A received frame: taken if it is a ``SIM_CLOCK``, then to the listeners."""
+        with held_signals():
+            self._take((msg,))
+            self._deliver()
 
     def _take(self, msgs: Sequence[can.Message]) -> None:
-        """Frames in arrival order: to the listeners (a batch to those that take one,
-        ``on_messages_received``), then the ``SIM_CLOCK`` among them."""
-        for listener in self._listeners:
-            batch = getattr(listener, "on_messages_received", None)
-            if batch is not None:
-                batch(msgs)
-            else:
-                for msg in msgs:
-                    listener(msg)
-        times: list[tuple[int, int]] = []
+        """Frames read from the bus, in arrival order: the ``SIM_CLOCK`` among them
+        counted at once, every frame queued for the listeners."""
+        self._pending.extend(msgs)
+        self._note(msgs, self._times, wake=False)
+
+    def _note(self, msgs: Iterable[can.Message], times: dict[int, int], wake: bool) -> None:
+        """The SIM_CLOCK times among ``msgs`` into ``times`` (per node: the latest)."""
+        changed = False
         for msg in msgs:
             node = self._ids.get(msg.arbitration_id)
             if node is None or msg.is_extended_id or msg.is_error_frame:
                 continue
-            self._clocks_read += 1
-            frame = self.protocol.decode(msg)
-            if frame is not None:
-                times.append((node, int(frame.signals["time_us"])))
-        if times:
-            with self._lock:
-                for node, t in times:
-                    self._times[node] = max(self._times.get(node, 0), t)
-                if len(self._times) == len(self.nodes):
-                    self._known = min(self._times.values())
+            try:
+                frame = self.protocol.decode(msg)
+            except Exception:
+                continue
+            if frame is None:
+                continue
+            t = int(frame.signals["time_us"])
+            if t > times.get(node, -1):
+                times[node] = t
+                changed = True
+        if changed and len(times) == len(self.nodes):
+            if wake:
+                self._wake_known = min(times.values())
+            else:
+                self._known = min(times.values())
+
+    def _deliver(self) -> None:
+        """Hand the pending frames to every listener (a batch to those that take one,
+        ``on_messages_received``). Each listener gets each frame once; the first
+        exception a listener raises is raised after all of them have had the frames."""
+        while self._pending:
+            batch, self._pending = self._pending, []
+            first: BaseException | None = None
+            for listener in list(self._listeners):
+                try:
+                    on_batch = getattr(listener, "on_messages_received", None)
+                    if on_batch is not None:
+                        on_batch(batch)
+                    else:
+                        for msg in batch:
+                            listener(msg)
+                except BaseException as exc:
+                    if first is None:
+                        first = exc
+            if first is not None:
+                raise first
 
     # ------------------------------------------------------------------ time
     def now_us(self) -> int:
@@ -218,11 +281,17 @@ class SimClock(Clock):
         known = self._known
         if known is None:
             self._grant(1)  # nothing heard yet: one step makes every node say its time
-            known = self._await(self._known_us, "the first SIM_CLOCK")
+            known = self._await(None, "SIM_CLOCK")
         return known
 
     def now(self) -> float:
         return self.now_us() * 1e-6
+
+    def received(self, bus_timestamp: float) -> float:  # noqa: ARG002
+        """The simulated time at which the host received a frame: the end of the grant
+        that brought it (the SIM_CLOCK read with it), never earlier than it was sent."""
+        known = self._known
+        return 0.0 if known is None else known * 1e-6
 
     def sleep(self, seconds: float) -> None:
         if seconds > 0:
@@ -231,19 +300,21 @@ class SimClock(Clock):
     def deadline(self, timeout: float) -> float:
         """The time ``timeout`` from now, in whole microseconds like ``now()``, so that
         ``deadline - now()`` is exactly 0 when it comes."""
+        if not math.isfinite(timeout):
+            raise OutOfRange(f"timeout {timeout} s: give a finite number of seconds")
         return (self.now_us() + round(timeout * 1e6)) * 1e-6
 
     def sleep_until(self, t: float) -> None:
         """Grant the steps up to ``t`` (rounded up to a whole step) and wait for them."""
         if not math.isfinite(t):
-            raise DdriveError(f"cannot sleep until {t} s of simulated time")
+            raise OutOfRange(f"cannot sleep until {t} s of simulated time")
         target = round(t * 1e6)
         now = self.now_us()
         while now < target:
             steps = min(self.max_steps, -(-(target - now) // STEP_US))
             goal = now + steps * STEP_US
             self._grant(steps)
-            now = self._await(functools.partial(self._reached, goal), f"SIM_CLOCK {goal} us")
+            now = self._await(goal, f"SIM_CLOCK {goal} us")
 
     def repeat_period(self, watchdog_s: float) -> float:
         """Half of ``watchdog_s``, in whole steps (one grant at most when the watchdog is
@@ -264,13 +335,6 @@ class SimClock(Clock):
             cond.acquire()
 
     # ------------------------------------------------------------------ protocol
-    def _known_us(self) -> int | None:
-        return self._known
-
-    def _reached(self, goal: int) -> int | None:
-        known = self._known_us()
-        return known if known is not None and known >= goal else None
-
     def _grant(self, steps: int) -> None:
         import can
 
@@ -284,89 +348,68 @@ class SimClock(Clock):
                 "SIM_STEP", self._step_node, {"steps": steps, "seq": self._seq}
             )
         try:
-            if self._wake is not None:
-                # SocketCAN: the frame straight to the bus's socket, one system call
-                # (python-can's send adds a clock read and a select)
-                self.bus.socket.send(_raw_frame(msg))  # type: ignore[attr-defined]
-            else:
-                self.bus.send(msg)
-        except (can.CanError, OSError) as exc:
-            raise NoResponse(f"cannot send SIM_STEP on {self.bus.channel_info}: {exc}") from exc
+            self.bus.send(msg)
+        except (can.CanError, OSError, ValueError) as exc:
+            raise BusError(f"cannot send SIM_STEP on {self.bus.channel_info}: {exc}") from exc
         self.grants += 1
         self.steps += steps
 
-    def _await(self, ready: Callable[[], int | None], what: str) -> int:
-        """Read the bus until ``ready()`` gives a time (``reply_timeout`` of wall time).
+    def _await(self, goal: int | None, what: str) -> int:
+        """Read until the bus has brought a SIM_CLOCK (at or after ``goal`` us, any one
+        for ``None``), within ``reply_timeout`` of wall time.
 
-        With a wake socket, the clock sleeps on it (it passes SIM_CLOCK only) and reads
-        the bus, where the grant's frames are waiting, once per SIM_CLOCK: the
-        simulator's frames then wake nobody while it runs the grant.
+        With a wake bus the clock blocks on it until the SIM_CLOCK is on its way, then
+        reads the bus, where the grant's frames wait. Blocking consumes nothing (a
+        select on the socket where there is one): an interruption there loses no frame.
         """
         import can
 
         deadline = time.monotonic() + self.reply_timeout
-        quiet = True  # the last pass brought nothing: time to look at the wall clock
         while True:
-            value = ready()
-            if value is not None:
-                return value
-            # the wall clock is read only when nothing came: in a guest kernel each read
-            # is a system call
-            if quiet and time.monotonic() >= deadline:
-                raise NoResponse(
-                    f"no {what} from node(s) {', '.join(map(str, self.nodes))} within "
-                    f"{self.reply_timeout:g} s of wall time: is ddrive-sim running with "
-                    "--lockstep on this bus, with this node id?"
-                )
-            if self._wake is not None:
-                woken = 0
-                if self._clocks_read >= self._clocks_woken:
-                    woken = self._wake_wait(deadline)
-                    self._clocks_woken += woken
-                # the grant's frames are queued: read them without python-can's select()
-                # and clock reads per frame (each a system call, dear in a guest kernel)
-                queued = _drain_socketcan(self.bus)
-                self._take(queued)
-                quiet = not queued and not woken
-                if self._clocks_read >= self._clocks_woken:
-                    continue
+            with held_signals():
+                self._deliver()  # frames an interrupted wait left behind
+            known = self._known
+            if known is not None and (goal is None or known >= goal):
+                return known
+            remaining = deadline - time.monotonic()  # each pass: a busy bus times out too
+            if remaining <= 0:
+                raise NoResponse(self._silent(what))
+            wake = self._wake
+            coming = self._wake_known is not None and (goal is None or self._wake_known >= goal)
             try:
-                msg = self.bus.recv(timeout=self.reply_timeout)
-            except (can.CanError, OSError) as exc:
+                if wake is not None and not coming:
+                    first = _block(wake, self._wake_fd, remaining)
+                    with held_signals():
+                        self._note(_drain(wake, None, first), self._wake_times, wake=True)
+                        self._read_bus(None)
+                        self._deliver()
+                else:
+                    first = _block(self.bus, self._fd, remaining)
+                    with held_signals():
+                        self._read_bus(first)
+                        self._deliver()
+            except (can.CanError, OSError, ValueError) as exc:
                 raise BusError(f"receiving from {self.bus.channel_info} failed: {exc}") from exc
-            quiet = msg is None
-            if msg is not None:
-                self(msg)
 
-    def _wake_wait(self, deadline: float) -> int:
-        """Block on the wake socket until SIM_CLOCKs come (or ``deadline``); how many."""
-        import select
-        import socket
+    def _read_bus(self, first: can.Message | None) -> None:
+        """Take what the bus holds now (``first``: a frame a blocking read brought)."""
+        if self._batch is not None and self._fd is not None:
+            self._take(_frames(self._batch.read(self._fd), self.bus))
+        else:
+            self._take(_drain(self.bus, None, first))
 
-        assert self._wake is not None
-        count = 0
-        try:
-            while True:  # what is there already, without select()
-                self._wake.recv(16, socket.MSG_DONTWAIT)
-                count += 1
-        except BlockingIOError:
-            pass
-        if count:
-            return count
-        r, _, _ = select.select([self._wake], [], [], max(0.0, deadline - time.monotonic()))
-        while r:
-            try:
-                self._wake.recv(16, socket.MSG_DONTWAIT)
-            except BlockingIOError:
-                break
-            count += 1
-        return count
+    def _silent(self, what: str) -> str:
+        return (
+            f"no {what} from node(s) {', '.join(map(str, self.nodes))} within "
+            f"{self.reply_timeout:g} s of wall time: is ddrive-sim running with --lockstep "
+            "on this bus, with this node id?"
+        )
 
     def close(self) -> None:
-        """Close the wake socket (the bus is its owner's)."""
-        if self._wake is not None:
-            self._wake.close()
-            self._wake = None
+        """Close the wake bus the clock opened (the bus is its owner's)."""
+        wake, self._wake = self._wake, None
+        if wake is not None and self._own_wake:
+            wake.shutdown()
 
     def __enter__(self) -> SimClock:
         return self
@@ -378,54 +421,132 @@ class SimClock(Clock):
         return f"SimClock(nodes={self.nodes}, bus={self.bus.channel_info!r})"
 
 
-#: Receive buffer a SimClock asks for on a SocketCAN bus, bytes (a frame takes ~1 KiB).
+#: Receive buffer a SimClock asks for on a bus with a socket, bytes.
 RECEIVE_BUFFER_BYTES: Final = 4 << 20
+#: What one received frame takes of a socket's receive buffer, bytes (the kernel counts
+#: the whole socket buffer, about 1 KiB for a CAN frame).
+FRAME_BYTES: Final = 1024
+#: Most frames one control step of the simulator sends (every telemetry message of the
+#: DBC at 1 kHz, SIM_TRUTH included, and a reply): the room a granted step needs.
+FRAMES_PER_STEP: Final = 8
+#: The shortest grant a SimClock accepts to fit its receive buffer, steps (one 50 Hz tick).
+MIN_GRANT_STEPS: Final = 20
+
+#: Signals a SimClock holds while it reads and hands frames over (the asynchronous ones).
+_HELD: Final = frozenset(
+    getattr(signal, name)
+    for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGALRM", "SIGVTALRM", "SIGPROF",
+                 "SIGUSR1", "SIGUSR2", "SIGCHLD", "SIGQUIT", "SIGWINCH")
+    if hasattr(signal, name)
+)
 
 
-def _grow_receive_buffer(bus: can.BusABC) -> None:
-    """Best effort: a larger receive buffer on a SocketCAN bus's socket (the kernel caps
-    SO_RCVBUF at net.core.rmem_max; SO_RCVBUFFORCE, for root, does not)."""
-    import socket
-
-    sock = getattr(bus, "socket", None)
-    if not isinstance(sock, socket.socket):
+@contextlib.contextmanager
+def held_signals() -> Iterator[None]:
+    """Hold the asynchronous signals (SIGINT, SIGALRM, ...) in the main thread for a
+    block: a signal that comes meanwhile is handled (its handler runs, and may raise)
+    right after it. Elsewhere (signals are handled in the main thread only) a no-op."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(
+        signal, "pthread_sigmask"
+    ):
+        yield
         return
-    force = getattr(socket, "SO_RCVBUFFORCE", 33)
-    for option in (force, socket.SO_RCVBUF):
-        try:
-            sock.setsockopt(socket.SOL_SOCKET, option, RECEIVE_BUFFER_BYTES)
-            return
-        except OSError:
-            continue
-
-
-def _open_wake_socket(bus: can.BusABC, clock_ids: list[int]) -> Any:
-    """A raw CAN socket on a SocketCAN bus's interface that passes only ``clock_ids``
-    (the kernel filters), or ``None`` for any other bus: the clock then reads the bus."""
-    import socket
-    import struct
-
-    sock = getattr(bus, "socket", None)
-    channel = getattr(bus, "channel", None)
-    if not isinstance(sock, socket.socket) or not isinstance(channel, str):
-        return None
-    wake = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
     try:
-        mask = socket.CAN_SFF_MASK | socket.CAN_EFF_FLAG | socket.CAN_RTR_FLAG
-        filters = b"".join(struct.pack("=II", cid, mask) for cid in clock_ids)
-        wake.setsockopt(socket.SOL_CAN_RAW, socket.CAN_RAW_FILTER, filters)
-        wake.bind((channel,))
-    except OSError:
-        wake.close()
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _fileno(bus: can.BusABC) -> int | None:
+    """The bus's file descriptor (python-can ``BusABC.fileno``), or ``None``."""
+    try:
+        fd = bus.fileno()
+    except (NotImplementedError, AttributeError, OSError, ValueError):
         return None
-    return wake
+    return fd if isinstance(fd, int) and fd >= 0 else None
 
 
-def _raw_frame(msg: can.Message) -> bytes:
-    """``struct can_frame`` of a classic data frame, built by python-can."""
-    from can.interfaces.socketcan.socketcan import build_can_frame
+def _is_socketcan(bus: can.BusABC) -> bool:
+    from can.interfaces.socketcan import SocketcanBus
 
-    return build_can_frame(msg)
+    return isinstance(bus, SocketcanBus)
+
+
+def _fit_receive_buffer(fd: int, max_steps: int) -> int:
+    """Ask for ``RECEIVE_BUFFER_BYTES`` of receive buffer on ``fd`` (SO_RCVBUFFORCE for
+    root, else SO_RCVBUF, which the kernel caps at net.core.rmem_max), read back what it
+    gave, and return the most steps a grant may run so that its frames fit."""
+    import socket
+
+    sock = socket.socket(fileno=os.dup(fd))
+    try:
+        force = getattr(socket, "SO_RCVBUFFORCE", 33)
+        for option in (force, socket.SO_RCVBUF):
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, option, RECEIVE_BUFFER_BYTES)
+                break
+            except OSError:
+                continue
+        got = sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+    finally:
+        sock.close()
+    fits = got // FRAME_BYTES // FRAMES_PER_STEP
+    if fits < MIN_GRANT_STEPS:
+        raise BusError(
+            f"the bus's receive buffer holds {got} bytes, room for {fits} simulated steps of "
+            f"frames: a SimClock needs {MIN_GRANT_STEPS} at least; raise net.core.rmem_max "
+            f"(sysctl -w net.core.rmem_max={RECEIVE_BUFFER_BYTES}) or run as root"
+        )
+    if fits < max_steps:
+        log.warning(
+            "receive buffer of %d bytes: SimClock grants shortened to %d steps", got, fits
+        )
+    return min(max_steps, fits)
+
+
+def _open_wake_bus(bus: can.BusABC, clock_ids: list[int]) -> can.BusABC | None:
+    """A python-can bus on a SocketCAN bus's channel that passes only ``clock_ids`` (the
+    kernel filters them), or ``None`` for any other bus: the clock then reads the bus."""
+    import can
+
+    channel = getattr(bus, "channel", None)
+    if not _is_socketcan(bus) or not isinstance(channel, str):
+        return None
+    try:
+        return can.Bus(
+            interface="socketcan",
+            channel=channel,
+            can_filters=[{"can_id": cid, "can_mask": 0x7FF, "extended": False}
+                         for cid in clock_ids],
+        )
+    except (can.CanError, OSError):
+        return None
+
+
+def _block(bus: can.BusABC, fd: int | None, timeout: float) -> can.Message | None:
+    """Wait up to ``timeout`` s for ``bus`` to have a frame. With a file descriptor it is
+    a select, which reads nothing; without, ``recv``, whose frame is returned."""
+    if fd is not None:
+        select.select([fd], [], [], max(0.0, timeout))
+        return None
+    return bus.recv(timeout=max(0.0, timeout))
+
+
+#: Most frames one pass reads from a bus without a socket (a busy bus: then the deadline).
+_DRAIN_MAX: Final = 4096
+
+
+def _drain(bus: can.BusABC, fd: int | None, first: can.Message | None) -> list[can.Message]:  # noqa: ARG001
+    """``first`` and what ``bus`` holds now (python-can ``recv(0)``), at most
+    ``_DRAIN_MAX`` frames."""
+    out = [] if first is None else [first]
+    while len(out) < _DRAIN_MAX:
+        msg = bus.recv(timeout=0.0)
+        if msg is None:
+            break
+        out.append(msg)
+    return out
 
 
 class _Batch:
@@ -509,34 +630,18 @@ class _Batch:
             return None
 
 
-def _queued_raw(sock: Any) -> list[bytes]:
-    """The raw frames queued in a CAN socket now: in batches where libc allows."""
-    import socket
-
-    batch = _Batch.get()
-    if batch is not None:
-        return batch.read(sock.fileno())
-    out: list[bytes] = []
-    while True:
-        try:
-            out.append(sock.recv(16, socket.MSG_DONTWAIT))
-        except BlockingIOError:
-            return out
-
-
-def _drain_socketcan(bus: can.BusABC) -> list[can.Message]:
-    """Every classic frame queued in a SocketCAN bus's socket, read without blocking, as
-    python-can would build them (receive time from the wall clock, once for the batch)."""
+def _frames(raws: list[bytes], bus: can.BusABC) -> list[can.Message]:
+    """Raw ``struct can_frame``s (Linux ABI) as python-can builds them: classic data
+    frames only, receive time from the wall clock once for the batch."""
     import socket
     import struct
 
     import can
 
-    sock: socket.socket = bus.socket  # type: ignore[attr-defined]
     out: list[can.Message] = []
     stamp = time.time()
     channel = getattr(bus, "channel", None)
-    for raw in _queued_raw(sock):
+    for raw in raws:
         if len(raw) != 16:
             continue
         can_id, dlc = struct.unpack_from("=IB", raw)

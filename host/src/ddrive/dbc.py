@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import functools
 import math
+import numbers
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -176,11 +177,31 @@ def split_id(arbitration_id: int) -> tuple[int, int]:
     return arbitration_id >> NODE_SHIFT, arbitration_id & MSG_MASK
 
 
-def check_node(node: int) -> int:
-    """``node`` if it is a valid robot node id (1..62), else ``DbcError``."""
-    if not NODE_MIN <= node <= NODE_MAX:
-        raise DbcError(f"node id {node} is out of range: use {NODE_MIN}..{NODE_MAX}")
-    return node
+def check_node(node: object) -> int:
+    """``node`` if it is a valid robot node id (an integer 1..62), else ``OutOfRange``."""
+    import operator
+
+    if isinstance(node, bool):
+        raise OutOfRange(
+            f"node id {node!r} is not a node id: give an integer {NODE_MIN}..{NODE_MAX}"
+        )
+    try:
+        value = operator.index(node)  # type: ignore[arg-type]
+    except TypeError:
+        raise OutOfRange(
+            f"node id {node!r} is not an integer: give an integer {NODE_MIN}..{NODE_MAX}"
+        ) from None
+    if not NODE_MIN <= value <= NODE_MAX:
+        raise OutOfRange(f"node id {value} is out of range: use {NODE_MIN}..{NODE_MAX}")
+    return value
+
+
+def physical(raw: int, scale: float, offset: float = 0.0) -> float:
+    """``raw`` x ``scale`` + ``offset`` as the decimal the DBC means (450 x 0.001 is 0.45,
+    not 0.44999999999999996); an ``int`` when scale and offset are whole numbers."""
+    if float(scale).is_integer() and float(offset).is_integer():
+        return int(raw * int(scale) + int(offset))
+    return float(Fraction(raw) * Fraction(str(scale)) + Fraction(str(offset)))
 
 
 class Protocol:
@@ -266,6 +287,11 @@ class Protocol:
             value = data_in[sig.name]
             if isinstance(value, str):
                 continue
+            checked: object = value  # a caller's value may be anything
+            if isinstance(checked, bool) or not isinstance(checked, numbers.Real):
+                raise OutOfRange(f"{name}.{sig.name} = {value!r} is not a number")
+            if not math.isfinite(value):
+                raise OutOfRange(f"{name}.{sig.name} = {value} is not a finite number")
             lo, hi = sig.minimum, sig.maximum
             if (lo is not None and value < lo) or (hi is not None and value > hi):
                 unit = f" {sig.unit}" if sig.unit else ""

@@ -77,3 +77,17 @@ class OutOfRange(DdriveError, ValueError):  # noqa: N818
 class GoalAborted(DdriveError):  # noqa: N818
     """The robot dropped the goals (a motion command, DISABLE, ESTOP, a fault, the
     watchdog) or rejected one (a full queue)."""
+
+
+class RobotClosed(DdriveError):  # noqa: N818
+    """The Robot was closed (``close()``, perhaps from another thread) while it waited or
+    drove; nothing more is sent through it."""
+
+
+class GoalTimeout(NoResponse):
+    """A goal was not reached within its ``timeout`` (the robot answered, but did not
+    get there in time). A ``NoResponse``, so older code that catches that still does."""
+
+
+class NodeBusy(DdriveError):  # noqa: N818
+    """Another Robot (in this process or another) owns this channel and node."""

@@ -10,19 +10,15 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+import numbers
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
-from .errors import DdriveError, GoalAborted, NoResponse
-from .telemetry import GoalStatus, Pose, wrap
+from .errors import DdriveError, GoalAborted, GoalTimeout, NoResponse, OutOfRange, RobotClosed
+from .telemetry import Goal, GoalProgress, GoalResult, GoalStatus, check_heading
 
 if TYPE_CHECKING:
     from .robot import Robot
-
-Goal = tuple[float, float] | tuple[float, float, float | None]
-#: ``progress(index, distance_m)``: 0-based index of the active goal, distance left to it.
-GoalProgress = Callable[[int, float], None]
 
 FLAG_APPEND = 1
 FLAG_ANY_HEADING = 2
@@ -31,47 +27,35 @@ QUEUE_DEPTH = 16  # the firmware's queue, active goal included (docs/goto.md)
 STALE_S = 1.0  # no fresh ODOM_POSE for this long: the robot has gone away
 
 
-@dataclass(frozen=True)
-class GoalResult:
-    """The last goal, the pose at rest after reaching it (odometry, and ``SIM_TRUTH``
-    when the simulator sends it), and the time taken."""
-
-    goal: tuple[float, float, float | None]
-    seconds: float
-    odom: Pose
-    truth: Pose | None
-
-    def _error(self, pose: Pose) -> tuple[float, float | None]:
-        gx, gy, gth = self.goal
-        dist = math.hypot(pose.x - gx, pose.y - gy)
-        return dist, None if gth is None else wrap(pose.theta - gth)
-
-    @property
-    def odom_error(self) -> tuple[float, float | None]:
-        """(distance m, heading rad or ``None`` for any heading) of the odometry pose."""
-        return self._error(self.odom)
-
-    @property
-    def truth_error(self) -> tuple[float, float | None] | None:
-        """The same against ``SIM_TRUTH``, ``None`` without it."""
-        return None if self.truth is None else self._error(self.truth)
-
-    def lines(self) -> list[str]:
-        def fmt(label: str, err: tuple[float, float | None]) -> str:
-            heading = "any heading" if err[1] is None else f"{math.degrees(abs(err[1])):7.3f} deg"
-            return f"final pose error ({label}): {err[0] * 1000:8.2f} mm  {heading}"
-
-        out = [fmt("ODOM_POSE", self.odom_error)]
-        truth = self.truth_error
-        out.append(fmt("SIM_TRUTH", truth) if truth is not None else "no SIM_TRUTH on the bus")
-        return out
+def _normalise(goal: Goal, n: int = 1) -> tuple[float, float, float | None]:
+    """Goal ``n`` (1-based, for messages) as ``(x, y, theta or None)``, checked: finite
+    numbers, theta in radians within -pi..pi (``OutOfRange`` otherwise)."""
+    try:
+        values: list[object] = list(goal)
+    except TypeError:
+        raise OutOfRange(f"goal {n} {goal!r} is not (x, y) or (x, y, theta)") from None
+    if len(values) not in (2, 3):
+        raise OutOfRange(f"goal {n} {goal!r} is not (x, y) or (x, y, theta)")
+    for k, v in enumerate(values):
+        if k == 2 and v is None:
+            continue
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+            raise OutOfRange(f"goal {n} {goal!r}: {v!r} is not a finite number")
+    x, y = float(values[0]), float(values[1])  # type: ignore[arg-type]
+    theta = values[2] if len(values) == 3 else None
+    if theta is None:
+        return x, y, None
+    return x, y, check_heading(float(theta), f"goal {n} theta")  # type: ignore[arg-type]
 
 
-def _normalise(goal: Goal) -> tuple[float, float, float | None]:
-    if len(goal) == 2:
-        return float(goal[0]), float(goal[1]), None
-    x, y, theta = goal
-    return float(x), float(y), None if theta is None else float(theta)
+def check_timeout(timeout: object, what: str = "timeout") -> float:
+    """``timeout`` if it is a finite number of seconds >= 0, else ``OutOfRange``."""
+    if isinstance(timeout, bool) or not isinstance(timeout, int | float | numbers.Real):
+        raise OutOfRange(f"{what} {timeout!r} s: give a finite number of seconds >= 0")
+    value = float(timeout)
+    if not (math.isfinite(value) and value >= 0):
+        raise OutOfRange(f"{what} {timeout!r} s: give a finite number of seconds >= 0")
+    return value
 
 
 def follow(
@@ -88,9 +72,16 @@ def follow(
     ACTIVE, ``NoResponse`` when no ``GOAL_STATUS`` comes or ``timeout`` s pass. On any
     error (Ctrl-C included) a zero ``CMD_VELOCITY`` stops the robot.
     """
-    goals = [_normalise(g) for g in path]
+    goals = [_normalise(g, n) for n, g in enumerate(path, 1)]
     if not goals:
-        raise ValueError("an empty path")
+        raise OutOfRange("an empty path: give at least one goal")
+    check_timeout(timeout)
+    for x, y, theta in goals:  # every goal fits CMD_GOTO before anything is sent
+        robot.protocol.encode(
+            "CMD_GOTO",
+            robot.node_id,
+            {"x": x, "y": y, "theta": theta or 0.0, "goal_id": 1, "flags": 0},
+        )
     robot.require_active()
     robot.wait_for(lambda r: r.pose is not None, robot.response_timeout, "ODOM_POSE")
     held = robot.goal_status
@@ -126,6 +117,10 @@ def follow(
             if st is not held and st is not None and st.goal_id in ids[:sent]:
                 status = st
                 k = ids.index(st.goal_id, index, sent)
+                if st.status == "ABORTED" and robot.closed:
+                    raise RobotClosed(
+                        f"goal {k + 1}/{len(goals)}: Robot node {robot.node_id} was closed"
+                    )
                 if st.status == "ABORTED":
                     hb = robot.heartbeat
                     why = "" if hb is None else f"; state {hb.state}, faults {hb.faults}, "
@@ -148,7 +143,7 @@ def follow(
             elif now - pose_t > STALE_S:
                 raise NoResponse(f"no ODOM_POSE from node {robot.node_id} for {STALE_S:g} s")
             if clock.expired(deadline):
-                raise NoResponse(f"goal {index + 1}/{len(goals)} not reached within {timeout:g} s")
+                raise GoalTimeout(f"goal {index + 1}/{len(goals)} not reached within {timeout:g} s")
             hb = robot.heartbeat
             if hb is not None and hb.state != "ACTIVE":
                 robot.require_active()

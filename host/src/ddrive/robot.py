@@ -15,18 +15,29 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from types import TracebackType
-from typing import TYPE_CHECKING, Any, Final, Generic, NoReturn, TypeVar, overload
+from typing import Any, Final, Generic, NoReturn, TypeVar, overload
 
 import can
 from cantools.database.errors import DecodeError
 
 from .clock import POLL_S, Clock
 from .dbc import BROADCAST_NODE, Frame, Protocol, SignalValue, check_node, split_id
-from .errors import BusError, CalibrationError, DdriveError, NoResponse, OutOfRange, StateError
+from .errors import (
+    BusError,
+    CalibrationError,
+    DdriveError,
+    NoResponse,
+    OutOfRange,
+    RobotClosed,
+    StateError,
+)
 from .params import ParamsMixin
 from .telemetry import (
     Calibration,
     CalibStatus,
+    Goal,
+    GoalProgress,
+    GoalResult,
     GoalStatus,
     Heartbeat,
     ParamResponse,
@@ -36,11 +47,8 @@ from .telemetry import (
     TelemetryDecoder,
     Twist,
     Wheels,
-    wrap,
+    check_heading,
 )
-
-if TYPE_CHECKING:
-    from .goals import Goal, GoalProgress, GoalResult
 
 __all__ = ["Robot"]
 
@@ -269,6 +277,9 @@ class Robot(ParamsMixin):
     def _wait(
         self, ready: Callable[[], T | None], timeout: float, fail: Callable[[], DdriveError]
     ) -> T:
+        from .goals import check_timeout
+
+        check_timeout(timeout)
         clock = self.clock
         deadline = clock.deadline(timeout)  # outside the lock: a SimClock may talk first
         with self._cond:
@@ -284,25 +295,40 @@ class Robot(ParamsMixin):
                 clock.wait(self._cond, min(remaining, _POLL_S), attempt)
                 attempt += 1
 
+    @property
+    def closed(self) -> bool:
+        """True once ``close()`` has been called."""
+        return self._closed
+
     def _check_alive(self) -> None:
         if self._closed:
-            raise DdriveError(f"Robot node {self.node_id} is closed")
+            raise RobotClosed(f"Robot node {self.node_id} is closed")
         exc = self._listener.error or (self._notifier.exception if self._notifier else None)
         if exc is not None:
             raise BusError(f"receiving from {self.bus.channel_info} failed: {exc}") from exc
 
     def _no_heartbeat(self, timeout: float) -> str:
+        lockstep = (
+            ""
+            if self.clock.simulated
+            else "; a simulator run with --lockstep sends nothing until granted time: give "
+            "the Robot a SimClock (Robot(bus, clock=ddrive.SimClock(bus)), `ddrive --lockstep`)"
+        )
         return (
             f"no heartbeat from node {self.node_id} on {self.bus.channel_info} within "
             f"{timeout:g} s: is ddrive-sim running on this bus with this node id? (a "
             "`make run` on a kernel without CAN has its own guest, out of this bus's reach: "
-            "start ddrive-sim in the same `tools/vcan-run` session)"
+            f"start ddrive-sim in the same `tools/vcan-run` session{lockstep})"
         )
 
     # ------------------------------------------------------------------ state requests
     def enable(self, timeout: float | None = None) -> Heartbeat:
         """``SET_STATE ENABLE``: IDLE -> ACTIVE, confirmed by a heartbeat (``StateError`` if
-        the robot refuses, ``NoResponse`` if it is silent)."""
+        the robot refuses, ``NoResponse`` if it is silent). Already ACTIVE: nothing is
+        sent (the firmware would count a no-op request in ``rx_errors``)."""
+        hb = self._state_now(timeout)
+        if hb.state == "ACTIVE":
+            return hb
         return self._request_state(
             "SET_STATE",
             {"request": self._requests["ENABLE"]},
@@ -312,7 +338,11 @@ class Robot(ParamsMixin):
         )
 
     def disable(self, timeout: float | None = None) -> Heartbeat:
-        """``SET_STATE DISABLE``: ACTIVE -> IDLE, confirmed by a heartbeat."""
+        """``SET_STATE DISABLE``: ACTIVE -> IDLE, confirmed by a heartbeat. Already IDLE:
+        nothing is sent."""
+        hb = self._state_now(timeout)
+        if hb.state == "IDLE":
+            return hb
         return self._request_state(
             "SET_STATE",
             {"request": self._requests["DISABLE"]},
@@ -320,6 +350,10 @@ class Robot(ParamsMixin):
             lambda hb: hb.state == "IDLE",
             timeout,
         )
+
+    def _state_now(self, timeout: float | None) -> Heartbeat:
+        """The latest heartbeat, or the next one if none has come yet."""
+        return self.heartbeat or self.wait_heartbeat(timeout)
 
     def estop(self, timeout: float | None = None, broadcast: bool = False) -> Heartbeat:
         """``ESTOP`` (to every node, id 0x000, if ``broadcast``), confirmed by a heartbeat."""
@@ -410,14 +444,14 @@ class Robot(ParamsMixin):
         timeout = self.response_timeout if timeout is None else timeout
         with self._cond:
             start = self._heartbeats
-        # Only heartbeats the bus received after the request may say it was refused: on a
-        # loaded machine, older ones can still be on their way to us (bus timestamps are
-        # the receive times, on time.time()'s clock).
-        sent_at = time.time()
+        # Only heartbeats received after the request may say it was refused: on a loaded
+        # machine, older ones can still be on their way to us (stamps are the receive
+        # times on the Robot's clock; in lockstep the end of the grant that brought them)
+        sent_at = self.clock.now()
         self._send(name, signals, node)
 
         def since_request() -> int:
-            return sum(1 for t in self._heartbeat_times if t >= sent_at)
+            return sum(1 for t in self._heartbeat_times if t > sent_at)
 
         def ready() -> Heartbeat | None:
             hb = self.heartbeat
@@ -472,7 +506,9 @@ class Robot(ParamsMixin):
         """One ``CMD_GOTO`` frame: pose (m, m, rad) in the odometry frame, ``goal_id``
         1..255, ``flags`` the DBC's bits (1 APPEND, 2 ANY_HEADING, 4 REVERSE_OK)."""
         self._moved = True
-        signals = {"x": x, "y": y, "theta": wrap(theta), "goal_id": goal_id, "flags": flags}
+        signals = {
+            "x": x, "y": y, "theta": check_heading(theta), "goal_id": goal_id, "flags": flags
+        }
         self._send("CMD_GOTO", signals)
 
     def new_goal_id(self) -> int:
@@ -610,8 +646,8 @@ class Robot(ParamsMixin):
                 log.debug("could not send the stop after an error", exc_info=True)
 
     def set_pose(self, x: float, y: float, theta: float) -> None:
-        """``SET_POSE``: reset odometry to (x, y) m, heading theta rad (wrapped to (-pi, pi])."""
-        self._send("SET_POSE", {"x": x, "y": y, "theta": wrap(theta)})
+        """``SET_POSE``: reset odometry to (x, y) m, heading theta rad (-pi..pi)."""
+        self._send("SET_POSE", {"x": x, "y": y, "theta": check_heading(theta)})
 
     # ------------------------------------------------------------------ frames
     def _send(self, name: str, signals: Mapping[str, SignalValue], node: int | None = None) -> None:
@@ -626,10 +662,10 @@ class Robot(ParamsMixin):
 
     def _send_message(self, name: str, msg: can.Message) -> None:
         if self._closed:
-            raise DdriveError(f"Robot node {self.node_id} is closed")
+            raise RobotClosed(f"Robot node {self.node_id} is closed")
         try:
             self.bus.send(msg)
-        except (can.CanError, OSError) as exc:
+        except (can.CanError, OSError, ValueError) as exc:  # ValueError: a bus shut down
             raise BusError(f"cannot send {name} on {self.bus.channel_info}: {exc}") from exc
         log.debug("sent %s %s", name, msg)
 
@@ -642,6 +678,7 @@ class Robot(ParamsMixin):
         operation is a system call); a notifier thread, one at a time."""
         taken: list[tuple[Frame, Telemetry]] = []
         errors = 0
+        received = self.clock.received
         for msg in msgs:
             if split_id(msg.arbitration_id)[0] != self.node_id:
                 continue  # another node's frame: not even decoded
@@ -655,7 +692,7 @@ class Robot(ParamsMixin):
                 continue
             if frame.name not in self._decoder.rx_names:
                 continue
-            value = self._decoder.decode(frame)
+            value = self._decoder.decode(frame, received(msg.timestamp))
             if value is not None:
                 taken.append((frame, value))
         if not taken and not errors:
@@ -665,7 +702,7 @@ class Robot(ParamsMixin):
             for frame, value in taken:
                 if frame.name == "HEARTBEAT":
                     self._heartbeats += 1
-                    self._heartbeat_times.append(frame.timestamp)
+                    self._heartbeat_times.append(value.timestamp)
                 if isinstance(value, CalibStatus):
                     self._calib_count += 1
                 if isinstance(value, ParamResponse):
@@ -675,17 +712,28 @@ class Robot(ParamsMixin):
                     self._latest[TELEMETRY[frame.name]] = value
             callbacks = list(self._callbacks)
             self._cond.notify_all()
+        # every callback gets every value; an Exception is logged, anything else
+        # (KeyboardInterrupt, SystemExit) is raised once all of them have run
+        first: BaseException | None = None
         for frame, value in taken:
             for callback in callbacks:
                 try:
                     callback(frame.name, value)
                 except Exception:
                     log.exception("telemetry callback %r failed", callback)
+                except BaseException as exc:
+                    first = first or exc
+        if first is not None:
+            raise first
 
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:
-        """Send a zero velocity if this Robot commanded motion, and stop the notifier."""
-        self._close(suppress=False)
+        """Send a zero velocity if this Robot commanded motion, and stop the notifier.
+
+        Safe in clean-up: on a bus that is gone (shut down, down) the stop cannot be
+        sent; that is logged, not raised. Another thread waiting on this Robot gets
+        ``RobotClosed``."""
+        self._close(suppress=True)
 
     def _close(self, suppress: bool) -> None:
         if self._closed:
@@ -697,11 +745,14 @@ class Robot(ParamsMixin):
                 except DdriveError:
                     if not suppress:
                         raise
-                    log.debug("could not send the stop on close", exc_info=True)
+                    log.warning("Robot node %d: could not send the stop on close", self.node_id)
         finally:
             self._closed = True
             if self._notifier is not None:
-                self._notifier.stop(timeout=2.0)
+                try:
+                    self._notifier.stop(timeout=2.0)
+                except (can.CanError, OSError, ValueError):
+                    log.debug("notifier stop on a dead bus", exc_info=True)
             self.clock.unfeed(self._listener)
             with self._cond:
                 self._cond.notify_all()

@@ -2,14 +2,20 @@
 ``TelemetryDecoder``, which turns a decoded frame of a robot into one of them.
 
 Field names are the DBC's signal names; units are SI as the DBC gives them. ``timestamp``
-is the bus timestamp of the frame, in seconds (python-can's ``Message.timestamp``).
+is when the host received the frame, in seconds of the Robot's clock (``Robot.clock``: the
+wall clock's ``time.monotonic``, or simulated time under lockstep), so that rates and
+delays can be computed against ``robot.clock.now()``.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
+
+from .dbc import physical
+from .errors import OutOfRange
 
 if TYPE_CHECKING:
     from .dbc import Frame, Protocol
@@ -19,6 +25,17 @@ def wrap(theta: float) -> float:
     """``theta`` wrapped to (-pi, pi] (the firmware's convention for headings)."""
     wrapped = math.atan2(math.sin(theta), math.cos(theta))
     return math.pi if wrapped == -math.pi else wrapped
+
+
+def check_heading(theta: float, what: str = "theta") -> float:
+    """``theta`` (rad) if it lies in -pi..pi, else ``OutOfRange``: a heading given in
+    degrees (90) must not be wrapped silently as radians."""
+    if not (math.isfinite(theta) and abs(theta) <= math.pi + 1e-9):
+        raise OutOfRange(
+            f"{what} = {theta:g} rad is outside -pi..pi: give radians "
+            f"(math.radians({theta:g}) for {theta:g} deg)"
+        )
+    return max(-math.pi, min(math.pi, theta))
 
 
 @dataclass(frozen=True)
@@ -126,6 +143,51 @@ class GoalStatus:
     timestamp: float
 
 
+#: A goal: ``(x, y)`` (m, any heading) or ``(x, y, theta)`` (m, m, rad in -pi..pi;
+#: ``theta`` ``None``: any heading), in the odometry frame.
+Goal = Sequence[float | None]
+#: ``progress(index, distance_m)``: 0-based index of the active goal, distance left to it.
+GoalProgress = Callable[[int, float], None]
+
+
+@dataclass(frozen=True)
+class GoalResult:
+    """The last goal, the pose at rest after reaching it (odometry, and ``SIM_TRUTH``
+    when the simulator sends it), and the time taken."""
+
+    goal: tuple[float, float, float | None]
+    seconds: float
+    odom: Pose
+    truth: Pose | None
+
+    def _error(self, pose: Pose) -> tuple[float, float | None]:
+        gx, gy, gth = self.goal
+        dist = math.hypot(pose.x - gx, pose.y - gy)
+        return dist, None if gth is None else wrap(pose.theta - gth)
+
+    @property
+    def odom_error(self) -> tuple[float, float | None]:
+        """(distance m, heading rad or ``None`` for any heading) of the odometry pose."""
+        return self._error(self.odom)
+
+    @property
+    def truth_error(self) -> tuple[float, float | None] | None:
+        """The same against ``SIM_TRUTH``, ``None`` without it."""
+        return None if self.truth is None else self._error(self.truth)
+
+    def lines(self) -> list[str]:
+        def fmt(label: str, err: tuple[float, float | None]) -> str:
+            heading = "any heading" if err[1] is None else f"{math.degrees(abs(err[1])):7.3f} deg"
+            return f"final pose error ({label}): {err[0] * 1000:8.2f} mm  {heading}"
+
+        out = [fmt("ODOM_POSE", self.odom_error)]
+        truth = self.truth_error
+        out.append(fmt("SIM_TRUTH", truth) if truth is not None else "no SIM_TRUTH on the bus")
+        return out
+
+
+
+
 Telemetry = Heartbeat | Pose | Twist | Wheels | Power | ParamResponse | CalibStatus | GoalStatus
 
 
@@ -146,10 +208,11 @@ class TelemetryDecoder:
             m.name for m in p.db.messages if any(s in ("Robot", "Sim") for s in m.senders)
         )
 
-    def decode(self, frame: Frame) -> Telemetry | None:
-        """The telemetry value of ``frame``; ``None`` for a message that carries none."""
+    def decode(self, frame: Frame, timestamp: float | None = None) -> Telemetry | None:
+        """The telemetry value of ``frame``, stamped ``timestamp`` (default the frame's);
+        ``None`` for a message that carries none."""
         s = frame.signals
-        ts = frame.timestamp
+        ts = frame.timestamp if timestamp is None else timestamp
         name = frame.name
         if name == "HEARTBEAT":
             state = int(s["state"])
@@ -212,7 +275,8 @@ class TelemetryDecoder:
                 name=info.name if info else None,
                 index=index,
                 status=self._statuses.get(status, str(status)),
-                value=None if raw is None else float(raw),
+                value=None if raw is None or info is None
+                else physical(round(float(raw) / info.scale), info.scale),
                 timestamp=ts,
             )
         return None
