@@ -5,8 +5,10 @@ from __future__ import annotations
 import math
 import struct
 import time
+from typing import Any
 
 import can
+import can.interfaces.virtual
 import pytest
 
 from ddrive import (
@@ -18,10 +20,12 @@ from ddrive import (
     Robot,
     StateError,
 )
+from ddrive.errors import RobotClosed
 from ddrive.robot import TELEMETRY
 from fakebot import (
     ACTIVE,
     CMD_VELOCITY,
+    CMD_GOTO,
     CMD_WHEELS,
     ESTOPPED,
     FAULT,
@@ -32,6 +36,7 @@ from fakebot import (
     OUT_OF_RANGE,
     PARAMS,
     READ_ONLY,
+    SET_POSE,
     SET_STATE,
     UNKNOWN_INDEX,
     FakeRobot,
@@ -151,9 +156,11 @@ def test_node_3_maps_ids_and_ignores_other_nodes(channel: str, bus: can.BusABC) 
         assert not one.frames(SET_STATE)
 
 
-def test_node_id_out_of_range_is_refused(bus: can.BusABC) -> None:
-    with pytest.raises(DdriveError, match=r"1\.\.62"):
-        Robot(bus, node_id=63)
+@pytest.mark.parametrize("node", [0, 63, 1.5, True, "1", None])
+def test_node_id_not_an_integer_1_to_62_is_out_of_range(bus: can.BusABC, node: object) -> None:
+    """Issue 28.5: one clear OutOfRange (a ValueError), not DbcError or a raw TypeError."""
+    with pytest.raises(OutOfRange, match=r"1\.\.62"):
+        Robot(bus, node_id=node)  # type: ignore[arg-type]
 
 
 # ---------------------------------------------------------------- state changes
@@ -481,3 +488,131 @@ def test_heartbeats_from_before_a_request_do_not_refuse_it() -> None:
     finally:
         bus.answer.join()
         bus.shutdown()
+
+
+# ---------------------------------------------------------------- issue 28: the API's defects
+class _ClosingBus(can.interfaces.virtual.VirtualBus):  # type: ignore[misc]
+    """A virtual bus that fails as a shut-down SocketCAN bus does: ValueError on send."""
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if self._is_shutdown:
+            raise ValueError("file descriptor cannot be a negative integer (-1)")
+        super().send(msg, timeout)
+
+
+def test_bus_shut_down_mid_goal_is_a_bus_error_and_close_is_safe(
+    channel: str, fake: FakeRobot
+) -> None:
+    """Issue 28.2: bus.shutdown() from another thread while a goal runs: BusError, and
+    close() (and leaving a with block) raises nothing over it."""
+    import threading
+
+    bus = _ClosingBus(channel=channel)
+    fake.state = ACTIVE
+    robot = Robot(bus, response_timeout=PATIENCE)
+    shut: list[threading.Thread] = []
+
+    def on_frame(name: str, value: object) -> None:
+        if name == "GOAL_STATUS" and not shut:
+            shut.append(threading.Thread(target=bus.shutdown))
+            shut[0].start()
+
+    robot.add_listener(on_frame)
+    with pytest.raises(BusError):
+        robot.goto(5.0, 0.0, timeout=PATIENCE)
+    shut[0].join()
+    robot.close()  # nothing raised
+    with pytest.raises(KeyError), Robot(bus) as again:  # the original exception stays
+        again._moved = True
+        raise KeyError("the user's")
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda r: r.set_velocity(math.nan, 0.0),
+        lambda r: r.set_wheels(0.0, math.inf),
+        lambda r: r.drive(0.1, math.nan, 0.1),
+        lambda r: r.drive(0.1, 0.0, math.nan),
+        lambda r: r.set_pose(math.nan, 0.0, 0.0),
+        lambda r: r.goto(0.1, 0.0, timeout=math.nan),
+        lambda r: r.goto(math.nan, 0.0),
+        lambda r: r.goto(0.0, 0.0, 90),  # issue 28.4: degrees given as radians
+        lambda r: r.set_pose(0.0, 0.0, -4.0),
+        lambda r: r.follow([(0.1 * k, 0.0) for k in range(1, 19)] + [(math.nan, 0.0), (2.0, 0.0)]),
+        lambda r: r.follow([(0.1, 0.0), (0.2, 0.0, 7.0)]),
+        lambda r: r.follow([]),
+        lambda r: r.wait_for(lambda _r: True, math.nan),
+    ],
+)
+def test_bad_numbers_are_refused_before_anything_is_sent(
+    robot: Robot, fake: FakeRobot, call: Any
+) -> None:
+    """Issues 28.3 and 28.4: NaN, inf and headings outside -pi..pi are OutOfRange before
+    any frame leaves (a whole path is checked first)."""
+    robot.enable()
+    before = len(fake.received)
+    with pytest.raises(OutOfRange):
+        call(robot)
+    sent = [m.arbitration_id & 0x1F for m in fake.received[before:]]
+    assert not {CMD_VELOCITY, CMD_WHEELS, CMD_GOTO, SET_POSE} & set(sent), sent
+
+
+def test_close_from_another_thread_mid_goal_says_closed(robot: Robot, fake: FakeRobot) -> None:
+    """Issue 28.8: not "aborted by the robot (MOTION_COMMAND)"."""
+    import threading
+
+    robot.enable()
+    closer: list[threading.Thread] = []
+
+    def on_frame(name: str, value: object) -> None:
+        if name == "GOAL_STATUS" and not closer:
+            closer.append(threading.Thread(target=robot.close))
+            closer[0].start()
+
+    robot.add_listener(on_frame)
+    with pytest.raises(RobotClosed, match="closed"):
+        robot.goto(5.0, 0.0, timeout=PATIENCE)
+    closer[0].join()
+
+
+def test_enable_when_active_and_disable_when_idle_send_nothing(
+    robot: Robot, fake: FakeRobot
+) -> None:
+    """Issue 28.9: a no-op request is not sent (the firmware would count it)."""
+    assert robot.disable().state == "IDLE"
+    assert robot.enable().state == "ACTIVE"
+    assert robot.enable().state == "ACTIVE"
+    assert robot.disable().state == "IDLE"
+    assert robot.disable().state == "IDLE"
+    assert len(fake.frames(SET_STATE)) == 2
+    robot.wait_heartbeat()
+    assert fake.rx_errors == 0
+
+
+def test_type_hints_of_the_api_resolve() -> None:
+    """Issue 28.11: typing.get_type_hints works on every public method of Robot."""
+    import typing
+
+    from ddrive.telemetry import Goal
+
+    for name in dir(Robot):
+        attr = getattr(Robot, name)
+        if not name.startswith("_") and callable(attr):
+            typing.get_type_hints(attr)
+    mixed: list[Goal] = [(0.0, 0.0), (1.0, 0.0, 0.5), (1.0, 1.0, None)]  # mypy takes it
+    assert len(mixed) == 3
+
+
+def test_param_values_are_the_dbc_s_decimals_and_integers_are_int(robot: Robot) -> None:
+    """Issue 28.12: 0.45, not 0.44999999999999996; encoder_cpr an int."""
+    assert robot.param_set("wheel_separation", 0.45) == 0.45
+    assert robot.param_get("wheel_separation") == 0.45
+    cpr = robot.param_get("encoder_cpr")
+    assert isinstance(cpr, int) and not isinstance(cpr, bool)
+
+
+def test_wall_clock_robot_without_heartbeat_hints_at_lockstep(bus: can.BusABC) -> None:
+    """Issue 28.15: a lockstepped simulator is silent until granted: say so."""
+    with Robot(bus) as robot, pytest.raises(NoResponse, match="SimClock"):
+        robot.wait_heartbeat(0.05)
