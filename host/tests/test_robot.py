@@ -24,8 +24,8 @@ from ddrive.errors import RobotClosed
 from ddrive.robot import TELEMETRY
 from fakebot import (
     ACTIVE,
-    CMD_VELOCITY,
     CMD_GOTO,
+    CMD_VELOCITY,
     CMD_WHEELS,
     ESTOPPED,
     FAULT,
@@ -491,7 +491,7 @@ def test_heartbeats_from_before_a_request_do_not_refuse_it() -> None:
 
 
 # ---------------------------------------------------------------- issue 28: the API's defects
-class _ClosingBus(can.interfaces.virtual.VirtualBus):  # type: ignore[misc]
+class _ClosingBus(can.interfaces.virtual.VirtualBus):
     """A virtual bus that fails as a shut-down SocketCAN bus does: ValueError on send."""
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
@@ -616,3 +616,40 @@ def test_wall_clock_robot_without_heartbeat_hints_at_lockstep(bus: can.BusABC) -
     """Issue 28.15: a lockstepped simulator is silent until granted: say so."""
     with Robot(bus) as robot, pytest.raises(NoResponse, match="SimClock"):
         robot.wait_heartbeat(0.05)
+
+
+# ---------------------------------------------------------------- typed states, exports
+def test_states_faults_warnings_are_enums_from_the_dbc(channel: str, bus: can.BusABC) -> None:
+    import enum
+
+    import ddrive
+    from ddrive.dbc import Protocol
+
+    p = Protocol.load()
+    for kind, (message, signal) in {
+        ddrive.RobotState: ("HEARTBEAT", "state"),
+        ddrive.RobotFault: ("HEARTBEAT", "faults"),
+        ddrive.RobotWarning: ("HEARTBEAT", "warnings"),
+        ddrive.GoalState: ("GOAL_STATUS", "status"),
+    }.items():
+        assert {m.value: m.name for m in kind} == p.choices(message, signal)
+    assert issubclass(ddrive.RobotFault, enum.IntFlag)
+    fake = FakeRobot(channel)
+    fake.state, fake.faults, fake.warnings = FAULT, 0b10101, 0b101
+    with fake, Robot(bus) as robot:
+        robot.wait_for(lambda r: r.heartbeat is not None, PATIENCE, "a heartbeat")
+        assert robot.state == ddrive.RobotState.FAULT
+        assert robot.faults == 0b10101 and ddrive.RobotFault.UNDERVOLTAGE in robot.faults
+        assert robot.warnings == ddrive.RobotWarning.CMD_TIMEOUT | ddrive.RobotWarning.RX_OVERRUN
+
+
+def test_every_exported_name_is_there_and_the_errors_derive_from_one_base() -> None:
+    """Issue 28.6: GoalAborted, GoalResult, GoalStatus, RobotFileError are exported."""
+    import ddrive
+
+    for name in ("GoalAborted", "GoalResult", "GoalStatus", "RobotFileError", "GoalTimeout"):
+        assert name in ddrive.__all__
+    for name in ddrive.__all__:
+        value = getattr(ddrive, name)
+        if isinstance(value, type) and issubclass(value, Exception):
+            assert issubclass(value, ddrive.DdriveError), name

@@ -19,14 +19,22 @@ from .errors import (
     CalibrationError,
     DbcError,
     DdriveError,
+    GoalAborted,
+    GoalTimeout,
+    NodeBusy,
     NoResponse,
     OutOfRange,
     ParamError,
+    RobotClosed,
     StateError,
 )
 from .telemetry import (
     Calibration,
     CalibStatus,
+    Goal,
+    GoalProgress,
+    GoalResult,
+    GoalStatus,
     Heartbeat,
     ParamResponse,
     Pose,
@@ -37,8 +45,10 @@ from .telemetry import (
 
 if TYPE_CHECKING:
     from .clock import Clock, SimClock
+    from .configure import RobotFileError
     from .dbc import ParamInfo, Protocol, find_dbc
     from .robot import Robot
+    from .states import GoalState, RobotFault, RobotState, RobotWarning
 
 __version__ = "0.1.0"
 
@@ -50,8 +60,16 @@ __all__ = [
     "Clock",
     "DbcError",
     "DdriveError",
+    "Goal",
+    "GoalAborted",
+    "GoalProgress",
+    "GoalResult",
+    "GoalState",
+    "GoalStatus",
+    "GoalTimeout",
     "Heartbeat",
     "NoResponse",
+    "NodeBusy",
     "OutOfRange",
     "ParamError",
     "ParamInfo",
@@ -60,6 +78,11 @@ __all__ = [
     "Power",
     "Protocol",
     "Robot",
+    "RobotClosed",
+    "RobotFault",
+    "RobotFileError",
+    "RobotState",
+    "RobotWarning",
     "SimClock",
     "StateError",
     "Twist",
@@ -75,6 +98,11 @@ _LAZY = {
     "Protocol": ("dbc", "Protocol"),
     "ParamInfo": ("dbc", "ParamInfo"),
     "find_dbc": ("dbc", "find_dbc"),
+    "RobotFileError": ("configure", "RobotFileError"),
+    "RobotState": ("states", "RobotState"),
+    "RobotFault": ("states", "RobotFault"),
+    "RobotWarning": ("states", "RobotWarning"),
+    "GoalState": ("states", "GoalState"),
 }
 
 

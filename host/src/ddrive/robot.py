@@ -8,6 +8,7 @@ error rather than hang.
 
 from __future__ import annotations
 
+import enum
 import logging
 import math
 import threading
@@ -228,6 +229,30 @@ class Robot(ParamsMixin):
         CalibStatus, "Latest ``CALIB_STATUS`` (sent while CALIBRATING and when a calibration ends)."
     )
     goal_status = _Latest(GoalStatus, "Latest ``GOAL_STATUS``.")
+
+    @property
+    def state(self) -> enum.IntEnum | None:
+        """The latest heartbeat's state as a ``ddrive.RobotState`` (``None`` before one)."""
+        from .states import RobotState
+
+        hb = self.heartbeat
+        return None if hb is None else RobotState[hb.state]
+
+    @property
+    def faults(self) -> enum.IntFlag | None:
+        """The latest heartbeat's latched faults as ``ddrive.RobotFault`` flags."""
+        from .states import RobotFault, flags_from_names
+
+        hb = self.heartbeat
+        return None if hb is None else flags_from_names(RobotFault, hb.faults)
+
+    @property
+    def warnings(self) -> enum.IntFlag | None:
+        """The latest heartbeat's live warnings as ``ddrive.RobotWarning`` flags."""
+        from .states import RobotWarning, flags_from_names
+
+        hb = self.heartbeat
+        return None if hb is None else flags_from_names(RobotWarning, hb.warnings)
 
     def add_listener(self, callback: Callback) -> None:
         """Call ``callback(message_name, value)`` for each decoded frame of this node.
