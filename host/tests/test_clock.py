@@ -197,8 +197,8 @@ def test_robot_stream_period_is_simulated(fakebus: FakeLockstepBus) -> None:
              for m in fakebus.sent]
     steps = [s for _, s, _ in fakebus.grants()]
     # a command, then 20 ms granted before the next one; the stop at 0.1 s, and
-    # the one Robot.close() sends
-    assert kinds == ["cmd", SIM_STEP] * 5 + ["cmd", "cmd"]
+    # the stop and the DISABLE (disable_on_close) Robot.close() sends
+    assert kinds == ["cmd", SIM_STEP] * 5 + ["cmd", "cmd", 0x02]
     assert steps == [20] * 5
 
 

@@ -50,7 +50,7 @@ def test_kp_sweep_example(channel: str, capsys: pytest.CaptureFixture[str]) -> N
         load("kp_sweep").main(argv)
         assert fake.params[8] == kp_before  # restored
         assert fake.params[7] == 10000
-        assert fake.state != IDLE
+        assert fake.state == IDLE  # Robot(disable_on_close=True): a script ends IDLE
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].split() == ["speed_kp", "rise", "ms", "overshoot", "%"]
     rows = [[float(x) for x in line.split()] for line in lines[1:]]

@@ -144,7 +144,7 @@ def test_node_3_maps_ids_and_ignores_other_nodes(channel: str, bus: can.BusABC) 
         "power": (0, 0, 12),
     }
     with one, three:
-        with Robot(bus, node_id=3) as robot:
+        with Robot(bus, node_id=3, disable_on_close=False) as robot:
             robot.wait_for(lambda r: r.pose is not None, PATIENCE)
             assert robot.pose is not None
             assert (robot.pose.x, robot.pose.y) == pytest.approx((3.0, -3.0))
@@ -273,7 +273,7 @@ def test_closed_robot_refuses_to_send(bus: can.BusABC) -> None:
 
 def test_second_robot_on_one_bus_is_a_bus_error(robot: Robot, bus: can.BusABC) -> None:
     with pytest.raises(BusError, match="Notifier"):
-        Robot(bus)
+        Robot(bus, node_id=2)
 
 
 # ---------------------------------------------------------------- parameters
@@ -653,3 +653,94 @@ def test_every_exported_name_is_there_and_the_errors_derive_from_one_base() -> N
         value = getattr(ddrive, name)
         if isinstance(value, type) and issubclass(value, Exception):
             assert issubclass(value, ddrive.DdriveError), name
+
+
+# ---------------------------------------------------------------- ownership (lock.py)
+@pytest.fixture
+def lock_dir(tmp_path: Any, monkeypatch: pytest.MonkeyPatch) -> Any:
+    monkeypatch.setenv("DDRIVE_LOCK_DIR", str(tmp_path))
+    return tmp_path
+
+
+def test_second_robot_on_a_node_is_refused_in_one_line(channel: str, lock_dir: Any) -> None:
+    from ddrive import NodeBusy
+
+    with can.Bus(interface="virtual", channel=channel) as one, can.Bus(
+        interface="virtual", channel=channel
+    ) as two, Robot(one):
+        with pytest.raises(NodeBusy) as err:
+            Robot(two)
+        text = str(err.value)
+        assert "\n" not in text and "node 1" in text and "take_over=True" in text
+        with Robot(two, node_id=2):  # another node is free
+            pass
+    with can.Bus(interface="virtual", channel=channel) as bus, Robot(bus):  # released
+        assert list(lock_dir.glob("*.lock"))
+    assert not list(lock_dir.glob("*.lock"))  # no stale file
+
+
+def test_robot_in_another_process_is_refused_and_its_exit_frees_the_node(
+    channel: str, lock_dir: Any
+) -> None:
+    import subprocess
+    import sys
+
+    from ddrive import NodeBusy
+
+    code = (
+        "import can, ddrive, sys\n"
+        f"bus = can.Bus(interface='virtual', channel={channel!r})\n"
+        "robot = ddrive.Robot(bus)\n"
+        "print('locked', flush=True)\n"
+        "sys.stdin.read()\n"
+    )
+    other = subprocess.Popen(
+        [sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert other.stdout is not None and other.stdout.readline().strip() == "locked"
+        with can.Bus(interface="virtual", channel=channel) as bus:
+            with pytest.raises(NodeBusy, match=f"pid {other.pid}"):
+                Robot(bus)
+            other.kill()  # however it ends, the kernel frees its lock
+            other.wait()
+            with Robot(bus):
+                pass
+    finally:
+        if other.poll() is None:
+            other.kill()
+            other.wait()
+        for f in (other.stdin, other.stdout):
+            if f:
+                f.close()
+
+
+def test_take_over_stops_the_first_robot_with_a_clear_reason(
+    channel: str, fake: FakeRobot, lock_dir: Any
+) -> None:
+    from ddrive import NodeBusy
+
+    fake.state = ACTIVE
+    with can.Bus(interface="virtual", channel=channel) as one, can.Bus(
+        interface="virtual", channel=channel
+    ) as two:
+        first = Robot(one, response_timeout=PATIENCE)
+        first.set_velocity(0.1, 0.0)
+        with Robot(two, take_over=True, disable_on_close=False) as second:
+            with pytest.raises(NodeBusy, match="taken over"):
+                first.wait_heartbeat()
+            with pytest.raises(NodeBusy, match="taken over"):
+                first.set_velocity(0.2, 0.0)
+            stops = len(fake.frames(CMD_VELOCITY))
+            first.close()  # the node is the second's now: no stop, no DISABLE from here
+            second.wait_heartbeat()
+            assert len(fake.frames(CMD_VELOCITY)) == stops
+            assert fake.state == ACTIVE
+
+
+def test_close_disables_a_robot_this_robot_enabled(bus: can.BusABC, fake: FakeRobot) -> None:
+    with Robot(bus, response_timeout=PATIENCE) as robot:
+        robot.enable()
+    fake.wait_frames(SET_STATE, lambda f: len(f) == 2)
+    robot_state = fake.state
+    assert robot_state == IDLE

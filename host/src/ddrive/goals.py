@@ -14,7 +14,15 @@ import numbers
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
-from .errors import DdriveError, GoalAborted, GoalTimeout, NoResponse, OutOfRange, RobotClosed
+from .errors import (
+    DdriveError,
+    GoalAborted,
+    GoalTimeout,
+    NodeBusy,
+    NoResponse,
+    OutOfRange,
+    RobotClosed,
+)
 from .telemetry import Goal, GoalProgress, GoalResult, GoalStatus, check_heading
 
 if TYPE_CHECKING:
@@ -121,6 +129,9 @@ def follow(
                     raise RobotClosed(
                         f"goal {k + 1}/{len(goals)}: Robot node {robot.node_id} was closed"
                     )
+                taken = robot.taken_over() if st.status == "ABORTED" else None
+                if taken is not None:
+                    raise NodeBusy(f"goal {k + 1}/{len(goals)} of node {robot.node_id}: {taken}")
                 if st.status == "ABORTED":
                     hb = robot.heartbeat
                     why = "" if hb is None else f"; state {hb.state}, faults {hb.faults}, "

@@ -27,11 +27,13 @@ from .errors import (
     BusError,
     CalibrationError,
     DdriveError,
+    NodeBusy,
     NoResponse,
     OutOfRange,
     RobotClosed,
     StateError,
 )
+from .lock import NodeLock
 from .params import ParamsMixin
 from .telemetry import (
     Calibration,
@@ -171,6 +173,9 @@ class Robot(ParamsMixin):
         response_timeout: float = 1.0,
         protocol: Protocol | None = None,
         clock: Clock | None = None,
+        disable_on_close: bool = True,
+        take_over: bool = False,
+        lock: bool = True,
     ) -> None:
         self.bus = bus
         #: Every sleep, period and timeout of this Robot runs on this clock: the wall
@@ -207,14 +212,25 @@ class Robot(ParamsMixin):
         self._callbacks: list[Callback] = []
         self._moved = False
         self._closed = False
+        #: ``close()`` sends DISABLE if this Robot enabled the robot or commanded motion
+        #: and it is still ACTIVE (a script that ends leaves the robot IDLE).
+        self.disable_on_close = disable_on_close
+        self._enabled = False
         self._listener = _Listener(self)
+        self._notifier: can.Notifier | None = None
+        # one Robot per channel and node, in this process or another (lock.py)
+        self._lock = _node_lock(bus, self.node_id, take_over) if lock else None
         try:
             # a notifier thread (wall clock), or the SimClock's reads while it sleeps
             self._notifier = self.clock.feed(bus, self._listener)
         except ValueError as exc:
+            self._release_lock()
             raise BusError(
                 f"{exc}: give the Robot a bus of its own, or stop the other can.Notifier"
             ) from exc
+        except BaseException:
+            self._release_lock()
+            raise
 
     # ------------------------------------------------------------------ telemetry
     heartbeat = _Latest(Heartbeat, "Latest ``HEARTBEAT``.")
@@ -325,9 +341,15 @@ class Robot(ParamsMixin):
         """True once ``close()`` has been called."""
         return self._closed
 
+    def taken_over(self) -> str | None:
+        """Why another Robot took this one's node over (``take_over=True``), or ``None``."""
+        return None if self._lock is None else self._lock.note()
+
     def _check_alive(self) -> None:
         if self._closed:
             raise RobotClosed(f"Robot node {self.node_id} is closed")
+        if self._lock is not None and self._lock.taken_over is not None:
+            raise NodeBusy(f"Robot node {self.node_id}: {self._lock.taken_over}")
         exc = self._listener.error or (self._notifier.exception if self._notifier else None)
         if exc is not None:
             raise BusError(f"receiving from {self.bus.channel_info} failed: {exc}") from exc
@@ -354,6 +376,7 @@ class Robot(ParamsMixin):
         hb = self._state_now(timeout)
         if hb.state == "ACTIVE":
             return hb
+        self._enabled = True
         return self._request_state(
             "SET_STATE",
             {"request": self._requests["ENABLE"]},
@@ -686,8 +709,7 @@ class Robot(ParamsMixin):
         self._send_message(name, msg)
 
     def _send_message(self, name: str, msg: can.Message) -> None:
-        if self._closed:
-            raise RobotClosed(f"Robot node {self.node_id} is closed")
+        self._check_alive()
         try:
             self.bus.send(msg)
         except (can.CanError, OSError, ValueError) as exc:  # ValueError: a bus shut down
@@ -764,14 +786,28 @@ class Robot(ParamsMixin):
         if self._closed:
             return
         try:
-            if self._moved:
+            owner = self._lock is None or self._lock.taken_over is None  # else not ours
+            if self._moved and owner:
                 try:
                     self.stop()
                 except DdriveError:
                     if not suppress:
                         raise
                     log.warning("Robot node %d: could not send the stop on close", self.node_id)
+            hb = self.heartbeat
+            if (
+                owner
+                and self.disable_on_close
+                and (self._moved or self._enabled)
+                and hb is not None
+                and hb.state == "ACTIVE"
+            ):
+                try:
+                    self._send("SET_STATE", {"request": self._requests["DISABLE"]})
+                except DdriveError:
+                    log.warning("Robot node %d: could not DISABLE on close", self.node_id)
         finally:
+            self._release_lock()
             self._closed = True
             if self._notifier is not None:
                 try:
@@ -781,6 +817,10 @@ class Robot(ParamsMixin):
             self.clock.unfeed(self._listener)
             with self._cond:
                 self._cond.notify_all()
+
+    def _release_lock(self) -> None:
+        if self._lock is not None:
+            self._lock.release()
 
     def __enter__(self) -> Robot:
         return self
@@ -795,3 +835,9 @@ class Robot(ParamsMixin):
 
     def __repr__(self) -> str:
         return f"Robot(node_id={self.node_id}, bus={self.bus.channel_info!r})"
+
+
+def _node_lock(bus: can.BusABC, node: int, take_over: bool) -> NodeLock:
+    from .lock import acquire, channel_of
+
+    return acquire(channel_of(bus), node, take_over)

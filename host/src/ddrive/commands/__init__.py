@@ -142,7 +142,8 @@ def connect(args: argparse.Namespace) -> Iterator[Robot]:
         clock = SimClock(bus, nodes=(args.node,)) if args.lockstep else Clock()
         wall0 = time.perf_counter()
         try:
-            with Robot(bus, node_id=args.node, clock=clock) as robot:
+            # a command leaves the robot in the state it put it in (`ddrive enable`)
+            with Robot(bus, node_id=args.node, clock=clock, disable_on_close=False) as robot:
                 yield robot
         finally:
             if isinstance(clock, SimClock):
