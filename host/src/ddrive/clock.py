@@ -80,10 +80,13 @@ class Clock:
             raise OutOfRange(f"timeout {timeout} s: give a finite number of seconds")
         return self.now() + timeout
 
-    def received(self, bus_timestamp: float) -> float:
-        """When a frame with python-can's ``bus_timestamp`` (``time.time()`` seconds) was
-        received, in this clock's time."""
-        return min(self.now(), bus_timestamp + (time.monotonic() - time.time()))
+    def received(self) -> Callable[[float], float]:
+        """For a batch of frames just read: a function from python-can's bus timestamp
+        (``time.time()`` seconds) to when the frame was received in this clock's time
+        (the clocks are read once for the batch)."""
+        now = self.now()
+        offset = now - time.time()
+        return lambda bus_timestamp: min(now, bus_timestamp + offset)
 
     def expired(self, deadline: float) -> bool:
         """True once ``deadline`` has passed."""
@@ -287,11 +290,12 @@ class SimClock(Clock):
     def now(self) -> float:
         return self.now_us() * 1e-6
 
-    def received(self, bus_timestamp: float) -> float:  # noqa: ARG002
-        """The simulated time at which the host received a frame: the end of the grant
-        that brought it (the SIM_CLOCK read with it), never earlier than it was sent."""
+    def received(self) -> Callable[[float], float]:
+        """For a batch of frames just read: the simulated time at which the host received
+        them, the end of the grant that brought them (the SIM_CLOCK read with them)."""
         known = self._known
-        return 0.0 if known is None else known * 1e-6
+        t = 0.0 if known is None else known * 1e-6
+        return lambda _bus_timestamp: t
 
     def sleep(self, seconds: float) -> None:
         if seconds > 0:

@@ -725,7 +725,7 @@ class Robot(ParamsMixin):
         operation is a system call); a notifier thread, one at a time."""
         taken: list[tuple[Frame, Telemetry]] = []
         errors = 0
-        received = self.clock.received
+        received = self.clock.received()
         for msg in msgs:
             if split_id(msg.arbitration_id)[0] != self.node_id:
                 continue  # another node's frame: not even decoded
