@@ -744,3 +744,41 @@ def test_close_disables_a_robot_this_robot_enabled(bus: can.BusABC, fake: FakeRo
     fake.wait_frames(SET_STATE, lambda f: len(f) == 2)
     robot_state = fake.state
     assert robot_state == IDLE
+
+
+# ---------------------------------------------------------------- goal handles
+def test_start_goto_returns_a_handle_that_reaches_the_goal(robot: Robot, fake: FakeRobot) -> None:
+    robot.enable()
+    handle = robot.start_goto(0.2, 0.0, timeout=PATIENCE)
+    assert handle.status in ("PENDING", "ACTIVE")
+    result = handle.result(PATIENCE)
+    assert handle.done and handle.status == "REACHED"
+    assert result.odom_error[0] < 0.01
+
+
+def test_cancel_from_another_thread_stops_the_robot(robot: Robot, fake: FakeRobot) -> None:
+    import threading
+
+    from ddrive.goals import GoalCancelled
+
+    robot.enable()
+    handle = robot.start_goto(5.0, 0.0, timeout=PATIENCE)
+    robot.wait_for(lambda r: handle.status == "ACTIVE", PATIENCE, "the goal to start")
+    threading.Thread(target=handle.cancel).start()
+    with pytest.raises(GoalCancelled):
+        handle.result(PATIENCE)
+    assert handle.status == "CANCELLED"
+    frames = velocity_frames(fake)  # it ends with a stop
+    assert frames[-1][1:] == (0.0, 0.0)
+
+
+def test_goal_timeout_is_its_own_exception(robot: Robot, fake: FakeRobot) -> None:
+    from ddrive import GoalTimeout
+
+    robot.enable()
+    with pytest.raises(GoalTimeout, match="not reached within"):
+        robot.goto(5.0, 0.0, timeout=0.2)
+    handle = robot.start_goto(5.0, 0.0, timeout=PATIENCE)
+    assert handle.wait(0.05) is False  # still on its way: False, no exception
+    handle.cancel()
+    handle.wait(PATIENCE)

@@ -63,7 +63,7 @@ def test_path_of_16_goals_completes(sim, bus):
 
 def test_host_killed_mid_goal_leaves_robot_stopped_by_watchdog(sim, bus, spawn):
     sim()
-    with Robot(bus) as robot:
+    with Robot(bus, lock=False) as robot:  # an observer: the node is the CLI's
         robot.enable()
         host = spawn([DDRIVE, "-c", "vcan0", "goto", "3", "0"], "ddrive goto")
         robot.wait_for(lambda r: r.twist is not None and r.twist.linear > 0.3, 20,

@@ -132,3 +132,26 @@ def test_sigalrm_at_random_moments_never_wedges_the_clock(spawn, bus):
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
     assert interrupted > 0, "no alarm landed inside a wait: the test tested nothing"
+
+
+def test_goal_handle_cancelled_from_another_thread_in_lockstep(ddrive_lockstep):
+    """cancel() from another thread only sets a flag; the thread in wait()/result()
+    stops the robot at its next period (docs/host.md)."""
+    import threading
+
+    from ddrive.goals import GoalCancelled
+
+    robot, clock = ddrive_lockstep.robot, ddrive_lockstep.clock
+    clock.reply_timeout = REPLY_S
+    robot.enable()
+    handle = robot.start_goto(2.0, 0.0, timeout=30.0)
+    assert handle.wait(0.5) is False  # 0.5 s of simulated time: on its way
+    assert handle.status == "ACTIVE"
+    t = threading.Thread(target=handle.cancel)
+    t.start()
+    t.join()
+    with pytest.raises(GoalCancelled):
+        handle.result(5.0)
+    clock.sleep(1.0)
+    assert abs(robot.twist.linear) < 0.01
+    granted(clock)

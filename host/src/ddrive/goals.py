@@ -11,8 +11,9 @@ from __future__ import annotations
 import contextlib
 import math
 import numbers
-from collections.abc import Sequence
-from typing import TYPE_CHECKING
+import threading
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, TypeVar
 
 from .errors import (
     DdriveError,
@@ -33,6 +34,8 @@ FLAG_ANY_HEADING = 2
 FLAG_REVERSE_OK = 4
 QUEUE_DEPTH = 16  # the firmware's queue, active goal included (docs/goto.md)
 STALE_S = 1.0  # no fresh ODOM_POSE for this long: the robot has gone away
+
+T = TypeVar("T")
 
 
 def _normalise(goal: Goal, n: int = 1) -> tuple[float, float, float | None]:
@@ -77,110 +80,277 @@ def follow(
     """Drive through ``path`` and stop at its last goal; see the module docstring.
 
     Raises ``GoalAborted`` when the robot drops the goals, ``StateError`` when it leaves
-    ACTIVE, ``NoResponse`` when no ``GOAL_STATUS`` comes or ``timeout`` s pass. On any
-    error (Ctrl-C included) a zero ``CMD_VELOCITY`` stops the robot.
+    ACTIVE, ``NoResponse`` when no ``GOAL_STATUS`` comes, ``GoalTimeout`` (a
+    ``NoResponse``) when ``timeout`` s pass. On any error (Ctrl-C included) a zero
+    ``CMD_VELOCITY`` stops the robot.
     """
-    goals = [_normalise(g, n) for n, g in enumerate(path, 1)]
-    if not goals:
-        raise OutOfRange("an empty path: give at least one goal")
-    check_timeout(timeout)
-    for x, y, theta in goals:  # every goal fits CMD_GOTO before anything is sent
-        robot.protocol.encode(
-            "CMD_GOTO",
-            robot.node_id,
-            {"x": x, "y": y, "theta": theta or 0.0, "goal_id": 1, "flags": 0},
-        )
-    robot.require_active()
-    robot.wait_for(lambda r: r.pose is not None, robot.response_timeout, "ODOM_POSE")
-    held = robot.goal_status
-    ids = [robot.new_goal_id() for _ in goals]
-    if held is not None and held.goal_id == ids[0]:
-        ids = [robot.new_goal_id() for _ in goals]  # never "repeat" the held goal
+    run = _GoalRun(robot, path, reverse_ok, timeout, progress)
+    run.start()
+    while (result := run.step()) is None:
+        pass
+    return result
 
-    def flags(i: int) -> int:
+
+def start_follow(
+    robot: Robot,
+    path: Sequence[Goal],
+    *,
+    reverse_ok: bool = False,
+    timeout: float = 120.0,
+    progress: GoalProgress | None = None,
+) -> GoalHandle:
+    """Send ``path`` (checked whole first) and return a ``GoalHandle`` at once."""
+    run = _GoalRun(robot, path, reverse_ok, timeout, progress)
+    run.start()
+    return GoalHandle(run)
+
+
+class GoalCancelled(GoalAborted):
+    """``GoalHandle.cancel()`` ended the goal (the robot was stopped)."""
+
+
+class _GoalRun:
+    """One ``follow``: ``start()`` checks the whole path and sends the first goals;
+    ``step()`` runs one period (status, repeats, a sleep) and returns the result at the end."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        path: Sequence[Goal],
+        reverse_ok: bool,
+        timeout: float,
+        progress: GoalProgress | None,
+    ) -> None:
+        self.goals = [_normalise(g, n) for n, g in enumerate(path, 1)]
+        if not self.goals:
+            raise OutOfRange("an empty path: give at least one goal")
+        self.timeout = check_timeout(timeout)
+        for x, y, theta in self.goals:  # every goal fits CMD_GOTO before anything is sent
+            robot.protocol.encode(
+                "CMD_GOTO",
+                robot.node_id,
+                {"x": x, "y": y, "theta": theta or 0.0, "goal_id": 1, "flags": 0},
+            )
+        self.robot = robot
+        self.reverse_ok = reverse_ok
+        self.progress = progress
+        self.cancelled = threading.Event()
+        self.index = 0
+        self.status: GoalStatus | None = None
+
+    def start(self) -> None:
+        robot = self.robot
+        robot.require_active()
+        robot.wait_for(lambda r: r.pose is not None, robot.response_timeout, "ODOM_POSE")
+        self.held = robot.goal_status
+        self.ids = [robot.new_goal_id() for _ in self.goals]
+        if self.held is not None and self.held.goal_id == self.ids[0]:
+            self.ids = [robot.new_goal_id() for _ in self.goals]  # never "repeat" the held goal
+        clock = self.clock = robot.clock  # wall or simulated (docs/lockstep.md)
+        # the repeat that feeds the watchdog: 50 Hz on the wall clock, exact in simulated time
+        self.period = clock.repeat_period(robot.param_get("cmd_timeout"))
+        self.t0 = clock.now()
+        self.deadline = clock.deadline(self.timeout)
+        self.sent = 0
+        self.pose, self.pose_t = robot.pose, self.t0
+        self._guarded(self._send_first)
+
+    def _send_first(self) -> None:
+        while self.sent < min(len(self.goals), QUEUE_DEPTH):
+            self._send(self.sent)
+            self.sent += 1
+        self.first_seen_by = self.clock.deadline(self.robot.response_timeout)
+
+    def _flags(self, i: int) -> int:
         f = 0 if i == 0 else FLAG_APPEND
-        if goals[i][2] is None:
+        if self.goals[i][2] is None:
             f |= FLAG_ANY_HEADING
-        return f | (FLAG_REVERSE_OK if reverse_ok else 0)
+        return f | (FLAG_REVERSE_OK if self.reverse_ok else 0)
 
-    def send(i: int) -> None:
-        x, y, theta = goals[i]
-        robot.send_goal(x, y, theta or 0.0, ids[i], flags(i))
+    def _send(self, i: int) -> None:
+        x, y, theta = self.goals[i]
+        self.robot.send_goal(x, y, theta or 0.0, self.ids[i], self._flags(i))
 
-    clock = robot.clock  # wall or simulated (docs/lockstep.md)
-    # the repeat that feeds the watchdog: 50 Hz on the wall clock, exact in simulated time
-    period = clock.repeat_period(robot.param_get("cmd_timeout"))
-    t0 = clock.now()
-    deadline = clock.deadline(timeout)
-    sent, index = 0, 0
-    status: GoalStatus | None = None
-    pose, pose_t = robot.pose, t0
-    try:
-        while sent < min(len(goals), QUEUE_DEPTH):
-            send(sent)
-            sent += 1
-        first_seen_by = clock.deadline(robot.response_timeout)
-        while True:
-            st = robot.goal_status
-            if st is not held and st is not None and st.goal_id in ids[:sent]:
-                status = st
-                k = ids.index(st.goal_id, index, sent)
-                if st.status == "ABORTED" and robot.closed:
-                    raise RobotClosed(
-                        f"goal {k + 1}/{len(goals)}: Robot node {robot.node_id} was closed"
-                    )
-                taken = robot.taken_over() if st.status == "ABORTED" else None
-                if taken is not None:
-                    raise NodeBusy(f"goal {k + 1}/{len(goals)} of node {robot.node_id}: {taken}")
-                if st.status == "ABORTED":
-                    hb = robot.heartbeat
-                    why = "" if hb is None else f"; state {hb.state}, faults {hb.faults}, "
-                    why += "" if hb is None else f"warnings {hb.warnings}"
-                    raise GoalAborted(
-                        f"goal {k + 1}/{len(goals)} aborted by the robot ({st.reason}{why})"
-                    )
-                if st.reason == "QUEUE_FULL":
-                    raise GoalAborted(f"the robot's goal queue is full at goal {sent}")
-                if st.status == "REACHED" and k == len(goals) - 1:
-                    break
-                index = k
-                if progress:
-                    progress(index, st.distance)
-            elif status is None and clock.expired(first_seen_by):
-                raise NoResponse(f"no GOAL_STATUS from node {robot.node_id} for the goal")
-            now = clock.now()
-            if robot.pose is not pose:
-                pose, pose_t = robot.pose, now
-            elif now - pose_t > STALE_S:
-                raise NoResponse(f"no ODOM_POSE from node {robot.node_id} for {STALE_S:g} s")
-            if clock.expired(deadline):
-                raise GoalTimeout(f"goal {index + 1}/{len(goals)} not reached within {timeout:g} s")
-            hb = robot.heartbeat
-            if hb is not None and hb.state != "ACTIVE":
-                robot.require_active()
-            while sent < len(goals) and sent - index < QUEUE_DEPTH:
-                send(sent)
-                sent += 1
-            # The repeat that feeds the watchdog: the newest goal sent, which stays in
-            # the robot's queue until it is reached (and then is the held goal). A goal
-            # the robot has passed is no longer held: repeated, it would be appended again.
-            send(sent - 1)
-            clock.sleep(period)
-    except BaseException:
-        with contextlib.suppress(DdriveError):
-            robot.stop()
-        raise
-    seconds = clock.now() - t0
-    last = robot.pose
-    robot.wait_for(lambda r: r.pose is not last, robot.response_timeout, "ODOM_POSE")
-    truth = robot.truth
-    if truth is not None:
-        before = truth
-        robot.wait_for(lambda r: r.truth is not before, robot.response_timeout, "SIM_TRUTH")
+    def _guarded(self, work: Callable[[], T]) -> T:
+        """``work()``; on any error (Ctrl-C included) a zero CMD_VELOCITY stops the robot."""
+        try:
+            return work()
+        except BaseException:
+            with contextlib.suppress(DdriveError):
+                self.robot.stop()
+            raise
+
+    def step(self) -> GoalResult | None:
+        """One period: the result once the last goal is REACHED, else ``None``."""
+        if self._guarded(self._period):
+            return self._result()
+        return None
+
+    def _period(self) -> bool:
+        robot, clock, goals, ids = self.robot, self.clock, self.goals, self.ids
+        n = len(goals)
+        if self.cancelled.is_set():
+            raise GoalCancelled(f"goal {self.index + 1}/{n} cancelled: the robot was stopped")
+        st = robot.goal_status
+        if st is not self.held and st is not None and st.goal_id in ids[: self.sent]:
+            self.status = st
+            k = ids.index(st.goal_id, self.index, self.sent)
+            if st.status == "ABORTED" and robot.closed:
+                raise RobotClosed(f"goal {k + 1}/{n}: Robot node {robot.node_id} was closed")
+            taken = robot.taken_over() if st.status == "ABORTED" else None
+            if taken is not None:
+                raise NodeBusy(f"goal {k + 1}/{n} of node {robot.node_id}: {taken}")
+            if st.status == "ABORTED":
+                hb = robot.heartbeat
+                why = "" if hb is None else f"; state {hb.state}, faults {hb.faults}, "
+                why += "" if hb is None else f"warnings {hb.warnings}"
+                raise GoalAborted(f"goal {k + 1}/{n} aborted by the robot ({st.reason}{why})")
+            if st.reason == "QUEUE_FULL":
+                raise GoalAborted(f"the robot's goal queue is full at goal {self.sent}")
+            if st.status == "REACHED" and k == n - 1:
+                return True
+            self.index = k
+            if self.progress:
+                self.progress(self.index, st.distance)
+        elif self.status is None and clock.expired(self.first_seen_by):
+            raise NoResponse(f"no GOAL_STATUS from node {robot.node_id} for the goal")
+        now = clock.now()
+        if robot.pose is not self.pose:
+            self.pose, self.pose_t = robot.pose, now
+        elif now - self.pose_t > STALE_S:
+            raise NoResponse(f"no ODOM_POSE from node {robot.node_id} for {STALE_S:g} s")
+        if clock.expired(self.deadline):
+            raise GoalTimeout(f"goal {self.index + 1}/{n} not reached within {self.timeout:g} s")
+        hb = robot.heartbeat
+        if hb is not None and hb.state != "ACTIVE":
+            robot.require_active()
+        while self.sent < n and self.sent - self.index < QUEUE_DEPTH:
+            self._send(self.sent)
+            self.sent += 1
+        # The repeat that feeds the watchdog: the newest goal sent, which stays in
+        # the robot's queue until it is reached (and then is the held goal). A goal
+        # the robot has passed is no longer held: repeated, it would be appended again.
+        self._send(self.sent - 1)
+        clock.sleep(self.period)
+        return False
+
+    def _result(self) -> GoalResult:
+        robot = self.robot
+        seconds = self.clock.now() - self.t0
+        last = robot.pose
+        robot.wait_for(lambda r: r.pose is not last, robot.response_timeout, "ODOM_POSE")
         truth = robot.truth
-    pose = robot.pose
-    assert pose is not None
-    return GoalResult(goal=goals[-1], seconds=seconds, odom=pose, truth=truth)
+        if truth is not None:
+            before = truth
+            robot.wait_for(lambda r: r.truth is not before, robot.response_timeout, "SIM_TRUTH")
+            truth = robot.truth
+        pose = robot.pose
+        assert pose is not None
+        return GoalResult(goal=self.goals[-1], seconds=seconds, odom=pose, truth=truth)
+
+
+class GoalHandle:
+    """A goal or path on its way (``Robot.start_goto``/``start_follow``).
+
+    ``status`` and ``progress`` read the latest ``GOAL_STATUS``; ``wait(timeout)`` drives
+    the goal (repeats that feed the watchdog, its checks) until it ends or ``timeout``
+    seconds of the Robot's clock pass, and says whether it ended; ``result()`` waits to
+    the end and returns the ``GoalResult`` or raises what ended the goal (``GoalAborted``,
+    ``GoalTimeout``, ``GoalCancelled``, ...). ``cancel()`` may be called from any thread:
+    it only sets a flag, and the thread that drives the goal stops the robot at its next
+    period and ends it with ``GoalCancelled``.
+
+    On the wall clock a thread of the handle drives the goal from the start, so a script
+    is free meanwhile. On a ``SimClock`` only the thread that sleeps may use the bus
+    (docs/lockstep.md): the goal moves while a thread is in ``wait()`` or ``result()``
+    (simulated time passes only then anyway), and a ``cancel()`` from another thread
+    takes effect in that thread's next period (a repeat period of simulated time).
+    """
+
+    def __init__(self, run: _GoalRun) -> None:
+        self._run = run
+        self._lock = threading.Lock()  # one driver at a time
+        self._done = threading.Event()
+        self._result: GoalResult | None = None
+        self._error: BaseException | None = None
+        self._thread: threading.Thread | None = None
+        if not run.clock.simulated:
+            self._thread = threading.Thread(
+                target=self._drive_all, name=f"ddrive goal node {run.robot.node_id}", daemon=True
+            )
+            self._thread.start()
+
+    @property
+    def done(self) -> bool:
+        """True once the goal has ended (reached, or raised)."""
+        return self._done.is_set()
+
+    @property
+    def status(self) -> str:
+        """``PENDING`` before the robot's first GOAL_STATUS for it, then that status
+        (``ACTIVE``, ``REACHED``, ``ABORTED``), or ``CANCELLED``."""
+        if isinstance(self._error, GoalCancelled):
+            return "CANCELLED"
+        if self._result is not None:
+            return "REACHED"
+        st = self._run.status
+        return "PENDING" if st is None else st.status
+
+    @property
+    def progress(self) -> tuple[int, float] | None:
+        """(0-based index of the active goal, distance left to it in m), once known."""
+        st = self._run.status
+        return None if st is None else (self._run.index, st.distance)
+
+    def cancel(self) -> None:
+        """Ask for the goal to end: the robot is stopped by the thread that drives it."""
+        self._run.cancelled.set()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Drive (or, with a thread driving, wait) until the goal ends or ``timeout`` s of
+        the Robot's clock pass; True if it has ended."""
+        if timeout is not None:
+            check_timeout(timeout)
+        if self._thread is not None:
+            return self._done.wait(timeout)
+        clock = self._run.clock
+        until = None if timeout is None else clock.deadline(timeout)
+        with self._lock:
+            while not self._done.is_set():
+                if until is not None and clock.expired(until):
+                    return False
+                self._drive_once()
+        return True
+
+    def result(self, timeout: float | None = None) -> GoalResult:
+        """The ``GoalResult`` once the goal has ended, or the exception that ended it
+        (``GoalTimeout`` too if it is still on its way after ``timeout`` s)."""
+        if not self.wait(timeout):
+            raise GoalTimeout(f"goal still on its way after {timeout:g} s")
+        if self._error is not None:
+            raise self._error
+        assert self._result is not None
+        return self._result
+
+    def _drive_once(self) -> None:
+        try:
+            result = self._run.step()
+        except BaseException as exc:
+            self._error = exc
+            self._done.set()
+            if not isinstance(exc, Exception):
+                raise  # KeyboardInterrupt and the like reach the caller too
+            return
+        if result is not None:
+            self._result = result
+            self._done.set()
+
+    def _drive_all(self) -> None:
+        while not self._done.is_set():
+            self._drive_once()
+
+    def __repr__(self) -> str:
+        return f"GoalHandle({self.status}, {len(self._run.goals)} goal(s))"
 
 
 def read_path(text: str) -> list[Goal]:

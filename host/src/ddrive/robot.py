@@ -33,6 +33,7 @@ from .errors import (
     RobotClosed,
     StateError,
 )
+from .goals import GoalHandle, check_timeout, follow, start_follow
 from .lock import NodeLock
 from .params import ParamsMixin
 from .telemetry import (
@@ -318,8 +319,6 @@ class Robot(ParamsMixin):
     def _wait(
         self, ready: Callable[[], T | None], timeout: float, fail: Callable[[], DdriveError]
     ) -> T:
-        from .goals import check_timeout
-
         check_timeout(timeout)
         clock = self.clock
         deadline = clock.deadline(timeout)  # outside the lock: a SimClock may talk first
@@ -592,9 +591,35 @@ class Robot(ParamsMixin):
     ) -> GoalResult:
         """Pass through the goals of ``path`` ((x, y) or (x, y, theta) each) without
         stopping and stop at the last one (see ``ddrive.goals.follow``)."""
-        from .goals import follow
-
         return follow(self, path, reverse_ok=reverse_ok, timeout=timeout, progress=progress)
+
+    def start_goto(
+        self,
+        x: float,
+        y: float,
+        theta: float | None = None,
+        *,
+        reverse_ok: bool = False,
+        timeout: float = 60.0,
+        progress: GoalProgress | None = None,
+    ) -> GoalHandle:
+        """Like ``goto``, but returns a ``GoalHandle`` (``status``, ``progress``,
+        ``cancel()``, ``wait(timeout)``, ``result()``) once the goal is sent."""
+        return self.start_follow(
+            [(x, y, theta)], reverse_ok=reverse_ok, timeout=timeout, progress=progress
+        )
+
+    def start_follow(
+        self,
+        path: Sequence[Goal],
+        *,
+        reverse_ok: bool = False,
+        timeout: float = 120.0,
+        progress: GoalProgress | None = None,
+    ) -> GoalHandle:
+        """Like ``follow``, but returns a ``GoalHandle`` once the path is checked whole
+        and its first goals are sent (see ``ddrive.goals.GoalHandle``)."""
+        return start_follow(self, path, reverse_ok=reverse_ok, timeout=timeout, progress=progress)
 
     def stop(self) -> None:
         """One zero ``CMD_VELOCITY`` frame."""
