@@ -140,6 +140,9 @@ class FakeRobot:
             self.params[self.index[name]] = round(ms / self.scale(name))  # the DBC's unit: ms
         self.truth = truth
         self.truth_offset = truth_offset
+        #: SET_POSE moves the odometry frame, not the robot: SIM_TRUTH stays where it is
+        #: (the offset is recomputed), as on the simulator. Off: truth = offset o odometry.
+        self.truth_world = False
         self.r = wheel_radius
         self.b = half_track
         self.x = self.y = self.theta = 0.0
@@ -268,14 +271,18 @@ class FakeRobot:
             wheels = (left, right, left / 2.88, right / 2.88)
         self._send(WHEEL_STATE, struct.pack("<hhhh", *(round(value / 1e-2) for value in wheels)))
         if self.truth:
-            if t and "truth" in t:
-                tx, ty, tt = t["truth"]
-            else:
-                ox, oy, ot = self.truth_offset
-                c, s = math.cos(ot), math.sin(ot)
-                tx, ty = ox + c * pose[0] - s * pose[1], oy + s * pose[0] + c * pose[1]
-                tt = math.atan2(math.sin(pose[2] + ot), math.cos(pose[2] + ot))
+            tx, ty, tt = t["truth"] if t and "truth" in t else self._truth_pose(pose)
             self._send(SIM_TRUTH, pose_bytes(tx, ty, tt))
+
+    def _truth_pose(
+        self, pose: tuple[float, ...] | None = None
+    ) -> tuple[float, float, float]:
+        """The true pose: the odometry pose (default the fake's) through ``truth_offset``."""
+        px, py, pth = pose if pose is not None else (self.x, self.y, self.theta)
+        ox, oy, ot = self.truth_offset
+        c, s = math.cos(ot), math.sin(ot)
+        tt = math.atan2(math.sin(pth + ot), math.cos(pth + ot))
+        return ox + c * px - s * py, oy + s * px + c * py, tt
 
     def _integrate(self, dt: float) -> None:
         if self.state != ACTIVE:
@@ -418,8 +425,16 @@ class FakeRobot:
             if self.state == ACTIVE:
                 self.v, self.w = max(-vmax, min(vmax, v)), max(-wmax, min(wmax, w))
         elif number == SET_POSE:
+            truth = self._truth_pose()
             self.x, self.y = from_i24(data[0:3]) * 1e-4, from_i24(data[3:6]) * 1e-4
             self.theta = struct.unpack("<h", data[6:8])[0] * 1e-4
+            if self.truth_world:  # offset = truth o odometry^-1: the truth does not jump
+                c, s = math.cos(truth[2] - self.theta), math.sin(truth[2] - self.theta)
+                self.truth_offset = (
+                    truth[0] - (c * self.x - s * self.y),
+                    truth[1] - (s * self.x + c * self.y),
+                    truth[2] - self.theta,
+                )
         elif number == PARAM_REQUEST:
             self._param(*struct.unpack("<BBxxi", data))
 

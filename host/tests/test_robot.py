@@ -782,3 +782,27 @@ def test_goal_timeout_is_its_own_exception(robot: Robot, fake: FakeRobot) -> Non
     assert handle.wait(0.05) is False  # still on its way: False, no exception
     handle.cancel()
     handle.wait(PATIENCE)
+
+
+# ---------------------------------------------------------------- truth frame (28.13, 23.20)
+def test_truth_error_goes_through_the_odometry_frame_after_set_pose(
+    channel: str, bus: can.BusABC
+) -> None:
+    """After SET_POSE the odometry frame no longer coincides with the truth frame: the
+    goal reached within millimetres is compared with SIM_TRUTH through the frame."""
+    fake = FakeRobot(channel, truth=True, truth_offset=(0.3, -0.2, 0.4))
+    fake.truth_world = True
+    with fake, Robot(bus, response_timeout=PATIENCE) as robot:
+        robot.wait_for(lambda r: r.world_from_odom is not None, PATIENCE, "the frame")
+        assert robot.world_from_odom == pytest.approx((0.3, -0.2, 0.4), abs=2e-4)
+        robot.enable()
+        robot.set_pose(1.0, 2.0, math.pi / 2)
+        assert robot.world_from_odom is None  # until the next pair
+        robot.wait_for(lambda r: r.world_from_odom is not None, PATIENCE, "the frame again")
+        res = robot.goto(1.0, 2.2, math.pi / 2, timeout=PATIENCE)
+    assert res.odom_error[0] < 0.005
+    truth = res.truth_error
+    assert truth is not None and truth[0] < 0.005 and abs(truth[1] or 0) < 0.005
+    assert res.goal_in_world is not None
+    # the goal itself lies ~2 m from where the truth frame puts it
+    assert math.hypot(res.goal_in_world[0] - 1.0, res.goal_in_world[1] - 2.2) > 1.0

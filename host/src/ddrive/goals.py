@@ -246,7 +246,13 @@ class _GoalRun:
             truth = robot.truth
         pose = robot.pose
         assert pose is not None
-        return GoalResult(goal=self.goals[-1], seconds=seconds, odom=pose, truth=truth)
+        return GoalResult(
+            goal=self.goals[-1],
+            seconds=seconds,
+            odom=pose,
+            truth=truth,
+            world_from_odom=robot.world_from_odom,
+        )
 
 
 class GoalHandle:

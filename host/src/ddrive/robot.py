@@ -39,6 +39,7 @@ from .params import ParamsMixin
 from .telemetry import (
     Calibration,
     CalibStatus,
+    Frame2D,
     Goal,
     GoalProgress,
     GoalResult,
@@ -52,6 +53,8 @@ from .telemetry import (
     Twist,
     Wheels,
     check_heading,
+    compose,
+    inverse,
 )
 
 __all__ = ["Robot"]
@@ -211,6 +214,10 @@ class Robot(ParamsMixin):
         self._param_log: deque[tuple[int, ParamResponse]] = deque(maxlen=64)
         self._param_lock = threading.Lock()
         self._callbacks: list[Callback] = []
+        # Where the odometry frame lies in the truth frame (SIM_TRUTH), anchored on the
+        # first (ODOM_POSE, SIM_TRUTH) pair after this time (-inf: the first seen)
+        self._world_from_odom: Frame2D | None = None
+        self._anchor_after: float | None = -math.inf
         self._moved = False
         self._closed = False
         #: ``close()`` sends DISABLE if this Robot enabled the robot or commanded motion
@@ -270,6 +277,16 @@ class Robot(ParamsMixin):
 
         hb = self.heartbeat
         return None if hb is None else flags_from_names(RobotWarning, hb.warnings)
+
+    @property
+    def world_from_odom(self) -> Frame2D | None:
+        """Where the odometry frame lies in the simulator's truth frame, ``(x, y, theta)``
+        (m, m, rad): taken from the first ODOM_POSE and SIM_TRUTH this Robot sees, and
+        again after each ``set_pose`` (``None`` until then, or without SIM_TRUTH). A goal
+        (odometry frame) compared with SIM_TRUTH goes through it (``GoalResult``). It
+        includes the odometry's error up to that moment; a reset by another program
+        after it is not seen."""
+        return self._world_from_odom
 
     def add_listener(self, callback: Callback) -> None:
         """Call ``callback(message_name, value)`` for each decoded frame of this node.
@@ -719,8 +736,15 @@ class Robot(ParamsMixin):
                 log.debug("could not send the stop after an error", exc_info=True)
 
     def set_pose(self, x: float, y: float, theta: float) -> None:
-        """``SET_POSE``: reset odometry to (x, y) m, heading theta rad (-pi..pi)."""
-        self._send("SET_POSE", {"x": x, "y": y, "theta": check_heading(theta)})
+        """``SET_POSE``: reset odometry to (x, y) m, heading theta rad (-pi..pi). The
+        odometry frame moves in the world: ``world_from_odom`` is taken again from the
+        next ODOM_POSE and SIM_TRUTH (``None`` meanwhile)."""
+        signals = {"x": x, "y": y, "theta": check_heading(theta)}
+        sent_at = self.clock.now()
+        self._send("SET_POSE", signals)
+        with self._cond:
+            self._world_from_odom = None
+            self._anchor_after = sent_at
 
     # ------------------------------------------------------------------ frames
     def _send(self, name: str, signals: Mapping[str, SignalValue], node: int | None = None) -> None:
@@ -782,6 +806,8 @@ class Robot(ParamsMixin):
                     self._param_log.append((self._param_count, value))
                 else:
                     self._latest[TELEMETRY[frame.name]] = value
+                if frame.name == "SIM_TRUTH" and self._anchor_after is not None:
+                    self._anchor(value)
             callbacks = list(self._callbacks)
             self._cond.notify_all()
         # every callback gets every value; an Exception is logged, anything else
@@ -797,6 +823,20 @@ class Robot(ParamsMixin):
                     first = first or exc
         if first is not None:
             raise first
+
+    def _anchor(self, truth: Telemetry) -> None:
+        """The odometry frame in the world from this SIM_TRUTH and the latest ODOM_POSE
+        (one received after the pending reset), under ``_cond``."""
+        pose = self._latest.get("pose")
+        after = self._anchor_after
+        if not isinstance(pose, Pose) or not isinstance(truth, Pose) or after is None:
+            return
+        if pose.timestamp <= after:
+            return
+        self._world_from_odom = compose(
+            (truth.x, truth.y, truth.theta), inverse((pose.x, pose.y, pose.theta))
+        )
+        self._anchor_after = None
 
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:

@@ -153,27 +153,46 @@ GoalProgress = Callable[[int, float], None]
 @dataclass(frozen=True)
 class GoalResult:
     """The last goal, the pose at rest after reaching it (odometry, and ``SIM_TRUTH``
-    when the simulator sends it), and the time taken."""
+    when the simulator sends it), and the time taken.
+
+    ``world_from_odom`` is where the odometry frame lay in the world (the simulator's
+    truth frame) when the goal was sent, as ``(x, y, theta)``: the goal, given in the
+    odometry frame, is compared with ``SIM_TRUTH`` through it (``Robot.world_from_odom``).
+    """
 
     goal: tuple[float, float, float | None]
     seconds: float
     odom: Pose
     truth: Pose | None
+    world_from_odom: tuple[float, float, float] | None = None
 
-    def _error(self, pose: Pose) -> tuple[float, float | None]:
-        gx, gy, gth = self.goal
+    def _error(
+        self, pose: Pose, goal: tuple[float, float, float | None]
+    ) -> tuple[float, float | None]:
+        gx, gy, gth = goal
         dist = math.hypot(pose.x - gx, pose.y - gy)
         return dist, None if gth is None else wrap(pose.theta - gth)
 
     @property
     def odom_error(self) -> tuple[float, float | None]:
         """(distance m, heading rad or ``None`` for any heading) of the odometry pose."""
-        return self._error(self.odom)
+        return self._error(self.odom, self.goal)
+
+    @property
+    def goal_in_world(self) -> tuple[float, float, float | None] | None:
+        """The goal in the truth frame (``None`` where the frame is unknown)."""
+        if self.world_from_odom is None:
+            return None
+        x, y, theta = self.goal
+        wx, wy, wth = compose(self.world_from_odom, (x, y, theta or 0.0))
+        return wx, wy, None if theta is None else wth
 
     @property
     def truth_error(self) -> tuple[float, float | None] | None:
-        """The same against ``SIM_TRUTH``, ``None`` without it."""
-        return None if self.truth is None else self._error(self.truth)
+        """The same against ``SIM_TRUTH``, the goal taken to the truth frame;
+        ``None`` without SIM_TRUTH or without the frame (the comparison is void)."""
+        goal = self.goal_in_world
+        return None if self.truth is None or goal is None else self._error(self.truth, goal)
 
     def lines(self) -> list[str]:
         def fmt(label: str, err: tuple[float, float | None]) -> str:
@@ -182,10 +201,33 @@ class GoalResult:
 
         out = [fmt("ODOM_POSE", self.odom_error)]
         truth = self.truth_error
-        out.append(fmt("SIM_TRUTH", truth) if truth is not None else "no SIM_TRUTH on the bus")
+        if truth is not None:
+            out.append(fmt("SIM_TRUTH", truth))
+        elif self.truth is not None:
+            out.append(
+                "SIM_TRUTH comparison void: the odometry frame's place in the world is unknown"
+            )
+        else:
+            out.append("no SIM_TRUTH on the bus")
         return out
 
 
+Frame2D = tuple[float, float, float]
+
+
+def compose(a: Frame2D, b: Frame2D) -> Frame2D:
+    """The planar transform ``a`` then ``b`` (``b`` given in ``a``'s frame): ``a ∘ b``."""
+    ax, ay, at = a
+    bx, by, bt = b
+    c, s = math.cos(at), math.sin(at)
+    return ax + c * bx - s * by, ay + s * bx + c * by, wrap(at + bt)
+
+
+def inverse(a: Frame2D) -> Frame2D:
+    """The transform that undoes ``a``."""
+    ax, ay, at = a
+    c, s = math.cos(at), math.sin(at)
+    return -c * ax - s * ay, s * ax - c * ay, wrap(-at)
 
 
 Telemetry = Heartbeat | Pose | Twist | Wheels | Power | ParamResponse | CalibStatus | GoalStatus
