@@ -806,3 +806,23 @@ def test_truth_error_goes_through_the_odometry_frame_after_set_pose(
     assert res.goal_in_world is not None
     # the goal itself lies ~2 m from where the truth frame puts it
     assert math.hypot(res.goal_in_world[0] - 1.0, res.goal_in_world[1] - 2.2) > 1.0
+
+
+def test_history_gives_recent_telemetry_as_arrays_on_the_robot_s_clock(robot: Robot) -> None:
+    """Issue 28 (one time base): samples stamped on the Robot's clock, recent ones as
+    numpy arrays, so a rate needs no logger."""
+    import numpy as np
+
+    first = robot.wait_heartbeat().timestamp
+    robot.wait_for(
+        lambda r: r.heartbeat is not None and r.heartbeat.timestamp - first >= 0.5, PATIENCE
+    )
+    h = robot.history(0.4)
+    pose_t = h["pose"]["timestamp"]
+    assert isinstance(pose_t, np.ndarray) and pose_t.dtype == float
+    assert np.all(np.diff(pose_t) >= 0) and pose_t[-1] - pose_t[0] <= 0.4
+    assert len(h["pose"]["x"]) == len(pose_t) >= 2
+    assert h["heartbeat"]["state"][-1] == "IDLE"
+    assert pose_t[-1] <= robot.clock.now()
+    with pytest.raises(OutOfRange):
+        robot.history(math.nan)

@@ -180,6 +180,7 @@ class Robot(ParamsMixin):
         disable_on_close: bool = True,
         take_over: bool = False,
         lock: bool = True,
+        history_size: int = 10_000,
     ) -> None:
         self.bus = bus
         #: Every sleep, period and timeout of this Robot runs on this clock: the wall
@@ -214,6 +215,10 @@ class Robot(ParamsMixin):
         self._param_log: deque[tuple[int, ParamResponse]] = deque(maxlen=64)
         self._param_lock = threading.Lock()
         self._callbacks: list[Callback] = []
+        #: The latest ``history_size`` values of each telemetry message (``history()``).
+        self._history: dict[str, deque[Telemetry]] = {
+            attr: deque(maxlen=max(1, history_size)) for attr in TELEMETRY.values()
+        }
         # Where the odometry frame lies in the truth frame (SIM_TRUTH), anchored on the
         # first (ODOM_POSE, SIM_TRUTH) pair after this time (-inf: the first seen)
         self._world_from_odom: Frame2D | None = None
@@ -287,6 +292,39 @@ class Robot(ParamsMixin):
         includes the odometry's error up to that moment; a reset by another program
         after it is not seen."""
         return self._world_from_odom
+
+    def history(self, seconds: float) -> dict[str, dict[str, Any]]:
+        """The telemetry of the last ``seconds`` of the Robot's clock as numpy arrays:
+        ``{"pose": {"x": array, "y": ..., "timestamp": ...}, "wheels": {...}, ...}``, one
+        entry per telemetry attribute seen (``pose``, ``twist``, ``wheels``, ``power``,
+        ``truth``, ``heartbeat``, ...), one array per field, oldest first; strings and
+        tuples (states, fault names) as object arrays. At most ``history_size`` samples
+        of each are kept."""
+        import dataclasses
+
+        import numpy as np
+
+        check_timeout(seconds, "history of")
+        with self._cond:
+            rings = {attr: list(ring) for attr, ring in self._history.items() if ring}
+        stamps = [ring[-1].timestamp for ring in rings.values()]
+        since = max(stamps, default=0.0) - seconds
+        out: dict[str, dict[str, Any]] = {}
+        for attr, values in rings.items():
+            recent = [v for v in values if v.timestamp >= since]
+            if not recent:
+                continue
+            columns: dict[str, Any] = {}
+            for field in dataclasses.fields(recent[0]):
+                column = [getattr(v, field.name) for v in recent]
+                if all(isinstance(c, int | float) for c in column):
+                    columns[field.name] = np.asarray(column, dtype=float)
+                else:  # tuples stay whole: one object per sample
+                    objects = np.empty(len(column), dtype=object)
+                    objects[:] = column
+                    columns[field.name] = objects
+            out[attr] = columns
+        return out
 
     def add_listener(self, callback: Callback) -> None:
         """Call ``callback(message_name, value)`` for each decoded frame of this node.
@@ -805,7 +843,9 @@ class Robot(ParamsMixin):
                     self._param_count += 1
                     self._param_log.append((self._param_count, value))
                 else:
-                    self._latest[TELEMETRY[frame.name]] = value
+                    attr = TELEMETRY[frame.name]
+                    self._latest[attr] = value
+                    self._history[attr].append(value)
                 if frame.name == "SIM_TRUTH" and self._anchor_after is not None:
                     self._anchor(value)
             callbacks = list(self._callbacks)
