@@ -36,6 +36,7 @@ from fakebot import (
     OUT_OF_RANGE,
     PARAMS,
     READ_ONLY,
+    ROOT,
     SET_POSE,
     SET_STATE,
     UNKNOWN_INDEX,
@@ -826,3 +827,38 @@ def test_history_gives_recent_telemetry_as_arrays_on_the_robot_s_clock(robot: Ro
     assert pose_t[-1] <= robot.clock.now()
     with pytest.raises(OutOfRange):
         robot.history(math.nan)
+
+
+# ---------------------------------------------------------------- files, discovery
+def test_configure_from_file_writes_the_robot_file_and_saves(robot: Robot, fake: FakeRobot) -> None:
+    """Issue 28.15 / configuration from a file: robot_file.load and configure_from_file."""
+    from ddrive import robot_file
+
+    wanted = robot_file.load(ROOT / "robots" / "small.ini")
+    robot.configure_from_file(ROOT / "robots" / "small.ini")
+    assert fake.saved is not None
+    for name, value in wanted.items():
+        assert fake.params[fake.index[name]] == round(value / fake.scale(name)), name
+
+
+def test_robot_file_load_of_a_missing_file_or_a_directory_names_it(tmp_path: Any) -> None:
+    from ddrive import RobotFileError, robot_file
+
+    with pytest.raises(RobotFileError, match="does not exist"):
+        robot_file.load(tmp_path / "none.ini")
+    with pytest.raises(RobotFileError, match="is a directory"):
+        robot_file.load(tmp_path)
+
+
+def test_scan_lists_the_nodes_answering_with_state_and_firmware(
+    channel: str, bus: can.BusABC
+) -> None:
+    import ddrive
+
+    one, five = FakeRobot(channel, node=1), FakeRobot(channel, node=5)
+    five.state = ACTIVE
+    with one, five:
+        nodes = ddrive.scan(bus, timeout=0.3)
+    assert [(n.node, n.state) for n in nodes] == [(1, "IDLE"), (5, "ACTIVE")]
+    version = PARAMS[[p.name for p in PARAMS].index("firmware_version")]
+    assert all(n.firmware_version == version.default * version.scale for n in nodes)

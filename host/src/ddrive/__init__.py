@@ -48,6 +48,7 @@ if TYPE_CHECKING:
     from .configure import RobotFileError
     from .dbc import ParamInfo, Protocol, find_dbc
     from .robot import Robot
+    from .discovery import NodeInfo, scan
     from .states import GoalState, RobotFault, RobotState, RobotWarning
 
 __version__ = "0.1.0"
@@ -70,6 +71,7 @@ __all__ = [
     "Heartbeat",
     "NoResponse",
     "NodeBusy",
+    "NodeInfo",
     "OutOfRange",
     "ParamError",
     "ParamInfo",
@@ -89,6 +91,7 @@ __all__ = [
     "Wheels",
     "__version__",
     "find_dbc",
+    "scan",
 ]
 
 _LAZY = {
@@ -98,6 +101,8 @@ _LAZY = {
     "Protocol": ("dbc", "Protocol"),
     "ParamInfo": ("dbc", "ParamInfo"),
     "find_dbc": ("dbc", "find_dbc"),
+    "scan": ("discovery", "scan"),
+    "NodeInfo": ("discovery", "NodeInfo"),
     "RobotFileError": ("configure", "RobotFileError"),
     "RobotState": ("states", "RobotState"),
     "RobotFault": ("states", "RobotFault"),

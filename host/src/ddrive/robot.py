@@ -11,6 +11,7 @@ from __future__ import annotations
 import enum
 import logging
 import math
+import os
 import threading
 import time
 from collections import deque
@@ -592,6 +593,16 @@ class Robot(ParamsMixin):
         return StateError(
             f"node {self.node_id} did not reach {goal} after {request}: {why}", hb.state, hb.faults
         )
+
+    def configure_from_file(
+        self, path: str | os.PathLike[str], save: bool = True, timeout: float | None = None
+    ) -> dict[str, float]:
+        """Write what the robot file at ``path`` configures (``ddrive.robot_file.load``),
+        as ``ddrive configure FILE`` does: IDLE only, all or nothing, then ``SAVE`` unless
+        ``save`` is false. Returns the old values of the parameters written."""
+        from .robot_file import load
+
+        return self.configure(load(path), save=save, timeout=timeout)
 
     # ------------------------------------------------------------------ motion
     def set_velocity(self, linear: float, angular: float) -> None:
