@@ -477,3 +477,19 @@ def test_nan_times_are_refused(fakebus: FakeLockstepBus) -> None:
             clock.deadline(bad)
     with pytest.raises(OutOfRange):
         SimClock(fakebus, reply_timeout=math.nan)
+
+
+def test_lockstep_fixture_outside_a_can_kernel_skips_saying_how() -> None:
+    """Issue 28.10: no raw OSError 97 traceback, one line naming tools/vcan-run."""
+    import socket
+
+    from ddrive.pytest_plugin import open_bus
+
+    try:
+        socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW).close()
+    except OSError:
+        pass
+    else:
+        pytest.skip("this kernel has SocketCAN: the fixture opens the bus")
+    with pytest.raises(pytest.skip.Exception, match="vcan-run"):
+        open_bus("socketcan", "vcan0")

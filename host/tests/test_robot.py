@@ -760,7 +760,7 @@ def test_start_goto_returns_a_handle_that_reaches_the_goal(robot: Robot, fake: F
 def test_cancel_from_another_thread_stops_the_robot(robot: Robot, fake: FakeRobot) -> None:
     import threading
 
-    from ddrive.goals import GoalCancelled
+    from ddrive import GoalCancelled
 
     robot.enable()
     handle = robot.start_goto(5.0, 0.0, timeout=PATIENCE)

@@ -139,7 +139,7 @@ def test_goal_handle_cancelled_from_another_thread_in_lockstep(ddrive_lockstep):
     stops the robot at its next period (docs/host.md)."""
     import threading
 
-    from ddrive.goals import GoalCancelled
+    from ddrive import GoalCancelled
 
     robot, clock = ddrive_lockstep.robot, ddrive_lockstep.clock
     clock.reply_timeout = REPLY_S

@@ -20,6 +20,7 @@ from .errors import (
     DbcError,
     DdriveError,
     GoalAborted,
+    GoalCancelled,
     GoalTimeout,
     NodeBusy,
     NoResponse,
@@ -47,8 +48,9 @@ if TYPE_CHECKING:
     from .clock import Clock, SimClock
     from .configure import RobotFileError
     from .dbc import ParamInfo, Protocol, find_dbc
-    from .robot import Robot
     from .discovery import NodeInfo, scan
+    from .goals import GoalHandle
+    from .robot import Robot
     from .states import GoalState, RobotFault, RobotState, RobotWarning
 
 __version__ = "0.1.0"
@@ -63,6 +65,8 @@ __all__ = [
     "DdriveError",
     "Goal",
     "GoalAborted",
+    "GoalCancelled",
+    "GoalHandle",
     "GoalProgress",
     "GoalResult",
     "GoalState",
@@ -102,6 +106,7 @@ _LAZY = {
     "ParamInfo": ("dbc", "ParamInfo"),
     "find_dbc": ("dbc", "find_dbc"),
     "scan": ("discovery", "scan"),
+    "GoalHandle": ("goals", "GoalHandle"),
     "NodeInfo": ("discovery", "NodeInfo"),
     "RobotFileError": ("configure", "RobotFileError"),
     "RobotState": ("states", "RobotState"),

@@ -25,11 +25,11 @@ import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import TYPE_CHECKING, Final
 
+import can
+
 from .errors import BusError, DdriveError, NoResponse, OutOfRange
 
 if TYPE_CHECKING:
-    import can
-
     from .dbc import Protocol
 
 __all__ = ["Clock", "SimClock", "held_signals"]
@@ -82,11 +82,11 @@ class Clock:
 
     def received(self) -> Callable[[float], float]:
         """For a batch of frames just read: a function from python-can's bus timestamp
-        (``time.time()`` seconds) to when the frame was received in this clock's time
-        (the clocks are read once for the batch)."""
+        to when the frame was received in this clock's time: now, read once for the
+        batch (a kernel's receive stamps need not agree with ``time.time()``: inside a
+        user-mode Linux guest they lag it by seconds)."""
         now = self.now()
-        offset = now - time.time()
-        return lambda bus_timestamp: min(now, bus_timestamp + offset)
+        return lambda _bus_timestamp: now
 
     def expired(self, deadline: float) -> bool:
         """True once ``deadline`` has passed."""

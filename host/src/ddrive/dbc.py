@@ -21,13 +21,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
+
+import can
+from cantools.database.can import Database, Message, Signal
 
 from .errors import DbcError, OutOfRange, ParamError
-
-if TYPE_CHECKING:
-    import can
-    from cantools.database.can import Database, Message, Signal
 
 #: Environment variable that overrides where the DBC is read from.
 DBC_ENV = "DDRIVE_DBC"
@@ -194,14 +193,6 @@ def check_node(node: object) -> int:
     if not NODE_MIN <= value <= NODE_MAX:
         raise OutOfRange(f"node id {value} is out of range: use {NODE_MIN}..{NODE_MAX}")
     return value
-
-
-def physical(raw: int, scale: float, offset: float = 0.0) -> float:
-    """``raw`` x ``scale`` + ``offset`` as the decimal the DBC means (450 x 0.001 is 0.45,
-    not 0.44999999999999996); an ``int`` when scale and offset are whole numbers."""
-    if float(scale).is_integer() and float(offset).is_integer():
-        return int(raw * int(scale) + int(offset))
-    return float(Fraction(raw) * Fraction(str(scale)) + Fraction(str(offset)))
 
 
 class Protocol:

@@ -5,14 +5,11 @@ from __future__ import annotations
 import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
+import can
+
+from .clock import Clock
 from .errors import BusError
-
-if TYPE_CHECKING:
-    import can
-
-    from .clock import Clock
 
 __all__ = ["NodeInfo", "scan"]
 
@@ -33,7 +30,6 @@ def scan(bus: can.BusABC, timeout: float = 0.5, clock: Clock | None = None) -> l
     for its firmware version; sorted by node id. No node is locked, nothing is moved."""
     import can
 
-    from .clock import Clock
     from .dbc import Protocol, split_id
     from .goals import check_timeout
     from .telemetry import Heartbeat, ParamResponse, TelemetryDecoder

@@ -91,3 +91,7 @@ class GoalTimeout(NoResponse):
 
 class NodeBusy(DdriveError):  # noqa: N818
     """Another Robot (in this process or another) owns this channel and node."""
+
+
+class GoalCancelled(GoalAborted):
+    """``GoalHandle.cancel()`` ended the goal (the robot was stopped)."""

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, TypeVar
 from .errors import (
     DdriveError,
     GoalAborted,
+    GoalCancelled,
     GoalTimeout,
     NodeBusy,
     NoResponse,
@@ -103,10 +104,6 @@ def start_follow(
     run = _GoalRun(robot, path, reverse_ok, timeout, progress)
     run.start()
     return GoalHandle(run)
-
-
-class GoalCancelled(GoalAborted):
-    """``GoalHandle.cancel()`` ended the goal (the robot was stopped)."""
 
 
 class _GoalRun:

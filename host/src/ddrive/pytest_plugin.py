@@ -12,8 +12,12 @@ stops the simulator with SIGTERM and fails the test if it did not exit cleanly.
 
 Options (or environment variables): ``--ddrive-sim PATH`` (``DDRIVE_SIM``, default
 ``build/rel/ddrive-sim``), ``--ddrive-channel IF`` (``DDRIVE_CHANNEL``, default ``vcan0``),
-``--ddrive-interface NAME`` (``DDRIVE_INTERFACE``, default ``socketcan``). Extra simulator
-arguments come from the ``ddrive_sim_args`` fixture (override it; default ``--truth``).
+``--ddrive-interface NAME`` (``DDRIVE_INTERFACE``, default ``socketcan``). Fixtures to
+override: ``ddrive_sim_args`` (extra simulator arguments; default ``--truth``),
+``ddrive_node`` (the node id, default 1: the simulator runs with ``--node``) and
+``ddrive_robot_file`` (a robot file for ``--robot``, default none). Where the kernel has no
+SocketCAN (``AF_CAN`` errno 97) the fixture skips the test, saying so and how to run it
+(``tools/vcan-run``).
 """
 
 from __future__ import annotations
@@ -83,12 +87,44 @@ def ddrive_sim_args() -> list[str]:
 
 
 @pytest.fixture
-def ddrive_lockstep(
-    request: pytest.FixtureRequest, ddrive_sim_args: list[str]
-) -> Iterator[Lockstep]:
-    """A ``ddrive-sim --lockstep`` on the channel, a ``Robot`` (node 1) and its ``SimClock``."""
+def ddrive_node() -> int:
+    """The node id of ``ddrive_lockstep``'s simulator and Robot (override to change)."""
+    return 1
+
+
+@pytest.fixture
+def ddrive_robot_file() -> str | None:
+    """A robot file for ``ddrive_lockstep``'s simulator (``--robot``; override to give one)."""
+    return None
+
+
+def open_bus(interface: str, channel: str) -> can.BusABC:
+    """A python-can bus, or a skip that says why not where the kernel has no SocketCAN."""
+    import errno
+
     import can
 
+    try:
+        return can.Bus(interface=interface, channel=channel)
+    except (OSError, can.CanError) as exc:
+        code = getattr(exc, "errno", None) or getattr(exc, "error_code", None)
+        if code == errno.EAFNOSUPPORT or "97" in str(exc):
+            pytest.skip(
+                f"ddrive_lockstep: this kernel has no SocketCAN ({interface} {channel}: "
+                f"{exc}); run the tests inside tools/vcan-run"
+            )
+        pytest.fail(f"ddrive_lockstep: cannot open {interface} {channel}: {exc}")
+
+
+@pytest.fixture
+def ddrive_lockstep(
+    request: pytest.FixtureRequest,
+    ddrive_sim_args: list[str],
+    ddrive_node: int,
+    ddrive_robot_file: str | None,
+) -> Iterator[Lockstep]:
+    """A ``ddrive-sim --lockstep`` on the channel, a ``Robot`` (node ``ddrive_node``) and
+    its ``SimClock``."""
     from .clock import SimClock
     from .robot import Robot
 
@@ -101,10 +137,13 @@ def ddrive_lockstep(
             f"ddrive_lockstep: no simulator at {sim_path}: build it (`make`) or give "
             "--ddrive-sim / DDRIVE_SIM"
         )
-    bus = can.Bus(interface=interface, channel=channel)
+    bus = open_bus(interface, channel)
+    extra = ["--node", str(ddrive_node)] if ddrive_node != 1 else []
+    if ddrive_robot_file is not None:
+        extra += ["--robot", str(ddrive_robot_file)]
     with tempfile.TemporaryFile("w+") as err_file:
         sim = subprocess.Popen(
-            [sim_path, "--lockstep", "--channel", channel, *ddrive_sim_args],
+            [sim_path, "--lockstep", "--channel", channel, *extra, *ddrive_sim_args],
             stdout=subprocess.PIPE,
             stderr=err_file,
             text=True,
@@ -119,8 +158,8 @@ def ddrive_lockstep(
                 sim.wait(STOP_TIMEOUT_S)
                 err_file.seek(0)
                 pytest.fail(f"ddrive-sim --lockstep did not start: {err_file.read().strip()}")
-            clock = SimClock(bus)
-            robot = Robot(bus, node_id=1, clock=clock)
+            clock = SimClock(bus, nodes=(ddrive_node,))
+            robot = Robot(bus, node_id=ddrive_node, clock=clock)
             yield Lockstep(robot, clock, bus, sim)
         finally:
             if robot is not None:

@@ -547,14 +547,14 @@ class Robot(ParamsMixin):
         timeout = self.response_timeout if timeout is None else timeout
         with self._cond:
             start = self._heartbeats
-        # Only heartbeats received after the request may say it was refused: on a loaded
-        # machine, older ones can still be on their way to us (stamps are the receive
-        # times on the Robot's clock; in lockstep the end of the grant that brought them)
-        sent_at = self.clock.now()
+        # Only heartbeats the bus received after the request may say it was refused: on a
+        # loaded machine, older ones can still be on their way to us (the bus's own
+        # receive stamps, python-can's Message.timestamp, on time.time()'s clock)
+        sent_at = time.time()
         self._send(name, signals, node)
 
         def since_request() -> int:
-            return sum(1 for t in self._heartbeat_times if t > sent_at)
+            return sum(1 for t in self._heartbeat_times if t >= sent_at)
 
         def ready() -> Heartbeat | None:
             hb = self.heartbeat
@@ -847,7 +847,7 @@ class Robot(ParamsMixin):
             for frame, value in taken:
                 if frame.name == "HEARTBEAT":
                     self._heartbeats += 1
-                    self._heartbeat_times.append(value.timestamp)
+                    self._heartbeat_times.append(frame.timestamp)
                 if isinstance(value, CalibStatus):
                     self._calib_count += 1
                 if isinstance(value, ParamResponse):

@@ -12,9 +12,9 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from fractions import Fraction
 from typing import TYPE_CHECKING
 
-from .dbc import physical
 from .errors import OutOfRange
 
 if TYPE_CHECKING:
@@ -25,6 +25,14 @@ def wrap(theta: float) -> float:
     """``theta`` wrapped to (-pi, pi] (the firmware's convention for headings)."""
     wrapped = math.atan2(math.sin(theta), math.cos(theta))
     return math.pi if wrapped == -math.pi else wrapped
+
+
+def physical(raw: int, scale: float, offset: float = 0.0) -> float:
+    """``raw`` x ``scale`` + ``offset`` as the decimal the DBC means (450 x 0.001 is 0.45,
+    not 0.44999999999999996); an ``int`` when scale and offset are whole numbers."""
+    if float(scale).is_integer() and float(offset).is_integer():
+        return int(raw * int(scale) + int(offset))
+    return float(Fraction(raw) * Fraction(str(scale)) + Fraction(str(offset)))
 
 
 def check_heading(theta: float, what: str = "theta") -> float:
@@ -126,6 +134,7 @@ class Calibration:
 
     @property
     def ok(self) -> bool:
+        """True when the result is ``OK`` (the new values are in force)."""
         return self.result == "OK"
 
 
@@ -195,6 +204,8 @@ class GoalResult:
         return None if self.truth is None or goal is None else self._error(self.truth, goal)
 
     def lines(self) -> list[str]:
+        """The final pose errors for people: odometry, then SIM_TRUTH (or why not)."""
+
         def fmt(label: str, err: tuple[float, float | None]) -> str:
             heading = "any heading" if err[1] is None else f"{math.degrees(abs(err[1])):7.3f} deg"
             return f"final pose error ({label}): {err[0] * 1000:8.2f} mm  {heading}"
