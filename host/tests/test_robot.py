@@ -862,3 +862,25 @@ def test_scan_lists_the_nodes_answering_with_state_and_firmware(
     assert [(n.node, n.state) for n in nodes] == [(1, "IDLE"), (5, "ACTIVE")]
     version = PARAMS[[p.name for p in PARAMS].index("firmware_version")]
     assert all(n.firmware_version == version.default * version.scale for n in nodes)
+
+
+# ---------------------------------------------------------------- asyncio
+def test_async_robot_drives_a_goal_and_streams_telemetry(bus: can.BusABC, fake: FakeRobot) -> None:
+    import asyncio
+
+    import ddrive
+
+    async def main() -> tuple[str, list[str], float]:
+        async with ddrive.AsyncRobot(bus, response_timeout=PATIENCE) as robot:
+            names: list[str] = []
+            hb = await robot.enable()
+            async for name, _value in robot.telemetry():
+                names.append(name)
+                if len(names) >= 10:
+                    break
+            result = await robot.goto(0.2, 0.0, timeout=PATIENCE)
+            return hb.state, names, result.odom_error[0]
+
+    state, names, error = asyncio.run(main())
+    assert state == "ACTIVE" and "ODOM_POSE" in names and error < 0.01
+    assert fake.state == IDLE  # closed: disabled (disable_on_close)

@@ -155,3 +155,21 @@ def test_goal_handle_cancelled_from_another_thread_in_lockstep(ddrive_lockstep):
     clock.sleep(1.0)
     assert abs(robot.twist.linear) < 0.01
     granted(clock)
+
+
+def test_async_robot_in_lockstep(ddrive_lockstep):
+    """AsyncRobot on the fixture's SimClock: its worker thread is the one that sleeps."""
+    import asyncio
+
+    bus, clock = ddrive_lockstep.bus, ddrive_lockstep.clock
+    clock.reply_timeout = REPLY_S
+
+    async def main():
+        async with ddrive.AsyncRobot(bus, clock=clock, lock=False) as robot:
+            await robot.enable()
+            result = await robot.goto(0.3, 0.1, timeout=20.0)
+            return result
+
+    result = asyncio.run(main())
+    assert result.odom_error[0] < 0.01
+    granted(clock)

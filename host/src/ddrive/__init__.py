@@ -45,6 +45,7 @@ from .telemetry import (
 )
 
 if TYPE_CHECKING:
+    from .aio import AsyncRobot
     from .clock import Clock, SimClock
     from .configure import RobotFileError
     from .dbc import ParamInfo, Protocol, find_dbc
@@ -56,6 +57,7 @@ if TYPE_CHECKING:
 __version__ = "0.1.0"
 
 __all__ = [
+    "AsyncRobot",
     "BusError",
     "CalibStatus",
     "Calibration",
@@ -106,6 +108,7 @@ _LAZY = {
     "ParamInfo": ("dbc", "ParamInfo"),
     "find_dbc": ("dbc", "find_dbc"),
     "scan": ("discovery", "scan"),
+    "AsyncRobot": ("aio", "AsyncRobot"),
     "GoalHandle": ("goals", "GoalHandle"),
     "NodeInfo": ("discovery", "NodeInfo"),
     "RobotFileError": ("configure", "RobotFileError"),
