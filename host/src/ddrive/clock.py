@@ -351,12 +351,15 @@ class SimClock(Clock):
             msg = self._step_msgs[key] = self.protocol.encode(
                 "SIM_STEP", self._step_node, {"steps": steps, "seq": self._seq}
             )
-        try:
-            self.bus.send(msg)
-        except (can.CanError, OSError, ValueError) as exc:
-            raise BusError(f"cannot send SIM_STEP on {self.bus.channel_info}: {exc}") from exc
-        self.grants += 1
-        self.steps += steps
+        # held: an exception from a signal handler inside python-can's send (which takes
+        # the logging module's lock) would leave that lock taken, for every thread
+        with held_signals():
+            try:
+                self.bus.send(msg)
+            except (can.CanError, OSError, ValueError) as exc:
+                raise BusError(f"cannot send SIM_STEP on {self.bus.channel_info}: {exc}") from exc
+            self.grants += 1
+            self.steps += steps
 
     def _await(self, goal: int | None, what: str) -> int:
         """Read until the bus has brought a SIM_CLOCK (at or after ``goal`` us, any one

@@ -22,7 +22,7 @@ from typing import Any, Final, Generic, NoReturn, TypeVar, overload
 import can
 from cantools.database.errors import DecodeError
 
-from .clock import POLL_S, Clock
+from .clock import POLL_S, Clock, held_signals
 from .dbc import BROADCAST_NODE, Frame, Protocol, SignalValue, check_node, split_id
 from .errors import (
     BusError,
@@ -809,7 +809,8 @@ class Robot(ParamsMixin):
     def _send_message(self, name: str, msg: can.Message) -> None:
         self._check_alive()
         try:
-            self.bus.send(msg)
+            with held_signals():  # a signal's exception must not cut python-can's send short
+                self.bus.send(msg)
         except (can.CanError, OSError, ValueError) as exc:  # ValueError: a bus shut down
             raise BusError(f"cannot send {name} on {self.bus.channel_info}: {exc}") from exc
         log.debug("sent %s %s", name, msg)
