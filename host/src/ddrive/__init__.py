@@ -19,14 +19,23 @@ from .errors import (
     CalibrationError,
     DbcError,
     DdriveError,
+    GoalAborted,
+    GoalCancelled,
+    GoalTimeout,
+    NodeBusy,
     NoResponse,
     OutOfRange,
     ParamError,
+    RobotClosed,
     StateError,
 )
 from .telemetry import (
     Calibration,
     CalibStatus,
+    Goal,
+    GoalProgress,
+    GoalResult,
+    GoalStatus,
     Heartbeat,
     ParamResponse,
     Pose,
@@ -36,13 +45,19 @@ from .telemetry import (
 )
 
 if TYPE_CHECKING:
+    from .aio import AsyncRobot
     from .clock import Clock, SimClock
+    from .configure import RobotFileError
     from .dbc import ParamInfo, Protocol, find_dbc
+    from .discovery import NodeInfo, scan
+    from .goals import GoalHandle
     from .robot import Robot
+    from .states import GoalState, RobotFault, RobotState, RobotWarning
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "AsyncRobot",
     "BusError",
     "CalibStatus",
     "Calibration",
@@ -50,8 +65,19 @@ __all__ = [
     "Clock",
     "DbcError",
     "DdriveError",
+    "Goal",
+    "GoalAborted",
+    "GoalCancelled",
+    "GoalHandle",
+    "GoalProgress",
+    "GoalResult",
+    "GoalState",
+    "GoalStatus",
+    "GoalTimeout",
     "Heartbeat",
     "NoResponse",
+    "NodeBusy",
+    "NodeInfo",
     "OutOfRange",
     "ParamError",
     "ParamInfo",
@@ -60,12 +86,18 @@ __all__ = [
     "Power",
     "Protocol",
     "Robot",
+    "RobotClosed",
+    "RobotFault",
+    "RobotFileError",
+    "RobotState",
+    "RobotWarning",
     "SimClock",
     "StateError",
     "Twist",
     "Wheels",
     "__version__",
     "find_dbc",
+    "scan",
 ]
 
 _LAZY = {
@@ -75,6 +107,15 @@ _LAZY = {
     "Protocol": ("dbc", "Protocol"),
     "ParamInfo": ("dbc", "ParamInfo"),
     "find_dbc": ("dbc", "find_dbc"),
+    "scan": ("discovery", "scan"),
+    "AsyncRobot": ("aio", "AsyncRobot"),
+    "GoalHandle": ("goals", "GoalHandle"),
+    "NodeInfo": ("discovery", "NodeInfo"),
+    "RobotFileError": ("configure", "RobotFileError"),
+    "RobotState": ("states", "RobotState"),
+    "RobotFault": ("states", "RobotFault"),
+    "RobotWarning": ("states", "RobotWarning"),
+    "GoalState": ("states", "GoalState"),
 }
 
 

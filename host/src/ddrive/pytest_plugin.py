@@ -13,8 +13,12 @@ stops the simulator with SIGTERM and fails the test if it did not exit cleanly.
 Options (or environment variables): ``--ddrive-sim PATH`` (``DDRIVE_SIM``, default
 ``build/rel/ddrive-sim``), ``--ddrive-channel IF`` (``DDRIVE_CHANNEL``, default ``vcan0``),
 ``--ddrive-interface NAME`` (``DDRIVE_INTERFACE``, default ``socketcan``; ``socketcand``
-starts the simulator with ``--socketcand 0`` and needs no vcan). Extra simulator
-arguments come from the ``ddrive_sim_args`` fixture (override it; default ``--truth``).
+starts the simulator with ``--socketcand 0`` and needs no vcan). Fixtures to
+override: ``ddrive_sim_args`` (extra simulator arguments; default ``--truth``),
+``ddrive_node`` (the node id, default 1: the simulator runs with ``--node``) and
+``ddrive_robot_file`` (a robot file for ``--robot``, default none). Where the kernel has no
+SocketCAN (``AF_CAN`` errno 97) the fixture skips the test, saying so and how to run it
+(``tools/vcan-run``), or to use ``--ddrive-interface socketcand``.
 """
 
 from __future__ import annotations
@@ -84,12 +88,45 @@ def ddrive_sim_args() -> list[str]:
 
 
 @pytest.fixture
-def ddrive_lockstep(
-    request: pytest.FixtureRequest, ddrive_sim_args: list[str]
-) -> Iterator[Lockstep]:
-    """A ``ddrive-sim --lockstep`` on the channel, a ``Robot`` (node 1) and its ``SimClock``."""
+def ddrive_node() -> int:
+    """The node id of ``ddrive_lockstep``'s simulator and Robot (override to change)."""
+    return 1
+
+
+@pytest.fixture
+def ddrive_robot_file() -> str | None:
+    """A robot file for ``ddrive_lockstep``'s simulator (``--robot``; override to give one)."""
+    return None
+
+
+def _bus_or_skip(interface: str, channel: str) -> can.BusABC:
+    """A python-can bus, or a skip that says why not where the kernel has no SocketCAN."""
+    import errno
+
     import can
 
+    try:
+        return can.Bus(interface=interface, channel=channel)
+    except (OSError, can.CanError) as exc:
+        code = getattr(exc, "errno", None) or getattr(exc, "error_code", None)
+        if code == errno.EAFNOSUPPORT or "97" in str(exc):
+            pytest.skip(
+                f"ddrive_lockstep: this kernel has no SocketCAN ({interface} {channel}: "
+                f"{exc}); run the tests inside tools/vcan-run, or with --ddrive-interface "
+                "socketcand"
+            )
+        pytest.fail(f"ddrive_lockstep: cannot open {interface} {channel}: {exc}")
+
+
+@pytest.fixture
+def ddrive_lockstep(
+    request: pytest.FixtureRequest,
+    ddrive_sim_args: list[str],
+    ddrive_node: int,
+    ddrive_robot_file: str | None,
+) -> Iterator[Lockstep]:
+    """A ``ddrive-sim --lockstep`` on the channel, a ``Robot`` (node ``ddrive_node``) and
+    its ``SimClock``."""
     from .clock import SimClock
     from .robot import Robot
     from .transport import SOCKETCAND, open_bus, parse_socketcand
@@ -105,17 +142,15 @@ def ddrive_lockstep(
         )
     # socketcand: the simulator is the server, so the bus opens once it listens
     served = interface == SOCKETCAND
-    bus = None if served else can.Bus(interface=interface, channel=channel)
+    bus = None if served else _bus_or_skip(interface, channel)
+    extra = ["--node", str(ddrive_node)] if ddrive_node != 1 else []
+    if ddrive_robot_file is not None:
+        extra += ["--robot", str(ddrive_robot_file)]
+    if served:
+        extra += ["--socketcand", "0"]
     with tempfile.TemporaryFile("w+") as err_file:
         sim = subprocess.Popen(
-            [
-                sim_path,
-                "--lockstep",
-                "--channel",
-                channel,
-                *(["--socketcand", "0"] if served else []),
-                *ddrive_sim_args,
-            ],
+            [sim_path, "--lockstep", "--channel", channel, *extra, *ddrive_sim_args],
             stdout=subprocess.PIPE,
             stderr=err_file,
             text=True,
@@ -134,8 +169,8 @@ def ddrive_lockstep(
                 sim.wait(STOP_TIMEOUT_S)
                 err_file.seek(0)
                 pytest.fail(f"ddrive-sim --lockstep did not start: {err_file.read().strip()}")
-            clock = SimClock(bus)
-            robot = Robot(bus, node_id=1, clock=clock)
+            clock = SimClock(bus, nodes=(ddrive_node,))
+            robot = Robot(bus, node_id=ddrive_node, clock=clock)
             yield Lockstep(robot, clock, bus, sim)
         finally:
             if robot is not None:

@@ -8,25 +8,42 @@ error rather than hang.
 
 from __future__ import annotations
 
+import enum
 import logging
 import math
+import os
 import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from types import TracebackType
-from typing import TYPE_CHECKING, Any, Final, Generic, NoReturn, TypeVar, overload
+from typing import Any, Final, Generic, NoReturn, TypeVar, overload
 
 import can
 from cantools.database.errors import DecodeError
 
-from .clock import POLL_S, Clock
+from .clock import POLL_S, Clock, held_signals
 from .dbc import BROADCAST_NODE, Frame, Protocol, SignalValue, check_node, split_id
-from .errors import BusError, CalibrationError, DdriveError, NoResponse, OutOfRange, StateError
+from .errors import (
+    BusError,
+    CalibrationError,
+    DdriveError,
+    NodeBusy,
+    NoResponse,
+    OutOfRange,
+    RobotClosed,
+    StateError,
+)
+from .goals import GoalHandle, check_timeout, follow, start_follow
+from .lock import NodeLock
 from .params import ParamsMixin
 from .telemetry import (
     Calibration,
     CalibStatus,
+    Frame2D,
+    Goal,
+    GoalProgress,
+    GoalResult,
     GoalStatus,
     Heartbeat,
     ParamResponse,
@@ -36,11 +53,10 @@ from .telemetry import (
     TelemetryDecoder,
     Twist,
     Wheels,
-    wrap,
+    check_heading,
+    compose,
+    inverse,
 )
-
-if TYPE_CHECKING:
-    from .goals import Goal, GoalProgress, GoalResult
 
 __all__ = ["Robot"]
 
@@ -162,6 +178,10 @@ class Robot(ParamsMixin):
         response_timeout: float = 1.0,
         protocol: Protocol | None = None,
         clock: Clock | None = None,
+        disable_on_close: bool = True,
+        take_over: bool = False,
+        lock: bool = True,
+        history_size: int = 10_000,
     ) -> None:
         self.bus = bus
         #: Every sleep, period and timeout of this Robot runs on this clock: the wall
@@ -199,16 +219,35 @@ class Robot(ParamsMixin):
         self._param_log: deque[tuple[int, ParamResponse]] = deque(maxlen=64)
         self._param_lock = threading.Lock()
         self._callbacks: list[Callback] = []
+        #: The latest ``history_size`` values of each telemetry message (``history()``).
+        self._history: dict[str, deque[Telemetry]] = {
+            attr: deque(maxlen=max(1, history_size)) for attr in TELEMETRY.values()
+        }
+        # Where the odometry frame lies in the truth frame (SIM_TRUTH), anchored on the
+        # first (ODOM_POSE, SIM_TRUTH) pair after this time (-inf: the first seen)
+        self._world_from_odom: Frame2D | None = None
+        self._anchor_after: float | None = -math.inf
         self._moved = False
         self._closed = False
+        #: ``close()`` sends DISABLE if this Robot enabled the robot or commanded motion
+        #: and it is still ACTIVE (a script that ends leaves the robot IDLE).
+        self.disable_on_close = disable_on_close
+        self._enabled = False
         self._listener = _Listener(self)
+        self._notifier: can.Notifier | None = None
+        # one Robot per channel and node, in this process or another (lock.py)
+        self._lock = _node_lock(bus, self.node_id, take_over) if lock else None
         try:
             # a notifier thread (wall clock), or the SimClock's reads while it sleeps
             self._notifier = self.clock.feed(bus, self._listener)
         except ValueError as exc:
+            self._release_lock()
             raise BusError(
                 f"{exc}: give the Robot a bus of its own, or stop the other can.Notifier"
             ) from exc
+        except BaseException:
+            self._release_lock()
+            raise
 
     # ------------------------------------------------------------------ telemetry
     heartbeat = _Latest(Heartbeat, "Latest ``HEARTBEAT``.")
@@ -223,6 +262,73 @@ class Robot(ParamsMixin):
         CalibStatus, "Latest ``CALIB_STATUS`` (sent while CALIBRATING and when a calibration ends)."
     )
     goal_status = _Latest(GoalStatus, "Latest ``GOAL_STATUS``.")
+
+    @property
+    def state(self) -> enum.IntEnum | None:
+        """The latest heartbeat's state as a ``ddrive.RobotState`` (``None`` before one)."""
+        from .states import RobotState
+
+        hb = self.heartbeat
+        return None if hb is None else RobotState[hb.state]
+
+    @property
+    def faults(self) -> enum.IntFlag | None:
+        """The latest heartbeat's latched faults as ``ddrive.RobotFault`` flags."""
+        from .states import RobotFault, flags_from_names
+
+        hb = self.heartbeat
+        return None if hb is None else flags_from_names(RobotFault, hb.faults)
+
+    @property
+    def warnings(self) -> enum.IntFlag | None:
+        """The latest heartbeat's live warnings as ``ddrive.RobotWarning`` flags."""
+        from .states import RobotWarning, flags_from_names
+
+        hb = self.heartbeat
+        return None if hb is None else flags_from_names(RobotWarning, hb.warnings)
+
+    @property
+    def world_from_odom(self) -> Frame2D | None:
+        """Where the odometry frame lies in the simulator's truth frame, ``(x, y, theta)``
+        (m, m, rad): taken from the first ODOM_POSE and SIM_TRUTH this Robot sees, and
+        again after each ``set_pose`` (``None`` until then, or without SIM_TRUTH). A goal
+        (odometry frame) compared with SIM_TRUTH goes through it (``GoalResult``). It
+        includes the odometry's error up to that moment; a reset by another program
+        after it is not seen."""
+        return self._world_from_odom
+
+    def history(self, seconds: float) -> dict[str, dict[str, Any]]:
+        """The telemetry of the last ``seconds`` of the Robot's clock as numpy arrays:
+        ``{"pose": {"x": array, "y": ..., "timestamp": ...}, "wheels": {...}, ...}``, one
+        entry per telemetry attribute seen (``pose``, ``twist``, ``wheels``, ``power``,
+        ``truth``, ``heartbeat``, ...), one array per field, oldest first; strings and
+        tuples (states, fault names) as object arrays. At most ``history_size`` samples
+        of each are kept."""
+        import dataclasses
+
+        import numpy as np
+
+        check_timeout(seconds, "history of")
+        with self._cond:
+            rings = {attr: list(ring) for attr, ring in self._history.items() if ring}
+        stamps = [ring[-1].timestamp for ring in rings.values()]
+        since = max(stamps, default=0.0) - seconds
+        out: dict[str, dict[str, Any]] = {}
+        for attr, values in rings.items():
+            recent = [v for v in values if v.timestamp >= since]
+            if not recent:
+                continue
+            columns: dict[str, Any] = {}
+            for field in dataclasses.fields(recent[0]):
+                column = [getattr(v, field.name) for v in recent]
+                if all(isinstance(c, int | float) for c in column):
+                    columns[field.name] = np.asarray(column, dtype=float)
+                else:  # tuples stay whole: one object per sample
+                    objects = np.empty(len(column), dtype=object)
+                    objects[:] = column
+                    columns[field.name] = objects
+            out[attr] = columns
+        return out
 
     def add_listener(self, callback: Callback) -> None:
         """Call ``callback(message_name, value)`` for each decoded frame of this node.
@@ -272,6 +378,7 @@ class Robot(ParamsMixin):
     def _wait(
         self, ready: Callable[[], T | None], timeout: float, fail: Callable[[], DdriveError]
     ) -> T:
+        check_timeout(timeout)
         clock = self.clock
         deadline = clock.deadline(timeout)  # outside the lock: a SimClock may talk first
         with self._cond:
@@ -287,25 +394,47 @@ class Robot(ParamsMixin):
                 clock.wait(self._cond, min(remaining, _POLL_S), attempt)
                 attempt += 1
 
+    @property
+    def closed(self) -> bool:
+        """True once ``close()`` has been called."""
+        return self._closed
+
+    def taken_over(self) -> str | None:
+        """Why another Robot took this one's node over (``take_over=True``), or ``None``."""
+        return None if self._lock is None else self._lock.note()
+
     def _check_alive(self) -> None:
         if self._closed:
-            raise DdriveError(f"Robot node {self.node_id} is closed")
+            raise RobotClosed(f"Robot node {self.node_id} is closed")
+        if self._lock is not None and self._lock.taken_over is not None:
+            raise NodeBusy(f"Robot node {self.node_id}: {self._lock.taken_over}")
         exc = self._listener.error or (self._notifier.exception if self._notifier else None)
         if exc is not None:
             raise BusError(f"receiving from {self.bus.channel_info} failed: {exc}") from exc
 
     def _no_heartbeat(self, timeout: float) -> str:
+        lockstep = (
+            ""
+            if self.clock.simulated
+            else "; a simulator run with --lockstep sends nothing until granted time: give "
+            "the Robot a SimClock (Robot(bus, clock=ddrive.SimClock(bus)), `ddrive --lockstep`)"
+        )
         return (
             f"no heartbeat from node {self.node_id} on {self.bus.channel_info} within "
             f"{timeout:g} s: is ddrive-sim running on this bus with this node id? (a "
             "`make run` on a kernel without CAN has its own guest, out of this bus's reach: "
-            "start ddrive-sim in the same `tools/vcan-run` session)"
+            f"start ddrive-sim in the same `tools/vcan-run` session{lockstep})"
         )
 
     # ------------------------------------------------------------------ state requests
     def enable(self, timeout: float | None = None) -> Heartbeat:
         """``SET_STATE ENABLE``: IDLE -> ACTIVE, confirmed by a heartbeat (``StateError`` if
-        the robot refuses, ``NoResponse`` if it is silent)."""
+        the robot refuses, ``NoResponse`` if it is silent). Already ACTIVE: nothing is
+        sent (the firmware would count a no-op request in ``rx_errors``)."""
+        hb = self._state_now(timeout)
+        if hb.state == "ACTIVE":
+            return hb
+        self._enabled = True
         return self._request_state(
             "SET_STATE",
             {"request": self._requests["ENABLE"]},
@@ -315,7 +444,11 @@ class Robot(ParamsMixin):
         )
 
     def disable(self, timeout: float | None = None) -> Heartbeat:
-        """``SET_STATE DISABLE``: ACTIVE -> IDLE, confirmed by a heartbeat."""
+        """``SET_STATE DISABLE``: ACTIVE -> IDLE, confirmed by a heartbeat. Already IDLE:
+        nothing is sent."""
+        hb = self._state_now(timeout)
+        if hb.state == "IDLE":
+            return hb
         return self._request_state(
             "SET_STATE",
             {"request": self._requests["DISABLE"]},
@@ -323,6 +456,10 @@ class Robot(ParamsMixin):
             lambda hb: hb.state == "IDLE",
             timeout,
         )
+
+    def _state_now(self, timeout: float | None) -> Heartbeat:
+        """The latest heartbeat, or the next one if none has come yet."""
+        return self.heartbeat or self.wait_heartbeat(timeout)
 
     def estop(self, timeout: float | None = None, broadcast: bool = False) -> Heartbeat:
         """``ESTOP`` (to every node, id 0x000, if ``broadcast``), confirmed by a heartbeat."""
@@ -414,8 +551,8 @@ class Robot(ParamsMixin):
         with self._cond:
             start = self._heartbeats
         # Only heartbeats the bus received after the request may say it was refused: on a
-        # loaded machine, older ones can still be on their way to us (bus timestamps are
-        # the receive times, on time.time()'s clock).
+        # loaded machine, older ones can still be on their way to us (the bus's own
+        # receive stamps, python-can's Message.timestamp, on time.time()'s clock)
         sent_at = time.time()
         self._send(name, signals, node)
 
@@ -460,6 +597,16 @@ class Robot(ParamsMixin):
             f"node {self.node_id} did not reach {goal} after {request}: {why}", hb.state, hb.faults
         )
 
+    def configure_from_file(
+        self, path: str | os.PathLike[str], save: bool = True, timeout: float | None = None
+    ) -> dict[str, float]:
+        """Write what the robot file at ``path`` configures (``ddrive.robot_file.load``),
+        as ``ddrive configure FILE`` does: IDLE only, all or nothing, then ``SAVE`` unless
+        ``save`` is false. Returns the old values of the parameters written."""
+        from .robot_file import load
+
+        return self.configure(load(path), save=save, timeout=timeout)
+
     # ------------------------------------------------------------------ motion
     def set_velocity(self, linear: float, angular: float) -> None:
         """One ``CMD_VELOCITY`` frame: linear (m/s), angular (rad/s) of the axle midpoint."""
@@ -475,7 +622,9 @@ class Robot(ParamsMixin):
         """One ``CMD_GOTO`` frame: pose (m, m, rad) in the odometry frame, ``goal_id``
         1..255, ``flags`` the DBC's bits (1 APPEND, 2 ANY_HEADING, 4 REVERSE_OK)."""
         self._moved = True
-        signals = {"x": x, "y": y, "theta": wrap(theta), "goal_id": goal_id, "flags": flags}
+        signals = {
+            "x": x, "y": y, "theta": check_heading(theta), "goal_id": goal_id, "flags": flags
+        }
         self._send("CMD_GOTO", signals)
 
     def new_goal_id(self) -> int:
@@ -511,9 +660,35 @@ class Robot(ParamsMixin):
     ) -> GoalResult:
         """Pass through the goals of ``path`` ((x, y) or (x, y, theta) each) without
         stopping and stop at the last one (see ``ddrive.goals.follow``)."""
-        from .goals import follow
-
         return follow(self, path, reverse_ok=reverse_ok, timeout=timeout, progress=progress)
+
+    def start_goto(
+        self,
+        x: float,
+        y: float,
+        theta: float | None = None,
+        *,
+        reverse_ok: bool = False,
+        timeout: float = 60.0,
+        progress: GoalProgress | None = None,
+    ) -> GoalHandle:
+        """Like ``goto``, but returns a ``GoalHandle`` (``status``, ``progress``,
+        ``cancel()``, ``wait(timeout)``, ``result()``) once the goal is sent."""
+        return self.start_follow(
+            [(x, y, theta)], reverse_ok=reverse_ok, timeout=timeout, progress=progress
+        )
+
+    def start_follow(
+        self,
+        path: Sequence[Goal],
+        *,
+        reverse_ok: bool = False,
+        timeout: float = 120.0,
+        progress: GoalProgress | None = None,
+    ) -> GoalHandle:
+        """Like ``follow``, but returns a ``GoalHandle`` once the path is checked whole
+        and its first goals are sent (see ``ddrive.goals.GoalHandle``)."""
+        return start_follow(self, path, reverse_ok=reverse_ok, timeout=timeout, progress=progress)
 
     def stop(self) -> None:
         """One zero ``CMD_VELOCITY`` frame."""
@@ -613,8 +788,15 @@ class Robot(ParamsMixin):
                 log.debug("could not send the stop after an error", exc_info=True)
 
     def set_pose(self, x: float, y: float, theta: float) -> None:
-        """``SET_POSE``: reset odometry to (x, y) m, heading theta rad (wrapped to (-pi, pi])."""
-        self._send("SET_POSE", {"x": x, "y": y, "theta": wrap(theta)})
+        """``SET_POSE``: reset odometry to (x, y) m, heading theta rad (-pi..pi). The
+        odometry frame moves in the world: ``world_from_odom`` is taken again from the
+        next ODOM_POSE and SIM_TRUTH (``None`` meanwhile)."""
+        signals = {"x": x, "y": y, "theta": check_heading(theta)}
+        sent_at = self.clock.now()
+        self._send("SET_POSE", signals)
+        with self._cond:
+            self._world_from_odom = None
+            self._anchor_after = sent_at
 
     # ------------------------------------------------------------------ frames
     def _send(self, name: str, signals: Mapping[str, SignalValue], node: int | None = None) -> None:
@@ -629,11 +811,11 @@ class Robot(ParamsMixin):
         self._send_message(name, msg)
 
     def _send_message(self, name: str, msg: can.Message) -> None:
-        if self._closed:
-            raise DdriveError(f"Robot node {self.node_id} is closed")
+        self._check_alive()
         try:
-            self.bus.send(msg)
-        except (can.CanError, OSError) as exc:
+            with held_signals():  # a signal's exception must not cut python-can's send short
+                self.bus.send(msg)
+        except (can.CanError, OSError, ValueError) as exc:  # ValueError: a bus shut down
             raise BusError(f"cannot send {name} on {self.bus.channel_info}: {exc}") from exc
         log.debug("sent %s %s", name, msg)
 
@@ -646,6 +828,7 @@ class Robot(ParamsMixin):
         operation is a system call); a notifier thread, one at a time."""
         taken: list[tuple[Frame, Telemetry]] = []
         errors = 0
+        received = self.clock.received()
         for msg in msgs:
             if split_id(msg.arbitration_id)[0] != self.node_id:
                 continue  # another node's frame: not even decoded
@@ -666,7 +849,7 @@ class Robot(ParamsMixin):
                 continue
             if frame.name not in self._decoder.rx_names:
                 continue
-            value = self._decoder.decode(frame)
+            value = self._decoder.decode(frame, received(msg.timestamp))
             if value is not None:
                 taken.append((frame, value))
         if not taken and not errors:
@@ -683,39 +866,89 @@ class Robot(ParamsMixin):
                     self._param_count += 1
                     self._param_log.append((self._param_count, value))
                 else:
-                    self._latest[TELEMETRY[frame.name]] = value
+                    attr = TELEMETRY[frame.name]
+                    self._latest[attr] = value
+                    self._history[attr].append(value)
+                if frame.name == "SIM_TRUTH" and self._anchor_after is not None:
+                    self._anchor(value)
             callbacks = list(self._callbacks)
             self._cond.notify_all()
+        # every callback gets every value; an Exception is logged, anything else
+        # (KeyboardInterrupt, SystemExit) is raised once all of them have run
+        first: BaseException | None = None
         for frame, value in taken:
             for callback in callbacks:
                 try:
                     callback(frame.name, value)
                 except Exception:
                     log.exception("telemetry callback %r failed", callback)
+                except BaseException as exc:
+                    first = first or exc
+        if first is not None:
+            raise first
+
+    def _anchor(self, truth: Telemetry) -> None:
+        """The odometry frame in the world from this SIM_TRUTH and the latest ODOM_POSE
+        (one received after the pending reset), under ``_cond``."""
+        pose = self._latest.get("pose")
+        after = self._anchor_after
+        if not isinstance(pose, Pose) or not isinstance(truth, Pose) or after is None:
+            return
+        if pose.timestamp <= after:
+            return
+        self._world_from_odom = compose(
+            (truth.x, truth.y, truth.theta), inverse((pose.x, pose.y, pose.theta))
+        )
+        self._anchor_after = None
 
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:
-        """Send a zero velocity if this Robot commanded motion, and stop the notifier."""
-        self._close(suppress=False)
+        """Send a zero velocity if this Robot commanded motion, and stop the notifier.
+
+        Safe in clean-up: on a bus that is gone (shut down, down) the stop cannot be
+        sent; that is logged, not raised. Another thread waiting on this Robot gets
+        ``RobotClosed``."""
+        self._close(suppress=True)
 
     def _close(self, suppress: bool) -> None:
         if self._closed:
             return
         try:
-            if self._moved:
+            owner = self._lock is None or self._lock.taken_over is None  # else not ours
+            if self._moved and owner:
                 try:
                     self.stop()
                 except DdriveError:
                     if not suppress:
                         raise
-                    log.debug("could not send the stop on close", exc_info=True)
+                    log.warning("Robot node %d: could not send the stop on close", self.node_id)
+            hb = self.heartbeat
+            if (
+                owner
+                and self.disable_on_close
+                and (self._moved or self._enabled)
+                and hb is not None
+                and hb.state == "ACTIVE"
+            ):
+                try:
+                    self._send("SET_STATE", {"request": self._requests["DISABLE"]})
+                except DdriveError:
+                    log.warning("Robot node %d: could not DISABLE on close", self.node_id)
         finally:
+            self._release_lock()
             self._closed = True
             if self._notifier is not None:
-                self._notifier.stop(timeout=2.0)
+                try:
+                    self._notifier.stop(timeout=2.0)
+                except (can.CanError, OSError, ValueError):
+                    log.debug("notifier stop on a dead bus", exc_info=True)
             self.clock.unfeed(self._listener)
             with self._cond:
                 self._cond.notify_all()
+
+    def _release_lock(self) -> None:
+        if self._lock is not None:
+            self._lock.release()
 
     def __enter__(self) -> Robot:
         return self
@@ -730,3 +963,9 @@ class Robot(ParamsMixin):
 
     def __repr__(self) -> str:
         return f"Robot(node_id={self.node_id}, bus={self.bus.channel_info!r})"
+
+
+def _node_lock(bus: can.BusABC, node: int, take_over: bool) -> NodeLock:
+    from .lock import acquire, channel_of
+
+    return acquire(channel_of(bus), node, take_over)

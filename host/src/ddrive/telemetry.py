@@ -2,14 +2,20 @@
 ``TelemetryDecoder``, which turns a decoded frame of a robot into one of them.
 
 Field names are the DBC's signal names; units are SI as the DBC gives them. ``timestamp``
-is the bus timestamp of the frame, in seconds (python-can's ``Message.timestamp``).
+is when the host received the frame, in seconds of the Robot's clock (``Robot.clock``: the
+wall clock's ``time.monotonic``, or simulated time under lockstep), so that rates and
+delays can be computed against ``robot.clock.now()``.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from fractions import Fraction
 from typing import TYPE_CHECKING
+
+from .errors import OutOfRange
 
 if TYPE_CHECKING:
     from .dbc import Frame, Protocol
@@ -19,6 +25,25 @@ def wrap(theta: float) -> float:
     """``theta`` wrapped to (-pi, pi] (the firmware's convention for headings)."""
     wrapped = math.atan2(math.sin(theta), math.cos(theta))
     return math.pi if wrapped == -math.pi else wrapped
+
+
+def physical(raw: int, scale: float, offset: float = 0.0) -> float:
+    """``raw`` x ``scale`` + ``offset`` as the decimal the DBC means (450 x 0.001 is 0.45,
+    not 0.44999999999999996); an ``int`` when scale and offset are whole numbers."""
+    if float(scale).is_integer() and float(offset).is_integer():
+        return int(raw * int(scale) + int(offset))
+    return float(Fraction(raw) * Fraction(str(scale)) + Fraction(str(offset)))
+
+
+def check_heading(theta: float, what: str = "theta") -> float:
+    """``theta`` (rad) if it lies in -pi..pi, else ``OutOfRange``: a heading given in
+    degrees (90) must not be wrapped silently as radians."""
+    if not (math.isfinite(theta) and abs(theta) <= math.pi + 1e-9):
+        raise OutOfRange(
+            f"{what} = {theta:g} rad is outside -pi..pi: give radians "
+            f"(math.radians({theta:g}) for {theta:g} deg)"
+        )
+    return max(-math.pi, min(math.pi, theta))
 
 
 @dataclass(frozen=True)
@@ -109,6 +134,7 @@ class Calibration:
 
     @property
     def ok(self) -> bool:
+        """True when the result is ``OK`` (the new values are in force)."""
         return self.result == "OK"
 
 
@@ -124,6 +150,95 @@ class GoalStatus:
     distance: float
     heading_error: float
     timestamp: float
+
+
+#: A goal: ``(x, y)`` (m, any heading) or ``(x, y, theta)`` (m, m, rad in -pi..pi;
+#: ``theta`` ``None``: any heading), in the odometry frame.
+Goal = Sequence[float | None]
+#: ``progress(index, distance_m)``: 0-based index of the active goal, distance left to it.
+GoalProgress = Callable[[int, float], None]
+
+
+@dataclass(frozen=True)
+class GoalResult:
+    """The last goal, the pose at rest after reaching it (odometry, and ``SIM_TRUTH``
+    when the simulator sends it), and the time taken.
+
+    ``world_from_odom`` is where the odometry frame lay in the world (the simulator's
+    truth frame) when the goal was sent, as ``(x, y, theta)``: the goal, given in the
+    odometry frame, is compared with ``SIM_TRUTH`` through it (``Robot.world_from_odom``).
+    """
+
+    goal: tuple[float, float, float | None]
+    seconds: float
+    odom: Pose
+    truth: Pose | None
+    world_from_odom: tuple[float, float, float] | None = None
+
+    def _error(
+        self, pose: Pose, goal: tuple[float, float, float | None]
+    ) -> tuple[float, float | None]:
+        gx, gy, gth = goal
+        dist = math.hypot(pose.x - gx, pose.y - gy)
+        return dist, None if gth is None else wrap(pose.theta - gth)
+
+    @property
+    def odom_error(self) -> tuple[float, float | None]:
+        """(distance m, heading rad or ``None`` for any heading) of the odometry pose."""
+        return self._error(self.odom, self.goal)
+
+    @property
+    def goal_in_world(self) -> tuple[float, float, float | None] | None:
+        """The goal in the truth frame (``None`` where the frame is unknown)."""
+        if self.world_from_odom is None:
+            return None
+        x, y, theta = self.goal
+        wx, wy, wth = compose(self.world_from_odom, (x, y, theta or 0.0))
+        return wx, wy, None if theta is None else wth
+
+    @property
+    def truth_error(self) -> tuple[float, float | None] | None:
+        """The same against ``SIM_TRUTH``, the goal taken to the truth frame;
+        ``None`` without SIM_TRUTH or without the frame (the comparison is void)."""
+        goal = self.goal_in_world
+        return None if self.truth is None or goal is None else self._error(self.truth, goal)
+
+    def lines(self) -> list[str]:
+        """The final pose errors for people: odometry, then SIM_TRUTH (or why not)."""
+
+        def fmt(label: str, err: tuple[float, float | None]) -> str:
+            heading = "any heading" if err[1] is None else f"{math.degrees(abs(err[1])):7.3f} deg"
+            return f"final pose error ({label}): {err[0] * 1000:8.2f} mm  {heading}"
+
+        out = [fmt("ODOM_POSE", self.odom_error)]
+        truth = self.truth_error
+        if truth is not None:
+            out.append(fmt("SIM_TRUTH", truth))
+        elif self.truth is not None:
+            out.append(
+                "SIM_TRUTH comparison void: the odometry frame's place in the world is unknown"
+            )
+        else:
+            out.append("no SIM_TRUTH on the bus")
+        return out
+
+
+Frame2D = tuple[float, float, float]
+
+
+def compose(a: Frame2D, b: Frame2D) -> Frame2D:
+    """The planar transform ``a`` then ``b`` (``b`` given in ``a``'s frame): ``a ∘ b``."""
+    ax, ay, at = a
+    bx, by, bt = b
+    c, s = math.cos(at), math.sin(at)
+    return ax + c * bx - s * by, ay + s * bx + c * by, wrap(at + bt)
+
+
+def inverse(a: Frame2D) -> Frame2D:
+    """The transform that undoes ``a``."""
+    ax, ay, at = a
+    c, s = math.cos(at), math.sin(at)
+    return -c * ax - s * ay, s * ax - c * ay, wrap(-at)
 
 
 Telemetry = Heartbeat | Pose | Twist | Wheels | Power | ParamResponse | CalibStatus | GoalStatus
@@ -146,10 +261,11 @@ class TelemetryDecoder:
             m.name for m in p.db.messages if any(s in ("Robot", "Sim") for s in m.senders)
         )
 
-    def decode(self, frame: Frame) -> Telemetry | None:
-        """The telemetry value of ``frame``; ``None`` for a message that carries none."""
+    def decode(self, frame: Frame, timestamp: float | None = None) -> Telemetry | None:
+        """The telemetry value of ``frame``, stamped ``timestamp`` (default the frame's);
+        ``None`` for a message that carries none."""
         s = frame.signals
-        ts = frame.timestamp
+        ts = frame.timestamp if timestamp is None else timestamp
         name = frame.name
         if name == "HEARTBEAT":
             state = int(s["state"])
@@ -212,7 +328,8 @@ class TelemetryDecoder:
                 name=info.name if info else None,
                 index=index,
                 status=self._statuses.get(status, str(status)),
-                value=None if raw is None else float(raw),
+                value=None if raw is None or info is None
+                else physical(round(float(raw) / info.scale), info.scale),
                 timestamp=ts,
             )
         return None
