@@ -78,9 +78,14 @@ PROTECTION_PARAMS = (
 
 
 def _proof_budget_m() -> float:
-    """I3's budget: docs/protocol.md §10 says the axle midpoint moves "under N mm for a dead
-    encoder" in the simulator, half the rim's travel: 2 N mm of rim per wheel."""
+    """I3's budget, from docs/protocol.md §10: the rim travel a dead encoder may cause "however
+    many CLEAR_FAULTS a host sends" ("under N mm of rim"); where the page states only one
+    test's travel ("under N mm for a dead encoder", of the axle midpoint, half the rim's), that
+    one test is the budget: 2 N mm of rim."""
     text = (ROOT / "docs" / "protocol.md").read_text()
+    m = re.search(r"under (\d+(?:\.\d+)?) mm of\s+rim", text)
+    if m:
+        return float(m.group(1)) * 1e-3
     m = re.search(r"under (\d+(?:\.\d+)?) mm for a dead\s+encoder", text)
     if not m:
         raise RuntimeError("docs/protocol.md §10 no longer states the proof's travel budget")
@@ -369,7 +374,9 @@ class Rig:
         speeds = list(obs.speed_rad_s)
         enabled = pre_state == STATE["ACTIVE"]
         for p in delivered:
+            first_time = False  # a goal this rig never sent before (I6: a new one)
             if p.name == "CMD_GOTO":
+                first_time = self._goal_key(p) not in self.goals_seen
                 self.goals_seen.add(self._goal_key(p))
             if self._well_formed_safe(p):
                 self.stale_goals |= self.goals_seen
@@ -392,7 +399,12 @@ class Rig:
                     self._goto_seen(p, t)
                     # I2: a goal from before a stop never drives again, repeated or not
                     fresh = self._goto_fresh(p) and self._goal_key(p) not in self.stale_goals
-                    self.goal_flags[int(p.signals["goal_id"])] = int(p.signals["flags"])
+                    gid, flags = int(p.signals["goal_id"]), int(p.signals["flags"])
+                    if first_time or self.goal_flags.get(gid) != flags:
+                        # a new goal (or one id's new rules): it starts from the motion now,
+                        # e.g. still backing up from a REVERSE_OK goal, and must not back up more
+                        self.reverse_floor = min(0.0, obs.v_m_s)
+                    self.goal_flags[gid] = flags
                 if fresh:
                     self.last_fresh = t
                     self.stop = None
