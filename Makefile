@@ -127,11 +127,11 @@ $(BUILD)/seq/libseqsim.so: $(SEQ_OBJ)
 
 sequence-test: $(BUILD)/seq/libseqsim.so
 	$(need_py)
-	$(Q)SEQ_STRICT=$(SEQ_STRICT) $(PY) -m pytest -q -p no:cacheprovider tests/sequence
+	$(Q)SEQ_LIB=$(abspath $(BUILD)/seq/libseqsim.so) SEQ_STRICT=$(SEQ_STRICT) $(PY) -m pytest -q -p no:cacheprovider tests/sequence
 
 sequence-fuzz: $(BUILD)/seq/libseqsim.so
 	$(need_py)
-	$(Q)SEQ_STRICT=$(SEQ_STRICT) SEQ_FUZZ_EXAMPLES=$${SEQ_FUZZ_EXAMPLES:-2000} $(PY) -m pytest -q \
+	$(Q)SEQ_LIB=$(abspath $(BUILD)/seq/libseqsim.so) SEQ_STRICT=$(SEQ_STRICT) SEQ_FUZZ_EXAMPLES=$${SEQ_FUZZ_EXAMPLES:-2000} $(PY) -m pytest -q \
 	    -p no:cacheprovider tests/sequence -k fuzz
 
 # ---------------------------------------------------------------- generated codec (from the DBC)

@@ -53,7 +53,7 @@ class Obs(ctypes.Structure):
 
 def _load() -> ctypes.CDLL:
     if not LIB.exists():
-        raise RuntimeError(f"{LIB} is missing: run `make {LIB.relative_to(ROOT)}`")
+        raise RuntimeError(f"{LIB} is missing: run `make build/seq/libseqsim.so`")
     lib = ctypes.CDLL(str(LIB))
     p = ctypes.c_void_p
     lib.seq_new.argtypes, lib.seq_new.restype = [ctypes.c_char_p, ctypes.c_uint32], p
