@@ -66,7 +66,8 @@ def _load() -> ctypes.CDLL:
     lib.seq_tx_take.restype = ctypes.c_int
     lib.seq_fault.argtypes = [p, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double]
     lib.seq_fault.restype = None
-    for name in ("seq_robot_battery_v", "seq_robot_wheel_radius_m", "seq_robot_half_track_m"):
+    for name in ("seq_robot_battery_v", "seq_robot_wheel_radius_m", "seq_robot_half_track_m",
+                 "seq_robot_m_eff_kg", "seq_robot_i_eff_kg_m2"):
         getattr(lib, name).argtypes, getattr(lib, name).restype = [p], ctypes.c_double
     return lib
 
@@ -104,6 +105,12 @@ class World:
         self.battery_v = self._lib.seq_robot_battery_v(self._h)
         self.wheel_radius_m = self._lib.seq_robot_wheel_radius_m(self._h)
         self.half_track_m = self._lib.seq_robot_half_track_m(self._h)
+        self.m_eff_kg = self._lib.seq_robot_m_eff_kg(self._h)
+        self.i_eff_kg_m2 = self._lib.seq_robot_i_eff_kg_m2(self._h)
+
+    def kinetic_energy_j(self, o: Obs) -> float:
+        """The robot's kinetic energy (body and wheels) at an observation."""
+        return 0.5 * (self.m_eff_kg * o.v_m_s**2 + self.i_eff_kg_m2 * o.omega_rad_s**2)
 
     def close(self) -> None:
         if getattr(self, "_h", None):

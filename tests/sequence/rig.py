@@ -98,9 +98,13 @@ PROOF_MAX_S = _doc_figure("docs/protocol.md", r"has braked \(at most (\d+) ms\)"
 
 # Tolerances of the motion checks (not results: bounds that only a defect exceeds).
 REST_RAD_S = 0.1  # a wheel slower than this is at rest (5 mm/s of rim)
-GRACE_S = 0.1  # a stopped robot may still gain speed this long (the PI lags its command: 23 ms)
-V_TOL_M_S = 0.025  # ... and after it no more than this above its peak (v and omega ramp down
-W_TOL_RAD_S = 0.25  # each on its own, so one wheel may speed up: the body's speeds are judged)
+# After a stop the robot's kinetic energy may still grow for GRACE_S (the speed loop lags its
+# command: 23 ms at the default gains, more with detuned ones), then never above ENERGY_GAIN x
+# its peak in that time (+ that of 0.025 m/s and 0.25 rad/s). Energy, not speeds: v and omega
+# ramp down each on its own and trade through the offset centre of mass, so one wheel or v
+# alone may speed up while the robot as a whole slows down.
+GRACE_S = 0.2
+ENERGY_GAIN = 1.15
 SETTLE_S = 2.0  # a braked wheel (0 V, or the PI to zero) is at rest within this (tau 0.18 s from 30 rad/s: 1.1 s)
 REVERSE_TOL_M_S = 0.05  # backing up faster than this is reverse motion (I6; while turning in
 # place the wheels' tracking errors move the axle midpoint by about 0.02 m/s)
@@ -187,7 +191,8 @@ class Rig:
         self.proof_until = -1.0
         # I2/I5: the stop in force (time, wheel speeds then, how long the wheels may take)
         self.stop: tuple[float, list[float], float, str] | None = None
-        self.stop_peak = [0.0, 0.0]  # the body's peak |v|, |omega| in the stop's first GRACE_S
+        self.stop_peak = 0.0  # the kinetic energy's peak in the stop's first GRACE_S
+        self.energy_tol = 0.5 * (self.world.m_eff_kg * 0.025**2 + self.world.i_eff_kg_m2 * 0.25**2)
         self.last_fresh = 0.0  # I5: last fresh motion command (or entry to ACTIVE)
         self.source = ""  # last motion command obeyed: CMD_VELOCITY / CMD_WHEELS / CMD_GOTO
         # I3: rim travel per wheel since its encoder fault latched with the cause present
@@ -328,7 +333,7 @@ class Rig:
     def _set_stop(self, t: float, speeds: list[float], settle: float, why: str) -> None:
         """A stop from t on (I2, or I5 for the watchdog): the wheels slow to rest within settle."""
         self.stop = (t, speeds, settle, why)
-        self.stop_peak = [abs(self.obs.v_m_s), abs(self.obs.omega_rad_s)] if self.obs else [0.0, 0.0]
+        self.stop_peak = self.world.kinetic_energy_j(self.obs) if self.obs else 0.0
 
     @staticmethod
     def _goal_key(p: Pending) -> tuple[Any, ...]:
@@ -530,17 +535,22 @@ class Rig:
                 raise Violation(
                     f"I1: PWM {list(o.duty_q15)} in state {o.state} at t={t:.3f} s ({why}; "
                     f"faults 0x{o.faults:02x})")
-        # I8
-        last = None
-        for p in delivered:
-            if p.name in ("ESTOP", "CLEAR_FAULTS") or (
-                    p.name == "SET_STATE" and (self._well_formed_safe(p) or not p.must_reject)):
-                last = p
-        if last is not None and self._well_formed_safe(last):
-            bad_state = (o.state != STATE["ESTOP"]) if last.name == "ESTOP" else (o.state in DRIVEN)
-            if bad_state:
+        # I8: nothing after an ESTOP in the step but CLEAR_FAULTS can leave ESTOP, nothing after
+        # a DISABLE but an ENABLE or CALIBRATE can drive the motors again
+        for i, p in enumerate(delivered):
+            if not self._well_formed_safe(p):
+                continue
+            later = delivered[i + 1:]
+            if p.name == "ESTOP":
+                undone = any(q.name == "CLEAR_FAULTS" for q in later)
+                bad_state = o.state != STATE["ESTOP"]
+            else:
+                undone = any(q.name == "SET_STATE" and not self._safe(q) and not q.must_reject
+                             for q in later)
+                bad_state = o.state in DRIVEN
+            if bad_state and not undone:
                 raise Violation(
-                    f"I8: a well-formed {last.name} {last.data.hex()} (t={t:.3f} s) did not take "
+                    f"I8: a well-formed {p.name} {p.data.hex()} (t={t:.3f} s) did not take "
                     f"effect: state {o.state}")
         # I3
         prev = self.obs
@@ -574,15 +584,14 @@ class Rig:
         if self.stop is not None:
             t0, _, settle, why = self.stop
             name = "I5" if why == "watchdog" else "I2"
-            body = (abs(o.v_m_s), abs(o.omega_rad_s))
+            energy = self.world.kinetic_energy_j(o)
             if t < t0 + GRACE_S:  # the plant lags its command: the peak of the first moments
-                self.stop_peak = [max(x, y) for x, y in zip(self.stop_peak, body)]
-            for k, unit, tol in ((0, "m/s", V_TOL_M_S), (1, "rad/s", W_TOL_RAD_S)):
-                if t >= t0 + GRACE_S and body[k] > self.stop_peak[k] + tol:
-                    raise Violation(
-                        f"{name}: the robot speeds up to {('v', 'omega')[k]} {body[k]:.3f} {unit} "
-                        f"after the stop ({why} at t={t0:.3f} s, at most {self.stop_peak[k]:.3f} "
-                        f"in its first {GRACE_S:.1f} s), t={t:.3f} s")
+                self.stop_peak = max(self.stop_peak, energy)
+            elif energy > self.stop_peak * ENERGY_GAIN + self.energy_tol:
+                raise Violation(
+                    f"{name}: the robot gains energy after the stop ({why} at t={t0:.3f} s): "
+                    f"{energy:.3f} J, at most {self.stop_peak:.3f} J in its first {GRACE_S:.1f} s "
+                    f"(v {o.v_m_s:.3f} m/s, omega {o.omega_rad_s:.3f} rad/s), t={t:.3f} s")
             coasting = any(self.causes["open"])  # an open motor does not brake its wheel
             for s in (0, 1):
                 w = abs(o.speed_rad_s[s])

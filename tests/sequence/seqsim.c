@@ -190,4 +190,7 @@ void seq_fault(seq_world_t *w, int kind, int side, int on, double arg)
 double seq_robot_battery_v(const seq_world_t *w) { return w->plant.robot.battery_voltage_v; }
 double seq_robot_wheel_radius_m(const seq_world_t *w) { return w->plant.robot.wheel_radius_m; }
 double seq_robot_half_track_m(const seq_world_t *w) { return w->plant.b_m; }
+/* kinetic energy = m_eff v^2 / 2 + i_eff omega^2 / 2 (docs/model.md §3.2: wheels included) */
+double seq_robot_m_eff_kg(const seq_world_t *w) { return w->plant.m_eff_kg; }
+double seq_robot_i_eff_kg_m2(const seq_world_t *w) { return w->plant.i_eff_kg_m2; }
 uint32_t seq_world_size(void) { return (uint32_t)sizeof(seq_world_t); }
