@@ -106,8 +106,10 @@ REST_RAD_S = 0.1  # a wheel slower than this is at rest (5 mm/s of rim)
 GRACE_S = 0.2
 ENERGY_GAIN = 1.15
 SETTLE_S = 2.0  # a braked wheel (0 V, or the PI to zero) is at rest within this (tau 0.18 s from 30 rad/s: 1.1 s)
-REVERSE_TOL_M_S = 0.05  # backing up faster than this is reverse motion (I6; while turning in
-# place the wheels' tracking errors move the axle midpoint by about 0.02 m/s)
+# I6: backing up beyond the speed a goal began with, by more than this distance, is reverse
+# motion (a speed loop's overshoot through zero when a goal behind the robot stops it first
+# moves it back a few mm; turning in place, tracking errors move the axle midpoint too)
+REVERSE_TOL_M = 0.03
 
 
 class Violation(AssertionError):
@@ -201,7 +203,8 @@ class Rig:
         # I6
         self.active_goal: int | None = None
         self.goal_status = 0
-        self.reverse_floor = 0.0
+        self.reverse_floor = 0.0  # the speed the active goal began with, ratcheted up to 0
+        self.reverse_m = 0.0  # distance backed up beyond it
         self.log: list[str] = []
 
     # ------------------------------------------------------------------ actions
@@ -409,6 +412,7 @@ class Rig:
                         # a new goal (or one id's new rules): it starts from the motion now,
                         # e.g. still backing up from a REVERSE_OK goal, and must not back up more
                         self.reverse_floor = min(0.0, obs.v_m_s)
+                        self.reverse_m = 0.0
                     self.goal_flags[gid] = flags
                 if fresh:
                     self.last_fresh = t
@@ -470,6 +474,7 @@ class Rig:
                 new_goal = int(fr.signals["goal_id"])
                 if new_goal != self.active_goal or int(fr.signals["status"]) != self.goal_status:
                     self.reverse_floor = min(0.0, obs.v_m_s)
+                    self.reverse_m = 0.0
                 self.active_goal = new_goal
                 self.goal_status = int(fr.signals["status"])
             elif fr.name == "PARAM_RESPONSE":
@@ -604,10 +609,12 @@ class Rig:
                 and self.goal_status == GOAL_STATUS["ACTIVE"] and self.active_goal is not None):
             flags = self.goal_flags.get(self.active_goal, 0)
             if not flags & GOAL_FLAG["REVERSE_OK"]:
-                if o.v_m_s < self.reverse_floor - REVERSE_TOL_M_S:
+                self.reverse_m += max(0.0, self.reverse_floor - o.v_m_s) * STEP_S
+                if self.reverse_m > REVERSE_TOL_M:
                     raise Violation(
-                        f"I6: goal {self.active_goal} (flags {flags}, no REVERSE_OK) backs up at "
-                        f"{o.v_m_s:.3f} m/s, t={t:.3f} s")
+                        f"I6: goal {self.active_goal} (flags {flags}, no REVERSE_OK) backs up: "
+                        f"{self.reverse_m * 1e3:.0f} mm at up to {o.v_m_s:.3f} m/s, t={t:.3f} s")
                 self.reverse_floor = max(self.reverse_floor, min(0.0, o.v_m_s))
         else:
             self.reverse_floor = min(0.0, o.v_m_s)
+            self.reverse_m = 0.0
