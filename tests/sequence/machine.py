@@ -62,6 +62,7 @@ class Sequences(RuleBasedStateMachine):
         super().__init__()
         self.rig = Rig()
         self.actions: list[list[Any]] = []
+        self.last_goal: list[Any] | None = None  # the host's current goal frame
 
     def _do(self, *actions: list[Any]) -> None:
         for a in actions:
@@ -84,7 +85,8 @@ class Sequences(RuleBasedStateMachine):
             self._do(["repeat", 20, [["send", 0, "CMD_VELOCITY", {"linear": 0.8, "angular": 0.0},
                                       "ok"], ["step", 20]]])
         if start == "goal":  # twice: with CHECK a goal counts on its twin
-            self._do(["repeat", 2, [_goal(0, (10.0, 0.0, 0.0, 6), 0), ["step", 20]]], ["step", 200])
+            self.last_goal = _goal(0, (10.0, 0.0, 0.0, 6), 0)
+            self._do(["repeat", 2, [self.last_goal, ["step", 20]]], ["step", 200])
 
     # ------------------------------------------------------------------ commands
     @rule(who=SENDERS, request=st.sampled_from([0, 1, 1, 2, 3]), e2e=E2E)
@@ -111,7 +113,27 @@ class Sequences(RuleBasedStateMachine):
     @rule(who=SENDERS, goal=GOALS, flags=FLAGS, n=st.integers(1, 100))
     def goto(self, who: int, goal: tuple[float, float, float, int], flags: int, n: int) -> None:
         """A host repeating one CMD_GOTO at 50 Hz (n = 1: a lone frame)."""
-        self._do(["repeat", n, [_goal(who, goal, flags), ["step", 20]]])
+        self.last_goal = _goal(who, goal, flags)
+        self._do(["repeat", n, [self.last_goal, ["step", 20]]])
+
+    @rule(n=st.integers(1, 100))
+    def repeat_goal(self, n: int) -> None:
+        """The host goes on repeating its goal (after whatever happened meanwhile)."""
+        if self.last_goal is not None:
+            self._do(["repeat", n, [self.last_goal, ["step", 20]]])
+
+    @rule(burst=st.lists(st.sampled_from(["ESTOP", "CLEAR_FAULTS", "DISABLE", "ENABLE"]),
+                         min_size=2, max_size=3))
+    def state_burst(self, burst: list[str]) -> None:
+        """Several state commands in one step (lockstep makes it likely), then the step."""
+        for b in burst:
+            if b == "ESTOP":
+                self._do(["estop", True])
+            elif b == "CLEAR_FAULTS":
+                self._do(["send", 0, "CLEAR_FAULTS", {}, "ok"])
+            else:
+                self._do(["send", 0, "SET_STATE", {"request": rig.REQUEST[b]}, "ok"])
+        self._do(["step", 1])
 
     @rule(who=SENDERS, a=GOALS, b=GOALS, c=GOALS, flags=FLAGS, n=st.integers(1, 100))
     def path(self, who: int, a: Any, b: Any, c: Any, flags: int, n: int) -> None:

@@ -183,7 +183,10 @@ class Rig:
         self.goto_last_t = -1.0
         self.goal_flags: dict[int, int] = {}
         self.goals_seen: set[tuple[Any, ...]] = set()  # every goal sent (id, target, flags)
-        self.stale_goals: set[tuple[Any, ...]] = set()  # ... before the last stop (I2)
+        # I2: the newest goal accepted, and whether a stop came since: a repeat of it only feeds
+        # the watchdog (goto.h GOTO_CMD_REPEAT), so after a stop it never drives again
+        self.newest_goal: tuple[Any, ...] | None = None
+        self.newest_stale = False
         self.t = 0.0  # simulated time of the next step, s
         self.obs: binding.Obs | None = None
         self.state = STATE["IDLE"]
@@ -387,7 +390,7 @@ class Rig:
                 first_time = self._goal_key(p) not in self.goals_seen
                 self.goals_seen.add(self._goal_key(p))
             if self._well_formed_safe(p):
-                self.stale_goals |= self.goals_seen
+                self.newest_stale = True
                 if self.stop is None or self.stop[3] == "watchdog":
                     self._set_stop(t, speeds, SETTLE_S, p.name if p.name == "ESTOP" else "DISABLE")
                 enabled = False
@@ -406,7 +409,11 @@ class Rig:
                 if p.name == "CMD_GOTO":
                     self._goto_seen(p, t)
                     # I2: a goal from before a stop never drives again, repeated or not
-                    fresh = self._goto_fresh(p) and self._goal_key(p) not in self.stale_goals
+                    key = self._goal_key(p)
+                    stale = key == self.newest_goal and self.newest_stale
+                    fresh = self._goto_fresh(p) and not stale
+                    if key != self.newest_goal:
+                        self.newest_goal, self.newest_stale = key, False
                     gid, flags = int(p.signals["goal_id"]), int(p.signals["flags"])
                     if first_time or self.goal_flags.get(gid) != flags:
                         # a new goal (or one id's new rules): it starts from the motion now,
@@ -422,7 +429,7 @@ class Rig:
                 self._goto_seen(p, t)
         # leaving ACTIVE for any reason is a stop (goals, targets and paths dropped)
         if obs.state != STATE["ACTIVE"] and self.state == STATE["ACTIVE"]:
-            self.stale_goals |= self.goals_seen
+            self.newest_stale = True
             if self.stop is None:
                 self._set_stop(t, speeds, SETTLE_S, "left ACTIVE")
         if obs.state == STATE["ACTIVE"] and self.state != STATE["ACTIVE"]:
@@ -600,7 +607,9 @@ class Rig:
             coasting = any(self.causes["open"])  # an open motor does not brake its wheel
             for s in (0, 1):
                 w = abs(o.speed_rad_s[s])
-                if t > t0 + settle and w > REST_RAD_S and not coasting:
+                # the firmware's part: with its motors off (I1) what is left is the plant's coast
+                driven = o.state in DRIVEN or any(o.duty_q15)
+                if t > t0 + settle and w > REST_RAD_S and driven and not coasting:
                     raise Violation(
                         f"{name}: wheel {s} still turns at {w:.2f} rad/s {t - t0:.3f} s after the "
                         f"stop ({why} at t={t0:.3f} s; allowed {settle:.2f} s)")
