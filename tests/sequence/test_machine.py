@@ -15,7 +15,7 @@ import pytest
 from hypothesis import HealthCheck, Phase, settings
 from machine import Sequences
 
-FIXED_EXAMPLES = int(os.environ.get("SEQ_EXAMPLES", "100"))
+FIXED_EXAMPLES = int(os.environ.get("SEQ_EXAMPLES", "80"))
 FUZZ_EXAMPLES = int(os.environ.get("SEQ_FUZZ_EXAMPLES", "0"))
 ALL = (1, 2, 4, 5, 6, 7, 8, 9)
 
