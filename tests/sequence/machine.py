@@ -189,6 +189,8 @@ def _goal(who: int, goal: tuple[float, float, float, int], flags: int) -> list[A
     x, y, theta, gid = goal
     signals = {"x": x, "y": y, "theta": theta, "goal_id": gid, "flags": flags}
     if flags > max(rig.GOAL_FLAG.values()) * 2 - 1:  # beyond the DBC's flags: a raw frame
+        if "CMD_GOTO" in rig.PROTECTED:
+            signals["e2e_counter"] = 0
         data = PROTO.message("CMD_GOTO").encode(signals, strict=False)
         return ["raw", PROTO.frame_id("CMD_GOTO", rig.NODE), bytes(data).hex()]
     return ["send", who, "CMD_GOTO", signals, "ok"]

@@ -49,7 +49,10 @@ PARAM_OP = _table("PARAM_REQUEST", "op")
 PARAM_STATUS = _table("PARAM_RESPONSE", "status")
 ENCODER_FAULT = (FAULT["ENCODER_LEFT"], FAULT["ENCODER_RIGHT"])  # by hal side
 DRIVEN = (STATE["ACTIVE"], STATE["CALIBRATING"])
-PROTECTED = ("SET_STATE", "CMD_VELOCITY", "CMD_WHEELS")  # the commands with E2E fields
+# the commands with an E2E alive counter (some with a CRC too), as the DBC has them
+PROTECTED = tuple(m.name for m in PROTO.db.messages
+                  if any(sig.name == "e2e_counter" for sig in m.signals))
+WITH_CRC = tuple(n for n in PROTECTED if PROTO.is_protected(n))
 MOTION = ("CMD_VELOCITY", "CMD_WHEELS", "CMD_GOTO")
 STEP_S = 1e-3
 def _doc_figure(path: str, pattern: str) -> float:
@@ -61,7 +64,9 @@ def _doc_figure(path: str, pattern: str) -> float:
 
 
 # with CHECK a goal counts when its twin arrives within E2E_GOTO_CONFIRM_US (docs/protocol.md §9)
-GOTO_CONFIRM_S = _doc_figure("firmware/include/e2e.h", r"#define E2E_GOTO_CONFIRM_US (\d+)u") * 1e-6
+# (only while CMD_GOTO has no alive counter of its own)
+GOTO_CONFIRM_S = (None if "CMD_GOTO" in PROTECTED else
+                  _doc_figure("firmware/include/e2e.h", r"#define E2E_GOTO_CONFIRM_US (\d+)u") * 1e-6)
 
 # I7: the protection settings (issue 22: "e2e_mode, cmd_timeout, limits").
 PROTECTION_PARAMS = (
@@ -131,6 +136,7 @@ class E2eRef:
 
     last: int | None = None
     lost: int | None = None
+    resync_judged: bool = False  # the first frame in sequence after the loss was judged
 
 
 @dataclass
@@ -238,7 +244,7 @@ class Rig:
 
     def _send(self, who: int, name: str, signals: dict[str, Any], e2e: str) -> None:
         s = self.senders.setdefault(who, Sender())
-        protected = PROTO.is_protected(name)
+        protected = name in PROTECTED
         if protected and e2e == "old" and s.sent.get(name):
             data = s.sent[name][(len(s.sent[name]) * 7 + 3) % len(s.sent[name])]
             fid = PROTO.frame_id(name, NODE)
@@ -255,7 +261,7 @@ class Rig:
                 signals = dict(signals, e2e_counter=c)
             msg: can.Message = PROTO.encode(name, NODE, signals)
             fid, data = msg.arbitration_id, bytes(msg.data)
-            if protected and e2e == "crc":
+            if name in WITH_CRC and e2e == "crc":
                 data = data[:-1] + bytes(((data[-1] ^ 0x5A) & 0xFF,))
             if protected and e2e != "crc":
                 s.sent.setdefault(name, []).append(data)
@@ -275,7 +281,7 @@ class Rig:
         if name in PROTECTED:
             from ddrive.dbc import e2e_crc
 
-            p.crc_ok = e2e_crc(fid, data) == data[-1]
+            p.crc_ok = name not in WITH_CRC or e2e_crc(fid, data) == data[-1]
             p.counter = int(signals["e2e_counter"])
         return p
 
@@ -293,7 +299,7 @@ class Rig:
     def _judge_e2e(self, p: Pending) -> None:
         """I4's verdict on a protected frame with CHECK on: must_reject says why the firmware
         must not obey it; "" when it may (the model cannot tell, or it is good)."""
-        if p.name == "CMD_GOTO" and self._check_on():
+        if p.name == "CMD_GOTO" and self._check_on() and GOTO_CONFIRM_S is not None:
             if self.goto_last == p.data and self.t - self.goto_last_t <= GOTO_CONFIRM_S and self.goto_run >= 2:
                 p.must_reject = "a frozen CMD_GOTO: the same frame again after its twin"
             return
@@ -314,8 +320,13 @@ class Rig:
             p.must_reject = f"repeated counter {p.counter}"
         elif d > max_delta:
             if ref.lost is not None and 1 <= _wrap16(p.counter - ref.lost) <= max_delta:
-                p.must_reject = (f"counter {p.counter}: in sequence only with the out-of-window "
-                                 f"{ref.lost}, before any resync (last good {ref.last})")
+                # the first frame in sequence with a loss: no profile obeys it (AUTOSAR's
+                # SyncCounter >= 1); the ones after it the firmware's profile decides
+                if not ref.resync_judged:
+                    p.must_reject = (f"counter {p.counter}: in sequence only with the "
+                                     f"out-of-window {ref.lost}, before any resync "
+                                     f"(last good {ref.last})")
+                ref.resync_judged = True
             else:
                 p.must_reject = f"counter {p.counter} out of window of {ref.last}"
 
@@ -332,7 +343,7 @@ class Rig:
 
     def _goto_seen(self, p: Pending, t: float) -> None:
         """Count runs of identical CMD_GOTO frames (each within the twin window of the last)."""
-        same = self.goto_last == p.data and t - self.goto_last_t <= GOTO_CONFIRM_S
+        same = self.goto_last == p.data and t - self.goto_last_t <= (GOTO_CONFIRM_S or 0.0)
         self.goto_run = self.goto_run + 1 if same else 1
         self.goto_last, self.goto_last_t = p.data, t
 
@@ -348,9 +359,10 @@ class Rig:
 
     def _goto_fresh(self, p: Pending) -> bool:
         """Is this CMD_GOTO fresh? OFF: always (the host repeats a goal to feed the watchdog).
-        CHECK: a goal is confirmed by its twin (docs/protocol.md §9); a third identical frame
-        in a row and after it are a frozen frame, never fresh."""
-        if not self._check_on():
+        CHECK, a CMD_GOTO without an alive counter: a goal is confirmed by its twin
+        (docs/protocol.md §9); a third identical frame in a row and after it are a frozen
+        frame, never fresh. With a counter, the E2E judgement decides."""
+        if not self._check_on() or GOTO_CONFIRM_S is None:
             return True
         return self.goto_run <= 2
 
@@ -464,10 +476,14 @@ class Rig:
             return
         passed = not obs.warnings & WARN["E2E_ERROR"]
         if passed:
-            ref.last, ref.lost = p.counter, None
+            ref.last, ref.lost, ref.resync_judged = p.counter, None, False
         elif p.crc_ok and ref.last is not None and p.counter is not None:
             d = _wrap16(p.counter - ref.last)
-            if d > int(self.params["e2e_max_delta"]):
+            max_delta = int(self.params["e2e_max_delta"])
+            in_chain = ref.lost is not None and 1 <= _wrap16(p.counter - ref.lost) <= max_delta
+            if d > max_delta:
+                if not in_chain:
+                    ref.resync_judged = False  # a new loss
                 ref.lost = p.counter
 
     def _telemetry(self, tx: list[binding.Tx], pre_state: int, obs: binding.Obs,
