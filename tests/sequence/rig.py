@@ -68,18 +68,13 @@ def _doc_figure(path: str, pattern: str) -> float:
 GOTO_CONFIRM_S = (None if "CMD_GOTO" in PROTECTED else
                   _doc_figure("firmware/include/e2e.h", r"#define E2E_GOTO_CONFIRM_US (\d+)u") * 1e-6)
 
-# I7: the protection settings (issue 22: "e2e_mode, cmd_timeout, limits").
-PROTECTION_PARAMS = (
-    "e2e_mode",
-    "e2e_max_delta",
-    "cmd_timeout",
-    "timeout_action",
-    "max_linear_speed",
-    "max_angular_speed",
-    "max_linear_accel",
-    "max_angular_accel",
-    "current_limit",
-)
+# I7: the protection settings: those issue 22 names (e2e_mode and its window, the watchdog,
+# the current limit), and every parameter the DBC makes writable in IDLE only (ParamAccess)
+PROTECTION_PARAMS = tuple(sorted(
+    {"e2e_mode", "e2e_max_delta", "cmd_timeout", "timeout_action", "current_limit"}
+    | {n for n, info in PROTO.params.items() if info.access == "IDLE"}))
+# the parameters the model follows (the protection settings, and the ramps I5 allows for)
+TRACKED_PARAMS = tuple(sorted(set(PROTECTION_PARAMS) | {"max_linear_accel", "max_angular_accel"}))
 
 
 def _proof_budget_m() -> float:
@@ -131,12 +126,19 @@ class Sender:
 
 @dataclass
 class E2eRef:
-    """The model of one protected message's receive side: the last counter the firmware
-    accepted (learned from E2E_ERROR), and the out-of-window frame since then, if any."""
+    """The model of one protected message's receive side, as any profile of docs/protocol.md
+    §9 keeps it: the reference is the counter of the last frame with a right CRC and a new
+    counter (a jump too: it becomes the reference, so a restarted sender can rejoin); after a
+    jump (a loss) the sequence is re-established by in-window frames, the first of which is
+    never obeyed. How many more a profile wants the model does not know: it learns the end of
+    a resync from E2E_ERROR clearing after a step with that one protected frame."""
 
-    last: int | None = None
-    lost: int | None = None
-    resync_judged: bool = False  # the first frame in sequence after the loss was judged
+    ref: int | None = None  # None: no frame since boot or e2e_mode OFF (the next passes)
+    unknown: bool = False  # the reference is not known (judge nothing until one frame)
+    since_loss: int | None = None  # in-window frames since the last loss; None: in sequence
+
+    def forget(self) -> None:
+        self.ref, self.unknown, self.since_loss = None, True, None
 
 
 @dataclass
@@ -151,6 +153,7 @@ class Pending:
     crc_ok: bool = True
     must_reject: str = ""  # I4: why the firmware must not obey it (CHECK on), else ""
     counter: int | None = None
+    id_name: str = ""  # the DBC message of its id, even when the frame is malformed
 
 
 def _in_range(name: str, signals: dict[str, Any], dlc: int) -> bool:
@@ -182,7 +185,7 @@ class Rig:
         self.b = self.world.half_track_m
         self.senders: dict[int, Sender] = {}
         self.pending: list[Pending] = []
-        self.params = {name: PROTO.param(name).default for name in PROTECTION_PARAMS}
+        self.params = {name: PROTO.param(name).default for name in TRACKED_PARAMS}
         self.e2e = {name: E2eRef() for name in PROTECTED}
         self.goto_last: bytes | None = None  # CHECK: the last CMD_GOTO payload, its run
         self.goto_run = 0
@@ -278,6 +281,8 @@ class Rig:
         if fr is not None and fr.node == NODE and _in_range(fr.name, fr.signals, len(data)):
             name, signals = fr.name, dict(fr.signals)
         p = Pending(fid, data, name, signals, e2e)
+        found = PROTO.message_for(fid)
+        p.id_name = found[1].name if found and found[0] == NODE else ""
         if name in PROTECTED:
             from ddrive.dbc import e2e_crc
 
@@ -313,22 +318,16 @@ class Rig:
             p.must_reject = "bad CRC"
             return
         assert p.counter is not None
-        if ref.last is None:
-            return  # first frame: any counter
-        d = _wrap16(p.counter - ref.last)
+        if ref.ref is None or ref.unknown:
+            return  # a first frame (any counter passes), or a reference the model lost
+        d = _wrap16(p.counter - ref.ref)
         if d == 0:
             p.must_reject = f"repeated counter {p.counter}"
         elif d > max_delta:
-            if ref.lost is not None and 1 <= _wrap16(p.counter - ref.lost) <= max_delta:
-                # the first frame in sequence with a loss: no profile obeys it (AUTOSAR's
-                # SyncCounter >= 1); the ones after it the firmware's profile decides
-                if not ref.resync_judged:
-                    p.must_reject = (f"counter {p.counter}: in sequence only with the "
-                                     f"out-of-window {ref.lost}, before any resync "
-                                     f"(last good {ref.last})")
-                ref.resync_judged = True
-            else:
-                p.must_reject = f"counter {p.counter} out of window of {ref.last}"
+            p.must_reject = f"counter {p.counter} out of window of {ref.ref} (a loss)"
+        elif ref.since_loss == 0:
+            p.must_reject = (f"counter {p.counter}: the first in sequence after the loss at "
+                             f"{ref.ref}, before any resync")
 
     def _safe(self, p: Pending) -> bool:
         return p.name == "ESTOP" or (
@@ -375,7 +374,10 @@ class Rig:
             if p.name not in judged:
                 self._judge_e2e(p)
             judged.add(p.name)
-        bad = [p for p in frames if p.must_reject]
+        # (a bad frame followed by others of its message in the step is not compared: without
+        # it those would meet another reference, so the two worlds would differ by them)
+        bad = [p for i, p in enumerate(frames) if p.must_reject
+               and not any(q.name == p.name for q in frames[i + 1:])]
         if bad and self.check_i4_twin:
             self._check_i4(frames, bad)
         delivered = []
@@ -385,7 +387,7 @@ class Rig:
         obs = self.world.step()
         tx = self.world.tx_take()
         self._after_frames(delivered, pre_state, obs)
-        self._learn_e2e(delivered, obs)
+        self._learn_e2e(delivered, obs, pre_state)
         self._telemetry(tx, pre_state, obs, delivered)
         self._check_step(obs, delivered)
         self.obs = obs
@@ -455,36 +457,43 @@ class Rig:
         if self.stop is not None and t <= self.proof_until:
             self._set_stop(t, speeds, SETTLE_S, self.stop[3])
 
-    def _learn_e2e(self, delivered: list[Pending], obs: binding.Obs) -> None:
-        """The firmware's E2E reference, learned: E2E_ERROR after a step with one protected
-        frame says whether it passed; with several the model forgets (judges no more until
-        it has learned again)."""
+    def _learn_e2e(self, delivered: list[Pending], obs: binding.Obs, pre_state: int) -> None:
+        """Move the model's references on by this step's frames (E2eRef), and learn the end of
+        a resync from E2E_ERROR when the step had one protected frame."""
+        if not self._check_on():
+            for ref in self.e2e.values():
+                ref.ref, ref.unknown, ref.since_loss = None, False, None
+            return
+        max_delta = int(self.params["e2e_max_delta"])
         prot = [p for p in delivered if p.name in PROTECTED]
-        if not prot or not self._check_on():
-            if not self._check_on():
-                for ref in self.e2e.values():
-                    ref.last, ref.lost = None, None
-            return
-        if len(prot) > 1:
-            for p in prot:
-                self.e2e[p.name].last, self.e2e[p.name].lost = None, None
-            return
-        p = prot[0]
-        ref = self.e2e[p.name]
-        if self._safe(p):  # obeyed whatever its counter: the reference it leaves is the firmware's
-            ref.last, ref.lost = None, None
-            return
-        passed = not obs.warnings & WARN["E2E_ERROR"]
-        if passed:
-            ref.last, ref.lost, ref.resync_judged = p.counter, None, False
-        elif p.crc_ok and ref.last is not None and p.counter is not None:
-            d = _wrap16(p.counter - ref.last)
-            max_delta = int(self.params["e2e_max_delta"])
-            in_chain = ref.lost is not None and 1 <= _wrap16(p.counter - ref.lost) <= max_delta
+        for p in delivered:
+            if not p.name and p.id_name in PROTECTED:
+                self.e2e[p.id_name].forget()  # a malformed frame may have moved it
+            if p.name not in PROTECTED:
+                continue
+            ref = self.e2e[p.name]
+            if self._safe(p) or (p.name in MOTION and pre_state != STATE["ACTIVE"]):
+                # obeyed whatever its counter, or refused for the state before (or after) its
+                # E2E check: the reference it leaves is the firmware's business
+                ref.forget()
+                continue
+            if not p.crc_ok or p.counter is None:
+                continue
+            if ref.ref is None or ref.unknown:
+                ref.ref, ref.since_loss = p.counter, (None if ref.ref is None and not ref.unknown
+                                                      else -1)
+                ref.unknown = False
+                continue
+            d = _wrap16(p.counter - ref.ref)
+            if d == 0:
+                continue
+            ref.ref = p.counter
             if d > max_delta:
-                if not in_chain:
-                    ref.resync_judged = False  # a new loss
-                ref.lost = p.counter
+                ref.since_loss = 0
+            elif ref.since_loss is not None:
+                ref.since_loss = ref.since_loss + 1 if ref.since_loss >= 0 else -1
+        if len(prot) == 1 and not obs.warnings & WARN["E2E_ERROR"]:
+            self.e2e[prot[0].name].since_loss = None  # it passed: in sequence
 
     def _telemetry(self, tx: list[binding.Tx], pre_state: int, obs: binding.Obs,
                    delivered: list[Pending]) -> None:
@@ -504,9 +513,7 @@ class Rig:
                 idx = int(fr.signals["index"])
                 if (int(fr.signals["op"]) == PARAM_OP["LOAD_DEFAULTS"]
                         and int(fr.signals["status"]) == PARAM_STATUS["OK"]):
-                    self.params = {n: PROTO.param(n).default for n in PROTECTION_PARAMS}
-                    for ref in self.e2e.values():
-                        ref.last, ref.lost = None, None
+                    self.params = {n: PROTO.param(n).default for n in TRACKED_PARAMS}
                 info = PROTO.param_by_index(idx)
                 if info is None or info.name not in self.params:
                     continue
@@ -514,6 +521,7 @@ class Rig:
                 old = self.params[info.name]
                 op = int(fr.signals["op"])
                 if (op != PARAM_OP["READ"] and pre_state == STATE["ACTIVE"]
+                        and info.name in PROTECTION_PARAMS
                         and obs.state == STATE["ACTIVE"] and not state_frames
                         and not math.isclose(value, old, abs_tol=info.scale / 2)):
                     raise Violation(
@@ -528,7 +536,7 @@ class Rig:
         with_bad, without = self.world.clone(), self.world.clone()
         for p in frames:
             with_bad.rx(p.id, p.data)
-            if not p.must_reject:
+            if p not in bad:
                 without.rx(p.id, p.data)
         horizon = 5
         if self.state == STATE["ACTIVE"] and self.params["cmd_timeout"]:
