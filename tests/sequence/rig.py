@@ -49,7 +49,10 @@ PARAM_OP = _table("PARAM_REQUEST", "op")
 PARAM_STATUS = _table("PARAM_RESPONSE", "status")
 ENCODER_FAULT = (FAULT["ENCODER_LEFT"], FAULT["ENCODER_RIGHT"])  # by hal side
 DRIVEN = (STATE["ACTIVE"], STATE["CALIBRATING"])
-PROTECTED = ("SET_STATE", "CMD_VELOCITY", "CMD_WHEELS")  # the commands with E2E fields
+# the commands with an E2E alive counter (some with a CRC too), as the DBC has them
+PROTECTED = tuple(m.name for m in PROTO.db.messages
+                  if any(sig.name == "e2e_counter" for sig in m.signals))
+WITH_CRC = tuple(n for n in PROTECTED if PROTO.is_protected(n))
 MOTION = ("CMD_VELOCITY", "CMD_WHEELS", "CMD_GOTO")
 STEP_S = 1e-3
 def _doc_figure(path: str, pattern: str) -> float:
@@ -61,26 +64,28 @@ def _doc_figure(path: str, pattern: str) -> float:
 
 
 # with CHECK a goal counts when its twin arrives within E2E_GOTO_CONFIRM_US (docs/protocol.md §9)
-GOTO_CONFIRM_S = _doc_figure("firmware/include/e2e.h", r"#define E2E_GOTO_CONFIRM_US (\d+)u") * 1e-6
+# (only while CMD_GOTO has no alive counter of its own)
+GOTO_CONFIRM_S = (None if "CMD_GOTO" in PROTECTED else
+                  _doc_figure("firmware/include/e2e.h", r"#define E2E_GOTO_CONFIRM_US (\d+)u") * 1e-6)
 
-# I7: the protection settings (issue 22: "e2e_mode, cmd_timeout, limits").
-PROTECTION_PARAMS = (
-    "e2e_mode",
-    "e2e_max_delta",
-    "cmd_timeout",
-    "timeout_action",
-    "max_linear_speed",
-    "max_angular_speed",
-    "max_linear_accel",
-    "max_angular_accel",
-    "current_limit",
-)
+# I7: the protection settings: those issue 22 names (e2e_mode and its window, the watchdog,
+# the current limit), and every parameter the DBC makes writable in IDLE only (ParamAccess)
+PROTECTION_PARAMS = tuple(sorted(
+    {"e2e_mode", "e2e_max_delta", "cmd_timeout", "timeout_action", "current_limit"}
+    | {n for n, info in PROTO.params.items() if info.access == "IDLE"}))
+# the parameters the model follows (the protection settings, and the ramps I5 allows for)
+TRACKED_PARAMS = tuple(sorted(set(PROTECTION_PARAMS) | {"max_linear_accel", "max_angular_accel"}))
 
 
 def _proof_budget_m() -> float:
-    """I3's budget: docs/protocol.md §10 says the axle midpoint moves "under N mm for a dead
-    encoder" in the simulator, half the rim's travel: 2 N mm of rim per wheel."""
+    """I3's budget, from docs/protocol.md §10: the rim travel a dead encoder may cause "however
+    many CLEAR_FAULTS a host sends" ("under N mm of rim"); where the page states only one
+    test's travel ("under N mm for a dead encoder", of the axle midpoint, half the rim's), that
+    one test is the budget: 2 N mm of rim."""
     text = (ROOT / "docs" / "protocol.md").read_text()
+    m = re.search(r"under (\d+(?:\.\d+)?) mm of\s+rim", text)
+    if m:
+        return float(m.group(1)) * 1e-3
     m = re.search(r"under (\d+(?:\.\d+)?) mm for a dead\s+encoder", text)
     if not m:
         raise RuntimeError("docs/protocol.md §10 no longer states the proof's travel budget")
@@ -93,12 +98,18 @@ PROOF_MAX_S = _doc_figure("docs/protocol.md", r"has braked \(at most (\d+) ms\)"
 
 # Tolerances of the motion checks (not results: bounds that only a defect exceeds).
 REST_RAD_S = 0.1  # a wheel slower than this is at rest (5 mm/s of rim)
-GRACE_S = 0.1  # a stopped robot may still gain speed this long (the PI lags its command: 23 ms)
-V_TOL_M_S = 0.025  # ... and after it no more than this above its peak (v and omega ramp down
-W_TOL_RAD_S = 0.25  # each on its own, so one wheel may speed up: the body's speeds are judged)
+# After a stop the robot's kinetic energy may still grow for GRACE_S (the speed loop lags its
+# command: 23 ms at the default gains, more with detuned ones), then never above ENERGY_GAIN x
+# its peak in that time (+ that of 0.025 m/s and 0.25 rad/s). Energy, not speeds: v and omega
+# ramp down each on its own and trade through the offset centre of mass, so one wheel or v
+# alone may speed up while the robot as a whole slows down.
+GRACE_S = 0.2
+ENERGY_GAIN = 1.15
 SETTLE_S = 2.0  # a braked wheel (0 V, or the PI to zero) is at rest within this (tau 0.18 s from 30 rad/s: 1.1 s)
-REVERSE_TOL_M_S = 0.05  # backing up faster than this is reverse motion (I6; while turning in
-# place the wheels' tracking errors move the axle midpoint by about 0.02 m/s)
+# I6: backing up beyond the speed a goal began with, by more than this distance, is reverse
+# motion (a speed loop's overshoot through zero when a goal behind the robot stops it first
+# moves it back a few mm; turning in place, tracking errors move the axle midpoint too)
+REVERSE_TOL_M = 0.03
 
 
 class Violation(AssertionError):
@@ -115,11 +126,19 @@ class Sender:
 
 @dataclass
 class E2eRef:
-    """The model of one protected message's receive side: the last counter the firmware
-    accepted (learned from E2E_ERROR), and the out-of-window frame since then, if any."""
+    """The model of one protected message's receive side, as any profile of docs/protocol.md
+    §9 keeps it: the reference is the counter of the last frame with a right CRC and a new
+    counter (a jump too: it becomes the reference, so a restarted sender can rejoin); after a
+    jump (a loss) the sequence is re-established by in-window frames, the first of which is
+    never obeyed. How many more a profile wants the model does not know: it learns the end of
+    a resync from E2E_ERROR clearing after a step with that one protected frame."""
 
-    last: int | None = None
-    lost: int | None = None
+    ref: int | None = None  # None: no frame since boot or e2e_mode OFF (the next passes)
+    unknown: bool = False  # the reference is not known (judge nothing until one frame)
+    since_loss: int | None = None  # in-window frames since the last loss; None: in sequence
+
+    def forget(self) -> None:
+        self.ref, self.unknown, self.since_loss = None, True, None
 
 
 @dataclass
@@ -134,6 +153,7 @@ class Pending:
     crc_ok: bool = True
     must_reject: str = ""  # I4: why the firmware must not obey it (CHECK on), else ""
     counter: int | None = None
+    id_name: str = ""  # the DBC message of its id, even when the frame is malformed
 
 
 def _in_range(name: str, signals: dict[str, Any], dlc: int) -> bool:
@@ -165,14 +185,17 @@ class Rig:
         self.b = self.world.half_track_m
         self.senders: dict[int, Sender] = {}
         self.pending: list[Pending] = []
-        self.params = {name: PROTO.param(name).default for name in PROTECTION_PARAMS}
+        self.params = {name: PROTO.param(name).default for name in TRACKED_PARAMS}
         self.e2e = {name: E2eRef() for name in PROTECTED}
         self.goto_last: bytes | None = None  # CHECK: the last CMD_GOTO payload, its run
         self.goto_run = 0
         self.goto_last_t = -1.0
         self.goal_flags: dict[int, int] = {}
         self.goals_seen: set[tuple[Any, ...]] = set()  # every goal sent (id, target, flags)
-        self.stale_goals: set[tuple[Any, ...]] = set()  # ... before the last stop (I2)
+        # I2: the newest goal accepted, and whether a stop came since: a repeat of it only feeds
+        # the watchdog (goto.h GOTO_CMD_REPEAT), so after a stop it never drives again
+        self.newest_goal: tuple[Any, ...] | None = None
+        self.newest_stale = False
         self.t = 0.0  # simulated time of the next step, s
         self.obs: binding.Obs | None = None
         self.state = STATE["IDLE"]
@@ -182,7 +205,8 @@ class Rig:
         self.proof_until = -1.0
         # I2/I5: the stop in force (time, wheel speeds then, how long the wheels may take)
         self.stop: tuple[float, list[float], float, str] | None = None
-        self.stop_peak = [0.0, 0.0]  # the body's peak |v|, |omega| in the stop's first GRACE_S
+        self.stop_peak = 0.0  # the kinetic energy's peak in the stop's first GRACE_S
+        self.energy_tol = 0.5 * (self.world.m_eff_kg * 0.025**2 + self.world.i_eff_kg_m2 * 0.25**2)
         self.last_fresh = 0.0  # I5: last fresh motion command (or entry to ACTIVE)
         self.source = ""  # last motion command obeyed: CMD_VELOCITY / CMD_WHEELS / CMD_GOTO
         # I3: rim travel per wheel since its encoder fault latched with the cause present
@@ -191,7 +215,8 @@ class Rig:
         # I6
         self.active_goal: int | None = None
         self.goal_status = 0
-        self.reverse_floor = 0.0
+        self.reverse_floor = 0.0  # the speed the active goal began with, ratcheted up to 0
+        self.reverse_m = 0.0  # distance backed up beyond it
         self.log: list[str] = []
 
     # ------------------------------------------------------------------ actions
@@ -222,7 +247,7 @@ class Rig:
 
     def _send(self, who: int, name: str, signals: dict[str, Any], e2e: str) -> None:
         s = self.senders.setdefault(who, Sender())
-        protected = PROTO.is_protected(name)
+        protected = name in PROTECTED
         if protected and e2e == "old" and s.sent.get(name):
             data = s.sent[name][(len(s.sent[name]) * 7 + 3) % len(s.sent[name])]
             fid = PROTO.frame_id(name, NODE)
@@ -239,7 +264,7 @@ class Rig:
                 signals = dict(signals, e2e_counter=c)
             msg: can.Message = PROTO.encode(name, NODE, signals)
             fid, data = msg.arbitration_id, bytes(msg.data)
-            if protected and e2e == "crc":
+            if name in WITH_CRC and e2e == "crc":
                 data = data[:-1] + bytes(((data[-1] ^ 0x5A) & 0xFF,))
             if protected and e2e != "crc":
                 s.sent.setdefault(name, []).append(data)
@@ -256,10 +281,12 @@ class Rig:
         if fr is not None and fr.node == NODE and _in_range(fr.name, fr.signals, len(data)):
             name, signals = fr.name, dict(fr.signals)
         p = Pending(fid, data, name, signals, e2e)
+        found = PROTO.message_for(fid)
+        p.id_name = found[1].name if found and found[0] == NODE else ""
         if name in PROTECTED:
             from ddrive.dbc import e2e_crc
 
-            p.crc_ok = e2e_crc(fid, data) == data[-1]
+            p.crc_ok = name not in WITH_CRC or e2e_crc(fid, data) == data[-1]
             p.counter = int(signals["e2e_counter"])
         return p
 
@@ -277,7 +304,7 @@ class Rig:
     def _judge_e2e(self, p: Pending) -> None:
         """I4's verdict on a protected frame with CHECK on: must_reject says why the firmware
         must not obey it; "" when it may (the model cannot tell, or it is good)."""
-        if p.name == "CMD_GOTO" and self._check_on():
+        if p.name == "CMD_GOTO" and self._check_on() and GOTO_CONFIRM_S is not None:
             if self.goto_last == p.data and self.t - self.goto_last_t <= GOTO_CONFIRM_S and self.goto_run >= 2:
                 p.must_reject = "a frozen CMD_GOTO: the same frame again after its twin"
             return
@@ -291,17 +318,16 @@ class Rig:
             p.must_reject = "bad CRC"
             return
         assert p.counter is not None
-        if ref.last is None:
-            return  # first frame: any counter
-        d = _wrap16(p.counter - ref.last)
+        if ref.ref is None or ref.unknown:
+            return  # a first frame (any counter passes), or a reference the model lost
+        d = _wrap16(p.counter - ref.ref)
         if d == 0:
             p.must_reject = f"repeated counter {p.counter}"
         elif d > max_delta:
-            if ref.lost is not None and 1 <= _wrap16(p.counter - ref.lost) <= max_delta:
-                p.must_reject = (f"counter {p.counter}: in sequence only with the out-of-window "
-                                 f"{ref.lost}, before any resync (last good {ref.last})")
-            else:
-                p.must_reject = f"counter {p.counter} out of window of {ref.last}"
+            p.must_reject = f"counter {p.counter} out of window of {ref.ref} (a loss)"
+        elif ref.since_loss == 0:
+            p.must_reject = (f"counter {p.counter}: the first in sequence after the loss at "
+                             f"{ref.ref}, before any resync")
 
     def _safe(self, p: Pending) -> bool:
         return p.name == "ESTOP" or (
@@ -316,14 +342,14 @@ class Rig:
 
     def _goto_seen(self, p: Pending, t: float) -> None:
         """Count runs of identical CMD_GOTO frames (each within the twin window of the last)."""
-        same = self.goto_last == p.data and t - self.goto_last_t <= GOTO_CONFIRM_S
+        same = self.goto_last == p.data and t - self.goto_last_t <= (GOTO_CONFIRM_S or 0.0)
         self.goto_run = self.goto_run + 1 if same else 1
         self.goto_last, self.goto_last_t = p.data, t
 
     def _set_stop(self, t: float, speeds: list[float], settle: float, why: str) -> None:
         """A stop from t on (I2, or I5 for the watchdog): the wheels slow to rest within settle."""
         self.stop = (t, speeds, settle, why)
-        self.stop_peak = [abs(self.obs.v_m_s), abs(self.obs.omega_rad_s)] if self.obs else [0.0, 0.0]
+        self.stop_peak = self.world.kinetic_energy_j(self.obs) if self.obs else 0.0
 
     @staticmethod
     def _goal_key(p: Pending) -> tuple[Any, ...]:
@@ -332,9 +358,10 @@ class Rig:
 
     def _goto_fresh(self, p: Pending) -> bool:
         """Is this CMD_GOTO fresh? OFF: always (the host repeats a goal to feed the watchdog).
-        CHECK: a goal is confirmed by its twin (docs/protocol.md §9); a third identical frame
-        in a row and after it are a frozen frame, never fresh."""
-        if not self._check_on():
+        CHECK, a CMD_GOTO without an alive counter: a goal is confirmed by its twin
+        (docs/protocol.md §9); a third identical frame in a row and after it are a frozen
+        frame, never fresh. With a counter, the E2E judgement decides."""
+        if not self._check_on() or GOTO_CONFIRM_S is None:
             return True
         return self.goto_run <= 2
 
@@ -347,7 +374,10 @@ class Rig:
             if p.name not in judged:
                 self._judge_e2e(p)
             judged.add(p.name)
-        bad = [p for p in frames if p.must_reject]
+        # (a bad frame followed by others of its message in the step is not compared: without
+        # it those would meet another reference, so the two worlds would differ by them)
+        bad = [p for i, p in enumerate(frames) if p.must_reject
+               and not any(q.name == p.name for q in frames[i + 1:])]
         if bad and self.check_i4_twin:
             self._check_i4(frames, bad)
         delivered = []
@@ -357,7 +387,7 @@ class Rig:
         obs = self.world.step()
         tx = self.world.tx_take()
         self._after_frames(delivered, pre_state, obs)
-        self._learn_e2e(delivered, obs)
+        self._learn_e2e(delivered, obs, pre_state)
         self._telemetry(tx, pre_state, obs, delivered)
         self._check_step(obs, delivered)
         self.obs = obs
@@ -369,10 +399,12 @@ class Rig:
         speeds = list(obs.speed_rad_s)
         enabled = pre_state == STATE["ACTIVE"]
         for p in delivered:
+            first_time = False  # a goal this rig never sent before (I6: a new one)
             if p.name == "CMD_GOTO":
+                first_time = self._goal_key(p) not in self.goals_seen
                 self.goals_seen.add(self._goal_key(p))
             if self._well_formed_safe(p):
-                self.stale_goals |= self.goals_seen
+                self.newest_stale = True
                 if self.stop is None or self.stop[3] == "watchdog":
                     self._set_stop(t, speeds, SETTLE_S, p.name if p.name == "ESTOP" else "DISABLE")
                 enabled = False
@@ -391,8 +423,18 @@ class Rig:
                 if p.name == "CMD_GOTO":
                     self._goto_seen(p, t)
                     # I2: a goal from before a stop never drives again, repeated or not
-                    fresh = self._goto_fresh(p) and self._goal_key(p) not in self.stale_goals
-                    self.goal_flags[int(p.signals["goal_id"])] = int(p.signals["flags"])
+                    key = self._goal_key(p)
+                    stale = key == self.newest_goal and self.newest_stale
+                    fresh = self._goto_fresh(p) and not stale
+                    if key != self.newest_goal:
+                        self.newest_goal, self.newest_stale = key, False
+                    gid, flags = int(p.signals["goal_id"]), int(p.signals["flags"])
+                    if first_time or self.goal_flags.get(gid) != flags:
+                        # a new goal (or one id's new rules): it starts from the motion now,
+                        # e.g. still backing up from a REVERSE_OK goal, and must not back up more
+                        self.reverse_floor = min(0.0, obs.v_m_s)
+                        self.reverse_m = 0.0
+                    self.goal_flags[gid] = flags
                 if fresh:
                     self.last_fresh = t
                     self.stop = None
@@ -401,7 +443,7 @@ class Rig:
                 self._goto_seen(p, t)
         # leaving ACTIVE for any reason is a stop (goals, targets and paths dropped)
         if obs.state != STATE["ACTIVE"] and self.state == STATE["ACTIVE"]:
-            self.stale_goals |= self.goals_seen
+            self.newest_stale = True
             if self.stop is None:
                 self._set_stop(t, speeds, SETTLE_S, "left ACTIVE")
         if obs.state == STATE["ACTIVE"] and self.state != STATE["ACTIVE"]:
@@ -415,32 +457,43 @@ class Rig:
         if self.stop is not None and t <= self.proof_until:
             self._set_stop(t, speeds, SETTLE_S, self.stop[3])
 
-    def _learn_e2e(self, delivered: list[Pending], obs: binding.Obs) -> None:
-        """The firmware's E2E reference, learned: E2E_ERROR after a step with one protected
-        frame says whether it passed; with several the model forgets (judges no more until
-        it has learned again)."""
+    def _learn_e2e(self, delivered: list[Pending], obs: binding.Obs, pre_state: int) -> None:
+        """Move the model's references on by this step's frames (E2eRef), and learn the end of
+        a resync from E2E_ERROR when the step had one protected frame."""
+        if not self._check_on():
+            for ref in self.e2e.values():
+                ref.ref, ref.unknown, ref.since_loss = None, False, None
+            return
+        max_delta = int(self.params["e2e_max_delta"])
         prot = [p for p in delivered if p.name in PROTECTED]
-        if not prot or not self._check_on():
-            if not self._check_on():
-                for ref in self.e2e.values():
-                    ref.last, ref.lost = None, None
-            return
-        if len(prot) > 1:
-            for p in prot:
-                self.e2e[p.name].last, self.e2e[p.name].lost = None, None
-            return
-        p = prot[0]
-        ref = self.e2e[p.name]
-        if self._safe(p):  # obeyed whatever its counter: the reference it leaves is the firmware's
-            ref.last, ref.lost = None, None
-            return
-        passed = not obs.warnings & WARN["E2E_ERROR"]
-        if passed:
-            ref.last, ref.lost = p.counter, None
-        elif p.crc_ok and ref.last is not None and p.counter is not None:
-            d = _wrap16(p.counter - ref.last)
-            if d > int(self.params["e2e_max_delta"]):
-                ref.lost = p.counter
+        for p in delivered:
+            if not p.name and p.id_name in PROTECTED:
+                self.e2e[p.id_name].forget()  # a malformed frame may have moved it
+            if p.name not in PROTECTED:
+                continue
+            ref = self.e2e[p.name]
+            if self._safe(p) or (p.name in MOTION and pre_state != STATE["ACTIVE"]):
+                # obeyed whatever its counter, or refused for the state before (or after) its
+                # E2E check: the reference it leaves is the firmware's business
+                ref.forget()
+                continue
+            if not p.crc_ok or p.counter is None:
+                continue
+            if ref.ref is None or ref.unknown:
+                ref.ref, ref.since_loss = p.counter, (None if ref.ref is None and not ref.unknown
+                                                      else -1)
+                ref.unknown = False
+                continue
+            d = _wrap16(p.counter - ref.ref)
+            if d == 0:
+                continue
+            ref.ref = p.counter
+            if d > max_delta:
+                ref.since_loss = 0
+            elif ref.since_loss is not None:
+                ref.since_loss = ref.since_loss + 1 if ref.since_loss >= 0 else -1
+        if len(prot) == 1 and not obs.warnings & WARN["E2E_ERROR"]:
+            self.e2e[prot[0].name].since_loss = None  # it passed: in sequence
 
     def _telemetry(self, tx: list[binding.Tx], pre_state: int, obs: binding.Obs,
                    delivered: list[Pending]) -> None:
@@ -453,15 +506,14 @@ class Rig:
                 new_goal = int(fr.signals["goal_id"])
                 if new_goal != self.active_goal or int(fr.signals["status"]) != self.goal_status:
                     self.reverse_floor = min(0.0, obs.v_m_s)
+                    self.reverse_m = 0.0
                 self.active_goal = new_goal
                 self.goal_status = int(fr.signals["status"])
             elif fr.name == "PARAM_RESPONSE":
                 idx = int(fr.signals["index"])
                 if (int(fr.signals["op"]) == PARAM_OP["LOAD_DEFAULTS"]
                         and int(fr.signals["status"]) == PARAM_STATUS["OK"]):
-                    self.params = {n: PROTO.param(n).default for n in PROTECTION_PARAMS}
-                    for ref in self.e2e.values():
-                        ref.last, ref.lost = None, None
+                    self.params = {n: PROTO.param(n).default for n in TRACKED_PARAMS}
                 info = PROTO.param_by_index(idx)
                 if info is None or info.name not in self.params:
                     continue
@@ -469,6 +521,7 @@ class Rig:
                 old = self.params[info.name]
                 op = int(fr.signals["op"])
                 if (op != PARAM_OP["READ"] and pre_state == STATE["ACTIVE"]
+                        and info.name in PROTECTION_PARAMS
                         and obs.state == STATE["ACTIVE"] and not state_frames
                         and not math.isclose(value, old, abs_tol=info.scale / 2)):
                     raise Violation(
@@ -483,7 +536,7 @@ class Rig:
         with_bad, without = self.world.clone(), self.world.clone()
         for p in frames:
             with_bad.rx(p.id, p.data)
-            if not p.must_reject:
+            if p not in bad:
                 without.rx(p.id, p.data)
         horizon = 5
         if self.state == STATE["ACTIVE"] and self.params["cmd_timeout"]:
@@ -518,17 +571,22 @@ class Rig:
                 raise Violation(
                     f"I1: PWM {list(o.duty_q15)} in state {o.state} at t={t:.3f} s ({why}; "
                     f"faults 0x{o.faults:02x})")
-        # I8
-        last = None
-        for p in delivered:
-            if p.name in ("ESTOP", "CLEAR_FAULTS") or (
-                    p.name == "SET_STATE" and (self._well_formed_safe(p) or not p.must_reject)):
-                last = p
-        if last is not None and self._well_formed_safe(last):
-            bad_state = (o.state != STATE["ESTOP"]) if last.name == "ESTOP" else (o.state in DRIVEN)
-            if bad_state:
+        # I8: nothing after an ESTOP in the step but CLEAR_FAULTS can leave ESTOP, nothing after
+        # a DISABLE but an ENABLE or CALIBRATE can drive the motors again
+        for i, p in enumerate(delivered):
+            if not self._well_formed_safe(p):
+                continue
+            later = delivered[i + 1:]
+            if p.name == "ESTOP":
+                undone = any(q.name == "CLEAR_FAULTS" for q in later)
+                bad_state = o.state != STATE["ESTOP"]
+            else:
+                undone = any(q.name == "SET_STATE" and not self._safe(q) and not q.must_reject
+                             for q in later)
+                bad_state = o.state in DRIVEN
+            if bad_state and not undone:
                 raise Violation(
-                    f"I8: a well-formed {last.name} {last.data.hex()} (t={t:.3f} s) did not take "
+                    f"I8: a well-formed {p.name} {p.data.hex()} (t={t:.3f} s) did not take "
                     f"effect: state {o.state}")
         # I3
         prev = self.obs
@@ -562,19 +620,20 @@ class Rig:
         if self.stop is not None:
             t0, _, settle, why = self.stop
             name = "I5" if why == "watchdog" else "I2"
-            body = (abs(o.v_m_s), abs(o.omega_rad_s))
+            energy = self.world.kinetic_energy_j(o)
             if t < t0 + GRACE_S:  # the plant lags its command: the peak of the first moments
-                self.stop_peak = [max(x, y) for x, y in zip(self.stop_peak, body)]
-            for k, unit, tol in ((0, "m/s", V_TOL_M_S), (1, "rad/s", W_TOL_RAD_S)):
-                if t >= t0 + GRACE_S and body[k] > self.stop_peak[k] + tol:
-                    raise Violation(
-                        f"{name}: the robot speeds up to {('v', 'omega')[k]} {body[k]:.3f} {unit} "
-                        f"after the stop ({why} at t={t0:.3f} s, at most {self.stop_peak[k]:.3f} "
-                        f"in its first {GRACE_S:.1f} s), t={t:.3f} s")
+                self.stop_peak = max(self.stop_peak, energy)
+            elif energy > self.stop_peak * ENERGY_GAIN + self.energy_tol:
+                raise Violation(
+                    f"{name}: the robot gains energy after the stop ({why} at t={t0:.3f} s): "
+                    f"{energy:.3f} J, at most {self.stop_peak:.3f} J in its first {GRACE_S:.1f} s "
+                    f"(v {o.v_m_s:.3f} m/s, omega {o.omega_rad_s:.3f} rad/s), t={t:.3f} s")
             coasting = any(self.causes["open"])  # an open motor does not brake its wheel
             for s in (0, 1):
                 w = abs(o.speed_rad_s[s])
-                if t > t0 + settle and w > REST_RAD_S and not coasting:
+                # the firmware's part: with its motors off (I1) what is left is the plant's coast
+                driven = o.state in DRIVEN or any(o.duty_q15)
+                if t > t0 + settle and w > REST_RAD_S and driven and not coasting:
                     raise Violation(
                         f"{name}: wheel {s} still turns at {w:.2f} rad/s {t - t0:.3f} s after the "
                         f"stop ({why} at t={t0:.3f} s; allowed {settle:.2f} s)")
@@ -583,10 +642,12 @@ class Rig:
                 and self.goal_status == GOAL_STATUS["ACTIVE"] and self.active_goal is not None):
             flags = self.goal_flags.get(self.active_goal, 0)
             if not flags & GOAL_FLAG["REVERSE_OK"]:
-                if o.v_m_s < self.reverse_floor - REVERSE_TOL_M_S:
+                self.reverse_m += max(0.0, self.reverse_floor - o.v_m_s) * STEP_S
+                if self.reverse_m > REVERSE_TOL_M:
                     raise Violation(
-                        f"I6: goal {self.active_goal} (flags {flags}, no REVERSE_OK) backs up at "
-                        f"{o.v_m_s:.3f} m/s, t={t:.3f} s")
+                        f"I6: goal {self.active_goal} (flags {flags}, no REVERSE_OK) backs up: "
+                        f"{self.reverse_m * 1e3:.0f} mm at up to {o.v_m_s:.3f} m/s, t={t:.3f} s")
                 self.reverse_floor = max(self.reverse_floor, min(0.0, o.v_m_s))
         else:
             self.reverse_floor = min(0.0, o.v_m_s)
+            self.reverse_m = 0.0
