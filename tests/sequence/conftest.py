@@ -22,7 +22,7 @@ from rig import Violation
 
 # Defects of issue 22 present in the firmware this branch tests. When a fix merges, remove
 # its number here: its cases then run as plain tests and must pass.
-KNOWN_DEFECTS: frozenset[int] = frozenset({1, 2, 4, 5, 6, 7, 8, 9})
+KNOWN_DEFECTS: frozenset[int] = frozenset()  # issue 22: 1, 2 and 4-9 fixed in the firmware
 
 STRICT = os.environ.get("SEQ_STRICT", "") not in ("", "0")
 

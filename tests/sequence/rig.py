@@ -52,7 +52,7 @@ DRIVEN = (STATE["ACTIVE"], STATE["CALIBRATING"])
 # the commands with an E2E alive counter (some with a CRC too), as the DBC has them
 PROTECTED = tuple(m.name for m in PROTO.db.messages
                   if any(sig.name == "e2e_counter" for sig in m.signals))
-WITH_CRC = tuple(n for n in PROTECTED if PROTO.is_protected(n))
+WITH_CRC = tuple(m.name for m in PROTO.db.messages if any(sig.name == "e2e_crc" for sig in m.signals))
 MOTION = ("CMD_VELOCITY", "CMD_WHEELS", "CMD_GOTO")
 STEP_S = 1e-3
 def _doc_figure(path: str, pattern: str) -> float:
