@@ -404,7 +404,8 @@ def test_host_killed_while_driving_robot_stops_by_watchdog_live(spawn, bus, tmp_
 def test_commands_stop_robot_stops_within_cmd_timeout_plus_one_step(tmp_path, action):
     cmds = commands(0.01, 1.5, "CMD_VELOCITY", period=0.02, linear=0.3, angular=0.0)
     t_last = float(cmds[-1][1:cmds[-1].index(")")])  # 1.49 s
-    lines = fast_log() + [param_line(0.002, WRITE, "timeout_action", 0 if action == "STOP" else 1)] + cmds
+    # timeout_action is a protection setting: written in IDLE, before the ENABLE (docs/protocol.md)
+    lines = [param_line(0.0, WRITE, "timeout_action", 0 if action == "STOP" else 1)] + fast_log() + cmds
     rows, _ = run_replay(tmp_path, lines, 3.0)
     hit = first(rows, lambda r: int(r["warnings"]) & CMD_TIMEOUT, after=t_last)
     assert hit is not None

@@ -72,6 +72,10 @@ def encode(name: str, **signals: Any) -> bytes:
     if not m.signals:
         return b""
     if not any(s.name == "e2e_crc" for s in m.signals):
+        if any(s.name == "e2e_counter" for s in m.signals):  # CMD_GOTO: the counter alone
+            counter = _E2E_COUNTERS.get(name, 0)
+            _E2E_COUNTERS[name] = (counter + 1) & 0x0F
+            return m.encode({**signals, "e2e_counter": counter})
         return m.encode(signals)
     from ddrive.dbc import e2e_crc  # the project venv's
 
