@@ -483,7 +483,7 @@ def test_lockstep_fixture_outside_a_can_kernel_skips_saying_how() -> None:
     """Issue 28.10: no raw OSError 97 traceback, one line naming tools/vcan-run."""
     import socket
 
-    from ddrive.pytest_plugin import open_bus
+    from ddrive.pytest_plugin import _bus_or_skip
 
     try:
         socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW).close()
@@ -492,4 +492,4 @@ def test_lockstep_fixture_outside_a_can_kernel_skips_saying_how() -> None:
     else:
         pytest.skip("this kernel has SocketCAN: the fixture opens the bus")
     with pytest.raises(pytest.skip.Exception, match="vcan-run"):
-        open_bus("socketcan", "vcan0")
+        _bus_or_skip("socketcan", "vcan0")
