@@ -153,6 +153,7 @@ class FakeRobot:
         self.param_status: int | None = None  # force this status on every response
         self.nvm_fail = False
         self.telemetry: dict[str, tuple[float, ...]] | None = None  # fixed values to send
+        self.lazy_goals = False  # report each goal REACHED at once, without moving
         self.received: list[can.Message] = []
         self.goals: list[tuple[float, float, float, int, int]] = []  # x, y, theta, id, flags
         self.goal_report = (0, GOAL_NONE, REASON_NONE)  # id, status, reason of the last change
@@ -324,6 +325,11 @@ class FakeRobot:
         held = self.goals or ([self.held] if self.goal_report[1] == GOAL_REACHED else [])
         if any(g[:4] == goal[:4] for g in held):
             return  # a repeat: feeds the watchdog only
+        if self.lazy_goals:
+            self.held, self.goals = goal, []
+            self.goal_report = (goal_id, GOAL_REACHED, REASON_NONE)
+            self.goal_changed = True
+            return
         if flags & APPEND and self.goals:
             if len(self.goals) >= 16:
                 self.rx_errors += 1

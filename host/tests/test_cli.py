@@ -335,8 +335,8 @@ def test_plot_of_other_node_names_the_nodes_found(
 
 
 def test_plot_missing_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["plot", str(tmp_path / "none.blf"), "-o", str(tmp_path / "x.png")]) == 1
-    assert "error: no recording" in capsys.readouterr().err
+    assert main(["plot", str(tmp_path / "none.blf"), "-o", str(tmp_path / "x.png")]) == 2
+    assert "error: argument FILE: no recording" in capsys.readouterr().err
 
 
 def test_square_closes_and_compares_with_truth(
@@ -400,9 +400,18 @@ def test_square_stops_when_odometry_stops(
 ) -> None:
     import threading
 
+    from fakebot import CMD_GOTO
+
     fake.state = ACTIVE
-    threading.Timer(0.3, lambda: setattr(fake, "silent", True)).start()
+
+    def silence_once_driving() -> None:  # the event, not a guessed time
+        fake.wait_frames(CMD_GOTO, bool)
+        fake.silent = True
+
+    silencer = threading.Thread(target=silence_once_driving)
+    silencer.start()
     assert run(channel, "square", "1.0", "--speed", "0.1") == 1
+    silencer.join()
     assert "no ODOM_POSE from node 1 for 1 s" in capsys.readouterr().err
     frames = fake.wait_frames(CMD_VELOCITY, lambda f: bool(f) and not any(f[-1].data[:4]))
     assert not any(frames[-1].data[:4])  # it stopped the robot on the way out
@@ -519,3 +528,200 @@ def test_status_without_sim_truth_has_no_truth_line(
     assert run(channel, "status") == 0
     out = capsys.readouterr().out
     assert "pose      x" in out and "\n  truth " not in out
+
+
+# ---------------------------------------------------------------- round 3 (issue 23)
+
+
+class _SlowHost:
+    """A clock for a host too slow for its rate: every reading of it costs 10 ms."""
+
+    def __init__(self) -> None:
+        from ddrive.clock import Clock
+
+        self.inner = Clock()
+        self.t = 0.0
+
+    def now(self) -> float:
+        self.t += 0.01
+        return self.t
+
+    def sleep(self, seconds: float) -> None:
+        self.t += max(0.0, seconds)
+
+    def sleep_until(self, t: float) -> None:
+        self.sleep(t - self.now())
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.inner, name)
+
+
+def test_drive_never_commands_motion_longer_than_asked(fake: FakeRobot, channel: str) -> None:
+    """Defect 1: `drive 0.1 0 -d 1 --rate 100000` drove 29.5 s. On a host too slow for
+    its rate, the stream ends at the duration, with fewer frames (simulated clock)."""
+    from ddrive import Robot
+
+    fake.state = ACTIVE
+    clock = _SlowHost()
+    with can.Bus(interface="virtual", channel=channel) as bus:
+        sent: list[tuple[float, bytes]] = []
+        send = bus.send
+
+        def timed(msg: can.Message, timeout: float | None = None) -> None:
+            if msg.arbitration_id & 0x1F == CMD_VELOCITY:
+                sent.append((clock.t, bytes(msg.data[:4])))
+            send(msg, timeout)
+
+        bus.send = timed  # type: ignore[method-assign]
+        with Robot(bus, clock=clock) as robot:  # type: ignore[arg-type]
+            robot.wait_heartbeat()
+            t0 = clock.t
+            robot.drive(0.1, 0.0, duration=1.0, rate_hz=100.0)
+    moving = [t for t, data in sent if any(data)]
+    assert moving and max(moving) - t0 <= 1.0 + 0.02
+    assert not any(sent[-1][1])  # and the stop after it
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["drive", "0.1", "0", "-d", "1", "--rate", "100000"],
+        ["drive", "0.1", "0", "-d", "1e9"],
+        ["drive", "20", "0", "-d", "1"],  # beyond the DBC's CMD_VELOCITY.linear
+        ["wheels", "1", "1", "-d", "inf"],
+        ["goto", "1", "0.5", "1e9"],
+        ["goto", "0", "0", "-inf"],  # not `-i nf`
+        ["goto", "40", "0"],
+        ["square", "0.3", "--speed", "99"],
+        ["square", "0.3", "--laps", "1e6"],
+        ["umbmark", "1e9"],
+        ["monitor", "-d", "-1"],
+        ["status", "--timeout", "1e99"],
+    ],
+)
+def test_out_of_range_numbers_exit_2_with_one_line_and_send_nothing(
+    fake: FakeRobot, channel: str, capsys: pytest.CaptureFixture[str], argv: list[str]
+) -> None:
+    fake.state = ACTIVE
+    assert run(channel, *argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "error:" in err, err
+    assert "out of range" in err or "not a finite number" in err, err
+    assert fake.received == []
+
+
+def test_help_states_every_numeric_range() -> None:
+    from ddrive.cli import build_parser
+    from ddrive.commands._args import Number
+
+    todo = [build_parser()]
+    numbers = 0
+    while todo:
+        parser = todo.pop()
+        for action in parser._actions:
+            if isinstance(action, __import__("argparse")._SubParsersAction):
+                todo.extend(action.choices.values())
+            elif isinstance(action.type, Number):
+                numbers += 1
+                assert action.help and "range " in action.help, action.dest
+    assert numbers > 20
+
+
+def test_square_that_never_moves_is_not_a_success(
+    fake: FakeRobot, channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Defect 2: with goals REACHED at once (e2e_mode CHECK on the firmware of the day),
+    square said "closing error 0.0 mm", exit 0."""
+    fake.state, fake.lazy_goals = ACTIVE, True
+    assert run(channel, "square", "0.3") == 1
+    err = capsys.readouterr().err
+    assert "did not drive it" in err and "travelled 0.000 m of the 1.200 m" in err
+
+
+def test_path_that_never_moves_is_not_a_success(
+    fake: FakeRobot, channel: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rows = tmp_path / "p.csv"
+    rows.write_text("x,y\n0.2,0\n0.2,0.2\n0,0\n")
+    fake.state, fake.lazy_goals = ACTIVE, True
+    assert run(channel, "path", str(rows)) == 1
+    assert "did not drive it" in capsys.readouterr().err
+
+
+def test_goto_reached_far_from_the_goal_is_not_a_success(
+    fake: FakeRobot, channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    fake.state, fake.lazy_goals = ACTIVE, True
+    assert run(channel, "goto", "0.3", "0") == 1
+    assert "300.0 mm from the goal" in capsys.readouterr().err
+
+
+def test_calibrate_refuses_a_robot_that_is_not_still(
+    fake: FakeRobot, channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Defect 4: back-to-back calibrations measured a robot still coasting (R -24.6 %)."""
+    from fakebot import SET_STATE
+
+    fake.telemetry = {
+        "power": (0.0, 0.0, 12.0),
+        "pose": (0.0, 0.0, 0.0),
+        "twist": (0.0, 0.1),
+        "wheels": (-0.2, 0.2, 0.0, 0.0),  # below the firmware's 0.3 rad/s, not at rest
+    }
+    assert run(channel, "calibrate") == 1
+    err = capsys.readouterr().err
+    assert "is not still" in err and "nothing was sent" in err
+    assert fake.frames(SET_STATE) == []
+
+
+def test_goto_heading_is_in_degrees(fake: FakeRobot, channel: str) -> None:
+    """Defect 5: `goto 1 0.5 90` (the README's) took 90 as radians."""
+    from fakebot import CMD_GOTO
+
+    fake.state, fake.lazy_goals = ACTIVE, True
+    run(channel, "goto", "0", "0", "90")
+    frames = fake.frames(CMD_GOTO)
+    assert frames and struct.unpack("<hhh", bytes(frames[0].data[:6]))[2] == 15708
+
+
+@pytest.mark.parametrize(
+    ("content", "says"),
+    [
+        ("1;0\n", "line 1: '1;0' is not x,y[,theta] (comma-separated)"),
+        ("x,y,theta\n1,0,10\n2,0,200\n", "line 3: 200 is out of range: give -180..180 deg"),
+        ("0,0,nan\n", "line 1: nan is not a finite number"),
+        ("1e9,0\n", "line 1: 1e9 is out of range"),
+        ("", "no x,y[,theta] rows"),
+        (b"\x00\x01\x02", "a binary file"),
+        (b"\xff\xfe1,2\n", "not a text file"),
+    ],
+)
+def test_bad_path_files_exit_2_naming_the_line_and_send_nothing(
+    fake: FakeRobot,
+    channel: str,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    content: str | bytes,
+    says: str,
+) -> None:
+    rows = tmp_path / "p.csv"
+    if isinstance(content, bytes):
+        rows.write_bytes(content)
+    else:
+        rows.write_text(content)
+    fake.state = ACTIVE
+    assert run(channel, "path", str(rows)) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and says in err, err
+    assert fake.received == []
+
+
+def test_path_headings_are_degrees(fake: FakeRobot, channel: str, tmp_path: Path) -> None:
+    from fakebot import CMD_GOTO
+
+    rows = tmp_path / "p.csv"
+    rows.write_text("0.1,0,-90\n")
+    fake.state, fake.lazy_goals = ACTIVE, True
+    run(channel, "path", str(rows))
+    frames = fake.frames(CMD_GOTO)
+    assert frames and struct.unpack("<hhh", bytes(frames[0].data[:6]))[2] == -15708

@@ -12,10 +12,15 @@ import argparse
 import importlib
 import logging
 import os
+import re
 import signal
 import sys
+import threading
 import traceback
-from collections.abc import Sequence
+import typing
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from types import FrameType
 
 from . import __version__
 from .errors import DdriveError
@@ -40,6 +45,30 @@ SUBCOMMANDS = (
     "record",
     "plot",
 )
+
+
+#: What argparse takes for a negative number rather than an option: also ``-inf``,
+#: ``-nan`` and ``-1e9``, which a range check then refuses (``goto 0 0 -inf`` is not
+#: ``-i nf``).
+NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)(e[+-]?\d+)?$|^-(inf|infinity|nan)$", re.I)
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (``ddrive goto: error: ...``; ``--help`` has the
+    usage), and negative numbers that look like numbers (``NEGATIVE_NUMBER``)."""
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self._negative_number_matcher = NEGATIVE_NUMBER
+
+    def _parse_optional(self, arg_string: str) -> typing.Any:
+        # argparse tries option prefixes (-i) before negative numbers: numbers first
+        if NEGATIVE_NUMBER.match(arg_string) and not self._has_negative_number_optionals:
+            return None
+        return super()._parse_optional(arg_string)
+
+    def error(self, message: str) -> typing.NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
 
 
 def node_id(text: str) -> int:
@@ -101,7 +130,7 @@ def _subparsers_of(parser: argparse.ArgumentParser) -> list[argparse.ArgumentPar
 
 def build_parser() -> argparse.ArgumentParser:
     """The full ``ddrive`` argument parser."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="ddrive",
         description="Talk to a ddrive robot base over CAN (python-can + cantools).",
         epilog="The DBC is read from $DDRIVE_DBC, the installed package or the "
@@ -118,8 +147,62 @@ def build_parser() -> argparse.ArgumentParser:
     while todo:
         sub = todo.pop()
         _add_global_options(sub, top=False)
+        _show_ranges(sub)
         todo.extend(_subparsers_of(sub))
     return parser
+
+
+def _show_ranges(parser: argparse.ArgumentParser) -> None:
+    """Each numeric option's help ends with its range (``_args.Number``)."""
+    from .commands._args import Number
+
+    for action in parser._actions:
+        if isinstance(action.type, Number) and action.help is not argparse.SUPPRESS:
+            rng = f"range {action.type.range_text()}".replace("%", "%%")
+            action.help = f"{action.help}; {rng}" if action.help else rng
+
+
+#: The signals a terminal (or a supervisor) sends to end a program. Each one gets the
+#: clean-up of Ctrl-C: the robot stopped, goals and calibration ended, temporary
+#: parameters restored (docs/host.md "Interrupting a command"); exit 128 + the signal.
+END_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+class Interrupted(KeyboardInterrupt):
+    """A SIGTERM or SIGHUP, raised like Ctrl-C's KeyboardInterrupt so that the same
+    ``finally`` blocks clean up; ``signum`` says which."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+@contextmanager
+def _signals_interrupt() -> Iterator[list[int]]:
+    """Turn SIGINT, SIGTERM and SIGHUP into ``Interrupted`` in the main thread; yields the
+    list of signals received. A second signal during the clean-up of the first is noted
+    and ignored, so that the clean-up finishes (a stopped robot, restored parameters)."""
+    got: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield got
+        return
+
+    def on_signal(signum: int, _frame: FrameType | None) -> None:
+        got.append(signum)
+        if len(got) == 1:
+            raise Interrupted(signum)
+
+    old = {}
+    for sig in END_SIGNALS:
+        try:
+            old[sig] = signal.signal(sig, on_signal)
+        except (OSError, ValueError):  # a signal this platform does not have
+            continue
+    try:
+        yield got
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 def describe(exc: BaseException) -> str:
@@ -130,6 +213,18 @@ def describe(exc: BaseException) -> str:
         where = f"{exc.filename}: " if exc.filename else ""
         return f"{where}{exc.strerror}"
     return str(exc) or type(exc).__name__
+
+
+def _refusal(exc: BaseException) -> bool:
+    """A request refused before anything was sent: bad input found late (a robot file
+    against the robot), another command holding the node (exit 2, as bad arguments)."""
+    from .commands._args import BadInput
+
+    return isinstance(exc, BadInput) or type(exc).__name__ in REFUSALS
+
+
+#: ddrive errors that mean "refused, nothing done" (the node lock of ``Robot``).
+REFUSALS = ("NodeBusy", "NodeLocked", "LockError")
 
 
 def _reportable(exc: BaseException) -> bool:
@@ -186,19 +281,23 @@ def _main(argv: Sequence[str] | None) -> int:
     else:
         # python-can logs what it then raises; the one-line `error:` below says it
         logging.getLogger("can").setLevel(logging.CRITICAL)
+    got: list[int] = []
     try:
-        status = int(args.func(args) or 0)
+        with _signals_interrupt() as got:
+            status = int(args.func(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, while BrokenPipeError can be caught
         return status
     except BrokenPipeError:
         raise  # not an error of the world: main() exits quietly
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", got[0] if got else signal.SIGINT)
+        name = signal.Signals(signum).name
+        print(f"interrupted ({name}): the robot was stopped", file=sys.stderr)
+        return 128 + signum
     except Exception as exc:
         if not _reportable(exc):
             raise
         if args.debug:
             traceback.print_exc()
         print(f"error: {describe(exc)}", file=sys.stderr)
-        return 1
+        return 2 if _refusal(exc) else 1

@@ -586,6 +586,8 @@ class Robot(ParamsMixin):
         try:
             for k in range(count):
                 clock.sleep_until(t0 + k / rate_hz)
+                if k and clock.now() - t0 >= duration:
+                    break  # a late host: never command motion for longer than asked
                 with self._cond:
                     self._check_alive()
                     hb = self.heartbeat

@@ -15,7 +15,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from .errors import NoResponse
+from .errors import GoalAborted, NoResponse
 from .robot import Robot
 from .telemetry import Pose, wrap
 
@@ -35,6 +35,41 @@ REST_M_S = 0.002
 REST_RAD_S = 0.005
 
 Progress = Callable[[float, str], None]
+
+#: A run whose odometry travelled less than this share of its planned length did not
+#: happen, whatever the robot reported (a goal REACHED at once, frames refused).
+MOVED_SHARE = 0.5
+
+
+class Odometer:
+    """The length of the path ``ODOM_POSE`` draws while it is in a ``with`` block (m)."""
+
+    def __init__(self, robot: Robot) -> None:
+        self.robot = robot
+        self.metres = 0.0
+        self._last: Pose | None = robot.pose
+
+    def _on(self, name: str, value: object) -> None:
+        if name == "ODOM_POSE" and isinstance(value, Pose):
+            if self._last is not None:
+                self.metres += math.hypot(value.x - self._last.x, value.y - self._last.y)
+            self._last = value
+
+    def __enter__(self) -> Odometer:
+        self.robot.add_listener(self._on)
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.robot.remove_listener(self._on)
+
+    def require(self, planned_m: float, what: str) -> None:
+        """``GoalAborted`` unless the robot travelled ``MOVED_SHARE`` of ``planned_m``."""
+        if self.metres < MOVED_SHARE * planned_m:
+            raise GoalAborted(
+                f"{what}: node {self.robot.node_id} reported it done, but its odometry "
+                f"travelled {self.metres:.3f} m of the {planned_m:.3f} m planned: the robot "
+                "did not drive it (are its motion frames accepted? e2e_mode, state, faults)"
+            )
 
 
 @dataclass(frozen=True)
@@ -255,10 +290,14 @@ def run_square(
             progress(index, f"lap {lap + 1}/{laps} corner {leg + 1}/4: {distance * 1000:.0f} mm")
 
     # the firmware's speed limits shape the run: set for it, restored after
-    with robot.params_for({"max_linear_speed": speed_m_s, "max_angular_speed": turn_rad_s}):
+    with (
+        robot.params_for({"max_linear_speed": speed_m_s, "max_angular_speed": turn_rad_s}),
+        Odometer(robot) as odometer,
+    ):
         robot.follow(path, timeout=timeout, progress=show)
-        if progress:
-            progress(len(path), "done")
+    odometer.require(4.0 * side_m * laps, f"square {side_m:g} m")
+    if progress:
+        progress(len(path), "done")
     # A fresh pose (and truth) of the robot at rest.
     drv.rest("the square")
     last = robot.pose

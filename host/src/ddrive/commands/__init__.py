@@ -198,21 +198,25 @@ def settle(robot: Robot, timeout: float = 2.0) -> bool:
 
 
 @contextmanager
-def progress(description: str, total: float, unit: str = "s") -> Iterator[ProgressUpdate]:
-    """A rich progress bar on stderr; yields ``update(done, description=None)``."""
+def progress(
+    description: str, total: float | None, unit: str = "s"
+) -> Iterator[ProgressUpdate]:
+    """A rich progress bar on stderr; yields ``update(done, description=None)``. Without a
+    ``total`` (a run until Ctrl-C) it shows what is done, with no bar to fill."""
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    columns = (
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TextColumn(f"{{task.completed:.2f}}/{{task.total:.2f}} {unit}"),
-        TimeElapsedColumn(),
+    amount = (
+        f"{{task.completed:.2f}} {unit}"
+        if total is None
+        else f"{{task.completed:.2f}}/{{task.total:.2f}} {unit}"
     )
-    with Progress(*columns, console=Console(stderr=True)) as bar:
+    columns = (TextColumn("{task.description}"), BarColumn(), TextColumn(amount))
+    with Progress(*columns, TimeElapsedColumn(), console=Console(stderr=True)) as bar:
         task = bar.add_task(description, total=total)
 
         def update(done: float, text: str | None = None) -> None:
-            bar.update(task, completed=min(done, total), description=text or description)
+            shown = max(0.0, done if total is None else min(done, total))
+            bar.update(task, completed=shown + 0.0, description=text or description)
 
         yield update

@@ -5,34 +5,38 @@ from __future__ import annotations
 import argparse
 
 from . import connect, format_pose, progress, settle
-from ._args import (
-    Handler,
-    Subparsers,
-    add_command,
-    finite_float,
-    nonnegative_float,
-    positive_float,
-)
+from ._args import DURATION, RATE_HZ, Handler, Number, Subparsers, add_command
 
 
 def add_subparser(subparsers: Subparsers) -> None:
-    add_stream_command(subparsers, "drive", _do_drive, ("linear", "m/s"), ("angular", "rad/s"))
+    add_stream_command(
+        subparsers,
+        "drive",
+        _do_drive,
+        ("linear", Number("m/s", dbc=("signal", "CMD_VELOCITY", "linear"))),
+        ("angular", Number("rad/s", dbc=("signal", "CMD_VELOCITY", "angular"))),
+    )
 
 
 def add_stream_command(
-    subparsers: Subparsers, name: str, handler: Handler, *setpoints: tuple[str, str]
+    subparsers: Subparsers, name: str, handler: Handler, *setpoints: tuple[str, Number]
 ) -> None:
-    """Add command ``name`` (``drive``, ``wheels``): the ``setpoints`` (name, help) it streams
-    for ``--duration`` at ``--rate``."""
+    """Add command ``name`` (``drive``, ``wheels``): the ``setpoints`` (name, type) it
+    streams for ``--duration`` at ``--rate``."""
     parser = add_command(subparsers, name, handler)
-    for setpoint, unit in setpoints:
-        parser.add_argument(setpoint, type=finite_float, metavar=setpoint.upper(), help=unit)
+    for setpoint, kind in setpoints:
+        parser.add_argument(setpoint, type=kind, metavar=setpoint.upper(), help=kind.unit)
     parser.add_argument(
-        "-d", "--duration", type=nonnegative_float, required=True, metavar="S", help="seconds"
+        "-d",
+        "--duration",
+        type=DURATION,
+        required=True,
+        metavar="S",
+        help="seconds; the robot is commanded for no longer",
     )
     parser.add_argument(
         "--rate",
-        type=positive_float,
+        type=RATE_HZ,
         default=50.0,
         metavar="HZ",
         help="command rate (default: %(default)s Hz)",

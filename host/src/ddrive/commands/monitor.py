@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from . import open_bus
-from ._args import Subparsers, add_command, positive_float
+from ._args import RECORD_S, Number, Subparsers, add_command
 
 if TYPE_CHECKING:
     import can
@@ -23,13 +23,13 @@ def add_subparser(subparsers: Subparsers) -> None:
     parser.add_argument(
         "-d",
         "--duration",
-        type=positive_float,
+        type=RECORD_S,
         metavar="S",
         help="stop after S seconds (default: until Ctrl-C)",
     )
     parser.add_argument(
         "--refresh",
-        type=positive_float,
+        type=Number("Hz", 0.1, 50.0),
         default=10.0,
         metavar="HZ",
         help="screen refreshes per second (default: %(default)s)",

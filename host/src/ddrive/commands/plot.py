@@ -7,7 +7,7 @@ from collections import Counter, defaultdict
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ._args import Subparsers, add_command
+from ._args import Subparsers, add_command, output_file
 from .record import log_file
 
 if TYPE_CHECKING:
@@ -50,11 +50,20 @@ SERIES: tuple[tuple[str, list[tuple[str, str, str, str, str]]], ...] = (
 )
 
 
+#: The image formats ``-o`` takes (matplotlib writes each), by extension.
+IMAGES = (".png", ".pdf", ".svg")
+
+
 def add_subparser(subparsers: Subparsers) -> None:
     parser = add_command(subparsers, "plot", _do_plot)
     parser.add_argument("file", type=log_file, metavar="FILE")
     parser.add_argument(
-        "-o", "--output", type=Path, required=True, metavar="OUT.png", help="image to write"
+        "-o",
+        "--output",
+        type=output_file(IMAGES),
+        required=True,
+        metavar="OUT.png",
+        help=f"image to write ({', '.join(IMAGES)})",
     )
 
 
@@ -198,7 +207,6 @@ def _do_plot(args: argparse.Namespace) -> int:
     """
     rec = Recording(args.file, args.node)
     out: Path = args.output
-    out.parent.mkdir(parents=True, exist_ok=True)
     draw(rec, out)
     truth = "with SIM_TRUTH" if rec.get("SIM_TRUTH", "x")[0] else "no SIM_TRUTH"
     print(f"wrote {out}: {rec.frames} frames of node {rec.node}, {truth}")

@@ -10,15 +10,16 @@ from pathlib import Path
 from types import FrameType
 
 from . import open_bus, progress
-from ._args import Subparsers, add_command, positive_float
+from ._args import RECORD_S, Subparsers, add_command, output_file
+from ._args import input_file as _input_file
 
 #: python-can writers this command offers, by extension (docs/host.md §2).
 FORMATS = (".log", ".asc", ".blf", ".csv")
 
 
 def log_file(text: str) -> Path:
-    """argparse type: a path whose extension names a log format."""
-    path = Path(text)
+    """argparse type: a recording to read, whose extension names a log format."""
+    path = input_file(text)
     if path.suffix.lower() not in FORMATS:
         raise argparse.ArgumentTypeError(
             f"cannot tell the format of {text!r}: end it in {', '.join(FORMATS)}"
@@ -26,11 +27,23 @@ def log_file(text: str) -> Path:
     return path
 
 
+def input_file(text: str) -> Path:
+    """``_args.input_file``, with the way to get a recording."""
+    try:
+        return _input_file(text)
+    except argparse.ArgumentTypeError as exc:
+        if Path(text).exists():
+            raise
+        raise argparse.ArgumentTypeError(
+            f"no recording {text}: record one with `ddrive record {text}`"
+        ) from exc
+
+
 def add_subparser(subparsers: Subparsers) -> None:
     parser = add_command(subparsers, "record", _do_record)
-    parser.add_argument("file", type=log_file, metavar="FILE")
+    parser.add_argument("file", type=output_file(FORMATS), metavar="FILE")
     parser.add_argument(
-        "-d", "--duration", type=positive_float, metavar="S", help="seconds (default: until Ctrl-C)"
+        "-d", "--duration", type=RECORD_S, metavar="S", help="seconds (default: until Ctrl-C)"
     )
 
 
@@ -55,7 +68,6 @@ def _do_record(args: argparse.Namespace) -> int:
     from ..robot import ErrorTrap
 
     path: Path = args.file
-    path.parent.mkdir(parents=True, exist_ok=True)
     frames = 0
 
     def count(_msg: can.Message) -> None:
@@ -77,9 +89,9 @@ def _do_record(args: argparse.Namespace) -> int:
             try:
                 if in_main:
                     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
-                total = args.duration if args.duration is not None else 0.0
+                total = args.duration
                 label = f"recording {path}"
-                with progress(label, total or 1.0) as update:
+                with progress(label, total) as update:
                     while args.duration is None or time.monotonic() - t0 < args.duration:
                         time.sleep(0.1)
                         if trap.error is not None:
@@ -87,9 +99,7 @@ def _do_record(args: argparse.Namespace) -> int:
                                 f"receiving from {args.channel} failed: {trap.error}"
                             ) from trap.error
                         elapsed = time.monotonic() - t0
-                        update(
-                            elapsed if total else 0.0, f"{label}: {frames} frames, {elapsed:.1f} s"
-                        )
+                        update(elapsed, f"{label}: {frames} frames")
             except (KeyboardInterrupt, _TerminatedError):
                 pass
             finally:

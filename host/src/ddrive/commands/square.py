@@ -6,15 +6,23 @@ import argparse
 import json
 
 from . import connect, progress
-from ._args import Subparsers, add_command, add_json_option, count_of, positive_float
+from ._args import (
+    SIDE_M,
+    SPEED,
+    TURN_SPEED,
+    Subparsers,
+    add_command,
+    add_json_option,
+    count_of,
+)
 
 
 def add_subparser(subparsers: Subparsers) -> None:
     parser = add_command(subparsers, "square", _do_square)
-    parser.add_argument("side", type=positive_float, metavar="SIDE", help="side length, m")
+    parser.add_argument("side", type=SIDE_M, metavar="SIDE", help="side length, m")
     add_speed_options(parser, turn_speed=1.5)
     parser.add_argument(
-        "--laps", type=count_of("lap"), default=1, help="squares to drive (default: %(default)s)"
+        "--laps", type=count_of("laps"), default=1, help="squares to drive (default: %(default)s)"
     )
     add_json_option(parser)
 
@@ -23,14 +31,14 @@ def add_speed_options(parser: argparse.ArgumentParser, turn_speed: float) -> Non
     """``--speed V`` and ``--turn-speed W``: the top speeds on a square (also ``umbmark``)."""
     parser.add_argument(
         "--speed",
-        type=positive_float,
+        type=SPEED,
         default=0.3,
         metavar="V",
         help="top speed on the legs, m/s (default: %(default)s)",
     )
     parser.add_argument(
         "--turn-speed",
-        type=positive_float,
+        type=TURN_SPEED,
         default=turn_speed,
         metavar="W",
         help="top turn rate, rad/s (default: %(default)s)",

@@ -6,7 +6,7 @@ import argparse
 import json
 
 from . import connect, progress
-from ._args import Subparsers, add_command, add_json_option, count_of, positive_float
+from ._args import SIDE_M, Subparsers, add_command, add_json_option, count_of
 from .square import add_speed_options
 
 
@@ -23,9 +23,9 @@ def add_subparser(subparsers: Subparsers) -> None:
         "report the centres of gravity of the errors, the track error E_b and the "
         "wheel-diameter ratio E_d (docs/imperfections.md section 10). The robot must be ACTIVE.",
     )
-    parser.add_argument("side", type=positive_float, metavar="SIDE", help="side length, m")
+    parser.add_argument("side", type=SIDE_M, metavar="SIDE", help="side length, m")
     parser.add_argument(
-        "--runs", type=count_of("run"), default=5, help="runs per direction (default: %(default)s)"
+        "--runs", type=count_of("runs"), default=5, help="runs per direction (default: %(default)s)"
     )
     add_speed_options(parser, turn_speed=1.0)
     parser.add_argument(

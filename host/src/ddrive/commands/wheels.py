@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._args import Subparsers
+from ._args import Number, Subparsers
 from .drive import add_stream_command, run_stream
 
 
@@ -13,8 +13,8 @@ def add_subparser(subparsers: Subparsers) -> None:
         subparsers,
         "wheels",
         _do_wheels,
-        ("left", "left wheel rad/s"),
-        ("right", "right wheel rad/s"),
+        ("left", Number("rad/s", dbc=("signal", "CMD_WHEELS", "left"))),
+        ("right", Number("rad/s", dbc=("signal", "CMD_WHEELS", "right"))),
     )
 
 
