@@ -725,3 +725,40 @@ def test_path_headings_are_degrees(fake: FakeRobot, channel: str, tmp_path: Path
     run(channel, "path", str(rows))
     frames = fake.frames(CMD_GOTO)
     assert frames and struct.unpack("<hhh", bytes(frames[0].data[:6]))[2] == -15708
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM", "SIGHUP"])
+@pytest.mark.parametrize(
+    "argv", [["square", "1", "--speed", "0.05"], ["goto", "3", "0"], ["umbmark", "1"]]
+)
+def test_every_end_signal_stops_the_robot_and_restores_the_limits(
+    fake: FakeRobot, channel: str, capsys: pytest.CaptureFixture[str], sig: str, argv: list[str]
+) -> None:
+    """Defect 7: SIGTERM or SIGHUP left square's and umbmark's speed limits in force, and
+    goto's goal ACTIVE. Each signal a terminal sends gets Ctrl-C's clean-up."""
+    import os
+    import signal
+    import threading
+
+    from fakebot import CMD_GOTO
+
+    fake.state, fake.truth = ACTIVE, True
+    before = dict(fake.params)
+    signum = getattr(signal, sig)
+
+    def interrupt_once_driving() -> None:  # the event, not a guessed time
+        fake.wait_frames(CMD_GOTO, lambda f: len(f) >= 3)
+        os.kill(os.getpid(), signum)
+
+    killer = threading.Thread(target=interrupt_once_driving)
+    killer.start()
+    try:
+        assert run(channel, *argv) == 128 + signum
+    finally:
+        killer.join()
+    assert f"interrupted ({sig})" in capsys.readouterr().err
+    frames = fake.wait_frames(CMD_VELOCITY, bool)
+    assert not any(frames[-1].data[:4])  # the last motion command: stop
+    assert fake.wait_frames(CMD_GOTO, bool)[-1].timestamp < frames[-1].timestamp
+    assert fake.goals == []  # the stop dropped the goal
+    assert fake.params == before  # the square's temporary limits are gone

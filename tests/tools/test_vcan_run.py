@@ -3,11 +3,15 @@ where the kernel has no vcan, so these run wherever user-mode-linux is installed
 from __future__ import annotations
 
 import os
+import signal
 import shutil
 import subprocess
+import sys
 import time
 import uuid
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 RUN = str(ROOT / "tools" / "vcan-run")
@@ -75,3 +79,38 @@ def test_bad_arguments_exit_2():
     r = subprocess.run([RUN, "--timeout", "abc", "--", "true"], capture_output=True, text=True, check=False)
     assert r.returncode == 2 and "--timeout" in r.stderr
     assert subprocess.run([RUN], capture_output=True, check=False).returncode == 2
+
+
+def test_help_is_the_usage_text_only():
+    r = subprocess.run([RUN, "--help"], capture_output=True, text=True, check=False)
+    assert r.returncode == 0 and r.stdout.startswith("tools/vcan-run - ")
+    assert "set -u" not in r.stdout and "#" not in r.stdout
+
+
+def test_the_command_starts_with_sigint_at_its_default():
+    """Defect 21: in the guest, the command was a background job with SIGINT ignored."""
+    r = run("--", sys.executable, "-c", "import signal; print(signal.getsignal(signal.SIGINT))")
+    assert r.returncode == 0, r.stderr
+    assert "default_int_handler" in r.stdout
+
+
+@pytest.mark.parametrize(("sig", "status"), [("SIGINT", 130), ("SIGTERM", 143), ("SIGHUP", 129)])
+def test_a_signal_to_the_runner_reaches_a_python_program(sig, status):
+    """Ctrl-C (or SIGTERM, SIGHUP) to the runner ends the program as it would here:
+    Python's KeyboardInterrupt for SIGINT, the default action for the others."""
+    code = "import sys, time; print('ready', flush=True); time.sleep(600)"
+    runner = subprocess.Popen([RUN, "--mode", MODE, "--timeout", "300", "--", sys.executable,
+                               "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True, cwd=ROOT / "tests")
+    try:
+        assert runner.stdout is not None
+        assert runner.stdout.readline().strip() == "ready"  # the event: the program is up
+        runner.send_signal(getattr(signal, sig))
+        _, err = runner.communicate(timeout=120)
+    finally:
+        if runner.poll() is None:
+            runner.kill()
+            runner.communicate()
+    assert runner.returncode == status, err
+    if sig == "SIGINT":
+        assert "KeyboardInterrupt" in err
