@@ -154,6 +154,7 @@ class FakeRobot:
         self.nvm_fail = False
         self.telemetry: dict[str, tuple[float, ...]] | None = None  # fixed values to send
         self.lazy_goals = False  # report each goal REACHED at once, without moving
+        self.after_write: Callable[[FakeRobot, int], None] | None = None  # (self, index)
         self.received: list[can.Message] = []
         self.goals: list[tuple[float, float, float, int, int]] = []  # x, y, theta, id, flags
         self.goal_report = (0, GOAL_NONE, REASON_NONE)  # id, status, reason of the last change
@@ -444,6 +445,8 @@ class FakeRobot:
                 status = OUT_OF_RANGE
             else:
                 self.params[index] = value
+                if self.after_write is not None:
+                    self.after_write(self, index)
         elif op == SAVE:
             status = NVM_ERROR if self.nvm_fail else OK
             if status == OK:

@@ -28,7 +28,7 @@ def _sim() -> Path:
     env = os.environ.get("DDRIVE_SIM")
     path = Path(env) if env else _CHECKOUT_SIM
     if not path.exists():
-        raise RobotFileError(
+        raise DdriveError(
             f"{path} not found: the robot file's configuration is computed by ddrive-sim "
             "(build it with `make`, or point $DDRIVE_SIM at it)"
         )
