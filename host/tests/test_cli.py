@@ -762,3 +762,41 @@ def test_every_end_signal_stops_the_robot_and_restores_the_limits(
     assert fake.wait_frames(CMD_GOTO, bool)[-1].timestamp < frames[-1].timestamp
     assert fake.goals == []  # the stop dropped the goal
     assert fake.params == before  # the square's temporary limits are gone
+
+
+def test_lockstep_against_a_free_running_simulator_says_so_at_once(
+    fake: FakeRobot, channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Defect 17: `--lockstep status` waited 10 s with heartbeats on the bus."""
+    assert run(channel, "--lockstep", "status") == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "runs without --lockstep, so drop --lockstep" in err
+
+
+def test_no_heartbeat_hints_at_a_lockstep_simulator(
+    channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert run(channel, "status", "--timeout", "0.1") == 1
+    assert "then add --lockstep" in capsys.readouterr().err
+
+
+def test_progress_never_shows_minus_zero_nor_a_total_it_does_not_have(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """Defect 16: goto showed `-0.00/0.00 m`, record without a duration `0.00/1.00 s`."""
+    from ddrive.commands import progress
+
+    with progress("goto", 0.5, unit="m") as update:
+        update(-0.001)
+    with progress("recording", None) as update:
+        update(2.0)
+    err = capsys.readouterr().err
+    assert "-0.00" not in err and "0.00/0.50 m" in err
+    assert "2.00 s" in err and "/1.00" not in err
+
+
+def test_umbmark_lines_say_1_run() -> None:
+    from ddrive.umbmark import EndError, UmbmarkResult
+
+    result = UmbmarkResult(1.0, 0.2, (EndError(0.01, 0.0),), (EndError(0.0, 0.01),))
+    assert "(1 run)" in "\n".join(result.lines())

@@ -218,7 +218,7 @@ class SimClock(Clock):
         known = self._known
         if known is None:
             self._grant(1)  # nothing heard yet: one step makes every node say its time
-            known = self._await(self._known_us, "the first SIM_CLOCK")
+            known = self._await(self._known_us, "SIM_CLOCK for the first SIM_STEP")
         return known
 
     def now(self) -> float:

@@ -391,7 +391,7 @@ class Robot(ParamsMixin):
             side = {1: " (left)", 2: " (right)"}.get(st.side, "")
             raise CalibrationError(
                 f"calibration of node {self.node_id} ended {st.result}{side}: the old values "
-                "stay (docs/calibration.md §5)",
+                "stay (docs/calibration.md §4)",
                 cal,
             )
         if save:

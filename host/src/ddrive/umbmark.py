@@ -230,9 +230,9 @@ class UmbmarkResult:
         cw, ccw = self.cg_cw, self.cg_ccw
         out = [
             f"centre of gravity CW:  x {cw.x * 1e3:8.1f} mm  y {cw.y * 1e3:8.1f} mm"
-            f"  ({len(self.cw)} runs)",
+            f"  ({runs_text(len(self.cw))})",
             f"centre of gravity CCW: x {ccw.x * 1e3:8.1f} mm  y {ccw.y * 1e3:8.1f} mm"
-            f"  ({len(self.ccw)} runs)",
+            f"  ({runs_text(len(self.ccw))})",
             f"E_max,syst {self.e_max_syst_m * 1e3:.1f} mm",
             f"alpha {math.degrees(self.alpha_rad):+.4f} deg  beta "
             f"{math.degrees(self.beta_rad):+.4f} deg  ({METHOD_NAMES[self.method]})",
@@ -243,6 +243,10 @@ class UmbmarkResult:
             left, right = self.corrected_radii(radius_m)
             out.append(f"corrected radii: left {left:.6f} m  right {right:.6f} m")
         return out
+
+
+def runs_text(n: int) -> str:
+    return "1 run" if n == 1 else f"{n} runs"
 
 
 Progress = Callable[[float, str], None]

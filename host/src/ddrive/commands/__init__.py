@@ -131,25 +131,59 @@ def socketcan_hint(channel: str, exc: BaseException) -> str:
     return f"cannot open CAN interface {channel} ({reason}): check -c"
 
 
+#: Wall seconds ``--lockstep`` listens for a heartbeat of a simulator that is not in
+#: lockstep (one in lockstep sends nothing until granted, docs/lockstep.md).
+FREE_RUNNING_S = 0.25
+
+
 @contextmanager
 def connect(args: argparse.Namespace) -> Iterator[Robot]:
     """A ``Robot`` for ``-n`` on the bus of ``-i/-c``; both closed on exit. With
-    ``--lockstep`` the Robot runs on a ``SimClock`` of that node (docs/lockstep.md)."""
+    ``--lockstep`` the Robot runs on a ``SimClock`` of that node (docs/lockstep.md), once
+    no heartbeat says the simulator runs without it."""
     from ..clock import Clock, SimClock
+    from ..errors import NoResponse
     from ..robot import Robot
 
     with open_bus(args) as bus:
+        if args.lockstep:
+            refuse_free_running(bus, args.node)
         clock = SimClock(bus, nodes=(args.node,)) if args.lockstep else Clock()
         wall0 = time.perf_counter()
         try:
             with Robot(bus, node_id=args.node, clock=clock) as robot:
-                yield robot
+                try:
+                    yield robot
+                except NoResponse as exc:
+                    if args.lockstep or robot.heartbeat is not None:
+                        raise
+                    raise NoResponse(
+                        f"{exc} (a simulator started with --lockstep sends nothing until it "
+                        "is granted time: then add --lockstep)"
+                    ) from exc
         finally:
             if isinstance(clock, SimClock):
                 clock.close()
         if isinstance(clock, SimClock) and clock.steps:
             summary = lockstep_summary(clock.steps, time.perf_counter() - wall0, clock.grants)
             print(summary, file=sys.stderr)
+
+
+def refuse_free_running(bus: can.BusABC, node: int) -> None:
+    """``NoResponse`` at once if node ``node`` sends heartbeats ungranted: its simulator
+    is not in lockstep (instead of waiting for a SIM_CLOCK that never comes)."""
+    from ..dbc import Protocol
+    from ..errors import NoResponse
+
+    heartbeat = Protocol.load().frame_id("HEARTBEAT", node)
+    deadline = time.monotonic() + FREE_RUNNING_S
+    while (left := deadline - time.monotonic()) > 0:
+        msg = bus.recv(timeout=left)
+        if msg is not None and msg.arbitration_id == heartbeat and not msg.is_extended_id:
+            raise NoResponse(
+                f"node {node} sends heartbeats without being granted time: its simulator "
+                "runs without --lockstep, so drop --lockstep (or start ddrive-sim with it)"
+            )
 
 
 def lockstep_summary(steps: int, wall_s: float, grants: int) -> str:

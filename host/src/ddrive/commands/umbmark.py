@@ -47,7 +47,7 @@ def add_subparser(subparsers: Subparsers) -> None:
 
 
 def _do_umbmark(args: argparse.Namespace) -> int:
-    from ..umbmark import apply_corrections, run_umbmark
+    from ..umbmark import apply_corrections, run_umbmark, runs_text
 
     with connect(args) as robot:
         robot.require_active()
@@ -63,7 +63,7 @@ def _do_umbmark(args: argparse.Namespace) -> int:
                 progress=update,
                 method=args.method,
             )
-        print(f"umbmark {args.side:g} m, {args.runs} runs each way")
+        print(f"umbmark {args.side:g} m, {runs_text(args.runs)} each way")
         print("\n".join(result.lines(radius)))
         if args.apply:
             print("\n".join(apply_corrections(robot, result, radius)))
