@@ -1,8 +1,11 @@
-"""Drive a square with the ddrive API: straight legs on odometry, turns on the heading.
+"""Drive a square with the ddrive API, on the host: CMD_VELOCITY at 50 Hz, each leg at a
+constant speed holding its heading until the odometry has covered the side, then a turn in
+place to the next heading; it prints the closing error on odometry.
 
     python examples/square.py -i socketcan -c vcan0 --side 0.5 --speed 0.2
 
-(`ddrive square` does the same with speed profiles and cross-track correction.)
+(`ddrive square` drives its square differently: a path of CMD_GOTO goals that the
+firmware's posture regulation follows, docs/goto.md, compared with SIM_TRUTH.)
 """
 
 from __future__ import annotations

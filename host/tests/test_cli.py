@@ -800,3 +800,16 @@ def test_umbmark_lines_say_1_run() -> None:
 
     result = UmbmarkResult(1.0, 0.2, (EndError(0.01, 0.0),), (EndError(0.0, 0.01),))
     assert "(1 run)" in "\n".join(result.lines())
+
+
+def test_the_generated_cli_reference_is_up_to_date() -> None:
+    """docs/cli.md is generated from the argparse definitions: one fact, one place."""
+    from ddrive.commands._reference import render
+
+    page = Path(__file__).resolve().parents[2] / "docs" / "cli.md"
+    assert page.read_text() == render(), (
+        "docs/cli.md is stale: run `.venv/bin/python -m ddrive.commands._reference "
+        "--write docs/cli.md`"
+    )
+    for name in SUBCOMMANDS:
+        assert f"## `ddrive {name}" in page.read_text()

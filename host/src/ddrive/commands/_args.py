@@ -101,7 +101,7 @@ class Number:
         low = "" if lo is None else (f"> {_fmt(lo)}" if self.above else _fmt(lo))
         high = "" if hi is None else _fmt(hi)
         if low and high:
-            text = f"{low} .. {high}" if self.above else f"{low}..{high}"
+            text = f"{low} and <= {high}" if self.above else f"{low}..{high}"
         elif low:
             text = low if self.above else f">= {low}"
         else:
