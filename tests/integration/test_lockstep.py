@@ -299,11 +299,11 @@ def test_lockstep_square_twice_gives_identical_logs(spawn, bus, tmp_path):
 
 @pytest.mark.parametrize("kind", ["goto", "path"])
 def test_lockstep_goto_and_path_twice_give_identical_logs(spawn, bus, tmp_path, kind):
-    """`ddrive --lockstep goto 1 0.5 1.5708` (and a 5-goal path), twice: the same frames at
+    """`ddrive --lockstep goto 1 0.5 90` (degrees; and a 5-goal path), twice: the same frames at
     the same simulated times on both sides, CMD_GOTO repeats and GOAL_STATUS included, and
     the same printed result (docs/goto.md)."""
     if kind == "goto":
-        command: tuple[str, ...] = ("goto", "1", "0.5", "1.5708")
+        command: tuple[str, ...] = ("goto", "1", "0.5", "90")
     else:
         csv = tmp_path / "path.csv"
         csv.write_text("x,y,theta\n0.5,0\n1,0.5\n0.5,1\n0,0.5\n0,0,0\n")
