@@ -813,3 +813,22 @@ def test_the_generated_cli_reference_is_up_to_date() -> None:
     )
     for name in SUBCOMMANDS:
         assert f"## `ddrive {name}" in page.read_text()
+
+
+def test_a_node_held_by_another_command_is_one_line_exit_2(
+    monkeypatch: pytest.MonkeyPatch, channel: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Defect 9: the Robot's node lock (the API's) refuses a second command on the same
+    channel and node; the CLI says so in one line, exit 2."""
+    from ddrive.errors import DdriveError
+
+    class NodeBusy(DdriveError):  # noqa: N818  (a name in REFUSALS)
+        pass
+
+    def held(*_args: object, **_kwargs: object) -> object:
+        raise NodeBusy(f"node 1 on {channel} is in use by pid 4242 (`ddrive goto`)")
+
+    monkeypatch.setattr("ddrive.robot.Robot.__init__", held)
+    assert run(channel, "status") == 2
+    err = capsys.readouterr().err
+    assert err == f"error: node 1 on {channel} is in use by pid 4242 (`ddrive goto`)\n"

@@ -224,7 +224,7 @@ def _refusal(exc: BaseException) -> bool:
 
 
 #: ddrive errors that mean "refused, nothing done" (the node lock of ``Robot``).
-REFUSALS = ("NodeBusy", "NodeLocked", "LockError")
+REFUSALS = ("NodeBusy", "NodeLocked", "NodeInUse", "NodeLockError", "LockError", "Busy")
 
 
 def _reportable(exc: BaseException) -> bool:

@@ -131,6 +131,10 @@ def socketcan_hint(channel: str, exc: BaseException) -> str:
     return f"cannot open CAN interface {channel} ({reason}): check -c"
 
 
+#: Seconds a command waits for a response (a heartbeat, a PARAM_RESPONSE): generous, so
+#: that a loaded host is not taken for a robot that has gone away.
+RESPONSE_TIMEOUT_S = 3.0
+
 #: Wall seconds ``--lockstep`` listens for a heartbeat of a simulator that is not in
 #: lockstep (one in lockstep sends nothing until granted, docs/lockstep.md).
 FREE_RUNNING_S = 0.25
@@ -151,7 +155,9 @@ def connect(args: argparse.Namespace) -> Iterator[Robot]:
         clock = SimClock(bus, nodes=(args.node,)) if args.lockstep else Clock()
         wall0 = time.perf_counter()
         try:
-            with Robot(bus, node_id=args.node, clock=clock) as robot:
+            with Robot(
+                bus, node_id=args.node, clock=clock, response_timeout=RESPONSE_TIMEOUT_S
+            ) as robot:
                 try:
                     yield robot
                 except NoResponse as exc:
