@@ -534,7 +534,7 @@ def test_status_without_sim_truth_has_no_truth_line(
 
 
 class _SlowHost:
-    """A clock for a host too slow for its rate: every reading of it costs 10 ms."""
+    """A clock for a host too slow for its rate: every reading of it costs 30 ms."""
 
     def __init__(self) -> None:
         from ddrive.clock import Clock
@@ -543,7 +543,7 @@ class _SlowHost:
         self.t = 0.0
 
     def now(self) -> float:
-        self.t += 0.01
+        self.t += 0.03
         return self.t
 
     def sleep(self, seconds: float) -> None:
@@ -578,7 +578,7 @@ def test_drive_never_commands_motion_longer_than_asked(fake: FakeRobot, channel:
             t0 = clock.t
             robot.drive(0.1, 0.0, duration=1.0, rate_hz=100.0)
     moving = [t for t, data in sent if any(data)]
-    assert moving and max(moving) - t0 <= 1.0 + 0.02
+    assert moving and max(moving) - t0 <= 1.0 + 0.06  # one late period at most
     assert not any(sent[-1][1])  # and the stop after it
 
 
