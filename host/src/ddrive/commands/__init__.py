@@ -133,7 +133,7 @@ def socketcan_hint(channel: str, exc: BaseException) -> str:
 
 #: Seconds a command waits for a response (a heartbeat, a PARAM_RESPONSE): generous, so
 #: that a loaded host is not taken for a robot that has gone away.
-RESPONSE_TIMEOUT_S = 3.0
+RESPONSE_TIMEOUT_S = 5.0
 
 #: Wall seconds ``--lockstep`` listens for a heartbeat of a simulator that is not in
 #: lockstep (one in lockstep sends nothing until granted, docs/lockstep.md).
