@@ -531,7 +531,7 @@ class Robot(ParamsMixin):
             side = {1: " (left)", 2: " (right)"}.get(st.side, "")
             raise CalibrationError(
                 f"calibration of node {self.node_id} ended {st.result}{side}: the old values "
-                "stay (docs/calibration.md §5)",
+                "stay (docs/calibration.md §4)",
                 cal,
             )
         if save:
@@ -764,6 +764,8 @@ class Robot(ParamsMixin):
         try:
             for k in range(count):
                 clock.sleep_until(t0 + k / rate_hz)
+                if k and clock.now() - t0 >= duration:
+                    break  # a late host: never command motion for longer than asked
                 with self._cond:
                     self._check_alive()
                     hb = self.heartbeat
