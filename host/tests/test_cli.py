@@ -820,10 +820,7 @@ def test_a_node_held_by_another_command_is_one_line_exit_2(
 ) -> None:
     """Defect 9: the Robot's node lock (the API's) refuses a second command on the same
     channel and node; the CLI says so in one line, exit 2."""
-    from ddrive.errors import DdriveError
-
-    class NodeBusy(DdriveError):  # noqa: N818  (a name in REFUSALS)
-        pass
+    from ddrive.errors import NodeBusy
 
     def held(*_args: object, **_kwargs: object) -> object:
         raise NodeBusy(f"node 1 on {channel} is in use by pid 4242 (`ddrive goto`)")
