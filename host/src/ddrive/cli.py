@@ -39,6 +39,7 @@ SUBCOMMANDS = (
     "param",
     "record",
     "plot",
+    "convert",
     "campaign",
 )
 

@@ -62,11 +62,11 @@ class Recording:
     """The decoded frames of one node in a log file: ``series[msg][signal] = (t, values)``."""
 
     def __init__(self, path: Path, node: int) -> None:
-        import can
         from cantools.database.errors import DecodeError
 
         from ..dbc import Protocol
         from ..errors import DdriveError
+        from ..mcap_log import open_log
 
         if not path.is_file():
             raise DdriveError(f"no recording {path}: record one with `ddrive record {path}`")
@@ -84,7 +84,7 @@ class Recording:
         )
         t0: float | None = None
         try:
-            with can.LogReader(path) as reader:
+            with open_log(path) as reader:
                 for msg in reader:
                     try:
                         frame = protocol.decode(msg)

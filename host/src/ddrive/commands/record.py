@@ -11,9 +11,10 @@ from types import FrameType
 
 from . import open_bus, progress
 from ._args import Subparsers, add_command, positive_float
+from .foxglove import mcap_logger
 
 #: python-can writers this command offers, by extension (docs/host.md §2).
-FORMATS = (".log", ".asc", ".blf", ".csv")
+FORMATS = (".log", ".asc", ".blf", ".csv", ".mcap")  # .mcap: ddrive.mcap_log
 
 
 def log_file(text: str) -> Path:
@@ -71,7 +72,7 @@ def _do_record(args: argparse.Namespace) -> int:
             # recording in the `try` below, which closes the file properly
             if in_main:
                 signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
-            logger = can.Logger(path)
+            logger = mcap_logger(path, args) if path.suffix.lower() == ".mcap" else can.Logger(path)
             trap = ErrorTrap()
             notifier = can.Notifier(bus, [logger, count, trap], timeout=0.1)
             try:
