@@ -40,6 +40,7 @@ SUBCOMMANDS = (
     "record",
     "plot",
     "convert",
+    "foxglove",
     "campaign",
 )
 

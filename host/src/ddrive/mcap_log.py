@@ -195,7 +195,9 @@ class Relay:
 
     # ------------------------------------------------------------------ time base
     def frame(self, msg: can.Message) -> None:
-        """Take one frame (bus order)."""
+        """Take one frame (bus order); error and remote frames are not CAN data: skipped."""
+        if msg.is_error_frame or msg.is_remote_frame:
+            return
         bus_ns = round(msg.timestamp * 1e9)
         if self._first_ns is None:
             self._first_ns = bus_ns
@@ -479,8 +481,6 @@ class McapListener:
         self.on_message_received(msg)
 
     def on_message_received(self, msg: can.Message) -> None:
-        if msg.is_error_frame or msg.is_remote_frame:
-            return
         self.relay.frame(msg)
 
     def on_error(self, exc: Exception) -> None:
