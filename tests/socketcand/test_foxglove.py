@@ -82,11 +82,16 @@ def twist(v: float) -> dict[str, Any]:
     return {"linear": {"x": v, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.0}}
 
 
+def serve(port: int) -> subprocess.Popen[str]:
+    """``ddrive foxglove`` on the simulator's socketcand bus, any free WebSocket port."""
+    return subprocess.Popen(
+        [str(DDRIVE), "-i", "socketcand", "--port", str(port), "foxglove", "--ws-port", "0",
+         "-d", "600"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
 def test_teleop_over_foxglove_websocket(sims: list) -> None:
     sim = start(sims, "--truth")
-    server = subprocess.Popen(
-        [str(DDRIVE), "-i", "socketcand", "--port", str(sim.port), "foxglove", "--ws-port", "0",
-         "-d", "600"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    server = serve(sim.port)
     try:
         assert server.stdout is not None
         line = server.stdout.readline()
@@ -137,3 +142,29 @@ def test_teleop_over_foxglove_websocket(sims: list) -> None:
     refused = int(out.split("refused ")[1].split()[0])
     # bad JSON, a string for a number (the SDK itself drops data on a channel never advertised)
     assert refused == 2, out
+
+
+def test_goal_published_on_goal_is_reached(sims: list) -> None:
+    sim = start(sims, "--truth")
+    server = serve(sim.port)
+    try:
+        assert server.stdout is not None
+        fox = Fox(server.stdout.readline().split()[1])
+        fox.subscribe("/ddrive/HEARTBEAT", "/ddrive/GOAL_STATUS", "/ddrive/SIM_TRUTH")
+        fox.advertise(1, "/ddrive/enable")
+        fox.advertise(2, "/goal", "foxglove.PoseInFrame")
+        fox.publish(1, {})
+        fox.wait("/ddrive/HEARTBEAT", lambda m: m["state"] == 2)
+        # a PoseInFrame from the 3D panel's publish tool: 0.3 m ahead, heading 0
+        pose = {"position": {"x": 0.3, "y": 0.0, "z": 0.0},
+                "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
+        fox.publish(2, {"frame_id": "odom", "pose": pose})
+        fox.wait("/ddrive/GOAL_STATUS", lambda m: m["status"] == 1)  # ACTIVE
+        fox.wait("/ddrive/GOAL_STATUS", lambda m: m["status"] == 2, timeout=120)  # REACHED
+        truth = fox.wait("/ddrive/SIM_TRUTH")
+        assert abs(truth["x"] - 0.3) < 0.05 and abs(truth["y"]) < 0.05
+        fox.ws.close()
+    finally:
+        server.send_signal(signal.SIGINT)
+        _, err = server.communicate(timeout=60)
+    assert server.returncode == 0, err
