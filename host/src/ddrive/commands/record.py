@@ -33,6 +33,7 @@ def add_subparser(subparsers: Subparsers) -> None:
     parser.add_argument(
         "-d", "--duration", type=positive_float, metavar="S", help="seconds (default: until Ctrl-C)"
     )
+    parser.add_argument("--robot", type=Path, metavar="FILE", help="robot drawn in an .mcap")
 
 
 class _TerminatedError(Exception):
