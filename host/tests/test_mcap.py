@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from collections import Counter
 from pathlib import Path
+from typing import Any
 
 import can
 import jsonschema  # type: ignore[import-untyped]
@@ -125,6 +126,48 @@ def test_every_channel_schema_and_count(tmp_path: Path) -> None:
     assert raws[-1] == {"id": 0x7F0, "data": "0102", "direction": "rx"}
     pose = [json.loads(d) for t, _, d in msgs if t == "/ddrive/ODOM_POSE"]
     assert pose[10]["x"] == pytest.approx(0.2) and pose[10]["node"] == 1  # physical units
+
+
+def test_foxglove_messages_parse_with_their_protobuf_schemas(tmp_path: Path) -> None:
+    from google.protobuf import (  # type: ignore[import-untyped]
+        descriptor_pb2,
+        descriptor_pool,
+        message_factory,
+    )
+
+    path = tmp_path / "run.mcap"
+    write_mcap(iter(run_frames()), path, geometry=Geometry(0.2, 0.05))
+    chans, msgs = read_all(path)
+    classes = {}
+    for topic, (name, encoding, data) in chans.items():
+        if encoding == "protobuf":
+            pool = descriptor_pool.DescriptorPool()
+            for fd in descriptor_pb2.FileDescriptorSet.FromString(data).file:
+                pool.Add(fd)
+            classes[topic] = message_factory.GetMessageClass(pool.FindMessageTypeByName(name))
+    parsed: dict[str, list[Any]] = {}
+    for topic, _, data in msgs:
+        if topic in classes:
+            parsed.setdefault(topic, []).append(classes[topic].FromString(data))
+    assert {t.child_frame_id for t in parsed["/tf"]} == {"odom", "base_link", "truth"}
+    assert [m.message for m in parsed["/ddrive/log"]] == [
+        "state IDLE",
+        "state ACTIVE (was IDLE)",
+        "warning CMD_TIMEOUT on",
+        "goal 5 ACTIVE",
+        "goal 5 REACHED",
+        "state FAULT (was ACTIVE)",
+        "fault UNDERVOLTAGE",
+        "warning CMD_TIMEOUT off",
+    ]
+    goals = [e for u in parsed["/ddrive/goals"] for e in u.entities]
+    assert [e.texts[0].text for e in goals] == ["goal 5: ACTIVE", "goal 5: REACHED"]
+    assert goals[0].arrows[0].pose.position.x == pytest.approx(1.0)
+    robot = parsed["/ddrive/robot"][0].entities[0]
+    assert robot.frame_id == "base_link" and len(robot.cylinders) == 2
+    assert robot.cylinders[0].size.x == pytest.approx(0.1)  # wheel diameter from the geometry
+    last = parsed["/ddrive/odom_path"][-1]
+    assert last.frame_id == "odom" and len(last.poses) >= 40
 
 
 def test_bus_time_and_raw_frames_byte_for_byte(tmp_path: Path) -> None:

@@ -425,7 +425,8 @@ class Relay:
             return
         self._goal_status[goal] = status
         reason = self.protocol.choices("GOAL_STATUS", "reason").get(int(s["reason"]), "")
-        self._log(LogLevel.Info, f"goal {goal} {status} {reason}".rstrip(), ns)
+        why = f" ({reason})" if reason not in ("", "NONE") else ""
+        self._log(LogLevel.Info, f"goal {goal} {status}{why}", ns)
         target = self._targets.get(goal)
         if target is None:
             return
