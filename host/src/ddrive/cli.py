@@ -44,6 +44,8 @@ SUBCOMMANDS = (
     "param",
     "record",
     "plot",
+    "convert",
+    "foxglove",
     "campaign",
 )
 

@@ -12,9 +12,10 @@ from types import FrameType
 from . import open_bus, progress
 from ._args import RECORD_S, Subparsers, add_command, output_file
 from ._args import input_file as _input_file
+from .foxglove import mcap_logger
 
 #: python-can writers this command offers, by extension (docs/host.md §2).
-FORMATS = (".log", ".asc", ".blf", ".csv")
+FORMATS = (".log", ".asc", ".blf", ".csv", ".mcap")  # .mcap: ddrive.mcap_log
 
 
 def log_file(text: str) -> Path:
@@ -45,6 +46,7 @@ def add_subparser(subparsers: Subparsers) -> None:
     parser.add_argument(
         "-d", "--duration", type=RECORD_S, metavar="S", help="seconds (default: until Ctrl-C)"
     )
+    parser.add_argument("--robot", type=Path, metavar="FILE", help="robot drawn in an .mcap")
 
 
 class _TerminatedError(Exception):
@@ -83,7 +85,7 @@ def _do_record(args: argparse.Namespace) -> int:
             # recording in the `try` below, which closes the file properly
             if in_main:
                 signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
-            logger = can.Logger(path)
+            logger = mcap_logger(path, args) if path.suffix.lower() == ".mcap" else can.Logger(path)
             trap = ErrorTrap()
             notifier = can.Notifier(bus, [logger, count, trap], timeout=0.1)
             try:
