@@ -5,20 +5,22 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ._args import Subparsers, add_command
-from .record import log_file
+from ._args import Subparsers, add_command, input_file, output_file
+from .record import FORMATS, log_file
 
 
 def add_subparser(subparsers: Subparsers) -> None:
     parser = add_command(subparsers, "convert", _do_convert)
     parser.add_argument("input", type=log_file, metavar="IN")
-    parser.add_argument("output", type=log_file, metavar="OUT")
+    parser.add_argument("output", type=output_file(FORMATS), metavar="OUT")
     parser.add_argument(
         "--rx-only",
         action="store_true",
         help="keep only the frames that reach the firmware (an .mcap's rx frames: a replay log)",
     )
-    parser.add_argument("--robot", type=Path, metavar="FILE", help="robot file drawn in an .mcap")
+    parser.add_argument(
+        "--robot", type=input_file, metavar="FILE", help="robot file drawn in an .mcap"
+    )
 
 
 def _do_convert(args: argparse.Namespace) -> int:

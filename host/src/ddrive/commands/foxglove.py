@@ -13,7 +13,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from . import open_bus
-from ._args import Subparsers, add_command, positive_float
+from ._args import RECORD_S, Number, Subparsers, add_command, input_file
+
+#: how long a /cmd_vel is repeated after it arrived
+HOLD_S = Number("s", 0.0, 60.0, above=True)
 
 if TYPE_CHECKING:
     from ..mcap_log import McapListener
@@ -46,16 +49,18 @@ def add_subparser(subparsers: Subparsers) -> None:
     parser.add_argument(
         "--ws-port", type=ws_port, default=8765, metavar="PORT", help="default 8765; 0: any free"
     )
-    parser.add_argument("--robot", type=Path, metavar="FILE", help="robot file drawn in the scene")
+    parser.add_argument(
+        "--robot", type=input_file, metavar="FILE", help="robot file drawn in the scene"
+    )
     parser.add_argument(
         "--hold",
-        type=positive_float,
+        type=HOLD_S,
         default=1.5,
         metavar="S",
         help="a /cmd_vel is repeated this long after it arrived (default 1.5 s)",
     )
     parser.add_argument(
-        "-d", "--duration", type=positive_float, metavar="S", help="seconds (default: until Ctrl-C)"
+        "-d", "--duration", type=RECORD_S, metavar="S", help="seconds (default: until Ctrl-C)"
     )
 
 

@@ -46,7 +46,7 @@ def add_subparser(subparsers: Subparsers) -> None:
     parser.add_argument(
         "-d", "--duration", type=RECORD_S, metavar="S", help="seconds (default: until Ctrl-C)"
     )
-    parser.add_argument("--robot", type=Path, metavar="FILE", help="robot drawn in an .mcap")
+    parser.add_argument("--robot", type=_input_file, metavar="FILE", help="robot drawn in an .mcap")
 
 
 class _TerminatedError(Exception):
