@@ -16,7 +16,7 @@ Adding a parameter is one DBC edit (plus the firmware behaviour that uses it):
        in PARAM_REQUEST and the same line in PARAM_RESPONSE;
     3. on the PARAM_RESPONSE signal, `BA_ "GenSigStartValue" SG_ 41 value_<name> <raw>;`
        (the default, raw) and `BA_ "ParamAccess" SG_ 41 value_<name> <0 ANY|1 IDLE|2
-       READ_ONLY>;` (when a write is allowed).
+       READ_ONLY|3 STOPPED>;` (when a write is allowed: STOPPED = IDLE, FAULT or ESTOP).
 
 The firmware gets PARAM_<NAME> (its index), PARAM_<NAME>_DEFAULT_RAW / _MIN_RAW /
 _MAX_RAW, PARAM_<NAME>_SCALE_NUM / _DEN (the DBC factor as a fraction, so firmware code

@@ -87,6 +87,11 @@ param_status_t params_set(params_t *p, uint32_t index, int32_t value_raw, safety
             return PARAM_STATUS_NOT_IN_THIS_STATE;
         }
         break;
+    case PARAM_ACCESS_STOPPED: /* the motors not driven: a way out of a FAULT it caused */
+        if (state != SAFETY_STATE_IDLE && state != SAFETY_STATE_FAULT && state != SAFETY_STATE_ESTOP) {
+            return PARAM_STATUS_NOT_IN_THIS_STATE;
+        }
+        break;
     default: /* PARAM_ACCESS_READ_ONLY */
         return PARAM_STATUS_READ_ONLY;
     }

@@ -59,6 +59,7 @@ class ParamRow:
     minimum: int
     maximum: int
     idle_only: bool = False
+    stopped_only: bool = False  #: ParamAccess STOPPED: IDLE, FAULT or ESTOP
     read_only: bool = False
 
 
@@ -84,7 +85,8 @@ def load_params(dbc: str | os.PathLike[str] | None = None) -> list[ParamRow]:
         rows.append(ParamRow(
             str(names[index]), sig.scale, int(sig.raw_initial),
             round(sig.minimum / sig.scale), round(sig.maximum / sig.scale),
-            idle_only=access == "IDLE", read_only=access == "READ_ONLY",
+            idle_only=access == "IDLE", stopped_only=access == "STOPPED",
+            read_only=access == "READ_ONLY",
         ))
     return rows
 
@@ -456,6 +458,8 @@ class FakeRobot:
             if row.read_only:
                 status = READ_ONLY
             elif row.idle_only and self.state != IDLE:
+                status = NOT_IN_THIS_STATE
+            elif row.stopped_only and self.state not in (IDLE, FAULT, ESTOPPED):
                 status = NOT_IN_THIS_STATE
             elif not row.minimum <= value <= row.maximum:
                 status = OUT_OF_RANGE

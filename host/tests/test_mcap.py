@@ -68,7 +68,7 @@ def run_frames() -> list[can.Message]:
     )
     out.append(
         can.Message(
-            timestamp=T0 + 1.1, arbitration_id=0x7F0, data=b"\x01\x02", is_extended_id=False
+            timestamp=T0 + 1.1, arbitration_id=0x7F3, data=b"\x01\x02", is_extended_id=False
         )
     )
     return out
@@ -123,7 +123,7 @@ def test_every_channel_schema_and_count(tmp_path: Path) -> None:
             jsonschema.validate(json.loads(data), json.loads(schema))
     raws = [json.loads(d) for t, _, d in msgs if t == RAW_TOPIC]
     assert [r["direction"] for r in raws[:3]] == ["tx", "rx", "rx"]
-    assert raws[-1] == {"id": 0x7F0, "data": "0102", "direction": "rx"}
+    assert raws[-1] == {"id": 0x7F3, "data": "0102", "direction": "rx"}
     pose = [json.loads(d) for t, _, d in msgs if t == "/ddrive/ODOM_POSE"]
     assert pose[10]["x"] == pytest.approx(0.2) and pose[10]["node"] == 1  # physical units
 
@@ -177,7 +177,7 @@ def test_bus_time_and_raw_frames_byte_for_byte(tmp_path: Path) -> None:
     back = list(read_frames(path))
     key = [(m.arbitration_id, bytes(m.data), round(m.timestamp * 1e6)) for m in frames]
     assert [(m.arbitration_id, bytes(m.data), round(m.timestamp * 1e6)) for m in back] == key
-    assert len(list(read_frames(path, ("rx",)))) == 3  # SET_STATE, CMD_GOTO, 0x7F0
+    assert len(list(read_frames(path, ("rx",)))) == 3  # SET_STATE, CMD_GOTO, 0x7F3
 
 
 def test_lockstep_stamps_frames_with_simulated_time(tmp_path: Path) -> None:

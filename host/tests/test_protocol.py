@@ -60,7 +60,8 @@ def test_params_match_the_brief_table() -> None:
             assert info.minimum == pytest.approx(row.minimum * row.scale)
             assert info.maximum == pytest.approx(row.maximum * row.scale)
         assert info.default == pytest.approx(row.default * row.scale)
-        assert info.access == ("READ_ONLY" if row.read_only else "IDLE" if row.idle_only else "ANY")
+        assert info.access == ("READ_ONLY" if row.read_only else "IDLE" if row.idle_only
+                               else "STOPPED" if row.stopped_only else "ANY")
     assert p.params["timeout_action"].choices == {0: "STOP", 1: "COAST"}
     assert p.params["wheel_radius"].unit == "m"
 

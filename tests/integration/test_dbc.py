@@ -195,9 +195,9 @@ PARAMS = [
 ACCESS = {"node_id": "IDLE", "wheel_radius": "IDLE", "wheel_separation": "IDLE",
           "encoder_cpr": "IDLE", "firmware_version": "READ_ONLY", "gear_ratio": "IDLE",
           "motor_resistance": "IDLE", "motor_back_emf": "IDLE", "wheel_diameter_ratio": "IDLE",
-          # the protection parameters (issue 22, docs/firmware.md section 7)
-          "current_limit": "IDLE", "cmd_timeout": "IDLE", "timeout_action": "IDLE",
-          "undervoltage_trip": "IDLE", "e2e_mode": "IDLE", "e2e_max_delta": "IDLE"}  # others ANY
+          # the protection parameters: never while driven (issue 22, docs/firmware.md section 7)
+          "current_limit": "STOPPED", "cmd_timeout": "STOPPED", "timeout_action": "STOPPED",
+          "undervoltage_trip": "STOPPED", "e2e_mode": "STOPPED", "e2e_max_delta": "STOPPED"}
 
 EPS = 1e-9
 

@@ -7,13 +7,13 @@ bench (tools/bench/fig15_pil.py) counts instructions per step on the same runs, 
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tools" / "bench"))
-from common import MSG, CandumpLog, msg_id, param_index, param_write, wheel_step_log  # noqa: E402
+from common import MSG, CandumpLog, msg_id, param_index, param_write, wheel_step_log
 
 OP_SAVE = 2  # PARAM_REQUEST op SAVE (proto/ddrive.dbc VAL_ 40 op)
 

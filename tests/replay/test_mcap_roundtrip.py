@@ -8,7 +8,6 @@ from pathlib import Path
 
 import can
 from conftest import BUILD
-
 from ddrive.cli import main
 from ddrive.dbc import Protocol
 from ddrive.mcap_log import read_frames, write_mcap

@@ -15,7 +15,7 @@ DOC = (ROOT / "docs" / "simulator.md").read_text()
 
 
 def section(n: int) -> str:
-    m = re.search(rf"^## {n} .*?(?=^## {n + 1} |\Z)", DOC, re.M | re.S)
+    m = re.search(rf"^## {n} .*?(?=^## {n + 1} |\Z)", DOC, re.MULTILINE | re.DOTALL)
     assert m, f"docs/simulator.md has no §{n}"
     return m.group(0)
 
@@ -32,7 +32,7 @@ def test_every_option_of_help_is_in_section_2() -> None:
 
 
 def test_every_fault_kind_of_help_is_in_section_6() -> None:
-    kinds = re.findall(r"^ {6}([a-z][a-z-]+(?:\|[a-z]+)?)(?::[A-Z]+)?\s", help_text(), re.M)
+    kinds = re.findall(r"^ {6}([a-z][a-z-]+(?:\|[a-z]+)?)(?::[A-Z]+)?\s", help_text(), re.MULTILINE)
     assert len(kinds) >= 7
     table = section(6)
     missing = [k for k in kinds if f"`{k.replace('|', chr(92) + '|')}" not in table]
@@ -57,7 +57,7 @@ def test_every_log_column_is_in_section_3(tmp_path: Path) -> None:
 ], ids=["open-loop", "replay", "robot"])
 def test_a_file_that_cannot_be_opened_exits_as_section_7_says(argv: list[str]) -> None:
     rc = subprocess.run([SIM, *argv], capture_output=True, text=True, timeout=60).returncode
-    row = re.search(rf"^\| {rc} \|(.*)$", section(7), re.M)
+    row = re.search(rf"^\| {rc} \|(.*)$", section(7), re.MULTILINE)
     assert row, f"§7 has no row for exit status {rc}"
     assert f"`{argv[0]}`" in row.group(1) or f"/`{argv[0]}`" in row.group(1), \
         f"{argv[0]}: exit {rc}, and §7's row {rc} does not list it"

@@ -72,7 +72,7 @@ GOTO_CONFIRM_S = (None if "CMD_GOTO" in PROTECTED else
 # the current limit), and every parameter the DBC makes writable in IDLE only (ParamAccess)
 PROTECTION_PARAMS = tuple(sorted(
     {"e2e_mode", "e2e_max_delta", "cmd_timeout", "timeout_action", "current_limit"}
-    | {n for n, info in PROTO.params.items() if info.access == "IDLE"}))
+    | {n for n, info in PROTO.params.items() if info.access in ("IDLE", "STOPPED")}))
 # the parameters the model follows (the protection settings, and the ramps I5 allows for)
 TRACKED_PARAMS = tuple(sorted(set(PROTECTION_PARAMS) | {"max_linear_accel", "max_angular_accel"}))
 

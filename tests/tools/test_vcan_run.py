@@ -3,8 +3,8 @@ where the kernel has no vcan, so these run wherever user-mode-linux is installed
 from __future__ import annotations
 
 import os
-import signal
 import shutil
+import signal
 import subprocess
 import sys
 import time

@@ -102,7 +102,7 @@ class ParamInfo:
     maximum: float | None
     choices: Mapping[int, str]
     default: float | None = None  #: physical, from GenSigStartValue
-    access: str = "ANY"  #: ParamAccess: ANY, IDLE (writable in IDLE only) or READ_ONLY
+    access: str = "ANY"  #: ParamAccess: ANY, IDLE (in IDLE only), STOPPED (IDLE/FAULT/ESTOP), READ_ONLY
 
     @property
     def signal(self) -> str:

@@ -39,13 +39,15 @@ static void test_params_desc_table_consistent(void **state)
     for (uint32_t i = 0; i < N; i++) {
         const param_desc_t *d = desc(i);
         assert_true(d->min_raw <= d->default_raw && d->default_raw <= d->max_raw);
-        assert_true(params_access(i) <= PARAM_ACCESS_READ_ONLY);
+        assert_true(params_access(i) <= PARAM_ACCESS_STOPPED);
         assert_int_equal(params_read_only(i), params_access(i) == PARAM_ACCESS_READ_ONLY);
     }
     /* the rules docs/firmware.md sets, read from the DBC's ParamAccess */
     assert_int_equal(params_access(PARAM_NODE_ID), PARAM_ACCESS_IDLE);
     assert_int_equal(params_access(PARAM_WHEEL_RADIUS), PARAM_ACCESS_IDLE);
     assert_int_equal(params_access(PARAM_FIRMWARE_VERSION), PARAM_ACCESS_READ_ONLY);
+    assert_int_equal(params_access(PARAM_UNDERVOLTAGE_TRIP), PARAM_ACCESS_STOPPED);
+    assert_int_equal(params_access(PARAM_E2E_MODE), PARAM_ACCESS_STOPPED);
     assert_false(params_read_only(N));
 }
 
@@ -191,6 +193,36 @@ static void test_params_set_idle_only_other_states_rejected(void **state)
     assert_true(seen >= 4); /* node_id and the geometry */
 }
 
+/* ParamAccess STOPPED (the protection parameters): refused while the motors may be driven
+ * (ACTIVE, CALIBRATING, BOOT, a bad state), taken in IDLE, FAULT and ESTOP, so a trip that
+ * faults the robot at once can be set right from FAULT (docs/firmware.md §7). */
+static void test_params_set_stopped_params_only_with_motors_off(void **state)
+{
+    (void)state;
+    const safety_state_t driven[] = {SAFETY_STATE_BOOT, SAFETY_STATE_ACTIVE, SAFETY_STATE_CALIBRATING,
+                                     (safety_state_t)200};
+    const safety_state_t stopped[] = {SAFETY_STATE_IDLE, SAFETY_STATE_FAULT, SAFETY_STATE_ESTOP};
+    params_t p;
+    params_defaults(&p);
+    uint32_t seen = 0;
+    for (uint32_t i = 0; i < N; i++) {
+        const param_desc_t *d = desc(i);
+        if (params_access(i) != PARAM_ACCESS_STOPPED) {
+            continue;
+        }
+        seen++;
+        for (size_t k = 0; k < sizeof driven / sizeof driven[0]; k++) {
+            assert_int_equal(params_set(&p, i, d->min_raw, driven[k]), PARAM_STATUS_NOT_IN_THIS_STATE);
+            assert_int_equal(p.raw[i], d->default_raw);
+        }
+        for (size_t k = 0; k < sizeof stopped / sizeof stopped[0]; k++) {
+            assert_int_equal(params_set(&p, i, d->max_raw + 1, stopped[k]), PARAM_STATUS_OUT_OF_RANGE);
+            assert_int_equal(params_set(&p, i, d->default_raw, stopped[k]), PARAM_STATUS_OK);
+        }
+    }
+    assert_true(seen >= 6); /* current_limit, cmd_timeout, timeout_action, undervoltage_trip, e2e_* */
+}
+
 static void test_params_set_any_state_params_every_state_ok(void **state)
 {
     (void)state;
@@ -235,7 +267,7 @@ static void test_params_safety_cfg_units_from_dbc_scale(void **state)
     assert_int_equal(cfg.cmd_timeout_ms,
                      (uint32_t)(PHYS(CMD_TIMEOUT, PARAM_CMD_TIMEOUT_DEFAULT_RAW) * 1000.0 + 0.5));
     assert_int_equal(cfg.timeout_action, SAFETY_TIMEOUT_ACTION_STOP);
-    /* protection parameters: IDLE only (the DBC's ParamAccess) */
+    /* protection parameters: never while driven (the DBC's ParamAccess STOPPED) */
     assert_int_equal(params_set(&p, PARAM_CMD_TIMEOUT, 0, SAFETY_STATE_ACTIVE), PARAM_STATUS_NOT_IN_THIS_STATE);
     assert_int_equal(params_set(&p, PARAM_CMD_TIMEOUT, 0, SAFETY_STATE_IDLE), PARAM_STATUS_OK);
     assert_int_equal(params_set(&p, PARAM_TIMEOUT_ACTION, 1, SAFETY_STATE_IDLE), PARAM_STATUS_OK);
@@ -288,6 +320,7 @@ int main(void)
         cmocka_unit_test(test_params_set_unknown_index_unknown),
         cmocka_unit_test(test_params_set_firmware_version_read_only),
         cmocka_unit_test(test_params_set_idle_only_other_states_rejected),
+        cmocka_unit_test(test_params_set_stopped_params_only_with_motors_off),
         cmocka_unit_test(test_params_set_any_state_params_every_state_ok),
         cmocka_unit_test(test_params_value_in_range_matches_table),
         cmocka_unit_test(test_params_safety_cfg_units_from_dbc_scale),
