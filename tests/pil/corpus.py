@@ -2,7 +2,7 @@
 of the firmware, built with tools/bench/common.py's frame helpers (cantools on proto/ddrive.dbc,
 so no id, scale or layout is written here). Each scenario is a replay log plus ddrive-sim
 arguments; tests/pil/test_pil.py runs each through tools/pil-diff on the PIL images, and the
-bench (tools/bench/fig15_pil.py) counts instructions per step on the same runs, by path.
+bench (tools/bench/fig17_pil.py) counts instructions per step on the same runs, by path.
 """
 from __future__ import annotations
 

@@ -55,9 +55,9 @@ FIGURES = [
     ("12", "fig12_calibration", "measure", False),
     ("13", "fig13_goto", "measure", False),
     ("14", "fig14_umbmark", "measure", False),
-    ("15", "fig15_campaign", "measure", False),
+    ("16", "fig16_campaign", "measure", False),
     ("15", "fig15_socketcand", "measure", False),  # TCP on loopback: natively, always
-    ("15", "fig15_pil", "measure", False),
+    ("17", "fig17_pil", "measure", False),
 ]
 DOC = ROOT / "docs" / "benchmarks.md"
 

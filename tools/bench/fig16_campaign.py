@@ -1,19 +1,19 @@
-"""Figure 15: campaigns (docs/campaigns.md) on this machine's cores and on Dask.
+"""Figure 16: campaigns (docs/campaigns.md) on this machine's cores and on Dask.
 
 One bench campaign (a 2 s drive, with and without a battery sag, the robot's mass
 dispersed; about 15 ms of simulator per run), in `sample` mode:
 
-- 15a: `ddrive campaign run` of 10,000 runs on every core (`--engine local`), runs per
+- 16a: `ddrive campaign run` of 10,000 runs on every core (`--engine local`), runs per
   second (the CLI's own count, spec checks aside) against the single-process rate (300
   runs, one worker) x cores; target >= 90 %;
-- 15b: the Dask engine's per-task overhead: 400 runs in tasks of one run, on a LocalCluster
+- 16b: the Dask engine's per-task overhead: 400 runs in tasks of one run, on a LocalCluster
   of as many single-threaded workers as cores, started before the clock, against the local
   engine on the same 400 runs: (T_dask - T_local) / 400;
-- 15c: memory against the number of runs: the peak RSS of the largest process of a
+- 16c: memory against the number of runs: the peak RSS of the largest process of a
   1,000-run and of the 10,000-run campaign (`getrusage(RUSAGE_CHILDREN)` after each);
   flat when within 10 %.
 
-    .venv/bin/python tools/bench/fig15_campaign.py
+    .venv/bin/python tools/bench/fig16_campaign.py
 """
 from __future__ import annotations
 
@@ -115,18 +115,18 @@ def measure(ctx: Ctx) -> list[Row]:
     t_local, t_dask, per_task = overhead(ctx, cores)
     flat = rss_big <= 1.1 * rss_1k
     return [
-        Row(f"15a campaign of {big:,} runs on {cores} cores, runs/s vs single-process x cores",
+        Row(f"16a campaign of {big:,} runs on {cores} cores, runs/s vs single-process x cores",
             f"{rate_n:.1f} runs/s = {eff * 100:.0f} % of {rate1:.1f} x {cores}", ">= 90 %", eff >= 0.9,
             f"`ddrive campaign run bench.toml -o DIR` (local engine, {cores} workers): {big:,} runs "
             f"of a 2 s drive (with/without a battery sag, mass dispersed) in {wall_n:.1f} s; the "
             f"single-process rate from 300 runs with `--workers 1` ({wall1:.1f} s); the 1,000-run "
             f"campaign ran at {rate_1k:.1f} runs/s"),
-        Row("15b Dask per-task overhead vs local", f"{per_task:.1f} ms per task", "info", None,
+        Row("16b Dask per-task overhead vs local", f"{per_task:.1f} ms per task", "info", None,
             f"400 one-run tasks: local engine {t_local:.1f} s, Dask LocalCluster ({cores} single-"
             f"threaded workers on 127.0.0.1, started before the clock) {t_dask:.1f} s; a run is "
             f"{1000 * wall1 / 300:.1f} ms, so batches of 50 (the default for large campaigns) "
             f"make it {per_task / 50:.2f} ms per run"),
-        Row("15c memory vs number of runs (peak RSS, largest process)",
+        Row("16c memory vs number of runs (peak RSS, largest process)",
             f"{rss_1k / 1024:.0f} MiB at 1,000 runs, {rss_big / 1024:.0f} MiB at {big:,}", "flat (<= +10 %)",
             flat, "getrusage(RUSAGE_CHILDREN).ru_maxrss after each `ddrive campaign run`: the "
             "campaign process writes each batch's rows to Parquet and keeps only counts"),

@@ -1,11 +1,11 @@
-"""Figure 15 (docs/targets.md, docs/pil.md): processor in the loop.
+"""Figure 17 (docs/targets.md, docs/pil.md): processor in the loop.
 
-15a: closed loop --speed 0 on a 10 s drive replay, the PIL images against the host build in the
+17a: closed loop --speed 0 on a 10 s drive replay, the PIL images against the host build in the
      same run (wall clock, median of 3), and the channel's own round trip (--pil-stats' PINGs).
-15b: instructions per control step on the M0 and M4 images, per path, over the PIL corpus
+17b: instructions per control step on the M0 and M4 images, per path, over the PIL corpus
      (tests/pil/corpus.py), counted by QEMU's -icount through SysTick (docs/pil.md), against 50 %
      of the 1 ms period under the stated cycle model.
-15c: stack high-water mark, flash and RAM per image.
+17c: stack high-water mark, flash and RAM per image.
 """
 from __future__ import annotations
 
@@ -125,7 +125,7 @@ def _size(elf: Path) -> tuple[int, int, int]:
 
 def measure(ctx: Ctx) -> list[Row]:
     rows: list[Row] = []
-    # ---- 15a speed
+    # ---- 17a speed
     work = ctx.path("rtf")
     work.mkdir(parents=True, exist_ok=True)
     drive = BY_NAME["drive-watchdog"]
@@ -146,29 +146,29 @@ def measure(ctx: Ctx) -> list[Row]:
                  work / f"ping-{k}.csv"])
         m = PING.search(r.stderr)
         pings[k] = float(m.group(1)) if m else float("nan")
-    rows.append(Row("15a PIL closed loop --speed 0 (10 s drive replay)",
+    rows.append(Row("17a PIL closed loop --speed 0 (10 s drive replay)",
                     f"M0 {rtf['M0']:.1f} x, M4 {rtf['M4']:.1f} x real time (host build {rtf['host']:.0f} x)",
                     ">= 50 x", min(rtf["M0"], rtf["M4"]) >= 50.0,
                     f"`ddrive-sim --replay drive10.log --speed 0 [--pil build/pil-m0|m4/ddrive-fw.elf]`, "
                     f"{sim_s:.0f} s simulated, wall clock median of {reps}, side by side in one run; "
                     f"QEMU start included (about 0.1 s)"))
-    rows.append(Row("15a PIL exchange round trip per step (the channel alone)",
-                    f"M0 {pings['M0']:.1f} us, M4 {pings['M4']:.1f} us", "none (inside 15a's 20 us a step)", None,
+    rows.append(Row("17a PIL exchange round trip per step (the channel alone)",
+                    f"M0 {pings['M0']:.1f} us, M4 {pings['M4']:.1f} us", "none (inside 17a's 20 us a step)", None,
                     "--pil-stats: 2000 PING/PONG round trips (a semihosting SYS_WRITE and SYS_READ on each "
                     "side, a pipe each way) before fw_init, mean wall clock"))
-    # ---- 15b instructions per step
+    # ---- 17b instructions per step
     for core, elf in ELFS.items():
         hz, cpi, model = MODEL[core]
         budget = 0.5 * PERIOD_S * hz / cpi  # instructions in half a period
         paths, notes, worst_at = _paths(ctx, elf)
         for name, xs in paths.items():
             if not xs:
-                rows.append(Row(f"15b {core} instructions per step: {name}", "no steps", "-", False,
+                rows.append(Row(f"17b {core} instructions per step: {name}", "no steps", "-", False,
                                 "the corpus had no step on this path"))
                 continue
             mean = sum(xs) / len(xs)
             p99, worst = percentile(xs, 99), max(xs)
-            rows.append(Row(f"15b {core} instructions per step: {name}",
+            rows.append(Row(f"17b {core} instructions per step: {name}",
                             f"mean {mean:,.0f}, p99 {p99:,}, worst {worst:,} ({len(xs):,} steps); "
                             f"worst {worst * cpi / hz * 1e6:.0f} us"
                             + (f" (at t={worst_at[2] / 1e6:.3f} s of {worst_at[1]})" if name == "whole corpus" else ""),
@@ -177,11 +177,11 @@ def measure(ctx: Ctx) -> list[Row]:
                             "QEMU -icount (1 instruction = 128 ns virtual), SysTick on that clock read at the "
                             "step's start and end, scaled by a calibration loop of known length (docs/pil.md); "
                             f"corpus tests/pil/corpus.py on {rel(elf)}; fw_init excluded"))
-        # ---- 15c stack, flash, RAM
+        # ---- 17c stack, flash, RAM
         text, data, bss = _size(elf)
         used = [int(m.group(1)) for n in notes for m in [SUMMARY.search(n)] if m]
         size = [int(m.group(2)) for n in notes for m in [SUMMARY.search(n)] if m]
-        rows.append(Row(f"15c {core} PIL image: stack high-water mark, flash, RAM",
+        rows.append(Row(f"17c {core} PIL image: stack high-water mark, flash, RAM",
                         f"stack {max(used)} of {size[0]} B; flash {text + data:,} B; RAM {data + bss:,} B "
                         f"+ {size[0] + 32:,} B stack",
                         "none (the PIL board's buffers are in RAM; docs/targets.md fig 3 judges the product images)",
