@@ -283,10 +283,24 @@ static const char *fw_cross_check(const robot_t *r, size_t *blame, char *why, si
     return NULL;
 }
 
-/* Every check across keys: the imperfections' and the firmware's. */
+/* The body's check across keys (docs/robots.md §3): a centre of mass farther
+ * from the axle than the track is wide is not a differential-drive base, and
+ * its inertia about the axle (m d^2) would swamp every other term. */
+static const char *body_cross_check(const robot_t *r, size_t *key)
+{
+    if (fabs(r->com_offset_m) > r->wheel_separation_m) {
+        *key = key_index_in("body", "com_offset_m");
+        return "must be within +-wheel_separation_m of the axle";
+    }
+    return NULL;
+}
+
+/* Every check across keys: the body's, the imperfections' and the firmware's. */
 static const char *cross_check(const robot_t *r, size_t *key, char *why, size_t why_len)
 {
-    const char *w = imp_cross_check(r, key);
+    const char *w = body_cross_check(r, key);
+    if (w == NULL)
+        w = imp_cross_check(r, key);
     return w != NULL ? w : fw_cross_check(r, key, why, why_len);
 }
 

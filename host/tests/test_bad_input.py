@@ -173,20 +173,10 @@ def test_a_bad_output_file_is_one_line_exit_2_and_nothing_created(
 
 
 ROBOT_FIELDS = ["mass_kg", "com_offset_m", "wheel_separation_m"]
-#: What sim/robot.c takes today although it should not (issue 23 defect 15: no range check
-#: of its own for the key; the simulator's side, not the CLI's).
-UNCHECKED = {("com_offset_m", "1e30")}
 FIELD_CASES = [
-    pytest.param(
-        field,
-        value,
-        marks=[pytest.mark.xfail(strict=True, reason="sim/robot.c: issue 23 defect 15")]
-        if (field, value) in UNCHECKED
-        else [],
-    )
+    pytest.param(field, value)
     for field in ROBOT_FIELDS
     for value in ["nan", "inf", "-inf", "-1", "1e30", "", "4 kg"]
-    if (field, value) != ("com_offset_m", "-1")  # behind the axle: a valid robot (heavy.ini)
 ]
 
 

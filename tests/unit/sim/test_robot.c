@@ -214,6 +214,11 @@ static void test_robot_load_bad_values_each_rejected(void **state)
     expect_error(t, "[body]\nmass_kg = nan\n", "2: [body] mass_kg: not a finite number");
     expect_error(t, "[body]\nmass_kg = inf\n", "2: [body] mass_kg: not a finite number");
     expect_error(t, "[body]\nmass_kg = 1e999\n", "2: [body] mass_kg: not a number: '1e999'");
+    /* docs/robots.md §3: the centre of mass within +-wheel_separation_m of the axle */
+    expect_error(t, "[body]\ncom_offset_m = 1e30\n",
+                 "2: [body] com_offset_m: must be within +-wheel_separation_m of the axle");
+    expect_error(t, "[body]\nwheel_separation_m = 0.1\ncom_offset_m = -0.11\n",
+                 "3: [body] com_offset_m: must be within +-wheel_separation_m of the axle");
 }
 
 static void test_robot_load_non_number_rejected(void **state)
