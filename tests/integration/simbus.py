@@ -91,10 +91,18 @@ def decode(msg: can.Message, node: int = 1) -> tuple[str, dict[str, Any]] | None
     return m.name, m.decode(bytes(msg.data), decode_choices=False)
 
 
+#: More frames than any receive queue holds (a SocketCAN socket's buffer holds a few thousand,
+#: socketcand's TCP stream some 10^4): drain() stops there on a bus that never falls silent.
+DRAIN_MAX = 100_000
+
+
 def drain(bus: can.BusABC) -> int:
-    """Discard the frames already received (a bus queues everything since it opened)."""
+    """Discard the frames already received (a bus queues everything since it opened).
+
+    Bounded by DRAIN_MAX: a simulator sending faster than this loop reads (1 kHz telemetry
+    on a loaded host) would otherwise keep it here for ever."""
     n = 0
-    while bus.recv(timeout=0) is not None:
+    while n < DRAIN_MAX and bus.recv(timeout=0) is not None:
         n += 1
     return n
 

@@ -9,24 +9,16 @@ import math
 import pytest
 from cli_session import Session
 
-#: e2e_mode CHECK needs the firmware to let a new sender join (each CLI process starts its
-#: alive counters at 0): the fwsafety round's E2E join (issue 23, defect 3).
-NEEDS_JOIN = pytest.mark.xfail(
-    strict=True,
-    reason="firmware: E2E join for a new sender (issue 23 defect 3, fwsafety round): a "
-    "second CLI process's SET_STATE/CMD_VELOCITY counters restart at 0 and are refused",
-)
-
-
 
 def _both_modes(lockstep: bool):
-    """Parametrize ``session`` with e2e_mode OFF and CHECK (the latter NEEDS_JOIN)."""
+    """Parametrize ``session`` with e2e_mode OFF and CHECK (each CLI process joins the E2E
+    profile as a new sender: docs/protocol.md §9)."""
     clock = "lockstep" if lockstep else "live"
     return pytest.mark.parametrize(
         "session",
         [
             pytest.param((lockstep, "OFF"), id=f"{clock}-e2e-off"),
-            pytest.param((lockstep, "CHECK"), id=f"{clock}-e2e-check", marks=NEEDS_JOIN),
+            pytest.param((lockstep, "CHECK"), id=f"{clock}-e2e-check"),
         ],
         indirect=True,
     )
