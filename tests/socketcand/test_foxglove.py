@@ -4,78 +4,17 @@ WebSocket client speaking the Foxglove protocol subscribes and receives decoded 
 the server goes on; a client that vanishes leaves a robot that the watchdog stops."""
 from __future__ import annotations
 
-import json
 import signal
-import struct
 import subprocess
-import time
+import sys
 from typing import Any
 
 from conftest import DDRIVE, ROOT, start
-from websockets.sync.client import ClientConnection, connect
+
+sys.path.insert(0, str(ROOT / "tests" / "support"))  # the Foxglove client the bench uses too
+from foxglove_ws import Fox
 
 CMD_TIMEOUT = 1  # HEARTBEAT warnings bit (proto/ddrive.dbc)
-
-
-class Fox:
-    """A minimal Foxglove WebSocket client (subprotocol foxglove.sdk.v1)."""
-
-    def __init__(self, url: str) -> None:
-        self.ws: ClientConnection = connect(
-            url, subprotocols=["foxglove.sdk.v1"], max_size=None
-        ).__enter__()  # closed by the test (websockets warns of a bare connect())
-        self.chans: dict[str, int] = {}
-        self.subs: dict[int, str] = {}
-        deadline = time.monotonic() + 30
-        while "/ddrive/HEARTBEAT" not in self.chans:
-            assert time.monotonic() < deadline, "no advertise of /ddrive/HEARTBEAT"
-            self.recv(deadline)
-
-    def recv(self, deadline: float) -> tuple[str, Any] | None:
-        m = self.ws.recv(timeout=max(0.01, deadline - time.monotonic()))
-        if isinstance(m, str):
-            j = json.loads(m)
-            if j["op"] == "advertise":
-                self.chans.update({c["topic"]: c["id"] for c in j["channels"]})
-            return None
-        if m[0] == 1:
-            sub = struct.unpack_from("<I", m, 1)[0]
-            return self.subs[sub], json.loads(m[13:])
-        return None
-
-    def subscribe(self, *topics: str) -> None:
-        subs = []
-        for topic in topics:
-            sid = len(self.subs) + 1
-            self.subs[sid] = topic
-            subs.append({"id": sid, "channelId": self.chans[topic]})
-        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
-
-    def advertise(self, cid: int, topic: str, schema: str = "") -> None:
-        chan = {"id": cid, "topic": topic, "encoding": "json", "schemaName": schema}
-        self.ws.send(json.dumps({"op": "advertise", "channels": [chan]}))
-
-    def publish(self, cid: int, msg: Any) -> None:
-        payload = msg if isinstance(msg, bytes) else json.dumps(msg).encode()
-        self.ws.send(b"\x01" + struct.pack("<I", cid) + payload)
-
-    def wait(self, topic: str, pred: Any = lambda m: True, timeout: float = 60.0,
-             each: Any = None) -> Any:
-        """The next decoded message on ``topic`` that ``pred`` accepts; ``each(topic, m)``
-        for every message meanwhile."""
-        deadline = time.monotonic() + timeout
-        while True:
-            assert time.monotonic() < deadline, f"no {topic} message as wanted in {timeout} s"
-            try:
-                got = self.recv(deadline)
-            except TimeoutError:
-                continue
-            if got is None:
-                continue
-            if each is not None:
-                each(*got)
-            if got[0] == topic and pred(got[1]):
-                return got[1]
 
 
 def twist(v: float) -> dict[str, Any]:

@@ -58,6 +58,7 @@ FIGURES = [
     ("16", "fig16_campaign", "measure", False),
     ("15", "fig15_socketcand", "measure", False),  # TCP on loopback: natively, always
     ("17", "fig17_pil", "measure", False),
+    ("18", "fig18_mcap", "measure", False),  # the live server over socketcand: natively
 ]
 DOC = ROOT / "docs" / "benchmarks.md"
 
