@@ -184,7 +184,8 @@ class Relay:
         self._held: list[can.Message] = []
         self._first_ns: int | None = None
         self._sim_ns: int | None = None
-        self._paths: dict[str, list[tuple[float, float, float]]] = {"odom": [], "world": []}
+        #: per frame, the path's (x, y, theta) and its Pose, built once (a path is published whole)
+        self._paths: dict[str, list[tuple[float, float, float, Any]]] = {"odom": [], "world": []}
         self._path_sent: dict[str, int] = {}
         self._scene_sent: int | None = None
         self._state: int | None = None
@@ -340,19 +341,16 @@ class Relay:
         )
         path = self._paths[frame]
         if path:
-            px, py, pth = path[-1]
+            px, py, pth, _ = path[-1]
             if math.hypot(x - px, y - py) < PATH_STEP_M and abs(th - pth) < PATH_STEP_RAD:
                 return
-        path.append((x, y, th))
+        path.append((x, y, th, Pose(position=Vector3(x=x, y=y, z=0.0), orientation=_quat(th))))
         del path[:-PATH_MAX]
         sent = self._path_sent.get(frame)
         if sent is not None and ns - sent < PATH_PERIOD_NS:
             return
         self._path_sent[frame] = ns
-        poses = [
-            Pose(position=Vector3(x=px, y=py, z=0.0), orientation=_quat(pth))
-            for px, py, pth in path
-        ]
+        poses = [p[3] for p in path]
         topic.log(PosesInFrame(timestamp=_stamp(ns), frame_id=frame, poses=poses), log_time=ns)
 
     def _on_odom_pose(self, s: dict[str, Any], ns: int) -> None:
