@@ -18,7 +18,7 @@ from typing import Any
 
 import pytest
 from conftest import BUILD, CHANNEL
-from simbus import MSG, decode, drain, msg_id, param, payload, send, send_raw, wait_for
+from simbus import MSG, decode, msg_id, param, payload, send, send_raw, wait_for
 
 SIM = BUILD / "ddrive-sim"
 
@@ -240,7 +240,6 @@ def test_bus_off_stops_motors_in_the_same_step_then_recovers_and_drives(spawn, b
     k1 = len(w.truth) - 1
     w.pump(1.0, cmd=drive)
     assert w.hb["state"] == ACTIVE and w.moved_since(k1) > 0.05
-    drain(bus)
     assert pr.stop() == 0
     with open(log) as f:
         rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
