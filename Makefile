@@ -256,7 +256,7 @@ arm_src    = $(FW_SRC) $(sort $(wildcard $(or $(1),$(ARM_DIR))/*.c))
 # The images: one per part (arm_image NAME,CPU,FLAGS[,BOARD_DIR]: that board's C files and
 # link.ld; every board links $(ARM_DIR)/div64.S). The 16 KiB parts (the size budget of
 # docs/targets.md, enforced) build the product without the two application features that need more flash (goto and
-# calibration: fw.c's FW_WITH_*); arm-m4-full is everything, for a 32 KiB part
+# calibration: FW_WITH_* of firmware/src/fw_internal.h); arm-m4-full is everything, for a 32 KiB part
 # (size reported, float helpers checked). docs/firmware.md says which is which.
 ARM_BASE  := -DFW_WITH_GOTO=0 -DFW_WITH_CALIB=0
 define arm_image

@@ -4,7 +4,8 @@
  * base handed to it.
  *
  * The struct fw_t is defined here (complete, so the caller can own it without a
- * heap); its fields are private to firmware/src/fw.c.
+ * heap); its fields are private to firmware/src/fw*.c (fw.c, the glue, and the
+ * files of firmware/src/fw_internal.h).
  */
 #ifndef DDRIVE_FW_H
 #define DDRIVE_FW_H
@@ -30,7 +31,7 @@
 
 #define FW_STEP_PERIOD_US 1000u /* the control step runs at 1 kHz */
 
-/* The firmware instance. Every field is private to fw.c. */
+/* The firmware instance. Every field is private to firmware/src/fw*.c. */
 typedef struct fw {
     hal_t *hal;                          /* the HAL instance handed to fw_init */
     uint8_t node_id;                     /* in force (the parameter takes effect at restart) */

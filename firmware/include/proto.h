@@ -12,7 +12,7 @@
  * DDRIVE_CAN_<MSG>_<SIGNAL>_<NAME>_CHOICE macros of ddrive_can.h.
  *
  * Pure and reentrant: they touch only their arguments, so any context may
- * call them (fw.c calls them from the step, thread context).
+ * call them (the firmware's fw*.c call them from the step, thread context).
  */
 #ifndef DDRIVE_PROTO_H
 #define DDRIVE_PROTO_H
