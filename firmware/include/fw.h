@@ -50,7 +50,7 @@ typedef struct fw {
     uint32_t tx_dropped;                 /* frames the HAL could not send (mailboxes full, bus-off) */
     bool tx_failed;                      /* a send failed since the last heartbeat that went out */
     e2e_rx_t e2e[DDRIVE_E2E_SLOTS];      /* E2E state per protected message (ddrive_rules.h slot) */
-    proof_t proof;                       /* CLEAR_FAULTS' test of an ENCODER_* fault */
+    proof_t proof;                       /* CLEAR_FAULTS' test of a drive fault (ENCODER_*, OVERCURRENT_*) */
     proof_cfg_t proof_cfg;               /* its thresholds, from the parameters at its start */
     int32_t enc_delta[HAL_SIDE_COUNT];   /* this step's encoder deltas */
     uint32_t last_step_us;               /* time of the previous step */

@@ -1,7 +1,8 @@
 /*
- * proof.h - CLEAR_FAULTS' test of an ENCODER_* fault (docs/protocol.md
- * "Clearing a fault"): a short voltage pulse on the wheel, which must show
- * current flowing and the wheel turning before the fault may clear.
+ * proof.h - CLEAR_FAULTS' test of a drive fault, ENCODER_* or OVERCURRENT_*
+ * (docs/protocol.md "Clearing a fault"): a short voltage pulse on the wheel,
+ * which must show current flowing, below the over-current trip, and the wheel
+ * turning before the fault may clear.
  *
  * Per side under test, each control step: apply +V_test (the voltage that
  * drives I_test = current_limit / 4 through the resistance estimate R), count
@@ -12,6 +13,10 @@
  * the model angle reaches theta_max. The side
  *   - passes once |counts| >= counts_ok (0.3 mm of rim, at least
  *     PROOF_MIN_COUNTS) and the current reached I_test / 2;
+ *   - fails at once, before any other verdict and without a brake (which
+ *     would drive as much current again), when the current is above the
+ *     over-current trip (safety.h; a short, or a drive that over-currents at
+ *     V_test);
  *   - fails once q reaches q_max (PROOF_ARC_UM of rim: the wheel turned, or
  *     no current flowed, yet the encoder says nothing: a dead encoder or an
  *     open circuit), or after PROOF_TIME_US (a locked wheel: the current
@@ -92,11 +97,13 @@ void proof_abort(proof_t *p);
 /* True while a side is under test or braking. */
 bool proof_running(const proof_t *p);
 
-/* One step of side s: its encoder delta and current since the last step.
- * Returns the voltage to apply (+V_test under test, -V_test braking, then 0). Call
- * proof_advance once per step after the sides. */
+/* One step of side s: its encoder delta and current since the last step, and
+ * whether that current is above the over-current trip (over_trip: the caller's
+ * fault detection judges it, safety.h). Returns the voltage to apply (+V_test
+ * under test, -V_test braking, then 0). Call proof_advance once per step after
+ * the sides. */
 q16_t proof_step_side(proof_t *p, const proof_cfg_t *cfg, unsigned s, int32_t delta_counts,
-                      int32_t current_ma, uint32_t dt_us);
+                      int32_t current_ma, bool over_trip, uint32_t dt_us);
 
 /* Advance the test's clock by dt_us. */
 void proof_advance(proof_t *p, uint32_t dt_us);

@@ -40,6 +40,11 @@ typedef enum {
 #define SAFETY_FAULT_ENCODER_LEFT 0x08u
 #define SAFETY_FAULT_ENCODER_RIGHT 0x10u
 #define SAFETY_FAULT_ALL 0x1Fu
+/* The drive's faults, which only CLEAR_FAULTS' pulse test (proof.h) clears:
+ * with the motors off an encoder cannot show a stall and a current sense reads
+ * 0 A, whatever the cause (docs/firmware.md §6). */
+#define SAFETY_FAULT_PROOF (SAFETY_FAULT_OVERCURRENT_LEFT | SAFETY_FAULT_OVERCURRENT_RIGHT | \
+                            SAFETY_FAULT_ENCODER_LEFT | SAFETY_FAULT_ENCODER_RIGHT)
 #define SAFETY_FAULT_COUNT 5u /* number of fault bits */
 
 /* HEARTBEAT `warnings` bits (live; the DBC's values). */
@@ -48,7 +53,7 @@ typedef enum {
 #define SAFETY_WARN_RX_OVERRUN 0x04u
 #define SAFETY_WARN_E2E_ERROR 0x08u     /* a protected frame was rejected, until the next good one */
 #define SAFETY_WARN_CAN_ERROR 0x10u     /* controller not error-active, or a transmit failed */
-#define SAFETY_WARN_CLEAR_REFUSED 0x40u /* CLEAR_FAULTS' test found an ENCODER_* cause present */
+#define SAFETY_WARN_CLEAR_REFUSED 0x40u /* CLEAR_FAULTS' test found a drive fault's cause present */
 #define SAFETY_WARN_CALIBRATION_FAILED 0x20u /* the last calibration gave no result it trusts */
 
 /* SET_STATE `request` values (the DBC's). */
@@ -164,7 +169,7 @@ typedef struct {
     bool e2e_error;             /* warning E2E_ERROR */
     bool can_error;             /* warning CAN_ERROR */
     bool clear_refused;         /* warning CLEAR_REFUSED, until the next CLEAR_FAULTS */
-    uint8_t proof_wanted;       /* ENCODER_* bits CLEAR_FAULTS asks the caller to test */
+    uint8_t proof_wanted;       /* SAFETY_FAULT_PROOF bits CLEAR_FAULTS asks the caller to test */
     uint32_t wd_last_feed_us;   /* last motion command, or entry to ACTIVE */
     bool wd_off;                /* cmd_timeout was 0 at the last ACTIVE step */
     int32_t wd_action;          /* timeout_action at the last ACTIVE step */
@@ -189,25 +194,29 @@ __attribute__((warn_unused_result))
 bool safety_request_state(safety_t *s, uint8_t request, uint32_t now_us);
 
 /* CLEAR_FAULTS: in FAULT or ESTOP, clears each latched fault whose cause was
- * absent at the last safety_step (over-current: |i| at or below the trip;
- * under-voltage: battery >= cfg undervoltage_clear_mv), then goes to IDLE
- * if no fault is left latched, else to (or stays in) FAULT. An ENCODER_*
- * fault's cause cannot be seen with the motors off: it stays latched, and
+ * absent at the last safety_step (under-voltage: battery >=
+ * cfg undervoltage_clear_mv), then goes to IDLE if no fault is left latched,
+ * else to (or stays in) FAULT. The drive's faults (SAFETY_FAULT_PROOF) are
+ * not cleared here: an ENCODER_* fault's cause cannot be seen with the motors
+ * off, and an OVERCURRENT_* fault's reads 0 A then; each stays latched and
  * safety_proof_wanted() names it for the caller's test (proof.h), whose
- * verdict safety_proof_done() takes. Drops CLEAR_REFUSED. Returns true in
+ * verdict safety_proof_done() takes; except an over-current still read at the
+ * last step (|i| above the trip with the motors off: a cause present, no
+ * test). Drops CLEAR_REFUSED. Returns true in
  * FAULT or ESTOP (the request applied, even if a fault stays latched: see
  * safety_faults()); false in any other state (nothing to clear: nothing
  * changed). */
 __attribute__((warn_unused_result))
 bool safety_clear_faults(safety_t *s);
 
-/* The ENCODER_* bits the last CLEAR_FAULTS asks to test, and forget them
- * (each request is taken once). */
+/* The SAFETY_FAULT_PROOF bits the last CLEAR_FAULTS asks to test, and forget
+ * them (each request is taken once). */
 uint8_t safety_proof_wanted(safety_t *s);
 
-/* The caller's test of CLEAR_FAULTS ended: clear the ENCODER_* bits in passed
- * (their cause is gone), keep those in failed latched and raise CLEAR_REFUSED;
- * then, in FAULT with no fault left, go to IDLE (an ESTOP meanwhile stays). */
+/* The caller's test of CLEAR_FAULTS ended: clear the SAFETY_FAULT_PROOF bits
+ * in passed (their cause is gone), keep those in failed latched and raise
+ * CLEAR_REFUSED; then, in FAULT with no fault left, go to IDLE (an ESTOP
+ * meanwhile stays). */
 void safety_proof_done(safety_t *s, uint8_t passed, uint8_t failed);
 
 /* A protected frame was rejected (rejected = true: E2E_ERROR) or passed
@@ -254,6 +263,10 @@ safety_watchdog_action_t safety_watchdog_action(const safety_t *s);
 
 /* HEARTBEAT `faults`: latched SAFETY_FAULT_* bits. */
 uint8_t safety_faults(const safety_t *s);
+
+/* The SAFETY_FAULT_* conditions present at the last safety_step, undebounced
+ * (OVERCURRENT_<side>: |current| above the trip at that step). */
+uint8_t safety_causes(const safety_t *s);
 
 /* HEARTBEAT `warnings`: live SAFETY_WARN_* bits. */
 uint8_t safety_warnings(const safety_t *s);

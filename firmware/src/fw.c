@@ -173,9 +173,11 @@ static void fw_proof(fw_t *fw, uint32_t dt_us, uint32_t now_us)
     int32_t duty = fw->battery_mv > WHEEL_CTL_MIN_BATTERY_MV && fw->proof_cfg.volt_v < battery_v
                        ? fx_div_q16(fw->proof_cfg.volt_v, battery_v) >> 1
                        : 0;
+    /* this step's over-current, as safety judged it (step 3) */
+    const uint8_t causes = safety_causes(&fw->safety);
     for (unsigned s = 0; s < HAL_SIDE_COUNT; s++) {
-        q16_t v = proof_step_side(&fw->proof, &fw->proof_cfg, s, fw->enc_delta[s],
-                                  fw->current_ma[s], dt_us);
+        q16_t v = proof_step_side(&fw->proof, &fw->proof_cfg, s, fw->enc_delta[s], fw->current_ma[s],
+                                  (causes & (SAFETY_FAULT_OVERCURRENT_LEFT << s)) != 0u, dt_us);
         fw->wheel[s].voltage_v = v; /* what the fault checks see next step */
         hal_pwm_set(fw->hal, (hal_side_t)s, (int16_t)(v > 0 ? duty : v < 0 ? -duty : 0));
     }
@@ -184,8 +186,7 @@ static void fw_proof(fw_t *fw, uint32_t dt_us, uint32_t now_us)
         return;
     /* the verdict: whatever state it leads to, the motors are at 0 V from this step on */
     fw_motors_off(fw);
-    safety_proof_done(&fw->safety, (uint8_t)(fw->proof.passed * SAFETY_FAULT_ENCODER_LEFT),
-                      (uint8_t)(fw->proof.failed * SAFETY_FAULT_ENCODER_LEFT));
+    safety_proof_done(&fw->safety, FW_PROOF_FAULTS(fw->proof.passed), FW_PROOF_FAULTS(fw->proof.failed));
     fw_transition(fw, FW_CAUSE_PROOF_DONE, now_us);
 }
 

@@ -38,6 +38,12 @@ enum {
     FW_CAUSE_ANY = 0xFFu
 };
 
+/* The drive faults (SAFETY_FAULT_PROOF) of the hal sides in mask (bit s =
+ * side s): one pulse test of a side speaks for both, ENCODER_<side> and
+ * OVERCURRENT_<side> (no carry: the sides' bits are 0x09 and 0x12). */
+#define FW_PROOF_FAULTS(mask) \
+    ((uint8_t)((mask) * (SAFETY_FAULT_ENCODER_LEFT | SAFETY_FAULT_OVERCURRENT_LEFT)))
+
 /* ---- fw_state.c: transitions */
 
 /* Run right after anything that may have changed the state (cause: FW_CAUSE_*):

@@ -20,7 +20,7 @@
 #define FW_ACT_STOP_MOTION 0x08u /* targets, ramps and controllers to zero */
 #define FW_ACT_PWM_OFF 0x10u     /* 0 V on both motors in this step */
 #define FW_ACT_START_CALIB 0x20u /* a calibration run starts */
-#define FW_ACT_START_PROOF 0x40u /* the test of the ENCODER_* faults CLEAR_FAULTS left */
+#define FW_ACT_START_PROOF 0x40u /* the test of the drive faults CLEAR_FAULTS left */
 #define FW_ACT_HALT \
     (FW_ACT_END_PROOF | FW_ACT_END_CALIB | FW_ACT_DROP_GOALS | FW_ACT_STOP_MOTION | FW_ACT_PWM_OFF)
 
@@ -47,7 +47,7 @@ static const fw_transition_t fw_transitions[] = {
       FW_ACT_END_CALIB | FW_ACT_STOP_MOTION | FW_ACT_PWM_OFF },
     /* the pulse test lives in FAULT only */
     { FW_CAUSE_ANY, FW_ST(FAULT), FW_ST_NOT(FAULT), FW_ACT_END_PROOF | FW_ACT_PWM_OFF },
-    /* a CLEAR_FAULTS that left an ENCODER_* fault latched: its test */
+    /* a CLEAR_FAULTS that left a drive fault (ENCODER_*, OVERCURRENT_*) latched: its test */
     { FW_CAUSE_CLEAR, FW_ST(FAULT) | FW_ST(ESTOP), FW_ST(FAULT), FW_ACT_START_PROOF },
 };
 
@@ -77,7 +77,9 @@ void fw_motors_off(fw_t *fw)
 
 static void fw_start_proof(fw_t *fw)
 {
-    uint8_t sides = (uint8_t)(safety_proof_wanted(&fw->safety) / SAFETY_FAULT_ENCODER_LEFT);
+    const uint8_t wanted = safety_proof_wanted(&fw->safety);
+    /* the sides: OVERCURRENT_* are bits 0 and 1, ENCODER_* bits 3 and 4 */
+    uint8_t sides = (uint8_t)((wanted | wanted / SAFETY_FAULT_ENCODER_LEFT) & 3u);
     /* a test under way runs on (a storm of CLEAR_FAULTS never restarts it); a
      * side whose budget is spent is refused at once (proof.h) */
     if (sides == 0u || proof_running(&fw->proof))
@@ -87,7 +89,7 @@ static void fw_start_proof(fw_t *fw)
                    params_get(&fw->params, PARAM_WHEEL_RADIUS), params_get(&fw->params, PARAM_ENCODER_CPR));
     uint8_t spent = (uint8_t)(sides & (uint8_t)~proof_start(&fw->proof, sides));
     if (spent != 0u)
-        safety_proof_done(&fw->safety, 0u, (uint8_t)(spent * SAFETY_FAULT_ENCODER_LEFT));
+        safety_proof_done(&fw->safety, 0u, FW_PROOF_FAULTS(spent));
 }
 
 void fw_transition(fw_t *fw, uint8_t cause, uint32_t now_us)

@@ -1,4 +1,4 @@
-/* proof.c - CLEAR_FAULTS' pulse test of an ENCODER_* fault; contract in proof.h. */
+/* proof.c - CLEAR_FAULTS' pulse test of a drive fault; contract in proof.h. */
 #include "proof.h"
 
 #include <stddef.h>
@@ -63,7 +63,7 @@ static q16_t proof_brake(proof_t *p, const proof_cfg_t *cfg, unsigned s, uint32_
 }
 
 q16_t proof_step_side(proof_t *p, const proof_cfg_t *cfg, unsigned s, int32_t delta_counts,
-                      int32_t current_ma, uint32_t dt_us)
+                      int32_t current_ma, bool over_trip, uint32_t dt_us)
 {
     const uint8_t bit = (uint8_t)(1u << s);
     if ((p->testing & bit) == 0u)
@@ -78,16 +78,17 @@ q16_t proof_step_side(proof_t *p, const proof_cfg_t *cfg, unsigned s, int32_t de
         p->q_ma_us[s] = p->q_ma_us[s] > UINT32_MAX - dq ? UINT32_MAX : p->q_ma_us[s] + dq;
     }
     int32_t moved = p->counts[s] < 0 ? -p->counts[s] : p->counts[s];
-    if (moved >= cfg->counts_ok && p->i_max_ma[s] >= cfg->i_min_ma) {
+    if (!over_trip && moved >= cfg->counts_ok && p->i_max_ma[s] >= cfg->i_min_ma) {
         p->passed = (uint8_t)(p->passed | bit);
         p->fails[s] = 0u;
-    } else if (p->q_ma_us[s] >= cfg->q_max_ma_us) {
+    } else if (!over_trip && p->q_ma_us[s] >= cfg->q_max_ma_us) {
         p->failed = (uint8_t)(p->failed | bit);
         p->fails[s]++; /* at most PROOF_MAX_FAILS: no test starts beyond it */
-    } else if (p->elapsed_us >= PROOF_TIME_US) {
+    } else if (over_trip || p->elapsed_us >= PROOF_TIME_US) {
         p->fails[s]++;
-        /* locked: the model saw the wheel gain next to no speed, so no brake
-         * (which would drive a wheel that came free meanwhile backwards) */
+        /* over the trip: a brake would drive as much current again; locked:
+         * the model saw the wheel gain next to no speed, so no brake (which
+         * would drive a wheel that came free meanwhile backwards) */
         p->failed = (uint8_t)(p->failed | bit);
         p->pulse_us[s] = 0u;
     } else {

@@ -20,16 +20,15 @@ enum {
 /* Over-current trip level in mA for a current_limit in mA (0 or less = off). */
 static uint32_t overcurrent_trip_ma(int32_t current_limit_ma)
 {
-    if (current_limit_ma <= 0) {
+    /* The cap first: a limit beyond the one it caps would trip at or above it
+     * anyway (the same result as scaling and then capping), and below it the
+     * product stays far within 32 bits. */
+    const uint32_t cap_limit_ma = (uint32_t)SAFETY_OVERCURRENT_TRIP_MAX_MA *
+                                  SAFETY_OVERCURRENT_TRIP_DEN / SAFETY_OVERCURRENT_TRIP_NUM;
+    if (current_limit_ma <= 0 || (uint32_t)current_limit_ma > cap_limit_ma) {
         return (uint32_t)SAFETY_OVERCURRENT_TRIP_MAX_MA;
     }
-    /* 64-bit so any int32 limit scales without overflow. */
-    uint64_t trip = (uint64_t)(uint32_t)current_limit_ma * SAFETY_OVERCURRENT_TRIP_NUM /
-                    SAFETY_OVERCURRENT_TRIP_DEN;
-    if (trip > (uint64_t)SAFETY_OVERCURRENT_TRIP_MAX_MA) {
-        trip = (uint64_t)SAFETY_OVERCURRENT_TRIP_MAX_MA;
-    }
-    return (uint32_t)trip;
+    return (uint32_t)current_limit_ma * SAFETY_OVERCURRENT_TRIP_NUM / SAFETY_OVERCURRENT_TRIP_DEN;
 }
 
 /* Advance one debounce with this step's condition; true once it has held for
@@ -94,11 +93,14 @@ bool safety_clear_faults(safety_t *s)
     }
     /* A fault whose cause is still present stays latched; clearing it also
      * restarts its debounce, so it relatches only after a full debounce.
-     * ENCODER_*: only a test can show the cause gone (safety_proof_done). */
+     * Only a test can show the cause of the drive's faults gone
+     * (safety_proof_done): ENCODER_* cannot be seen with the motors off, and
+     * OVERCURRENT_* reads 0 A with the motors off whatever its cause (one
+     * still read then is present: no test). */
     const uint8_t encoder = SAFETY_FAULT_ENCODER_LEFT | SAFETY_FAULT_ENCODER_RIGHT;
-    s->proof_wanted = (uint8_t)(s->faults & encoder);
+    s->proof_wanted = (uint8_t)(s->faults & (encoder | (uint8_t)~s->causes) & SAFETY_FAULT_PROOF);
     s->clear_refused = false;
-    uint8_t cleared = (uint8_t)(s->faults & (uint8_t)~(s->causes | encoder));
+    uint8_t cleared = (uint8_t)(s->faults & (uint8_t)~(s->causes | SAFETY_FAULT_PROOF));
     s->faults = (uint8_t)(s->faults & (uint8_t)~cleared);
     for (unsigned bit = 0; bit < FAULT_BIT_COUNT; bit++) {
         if ((cleared & (1u << bit)) != 0u) {
@@ -118,15 +120,14 @@ uint8_t safety_proof_wanted(safety_t *s)
 
 void safety_proof_done(safety_t *s, uint8_t passed, uint8_t failed)
 {
-    const uint8_t encoder = SAFETY_FAULT_ENCODER_LEFT | SAFETY_FAULT_ENCODER_RIGHT;
-    passed = (uint8_t)(passed & encoder);
+    passed = (uint8_t)(passed & SAFETY_FAULT_PROOF);
     s->faults = (uint8_t)(s->faults & (uint8_t)~passed);
-    for (unsigned bit = FAULT_BIT_ENCODER_LEFT; bit <= FAULT_BIT_ENCODER_RIGHT; bit++) {
+    for (unsigned bit = 0; bit < FAULT_BIT_COUNT; bit++) {
         if ((passed & (1u << bit)) != 0u) {
             s->deb[bit].pending = false;
         }
     }
-    if ((failed & encoder) != 0u) {
+    if ((failed & SAFETY_FAULT_PROOF) != 0u) {
         s->clear_refused = true;
     }
     if (s->state == SAFETY_STATE_FAULT && s->faults == 0u) {
@@ -267,6 +268,11 @@ safety_watchdog_action_t safety_watchdog_action(const safety_t *s)
 uint8_t safety_faults(const safety_t *s)
 {
     return s->faults;
+}
+
+uint8_t safety_causes(const safety_t *s)
+{
+    return s->causes;
 }
 
 uint8_t safety_warnings(const safety_t *s)

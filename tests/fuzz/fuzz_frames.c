@@ -136,10 +136,12 @@ static void check_status(void)
         CHECK(duty >= -HAL_PWM_DUTY_MAX_Q15 && duty <= HAL_PWM_DUTY_MAX_Q15, "side %d duty %d", s,
               duty);
         /* CLEAR_FAULTS' pulse test (proof.h, docs/protocol.md "Clearing a fault"): in FAULT,
-         * on a wheel whose ENCODER_* fault it tests, at most V_test either way */
+         * on a wheel whose drive fault (ENCODER_*, OVERCURRENT_*) it tests, at most V_test
+         * either way */
         if (st.state == STATE_FAULT && proof_running(&fz.fw.proof)) {
             const long v_test_mv = (long)(((int64_t)fz.fw.proof_cfg.volt_v * 1000) >> 16) + 1;
-            CHECK(duty == 0 || (st.faults & (SAFETY_FAULT_ENCODER_LEFT << s)) != 0u,
+            const uint8_t drive = (uint8_t)((SAFETY_FAULT_ENCODER_LEFT | SAFETY_FAULT_OVERCURRENT_LEFT) << s);
+            CHECK(duty == 0 || (st.faults & drive) != 0u,
                   "motor %d driven (duty %d) in FAULT 0x%02x by the pulse test", s, duty, st.faults);
             CHECK(labs((long)st.voltage_mv[s]) <= v_test_mv, "motor %d pulse %ld mV > V_test %ld mV", s,
                   (long)st.voltage_mv[s], v_test_mv);

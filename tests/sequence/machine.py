@@ -1,6 +1,6 @@
 """The Hypothesis state machine: random sequences of every command (well-formed or not, with
 E2E right, wrong, repeated, jumped or replayed, from three senders), every fault kind and
-bus-off, and time steps, each run on the rig (rig.py), whose invariants I1..I8 are checked
+bus-off, and time steps, each run on the rig (rig.py), whose invariants I1..I9 are checked
 after every 1 ms control step.
 
 Values come from small pools so that sequences meet: a few goals that share ids and targets,

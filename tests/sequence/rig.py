@@ -1,5 +1,6 @@
 """The sequence rig: a World (binding.py) driven by actions, a model of what the host sent,
-and the invariants I1..I8 of issue 22, checked after every 1 ms control step.
+and the invariants I1..I8 of issue 22 (and I9, of its defect 15), checked after every 1 ms
+control step.
 
 An action is a plain JSON-able list, so a failing sequence is kept and replayed as is
 (tests/sequence/regressions/*.json):
@@ -48,6 +49,10 @@ GOAL_STATUS = _table("GOAL_STATUS", "status")
 PARAM_OP = _table("PARAM_REQUEST", "op")
 PARAM_STATUS = _table("PARAM_RESPONSE", "status")
 ENCODER_FAULT = (FAULT["ENCODER_LEFT"], FAULT["ENCODER_RIGHT"])  # by hal side
+# the drive faults, by hal side: CLEAR_FAULTS clears them only through the wheel's pulse test
+# (docs/protocol.md §10)
+DRIVE_FAULT = (ENCODER_FAULT[0] | FAULT["OVERCURRENT_LEFT"], ENCODER_FAULT[1] | FAULT["OVERCURRENT_RIGHT"])
+PROOF_FAULTS = DRIVE_FAULT[0] | DRIVE_FAULT[1]
 DRIVEN = (STATE["ACTIVE"], STATE["CALIBRATING"])
 # the commands with an E2E alive counter (some with a CRC too), as the DBC has them
 PROTECTED = tuple(m.name for m in PROTO.db.messages
@@ -113,7 +118,7 @@ REVERSE_TOL_M = 0.03
 
 
 class Violation(AssertionError):
-    """An invariant failed; str() starts with its name (I1..I8)."""
+    """An invariant failed; str() starts with its name (I1..I9)."""
 
 
 @dataclass
@@ -212,6 +217,8 @@ class Rig:
         # I3: rim travel per wheel since its encoder fault latched with the cause present
         self.travel = [0.0, 0.0]
         self.travel_open = [False, False]
+        # I9: per wheel, driven in FAULT (its pulse test) since its drive fault last latched
+        self.proof_driven = [False, False]
         # I6
         self.active_goal: int | None = None
         self.goal_status = 0
@@ -415,7 +422,7 @@ class Rig:
                     enabled = True
                     self.last_fresh = t
             elif p.name == "CLEAR_FAULTS":
-                if self.faults & (ENCODER_FAULT[0] | ENCODER_FAULT[1]) and pre_state in (
+                if self.faults & PROOF_FAULTS and pre_state in (
                         STATE["FAULT"], STATE["ESTOP"]):
                     self.proof_until = t + PROOF_MAX_S
             elif p.name in MOTION and enabled and not p.must_reject:
@@ -606,6 +613,19 @@ class Rig:
                         f"I3: side {s}: {self.travel[s] * 1e3:.1f} mm of rim with its ENCODER "
                         f"fault latched and the cause present, over the proof budget "
                         f"{PROOF_BUDGET_RIM_M * 1e3:.0f} mm (t={t:.3f} s)")
+        # I9 (defect 15): a drive fault is proven gone only by driving its wheel: it clears
+        # only after a step of a pulse on that wheel (PWM in FAULT) since it latched, never on
+        # a reading at rest (a pulse that starts in the clearing step has read nothing yet)
+        for s in (0, 1):
+            gone = self.faults & DRIVE_FAULT[s] & ~o.faults
+            if gone and not self.proof_driven[s]:
+                raise Violation(
+                    f"I9: side {s}: fault 0x{gone:02x} cleared at t={t:.3f} s without a pulse "
+                    f"on its wheel since it latched (faults 0x{o.faults:02x})")
+            if o.faults & DRIVE_FAULT[s] & ~self.faults:
+                self.proof_driven[s] = False
+            elif o.duty_q15[s] and o.state == STATE["FAULT"]:
+                self.proof_driven[s] = True
         # I2 and I5: after a stop, or past the watchdog's deadline, the wheels slow to rest
         if (self.stop is None and o.state == STATE["ACTIVE"] and self.params["cmd_timeout"] > 0
                 and t >= self.last_fresh + self.params["cmd_timeout"] + STEP_S):

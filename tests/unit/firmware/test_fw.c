@@ -31,6 +31,7 @@ typedef struct {
     bool dead_encoder[HAL_SIDE_COUNT];   /* the wheel turns, its counter register does not */
     bool model_current;                  /* currents from the motor model, not left at 0 */
     double travel_m[HAL_SIDE_COUNT];     /* rim travel, summed |ds|, m */
+    int32_t short_ma[HAL_SIDE_COUNT];    /* non-zero: a shorted motor, this current whenever driven */
 } rig_t;
 
 static int setup(void **state)
@@ -59,6 +60,8 @@ static void wheels_advance(rig_t *r)
         if (r->model_current)
             r->hal.current_ma[s] = (int32_t)((r->hal.pwm_duty_q15[s] / 32767.0 * 12.0 -
                                               0.3346 * r->speed_rad_s[s]) / 2.1818 * 1000.0);
+        if (r->short_ma[s] != 0)
+            r->hal.current_ma[s] = r->hal.pwm_duty_q15[s] != 0 ? r->short_ma[s] : 0;
     }
 }
 
@@ -228,6 +231,89 @@ static void test_fw_clear_faults_storm_dead_encoder_stays_within_proof_budget(vo
     assert_true(last_heartbeat(r).warnings & 0x40); /* CLEAR_REFUSED */
     assert_true(r->travel_m[0] < PROOF_MAX_FAILS * 0.010);
     assert_true(r->travel_m[1] < 1e-6);
+}
+
+/* Drive until OVERCURRENT_LEFT latches (7 A read on the left, over the 6 A trip
+ * of the default 4 A limit), then the current reads 0 with the motors off. */
+static void latch_left_overcurrent(rig_t *r)
+{
+    drive_forward(r);
+    r->hal.current_ma[HAL_SIDE_LEFT] = 7000;
+    for (int i = 0; i < 50 && status(r).state != 3; i++)
+        step(r, 1);
+    assert_int_equal(status(r).state, 3);
+    assert_int_equal(status(r).faults, 0x01);
+    r->hal.current_ma[HAL_SIDE_LEFT] = 0;
+    step(r, 3000); /* the robot coasts to rest */
+    assert_int_equal(r->hal.pwm_duty_q15[0], 0);
+}
+
+/* Defect 15 (issue 22): with the motors off the current reads 0, which proves
+ * nothing about an over-current; CLEAR_FAULTS clears it only through the pulse
+ * test of its wheel (docs/firmware.md §6): a healthy drive passes it. */
+static void test_fw_clear_faults_overcurrent_cleared_only_by_a_pulse_test(void **state)
+{
+    rig_t *r = *state;
+    latch_left_overcurrent(r);
+    r->model_current = true;
+    rx(r, ID(0x03), 0, NULL); /* CLEAR_FAULTS */
+    step(r, 1);
+    assert_int_equal(status(r).state, 3);   /* not proven yet: FAULT, latched */
+    assert_int_equal(status(r).faults, 0x01);
+    assert_true(proof_running(&r->fw.proof));
+    assert_true(r->hal.pwm_duty_q15[0] > 0); /* the left wheel's pulse */
+    assert_int_equal(r->hal.pwm_duty_q15[1], 0);
+    for (int i = 0; i < 1000 && proof_running(&r->fw.proof); i++)
+        step(r, 1);
+    assert_false(proof_running(&r->fw.proof));
+    assert_int_equal(status(r).faults, 0);
+    assert_int_equal(status(r).state, 1);
+    assert_int_equal(r->hal.pwm_duty_q15[0], 0);
+    step(r, 100);
+    assert_false(last_heartbeat(r).warnings & 0x40); /* no CLEAR_REFUSED */
+}
+
+/* ... and a motor whose cause is still there (a short: 20 A whenever driven)
+ * fails its test in the step the current reads above the trip, without a brake
+ * pulse; a storm of CLEAR_FAULTS drives it for at most one step per test of the
+ * proof budget, and the fault stays latched with CLEAR_REFUSED. */
+static void test_fw_clear_faults_storm_shorted_motor_one_step_per_test_of_budget(void **state)
+{
+    rig_t *r = *state;
+    latch_left_overcurrent(r);
+    r->short_ma[HAL_SIDE_LEFT] = 20000;
+    unsigned driven_steps = 0;
+    for (int i = 0; i < 100; i++) {
+        rx(r, ID(0x03), 0, NULL); /* CLEAR_FAULTS */
+        for (int k = 0; k < 20; k++) {
+            step(r, 1);
+            driven_steps += r->hal.pwm_duty_q15[0] != 0;
+            assert_int_equal(r->hal.pwm_duty_q15[1], 0);
+        }
+    }
+    fake_hal_can_clear(&r->hal);
+    step(r, 200);
+    print_message("shorted motor: driven %u steps\n", driven_steps);
+    assert_true(driven_steps >= 1u && driven_steps <= PROOF_MAX_FAILS);
+    assert_int_equal(status(r).state, 3);
+    assert_true(status(r).faults & 0x01);
+    assert_true(last_heartbeat(r).warnings & 0x40); /* CLEAR_REFUSED */
+}
+
+/* An over-current still read with the motors off (a current sense at the end of
+ * its range) is a cause present: no test, the fault stays latched. */
+static void test_fw_clear_faults_overcurrent_read_at_rest_stays_untested(void **state)
+{
+    rig_t *r = *state;
+    latch_left_overcurrent(r);
+    r->hal.current_ma[HAL_SIDE_LEFT] = 20000;
+    step(r, 1);
+    rx(r, ID(0x03), 0, NULL); /* CLEAR_FAULTS */
+    step(r, 1);
+    assert_false(proof_running(&r->fw.proof));
+    assert_int_equal(r->hal.pwm_duty_q15[0], 0);
+    assert_int_equal(status(r).state, 3);
+    assert_int_equal(status(r).faults, 0x01);
 }
 
 static void rx_goto(rig_t *r, int16_t x_mm, int16_t y_mm, uint8_t id, uint8_t flags)
@@ -620,6 +706,9 @@ int main(void)
         cmocka_unit_test_setup(test_fw_step_estop_zeroes_duty_in_the_same_step, setup),
         cmocka_unit_test_setup(test_fw_init_routes_broadcast_and_own_estop_to_their_fifo, setup),
         cmocka_unit_test_setup(test_fw_clear_faults_storm_dead_encoder_stays_within_proof_budget, setup),
+        cmocka_unit_test_setup(test_fw_clear_faults_overcurrent_cleared_only_by_a_pulse_test, setup),
+        cmocka_unit_test_setup(test_fw_clear_faults_storm_shorted_motor_one_step_per_test_of_budget, setup),
+        cmocka_unit_test_setup(test_fw_clear_faults_overcurrent_read_at_rest_stays_untested, setup),
         cmocka_unit_test_setup(test_fw_step_disable_enable_same_step_drops_goal, setup),
         cmocka_unit_test_setup(test_fw_step_estop_clear_enable_same_step_drops_goal, setup),
         cmocka_unit_test_setup(test_fw_step_new_fault_during_proof_ends_pulse_in_that_step, setup),

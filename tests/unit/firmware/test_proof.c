@@ -12,6 +12,7 @@
 #include <cmocka.h>
 
 #include "proof.h"
+#include "safety.h"
 
 #define DT_US 1000u
 
@@ -19,6 +20,7 @@ typedef struct {
     double r_ohm, ke, inertia;   /* wheel-side: V per rad/s, N m s^2 */
     double radius_m, cpr;
     bool locked, encoder_dead, open;
+    double short_ohm;            /* non-zero: a shorted winding, this resistance */
 } motor_t;
 
 typedef struct {
@@ -43,10 +45,13 @@ static verdict_t run(const motor_t *m, int32_t current_limit_ma)
         double c = m->encoder_dead ? 0 : angle * m->cpr / 6.283185307179586;
         delta = (int32_t)(c - counted);
         counted += delta;
-        v = proof_step_side(&p, &cfg, 0, delta, (int32_t)(i * 1000), DT_US) / 65536.0;
+        /* the fault detection's over-current trip (safety.h) */
+        const bool over = fabs(i) * 1000 > (double)current_limit_ma * SAFETY_OVERCURRENT_TRIP_NUM /
+                                               SAFETY_OVERCURRENT_TRIP_DEN;
+        v = proof_step_side(&p, &cfg, 0, delta, (int32_t)(i * 1000), over, DT_US) / 65536.0;
         proof_advance(&p, DT_US);
         /* the plant over the next 1 ms */
-        i = m->open ? 0 : (v - m->ke * w) / m->r_ohm;
+        i = m->open ? 0 : (v - m->ke * w) / (m->short_ohm > 0 ? m->short_ohm : m->r_ohm);
         if (!m->locked)
             w += m->ke * i / m->inertia * 1e-3;
         angle += w * 1e-3;
@@ -66,10 +71,10 @@ static verdict_t run(const motor_t *m, int32_t current_limit_ma)
 }
 
 /* the default robot's wheel: R 2.18 ohm, K_e 0.335 V s/rad, 50 mm rim, 1920 cpr */
-static const motor_t deflt = { 2.1818, 0.3346, 0.02, 0.05, 1920, false, false, false };
+static const motor_t deflt = { 2.1818, 0.3346, 0.02, 0.05, 1920, false, false, false, 0 };
 /* very different: a heavy robot (big inertia, low R), a small one (high R, small rim, 48 cpr) */
-static const motor_t heavy = { 0.3, 1.2, 2.0, 0.15, 4096, false, false, false };
-static const motor_t small = { 12.0, 0.05, 0.0002, 0.02, 360, false, false, false };
+static const motor_t heavy = { 0.3, 1.2, 2.0, 0.15, 4096, false, false, false, 0 };
+static const motor_t small = { 12.0, 0.05, 0.0002, 0.02, 360, false, false, false, 0 };
 
 static void check_all(const motor_t *base, int32_t limit_ma, bool bound_met)
 {
@@ -96,6 +101,15 @@ static void check_all(const motor_t *base, int32_t limit_ma, bool bound_met)
     v = run(&m, limit_ma);
     assert_true(v.failed);
     assert_true(v.steps < 50); /* no current: the model angle runs out at once */
+
+    /* defect 15 (issue 22): a tenth of the resistance draws 10 I_test, over the
+     * over-current trip (1.5 x the limit, 6 I_test): fails in the step it reads
+     * so, and no brake follows (it would drive as much current again) */
+    m = *base;
+    m.short_ohm = m.r_ohm / 10;
+    v = run(&m, limit_ma);
+    assert_true(v.failed);
+    assert_int_equal(v.steps, 2u); /* the pulse, then the step that reads its current */
 }
 
 static void test_proof_default_robot_healthy_passes_faults_fail(void **state)
@@ -150,8 +164,8 @@ static void test_proof_start_running_not_restarted_budget_spent_refused(void **s
         assert_int_equal(proof_start(&p, 3u), 0u); /* running: left as it is */
         assert_true(p.elapsed_us > 0u);
         while (proof_running(&p)) { /* no current, no counts: both fail */
-            (void)proof_step_side(&p, &cfg, 0, 0, 0, DT_US);
-            (void)proof_step_side(&p, &cfg, 1, 0, 0, DT_US);
+            (void)proof_step_side(&p, &cfg, 0, 0, 0, false, DT_US);
+            (void)proof_step_side(&p, &cfg, 1, 0, 0, false, DT_US);
             proof_advance(&p, DT_US);
         }
         assert_int_equal(p.failed, 3u);
@@ -162,7 +176,7 @@ static void test_proof_start_running_not_restarted_budget_spent_refused(void **s
     assert_int_equal(proof_start(&p, 1u), 1u);
     int32_t i = cfg.i_test_ma;
     while (proof_running(&p)) { /* current and counts: passes, budget back */
-        (void)proof_step_side(&p, &cfg, 0, 5, i, DT_US);
+        (void)proof_step_side(&p, &cfg, 0, 5, i, false, DT_US);
         proof_advance(&p, DT_US);
     }
     assert_int_equal(p.passed, 1u);

@@ -249,6 +249,9 @@ static void test_safety_step_fault_in_estop_latches_stays_estop(void **state)
     in.current_ma[1] = 0;
     run(t, STEP_US);
     assert_true(safety_clear_faults(&s));
+    assert_int_equal(safety_state(&s), SAFETY_STATE_FAULT); /* the ESTOP left; the test next */
+    assert_int_equal(safety_proof_wanted(&s), SAFETY_FAULT_OVERCURRENT_RIGHT);
+    safety_proof_done(&s, SAFETY_FAULT_OVERCURRENT_RIGHT, 0);
     assert_int_equal(safety_state(&s), SAFETY_STATE_IDLE);
 }
 
@@ -278,12 +281,23 @@ static void overcurrent_side(int side, int32_t current_ma, uint8_t bit)
     assert_true(safety_clear_faults(&s));
     assert_int_equal(safety_faults(&s), bit);
     assert_int_equal(safety_state(&s), SAFETY_STATE_FAULT);
-    /* still latched after the current is gone, until CLEAR_FAULTS */
+    assert_int_equal(safety_proof_wanted(&s), 0); /* a cause read at rest: no test */
+    /* still latched after the current is gone */
     in.current_ma[side] = 0;
     t = run(t + STEP_US, 100000);
     assert_int_equal(safety_faults(&s), bit);
     assert_int_equal(safety_state(&s), SAFETY_STATE_FAULT);
+    /* defect 15 (issue 22): 0 A with the motors off proves nothing; CLEAR_FAULTS
+     * asks for the pulse test, whose verdict decides */
     assert_true(safety_clear_faults(&s));
+    assert_int_equal(safety_faults(&s), bit);
+    assert_int_equal(safety_state(&s), SAFETY_STATE_FAULT);
+    assert_int_equal(safety_proof_wanted(&s), bit);
+    safety_proof_done(&s, 0, bit);
+    assert_int_equal(safety_faults(&s), bit);
+    assert_true(safety_warnings(&s) & SAFETY_WARN_CLEAR_REFUSED);
+    assert_true(safety_clear_faults(&s));
+    safety_proof_done(&s, safety_proof_wanted(&s), 0);
     assert_int_equal(safety_faults(&s), 0);
     assert_int_equal(safety_state(&s), SAFETY_STATE_IDLE);
     (void)t;
@@ -512,6 +526,7 @@ static void test_safety_clear_faults_relatch_needs_full_debounce(void **state)
     in.current_ma[0] = 0;
     t = run(t + STEP_US, STEP_US);
     assert_true(safety_clear_faults(&s));
+    safety_proof_done(&s, safety_proof_wanted(&s), 0);
     enable(t);
     in.current_ma[0] = 7000;
     latch_at_debounce(t, SAFETY_OVERCURRENT_DEBOUNCE_US, SAFETY_FAULT_OVERCURRENT_LEFT);
@@ -529,6 +544,10 @@ static void test_safety_clear_faults_clears_only_gone_causes(void **state)
     in.current_ma[0] = 0;
     t = run(t, STEP_US);
     assert_true(safety_clear_faults(&s));
+    /* the battery is still low; the over-current waits for its test */
+    assert_int_equal(safety_faults(&s), SAFETY_FAULT_OVERCURRENT_LEFT | SAFETY_FAULT_UNDERVOLTAGE);
+    assert_int_equal(safety_proof_wanted(&s), SAFETY_FAULT_OVERCURRENT_LEFT);
+    safety_proof_done(&s, SAFETY_FAULT_OVERCURRENT_LEFT, 0);
     assert_int_equal(safety_faults(&s), SAFETY_FAULT_UNDERVOLTAGE);
     assert_int_equal(safety_state(&s), SAFETY_STATE_FAULT);
     in.battery_mv = 12000;
