@@ -4,7 +4,8 @@
  * base handed to it.
  *
  * The struct fw_t is defined here (complete, so the caller can own it without a
- * heap); its fields are private to firmware/src/fw.c.
+ * heap); its fields are private to firmware/src/fw*.c (fw.c, the glue, and the
+ * files of firmware/src/fw_internal.h).
  */
 #ifndef DDRIVE_FW_H
 #define DDRIVE_FW_H
@@ -30,7 +31,7 @@
 
 #define FW_STEP_PERIOD_US 1000u /* the control step runs at 1 kHz */
 
-/* The firmware instance. Every field is private to fw.c. */
+/* The firmware instance. Every field is private to firmware/src/fw*.c. */
 typedef struct fw {
     hal_t *hal;                          /* the HAL instance handed to fw_init */
     uint8_t node_id;                     /* in force (the parameter takes effect at restart) */
@@ -49,7 +50,7 @@ typedef struct fw {
     uint32_t tx_dropped;                 /* frames the HAL could not send (mailboxes full, bus-off) */
     bool tx_failed;                      /* a send failed since the last heartbeat that went out */
     e2e_rx_t e2e[DDRIVE_E2E_SLOTS];      /* E2E state per protected message (ddrive_rules.h slot) */
-    proof_t proof;                       /* CLEAR_FAULTS' test of an ENCODER_* fault */
+    proof_t proof;                       /* CLEAR_FAULTS' test of a drive fault (ENCODER_*, OVERCURRENT_*) */
     proof_cfg_t proof_cfg;               /* its thresholds, from the parameters at its start */
     int32_t enc_delta[HAL_SIDE_COUNT];   /* this step's encoder deltas */
     uint32_t last_step_us;               /* time of the previous step */
