@@ -115,8 +115,9 @@ def test_a_host_killed_mid_drive_the_watchdog_stops_the_robot(sims):
                              "0", "--duration", "600"], cwd=ROOT, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     try:
+        # a watcher: the node's lock (docs/host.md) is the driving CLI's, so it takes none
         with can.Bus(interface="socketcand", channel="vcan0", host="127.0.0.1", port=sim.port) as bus, \
-                ddrive.Robot(bus) as robot:
+                ddrive.Robot(bus, lock=False) as robot:
             robot.wait_for(lambda r: r.twist is not None and r.twist.linear > 0.2, timeout=60,
                            what="the robot driving")
             host.kill()
