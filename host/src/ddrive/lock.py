@@ -167,7 +167,13 @@ def _read_pid(fd: int) -> int | None:
 
 
 def channel_of(bus: Any) -> str:
-    """A bus's channel name, for its lock (python-can's ``channel``, or its description)."""
+    """A bus's channel name, for its lock (python-can's ``channel``, or its description).
+
+    A socketcand bus is its server's: ``vcan0@HOST:PORT`` (two simulators serving their
+    own buses on two ports are two buses, though each calls its bus vcan0)."""
+    info = getattr(bus, "channel_info", None)
+    if isinstance(info, str) and info.startswith("socketcand on "):
+        return info.removeprefix("socketcand on ")
     for attr in ("channel", "channel_id"):
         value = getattr(bus, attr, None)
         if isinstance(value, str | int) and str(value):

@@ -24,24 +24,16 @@ SocketCAN (``AF_CAN`` errno 97) the fixture skips the test, saying so and how to
 from __future__ import annotations
 
 import os
-import signal
-import subprocess
-import tempfile
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import pytest
 
+from .lockstep import STOP_TIMEOUT_S, Lockstep  # noqa: F401  (what the fixture yields)
+
 if TYPE_CHECKING:
     import can
-
-    from .clock import SimClock
-    from .robot import Robot
-
-#: Seconds of wall time the simulator gets to exit after SIGTERM.
-STOP_TIMEOUT_S = 10.0
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -69,16 +61,6 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 def _setting(config: pytest.Config, option: str, env: str, default: str) -> str:
     value = config.getoption(option)
     return str(value) if value else os.environ.get(env, default)
-
-
-@dataclass
-class Lockstep:
-    """What ``ddrive_lockstep`` yields."""
-
-    robot: Robot
-    clock: SimClock
-    bus: can.BusABC
-    sim: subprocess.Popen[str]
 
 
 @pytest.fixture
@@ -127,9 +109,8 @@ def ddrive_lockstep(
 ) -> Iterator[Lockstep]:
     """A ``ddrive-sim --lockstep`` on the channel, a ``Robot`` (node ``ddrive_node``) and
     its ``SimClock``."""
-    from .clock import SimClock
-    from .robot import Robot
-    from .transport import SOCKETCAND, open_bus, parse_socketcand
+    from .lockstep import SimStartError, lockstep_sim
+    from .transport import SOCKETCAND
 
     config = request.config
     sim_path = _setting(config, "--ddrive-sim", "DDRIVE_SIM", "build/rel/ddrive-sim")
@@ -141,56 +122,15 @@ def ddrive_lockstep(
             "--ddrive-sim / DDRIVE_SIM"
         )
     # socketcand: the simulator is the server, so the bus opens once it listens
-    served = interface == SOCKETCAND
-    bus = None if served else _bus_or_skip(interface, channel)
-    extra = ["--node", str(ddrive_node)] if ddrive_node != 1 else []
-    if ddrive_robot_file is not None:
-        extra += ["--robot", str(ddrive_robot_file)]
-    if served:
-        extra += ["--socketcand", "0"]
-    with tempfile.TemporaryFile("w+") as err_file:
-        sim = subprocess.Popen(
-            [sim_path, "--lockstep", "--channel", channel, *extra, *ddrive_sim_args],
-            stdout=subprocess.PIPE,
-            stderr=err_file,
-            text=True,
+    bus = None if interface == SOCKETCAND else _bus_or_skip(interface, channel)
+    extra = [] if ddrive_robot_file is None else ["--robot", str(ddrive_robot_file)]
+    args = [*extra, *ddrive_sim_args]
+    try:
+        with lockstep_sim(sim_path, args, node=ddrive_node, channel=channel, bus=bus) as ls:
+            yield ls
+    except SimStartError as exc:
+        pytest.fail(str(exc))
+    if ls.returncode != 0:
+        pytest.fail(
+            f"ddrive-sim --lockstep did not exit cleanly (status {ls.returncode}): {ls.stderr}"
         )
-        robot = None
-        clock = None
-        try:
-            # its lockstep line says the socket is bound: no grant sent from now on is lost
-            assert sim.stdout is not None
-            ready = sim.stdout.readline()
-            if served and ready.startswith(SOCKETCAND):
-                host, port = parse_socketcand(ready)
-                ready = sim.stdout.readline()
-                bus = open_bus(interface, channel, host, port)
-            if "waiting for SIM_STEP" not in ready or bus is None:
-                sim.wait(STOP_TIMEOUT_S)
-                err_file.seek(0)
-                pytest.fail(f"ddrive-sim --lockstep did not start: {err_file.read().strip()}")
-            clock = SimClock(bus, nodes=(ddrive_node,))
-            robot = Robot(bus, node_id=ddrive_node, clock=clock)
-            yield Lockstep(robot, clock, bus, sim)
-        finally:
-            if robot is not None:
-                robot._close(suppress=True)
-            if clock is not None:
-                clock.close()
-            if bus is not None:
-                bus.shutdown()
-            if sim.poll() is None:
-                sim.send_signal(signal.SIGTERM)
-            rc: int | None
-            try:
-                rc = sim.wait(STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                sim.kill()
-                sim.wait()
-                rc = None
-            if sim.stdout:
-                sim.stdout.close()
-            err_file.seek(0)
-            err = err_file.read().strip()
-        if rc != 0:
-            pytest.fail(f"ddrive-sim --lockstep did not exit cleanly (status {rc}): {err}")

@@ -61,6 +61,8 @@ def schema(spec: Spec) -> Any:
     ]
     if any(sc.get("umbmark") for sc in spec.scenarios):
         fields += [(k, pa.float64()) for k in ("umb.e_b", "umb.e_d", "umb.e_max_mm")]
+    if any(sc.get("script") for sc in spec.scenarios):
+        fields += [("script_values", pa.string())]  # what each host script returned, JSON
     fields += [
         ("verdict", pa.string()),
         ("failed", pa.string()),

@@ -32,6 +32,8 @@ MOVING_RAD_S = 0.02
 #: §10: at most 200 ms of test and as long again braking, 400 ms in all) plus one log period.
 PROOF_WINDOW_S = 0.65
 FILES = ("robot.ini", "scenario.log", "run.csv", "tx.log")
+#: Seconds a host script's process gets to clean up after SIGTERM (its timeout).
+STOP_GRACE_S = 20.0
 
 
 def sim_path() -> Path:
@@ -42,6 +44,10 @@ def sim_path() -> Path:
 
 
 def sim_argv(plan: RunPlan, sim: str = "ddrive-sim") -> list[str]:
+    if plan.script is not None:
+        from .hostscript import sim_args
+
+        return [sim, "--lockstep", "--channel", "vcan0", "--socketcand", "0", *sim_args(plan)]
     argv = [
         sim,
         "--robot",
@@ -107,6 +113,8 @@ def _execute(plan: RunPlan, work: Path) -> dict[str, Any]:
     from .frames import write_log
 
     (work / "robot.ini").write_text(plan.robot_text)
+    if plan.script is not None:
+        return _execute_script(plan, work)
     frames = plan.frames
     stage: dict[str, float] = {}
     if plan.umbmark is not None:
@@ -154,8 +162,76 @@ def _execute(plan: RunPlan, work: Path) -> dict[str, Any]:
             last = r.stderr.strip().splitlines()[-1] if r.stderr.strip() else ""
             why = f"ddrive-sim exit {r.returncode}: {last}"
         return {"verdict": "error", "error": why}
+    return judge_run(plan, work, stage)
+
+
+def _execute_script(plan: RunPlan, work: Path) -> dict[str, Any]:
+    """A host-script run: ``python -m ddrive.campaign.hostscript`` in a session of its own
+    (it starts the simulator); past the timeout it gets SIGTERM (the function is interrupted,
+    the Robot closed, the simulator stopped), then SIGKILL for the whole session."""
+    import contextlib
+    import json
+    import os
+    import pickle
+    import signal
+    import sys
+
+    from .hostscript import HOST_LOG, PLAN, RESULT, frames_sent
+
+    (work / PLAN).write_bytes(pickle.dumps(plan))
+    for f in (RESULT, HOST_LOG, "run.csv", "tx.log"):
+        (work / f).unlink(missing_ok=True)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "ddrive.campaign.hostscript", str(work)],
+        cwd=work,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    timed_out = False
+    try:
+        _out, err = p.communicate(timeout=plan.timeout_s)
+    except subprocess.TimeoutExpired:
+        timed_out = True
+        p.send_signal(signal.SIGTERM)
+        try:
+            _out, err = p.communicate(timeout=STOP_GRACE_S)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            _out, err = p.communicate()
+    finally:
+        # whatever is left of the session (a simulator its host left behind)
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(p.pid, signal.SIGKILL)
+    if timed_out:
+        why = f"timeout: the host script ran past {plan.timeout_s:g} s"
+        return {"verdict": "error", "error": why}
+    if not (work / RESULT).exists():
+        last = err.strip().splitlines()[-1] if err.strip() else f"exit {p.returncode}"
+        return {"verdict": "error", "error": f"host script: {last}"}
+    res = json.loads((work / RESULT).read_text())
+    if "error" in res:
+        return {"verdict": "error", "error": f"host script: {res['error']}"}
+    values = res.get("values", {})
+    extra = {"script_values": json.dumps(values, sort_keys=True)}
+    return judge_run(plan, work, extra, frames_sent(work / HOST_LOG), values, res["end_s"])
+
+
+def judge_run(
+    plan: RunPlan,
+    work: Path,
+    stage: dict[str, Any],
+    frames: list[tuple[float, str, dict[str, Any]]] | None = None,
+    values: dict[str, float] | None = None,
+    duration: float | None = None,
+) -> dict[str, Any]:
+    """The row's verdict from what the simulator logged (``run.csv``, ``tx.log``):
+    expectations, invariants, fault measures. ``frames``: what the host sent (default the
+    plan's), ``values``: what a host script returned (``result()``)."""
     raw = (work / "run.csv").read_bytes()
-    logs = Logs(raw, work / "tx.log", plan)
+    logs = Logs(raw, work / "tx.log", plan, frames, values, duration)
     out: dict[str, Any] = {"csv_sha256": hashlib.sha256(raw).hexdigest(), **stage}
     failed: list[str] = []
     for e in plan.expectations:
@@ -197,7 +273,15 @@ class Series:
 class Logs:
     """What one run logged, as series by name, and the functions expectations call."""
 
-    def __init__(self, csv_bytes: bytes, tx_log: Path, plan: RunPlan) -> None:
+    def __init__(
+        self,
+        csv_bytes: bytes,
+        tx_log: Path,
+        plan: RunPlan,
+        frames: list[tuple[float, str, dict[str, Any]]] | None = None,
+        values: dict[str, float] | None = None,
+        duration: float | None = None,
+    ) -> None:
         import numpy as np
 
         from ..dbc import Protocol
@@ -216,9 +300,11 @@ class Logs:
         self.t = self.col["t"]
         self.tx_log = tx_log
         self._tx: dict[str, Series] | None = None
-        clears = [t for t, m, _ in plan.frames if m == "CLEAR_FAULTS"]
-        self.clears = sorted(clears)
-        self.estops = sorted(t for t, m, _ in plan.frames if m in ("ESTOP", "ESTOP_BROADCAST"))
+        frames = plan.frames if frames is None else frames
+        self.values = values or {}
+        self.duration = plan.duration_s if duration is None else duration
+        self.clears = sorted(t for t, m, _ in frames if m == "CLEAR_FAULTS")
+        self.estops = sorted(t for t, m, _ in frames if m in ("ESTOP", "ESTOP_BROADCAST"))
         st = self.proto.choices("HEARTBEAT", "state")
         self.state_no = {v: k for k, v in st.items()}
         self.state_name = st
@@ -363,7 +449,8 @@ class Logs:
             "var": lambda k: self.plan.drawn[k],
             "fault_t": self.plan.fault_t,
             "fault_end": self.plan.fault_end,
-            "duration": self.plan.duration_s,
+            "duration": self.duration,
+            "result": lambda k: self.values[k],
         }
         from .spec import _MATH
 

@@ -49,10 +49,11 @@ CAMPAIGN_KEYS = {
     "robots",
     "invariants",
     "travel_bound_m",
-    "host_scripts",
 }
 DISPERSION_KEYS = {"dist", "min", "max", "mean", "sd"}
-SCENARIO_KEYS = {"name", "kind", "duration_s", "frames", "function", "module", "umbmark"}
+SCENARIO_KEYS = {"name", "kind", "duration_s", "frames", "umbmark", "script", "args"}
+#: The keys of a host-script scenario (docs/campaigns.md §3).
+SCRIPT_KEYS = {"name", "kind", "script", "args"}
 FRAME_KEYS_FIXED = {"t", "every", "until", "msg", "param", "value"}
 FAULT_KEYS = {"kind", "at", "duration", "arg"}
 EXPECT_KEYS = {"name", "value", "min", "max", "scenarios", "faults", "required"}
@@ -93,6 +94,7 @@ PLAIN_FUNCS = {
     "wrap",
     "isfinite",
     "goal_time",
+    "result",
 }
 BUILTIN_NAMES = {"fault_t", "fault_end", "duration", "inf", "nan", "pi"}
 
@@ -238,6 +240,9 @@ class RunPlan:
     travel_bound_m: float
     timeout_s: float
     umbmark: dict[str, Any] | None = None  # the scenario's UMBmark stage (umbmark_stage.py)
+    script: str | None = None  # a host-script scenario's MODULE:FUNCTION or FILE.py:FUNCTION
+    script_source: str | None = None  # FILE.py's text (workers need no shared files)
+    args: dict[str, Any] | None = None  # its [scenario.args], drawn values resolved
 
 
 @dataclass
@@ -267,6 +272,9 @@ class Spec:
         h = hashlib.sha256(self.text.encode())
         for name in sorted(self.robot_texts):
             h.update(name.encode() + b"\0" + self.robot_texts[name].encode())
+        for sc in self.scenarios:  # a host script's file is part of the campaign too
+            if sc.get("script_source") is not None:
+                h.update(sc["script"].encode() + b"\0" + sc["script_source"].encode())
         return h.hexdigest()[:16]
 
     def total(self) -> int:
@@ -327,6 +335,11 @@ class Spec:
             travel_bound_m=self.travel_bound_m,
             timeout_s=self.timeout_s,
             umbmark=sc.get("umbmark"),
+            script=sc.get("script"),
+            script_source=sc.get("script_source"),
+            args=None
+            if sc.get("args") is None
+            else {k: resolve(v, drawn) for k, v in sc["args"].items()},
         )
 
     def plans(self, run_ids: Sequence[int]) -> Iterator[RunPlan]:
@@ -498,13 +511,13 @@ def load(path: Path, check_with_sim: bool = True) -> Spec:
         sname = _get(loc, s, (*where, "name"), str, None)
         kind = _get(loc, s, (*where, "kind"), str, "scripted")
         if kind == "host-script":
-            raise loc.error(
-                (*where, "kind"),
-                "host-script scenarios need the socketcand bus, "
-                "which this build does not have yet (docs/campaigns.md §3)",
-            )
+            scenarios.append(_host_script(loc, s, where, sname, drawn_names))
+            continue
         if kind != "scripted":
-            raise loc.error((*where, "kind"), f"{kind!r}: use 'scripted' (or 'host-script')")
+            raise loc.error((*where, "kind"), f"{kind!r}: use 'scripted' or 'host-script'")
+        for k in ("script", "args"):
+            if k in s:
+                raise loc.error((*where, k), "only for kind = 'host-script'")
         dur = float(_get(loc, s, (*where, "duration_s"), (int, float), None))
         frames = _frames(loc, proto, s.get("frames", []), (*where, "frames"), drawn_names, dur)
         mid = {d.name: (d.lo + d.hi) / 2 for d in dispersions}
@@ -530,7 +543,9 @@ def load(path: Path, check_with_sim: bool = True) -> Spec:
                     )
             if not isinstance(umb["runs"], int):
                 raise loc.error((*where, "umbmark", "runs"), "a whole number of runs per direction")
-        scenarios.append({"name": sname, "duration_s": dur, "frames": frames, "umbmark": umb})
+        scenarios.append(
+            {"name": sname, "kind": kind, "duration_s": dur, "frames": frames, "umbmark": umb}
+        )
     names = [s["name"] for s in scenarios]
     if len(set(names)) != len(names):
         raise loc.error(("scenario",), f"two scenarios share a name: {names}")
@@ -582,6 +597,13 @@ def load(path: Path, check_with_sim: bool = True) -> Spec:
                 if n not in names:
                     raise loc.error((*where, "scenarios", j), f"no scenario {n!r}")
         fks = e.get("faults")
+        if re.search(r"\bresult\s*\(", value):
+            scripted = {x["name"] for x in scenarios if x["kind"] != "host-script"}
+            if scs is None or scripted & set(scs):
+                raise loc.error(
+                    (*where, "scenarios"),
+                    "result() is what a host script returned: list only host-script scenarios",
+                )
         expectations.append(
             Expectation(
                 ename,
@@ -619,6 +641,38 @@ def load(path: Path, check_with_sim: bool = True) -> Spec:
     if check_with_sim:
         _check_with_sim(loc, spec, proto)
     return spec
+
+
+def _host_script(
+    loc: Locator, s: dict[str, Any], where: Path_, name: str, drawn: set[str]
+) -> dict[str, Any]:
+    """A host-script scenario: its function found (imported, or the file read and run) and
+    its signature checked now, before any run."""
+    from .hostscript import ScriptError, load_function
+
+    for k in s:
+        if k not in SCRIPT_KEYS:
+            keys = ", ".join(sorted(SCRIPT_KEYS))
+            raise loc.error((*where, k), f"not for a host-script scenario (use {keys})")
+    ref = _get(loc, s, (*where, "script"), str, None)
+    try:
+        ref, source = load_function(ref, loc.path.parent)
+    except ScriptError as exc:
+        raise loc.error((*where, "script"), str(exc)) from None
+    args = _table(loc, s.get("args"), (*where, "args"), set(), extra_ok=True)
+    for k, v in args.items():
+        if isinstance(v, str) and v.startswith("$") and v[1:] not in drawn:
+            raise loc.error((*where, "args", k), f"{v}: no such dispersion")
+    return {
+        "name": name,
+        "kind": "host-script",
+        "duration_s": 0.0,
+        "frames": [],
+        "umbmark": None,
+        "script": ref,
+        "script_source": source,
+        "args": args,
+    }
 
 
 def _table(

@@ -114,7 +114,11 @@ def _do_rerun(args: argparse.Namespace) -> int:
         + (f" ({row['failed']})" if row["failed"] else "")
         + (f" {row['error']}" if row["error"] else "")
     )
-    print(f"files in {folder}; by hand: (cd {folder} && ddrive-sim {row['sim_args']})")
+    if row["sim_args"].startswith("--lockstep"):  # a host script: it starts the simulator
+        hand = f"python -m ddrive.campaign.hostscript {folder}  # ddrive-sim {row['sim_args']}"
+    else:
+        hand = f"(cd {folder} && ddrive-sim {row['sim_args']})"
+    print(f"files in {folder}; by hand: {hand}")
     if stored is None:
         print("(the campaign has no row for it yet)")
         return 0
