@@ -217,6 +217,8 @@ exec {SIM} "$@"
     assert "3 error" in r.stdout
 
 
+# a host-script scenario, its script to follow
+HS = "[campaign]\nrobots = ['R']\n[[scenario]]\nname='a'\nkind = 'host-script'\n"
 BAD = [
     ("[campaign]\nrobots = ['R']\nfoo = 1\n[[scenario]]\nname='a'\nduration_s=1\n", 3, "campaign.foo: unknown key"),
     (("[campaign]\nrobots = ['R']\n[dispersion.x]\ndist = 'normal'\nmean = 1\nsd = 1\n"
@@ -232,12 +234,21 @@ BAD = [
      "[[scenario]]\nname='a'\nduration_s=1\n"), 3, "body.mass_kgs"),
     ("[campaign]\nrobots = ['R']\n[[scenario]]\nname='a'\nduration_s=1\numbmark = { side_m = 1 }\n", 6,
      "scenario[0].umbmark: leg_slack_s: a number > 0"),
+    (HS + "script = 'ddrive.campaign.scripts:no_such'\n", 6,
+     "scenario[0].script: no function 'no_such' in ddrive.campaign.scripts"),
+    (HS + "script = 'missing.py:f'\n", 6, "scenario[0].script: missing.py: No such file"),
+    (HS + "script = 'ddrive.campaign.scripts:umbmark_then_goto'\nframes = []\n", 7,
+     "scenario[0].frames: not for a host-script scenario"),
+    (HS + "script = 'ddrive.campaign.scripts:umbmark_then_goto'\n[[expect]]\nname = 'e'\n"
+     "value = \"result('x')\"\n", 7, "expect[0].scenarios: result() is what a host script returned"),
 ]
 
 
 @pytest.mark.parametrize("text, line, what", BAD, ids=["unknown-key", "no-bounds", "fault-kind",
                                                         "no-signal", "no-message", "robot-key",
-                                                        "umbmark-keys"])
+                                                        "umbmark-keys", "script-no-function",
+                                                        "script-no-file", "script-frames",
+                                                        "script-result"])
 def test_a_bad_spec_is_one_error_line_with_file_line_and_key_before_any_run(
         tmp_path: Path, text: str, line: int, what: str) -> None:
     spec = tmp_path / "bad.toml"
