@@ -12,8 +12,8 @@ with the run's plan in ``FOLDER/plan.pickle``; this process starts the simulator
 DISABLE) and stops the simulator, whatever the function did. It writes
 ``FOLDER/script.json`` (the values, or the error) and ``FOLDER/host.log``: every frame the
 host sent (``SIM_STEP`` aside), ``candump -L`` format, stamped with the simulated time at
-which it reached the firmware. On SIGTERM (the run's timeout) the function is interrupted
-and the same cleanup runs.
+which it reached the firmware. On SIGTERM (the run's timeout, or the run's parent process
+gone) the function is interrupted and the same cleanup runs.
 """
 
 from __future__ import annotations
@@ -21,10 +21,13 @@ from __future__ import annotations
 import importlib
 import inspect
 import json
+import os
 import pickle
 import random
 import signal
 import sys
+import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -126,6 +129,15 @@ def main(folder: Path) -> int:
         raise Interrupted
 
     signal.signal(signal.SIGTERM, interrupted)
+    # the run's process (a worker) gone, say killed with its campaign: end as at the timeout
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    threading.Thread(target=watch, name="run-watch", daemon=True).start()
     plan = pickle.loads((folder / PLAN).read_bytes())
     sent: list[tuple[int, int, bytes]] = []
     result: dict[str, Any] = {}

@@ -663,6 +663,11 @@ def _host_script(
     for k, v in args.items():
         if isinstance(v, str) and v.startswith("$") and v[1:] not in drawn:
             raise loc.error((*where, "args", k), f"{v}: no such dispersion")
+        if isinstance(v, str) and v.startswith("="):
+            try:
+                resolve(v, dict.fromkeys(drawn, 1.0))
+            except Exception as exc:
+                raise loc.error((*where, "args", k), f"{v!r}: {exc}") from None
     return {
         "name": name,
         "kind": "host-script",
