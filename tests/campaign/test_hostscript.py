@@ -173,3 +173,18 @@ script = "scripts.py:hang"
     exited = {p.name.split(".")[1]: p.read_text().strip() for p in tmp_path.glob("exited.*")}
     assert len(started) >= 3 and sorted(exited) == started  # (and the spec check's own)
     assert set(exited.values()) == {"0"}, exited  # each stopped by SIGTERM, cleanly
+
+
+def test_a_simulator_that_does_not_start_is_an_error_row(tmp_path: Path) -> None:
+    w = tmp_path / "no-lockstep-sim"  # the spec check's runs work, the runs' do not
+    w.write_text(f"""#!/bin/bash
+case " $* " in *" --lockstep "*) echo "ddrive-sim: cannot start" >&2; exit 2 ;; esac
+exec {SIM} "$@"
+""")
+    w.chmod(0o755)
+    out = tmp_path / "out"
+    run_cli("campaign", "run", spec_file(tmp_path, ESTOP), "-o", out, env=env_with(DDRIVE_SIM=str(w)))
+    (row,) = read_rows(out)
+    assert row["verdict"] == "error"
+    assert row["error"] == ("host script: SimStartError: ddrive-sim --lockstep did not start: "
+                            "ddrive-sim: cannot start")
