@@ -22,7 +22,7 @@ CPPFLAGS  := -Ifirmware/include -I$(GEN) -Isim -MMD -MP
 HOSTDEFS  := -D_DEFAULT_SOURCE -D_POSIX_C_SOURCE=200809L
 TEST_CFLAGS := $(WARN) -Wno-conversion -O1 -g $(SAN) $(HOSTDEFS)
 REL_CFLAGS  := $(WARN) -O2 -g $(HOSTDEFS)
-LDLIBS    := -linih -lm
+LDLIBS    := -linih -lzstd -lm
 
 ifeq ($(V),1)
 Q :=
@@ -33,7 +33,8 @@ endif
 # ---------------------------------------------------------------- sources
 FW_SRC    := $(sort $(wildcard firmware/src/*.c)) $(GEN)/ddrive_can.c $(GEN)/ddrive_params.c \
              $(GEN)/ddrive_rules.c
-SIM_SRC   := $(filter-out sim/main.c,$(sort $(wildcard sim/*.c))) $(GEN)/default_robot.c
+SIM_SRC   := $(filter-out sim/main.c,$(sort $(wildcard sim/*.c))) $(GEN)/default_robot.c \
+             $(GEN)/ddrive_json.c
 # tests/unit/firmware/ tests a firmware module, tests/unit/sim/ a simulator module; both
 # link the fake HAL in tests/unit/. A test_*.c straight in tests/unit/ (a branch that has not
 # moved it yet) builds too. Two tests of one name would share a binary: that stops make.
@@ -163,13 +164,15 @@ sequence-fuzz: $(BUILD)/seq/libseqsim.so
 
 # ---------------------------------------------------------------- generated codec (from the DBC)
 # the frame codec, its saturating packers and the parameter table; proto/gen_codec.py says how
-# to add a parameter
+# to add a parameter. ddrive_json.{c,h}: the DBC as the simulator's MCAP writer's table, with
+# the JSON schemas of host/src/ddrive/mcap_log.py
 $(GEN)/ddrive_can.c $(GEN)/ddrive_can.h $(GEN)/ddrive_can_sat.h $(GEN)/ddrive_params.c \
-        $(GEN)/ddrive_params.h $(GEN)/ddrive_rules.c $(GEN)/ddrive_rules.h &: \
-        $(DBC) proto/gen_codec.py host/pyproject.toml
+        $(GEN)/ddrive_params.h $(GEN)/ddrive_rules.c $(GEN)/ddrive_rules.h \
+        $(GEN)/ddrive_json.c $(GEN)/ddrive_json.h &: \
+        $(DBC) proto/gen_codec.py host/pyproject.toml host/src/ddrive/mcap_log.py host/src/ddrive/dbc.py
 	$(need_py)
 	@mkdir -p $(GEN)
-	@echo "  GEN     $(GEN)/ddrive_can.{c,h} $(GEN)/ddrive_can_sat.h $(GEN)/ddrive_params.{c,h} $(GEN)/ddrive_rules.{c,h}"
+	@echo "  GEN     $(GEN)/ddrive_can.{c,h} $(GEN)/ddrive_can_sat.h $(GEN)/ddrive_params.{c,h} $(GEN)/ddrive_rules.{c,h} $(GEN)/ddrive_json.{c,h}"
 	$(Q)$(PY) proto/gen_codec.py $< $(GEN)
 
 # the default robot's constants: robots/default.ini, embedded as a C string (sim/robot.c)

@@ -46,6 +46,7 @@
 #include "plant.h"
 #include "proto.h"
 #include "replay.h"
+#include "runlog.h"
 #include "rxorder.h"
 #include "factory.h"
 
@@ -107,9 +108,10 @@ static void tx_log_frame(FILE *f, const char *ifname, uint64_t t_us, const hal_c
     fputc('\n', f);
 }
 
-/* --tx-log: where and when (the simulated time of the current step). */
+/* --tx-log and an MCAP --log: where and when (the simulated time of the current step). */
 typedef struct {
-    FILE *f;              /* the log, or NULL */
+    FILE *f;              /* the --tx-log, or NULL */
+    runlog_mcap_t *mcap;  /* the MCAP --log, or NULL */
     const char *ifname;   /* --channel, written on each line */
     uint64_t t_us;        /* the step being run */
 } tx_log_t;
@@ -118,7 +120,10 @@ typedef struct {
 static void tx_log_tap(void *ctx, const hal_can_frame_t *fr)
 {
     tx_log_t *tl = ctx;
-    tx_log_frame(tl->f, tl->ifname, tl->t_us, fr);
+    if (tl->f)
+        tx_log_frame(tl->f, tl->ifname, tl->t_us, fr);
+    if (tl->mcap)
+        runlog_mcap_frame(tl->mcap, tl->t_us, fr, false);
 }
 
 static void send_truth(canlink_t *link, tx_log_t *tl, uint8_t node, const plant_state_t *s)
@@ -130,7 +135,7 @@ static void send_truth(canlink_t *link, tx_log_t *tl, uint8_t node, const plant_
     };
     hal_can_frame_t f;
     proto_encode_sim_truth(node, &truth, &f);
-    if (tl->f)
+    if (tl->f || tl->mcap)
         tx_log_tap(tl, &f);
     if (link)
         (void)canlink_send(link, &f);
@@ -158,13 +163,19 @@ typedef struct {
     const char *ifname;
     uint64_t t_us;        /* the step being run */
     canlink_t *link;
+    runlog_mcap_t *mcap;  /* the MCAP --log, or NULL */
 } rx_ctx_t;
 
 static void rx_deliver(void *ctx, const hal_can_frame_t *f, bool estop)
 {
     rx_ctx_t *c = ctx;
-    if (!estop && !c->ls->enabled && lockstep_take(c->ls, f, c->node_id))
+    if (!estop && !c->ls->enabled && lockstep_take(c->ls, f, c->node_id)) {
+        if (c->mcap) /* the simulator took it: not the firmware's */
+            runlog_mcap_frame(c->mcap, c->t_us, f, false);
         return;
+    }
+    if (c->mcap) /* offered to the firmware (a --fault may still lose it) */
+        runlog_mcap_frame(c->mcap, c->t_us, f, true);
     if (faults_drop_rx(c->faults) || !hal_sim_can_rx_ok(c->hal))
         return;
     if (estop)
@@ -193,29 +204,6 @@ static int rx_pending(void *ctx, hal_can_frame_t *f)
     return lockstep_pop(((rx_ctx_t *)ctx)->ls, f) ? 1 : 0;
 }
 
-static const char log_header[] =
-    "t,x,y,theta,v,omega,left_speed,right_speed,left_current,right_current,"
-    "left_voltage,right_voltage,battery_voltage,"
-    "odom_x,odom_y,odom_theta,odom_v,odom_omega,est_left_speed,est_right_speed,"
-    "cmd_left_voltage,cmd_right_voltage,state,faults,warnings,tx_dropped\n";
-
-static void log_row(FILE *f, uint64_t t_us, const plant_state_t *s, const hal_t *h,
-                    const fw_status_t *fs)
-{
-    /* %.9g keeps every figure reproducible bit for bit from the same run */
-    fprintf(f,
-            "%.6f,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,"
-            "%.6f,%.6f,%.6f,%.6f,%.6f,%.3f,%.3f,%.3f,%.3f,%u,%u,%u,%u\n",
-            (double)t_us * 1e-6, s->x_m, s->y_m, s->theta_rad, s->v_m_s, s->omega_rad_s,
-            s->speed_rad_s[0], s->speed_rad_s[1], s->current_a[0], s->current_a[1],
-            hal_sim_motor_voltage(h, HAL_SIDE_LEFT), hal_sim_motor_voltage(h, HAL_SIDE_RIGHT),
-            plant_battery_voltage_v(h->plant),
-            fs->x_um * 1e-6, fs->y_um * 1e-6, fs->theta_urad * 1e-6, fs->v_um_s * 1e-6,
-            fs->omega_urad_s * 1e-6, fs->wheel_speed_mrad_s[0] * 1e-3,
-            fs->wheel_speed_mrad_s[1] * 1e-3, fs->voltage_mv[0] * 1e-3, fs->voltage_mv[1] * 1e-3,
-            fs->state, fs->faults, fs->warnings, (unsigned)fs->tx_dropped);
-}
-
 /* *f = path opened for writing (left NULL when path is NULL). Returns false,
  * with "ddrive-sim: OPTION PATH: why" on stderr, when it cannot be opened. */
 static bool open_log(const char *path, const char *option, FILE **f)
@@ -242,7 +230,9 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
     canlink_t link = { .fd = -1, .estop_fd = -1 };
     replay_t replay = { 0 };
     FILE *log = NULL;
-    tx_log_t tl = { .f = NULL, .ifname = o->channel, .t_us = 0 };
+    runlog_mcap_t mlog;
+    const bool log_mcap = o->log_path && runlog_is_mcap(o->log_path);
+    tx_log_t tl = { .f = NULL, .mcap = NULL, .ifname = o->channel, .t_us = 0 };
     FILE *estop_log = NULL;
     bool have_link = false;
     lockstep_t ls;
@@ -283,12 +273,16 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
         rc = 2;
         goto out;
     }
-    if (log)
-        fputs(log_header, log);
+    if (log && log_mcap) {
+        runlog_mcap_open(&mlog, log, 0); /* the node: once the firmware has it */
+        tl.mcap = &mlog;
+    } else if (log) {
+        runlog_csv_header(log);
+    }
 
     plant_init(&plant, r);
     hal_sim_init(&hal, &plant, have_link ? &link : NULL);
-    if (tl.f) {
+    if (tl.f || tl.mcap) {
         hal.tx_tap = tx_log_tap;
         hal.tx_tap_ctx = &tl;
     }
@@ -315,6 +309,8 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
     fw_status_t fs0;
     fwrun_status(&fw, &fs0);
     const uint8_t node_id = fs0.node_id; /* fixed for the run: the parameter acts at restart */
+    if (tl.mcap)
+        tl.mcap->node = node_id;
 
     if (o->lockstep && canlink_is_socketcan(&link) &&
         !lockstep_open(&ls, o->channel, node_id, err, sizeof err)) {
@@ -337,7 +333,8 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
     rxorder_t rxo;
     rxorder_init(&rxo);
     rx_ctx_t rx = { .fw = &fw, .hal = &hal, .faults = &faults, .ls = &ls, .node_id = node_id,
-                    .estop_log = estop_log, .ifname = o->channel, .t_us = 0, .link = &link };
+                    .estop_log = estop_log, .ifname = o->channel, .t_us = 0, .link = &link,
+                    .mcap = tl.mcap };
     const uint64_t wall0 = wall_ns();
     uint64_t next_report_us = 0;
     for (uint64_t t_us = 0; t_us < end_us && !*stop; t_us += STEP_US) {
@@ -380,6 +377,8 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
         }
         const hal_can_frame_t *rf;
         while (o->replay_path && (rf = replay_next_due(&replay, t_us)) != NULL) {
+            if (tl.mcap) /* at its time in the replay log (this step's or earlier) */
+                runlog_mcap_frame(tl.mcap, replay.frames[replay.next - 1].t_us, rf, true);
             if (faults_drop_rx(&faults) || !hal_sim_can_rx_ok(&hal))
                 continue;
             if (hal_sim_is_estop(&hal, rf->id))
@@ -401,17 +400,23 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
             uint64_t period_us = (uint64_t)fs.odom_period_ms * 1000u;
             plant_state_t s;
             plant_get_state(&plant, &s);
-            if (o->truth && (have_link || tl.f))
+            if (o->truth && (have_link || tl.f || tl.mcap))
                 send_truth(have_link ? &link : NULL, &tl, fs.node_id, &s);
-            if (log)
-                log_row(log, t_us, &s, &hal, &fs);
+            if (log) {
+                double row[RUNLOG_COLS];
+                runlog_values(row, t_us, &s, &hal, &fs);
+                if (tl.mcap)
+                    runlog_mcap_row(tl.mcap, row);
+                else
+                    runlog_csv_row(log, row);
+            }
             next_report_us = t_us + (period_us ? period_us : STEP_US);
         }
 
         if (o->lockstep && lockstep_step_done(&ls)) {
             /* the grant is run out: SIM_CLOCK says the time of the next step */
             lockstep_encode_clock(node_id, t_us + STEP_US, &f);
-            if (tl.f)
+            if (tl.f || tl.mcap)
                 tx_log_tap(&tl, &f);
             (void)canlink_send(&link, &f);
             canlink_flush(&link); /* the grant's frames, SIM_CLOCK last, in one go */
@@ -432,6 +437,10 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
     }
 
 out:
+    if (tl.mcap && !runlog_mcap_close(tl.mcap) && rc == 0) {
+        fprintf(stderr, "ddrive-sim: --log %s: %s\n", o->log_path, strerror(errno));
+        rc = 1;
+    }
     if (log && fclose(log) != 0 && rc == 0) {
         fprintf(stderr, "ddrive-sim: --log %s: %s\n", o->log_path, strerror(errno));
         rc = 1;

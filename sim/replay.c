@@ -7,6 +7,9 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "mcap.h"
+#include "runlog.h"
+
 static int hexval(int c)
 {
     if (c >= '0' && c <= '9')
@@ -105,9 +108,159 @@ static int parse_frame(const char *s, hal_can_frame_t *f, const char **why)
     return 1;
 }
 
+/* Room for one more frame. */
+static bool grow(replay_t *r, size_t *cap)
+{
+    if (r->count < *cap)
+        return true;
+    size_t nc = *cap ? *cap * 2 : 256;
+    replay_frame_t *nf = realloc(r->frames, nc * sizeof *nf);
+    if (!nf)
+        return false;
+    r->frames = nf;
+    *cap = nc;
+    return true;
+}
+
+/* ------------------------------------------------------------------ MCAP */
+
+typedef struct {
+    replay_t *r;
+    size_t cap;
+    uint64_t first_us, prev_us;
+    bool have_first;
+    uint64_t index;     /* messages of the raw channel seen */
+} mcap_ctx_t;
+
+/* The value of "key" in a flat JSON object: its text (a string's without the quotes). */
+static bool json_field(const char *s, size_t n, const char *key, const char **v, size_t *vn, bool *is_str)
+{
+    char pat[32];
+    snprintf(pat, sizeof pat, "\"%s\"", key);
+    size_t pl = strlen(pat);
+    for (size_t i = 0; i + pl <= n; i++) {
+        if (memcmp(s + i, pat, pl) != 0)
+            continue;
+        size_t k = i + pl;
+        while (k < n && isspace((unsigned char)s[k]))
+            k++;
+        if (k == n || s[k] != ':')
+            continue;
+        k++;
+        while (k < n && isspace((unsigned char)s[k]))
+            k++;
+        if (k < n && s[k] == '"') {
+            size_t e = k + 1;
+            while (e < n && s[e] != '"' && s[e] != '\\')
+                e++;
+            if (e == n || s[e] != '"')
+                return false;
+            *v = s + k + 1;
+            *vn = e - k - 1;
+            *is_str = true;
+            return true;
+        }
+        size_t e = k;
+        while (e < n && (isdigit((unsigned char)s[e]) || s[e] == '-'))
+            e++;
+        *v = s + k;
+        *vn = e - k;
+        *is_str = false;
+        return e > k;
+    }
+    return false;
+}
+
+/* One /ddrive/can message: its rx frames are the replay's. */
+static bool on_raw(void *ctx, uint64_t log_time_ns, const uint8_t *data, size_t len, char *err, size_t err_len)
+{
+    mcap_ctx_t *c = ctx;
+    const char *s = (const char *)data;
+    const char *v;
+    size_t vn;
+    bool str;
+    c->index++;
+    if (!json_field(s, len, "direction", &v, &vn, &str) || !str) {
+        snprintf(err, err_len, "/ddrive/can message %llu: no \"direction\"", (unsigned long long)c->index);
+        return false;
+    }
+    if (!(vn == 2 && memcmp(v, "rx", 2) == 0))
+        return true;
+    uint64_t id = 0;
+    if (!json_field(s, len, "id", &v, &vn, &str) || str || vn == 0 || vn > 10 || v[0] == '-') {
+        snprintf(err, err_len, "/ddrive/can message %llu: no integer \"id\"", (unsigned long long)c->index);
+        return false;
+    }
+    for (size_t i = 0; i < vn; i++)
+        id = id * 10 + (uint64_t)(v[i] - '0');
+    if (!json_field(s, len, "data", &v, &vn, &str) || !str || vn % 2 || vn > 16) {
+        snprintf(err, err_len, "/ddrive/can message %llu: \"data\" is not 0..8 bytes of hex",
+                 (unsigned long long)c->index);
+        return false;
+    }
+    hal_can_frame_t f;
+    memset(&f, 0, sizeof f);
+    for (size_t i = 0; i < vn / 2; i++) {
+        int hi = hexval((unsigned char)v[2 * i]), lo = hexval((unsigned char)v[2 * i + 1]);
+        if (hi < 0 || lo < 0) {
+            snprintf(err, err_len, "/ddrive/can message %llu: \"data\" is not hexadecimal",
+                     (unsigned long long)c->index);
+            return false;
+        }
+        f.data[i] = (uint8_t)(hi * 16 + lo);
+    }
+    const uint64_t t = (log_time_ns + 500u) / 1000u; /* to the log's microseconds */
+    if (c->have_first && t < c->prev_us) {
+        snprintf(err, err_len, "/ddrive/can message %llu: log time goes backwards", (unsigned long long)c->index);
+        return false;
+    }
+    if (!c->have_first) {
+        c->first_us = t;
+        c->have_first = true;
+    }
+    c->prev_us = t;
+    if (id > 0x7FF) { /* 29-bit: not replayed, as in a candump log */
+        c->r->skipped++;
+        return true;
+    }
+    f.id = (uint16_t)id;
+    f.dlc = (uint8_t)(vn / 2);
+    if (!grow(c->r, &c->cap)) {
+        snprintf(err, err_len, "out of memory");
+        return false;
+    }
+    c->r->frames[c->r->count].t_us = t - c->first_us;
+    c->r->frames[c->r->count].frame = f;
+    c->r->count++;
+    return true;
+}
+
+static bool load_mcap(replay_t *r, const char *path, char *err, size_t err_len)
+{
+    mcap_ctx_t c = { .r = r };
+    bool found = false;
+    char why[256];
+    if (!mcap_read_topic(path, "/ddrive/can", on_raw, &c, &found, why, sizeof why)) {
+        snprintf(err, err_len, "%s: %s", path, why);
+        replay_free(r);
+        return false;
+    }
+    if (!found) {
+        snprintf(err, err_len, "%s: no /ddrive/can channel: not a ddrive recording "
+                 "(write one with `ddrive record FILE.mcap` or `ddrive-sim --log FILE.mcap`)", path);
+        replay_free(r);
+        return false;
+    }
+    return true;
+}
+
+/* ------------------------------------------------------------------ candump */
+
 bool replay_load(replay_t *r, const char *path, char *err, size_t err_len)
 {
     memset(r, 0, sizeof *r);
+    if (runlog_is_mcap(path))
+        return load_mcap(r, path, err, err_len);
     FILE *fp = fopen(path, "r");
     if (!fp) {
         snprintf(err, err_len, "%s: %s", path, strerror(errno));
@@ -167,14 +320,9 @@ bool replay_load(replay_t *r, const char *path, char *err, size_t err_len)
             r->skipped++;
             continue;
         }
-        if (r->count == cap) {
-            cap = cap ? cap * 2 : 256;
-            replay_frame_t *nf = realloc(r->frames, cap * sizeof *nf);
-            if (!nf) {
-                snprintf(err, err_len, "%s: out of memory", path);
-                goto err;
-            }
-            r->frames = nf;
+        if (!grow(r, &cap)) {
+            snprintf(err, err_len, "%s: out of memory", path);
+            goto err;
         }
         r->frames[r->count].t_us = t - first;
         r->frames[r->count].frame = f;
