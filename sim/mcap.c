@@ -10,17 +10,14 @@ static const uint8_t MAGIC[8] = { 0x89, 'M', 'C', 'A', 'P', 0x30, '\r', '\n' };
 
 enum {
     OP_HEADER = 0x01, OP_FOOTER = 0x02, OP_SCHEMA = 0x03, OP_CHANNEL = 0x04, OP_MESSAGE = 0x05,
-    OP_CHUNK = 0x06, OP_STATISTICS = 0x0B, OP_SUMMARY_OFFSET = 0x0E, OP_DATA_END = 0x0F,
+    OP_CHUNK = 0x06, OP_CHUNK_INDEX = 0x08, OP_STATISTICS = 0x0B, OP_SUMMARY_OFFSET = 0x0E,
+    OP_DATA_END = 0x0F,
 };
 
 /* ------------------------------------------------------------------ writer */
 
 /* A record's content, built before it is written (its length goes first). */
-typedef struct {
-    uint8_t *p;
-    size_t len, cap;
-    bool failed;
-} buf_t;
+typedef mcap_buf_t buf_t;
 
 static void put(buf_t *b, const void *src, size_t n)
 {
@@ -38,7 +35,7 @@ static void put(buf_t *b, const void *src, size_t n)
         b->p = np;
         b->cap = cap;
     }
-    if (n)
+    if (n && src) /* NULL: room only, filled by the caller */
         memcpy(b->p + b->len, src, n);
     b->len += n;
 }
@@ -115,10 +112,11 @@ static void channel_record(mcap_writer_t *w, uint16_t id, buf_t *b)
     emit_record(w, OP_CHANNEL, b);
 }
 
-void mcap_open(mcap_writer_t *w, FILE *f, const char *profile, const char *library)
+void mcap_open(mcap_writer_t *w, FILE *f, const char *profile, const char *library, bool zstd)
 {
     memset(w, 0, sizeof *w);
     w->f = f;
+    w->zstd = zstd;
     emit(w, MAGIC, sizeof MAGIC);
     buf_t b = { 0 };
     put_str(&b, profile);
@@ -162,6 +160,55 @@ uint16_t mcap_channel(mcap_writer_t *w, uint16_t schema_id, const char *topic, c
     return id;
 }
 
+/* The open chunk, compressed, as a Chunk record. */
+static void flush_chunk(mcap_writer_t *w)
+{
+    if (w->chunk.len == 0)
+        return;
+    if (w->chunk.failed) {
+        w->failed = true;
+        return;
+    }
+    if (w->chunk_count == w->chunk_cap) {
+        size_t cap = w->chunk_cap ? w->chunk_cap * 2 : 64;
+        mcap_chunk_rec_t *nc = realloc(w->chunks, cap * sizeof *nc);
+        if (!nc) {
+            w->failed = true;
+            return;
+        }
+        w->chunks = nc;
+        w->chunk_cap = cap;
+    }
+    buf_t b = { 0 };
+    put_le(&b, w->chunk_start_ns, 8);
+    put_le(&b, w->chunk_end_ns, 8);
+    put_le(&b, w->chunk.len, 8);
+    put_le(&b, 0, 4); /* uncompressed CRC: not computed */
+    put_str(&b, "zstd");
+    const size_t head = b.len + 8, bound = ZSTD_compressBound(w->chunk.len);
+    put(&b, NULL, 8 + bound); /* room for the records' length and the compressed records */
+    if (b.failed) {
+        free(b.p);
+        w->failed = true;
+        return;
+    }
+    size_t n = ZSTD_compress(b.p + head, bound, w->chunk.p, w->chunk.len, 1);
+    if (ZSTD_isError(n)) {
+        free(b.p);
+        w->failed = true;
+        return;
+    }
+    for (unsigned i = 0; i < 8; i++)
+        b.p[head - 8 + i] = (uint8_t)((uint64_t)n >> (8 * i));
+    b.len = head + n;
+    mcap_chunk_rec_t *c = &w->chunks[w->chunk_count++];
+    *c = (mcap_chunk_rec_t){ .offset = w->pos, .length = 9 + b.len, .start_ns = w->chunk_start_ns,
+                             .end_ns = w->chunk_end_ns, .compressed = n, .uncompressed = w->chunk.len };
+    emit_record(w, OP_CHUNK, &b);
+    free(b.p);
+    w->chunk.len = 0;
+}
+
 void mcap_message(mcap_writer_t *w, uint16_t channel, uint64_t t_ns, const void *data, size_t len)
 {
     if (channel >= w->channel_count)
@@ -181,8 +228,19 @@ void mcap_message(mcap_writer_t *w, uint16_t channel, uint64_t t_ns, const void 
     for (unsigned t = 0; t < 2; t++)
         for (unsigned i = 0; i < 8; i++)
             head[k++] = (uint8_t)(t_ns >> (8 * i));
-    emit(w, head, k);
-    emit(w, data, len);
+    if (w->zstd) {
+        if (w->chunk.len == 0 || t_ns < w->chunk_start_ns)
+            w->chunk_start_ns = t_ns;
+        if (w->chunk.len == 0 || t_ns > w->chunk_end_ns)
+            w->chunk_end_ns = t_ns;
+        put(&w->chunk, head, k);
+        put(&w->chunk, data, len);
+        if (w->chunk.len >= MCAP_CHUNK_SIZE)
+            flush_chunk(w);
+    } else {
+        emit(w, head, k);
+        emit(w, data, len);
+    }
     c->seq++;
     c->count++;
     if (w->messages == 0 || t_ns < w->start_ns)
@@ -194,6 +252,7 @@ void mcap_message(mcap_writer_t *w, uint16_t channel, uint64_t t_ns, const void 
 
 bool mcap_close(mcap_writer_t *w)
 {
+    flush_chunk(w);
     buf_t b = { 0 };
     put_le(&b, 0, 4); /* data section CRC: not computed */
     emit_record(w, OP_DATA_END, &b);
@@ -212,7 +271,7 @@ bool mcap_close(mcap_writer_t *w)
     put_le(&b, w->channel_count, 4);
     put_le(&b, 0, 4); /* attachments */
     put_le(&b, 0, 4); /* metadata */
-    put_le(&b, 0, 4); /* chunks */
+    put_le(&b, w->chunk_count, 4);
     put_le(&b, w->start_ns, 8);
     put_le(&b, w->end_ns, 8);
     put_le(&b, (uint64_t)w->channel_count * 10u, 4); /* map<uint16, uint64>, in bytes */
@@ -221,11 +280,27 @@ bool mcap_close(mcap_writer_t *w)
         put_le(&b, w->channels[id].count, 8);
     }
     emit_record(w, OP_STATISTICS, &b);
+    const uint64_t index_at = w->pos;
+    for (size_t i = 0; i < w->chunk_count; i++) {
+        const mcap_chunk_rec_t *c = &w->chunks[i];
+        b.len = 0;
+        put_le(&b, c->start_ns, 8);
+        put_le(&b, c->end_ns, 8);
+        put_le(&b, c->offset, 8);
+        put_le(&b, c->length, 8);
+        put_le(&b, 0, 4); /* message index offsets: none written */
+        put_le(&b, 0, 8); /* message index length */
+        put_str(&b, "zstd");
+        put_le(&b, c->compressed, 8);
+        put_le(&b, c->uncompressed, 8);
+        emit_record(w, OP_CHUNK_INDEX, &b);
+    }
     const uint64_t offsets_at = w->pos;
     const struct { uint8_t op; uint64_t at, end; } groups[] = {
         { OP_SCHEMA, schemas_at, channels_at },
         { OP_CHANNEL, channels_at, stats_at },
-        { OP_STATISTICS, stats_at, offsets_at },
+        { OP_STATISTICS, stats_at, index_at },
+        { OP_CHUNK_INDEX, index_at, offsets_at },
     };
     for (size_t i = 0; i < sizeof groups / sizeof groups[0]; i++) {
         if (groups[i].end == groups[i].at)
@@ -254,6 +329,10 @@ bool mcap_close(mcap_writer_t *w)
         free(w->channels[i].encoding);
     }
     w->schema_count = w->channel_count = 0;
+    free(w->chunk.p);
+    free(w->chunks);
+    w->chunk.p = NULL;
+    w->chunks = NULL;
     if (fflush(w->f) != 0)
         w->failed = true;
     return !w->failed;

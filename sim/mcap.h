@@ -2,11 +2,13 @@
  * mcap.h - a small MCAP writer and reader (https://mcap.dev/spec), for
  * `ddrive-sim --log FILE.mcap` (sim/mcaplog.h) and `--replay FILE.mcap` (sim/replay.h).
  *
- * The writer writes an unchunked, uncompressed file, in one pass:
- *   magic, Header, then Schema and Channel records as they are first used and
- *   Message records, DataEnd; a summary section (every Schema and Channel again, one
- *   Statistics record), a summary offset section (one SummaryOffset per group),
- *   Footer, magic. No CRCs (0: "not computed", as the spec allows), no indexes.
+ * The writer writes a file in one pass:
+ *   magic, Header, then Schema and Channel records (outside chunks) as they are first
+ *   used, Message records (in zstd Chunks of about MCAP_CHUNK_SIZE uncompressed bytes,
+ *   or unchunked), DataEnd; a summary section (every Schema and Channel again, one
+ *   Statistics record, a ChunkIndex per chunk), a summary offset section (one
+ *   SummaryOffset per group), Footer, magic. No CRCs (0: "not computed", as the spec
+ *   allows), no MessageIndex records (a chunk index's message index map is empty).
  * The reader walks the data section in file order: top-level records and the records
  * of Chunks, uncompressed or zstd-compressed (libzstd); an lz4 chunk is refused
  * with a clear message. It gives the messages of one topic, in file order.
@@ -21,6 +23,7 @@
 
 #define MCAP_MAX_SCHEMAS 64
 #define MCAP_MAX_CHANNELS 64
+#define MCAP_CHUNK_SIZE (1u << 20)
 
 typedef struct {
     char *name, *encoding;
@@ -36,7 +39,24 @@ typedef struct {
 } mcap_channel_rec_t;
 
 typedef struct {
+    uint64_t offset, length;  /* of the Chunk record */
+    uint64_t start_ns, end_ns;
+    uint64_t compressed, uncompressed;
+} mcap_chunk_rec_t;
+
+typedef struct {
+    uint8_t *p;
+    size_t len, cap;
+    bool failed;
+} mcap_buf_t;
+
+typedef struct {
     FILE *f;
+    bool zstd;                /* messages in zstd chunks (else unchunked) */
+    mcap_buf_t chunk;         /* the open chunk's records, uncompressed */
+    uint64_t chunk_start_ns, chunk_end_ns;
+    mcap_chunk_rec_t *chunks; /* the chunks written, for their ChunkIndex records */
+    size_t chunk_count, chunk_cap;
     uint64_t pos;             /* bytes written */
     bool failed;              /* a write or an allocation failed: mcap_close says so */
     mcap_schema_rec_t schemas[MCAP_MAX_SCHEMAS];      /* id = index + 1 */
@@ -45,8 +65,9 @@ typedef struct {
     uint64_t messages, start_ns, end_ns;
 } mcap_writer_t;
 
-/* Start a file on f (opened for writing, binary): magic and Header. */
-void mcap_open(mcap_writer_t *w, FILE *f, const char *profile, const char *library);
+/* Start a file on f (opened for writing, binary): magic and Header; messages go in zstd
+ * chunks when zstd is true. */
+void mcap_open(mcap_writer_t *w, FILE *f, const char *profile, const char *library, bool zstd);
 
 /* A Schema record (encoding e.g. "jsonschema"); its id (>= 1), 0 when the table is full. */
 uint16_t mcap_schema(mcap_writer_t *w, const char *name, const char *encoding, const char *data, size_t len);

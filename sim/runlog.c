@@ -191,7 +191,7 @@ void runlog_mcap_open(runlog_mcap_t *m, FILE *f, uint8_t node)
     m->node = node;
     m->cap = 4096;
     m->buf = malloc(m->cap);
-    mcap_open(&m->w, f, "", "ddrive-sim");
+    mcap_open(&m->w, f, "", "ddrive-sim", true);
     if (!m->buf) {
         m->w.failed = true;
         return;

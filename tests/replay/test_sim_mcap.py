@@ -175,6 +175,22 @@ def test_an_mcap_of_the_run_replays_to_the_same_run(run: dict[str, Path], tmp_pa
     assert replay(tmp_path / "again.mcap", tmp_path / "c.csv") == first
 
 
+def test_a_long_run_has_zstd_chunks_and_replays_the_same(run: dict[str, Path], tmp_path: Path) -> None:
+    """15 s: a few MiB of messages, so several chunks (sim/mcap.h: about 1 MiB each)."""
+    long = tmp_path / "long.mcap"
+    first = replay(run["in"], tmp_path / "long.csv", "--duration", 15)
+    replay(run["in"], long, "--duration", 15)
+    with long.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics is not None
+    assert summary.statistics.chunk_count == len(summary.chunk_indexes) >= 2
+    assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
+    assert len(messages(long)) == summary.statistics.message_count
+    with long.open("rb") as f:  # the indexed reader, in log time order, finds them all too
+        assert sum(1 for _ in make_reader(f).iter_messages()) == summary.statistics.message_count
+    assert replay(long, tmp_path / "again.csv", "--duration", 15) == first
+
+
 def one_error_line(src: Path, *expect: str) -> str:
     r = sim("--replay", src, "--speed", "0", "--log", src.with_suffix(".csv"), check=False)
     assert r.returncode == 2, r

@@ -42,13 +42,27 @@ static const char *const frames[] = {
 };
 #define NFRAMES (sizeof frames / sizeof frames[0])
 
+static bool zstd; /* the next file's messages in zstd chunks */
+
+static int setup_zstd(void **state)
+{
+    zstd = true;
+    return setup(state);
+}
+
+static int setup_plain(void **state)
+{
+    zstd = false;
+    return setup(state);
+}
+
 /* A small ddrive recording at path: /ddrive/can and another channel. */
 static size_t write_file(void)
 {
     FILE *f = fopen(path, "wb");
     assert_non_null(f);
     mcap_writer_t w;
-    mcap_open(&w, f, "", "test_mcap");
+    mcap_open(&w, f, "", "test_mcap", zstd);
     uint16_t s = mcap_schema(&w, "ddrive.CanFrame", "jsonschema", "{}", 2);
     assert_int_equal(s, 1);
     uint16_t other = mcap_channel(&w, 0, "/other", "json");
@@ -156,7 +170,7 @@ static void test_foreign_and_channelless_files_are_errors(void **state)
 
     FILE *f = fopen(cut, "wb");
     mcap_writer_t w;
-    mcap_open(&w, f, "", "test_mcap");
+    mcap_open(&w, f, "", "test_mcap", zstd);
     uint16_t c = mcap_channel(&w, 0, "/x", "json");
     mcap_message(&w, c, 0, "{}", 2);
     assert_true(mcap_close(&w));
@@ -165,7 +179,7 @@ static void test_foreign_and_channelless_files_are_errors(void **state)
     assert_non_null(strstr(err, "no /ddrive/can channel"));
 
     f = fopen(cut, "wb");
-    mcap_open(&w, f, "", "test_mcap");
+    mcap_open(&w, f, "", "test_mcap", zstd);
     c = mcap_channel(&w, 0, "/ddrive/can", "json");
     mcap_message(&w, c, 0, "{\"id\":1,\"data\":\"0\",\"direction\":\"rx\"}", 36);
     assert_true(mcap_close(&w));
@@ -177,10 +191,14 @@ static void test_foreign_and_channelless_files_are_errors(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test_setup_teardown(test_mcap_written_reads_back_in_order, setup, teardown),
-        cmocka_unit_test_setup_teardown(test_replay_of_mcap_takes_rx_frames_relative_to_the_first, setup, teardown),
-        cmocka_unit_test_setup_teardown(test_every_truncation_is_an_error, setup, teardown),
-        cmocka_unit_test_setup_teardown(test_foreign_and_channelless_files_are_errors, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_mcap_written_reads_back_in_order, setup_plain, teardown),
+        cmocka_unit_test_setup_teardown(test_mcap_written_reads_back_in_order, setup_zstd, teardown),
+        cmocka_unit_test_setup_teardown(test_replay_of_mcap_takes_rx_frames_relative_to_the_first, setup_plain, teardown),
+        cmocka_unit_test_setup_teardown(test_replay_of_mcap_takes_rx_frames_relative_to_the_first, setup_zstd, teardown),
+        cmocka_unit_test_setup_teardown(test_every_truncation_is_an_error, setup_plain, teardown),
+        cmocka_unit_test_setup_teardown(test_every_truncation_is_an_error, setup_zstd, teardown),
+        cmocka_unit_test_setup_teardown(test_foreign_and_channelless_files_are_errors, setup_plain, teardown),
+        cmocka_unit_test_setup_teardown(test_foreign_and_channelless_files_are_errors, setup_zstd, teardown),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
