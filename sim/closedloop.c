@@ -27,6 +27,11 @@
  * --tx-log: the HAL's transmit tap writes every frame the firmware sends, in
  * order, stamped with the simulated time of the step; frames the simulator
  * sends itself (SIM_TRUTH) are logged where they are sent.
+ *
+ * --log FILE.mcap (sim/runlog.h): the same tap and places write the sent frames
+ * (tx), the frames offered to the firmware are written where they are taken
+ * (rx: a --replay frame at its log time), and the --log row goes to
+ * /ddrive/sim_state in place of the CSV.
  */
 #include "closedloop.h"
 
@@ -231,7 +236,7 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
     replay_t replay = { 0 };
     FILE *log = NULL;
     runlog_mcap_t mlog;
-    const bool log_mcap = o->log_path && runlog_is_mcap(o->log_path);
+    const bool log_mcap = o->log_path && mcap_is_path(o->log_path);
     tx_log_t tl = { .f = NULL, .mcap = NULL, .ifname = o->channel, .t_us = 0 };
     FILE *estop_log = NULL;
     bool have_link = false;

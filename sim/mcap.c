@@ -4,6 +4,7 @@
 #include <errno.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 #include <zstd.h>
 
 static const uint8_t MAGIC[8] = { 0x89, 'M', 'C', 'A', 'P', 0x30, '\r', '\n' };
@@ -13,6 +14,12 @@ enum {
     OP_CHUNK = 0x06, OP_CHUNK_INDEX = 0x08, OP_STATISTICS = 0x0B, OP_SUMMARY_OFFSET = 0x0E,
     OP_DATA_END = 0x0F,
 };
+
+bool mcap_is_path(const char *path)
+{
+    size_t n = strlen(path);
+    return n >= 5 && strcasecmp(path + n - 5, ".mcap") == 0;
+}
 
 /* ------------------------------------------------------------------ writer */
 
@@ -408,10 +415,12 @@ static bool read_chunk(reader_t *r, cur_t *c)
         return read_records(r, records, (size_t)rlen, false);
     }
     if (clen == 4 && memcmp(comp, "zstd", 4) == 0) {
-        /* a bound against a corrupted size: a zstd block expands at most 128 KiB per byte */
+        /* writers cut chunks at a few MiB; a larger size is a damaged file, not a buffer to
+         * allocate (nor one more than 4096 times the compressed bytes) */
         unsigned long long frame = ZSTD_getFrameContentSize(records, (size_t)rlen);
-        if (size > (1ull << 32) || (frame != ZSTD_CONTENTSIZE_UNKNOWN && frame != size)) {
-            snprintf(r->err, r->err_len, "a zstd chunk's size is wrong");
+        if (size > MCAP_CHUNK_MAX || size > rlen * 4096u + 4096u ||
+            (frame != ZSTD_CONTENTSIZE_UNKNOWN && frame != size)) {
+            snprintf(r->err, r->err_len, "a zstd chunk's size is wrong (or above %u MiB)", MCAP_CHUNK_MAX >> 20);
             return false;
         }
         uint8_t *out = malloc(size ? (size_t)size : 1u);
@@ -431,8 +440,12 @@ static bool read_chunk(reader_t *r, cur_t *c)
         free(out);
         return ok;
     }
-    snprintf(r->err, r->err_len, "chunk compression '%.*s' is not supported (zstd or none: docs/foxglove.md)",
-             (int)(clen > 16 ? 16 : clen), (const char *)comp);
+    char name[17]; /* the file's text, printable only: the error stays one line */
+    size_t k = 0;
+    for (; k < clen && k < sizeof name - 1; k++)
+        name[k] = comp[k] >= 0x20 && comp[k] < 0x7F ? (char)comp[k] : '?';
+    name[k] = '\0';
+    snprintf(r->err, r->err_len, "chunk compression '%s' is not supported (zstd or none: docs/foxglove.md)", name);
     return false;
 }
 
@@ -527,8 +540,19 @@ bool mcap_read_topic(const char *path, const char *topic, mcap_message_fn fn, vo
         ok = false;
     }
     fclose(f);
-    reader_t *r = ok ? calloc(1, sizeof *r) : NULL;
-    if (ok && !r) {
+    if (ok)
+        ok = mcap_read_mem(p, len, topic, fn, ctx, found, err, err_len);
+    free(p);
+    return ok;
+}
+
+bool mcap_read_mem(const uint8_t *p, size_t len, const char *topic, mcap_message_fn fn, void *ctx, bool *found,
+                   char *err, size_t err_len)
+{
+    *found = false;
+    bool ok = true;
+    reader_t *r = calloc(1, sizeof *r);
+    if (!r) {
         snprintf(err, err_len, "out of memory");
         ok = false;
     }
@@ -554,6 +578,5 @@ bool mcap_read_topic(const char *path, const char *topic, mcap_message_fn fn, vo
         }
     }
     free(r);
-    free(p);
     return ok;
 }

@@ -23,7 +23,8 @@
 
 #define MCAP_MAX_SCHEMAS 64
 #define MCAP_MAX_CHANNELS 64
-#define MCAP_CHUNK_SIZE (1u << 20)
+#define MCAP_CHUNK_SIZE (1u << 20)  /* the writer's chunks (uncompressed) */
+#define MCAP_CHUNK_MAX (256u << 20)  /* the reader's limit on a chunk (uncompressed) */
 
 typedef struct {
     char *name, *encoding;
@@ -82,6 +83,9 @@ void mcap_message(mcap_writer_t *w, uint16_t channel, uint64_t t_ns, const void 
  * false when any write failed (errno says why, if it was a write). */
 bool mcap_close(mcap_writer_t *w);
 
+/* True when path names an MCAP file (ends in .mcap, any case). */
+bool mcap_is_path(const char *path);
+
 /* One message of the topic read: return false (with a message in err) to stop. */
 typedef bool (*mcap_message_fn)(void *ctx, uint64_t log_time_ns, const uint8_t *data, size_t len,
                                 char *err, size_t err_len);
@@ -93,5 +97,10 @@ typedef bool (*mcap_message_fn)(void *ctx, uint64_t log_time_ns, const uint8_t *
 __attribute__((warn_unused_result))
 bool mcap_read_topic(const char *path, const char *topic, mcap_message_fn fn, void *ctx, bool *found,
                      char *err, size_t err_len);
+
+/* The same, of the file's len bytes at p. */
+__attribute__((warn_unused_result))
+bool mcap_read_mem(const uint8_t *p, size_t len, const char *topic, mcap_message_fn fn, void *ctx, bool *found,
+                   char *err, size_t err_len);
 
 #endif /* DDRIVE_SIM_MCAP_H */

@@ -8,7 +8,6 @@
 #include <string.h>
 
 #include "mcap.h"
-#include "runlog.h"
 
 static int hexval(int c)
 {
@@ -259,7 +258,7 @@ static bool load_mcap(replay_t *r, const char *path, char *err, size_t err_len)
 bool replay_load(replay_t *r, const char *path, char *err, size_t err_len)
 {
     memset(r, 0, sizeof *r);
-    if (runlog_is_mcap(path))
+    if (mcap_is_path(path))
         return load_mcap(r, path, err, err_len);
     FILE *fp = fopen(path, "r");
     if (!fp) {

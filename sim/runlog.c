@@ -5,7 +5,6 @@
 #include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
-#include <strings.h>
 
 /* The CSV's formats: %.9g keeps every figure reproducible bit for bit from the same run. */
 const runlog_col_t runlog_cols[RUNLOG_COLS] = {
@@ -51,12 +50,6 @@ void runlog_values(double v[RUNLOG_COLS], uint64_t t_us, const plant_state_t *s,
         fs->state, fs->faults, fs->warnings, fs->tx_dropped,
     };
     memcpy(v, row, sizeof row);
-}
-
-bool runlog_is_mcap(const char *path)
-{
-    size_t n = strlen(path);
-    return n >= 5 && strcasecmp(path + n - 5, ".mcap") == 0;
 }
 
 void runlog_csv_header(FILE *f)

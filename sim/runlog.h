@@ -50,9 +50,6 @@ extern const runlog_col_t runlog_cols[RUNLOG_COLS];
 void runlog_values(double v[RUNLOG_COLS], uint64_t t_us, const plant_state_t *s, const hal_t *h,
                    const fw_status_t *fs);
 
-/* True when path names an MCAP file (ends in .mcap, any case). */
-bool runlog_is_mcap(const char *path);
-
 /* The CSV */
 void runlog_csv_header(FILE *f);
 void runlog_csv_row(FILE *f, const double v[RUNLOG_COLS]);
