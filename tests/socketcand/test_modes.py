@@ -2,7 +2,7 @@
 --estop-log."""
 from __future__ import annotations
 
-from conftest import SIM_CLOCK, connect, grant_text, start
+from conftest import SIM, SIM_CLOCK, connect, grant_text, start
 
 PARAM_REQUEST, PARAM_RESPONSE, ESTOP = 1 << 5 | 0x08, 1 << 5 | 0x09, 1 << 5 | 0x00
 READ = f"< send {PARAM_REQUEST:03X} 8 0 1 0 0 0 0 0 0 >"
@@ -48,3 +48,41 @@ def test_estop_from_a_client_reaches_the_estop_fifo(sims, raws, tmp_path):
     assert sim.stop() == 0
     assert elog.read_text() == "(0.010000) vcan0 020#\n"  # obeyed at the grant's first step
     assert beats and all(b[2][0] == 4 for b in beats)  # HEARTBEAT state ESTOP
+
+
+def test_log_mcap_records_a_lockstep_session_that_replays_the_same(sims, raws, tmp_path):
+    """--log FILE.mcap on a served bus (docs/foxglove.md §3): what a client sent is `rx` at
+    the step that took it, the answers and SIM_CLOCK `tx`; a replay of the MCAP answers the
+    same at the same simulated times, less the first frame's (a replay starts there)."""
+    import json
+    import subprocess
+
+    from mcap.reader import make_reader
+
+    live, again = tmp_path / "live.mcap", tmp_path / "again.mcap"
+    sim = start(sims, "--lockstep", "--log", live)
+    host = connect(raws, sim.port)
+    host.raw_mode()
+    for _ in range(3):
+        host.send(grant_text(20))
+        host.frames_until(1 << 5 | SIM_CLOCK)
+        host.send(READ)
+    host.send(grant_text(20))
+    host.frames_until(1 << 5 | SIM_CLOCK)
+    assert sim.stop() == 0
+
+    def raw(path):
+        with path.open("rb") as f:
+            return [(m.log_time, json.loads(m.data)) for _s, c, m in
+                    make_reader(f).iter_messages(topics=["/ddrive/can"], log_time_order=False)]
+
+    frames = raw(live)
+    rx = [(t, r["id"]) for t, r in frames if r["direction"] == "rx"]
+    assert rx == [(t * 1_000_000, PARAM_REQUEST) for t in (20, 40, 60)]
+    tx_ids = {r["id"] for _t, r in frames if r["direction"] == "tx"}
+    assert {PARAM_RESPONSE, 1 << 5 | SIM_CLOCK} <= tx_ids
+    subprocess.run([SIM, "--replay", live, "--speed", "0", "--duration", "0.06", "--log", again],
+                   check=True, timeout=60)
+    answers = [(t - rx[0][0], r["data"]) for t, r in frames if r["id"] == PARAM_RESPONSE]
+    assert len(answers) == 3
+    assert [(t, r["data"]) for t, r in raw(again) if r["id"] == PARAM_RESPONSE] == answers
