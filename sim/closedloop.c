@@ -411,7 +411,7 @@ int closedloop_run(const sim_opts_t *o, const robot_t *r, const params_t *factor
                 double row[RUNLOG_COLS];
                 runlog_values(row, t_us, &s, &hal, &fs);
                 if (tl.mcap)
-                    runlog_mcap_row(tl.mcap, row);
+                    runlog_mcap_row(tl.mcap, t_us, row);
                 else
                     runlog_csv_row(log, row);
             }

@@ -450,9 +450,9 @@ void runlog_mcap_frame(runlog_mcap_t *m, uint64_t t_us, const hal_can_frame_t *f
         on_goal_status(m, msg, fr, ns);
 }
 
-void runlog_mcap_row(runlog_mcap_t *m, const double v[RUNLOG_COLS])
+void runlog_mcap_row(runlog_mcap_t *m, uint64_t t_us, const double v[RUNLOG_COLS])
 {
-    const uint64_t ns = (uint64_t)llround(v[0] * 1e9);
+    const uint64_t ns = t_us * 1000u;
     jreset(m);
     jadd(m, "{");
     char tmp[64];

@@ -74,8 +74,9 @@ typedef struct {
 void runlog_mcap_open(runlog_mcap_t *m, FILE *f, uint8_t node);
 /* A frame: rx (reached the firmware) or tx, at simulated time t_us. */
 void runlog_mcap_frame(runlog_mcap_t *m, uint64_t t_us, const hal_can_frame_t *fr, bool rx);
-/* A row: /ddrive/sim_state and world->truth (and world->odom once a second). */
-void runlog_mcap_row(runlog_mcap_t *m, const double v[RUNLOG_COLS]);
+/* A row (of simulated time t_us): /ddrive/sim_state and world->truth (and world->odom
+ * once a second). */
+void runlog_mcap_row(runlog_mcap_t *m, uint64_t t_us, const double v[RUNLOG_COLS]);
 /* The summary and footer; false if a write failed. Does not close the file. */
 bool runlog_mcap_close(runlog_mcap_t *m);
 
