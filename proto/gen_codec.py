@@ -536,6 +536,7 @@ def c_str(text: str) -> str:
 def json_files(db: Database, dbc: Path) -> dict[str, str]:
     """ddrive_json.{c,h}: the DBC as a table for the simulator's MCAP writer."""
     from ddrive.dbc import NODE_SHIFT, Protocol, frame_id_for
+    from ddrive import mcap_log
     from ddrive.mcap_log import RAW_SCHEMA, direction, message_schema
 
     protocol = Protocol(db, dbc)
@@ -580,6 +581,8 @@ def json_files(db: Database, dbc: Path) -> dict[str, str]:
         f"#define DDRIVE_JSON_NODE_SHIFT {NODE_SHIFT}u",
         f"#define DDRIVE_JSON_MESSAGE_COUNT {len(db.messages)}u",
         "extern const ddrive_json_message_t ddrive_json_messages[DDRIVE_JSON_MESSAGE_COUNT];",
+        "/* mcap_log.py's period of the world->odom transform */",
+        f"#define DDRIVE_JSON_SCENE_PERIOD_NS {mcap_log.SCENE_PERIOD_NS}u",
         "/* the raw channel's JSON schema (ddrive.CanFrame) */",
         "extern const char ddrive_json_raw_schema[];",
         "",

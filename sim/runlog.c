@@ -71,21 +71,24 @@ void runlog_csv_row(FILE *f, const double v[RUNLOG_COLS])
 static void jreset(runlog_mcap_t *m)
 {
     m->buf[0] = '\0';
+    m->len = 0;
 }
 
 static void jadd(runlog_mcap_t *m, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 static void jadd(runlog_mcap_t *m, const char *fmt, ...)
 {
     for (;;) {
-        size_t len = strlen(m->buf);
+        const size_t len = m->len;
         va_list ap;
         va_start(ap, fmt);
         int k = vsnprintf(m->buf + len, m->cap - len, fmt, ap);
         va_end(ap);
         if (k < 0)
             return;
-        if ((size_t)k < m->cap - len)
+        if ((size_t)k < m->cap - len) {
+            m->len = len + (size_t)k;
             return;
+        }
         char *nb = realloc(m->buf, m->cap * 2);
         if (!nb) {
             m->buf[len] = '\0';
@@ -124,12 +127,12 @@ static void jtime(runlog_mcap_t *m, uint64_t ns)
 
 static void jsend(runlog_mcap_t *m, uint16_t channel, uint64_t ns)
 {
-    mcap_message(&m->w, channel, ns, m->buf, strlen(m->buf));
+    mcap_message(&m->w, channel, ns, m->buf, m->len);
 }
 
 /* ------------------------------------------------------------------ schemas */
 
-/* The Foxglove well-known schemas of the two channels written here, as JSON schemas
+/* The Foxglove well-known schemas of the channels written here, as JSON schemas
  * (their fields as https://docs.foxglove.dev/docs/visualization/message-schemas names them). */
 #define TIME_SCHEMA                                                                             \
     "\"timestamp\":{\"type\":\"object\",\"title\":\"time\",\"properties\":{"                    \
@@ -139,12 +142,16 @@ static void jsend(runlog_mcap_t *m, uint16_t channel, uint64_t ns)
 #define XYZ(extra)                                                                              \
     "\"x\":{\"type\":\"number\"},\"y\":{\"type\":\"number\"},\"z\":{\"type\":\"number\"}" extra
 
+#define QUATERNION_SCHEMA                                                                       \
+    "{\"title\":\"foxglove.Quaternion\",\"type\":\"object\",\"properties\":{"                 \
+    XYZ(",\"w\":{\"type\":\"number\"}") "}}"
+#define VECTOR3_SCHEMA                                                                          \
+    "{\"title\":\"foxglove.Vector3\",\"type\":\"object\",\"properties\":{" XYZ("") "}}"
+
 static const char frame_transform_schema[] =
     "{\"title\":\"foxglove.FrameTransform\",\"type\":\"object\",\"properties\":{" TIME_SCHEMA ","
     "\"parent_frame_id\":{\"type\":\"string\"},\"child_frame_id\":{\"type\":\"string\"},"
-    "\"translation\":{\"title\":\"foxglove.Vector3\",\"type\":\"object\",\"properties\":{" XYZ("") "}},"
-    "\"rotation\":{\"title\":\"foxglove.Quaternion\",\"type\":\"object\",\"properties\":{"
-    XYZ(",\"w\":{\"type\":\"number\"}") "}}},"
+    "\"translation\":" VECTOR3_SCHEMA ",\"rotation\":" QUATERNION_SCHEMA "},"
     "\"required\":[\"timestamp\",\"parent_frame_id\",\"child_frame_id\",\"translation\",\"rotation\"]}";
 
 static const char log_schema[] =
@@ -442,8 +449,9 @@ void runlog_mcap_frame(runlog_mcap_t *m, uint64_t t_us, const hal_can_frame_t *f
         return;
     double x, y, th;
     if (strcmp(msg->name, "ODOM_POSE") == 0 && value_of(msg, fr, "x", &x) && value_of(msg, fr, "y", &y) &&
-        value_of(msg, fr, "theta", &th))
+        value_of(msg, fr, "theta", &th)) {
         transform(m, ns, "odom", "base_link", x, y, th);
+    }
     else if (strcmp(msg->name, "HEARTBEAT") == 0)
         on_heartbeat(m, msg, fr, ns);
     else if (strcmp(msg->name, "GOAL_STATUS") == 0)
@@ -467,7 +475,7 @@ void runlog_mcap_row(runlog_mcap_t *m, uint64_t t_us, const double v[RUNLOG_COLS
     jadd(m, "}");
     jsend(m, m->state, ns);
     /* odometry starts where the plant does: odom is world (mcap_log.Relay) */
-    if (!m->odom_sent || ns - m->odom_sent_ns >= 1000000000u) {
+    if (!m->odom_sent || ns - m->odom_sent_ns >= DDRIVE_JSON_SCENE_PERIOD_NS) {
         m->odom_sent = true;
         m->odom_sent_ns = ns;
         transform(m, ns, "world", "odom", 0.0, 0.0, 0.0);

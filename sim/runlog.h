@@ -67,7 +67,7 @@ typedef struct {
     bool odom_sent;
     uint64_t odom_sent_ns;                     /* the last world->odom */
     char *buf;                                 /* a message's JSON text */
-    size_t cap;
+    size_t len, cap;
     uint64_t frames;
 } runlog_mcap_t;
 
