@@ -19,6 +19,7 @@ import can
 import jsonschema
 import pytest
 from conftest import BUILD
+from ddrive.cli import main
 from ddrive.dbc import Protocol
 from ddrive.mcap_log import RAW_TOPIC, write_mcap
 from mcap.reader import make_reader
@@ -158,8 +159,8 @@ def test_tf_and_log(run: dict[str, Path]) -> None:
 
 
 def test_an_mcap_of_the_run_replays_to_the_same_run(run: dict[str, Path], tmp_path: Path) -> None:
-    """The simulator's own MCAP, and `ddrive record`'s (zstd chunks), replay to the CSV of
-    the candump log's replay, byte for byte."""
+    """The simulator's own MCAP, `ddrive record`'s (zstd chunks) and `ddrive convert`'s candump
+    log of the simulator's MCAP replay to the CSV of the candump log's replay, byte for byte."""
     first = run["csv"].read_bytes()
     assert replay(run["mcap"], tmp_path / "a.csv") == first
     with can.LogReader(run["in"]) as a, can.LogReader(run["tx"]) as b:
@@ -173,6 +174,10 @@ def test_an_mcap_of_the_run_replays_to_the_same_run(run: dict[str, Path], tmp_pa
     # and the MCAP the replay of the MCAP writes replays to the same run again
     replay(run["mcap"], tmp_path / "again.mcap")
     assert replay(tmp_path / "again.mcap", tmp_path / "c.csv") == first
+    # and the host tools read it as one of theirs: `ddrive convert --rx-only` to a candump log
+    back = tmp_path / "back.log"
+    assert main(["convert", str(run["mcap"]), str(back), "--rx-only"]) == 0
+    assert replay(back, tmp_path / "d.csv") == first
 
 
 def test_a_long_run_has_zstd_chunks_and_replays_the_same(run: dict[str, Path], tmp_path: Path) -> None:
