@@ -759,13 +759,14 @@ class Robot(ParamsMixin):
         count = max(1, round(duration * rate_hz)) if duration > 0 else 0
         self._moved = True
         clock = self.clock
-        t0 = clock.now()
+        t0 = clock.now()  # again at the first frame: the duration counts from there
         finished = False
         try:
             for k in range(count):
-                clock.sleep_until(t0 + k / rate_hz)
-                if k and clock.now() - t0 >= duration:
-                    break  # a late host: never command motion for longer than asked
+                if k:
+                    clock.sleep_until(t0 + k / rate_hz)
+                    if clock.now() - t0 >= duration:
+                        break  # a late host: never command motion for longer than asked
                 with self._cond:
                     self._check_alive()
                     hb = self.heartbeat
@@ -776,6 +777,8 @@ class Robot(ParamsMixin):
                         hb.state,
                         hb.faults,
                     )
+                if not k:
+                    t0 = clock.now()
                 self._send(name, signals)
                 if progress is not None:
                     progress(clock.now() - t0)
