@@ -109,9 +109,13 @@ pil-test: all firmware-pil
 	$(Q)DDRIVE_PIL_ELF=$(BUILD)/pil-m0/ddrive-fw.elf $(PY) -m pytest -q -p no:cacheprovider \
 	    tests/integration/test_reliability.py -k '$(PIL_SUBSET)'
 
+# About 22 minutes alone on the 2-core development machine; the guest's limit leaves room for a
+# loaded one. A test stuck for 10 minutes gets its stack dumped, and the limit's SIGTERM still
+# ends in pytest's summary of what failed (tests/integration/conftest.py).
 integration-test: all
 	$(need_py)
-	$(Q)tools/vcan-run --timeout 900 -- $(PY) -m pytest -q -p no:cacheprovider tests/integration
+	$(Q)tools/vcan-run --timeout 3600 -- $(PY) -m pytest -q -rfE -o faulthandler_timeout=600 \
+	    -p no:cacheprovider --durations=10 tests/integration
 
 vcan:
 	$(Q)tools/vcan-up

@@ -27,6 +27,14 @@ CHANNEL = os.environ.get("DDRIVE_CHANNEL", "vcan0")
 PIL_ELF = os.environ.get("DDRIVE_PIL_ELF")
 
 
+def _sigterm_as_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt(f"signal {signum}: the suite's time limit (tools/vcan-run --timeout)")
+
+
+# vcan-run's time limit sends SIGTERM: end like Ctrl-C, so pytest still prints what failed
+signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
+
+
 def pil_argv(argv: list[str]) -> list[str]:
     """argv with --pil PIL_ELF when it starts a closed-loop ddrive-sim and the switch is on."""
     if not PIL_ELF or Path(argv[0]).name != "ddrive-sim" or "--pil" in argv:
