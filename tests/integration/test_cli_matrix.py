@@ -5,6 +5,7 @@ live runs are the interrupt matrix's (test_cli_interrupts.py)."""
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 from cli_session import Session
@@ -103,7 +104,10 @@ def test_lockstep_every_command(session):
     assert s.state() == "IDLE"
     assert s.rec.calib_results[calibs:] == [1], "calibrate after goto + disable: not OK"
     s.ok("enable")
-    track = s.params(("wheel_separation",))
-    s.ok("umbmark", "0.3", "--runs", "1", "--apply")
+    r = s.ok("umbmark", "0.3", "--runs", "1", "--apply")
     assert s.state() == "IDLE"
-    assert s.params(("wheel_separation",)) != track
+    # the robot holds the track umbmark says it set (on this near-ideal robot E_b may round to
+    # 1, so the value itself need not change)
+    m = re.search(r"set wheel_separation = ([0-9.]+) m \(was ([0-9.]+) m", r.stdout)
+    assert m, r.stdout
+    assert s.params(("wheel_separation",))["wheel_separation"] == pytest.approx(float(m[1]), abs=2e-6)

@@ -100,8 +100,11 @@ def test_sigalrm_at_random_moments_never_wedges_the_clock(spawn, bus):
     pr.wait_line("waiting for SIM_STEP", timeout=30)
     rng = random.Random(28)
 
+    armed = [False]  # the alarm interrupts only inside the try below, never its way in or out
+
     def alarm(signum, frame):
-        raise Alarm
+        if armed[0]:
+            raise Alarm
 
     old = signal.signal(signal.SIGALRM, alarm)
     interrupted = 0
@@ -110,17 +113,20 @@ def test_sigalrm_at_random_moments_never_wedges_the_clock(spawn, bus):
         with ddrive.SimClock(bus) as clock, ddrive.Robot(bus, clock=clock) as robot:
             robot.enable()
             for k in range(40):
-                signal.setitimer(signal.ITIMER_REAL, rng.uniform(0.0005, 0.03))
                 try:
+                    armed[0] = True
+                    signal.setitimer(signal.ITIMER_REAL, rng.uniform(0.0005, 0.03))
                     if k % 3 == 0:
                         robot.goto(rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), timeout=10.0)
                     elif k % 3 == 1:
                         clock.sleep(rng.uniform(0.01, 0.5))
                     else:
                         robot.param_get("cmd_timeout")
+                    armed[0] = False
                 except Alarm:
                     interrupted += 1
                 finally:
+                    armed[0] = False
                     signal.setitimer(signal.ITIMER_REAL, 0)
                 granted(clock)
                 hb = robot.wait_heartbeat(1.0)
