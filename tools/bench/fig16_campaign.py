@@ -26,7 +26,7 @@ from pathlib import Path
 
 from common import ROOT, Ctx, Row, main_for
 
-SPEC = """
+CAMPAIGN_TOML = """
 [campaign]
 name = "bench"
 seed = 15
@@ -66,7 +66,7 @@ DDRIVE = Path(sys.executable).parent / "ddrive"
 
 def spec(ctx: Ctx, name: str, runs: int, batch: int | None = None) -> Path:
     p = ctx.path(f"{name}.toml")
-    p.write_text(SPEC.format(runs=runs, robot=ROOT / "robots" / "default.ini",
+    p.write_text(CAMPAIGN_TOML.format(runs=runs, robot=ROOT / "robots" / "default.ini",
                              batch=f"batch = {batch}" if batch else ""))
     return p
 

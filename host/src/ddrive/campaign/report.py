@@ -80,7 +80,7 @@ def write_report(out: Path, worst: int = 15) -> Path:
 
     parts = sorted((out / RESULTS).glob("part-*.parquet"))
     if not parts:
-        raise CampaignError(f"{out} has no results yet: run `ddrive campaign run SPEC -o {out}`")
+        raise CampaignError(f"{out} has no results yet: run `ddrive campaign run CAMPAIGN.toml -o {out}`")
     con = duckdb.connect()
     con.execute(f"CREATE VIEW runs AS SELECT * FROM read_parquet('{out / RESULTS}/part-*.parquet')")
     meta = json.loads((out / META).read_text())

@@ -14,7 +14,7 @@ def add_subparser(subparsers: Subparsers) -> None:
     sub = parser.add_subparsers(dest="campaign_command", metavar="ACTION")
     sub.required = True
     run = add_command(sub, "run", _do_run)
-    run.add_argument("spec", type=Path, metavar="SPEC.toml")
+    run.add_argument("spec", type=Path, metavar="CAMPAIGN.toml")
     run.add_argument(
         "-o",
         "--output",
@@ -67,7 +67,7 @@ def _usage(_args: argparse.Namespace) -> int:
 
 
 def _do_run(args: argparse.Namespace) -> int:
-    """run a campaign: every run of SPEC, bus-free, results as Parquet in DIR
+    """run a campaign: every run of CAMPAIGN.toml, bus-free, results as Parquet in DIR
 
     Runs are batched into tasks on local processes or a Dask cluster; DIR/results holds one
     row per run, written as batches finish. Running again with the same DIR resumes.
